@@ -1,0 +1,231 @@
+//! The layout of the closed-loop state vector of (csys), with named blocks.
+//!
+//! Order (all 0-based, each block m values):
+//! 1. the plants, player-major: x_i, x_i^(1), …, x_i^(n−1) for i = 1..N (N·n·m values), so a
+//!    player's physical state is contiguous, as [`crate::dynamics::PlayerDynamics`] reads it;
+//! 2. the integral states y_1, …, y_N (N·m);
+//! 3. the estimates, holder-major: x̂^i = (x̂_1^i, …, x̂_N^i) for i = 1..N (N²·m), as in (csys),
+//!    so the vector a holder's neighbours read is contiguous.
+//!
+//! The paper's stacked vectors x^(l) = col(x_1^(l), …, x_N^(l)) are a permutation of block 1.
+
+use crate::graph::Player;
+use std::ops::Range;
+
+/// Sizes and offsets of the closed-loop state.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StateLayout {
+    players: usize,
+    dim: usize,
+    order: usize,
+}
+
+/// What one entry of the state vector is, for messages (1-based like the paper).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Block {
+    /// x_i^(l), component k.
+    Plant {
+        /// The player.
+        player: Player,
+        /// Derivative order l (0 = the decision itself).
+        derivative: usize,
+        /// Component.
+        component: usize,
+    },
+    /// y_i, component k.
+    Integral {
+        /// The player.
+        player: Player,
+        /// Component.
+        component: usize,
+    },
+    /// x̂_about^holder, component k.
+    Estimate {
+        /// Who holds the estimate.
+        holder: Player,
+        /// Whom it estimates.
+        about: Player,
+        /// Component.
+        component: usize,
+    },
+}
+
+impl std::fmt::Display for Block {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            Block::Plant {
+                player,
+                derivative: 0,
+                component,
+            } => {
+                write!(f, "decision x_{player} (component {})", component + 1)
+            }
+            Block::Plant {
+                player,
+                derivative,
+                component,
+            } => write!(
+                f,
+                "derivative x_{player}^({derivative}) (component {})",
+                component + 1
+            ),
+            Block::Integral { player, component } => {
+                write!(f, "integral state y_{player} (component {})", component + 1)
+            }
+            Block::Estimate {
+                holder,
+                about,
+                component,
+            } => write!(
+                f,
+                "estimate of player {about} held by player {holder} (component {})",
+                component + 1
+            ),
+        }
+    }
+}
+
+impl StateLayout {
+    /// The layout for N players of order n with decisions in R^m.
+    pub fn new(players: usize, dim: usize, order: usize) -> Self {
+        StateLayout {
+            players,
+            dim,
+            order,
+        }
+    }
+
+    /// N.
+    pub fn players(&self) -> usize {
+        self.players
+    }
+
+    /// m.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// n.
+    pub fn order(&self) -> usize {
+        self.order
+    }
+
+    /// Total number of states, N·n·m + N·m + N²·m.
+    pub fn len(&self) -> usize {
+        self.estimates_offset() + self.players * self.players * self.dim
+    }
+
+    /// Always false: a layout has at least one player.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Player i's physical state x_i, …, x_i^(n−1).
+    pub fn plant(&self, i: Player) -> Range<usize> {
+        let s = self.order * self.dim;
+        i.index() * s..(i.index() + 1) * s
+    }
+
+    /// x_i^(l), l = 0..n−1.
+    pub fn derivative(&self, i: Player, l: usize) -> Range<usize> {
+        let start = self.plant(i).start + l * self.dim;
+        start..start + self.dim
+    }
+
+    /// x_i.
+    pub fn decision(&self, i: Player) -> Range<usize> {
+        self.derivative(i, 0)
+    }
+
+    /// x_i^(1), …, x_i^(n−1) (empty when n = 1).
+    pub fn derivatives(&self, i: Player) -> Range<usize> {
+        self.plant(i).start + self.dim..self.plant(i).end
+    }
+
+    /// Where the integral states start.
+    pub fn integral_offset(&self) -> usize {
+        self.players * self.order * self.dim
+    }
+
+    /// y_i.
+    pub fn integral(&self, i: Player) -> Range<usize> {
+        let start = self.integral_offset() + i.index() * self.dim;
+        start..start + self.dim
+    }
+
+    /// Where the estimates start.
+    pub fn estimates_offset(&self) -> usize {
+        self.integral_offset() + self.players * self.dim
+    }
+
+    /// x̂^i, all N·m estimates held by player i.
+    pub fn estimates(&self, holder: Player) -> Range<usize> {
+        let s = self.players * self.dim;
+        let start = self.estimates_offset() + holder.index() * s;
+        start..start + s
+    }
+
+    /// x̂_about^holder.
+    pub fn estimate(&self, holder: Player, about: Player) -> Range<usize> {
+        let start = self.estimates(holder).start + about.index() * self.dim;
+        start..start + self.dim
+    }
+
+    /// Names entry `index` of the state vector.
+    pub fn block_of(&self, index: usize) -> Block {
+        let (n, m) = (self.order, self.dim);
+        if index < self.integral_offset() {
+            let player = Player::new(index / (n * m));
+            let r = index % (n * m);
+            Block::Plant {
+                player,
+                derivative: r / m,
+                component: r % m,
+            }
+        } else if index < self.estimates_offset() {
+            let r = index - self.integral_offset();
+            Block::Integral {
+                player: Player::new(r / m),
+                component: r % m,
+            }
+        } else {
+            let r = index - self.estimates_offset();
+            let s = self.players * m;
+            Block::Estimate {
+                holder: Player::new(r / s),
+                about: Player::new((r % s) / m),
+                component: r % m,
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blocks_tile_the_state_and_are_named() {
+        let l = StateLayout::new(3, 2, 4);
+        assert_eq!(l.len(), 3 * 4 * 2 + 3 * 2 + 9 * 2);
+        let mut seen = vec![0; l.len()];
+        for i in Player::all(3) {
+            for r in [l.plant(i), l.integral(i), l.estimates(i)] {
+                for k in r {
+                    seen[k] += 1;
+                }
+            }
+        }
+        assert!(seen.iter().all(|&c| c == 1));
+        let idx = l.estimate(Player::new(2), Player::new(1)).start + 1;
+        assert_eq!(
+            l.block_of(idx).to_string(),
+            "estimate of player 2 held by player 3 (component 2)"
+        );
+        assert_eq!(
+            l.block_of(l.derivative(Player::new(1), 3).start)
+                .to_string(),
+            "derivative x_2^(3) (component 1)"
+        );
+    }
+}

@@ -1,0 +1,214 @@
+//! The closed loop (csys): plants (sys) under the state-based law (s.al) with the estimator
+//! (s.algc), assembled into one right-hand side from the per-player pieces.
+//!
+//! For each player i the right-hand side
+//! 1. shifts the derivative chain, d/dt x_i^(l−1) = x_i^(l);
+//! 2. evaluates the drift f_i and the gradient ∇_{x_i}J_i(x_i, x̂_{−i}) on i's own view;
+//! 3. applies the law, x_i^(n) = f_i + u_i and dy_i/dt;
+//! 4. runs the estimator of i on the messages of its in-neighbours only.
+//!
+//! Nothing is allocated. Cost per evaluation: for the estimator 3·N·m + 3·m flops per edge,
+//! i.e. about 3·|E|·N·m in all (the dominant term), plus N gradient evaluations of the game
+//! and N drift evaluations. The Jacobian-vector product runs the same code with the
+//! directional derivatives of the game and the drift (the law and the estimator are linear).
+
+mod layout;
+
+pub use layout::{Block, StateLayout};
+
+use crate::control::{Message, StateLaw, estimator_rhs_into};
+use crate::dynamics::PlayerDynamics;
+use crate::game::{Game, View};
+use crate::graph::{Digraph, Player};
+
+/// A mismatch between the pieces of a closed loop.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ClosedLoopError {
+    /// The game and the graph disagree on N.
+    #[error("the game has {game} players but the graph has {graph}")]
+    PlayerCount {
+        /// N of the game.
+        game: usize,
+        /// N of the graph.
+        graph: usize,
+    },
+    /// The law's polynomial does not fit the dynamics' order.
+    #[error(
+        "the dynamics have order {dynamics} but the law has {law} derivative gains (needs order − 1)"
+    )]
+    Order {
+        /// n of the dynamics.
+        dynamics: usize,
+        /// k's degree + 1.
+        law: usize,
+    },
+}
+
+/// The closed-loop system (csys), generic over the game and the dynamics (static dispatch in
+/// the hot loop; `Box<dyn …>` works too).
+#[derive(Clone, Debug)]
+pub struct ClosedLoop<G, D> {
+    layout: StateLayout,
+    graph: Digraph,
+    game: G,
+    dynamics: D,
+    law: StateLaw,
+}
+
+impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
+    /// Assembles the closed loop, checking that the pieces fit.
+    pub fn new(
+        graph: Digraph,
+        game: G,
+        dynamics: D,
+        law: StateLaw,
+    ) -> Result<Self, ClosedLoopError> {
+        if game.players() != graph.players() {
+            return Err(ClosedLoopError::PlayerCount {
+                game: game.players(),
+                graph: graph.players(),
+            });
+        }
+        if law.order() != dynamics.order() {
+            return Err(ClosedLoopError::Order {
+                dynamics: dynamics.order(),
+                law: law.order(),
+            });
+        }
+        Ok(ClosedLoop {
+            layout: StateLayout::new(graph.players(), game.dim(), dynamics.order()),
+            graph,
+            game,
+            dynamics,
+            law,
+        })
+    }
+
+    /// The state layout.
+    pub fn layout(&self) -> &StateLayout {
+        &self.layout
+    }
+
+    /// The game.
+    pub fn game(&self) -> &G {
+        &self.game
+    }
+
+    /// The graph.
+    pub fn graph(&self) -> &Digraph {
+        &self.graph
+    }
+
+    /// The dynamics.
+    pub fn dynamics(&self) -> &D {
+        &self.dynamics
+    }
+
+    /// The law.
+    pub fn law(&self) -> &StateLaw {
+        &self.law
+    }
+
+    /// The right-hand side of (csys) at (t, state), written into `out`.
+    pub fn rhs_into(&self, t: f64, state: &[f64], out: &mut [f64]) {
+        self.eval(t, state, None, out);
+    }
+
+    /// The Jacobian of the right-hand side at (t, state) applied to `direction`, into `out`.
+    pub fn jvp_into(&self, t: f64, state: &[f64], direction: &[f64], out: &mut [f64]) {
+        self.eval(t, state, Some(direction), out);
+    }
+
+    /// The equilibrium of (csys) for a Nash equilibrium x* (Theorem `tm.equ1`):
+    /// x^(l) = 0, y* = f(x*, 0, …)/α2, x̂* = 1_N ⊗ x*.
+    pub fn equilibrium_state(&self, x_star: &[f64]) -> Vec<f64> {
+        let l = &self.layout;
+        let m = l.dim();
+        let mut s = vec![0.0; l.len()];
+        for i in Player::all(l.players()) {
+            let xi = &x_star[i.index() * m..(i.index() + 1) * m];
+            s[l.decision(i)].copy_from_slice(xi);
+            let plant = s[l.plant(i)].to_vec();
+            let mut f = vec![0.0; m];
+            self.dynamics.drift_into(i, 0.0, &plant, &mut f);
+            for (yk, fk) in s[l.integral(i)].iter_mut().zip(&f) {
+                *yk = fk / self.law.gains().alpha2;
+            }
+            s[l.estimates(i)].copy_from_slice(x_star);
+        }
+        s
+    }
+
+    /// One evaluation: the right-hand side (`direction = None`) or its JVP. The law and the
+    /// estimator are linear, so they read `direction` in place of `state` for the JVP.
+    fn eval(&self, t: f64, state: &[f64], direction: Option<&[f64]>, out: &mut [f64]) {
+        let l = &self.layout;
+        let n = l.order();
+        let src = direction.unwrap_or(state);
+        let (plant_out, rest_out) = out.split_at_mut(l.integral_offset());
+        let (y_out, est_out) = rest_out.split_at_mut(l.estimates_offset() - l.integral_offset());
+        let m = l.dim();
+        for i in Player::all(l.players()) {
+            let plant = l.plant(i);
+            let base = plant.start;
+            // 1. the derivative chain
+            plant_out[base..base + (n - 1) * m].copy_from_slice(&src[base + m..plant.end]);
+            let accel_range = l.derivative(i, n - 1);
+            let accel = &mut plant_out[accel_range];
+            let y_range = l.integral(i);
+            let ydot =
+                &mut y_out[y_range.start - l.integral_offset()..y_range.end - l.integral_offset()];
+            // 2. drift and gradient on i's own view
+            let view = View::new(i, &state[l.decision(i)], &state[l.estimates(i)]);
+            match direction {
+                None => {
+                    self.dynamics.drift_into(i, t, &state[plant.clone()], accel);
+                    self.game.gradient_into(&view, ydot);
+                }
+                Some(d) => {
+                    self.dynamics.drift_jvp_into(
+                        i,
+                        t,
+                        &state[plant.clone()],
+                        &d[plant.clone()],
+                        accel,
+                    );
+                    let dview = View::new(i, &d[l.decision(i)], &d[l.estimates(i)]);
+                    self.game.gradient_jvp_into(&view, &dview, ydot);
+                }
+            }
+            // 3. the law (s.alga)-(s.algb)
+            self.law
+                .apply(&src[l.derivatives(i)], &src[l.integral(i)], ydot, accel);
+            // 4. the estimator (s.algc), from in-neighbours' messages only
+            let inbox = self.graph.in_neighbours(i).map(|(k, weight)| Message {
+                from: k,
+                weight,
+                estimates: &src[l.estimates(k)],
+                decision: &src[l.decision(k)],
+            });
+            let est = l.estimates(i);
+            let off = l.estimates_offset();
+            estimator_rhs_into(
+                self.law.gains().alpha3,
+                &src[est.clone()],
+                inbox,
+                &mut est_out[est.start - off..est.end - off],
+            );
+        }
+    }
+}
+
+impl<G: Game, D: PlayerDynamics> crate::solve::OdeSystem for ClosedLoop<G, D> {
+    fn len(&self) -> usize {
+        self.layout.len()
+    }
+
+    fn rhs_into(&self, t: f64, y: &[f64], out: &mut [f64]) {
+        ClosedLoop::rhs_into(self, t, y, out);
+    }
+
+    fn jvp_into(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]) {
+        ClosedLoop::jvp_into(self, t, y, v, out);
+    }
+}

@@ -1,0 +1,36 @@
+//! The chain of integrators x_i^(n) = u_i (f_i ≡ 0), e.g. the turbine generators of the paper's
+//! Example 2 with fixed valve positions, P_i^(4) = u_i.
+
+use super::PlayerDynamics;
+use crate::graph::Player;
+
+/// n-th order integrators, x_i^(n) = u_i, for every player.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Integrator {
+    order: usize,
+}
+
+impl Integrator {
+    /// Integrators of order `order`; `None` when `order` is 0.
+    pub fn new(order: usize) -> Option<Self> {
+        (order >= 1).then_some(Integrator { order })
+    }
+}
+
+impl PlayerDynamics for Integrator {
+    fn order(&self) -> usize {
+        self.order
+    }
+
+    fn drift_into(&self, _player: Player, _t: f64, _state: &[f64], out: &mut [f64]) {
+        out.fill(0.0);
+    }
+
+    fn drift_jvp_into(&self, _: Player, _: f64, _: &[f64], _: &[f64], out: &mut [f64]) {
+        out.fill(0.0);
+    }
+
+    fn kind(&self) -> &'static str {
+        "integrator"
+    }
+}

@@ -1,0 +1,57 @@
+//! Player dynamics, eq. (sys): x_i^(n) = f_i(x_i, x_i^(1), …, x_i^(n−1), w_i) + u_i.
+//!
+//! A [`PlayerDynamics`] is the *plant*: it owns the unknown parameters w_i, which the
+//! controller never reads (the closed loop hands the controller only measured states).
+//! A player's physical state is laid out as n blocks of m values: x_i, x_i^(1), …, x_i^(n−1).
+
+mod integrator;
+
+pub use integrator::Integrator;
+
+use crate::graph::Player;
+
+/// The physical dynamics of every player, eq. (sys).
+pub trait PlayerDynamics: Send + Sync {
+    /// The order n ≥ 1.
+    fn order(&self) -> usize;
+
+    /// The drift f_i(x_i, …, x_i^(n−1), w_i) at time `t`, written into `out` (m values).
+    /// `state` holds n·m values: x_i, x_i^(1), …, x_i^(n−1).
+    fn drift_into(&self, player: Player, t: f64, state: &[f64], out: &mut [f64]);
+
+    /// The directional derivative of the drift at `state` along `direction` (both n·m values),
+    /// written into `out` (m values).
+    fn drift_jvp_into(
+        &self,
+        player: Player,
+        t: f64,
+        state: &[f64],
+        direction: &[f64],
+        out: &mut [f64],
+    );
+
+    /// A short name for reports, e.g. `"integrator"`.
+    fn kind(&self) -> &'static str;
+}
+
+impl<D: PlayerDynamics + ?Sized> PlayerDynamics for Box<D> {
+    fn order(&self) -> usize {
+        (**self).order()
+    }
+    fn drift_into(&self, player: Player, t: f64, state: &[f64], out: &mut [f64]) {
+        (**self).drift_into(player, t, state, out)
+    }
+    fn drift_jvp_into(
+        &self,
+        player: Player,
+        t: f64,
+        state: &[f64],
+        direction: &[f64],
+        out: &mut [f64],
+    ) {
+        (**self).drift_jvp_into(player, t, state, direction, out)
+    }
+    fn kind(&self) -> &'static str {
+        (**self).kind()
+    }
+}

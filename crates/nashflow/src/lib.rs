@@ -1,0 +1,33 @@
+//! # nashflow
+//!
+//! Distributed Nash-equilibrium seeking for noncooperative games of high-order nonlinear
+//! multi-agent systems over weight-unbalanced digraphs, after Deng & Luo (the paper in
+//! `paper/deng-luo-dnes.tex`; equations are cited by their LaTeX labels).
+//!
+//! N players each pick a decision x_i ∈ R^m to minimise their own cost J_i (eq. (q)); each is a
+//! physical system of order n, x_i^(n) = f_i(x_i, …, x_i^(n−1), w_i) + u_i (eq. (sys)), and each
+//! sees only what its in-neighbours on a strongly connected digraph send it. The state-based
+//! law (s.al) steers the players to the Nash equilibrium F(x*) = 0 of the pseudo-gradient
+//! (eq. (F(x))).
+//!
+//! Layers, from maths to machinery:
+//! - [`graph`]: the communication digraph, its Laplacian and strong connectivity;
+//! - [`game`]: games, their pseudo-gradients and the reference equilibrium;
+//! - [`dynamics`]: the players' physical dynamics;
+//! - [`control`]: Hurwitz polynomials, the estimator (s.algc) and the law (s.al);
+//! - [`closed_loop`]: the state layout and the assembled right-hand side (csys);
+//! - [`solve`]: our integrator trait over diffsol;
+//! - [`sim`]: the simulation loop, the recorder and the metrics;
+//! - [`scenario`]: the TOML scenario format, from text to a ready-to-run problem.
+//!
+//! Indices are 0-based inside the library and 1-based (as in the paper) in files and messages;
+//! [`graph::Player`] is the one place that converts.
+
+pub mod closed_loop;
+pub mod control;
+pub mod dynamics;
+pub mod game;
+pub mod graph;
+pub mod scenario;
+pub mod sim;
+pub mod solve;

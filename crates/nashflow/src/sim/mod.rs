@@ -1,0 +1,256 @@
+//! The simulation loop: integrates the closed loop (csys) to `t_end`, samples it on a uniform
+//! output grid by dense output, and measures convergence to the reference equilibrium x*.
+//!
+//! Metrics, per sample: the distance ‖x − x*‖ (Euclidean over the whole profile), the
+//! estimate error ‖x̂ − 1_N ⊗ x‖ (all N² estimates, self-estimates included), and from them
+//! the settling time and a fitted exponential rate (see [`metrics`]). The recorder keeps the
+//! decisions, not the estimates.
+
+pub mod metrics;
+
+use crate::closed_loop::{ClosedLoop, StateLayout};
+use crate::dynamics::PlayerDynamics;
+use crate::game::Game;
+use crate::graph::Player;
+use crate::solve::{Method, SolveError, SolverConfig, SolverStats, with_integrator};
+use std::time::Instant;
+
+/// What the simulation is asked to do.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimConfig {
+    /// Final time (> 0).
+    pub t_end: f64,
+    /// Points of the output grid, t_k = t_end·k/(samples − 1), including 0 and t_end (≥ 2).
+    pub samples: usize,
+    /// Integration method and tolerances.
+    pub solver: SolverConfig,
+}
+
+/// Why a run stopped.
+#[derive(Clone, Debug, PartialEq)]
+pub enum StopReason {
+    /// Reached t_end.
+    Finished,
+    /// The integrator failed (e.g. its step size collapsed).
+    SolverFailed {
+        /// Time reached.
+        t: f64,
+        /// What the integrator said.
+        message: String,
+    },
+    /// The state became NaN or infinite.
+    NonFinite {
+        /// Time reached.
+        t: f64,
+        /// The first non-finite entry, named.
+        block: String,
+    },
+}
+
+impl StopReason {
+    /// True for [`StopReason::Finished`].
+    pub fn is_finished(&self) -> bool {
+        matches!(self, StopReason::Finished)
+    }
+}
+
+impl std::fmt::Display for StopReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StopReason::Finished => f.write_str("finished"),
+            StopReason::SolverFailed { t, message } => {
+                write!(f, "solver failed at t = {t}: {message}")
+            }
+            StopReason::NonFinite { t, block } => {
+                write!(f, "state became non-finite at t = {t}: {block}")
+            }
+        }
+    }
+}
+
+/// The recorded run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimResult {
+    /// N.
+    pub players: usize,
+    /// m.
+    pub dim: usize,
+    /// Sample times (a prefix of the grid when the run stopped early).
+    pub times: Vec<f64>,
+    /// Decisions x at each sample, samples × (N·m), row-major.
+    pub decisions: Vec<f64>,
+    /// ‖x − x*‖ at each sample.
+    pub distance: Vec<f64>,
+    /// ‖x̂ − 1_N ⊗ x‖ at each sample.
+    pub estimate_error: Vec<f64>,
+    /// The full closed-loop state at the last sample.
+    pub final_state: Vec<f64>,
+    /// Why the run stopped.
+    pub stop: StopReason,
+    /// The method used.
+    pub method: Method,
+    /// Integrator counters.
+    pub stats: SolverStats,
+    /// Wall-clock time of the integration.
+    pub wall_seconds: f64,
+}
+
+impl SimResult {
+    /// Decisions at sample `k` (N·m values).
+    pub fn decisions_at(&self, k: usize) -> &[f64] {
+        let nm = self.players * self.dim;
+        &self.decisions[k * nm..(k + 1) * nm]
+    }
+
+    /// ‖x(0) − x*‖.
+    pub fn initial_distance(&self) -> f64 {
+        self.distance[0]
+    }
+
+    /// Distances relative to the initial one (the distances themselves when x(0) = x*).
+    pub fn relative_distance(&self) -> Vec<f64> {
+        let d0 = self.initial_distance();
+        let scale = if d0 > 0.0 { d0 } else { 1.0 };
+        self.distance.iter().map(|d| d / scale).collect()
+    }
+}
+
+/// Integrates `closed_loop` from `initial` (a full state, see [`StateLayout`]) and measures
+/// it against the reference equilibrium `x_star`. Never fails: a run that stops early returns
+/// what it recorded with the reason in [`SimResult::stop`].
+pub fn simulate<G: Game, D: PlayerDynamics>(
+    closed_loop: &ClosedLoop<G, D>,
+    initial: &[f64],
+    x_star: &[f64],
+    config: &SimConfig,
+) -> Result<SimResult, SolveError> {
+    let layout = *closed_loop.layout();
+    let recorder = Recorder::new(layout, x_star, config.samples);
+    let started = Instant::now();
+    let mut recorder = recorder;
+    recorder.record(0.0, initial);
+    let grid = |k: usize| config.t_end * k as f64 / (config.samples - 1) as f64;
+    let (stop, stats, final_state) =
+        with_integrator(closed_loop, initial, &config.solver, |integ| {
+            let mut buf = vec![0.0; layout.len()];
+            let mut next = 1;
+            let mut last = initial.to_vec();
+            if let Err(e) = integ.set_stop_time(config.t_end) {
+                return (failed(e), integ.stats(), last);
+            }
+            while next < config.samples {
+                if let Err(e) = integ.step() {
+                    return (failed(e), integ.stats(), last);
+                }
+                let t = integ.t();
+                if let Some(bad) = integ.state().iter().position(|v| !v.is_finite()) {
+                    let stop = StopReason::NonFinite {
+                        t,
+                        block: layout.block_of(bad).to_string(),
+                    };
+                    return (stop, integ.stats(), last);
+                }
+                while next < config.samples && grid(next) <= t {
+                    let tk = if next == config.samples - 1 {
+                        config.t_end
+                    } else {
+                        grid(next)
+                    };
+                    if tk >= t {
+                        buf.copy_from_slice(integ.state());
+                    } else if let Err(e) = integ.interpolate_into(tk, &mut buf) {
+                        return (failed(e), integ.stats(), last);
+                    }
+                    recorder.record(tk, &buf);
+                    last.copy_from_slice(&buf);
+                    next += 1;
+                }
+            }
+            (StopReason::Finished, integ.stats(), last)
+        })?;
+    Ok(recorder.finish(
+        final_state,
+        stop,
+        config.solver.method,
+        stats,
+        started.elapsed().as_secs_f64(),
+    ))
+}
+
+fn failed(e: SolveError) -> StopReason {
+    match e {
+        SolveError::Step { t, message, .. } => StopReason::SolverFailed { t, message },
+        SolveError::Setup { message, .. } => StopReason::SolverFailed { t: 0.0, message },
+    }
+}
+
+/// Keeps decisions and metrics of each sample (not the estimates: N²·m per sample is too much
+/// at scale).
+struct Recorder<'a> {
+    layout: StateLayout,
+    x_star: &'a [f64],
+    times: Vec<f64>,
+    decisions: Vec<f64>,
+    distance: Vec<f64>,
+    estimate_error: Vec<f64>,
+}
+
+impl<'a> Recorder<'a> {
+    fn new(layout: StateLayout, x_star: &'a [f64], samples: usize) -> Self {
+        let nm = layout.players() * layout.dim();
+        Recorder {
+            layout,
+            x_star,
+            times: Vec::with_capacity(samples),
+            decisions: Vec::with_capacity(samples * nm),
+            distance: Vec::with_capacity(samples),
+            estimate_error: Vec::with_capacity(samples),
+        }
+    }
+
+    fn record(&mut self, t: f64, state: &[f64]) {
+        let l = &self.layout;
+        let mut dist2 = 0.0;
+        let mut est2 = 0.0;
+        for i in Player::all(l.players()) {
+            let xi = &state[l.decision(i)];
+            self.decisions.extend_from_slice(xi);
+            let m = l.dim();
+            for (k, &v) in xi.iter().enumerate() {
+                dist2 += (v - self.x_star[i.index() * m + k]).powi(2);
+            }
+            for j in Player::all(l.players()) {
+                let xj = &state[l.decision(j)];
+                for (e, x) in state[l.estimate(i, j)].iter().zip(xj) {
+                    est2 += (e - x).powi(2);
+                }
+            }
+        }
+        self.times.push(t);
+        self.distance.push(dist2.sqrt());
+        self.estimate_error.push(est2.sqrt());
+    }
+
+    fn finish(
+        self,
+        final_state: Vec<f64>,
+        stop: StopReason,
+        method: Method,
+        stats: SolverStats,
+        wall_seconds: f64,
+    ) -> SimResult {
+        SimResult {
+            players: self.layout.players(),
+            dim: self.layout.dim(),
+            times: self.times,
+            decisions: self.decisions,
+            distance: self.distance,
+            estimate_error: self.estimate_error,
+            final_state,
+            stop,
+            method,
+            stats,
+            wall_seconds,
+        }
+    }
+}

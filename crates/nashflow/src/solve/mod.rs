@@ -1,0 +1,342 @@
+//! Time integration: our own small [`Integrator`] trait over diffsol (pinned `=0.19.0`, used
+//! nowhere else in the workspace).
+//!
+//! Methods: the explicit Tsitouras 5(4) pair `tsit45`, and the stiff `bdf` (variable-order
+//! NDF/BDF), `esdirk34` and `tr_bdf2`. The stiff methods get the exact Jacobian-vector product
+//! of the system; diffsol detects the Jacobian's sparsity from it once and assembles a sparse
+//! Jacobian (faer sparse LU) by graph colouring: no finite differences. The integrator does
+//! not own the problem; it is created inside [`with_integrator`], which scopes diffsol's
+//! borrowed problem.
+
+use diffsol::{
+    FaerSparseLU, FaerSparseMat, OdeBuilder, OdeEquations, OdeSolverMethod, OdeSolverStopReason,
+    VectorCommon,
+};
+use std::cell::Cell;
+use std::marker::PhantomData;
+use std::str::FromStr;
+
+/// A first-order ODE system dy/dt = g(t, y) with an exact Jacobian-vector product.
+pub trait OdeSystem {
+    /// The number of states.
+    fn len(&self) -> usize;
+
+    /// True when there are no states.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// g(t, y) into `out`.
+    fn rhs_into(&self, t: f64, y: &[f64], out: &mut [f64]);
+
+    /// (∂g/∂y)(t, y)·v into `out`.
+    fn jvp_into(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]);
+}
+
+/// An integration method.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Method {
+    /// Explicit Tsitouras 5(4), for non-stiff problems.
+    Tsit45,
+    /// Variable-order BDF (NDF), for stiff problems.
+    Bdf,
+    /// ESDIRK 3(4), L-stable, for moderately stiff problems.
+    Esdirk34,
+    /// TR-BDF2, for moderately stiff problems.
+    TrBdf2,
+}
+
+impl Method {
+    /// All methods.
+    pub const ALL: [Method; 4] = [
+        Method::Tsit45,
+        Method::Bdf,
+        Method::Esdirk34,
+        Method::TrBdf2,
+    ];
+
+    /// The name used in scenario files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Tsit45 => "tsit45",
+            Method::Bdf => "bdf",
+            Method::Esdirk34 => "esdirk34",
+            Method::TrBdf2 => "tr_bdf2",
+        }
+    }
+
+    /// Whether the method is implicit (uses the Jacobian).
+    pub fn is_stiff(self) -> bool {
+        self != Method::Tsit45
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| {
+                format!("unknown solver `{s}`: expected auto, tsit45, bdf, esdirk34 or tr_bdf2")
+            })
+    }
+}
+
+/// Tolerances and method of one integration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolverConfig {
+    /// The method.
+    pub method: Method,
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// Absolute tolerance, one value for every state or one per state.
+    pub atol: Vec<f64>,
+    /// Cap on accepted steps; the run fails with a clear reason beyond it.
+    pub max_steps: usize,
+}
+
+/// Counters of one integration.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SolverStats {
+    /// Accepted steps.
+    pub steps: usize,
+    /// Steps rejected by the error test or by a failed Newton iteration.
+    pub rejected_steps: usize,
+    /// Right-hand-side evaluations.
+    pub rhs_evaluations: usize,
+    /// Jacobian (and LU) setups of the stiff methods.
+    pub jacobian_evaluations: usize,
+    /// Jacobian-vector products (used to assemble the Jacobians).
+    pub jvp_evaluations: usize,
+}
+
+/// An integration failure.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SolveError {
+    /// diffsol refused to set the problem up.
+    #[error("could not set up the {method} solver: {message}")]
+    Setup {
+        /// The method.
+        method: Method,
+        /// diffsol's message.
+        message: String,
+    },
+    /// A step failed (e.g. the step size collapsed).
+    #[error("the {method} solver failed at t = {t}: {message}")]
+    Step {
+        /// The method.
+        method: Method,
+        /// Time reached.
+        t: f64,
+        /// diffsol's message.
+        message: String,
+    },
+}
+
+/// A stepping integrator, as the simulator drives it.
+pub trait Integrator {
+    /// The method.
+    fn method(&self) -> Method;
+    /// The current internal time.
+    fn t(&self) -> f64;
+    /// The current internal state.
+    fn state(&self) -> &[f64];
+    /// Takes one adaptive step, never past the stop time.
+    fn step(&mut self) -> Result<(), SolveError>;
+    /// Sets a time the next steps stop exactly at (must be after [`Integrator::t`]).
+    fn set_stop_time(&mut self, t: f64) -> Result<(), SolveError>;
+    /// The dense-output state at `t` within the last step, into `out`.
+    fn interpolate_into(&self, t: f64, out: &mut [f64]) -> Result<(), SolveError>;
+    /// The counters so far.
+    fn stats(&self) -> SolverStats;
+}
+
+/// Builds the integrator for `system` from `y0` at t = 0 and hands it to `body`.
+pub fn with_integrator<S: OdeSystem, R>(
+    system: &S,
+    y0: &[f64],
+    config: &SolverConfig,
+    body: impl FnOnce(&mut dyn Integrator) -> R,
+) -> Result<R, SolveError> {
+    let nstates = system.len();
+    let rhs_count = Cell::new(0usize);
+    let jvp_count = Cell::new(0usize);
+    let setup = |e: diffsol::DiffsolError| SolveError::Setup {
+        method: config.method,
+        message: e.to_string(),
+    };
+    let mut problem = OdeBuilder::<FaerSparseMat<f64>>::new()
+        .t0(0.0)
+        .rtol(config.rtol)
+        .atol(config.atol.iter().copied())
+        .rhs_implicit(
+            |y: &[f64], _p: &[f64], t: f64, out: &mut [f64]| {
+                rhs_count.set(rhs_count.get() + 1);
+                system.rhs_into(t, y, out);
+            },
+            |y: &[f64], _p: &[f64], t: f64, v: &[f64], out: &mut [f64]| {
+                jvp_count.set(jvp_count.get() + 1);
+                system.jvp_into(t, y, v, out);
+            },
+        )
+        .init(
+            |_p: &[f64], _t: f64, y: &mut [f64]| y.copy_from_slice(y0),
+            nstates,
+        )
+        .build()
+        .map_err(setup)?;
+    problem.ode_options.max_number_timesteps = config.max_steps;
+    let counters = Counters {
+        rhs: &rhs_count,
+        jvp: &jvp_count,
+    };
+    macro_rules! run {
+        ($solver:expr) => {{
+            let solver = $solver.map_err(setup)?;
+            let mut integ = Diffsol {
+                solver,
+                method: config.method,
+                counters,
+                _eqn: PhantomData,
+            };
+            Ok(body(&mut integ))
+        }};
+    }
+    match config.method {
+        Method::Tsit45 => run!(problem.tsit45()),
+        Method::Bdf => run!(problem.bdf::<FaerSparseLU<f64>>()),
+        Method::Esdirk34 => run!(problem.esdirk34::<FaerSparseLU<f64>>()),
+        Method::TrBdf2 => run!(problem.tr_bdf2::<FaerSparseLU<f64>>()),
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Counters<'c> {
+    rhs: &'c Cell<usize>,
+    jvp: &'c Cell<usize>,
+}
+
+/// Any diffsol method behind our [`Integrator`] trait.
+struct Diffsol<'a, 'c, Eqn, S> {
+    solver: S,
+    method: Method,
+    counters: Counters<'c>,
+    _eqn: PhantomData<&'a Eqn>,
+}
+
+impl<'a, 'c, Eqn, S> Integrator for Diffsol<'a, 'c, Eqn, S>
+where
+    Eqn: OdeEquations<T = f64, V = diffsol::FaerVec<f64>> + 'a,
+    S: OdeSolverMethod<'a, Eqn>,
+{
+    fn method(&self) -> Method {
+        self.method
+    }
+
+    fn t(&self) -> f64 {
+        self.solver.state().t
+    }
+
+    fn state(&self) -> &[f64] {
+        self.solver.state().y.inner().col_as_slice(0)
+    }
+
+    fn step(&mut self) -> Result<(), SolveError> {
+        match self.solver.step() {
+            Ok(OdeSolverStopReason::InternalTimestep | OdeSolverStopReason::TstopReached) => Ok(()),
+            Ok(OdeSolverStopReason::RootFound(..)) => Ok(()),
+            Err(e) => Err(SolveError::Step {
+                method: self.method,
+                t: self.t(),
+                message: e.to_string(),
+            }),
+        }
+    }
+
+    fn set_stop_time(&mut self, t: f64) -> Result<(), SolveError> {
+        self.solver.set_stop_time(t).map_err(|e| SolveError::Step {
+            method: self.method,
+            t: self.t(),
+            message: e.to_string(),
+        })
+    }
+
+    fn interpolate_into(&self, t: f64, out: &mut [f64]) -> Result<(), SolveError> {
+        let y = self.solver.interpolate(t).map_err(|e| SolveError::Step {
+            method: self.method,
+            t,
+            message: e.to_string(),
+        })?;
+        out.copy_from_slice(y.inner().col_as_slice(0));
+        Ok(())
+    }
+
+    fn stats(&self) -> SolverStats {
+        let s = self.solver.get_statistics();
+        SolverStats {
+            steps: s.number_of_steps,
+            rejected_steps: s.number_of_error_test_failures + s.number_of_nonlinear_solver_fails,
+            rhs_evaluations: self.counters.rhs.get(),
+            jacobian_evaluations: s.number_of_linear_solver_setups,
+            jvp_evaluations: self.counters.jvp.get(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// y' = A y with A = [[-1, 10], [-10, -1]] (decaying oscillation) plus a stiff mode -1000.
+    struct Linear;
+    impl OdeSystem for Linear {
+        fn len(&self) -> usize {
+            3
+        }
+        fn rhs_into(&self, _t: f64, y: &[f64], out: &mut [f64]) {
+            out[0] = -y[0] + 10.0 * y[1];
+            out[1] = -10.0 * y[0] - y[1];
+            out[2] = -1000.0 * (y[2] - y[0]);
+        }
+        fn jvp_into(&self, t: f64, _y: &[f64], v: &[f64], out: &mut [f64]) {
+            self.rhs_into(t, v, out);
+        }
+    }
+
+    #[test]
+    fn every_method_matches_the_closed_form() {
+        for method in Method::ALL {
+            let config = SolverConfig {
+                method,
+                rtol: 1e-8,
+                atol: vec![1e-10],
+                max_steps: 100_000,
+            };
+            let (t_end, y) = with_integrator(&Linear, &[1.0, 0.0, 0.0], &config, |integ| {
+                integ.set_stop_time(2.0).unwrap();
+                while integ.t() < 2.0 {
+                    integ.step().unwrap();
+                }
+                let s = integ.stats();
+                assert!(s.steps > 0 && s.rhs_evaluations > 0);
+                if method.is_stiff() {
+                    assert!(s.jacobian_evaluations > 0, "{method}: {s:?}");
+                }
+                (integ.t(), integ.state().to_vec())
+            })
+            .unwrap();
+            assert_eq!(t_end, 2.0);
+            let e = (-2.0f64).exp();
+            let (y0, y1) = (e * (20.0f64).cos(), -e * (20.0f64).sin());
+            let err = ((y[0] - y0).powi(2) + (y[1] - y1).powi(2)).sqrt();
+            assert!(err < 1e-5, "{method}: error {err}");
+        }
+    }
+}
