@@ -15,7 +15,7 @@ mod quadratic;
 
 pub use equilibrium::{Equilibrium, EquilibriumError, NewtonOptions, solve_equilibrium};
 pub use formation::FormationGame;
-pub use market::MarketGame;
+pub use market::{MarketCosts, MarketGame, MarketPrice};
 pub use quadratic::QuadraticGame;
 
 use crate::graph::Player;

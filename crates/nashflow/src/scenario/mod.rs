@@ -1,1 +1,208 @@
-//! The TOML scenario format.
+//! The TOML scenario format of DESIGN.md §3: strict parse → overrides → validate → build.
+//!
+//! 1. [`parse`] reads the text (unknown keys and wrong types are errors with line and column,
+//!    from `toml`), applies `--set KEY=VALUE` overrides, and rejects NaN/inf literals naming
+//!    their key;
+//! 2. [`build`](Scenario::build) validates every value against the others (sizes, ranges,
+//!    Hurwitz polynomials, strong connectivity), fills in every default, and assembles the
+//!    closed loop, the initial state and the simulation settings.
+//!
+//! Errors carry the file and the dotted key (1-based entries, e.g. `initial.x[3]`).
+
+mod build;
+pub mod spec;
+
+pub use build::Scenario;
+pub use spec::ScenarioFile;
+
+use std::path::{Path, PathBuf};
+
+/// A scenario that cannot be used, with where and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ScenarioError {
+    /// The file cannot be read.
+    #[error("{file}: cannot read: {message}")]
+    Io {
+        /// The file.
+        file: PathBuf,
+        /// The OS error.
+        message: String,
+    },
+    /// TOML syntax, an unknown key or a wrong type (the message has line and column).
+    #[error("{file}: {message}")]
+    Parse {
+        /// The file.
+        file: PathBuf,
+        /// toml's message, with the location and the offending key.
+        message: String,
+    },
+    /// A value that is wrong given the rest of the scenario.
+    #[error("{file}: `{key}`: {message}")]
+    Invalid {
+        /// The file.
+        file: PathBuf,
+        /// The dotted key.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A malformed `--set`.
+    #[error("--set {argument}: {message}")]
+    Override {
+        /// The argument as given.
+        argument: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// Reads and parses a scenario file, applying `overrides` (`KEY=VALUE`, dotted keys).
+pub fn load(path: &Path, overrides: &[String]) -> Result<ScenarioFile, ScenarioError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
+        file: path.to_owned(),
+        message: e.to_string(),
+    })?;
+    parse(&text, path, overrides)
+}
+
+/// Parses scenario text (`file` is for messages), applying `overrides`.
+pub fn parse(text: &str, file: &Path, overrides: &[String]) -> Result<ScenarioFile, ScenarioError> {
+    let parse_err = |e: toml::de::Error, suffix: &str| ScenarioError::Parse {
+        file: file.to_owned(),
+        message: format!("{}{suffix}", e.to_string().trim_end()),
+    };
+    // Parse the text as written first, so that errors point into the file.
+    let mut table: toml::Table = toml::from_str(text).map_err(|e| parse_err(e, ""))?;
+    let direct: Result<ScenarioFile, _> = toml::from_str(text);
+    if overrides.is_empty() {
+        let spec = direct.map_err(|e| parse_err(e, ""))?;
+        reject_non_finite(&toml::Value::Table(table), "", file)?;
+        return Ok(spec);
+    }
+    for arg in overrides {
+        apply_override(&mut table, arg)?;
+    }
+    reject_non_finite(&toml::Value::Table(table.clone()), "", file)?;
+    let merged = toml::to_string(&table).map_err(|e| ScenarioError::Parse {
+        file: file.to_owned(),
+        message: e.to_string(),
+    })?;
+    toml::from_str(&merged).map_err(|e| parse_err(e, "\n(in the scenario after applying --set overrides)"))
+}
+
+/// Applies one `KEY=VALUE`: VALUE is a TOML value (`10`, `1e-6`, `"bdf"`, `[1, 2]`), or a bare
+/// word taken as a string (`bdf`).
+fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ScenarioError> {
+    let err = |message: String| ScenarioError::Override {
+        argument: arg.to_owned(),
+        message,
+    };
+    let (key, raw) = arg
+        .split_once('=')
+        .ok_or_else(|| err("expected KEY=VALUE, e.g. algorithm.eps=10".into()))?;
+    let key = key.trim();
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(err(format!("`{key}` is not a dotted key like simulation.t_end")));
+    }
+    let value = match toml::from_str::<toml::Table>(&format!("v = {}", raw.trim())) {
+        Ok(mut t) => t.remove("v").expect("parsed key"),
+        Err(_) => toml::Value::String(raw.trim().to_owned()),
+    };
+    let (last, sections) = parts.split_last().expect("non-empty");
+    let mut node = table;
+    for (depth, part) in sections.iter().enumerate() {
+        let entry = node
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        node = entry.as_table_mut().ok_or_else(|| {
+            err(format!("`{}` is not a table", parts[..=depth].join(".")))
+        })?;
+    }
+    node.insert(last.to_string(), value);
+    Ok(())
+}
+
+/// NaN and infinities are valid TOML but never valid here.
+fn reject_non_finite(value: &toml::Value, key: &str, file: &Path) -> Result<(), ScenarioError> {
+    match value {
+        toml::Value::Float(f) if !f.is_finite() => Err(ScenarioError::Invalid {
+            file: file.to_owned(),
+            key: key.to_owned(),
+            message: format!("{f} is not allowed: every number must be finite"),
+        }),
+        toml::Value::Array(items) => items
+            .iter()
+            .enumerate()
+            .try_for_each(|(i, v)| reject_non_finite(v, &format!("{key}[{}]", i + 1), file)),
+        toml::Value::Table(t) => t.iter().try_for_each(|(k, v)| {
+            let child = if key.is_empty() { k.clone() } else { format!("{key}.{k}") };
+            reject_non_finite(v, &child, file)
+        }),
+        _ => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MINIMAL: &str = r#"
+[scenario]
+name = "t"
+[graph]
+nodes = 2
+edges = ["1->2", "2->1"]
+[game]
+kind = "market"
+players = 2
+cost = { a = [0, 0], b = [1, 2], c = [1, 1] }
+price = { p0 = 10.0, p1 = 0.1 }
+[dynamics]
+kind = "integrator"
+order = 2
+[algorithm]
+kind = "state"
+alpha1 = 1.0
+alpha2 = 1.0
+alpha3 = 1.0
+eps = 1.0
+[initial]
+x = [[1.0], [2.0]]
+[simulation]
+t_end = 1.0
+"#;
+
+    fn p(text: &str, overrides: &[&str]) -> Result<ScenarioFile, ScenarioError> {
+        let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+        parse(text, Path::new("s.toml"), &o)
+    }
+
+    #[test]
+    fn unknown_keys_are_rejected_with_their_name() {
+        let bad = MINIMAL.replace("eps = 1.0", "eps = 1.0\nepsilon = 2.0");
+        let msg = p(&bad, &[]).unwrap_err().to_string();
+        assert!(msg.contains("epsilon") && msg.contains("s.toml"), "{msg}");
+        let bad = MINIMAL.replace("order = 2", "order = 2\nfoo = 1");
+        let msg = p(&bad, &[]).unwrap_err().to_string();
+        assert!(msg.contains("foo"), "{msg}");
+    }
+
+    #[test]
+    fn nan_is_rejected_with_its_key() {
+        let bad = MINIMAL.replace("c = [1, 1]", "c = [1, nan]");
+        let msg = p(&bad, &[]).unwrap_err().to_string();
+        assert!(msg.contains("game.cost.c[2]"), "{msg}");
+    }
+
+    #[test]
+    fn overrides_set_scalars_and_create_keys() {
+        let s = p(MINIMAL, &["algorithm.eps=10", "simulation.solver=bdf", "algorithm.k=[2.0]"]).unwrap();
+        assert_eq!(s.algorithm.eps, 10.0);
+        assert_eq!(s.simulation.solver.as_deref(), Some("bdf"));
+        assert_eq!(s.algorithm.k, Some(vec![2.0]));
+        let msg = p(MINIMAL, &["algorithm.epz=10"]).unwrap_err().to_string();
+        assert!(msg.contains("epz") && msg.contains("--set"), "{msg}");
+        assert!(p(MINIMAL, &["noequals"]).is_err());
+    }
+}

@@ -158,6 +158,38 @@ pub trait Integrator {
     fn stats(&self) -> SolverStats;
 }
 
+/// Estimates the spectral radius of the Jacobian of `system` at `y` by 40 steps of power
+/// iteration on the exact JVP from a fixed start vector (deterministic).
+pub fn spectral_radius_estimate<S: OdeSystem>(system: &S, y: &[f64]) -> f64 {
+    let n = system.len();
+    let mut v: Vec<f64> = (0..n).map(|i| 1.0 + ((i * 7919) % 13) as f64 / 13.0).collect();
+    let mut w = vec![0.0; n];
+    let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
+    let mut rho = 0.0;
+    for _ in 0..40 {
+        let nv = norm(&v);
+        if nv == 0.0 || !nv.is_finite() {
+            break;
+        }
+        v.iter_mut().for_each(|a| *a /= nv);
+        system.jvp_into(0.0, y, &v, &mut w);
+        rho = norm(&w);
+        std::mem::swap(&mut v, &mut w);
+    }
+    rho
+}
+
+/// `solver = "auto"`: an explicit method needs about ρ·t_end/3.5 steps for stability alone
+/// (ρ the spectral radius of the Jacobian, 3.5 the real stability limit of tsit45); above
+/// 5·10⁴·(1/3.5) ≈ 14 000 such steps the problem counts as stiff and gets BDF, else tsit45.
+pub fn choose_method<S: OdeSystem>(system: &S, y0: &[f64], t_end: f64) -> Method {
+    if spectral_radius_estimate(system, y0) * t_end > 5e4 {
+        Method::Bdf
+    } else {
+        Method::Tsit45
+    }
+}
+
 /// Builds the integrator for `system` from `y0` at t = 0 and hands it to `body`.
 pub fn with_integrator<S: OdeSystem, R>(
     system: &S,

@@ -1,0 +1,29 @@
+//! The shipped scenarios, embedded in the binary so `nashflow examples` works anywhere.
+
+/// (file name, contents) of every shipped scenario.
+pub const EXAMPLES: &[(&str, &str)] = &[(
+    "paper-example2-state.toml",
+    include_str!("../../../scenarios/paper-example2-state.toml"),
+)];
+
+/// The `description` of a scenario text, if it has one.
+fn description(text: &str) -> String {
+    toml::from_str::<toml::Table>(text)
+        .ok()
+        .and_then(|t| {
+            t.get("scenario")?
+                .get("description")?
+                .as_str()
+                .map(str::to_owned)
+        })
+        .unwrap_or_default()
+}
+
+/// Prints one line per shipped scenario.
+pub fn print() {
+    println!("Shipped scenarios (in scenarios/ of the nashflow repository):");
+    for (file, text) in EXAMPLES {
+        println!("  scenarios/{file:<32} {}", description(text));
+    }
+    println!("Run one with: nashflow run scenarios/<file>");
+}

@@ -1,0 +1,204 @@
+//! The output folder of `nashflow run` (DESIGN.md §3): `summary.json`, `trajectory.csv` and
+//! `scenario.resolved.toml`. Every file is written to a temporary name in the folder and renamed
+//! into place, so a file is either whole or absent.
+
+use anyhow::Context;
+use nashflow::game::Equilibrium;
+use nashflow::scenario::Scenario;
+use nashflow::sim::{SimResult, metrics};
+use serde::Serialize;
+use std::path::Path;
+
+/// Relative distance below which, from some time on, a run counts as converged.
+pub const SETTLING_TOLERANCE: f64 = 1e-3;
+
+/// Splits a flat N·m vector into N rows of m values.
+pub fn rows(flat: &[f64], m: usize) -> Vec<Vec<f64>> {
+    flat.chunks(m).map(<[f64]>::to_vec).collect()
+}
+
+/// `summary.json`.
+#[derive(Serialize, Debug)]
+pub struct Summary {
+    scenario: String,
+    algorithm: String,
+    players: usize,
+    dim: usize,
+    order: usize,
+    t_end: f64,
+    equilibrium: Vec<Vec<f64>>,
+    equilibrium_residual: f64,
+    initial_distance: f64,
+    #[serde(rename = "final")]
+    last: Final,
+    converged: bool,
+    settling_time: Option<f64>,
+    convergence_rate: Option<f64>,
+    stop_reason: String,
+    gains: Gains,
+    solver: Solver,
+}
+
+#[derive(Serialize, Debug)]
+struct Final {
+    t: f64,
+    x: Vec<Vec<f64>>,
+    distance: f64,
+    relative_distance: f64,
+    estimate_error: f64,
+}
+
+#[derive(Serialize, Debug)]
+struct Gains {
+    alpha1: f64,
+    alpha2: f64,
+    alpha3: f64,
+    eps: f64,
+    k: Vec<f64>,
+}
+
+#[derive(Serialize, Debug)]
+struct Solver {
+    method: String,
+    rtol: f64,
+    atol: f64,
+    steps: usize,
+    rejected_steps: usize,
+    rhs_evaluations: usize,
+    jacobian_evaluations: usize,
+    jvp_evaluations: usize,
+    wall_seconds: f64,
+}
+
+impl Summary {
+    /// The summary of `result` for `scenario` against the reference `eq`.
+    pub fn new(scenario: &Scenario, eq: &Equilibrium, result: &SimResult) -> Summary {
+        let last = result.times.len() - 1;
+        let rel = result.relative_distance();
+        let settling_time = metrics::settling_time(&result.times, &rel, SETTLING_TOLERANCE);
+        let law = scenario.closed_loop.law();
+        let g = law.gains();
+        Summary {
+            scenario: scenario.resolved.scenario.name.clone(),
+            algorithm: "state".into(),
+            players: result.players,
+            dim: result.dim,
+            order: law.order(),
+            t_end: scenario.sim.t_end,
+            equilibrium: rows(&eq.x, result.dim),
+            equilibrium_residual: eq.residual,
+            initial_distance: result.initial_distance(),
+            last: Final {
+                t: result.times[last],
+                x: rows(result.decisions_at(last), result.dim),
+                distance: result.distance[last],
+                relative_distance: rel[last],
+                estimate_error: result.estimate_error[last],
+            },
+            converged: result.stop.is_finished() && settling_time.is_some(),
+            settling_time,
+            convergence_rate: metrics::convergence_rate(&result.times, &result.distance),
+            stop_reason: result.stop.to_string(),
+            gains: Gains {
+                alpha1: g.alpha1,
+                alpha2: g.alpha2,
+                alpha3: g.alpha3,
+                eps: g.eps,
+                k: law.polynomial().coefficients().to_vec(),
+            },
+            solver: Solver {
+                method: result.method.name().into(),
+                rtol: scenario.sim.solver.rtol,
+                atol: scenario.sim.solver.atol[0],
+                steps: result.stats.steps,
+                rejected_steps: result.stats.rejected_steps,
+                rhs_evaluations: result.stats.rhs_evaluations,
+                jacobian_evaluations: result.stats.jacobian_evaluations,
+                jvp_evaluations: result.stats.jvp_evaluations,
+                wall_seconds: result.wall_seconds,
+            },
+        }
+    }
+
+    /// The one-paragraph human summary printed after a run.
+    pub fn paragraph(&self, out: &Path) -> String {
+        let settle = match self.settling_time {
+            Some(t) => format!("settled (relative distance ≤ {SETTLING_TOLERANCE:e} for good) at t = {t:.4}"),
+            None => format!("did not settle to a relative distance of {SETTLING_TOLERANCE:e}"),
+        };
+        let rate = self
+            .convergence_rate
+            .map_or("no rate fitted".into(), |r| format!("fitted rate {r:.4}/s"));
+        format!(
+            "{name}: {n} players (m = {m}, order {order}) under the {alg}-based law, t = 0 → {t:.4} ({stop}).\n\
+             Final relative distance to the Nash equilibrium {rel:.3e} (distance {d:.3e}, estimate error {e:.3e}); {settle}; {rate}.\n\
+             Solver {method}: {steps} steps ({rej} rejected), {rhs} right-hand-side and {jac} Jacobian evaluations, {wall:.3} s wall.\n\
+             Output: {out}",
+            name = self.scenario,
+            n = self.players,
+            m = self.dim,
+            order = self.order,
+            alg = self.algorithm,
+            t = self.last.t,
+            stop = self.stop_reason,
+            rel = self.last.relative_distance,
+            d = self.last.distance,
+            e = self.last.estimate_error,
+            method = self.solver.method,
+            steps = self.solver.steps,
+            rej = self.solver.rejected_steps,
+            rhs = self.solver.rhs_evaluations,
+            jac = self.solver.jacobian_evaluations,
+            wall = self.solver.wall_seconds,
+            out = out.display(),
+        )
+    }
+}
+
+/// Writes the three files of the output folder, each atomically.
+pub fn write_all(out: &Path, scenario: &Scenario, summary: &Summary, result: &SimResult) -> anyhow::Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let json = serde_json::to_string_pretty(summary)? + "\n";
+    write_atomic(&out.join("summary.json"), json.as_bytes())?;
+    write_atomic(&out.join("trajectory.csv"), &trajectory_csv(result)?)?;
+    write_atomic(&out.join("scenario.resolved.toml"), scenario.resolved_toml().as_bytes())?;
+    Ok(())
+}
+
+/// `t,x_1_1,…,x_N_m,distance,estimate_error`, one row per sample.
+fn trajectory_csv(result: &SimResult) -> anyhow::Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let mut header = vec!["t".to_string()];
+    for i in 1..=result.players {
+        for k in 1..=result.dim {
+            header.push(format!("x_{i}_{k}"));
+        }
+    }
+    header.push("distance".into());
+    header.push("estimate_error".into());
+    w.write_record(&header)?;
+    let mut row: Vec<String> = Vec::with_capacity(header.len());
+    for (s, &t) in result.times.iter().enumerate() {
+        row.clear();
+        row.push(format!("{t}"));
+        row.extend(result.decisions_at(s).iter().map(|v| format!("{v}")));
+        row.push(format!("{}", result.distance[s]));
+        row.push(format!("{}", result.estimate_error[s]));
+        w.write_record(&row)?;
+    }
+    Ok(w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?)
+}
+
+/// Writes `bytes` to a temporary file beside `path`, syncs it and renames it over `path`.
+fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    use std::io::Write;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let mut f = std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    f.write_all(bytes)?;
+    f.sync_all()?;
+    drop(f);
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    Ok(())
+}

@@ -1,0 +1,360 @@
+//! Validation and assembly of a parsed scenario.
+
+use super::ScenarioError;
+use super::spec::*;
+use crate::closed_loop::ClosedLoop;
+use crate::control::{Gains, HurwitzPolynomial, StateLaw};
+use crate::dynamics::{self, PlayerDynamics};
+use crate::game::{self, Game};
+use crate::graph::{Digraph, Edge, Player};
+use crate::sim::SimConfig;
+use crate::solve::{self, Method, SolverConfig};
+use std::path::{Path, PathBuf};
+
+/// Upper bound on the closed-loop state length (N·n·m + N·m + N²·m): about 800 MB of f64 per
+/// copy of the state. Larger scenarios are refused before anything is allocated.
+pub const MAX_STATES: u64 = 100_000_000;
+
+/// The closed loop as scenarios build it (dynamic game and dynamics).
+pub type DynClosedLoop = ClosedLoop<Box<dyn Game>, Box<dyn PlayerDynamics>>;
+
+/// A validated scenario, ready to simulate.
+pub struct Scenario {
+    /// The scenario with every default filled in (what `scenario.resolved.toml` holds).
+    pub resolved: ScenarioFile,
+    /// The closed loop (csys).
+    pub closed_loop: DynClosedLoop,
+    /// The full initial state.
+    pub initial: Vec<f64>,
+    /// The simulation settings, with `auto` resolved to a method.
+    pub sim: SimConfig,
+}
+
+struct Ctx<'a> {
+    file: &'a Path,
+}
+
+impl Ctx<'_> {
+    fn err(&self, key: impl Into<String>, message: impl Into<String>) -> ScenarioError {
+        ScenarioError::Invalid {
+            file: self.file.to_path_buf(),
+            key: key.into(),
+            message: message.into(),
+        }
+    }
+
+    /// A count that must be in `lo..=hi`.
+    fn count(&self, key: &str, value: i64, lo: i64, hi: i64) -> Result<usize, ScenarioError> {
+        if value < lo || value > hi {
+            return Err(self.err(key, format!("{value} is out of range: must be between {lo} and {hi}")));
+        }
+        Ok(value as usize)
+    }
+
+    /// An N × m table of rows.
+    fn rows(&self, key: &str, rows: &[Vec<f64>], n: usize, m: usize) -> Result<Vec<f64>, ScenarioError> {
+        if rows.len() != n {
+            return Err(self.err(key, format!("has {} rows, expected {n} (one per player)", rows.len())));
+        }
+        for (i, r) in rows.iter().enumerate() {
+            if r.len() != m {
+                return Err(self.err(
+                    format!("{key}[{}]", i + 1),
+                    format!("has {} values, expected {m} (the decision dimension)", r.len()),
+                ));
+            }
+        }
+        Ok(rows.concat())
+    }
+}
+
+impl Scenario {
+    /// Validates `spec` (from `file`, for messages) and builds it.
+    pub fn build(spec: ScenarioFile, file: &Path) -> Result<Scenario, ScenarioError> {
+        let cx = Ctx { file };
+        let mut resolved = spec;
+        let name = &resolved.scenario.name;
+        if name.is_empty()
+            || !name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+            || name.starts_with('.')
+        {
+            return Err(cx.err(
+                "scenario.name",
+                format!("{name:?} must be non-empty and use only letters, digits, '-', '_' and '.' (it names the output folder)"),
+            ));
+        }
+
+        // graph
+        let n = cx.count("graph.nodes", resolved.graph.nodes, 1, 100_000)?;
+        let graph = build_graph(&cx, &resolved.graph, n)?;
+        graph
+            .check_strongly_connected()
+            .map_err(|e| cx.err("graph", e.to_string()))?;
+
+        // dynamics (its order sizes the rest)
+        let (dynamics, order): (Box<dyn PlayerDynamics>, usize) = match &resolved.dynamics {
+            DynamicsSpec::Integrator { order } => {
+                let order = cx.count("dynamics.order", *order, 1, 64)?;
+                (Box::new(dynamics::Integrator::new(order).expect("order ≥ 1")), order)
+            }
+        };
+
+        // game
+        let game = build_game(&cx, &mut resolved.game, n)?;
+        let m = game.dim();
+        let states = (n as u64) * (n as u64 + order as u64 + 1) * m as u64;
+        if states > MAX_STATES {
+            return Err(cx.err(
+                "graph.nodes",
+                format!("the closed loop would have {states} states (N·n·m + N·m + N²·m), above the limit of {MAX_STATES}"),
+            ));
+        }
+
+        // algorithm
+        let alg = &mut resolved.algorithm;
+        if alg.kind == AlgorithmKind::Output {
+            return Err(cx.err(
+                "algorithm.kind",
+                "the output-based law (o.al) is not available in this version; use \"state\"",
+            ));
+        }
+        for (key, present) in [("algorithm.mu", alg.mu.is_some()), ("algorithm.beta", alg.beta.is_some())] {
+            if present {
+                return Err(cx.err(key, "only used by the output-based law (kind = \"output\")"));
+            }
+        }
+        let k = match &alg.k {
+            Some(k) => {
+                if k.len() != order - 1 {
+                    return Err(cx.err(
+                        "algorithm.k",
+                        format!("has {} coefficients, expected order − 1 = {} (k_1..k_{{n−1}})", k.len(), order - 1),
+                    ));
+                }
+                HurwitzPolynomial::new(k.clone()).map_err(|e| cx.err("algorithm.k", e.to_string()))?
+            }
+            None => HurwitzPolynomial::binomial(order - 1, 1.0),
+        };
+        alg.k = Some(k.coefficients().to_vec());
+        let gains = Gains {
+            alpha1: alg.alpha1,
+            alpha2: alg.alpha2,
+            alpha3: alg.alpha3,
+            eps: alg.eps,
+        };
+        let law = StateLaw::new(gains, k).map_err(|e| cx.err(format!("algorithm.{}", e.name), e.to_string()))?;
+
+        let closed_loop = ClosedLoop::new(graph, game, dynamics, law)
+            .map_err(|e| cx.err("game.players", e.to_string()))?;
+
+        let initial = build_initial(&cx, &mut resolved.initial, &closed_loop)?;
+        let sim = build_simulation(&cx, &mut resolved.simulation, &closed_loop, &initial)?;
+        Ok(Scenario {
+            resolved,
+            closed_loop,
+            initial,
+            sim,
+        })
+    }
+
+    /// Loads, overrides, validates and builds the scenario at `path`.
+    pub fn load(path: &Path, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+        Scenario::build(super::load(path, overrides)?, path)
+    }
+
+    /// The resolved scenario as TOML text, rerunnable as is.
+    pub fn resolved_toml(&self) -> String {
+        toml::to_string(&self.resolved).expect("scenario types always serialise")
+    }
+
+    /// The file the scenario names for messages (a placeholder when built from text).
+    pub fn default_file() -> PathBuf {
+        PathBuf::from("<scenario>")
+    }
+}
+
+fn build_graph(cx: &Ctx<'_>, spec: &GraphSpec, n: usize) -> Result<Digraph, ScenarioError> {
+    match (&spec.edges, &spec.adjacency) {
+        (Some(_), Some(_)) => Err(cx.err("graph", "give either `edges` or `adjacency`, not both")),
+        (None, None) => Err(cx.err("graph", "missing `edges` (or `adjacency`)")),
+        (None, Some(rows)) => {
+            if rows.len() != n {
+                return Err(cx.err("graph.adjacency", format!("has {} rows, expected graph.nodes = {n}", rows.len())));
+            }
+            Digraph::from_adjacency(rows).map_err(|e| cx.err("graph.adjacency", e.to_string()))
+        }
+        (Some(list), None) => {
+            let mut edges = Vec::with_capacity(list.len());
+            for (idx, e) in list.iter().enumerate() {
+                let key = format!("graph.edges[{}]", idx + 1);
+                let (from, to, weight) = match e {
+                    EdgeSpec::Arrow(s) => {
+                        let (a, b) = s.split_once("->").ok_or_else(|| {
+                            cx.err(&key, format!("{s:?} is not of the form \"j->i\" (i receives from j)"))
+                        })?;
+                        let parse = |t: &str| {
+                            t.trim().parse::<i64>().map_err(|_| {
+                                cx.err(&key, format!("{s:?}: {:?} is not a player number", t.trim()))
+                            })
+                        };
+                        (parse(a)?, parse(b)?, 1.0)
+                    }
+                    EdgeSpec::Weighted(w) => (w.from, w.to, w.weight.unwrap_or(1.0)),
+                };
+                let player = |p: i64| Player::from_one_based(p, n).map_err(|e| cx.err(&key, e.to_string()));
+                edges.push(Edge {
+                    from: player(from)?,
+                    to: player(to)?,
+                    weight,
+                });
+            }
+            Digraph::from_edges(n, &edges).map_err(|e| cx.err("graph.edges", e.to_string()))
+        }
+    }
+}
+
+fn build_game(cx: &Ctx<'_>, spec: &mut GameSpec, n: usize) -> Result<Box<dyn Game>, ScenarioError> {
+    let players = match spec {
+        GameSpec::Market { players, .. } | GameSpec::Quadratic { players, .. } | GameSpec::Formation { players, .. } => *players,
+    };
+    if players != n as i64 {
+        return Err(cx.err("game.players", format!("is {players} but graph.nodes is {n}")));
+    }
+    let game_err = |e: game::GameError| match &e {
+        game::GameError::WrongLength { key, .. } | game::GameError::BadValue { key, .. } => {
+            cx.err(format!("game.{key}"), e.to_string())
+        }
+        game::GameError::Empty { .. } => cx.err("game", e.to_string()),
+    };
+    Ok(match spec {
+        GameSpec::Market { dim, cost, price, .. } => {
+            let m = cx.count("game.dim", dim.unwrap_or(1), 1, 1024)?;
+            *dim = Some(m as i64);
+            if cost.a.len() != n {
+                return Err(cx.err("game.cost.a", format!("has {} entries, expected {n} (one per player)", cost.a.len())));
+            }
+            Box::new(
+                game::MarketGame::new(
+                    game::MarketCosts {
+                        a: cost.a.clone(),
+                        b: cost.b.clone(),
+                        c: cost.c.clone(),
+                    },
+                    game::MarketPrice {
+                        p0: price.p0,
+                        p1: price.p1,
+                    },
+                    m,
+                )
+                .map_err(game_err)?,
+            )
+        }
+        GameSpec::Quadratic { dim, q_mat, q, .. } => {
+            let m = cx.count("game.dim", *dim, 1, 1024)?;
+            if q_mat.len() != n {
+                return Err(cx.err("game.Q", format!("has {} matrices, expected {n} (one per player)", q_mat.len())));
+            }
+            Box::new(game::QuadraticGame::new(m, q_mat, q).map_err(game_err)?)
+        }
+        GameSpec::Formation { dim, offsets, .. } => {
+            let rows = offsets.len();
+            if rows != n {
+                return Err(cx.err("game.offsets", format!("has {rows} rows, expected {n} (one per player)")));
+            }
+            let m = offsets[0].len();
+            if let Some(d) = dim {
+                if *d != m as i64 {
+                    return Err(cx.err("game.dim", format!("is {d} but the offsets have {m} components")));
+                }
+            }
+            *dim = Some(m as i64);
+            Box::new(game::FormationGame::new(offsets).map_err(game_err)?)
+        }
+    })
+}
+
+fn build_initial(cx: &Ctx<'_>, spec: &mut InitialSpec, cl: &DynClosedLoop) -> Result<Vec<f64>, ScenarioError> {
+    let l = *cl.layout();
+    let (n, m, order) = (l.players(), l.dim(), l.order());
+    let mut state = vec![0.0; l.len()];
+    let x = cx.rows("initial.x", &spec.x, n, m)?;
+    let derivatives = match &spec.derivatives {
+        Some(d) => {
+            if d.len() != order - 1 {
+                return Err(cx.err(
+                    "initial.derivatives",
+                    format!("has {} blocks, expected order − 1 = {} (x^(1)..x^(n−1), each N rows of m values)", d.len(), order - 1),
+                ));
+            }
+            d.iter()
+                .enumerate()
+                .map(|(k, rows)| cx.rows(&format!("initial.derivatives[{}]", k + 1), rows, n, m))
+                .collect::<Result<Vec<_>, _>>()?
+        }
+        None => vec![vec![0.0; n * m]; order - 1],
+    };
+    let y = match &spec.y {
+        Some(rows) => cx.rows("initial.y", rows, n, m)?,
+        None => vec![0.0; n * m],
+    };
+    let estimates = *spec.estimates.get_or_insert(EstimateStart::Zero);
+    for i in Player::all(n) {
+        let own = i.index() * m..(i.index() + 1) * m;
+        state[l.decision(i)].copy_from_slice(&x[own.clone()]);
+        for (lvl, d) in derivatives.iter().enumerate() {
+            state[l.derivative(i, lvl + 1)].copy_from_slice(&d[own.clone()]);
+        }
+        state[l.integral(i)].copy_from_slice(&y[own]);
+        if estimates == EstimateStart::True {
+            state[l.estimates(i)].copy_from_slice(&x);
+        }
+    }
+    spec.derivatives = Some(
+        derivatives
+            .iter()
+            .map(|d| d.chunks(m).map(<[f64]>::to_vec).collect())
+            .collect(),
+    );
+    spec.y = Some(y.chunks(m).map(<[f64]>::to_vec).collect());
+    Ok(state)
+}
+
+fn build_simulation(
+    cx: &Ctx<'_>,
+    spec: &mut SimulationSpec,
+    cl: &DynClosedLoop,
+    initial: &[f64],
+) -> Result<SimConfig, ScenarioError> {
+    if !(spec.t_end > 0.0) {
+        return Err(cx.err("simulation.t_end", format!("{} must be > 0", spec.t_end)));
+    }
+    let rtol = *spec.rtol.get_or_insert(1e-8);
+    if !(rtol > 0.0 && rtol < 1.0) {
+        return Err(cx.err("simulation.rtol", format!("{rtol} must be in (0, 1)")));
+    }
+    let atol = *spec.atol.get_or_insert(1e-10);
+    if !(atol > 0.0) {
+        return Err(cx.err("simulation.atol", format!("{atol} must be > 0")));
+    }
+    let samples = cx.count("simulation.samples", *spec.samples.get_or_insert(2001), 2, 10_000_000)?;
+    let max_steps = cx.count("simulation.max_steps", *spec.max_steps.get_or_insert(10_000_000), 1, i64::MAX)?;
+    let name = spec.solver.get_or_insert_with(|| "auto".into()).clone();
+    let method = if name == "auto" {
+        solve::choose_method(cl, initial, spec.t_end)
+    } else {
+        name.parse::<Method>().map_err(|e| cx.err("simulation.solver", e))?
+    };
+    spec.solver = Some(method.name().into());
+    Ok(SimConfig {
+        t_end: spec.t_end,
+        samples,
+        solver: SolverConfig {
+            method,
+            rtol,
+            atol: vec![atol],
+            max_steps,
+        },
+    })
+}

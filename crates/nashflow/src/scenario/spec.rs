@@ -1,0 +1,231 @@
+//! The serde types of the scenario file (DESIGN.md §3). Unknown keys are errors everywhere.
+//! Optional keys are `Option`s here; [`super::build`] fills them in, so the same types
+//! serialise the resolved scenario.
+
+use serde::{Deserialize, Serialize};
+
+/// A whole scenario file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// `[scenario]`.
+    pub scenario: MetaSpec,
+    /// `[graph]`.
+    pub graph: GraphSpec,
+    /// `[game]`.
+    pub game: GameSpec,
+    /// `[dynamics]`.
+    pub dynamics: DynamicsSpec,
+    /// `[algorithm]`.
+    pub algorithm: AlgorithmSpec,
+    /// `[initial]`.
+    pub initial: InitialSpec,
+    /// `[simulation]`.
+    pub simulation: SimulationSpec,
+}
+
+/// `[scenario]`: name (used for the output folder) and description.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MetaSpec {
+    /// The name; letters, digits, `-`, `_` and `.` only.
+    pub name: String,
+    /// Free text.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub description: Option<String>,
+}
+
+/// `[graph]`: `nodes` and exactly one of `edges` and `adjacency`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GraphSpec {
+    /// N.
+    pub nodes: i64,
+    /// Edges, `"j->i"` (i receives from j, weight 1) or `{ from, to, weight }`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub edges: Option<Vec<EdgeSpec>>,
+    /// Row i = receiver: a_ij.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adjacency: Option<Vec<Vec<f64>>>,
+}
+
+/// One edge of `graph.edges`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum EdgeSpec {
+    /// `"j->i"`.
+    Arrow(String),
+    /// `{ from = j, to = i, weight = a_ij }`.
+    Weighted(WeightedEdge),
+}
+
+/// `{ from, to, weight }` (weight defaults to 1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WeightedEdge {
+    /// Sender j (1-based).
+    pub from: i64,
+    /// Receiver i (1-based).
+    pub to: i64,
+    /// a_ij > 0; default 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weight: Option<f64>,
+}
+
+/// `[game]`, by `kind`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum GameSpec {
+    /// J_i = (a_i + b_i x_i + c_i x_i²) − p(Σ_j x_j)·x_i, p(s) = p0 − p1·s.
+    Market {
+        /// N.
+        players: i64,
+        /// m (default 1; each component an independent market).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        dim: Option<i64>,
+        /// The cost coefficients.
+        cost: MarketCostSpec,
+        /// The price.
+        price: MarketPriceSpec,
+    },
+    /// J_i = ½ xᵀ Q_i x + q_iᵀ x over the full profile.
+    Quadratic {
+        /// N.
+        players: i64,
+        /// m.
+        dim: i64,
+        /// Q_1..Q_N, each Nm × Nm, symmetric.
+        #[serde(rename = "Q")]
+        q_mat: Vec<Vec<Vec<f64>>>,
+        /// q_1..q_N, each of length Nm.
+        q: Vec<Vec<f64>>,
+    },
+    /// J_i = 1/(2N)‖x_i − 2 d_i‖² + (1/N) x_iᵀ Σ_j x_j.
+    Formation {
+        /// N.
+        players: i64,
+        /// m (default: the length of the offsets).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        dim: Option<i64>,
+        /// d_1..d_N.
+        offsets: Vec<Vec<f64>>,
+    },
+}
+
+/// `game.cost` of the market game.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MarketCostSpec {
+    /// a_i.
+    pub a: Vec<f64>,
+    /// b_i.
+    pub b: Vec<f64>,
+    /// c_i.
+    pub c: Vec<f64>,
+}
+
+/// `game.price` of the market game.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MarketPriceSpec {
+    /// p0.
+    pub p0: f64,
+    /// p1.
+    pub p1: f64,
+}
+
+/// `[dynamics]`, by `kind`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum DynamicsSpec {
+    /// x_i^(n) = u_i.
+    Integrator {
+        /// n ≥ 1.
+        order: i64,
+    },
+}
+
+/// `algorithm.kind`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AlgorithmKind {
+    /// The state-based law (s.al).
+    State,
+    /// The output-based law (o.al).
+    Output,
+}
+
+/// `[algorithm]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AlgorithmSpec {
+    /// state | output.
+    pub kind: AlgorithmKind,
+    /// α1.
+    pub alpha1: f64,
+    /// α2.
+    pub alpha2: f64,
+    /// α3.
+    pub alpha3: f64,
+    /// ε.
+    pub eps: f64,
+    /// k_1..k_{n−1}; default from (s+1)^{n−1}.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k: Option<Vec<f64>>,
+    /// μ (output law).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mu: Option<f64>,
+    /// β_1..β_n (output law); default from (s+1)^n.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beta: Option<Vec<f64>>,
+}
+
+/// `initial.estimates`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EstimateStart {
+    /// x̂(0) = 0.
+    Zero,
+    /// x̂(0) = 1_N ⊗ x(0).
+    True,
+}
+
+/// `[initial]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialSpec {
+    /// x_i(0), one row of m values per player.
+    pub x: Vec<Vec<f64>>,
+    /// x^(l)(0) for l = 1..n−1, each N rows of m values; default zero.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub derivatives: Option<Vec<Vec<Vec<f64>>>>,
+    /// y_i(0), N rows of m values; default zero.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub y: Option<Vec<Vec<f64>>>,
+    /// zero (default) | true.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimates: Option<EstimateStart>,
+}
+
+/// `[simulation]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationSpec {
+    /// Final time, > 0.
+    pub t_end: f64,
+    /// auto (default) | tsit45 | bdf | esdirk34 | tr_bdf2.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solver: Option<String>,
+    /// Relative tolerance, default 1e-8.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rtol: Option<f64>,
+    /// Absolute tolerance, default 1e-10.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub atol: Option<f64>,
+    /// Output grid points, default 2001.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub samples: Option<i64>,
+    /// Cap on integrator steps, default 10 000 000.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_steps: Option<i64>,
+}
