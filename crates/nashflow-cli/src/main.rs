@@ -106,8 +106,9 @@ fn load(path: &Path, overrides: &[String]) -> Result<Scenario, Failure> {
 fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), Failure> {
     let scenario = load(path, overrides)?;
     let game = scenario.closed_loop.game();
-    let eq = solve_equilibrium(game, &NewtonOptions::default())
-        .map_err(|e| bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display()))))?;
+    let eq = solve_equilibrium(game, &NewtonOptions::default()).map_err(|e| {
+        bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display())))
+    })?;
     let m = nashflow::game::Game::dim(game);
     if json {
         let v = serde_json::json!({
@@ -136,14 +137,21 @@ fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), Fail
 
 fn run(path: &Path, out: Option<PathBuf>, overrides: &[String]) -> Result<(), Failure> {
     let scenario = load(path, overrides)?;
-    let eq = solve_equilibrium(scenario.closed_loop.game(), &NewtonOptions::default())
-        .map_err(|e| bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display()))))?;
-    let out = out.unwrap_or_else(|| Path::new("out").join(&scenario.resolved.scenario.name));
-    let result = simulate(&scenario.closed_loop, &scenario.initial, &eq.x, &scenario.sim)
-        .map_err(|e| Failure {
-            code: 1,
-            error: e.into(),
+    let eq =
+        solve_equilibrium(scenario.closed_loop.game(), &NewtonOptions::default()).map_err(|e| {
+            bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display())))
         })?;
+    let out = out.unwrap_or_else(|| Path::new("out").join(&scenario.resolved.scenario.name));
+    let result = simulate(
+        &scenario.closed_loop,
+        &scenario.initial,
+        &eq.x,
+        &scenario.sim,
+    )
+    .map_err(|e| Failure {
+        code: 1,
+        error: e.into(),
+    })?;
     let summary = output::Summary::new(&scenario, &eq, &result);
     output::write_all(&out, &scenario, &summary, &result)
         .with_context(|| format!("writing the output folder {}", out.display()))

@@ -123,7 +123,9 @@ impl Summary {
     /// The one-paragraph human summary printed after a run.
     pub fn paragraph(&self, out: &Path) -> String {
         let settle = match self.settling_time {
-            Some(t) => format!("settled (relative distance ≤ {SETTLING_TOLERANCE:e} for good) at t = {t:.4}"),
+            Some(t) => format!(
+                "settled (relative distance ≤ {SETTLING_TOLERANCE:e} for good) at t = {t:.4}"
+            ),
             None => format!("did not settle to a relative distance of {SETTLING_TOLERANCE:e}"),
         };
         let rate = self
@@ -156,12 +158,20 @@ impl Summary {
 }
 
 /// Writes the three files of the output folder, each atomically.
-pub fn write_all(out: &Path, scenario: &Scenario, summary: &Summary, result: &SimResult) -> anyhow::Result<()> {
+pub fn write_all(
+    out: &Path,
+    scenario: &Scenario,
+    summary: &Summary,
+    result: &SimResult,
+) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let json = serde_json::to_string_pretty(summary)? + "\n";
     write_atomic(&out.join("summary.json"), json.as_bytes())?;
     write_atomic(&out.join("trajectory.csv"), &trajectory_csv(result)?)?;
-    write_atomic(&out.join("scenario.resolved.toml"), scenario.resolved_toml().as_bytes())?;
+    write_atomic(
+        &out.join("scenario.resolved.toml"),
+        scenario.resolved_toml().as_bytes(),
+    )?;
     Ok(())
 }
 
@@ -186,7 +196,7 @@ fn trajectory_csv(result: &SimResult) -> anyhow::Result<Vec<u8>> {
         row.push(format!("{}", result.estimate_error[s]));
         w.write_record(&row)?;
     }
-    Ok(w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?)
+    w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))
 }
 
 /// Writes `bytes` to a temporary file beside `path`, syncs it and renames it over `path`.
@@ -195,10 +205,12 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     let dir = path.parent().unwrap_or(Path::new("."));
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    let mut f = std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    let mut f =
+        std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
     f.write_all(bytes)?;
     f.sync_all()?;
     drop(f);
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
     Ok(())
 }

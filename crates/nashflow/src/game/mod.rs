@@ -35,7 +35,7 @@ pub struct View<'a> {
 impl<'a> View<'a> {
     /// Player `player`'s view: its own decision `own` (m values) and `estimates` (N·m values).
     pub fn new(player: Player, own: &'a [f64], estimates: &'a [f64]) -> Self {
-        debug_assert!(estimates.len() % own.len().max(1) == 0);
+        debug_assert!(estimates.len().is_multiple_of(own.len().max(1)));
         View {
             player,
             own,

@@ -30,9 +30,9 @@ impl QuadraticGame {
             for (r, row) in qi.iter().enumerate() {
                 check_length(&format!("Q[{}][{}]", i + 1, r + 1), row.len(), nm)?;
             }
-            for r in 0..nm {
-                for c in 0..r {
-                    let (a, b) = (qi[r][c], qi[c][r]);
+            for (r, row) in qi.iter().enumerate() {
+                for (c, &a) in row.iter().enumerate().take(r) {
+                    let b = qi[c][r];
                     if (a - b).abs() > 1e-12 * a.abs().max(b.abs()).max(1.0) {
                         return Err(GameError::BadValue {
                             key: format!("Q[{}][{}][{}]", i + 1, r + 1, c + 1),

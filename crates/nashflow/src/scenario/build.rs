@@ -46,21 +46,36 @@ impl Ctx<'_> {
     /// A count that must be in `lo..=hi`.
     fn count(&self, key: &str, value: i64, lo: i64, hi: i64) -> Result<usize, ScenarioError> {
         if value < lo || value > hi {
-            return Err(self.err(key, format!("{value} is out of range: must be between {lo} and {hi}")));
+            return Err(self.err(
+                key,
+                format!("{value} is out of range: must be between {lo} and {hi}"),
+            ));
         }
         Ok(value as usize)
     }
 
     /// An N × m table of rows.
-    fn rows(&self, key: &str, rows: &[Vec<f64>], n: usize, m: usize) -> Result<Vec<f64>, ScenarioError> {
+    fn rows(
+        &self,
+        key: &str,
+        rows: &[Vec<f64>],
+        n: usize,
+        m: usize,
+    ) -> Result<Vec<f64>, ScenarioError> {
         if rows.len() != n {
-            return Err(self.err(key, format!("has {} rows, expected {n} (one per player)", rows.len())));
+            return Err(self.err(
+                key,
+                format!("has {} rows, expected {n} (one per player)", rows.len()),
+            ));
         }
         for (i, r) in rows.iter().enumerate() {
             if r.len() != m {
                 return Err(self.err(
                     format!("{key}[{}]", i + 1),
-                    format!("has {} values, expected {m} (the decision dimension)", r.len()),
+                    format!(
+                        "has {} values, expected {m} (the decision dimension)",
+                        r.len()
+                    ),
                 ));
             }
         }
@@ -97,7 +112,10 @@ impl Scenario {
         let (dynamics, order): (Box<dyn PlayerDynamics>, usize) = match &resolved.dynamics {
             DynamicsSpec::Integrator { order } => {
                 let order = cx.count("dynamics.order", *order, 1, 64)?;
-                (Box::new(dynamics::Integrator::new(order).expect("order ≥ 1")), order)
+                (
+                    Box::new(dynamics::Integrator::new(order).expect("order ≥ 1")),
+                    order,
+                )
             }
         };
 
@@ -120,7 +138,10 @@ impl Scenario {
                 "the output-based law (o.al) is not available in this version; use \"state\"",
             ));
         }
-        for (key, present) in [("algorithm.mu", alg.mu.is_some()), ("algorithm.beta", alg.beta.is_some())] {
+        for (key, present) in [
+            ("algorithm.mu", alg.mu.is_some()),
+            ("algorithm.beta", alg.beta.is_some()),
+        ] {
             if present {
                 return Err(cx.err(key, "only used by the output-based law (kind = \"output\")"));
             }
@@ -130,10 +151,15 @@ impl Scenario {
                 if k.len() != order - 1 {
                     return Err(cx.err(
                         "algorithm.k",
-                        format!("has {} coefficients, expected order − 1 = {} (k_1..k_{{n−1}})", k.len(), order - 1),
+                        format!(
+                            "has {} coefficients, expected order − 1 = {} (k_1..k_{{n−1}})",
+                            k.len(),
+                            order - 1
+                        ),
                     ));
                 }
-                HurwitzPolynomial::new(k.clone()).map_err(|e| cx.err("algorithm.k", e.to_string()))?
+                HurwitzPolynomial::new(k.clone())
+                    .map_err(|e| cx.err("algorithm.k", e.to_string()))?
             }
             None => HurwitzPolynomial::binomial(order - 1, 1.0),
         };
@@ -144,7 +170,8 @@ impl Scenario {
             alpha3: alg.alpha3,
             eps: alg.eps,
         };
-        let law = StateLaw::new(gains, k).map_err(|e| cx.err(format!("algorithm.{}", e.name), e.to_string()))?;
+        let law = StateLaw::new(gains, k)
+            .map_err(|e| cx.err(format!("algorithm.{}", e.name), e.to_string()))?;
 
         let closed_loop = ClosedLoop::new(graph, game, dynamics, law)
             .map_err(|e| cx.err("game.players", e.to_string()))?;
@@ -181,7 +208,10 @@ fn build_graph(cx: &Ctx<'_>, spec: &GraphSpec, n: usize) -> Result<Digraph, Scen
         (None, None) => Err(cx.err("graph", "missing `edges` (or `adjacency`)")),
         (None, Some(rows)) => {
             if rows.len() != n {
-                return Err(cx.err("graph.adjacency", format!("has {} rows, expected graph.nodes = {n}", rows.len())));
+                return Err(cx.err(
+                    "graph.adjacency",
+                    format!("has {} rows, expected graph.nodes = {n}", rows.len()),
+                ));
             }
             Digraph::from_adjacency(rows).map_err(|e| cx.err("graph.adjacency", e.to_string()))
         }
@@ -192,18 +222,25 @@ fn build_graph(cx: &Ctx<'_>, spec: &GraphSpec, n: usize) -> Result<Digraph, Scen
                 let (from, to, weight) = match e {
                     EdgeSpec::Arrow(s) => {
                         let (a, b) = s.split_once("->").ok_or_else(|| {
-                            cx.err(&key, format!("{s:?} is not of the form \"j->i\" (i receives from j)"))
+                            cx.err(
+                                &key,
+                                format!("{s:?} is not of the form \"j->i\" (i receives from j)"),
+                            )
                         })?;
                         let parse = |t: &str| {
                             t.trim().parse::<i64>().map_err(|_| {
-                                cx.err(&key, format!("{s:?}: {:?} is not a player number", t.trim()))
+                                cx.err(
+                                    &key,
+                                    format!("{s:?}: {:?} is not a player number", t.trim()),
+                                )
                             })
                         };
                         (parse(a)?, parse(b)?, 1.0)
                     }
                     EdgeSpec::Weighted(w) => (w.from, w.to, w.weight.unwrap_or(1.0)),
                 };
-                let player = |p: i64| Player::from_one_based(p, n).map_err(|e| cx.err(&key, e.to_string()));
+                let player =
+                    |p: i64| Player::from_one_based(p, n).map_err(|e| cx.err(&key, e.to_string()));
                 edges.push(Edge {
                     from: player(from)?,
                     to: player(to)?,
@@ -217,10 +254,15 @@ fn build_graph(cx: &Ctx<'_>, spec: &GraphSpec, n: usize) -> Result<Digraph, Scen
 
 fn build_game(cx: &Ctx<'_>, spec: &mut GameSpec, n: usize) -> Result<Box<dyn Game>, ScenarioError> {
     let players = match spec {
-        GameSpec::Market { players, .. } | GameSpec::Quadratic { players, .. } | GameSpec::Formation { players, .. } => *players,
+        GameSpec::Market { players, .. }
+        | GameSpec::Quadratic { players, .. }
+        | GameSpec::Formation { players, .. } => *players,
     };
     if players != n as i64 {
-        return Err(cx.err("game.players", format!("is {players} but graph.nodes is {n}")));
+        return Err(cx.err(
+            "game.players",
+            format!("is {players} but graph.nodes is {n}"),
+        ));
     }
     let game_err = |e: game::GameError| match &e {
         game::GameError::WrongLength { key, .. } | game::GameError::BadValue { key, .. } => {
@@ -229,11 +271,19 @@ fn build_game(cx: &Ctx<'_>, spec: &mut GameSpec, n: usize) -> Result<Box<dyn Gam
         game::GameError::Empty { .. } => cx.err("game", e.to_string()),
     };
     Ok(match spec {
-        GameSpec::Market { dim, cost, price, .. } => {
+        GameSpec::Market {
+            dim, cost, price, ..
+        } => {
             let m = cx.count("game.dim", dim.unwrap_or(1), 1, 1024)?;
             *dim = Some(m as i64);
             if cost.a.len() != n {
-                return Err(cx.err("game.cost.a", format!("has {} entries, expected {n} (one per player)", cost.a.len())));
+                return Err(cx.err(
+                    "game.cost.a",
+                    format!(
+                        "has {} entries, expected {n} (one per player)",
+                        cost.a.len()
+                    ),
+                ));
             }
             Box::new(
                 game::MarketGame::new(
@@ -254,20 +304,32 @@ fn build_game(cx: &Ctx<'_>, spec: &mut GameSpec, n: usize) -> Result<Box<dyn Gam
         GameSpec::Quadratic { dim, q_mat, q, .. } => {
             let m = cx.count("game.dim", *dim, 1, 1024)?;
             if q_mat.len() != n {
-                return Err(cx.err("game.Q", format!("has {} matrices, expected {n} (one per player)", q_mat.len())));
+                return Err(cx.err(
+                    "game.Q",
+                    format!(
+                        "has {} matrices, expected {n} (one per player)",
+                        q_mat.len()
+                    ),
+                ));
             }
             Box::new(game::QuadraticGame::new(m, q_mat, q).map_err(game_err)?)
         }
         GameSpec::Formation { dim, offsets, .. } => {
             let rows = offsets.len();
             if rows != n {
-                return Err(cx.err("game.offsets", format!("has {rows} rows, expected {n} (one per player)")));
+                return Err(cx.err(
+                    "game.offsets",
+                    format!("has {rows} rows, expected {n} (one per player)"),
+                ));
             }
             let m = offsets[0].len();
-            if let Some(d) = dim {
-                if *d != m as i64 {
-                    return Err(cx.err("game.dim", format!("is {d} but the offsets have {m} components")));
-                }
+            if let Some(d) = dim
+                && *d != m as i64
+            {
+                return Err(cx.err(
+                    "game.dim",
+                    format!("is {d} but the offsets have {m} components"),
+                ));
             }
             *dim = Some(m as i64);
             Box::new(game::FormationGame::new(offsets).map_err(game_err)?)
@@ -275,7 +337,11 @@ fn build_game(cx: &Ctx<'_>, spec: &mut GameSpec, n: usize) -> Result<Box<dyn Gam
     })
 }
 
-fn build_initial(cx: &Ctx<'_>, spec: &mut InitialSpec, cl: &DynClosedLoop) -> Result<Vec<f64>, ScenarioError> {
+fn build_initial(
+    cx: &Ctx<'_>,
+    spec: &mut InitialSpec,
+    cl: &DynClosedLoop,
+) -> Result<Vec<f64>, ScenarioError> {
     let l = *cl.layout();
     let (n, m, order) = (l.players(), l.dim(), l.order());
     let mut state = vec![0.0; l.len()];
@@ -327,7 +393,7 @@ fn build_simulation(
     cl: &DynClosedLoop,
     initial: &[f64],
 ) -> Result<SimConfig, ScenarioError> {
-    if !(spec.t_end > 0.0) {
+    if spec.t_end <= 0.0 {
         return Err(cx.err("simulation.t_end", format!("{} must be > 0", spec.t_end)));
     }
     let rtol = *spec.rtol.get_or_insert(1e-8);
@@ -335,16 +401,27 @@ fn build_simulation(
         return Err(cx.err("simulation.rtol", format!("{rtol} must be in (0, 1)")));
     }
     let atol = *spec.atol.get_or_insert(1e-10);
-    if !(atol > 0.0) {
+    if atol <= 0.0 {
         return Err(cx.err("simulation.atol", format!("{atol} must be > 0")));
     }
-    let samples = cx.count("simulation.samples", *spec.samples.get_or_insert(2001), 2, 10_000_000)?;
-    let max_steps = cx.count("simulation.max_steps", *spec.max_steps.get_or_insert(10_000_000), 1, i64::MAX)?;
+    let samples = cx.count(
+        "simulation.samples",
+        *spec.samples.get_or_insert(2001),
+        2,
+        10_000_000,
+    )?;
+    let max_steps = cx.count(
+        "simulation.max_steps",
+        *spec.max_steps.get_or_insert(10_000_000),
+        1,
+        i64::MAX,
+    )?;
     let name = spec.solver.get_or_insert_with(|| "auto".into()).clone();
     let method = if name == "auto" {
         solve::choose_method(cl, initial, spec.t_end)
     } else {
-        name.parse::<Method>().map_err(|e| cx.err("simulation.solver", e))?
+        name.parse::<Method>()
+            .map_err(|e| cx.err("simulation.solver", e))?
     };
     spec.solver = Some(method.name().into());
     Ok(SimConfig {

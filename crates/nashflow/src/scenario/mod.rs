@@ -87,7 +87,8 @@ pub fn parse(text: &str, file: &Path, overrides: &[String]) -> Result<ScenarioFi
         file: file.to_owned(),
         message: e.to_string(),
     })?;
-    toml::from_str(&merged).map_err(|e| parse_err(e, "\n(in the scenario after applying --set overrides)"))
+    toml::from_str(&merged)
+        .map_err(|e| parse_err(e, "\n(in the scenario after applying --set overrides)"))
 }
 
 /// Applies one `KEY=VALUE`: VALUE is a TOML value (`10`, `1e-6`, `"bdf"`, `[1, 2]`), or a bare
@@ -103,7 +104,9 @@ fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ScenarioErro
     let key = key.trim();
     let parts: Vec<&str> = key.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
-        return Err(err(format!("`{key}` is not a dotted key like simulation.t_end")));
+        return Err(err(format!(
+            "`{key}` is not a dotted key like simulation.t_end"
+        )));
     }
     let value = match toml::from_str::<toml::Table>(&format!("v = {}", raw.trim())) {
         Ok(mut t) => t.remove("v").expect("parsed key"),
@@ -115,9 +118,9 @@ fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ScenarioErro
         let entry = node
             .entry(part.to_string())
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        node = entry.as_table_mut().ok_or_else(|| {
-            err(format!("`{}` is not a table", parts[..=depth].join(".")))
-        })?;
+        node = entry
+            .as_table_mut()
+            .ok_or_else(|| err(format!("`{}` is not a table", parts[..=depth].join("."))))?;
     }
     node.insert(last.to_string(), value);
     Ok(())
@@ -136,7 +139,11 @@ fn reject_non_finite(value: &toml::Value, key: &str, file: &Path) -> Result<(), 
             .enumerate()
             .try_for_each(|(i, v)| reject_non_finite(v, &format!("{key}[{}]", i + 1), file)),
         toml::Value::Table(t) => t.iter().try_for_each(|(k, v)| {
-            let child = if key.is_empty() { k.clone() } else { format!("{key}.{k}") };
+            let child = if key.is_empty() {
+                k.clone()
+            } else {
+                format!("{key}.{k}")
+            };
             reject_non_finite(v, &child, file)
         }),
         _ => Ok(()),
@@ -197,7 +204,15 @@ t_end = 1.0
 
     #[test]
     fn overrides_set_scalars_and_create_keys() {
-        let s = p(MINIMAL, &["algorithm.eps=10", "simulation.solver=bdf", "algorithm.k=[2.0]"]).unwrap();
+        let s = p(
+            MINIMAL,
+            &[
+                "algorithm.eps=10",
+                "simulation.solver=bdf",
+                "algorithm.k=[2.0]",
+            ],
+        )
+        .unwrap();
         assert_eq!(s.algorithm.eps, 10.0);
         assert_eq!(s.simulation.solver.as_deref(), Some("bdf"));
         assert_eq!(s.algorithm.k, Some(vec![2.0]));

@@ -10,7 +10,7 @@
 /// The settling time of `relative` (sampled at `times`) for `tolerance`; `None` if the last
 /// sample is above it.
 pub fn settling_time(times: &[f64], relative: &[f64], tolerance: f64) -> Option<f64> {
-    match relative.iter().rposition(|&r| !(r <= tolerance)) {
+    match relative.iter().rposition(|&r| r > tolerance || r.is_nan()) {
         None => times.first().copied(),
         Some(k) if k + 1 < times.len() => Some(times[k + 1]),
         Some(_) => None,

@@ -162,7 +162,9 @@ pub trait Integrator {
 /// iteration on the exact JVP from a fixed start vector (deterministic).
 pub fn spectral_radius_estimate<S: OdeSystem>(system: &S, y: &[f64]) -> f64 {
     let n = system.len();
-    let mut v: Vec<f64> = (0..n).map(|i| 1.0 + ((i * 7919) % 13) as f64 / 13.0).collect();
+    let mut v: Vec<f64> = (0..n)
+        .map(|i| 1.0 + ((i * 7919) % 13) as f64 / 13.0)
+        .collect();
     let mut w = vec![0.0; n];
     let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
     let mut rho = 0.0;

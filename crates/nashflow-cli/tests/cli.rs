@@ -1,0 +1,242 @@
+//! The `nashflow` binary end to end: outputs, exit codes and bad-input messages.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn nashflow(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("binary runs")
+}
+
+fn example2() -> String {
+    std::fs::read_to_string(repo().join("scenarios/paper-example2-state.toml")).unwrap()
+}
+
+/// Writes `text` as a scenario in a fresh temp dir and runs `run` on it.
+fn run_text(text: &str, extra: &[&str]) -> (Output, tempfile::TempDir) {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("s.toml"), text).unwrap();
+    let mut args = vec!["run", "s.toml", "--out", "out"];
+    args.extend_from_slice(extra);
+    (nashflow(&args, dir.path()), dir)
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn readme_commands_are_the_ones_tested() {
+    let readme = std::fs::read_to_string(repo().join("README.md")).unwrap();
+    assert!(readme.contains(
+        "cargo run --release -p nashflow-cli -- run scenarios/paper-example2-state.toml"
+    ));
+    assert!(readme.contains("cargo test --workspace --release"));
+    let ci = std::fs::read_to_string(repo().join(".ci/run")).unwrap();
+    assert!(ci.contains("cargo test --workspace --release"));
+}
+
+#[test]
+fn run_writes_the_output_folder_of_the_contract() {
+    // the README's first command, run from the repository root with the default output folder
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("scenarios")).unwrap();
+    std::fs::write(
+        dir.path().join("scenarios/paper-example2-state.toml"),
+        example2(),
+    )
+    .unwrap();
+    let o = nashflow(&["run", "scenarios/paper-example2-state.toml"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = dir.path().join("out/paper-example2-state");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    for key in [
+        "scenario",
+        "algorithm",
+        "players",
+        "dim",
+        "order",
+        "t_end",
+        "equilibrium",
+        "initial_distance",
+        "final",
+        "converged",
+        "settling_time",
+        "convergence_rate",
+        "solver",
+    ] {
+        assert!(summary.get(key).is_some(), "summary.json lacks {key}");
+    }
+    for key in ["t", "x", "distance", "relative_distance", "estimate_error"] {
+        assert!(summary["final"].get(key).is_some(), "final lacks {key}");
+    }
+    for key in [
+        "method",
+        "steps",
+        "rejected_steps",
+        "rhs_evaluations",
+        "jacobian_evaluations",
+        "wall_seconds",
+    ] {
+        assert!(summary["solver"].get(key).is_some(), "solver lacks {key}");
+    }
+    assert_eq!(summary["converged"], true);
+    assert!(summary["final"]["relative_distance"].as_f64().unwrap() <= 1e-6);
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "t,x_1_1,x_2_1,x_3_1,x_4_1,x_5_1,x_6_1,distance,estimate_error"
+    );
+    assert_eq!(lines.count(), 2001);
+    // the resolved scenario reruns as is and gives the same answer
+    let resolved = std::fs::read_to_string(out.join("scenario.resolved.toml")).unwrap();
+    assert!(
+        resolved.contains("k = [1.0, 3.0, 3.0]") && resolved.contains("solver = \"bdf\""),
+        "{resolved}"
+    );
+    let (o2, d2) = run_text(&resolved, &[]);
+    assert!(o2.status.success(), "{}", stderr(&o2));
+    let again: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d2.path().join("out/summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(again["final"]["x"], summary["final"]["x"]);
+}
+
+#[test]
+fn equilibrium_and_examples() {
+    let o = nashflow(
+        &[
+            "equilibrium",
+            "scenarios/paper-example2-state.toml",
+            "--json",
+        ],
+        &repo(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["residual"].as_f64().unwrap() < 1e-10);
+    let o = nashflow(&["examples"], &repo());
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    for entry in std::fs::read_dir(repo().join("scenarios")).unwrap() {
+        let name = entry.unwrap().file_name().into_string().unwrap();
+        assert!(text.contains(&name), "examples does not list {name}");
+    }
+}
+
+#[test]
+fn every_shipped_scenario_parses_and_runs() {
+    for entry in std::fs::read_dir(repo().join("scenarios")).unwrap() {
+        let path = entry.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let (o, _d) = run_text(&text, &[]);
+        assert!(o.status.success(), "{}: {}", path.display(), stderr(&o));
+    }
+}
+
+/// Each bad input exits 2 and names the key or the players.
+#[test]
+fn bad_input_exits_2_and_says_where() {
+    let base = example2();
+    let cases: Vec<(&str, String, Vec<&str>)> = vec![
+        (
+            "graph is not strongly connected",
+            base.replace(r#""6->1", "#, ""),
+            vec!["not strongly connected", "cannot be reached"],
+        ),
+        (
+            "self-loop",
+            base.replace(r#""1->5""#, r#""5->5""#),
+            vec!["graph.edges", "self-loop at player 5"],
+        ),
+        (
+            "unknown key",
+            base.replace("eps = 20.0", "eps = 20.0\nepsilon = 1.0"),
+            vec!["epsilon", "line"],
+        ),
+        (
+            "wrong-length initial vector",
+            base.replace("[160.0], [90.0]]", "[160.0]]"),
+            vec!["initial.x", "5 rows, expected 6"],
+        ),
+        (
+            "non-Hurwitz k",
+            base.replace("eps = 20.0", "eps = 20.0\nk = [1.0, -3.0, 3.0]"),
+            vec!["algorithm.k", "not Hurwitz", "roots"],
+        ),
+        (
+            "NaN in a parameter",
+            base.replace("0.27, 0.15", "nan, 0.15"),
+            vec!["game.cost.c[1]", "finite"],
+        ),
+        (
+            "player out of range",
+            base.replace(r#""4->2""#, r#""4->9""#),
+            vec!["graph.edges[8]", "player 9"],
+        ),
+        (
+            "negative gain",
+            base.replace("alpha2 = 400.0", "alpha2 = -4.0"),
+            vec!["algorithm.alpha2"],
+        ),
+        (
+            "bad solver",
+            base.replace(r#"solver = "auto""#, r#"solver = "rk4""#),
+            vec!["simulation.solver", "rk4"],
+        ),
+    ];
+    for (what, text, needles) in cases {
+        let (o, _d) = run_text(&text, &[]);
+        let err = stderr(&o);
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{what}: exit {:?}, stderr {err}",
+            o.status.code()
+        );
+        assert!(
+            err.contains("s.toml"),
+            "{what}: message does not name the file: {err}"
+        );
+        for n in needles {
+            assert!(err.contains(n), "{what}: message lacks {n:?}: {err}");
+        }
+    }
+    // a bad --set names the override
+    let (o, _d) = run_text(&base, &["--set", "algorithm.k=[1.0, 2.0]"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("algorithm.k"), "{}", stderr(&o));
+    let (o, _d) = run_text(&base, &["--set", "noequals"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("KEY=VALUE"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_failed_run_exits_1_and_keeps_its_partial_results() {
+    // a step cap far too small: the solver stops early with a reason
+    let (o, d) = run_text(&example2(), &["--set", "simulation.max_steps=50"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("stopped early"), "{}", stderr(&o));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("out/summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["converged"], false);
+    assert!(
+        summary["stop_reason"]
+            .as_str()
+            .unwrap()
+            .contains("maximum number of timesteps")
+    );
+    let csv = std::fs::read_to_string(d.path().join("out/trajectory.csv")).unwrap();
+    let rows = csv.lines().count() - 1;
+    assert!((1..2001).contains(&rows), "{rows} rows");
+}

@@ -1,0 +1,397 @@
+//! Tests of the closed loop against independent oracles: the matrix exponential of the linear
+//! estimator, the stacked Kronecker form (csys) assembled explicitly, closed-form equilibria,
+//! and cross-checks between integration methods.
+
+use nalgebra::{DMatrix, DVector};
+use nashflow::closed_loop::ClosedLoop;
+use nashflow::control::{Gains, HurwitzPolynomial, Message, StateLaw, estimator_rhs_into};
+use nashflow::dynamics::Integrator;
+use nashflow::game::{Game, NewtonOptions, QuadraticGame, solve_equilibrium};
+use nashflow::graph::{Digraph, Edge, Player};
+use nashflow::sim::{SimConfig, simulate};
+use nashflow::solve::{Method, OdeSystem, SolverConfig, with_integrator};
+use proptest::prelude::*;
+use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+
+/// A seeded runner: the same cases on every machine.
+fn runner(cases: u32) -> TestRunner {
+    TestRunner::new_with_rng(
+        Config {
+            cases,
+            ..Config::default()
+        },
+        TestRng::from_seed(RngAlgorithm::ChaCha, &[7; 32]),
+    )
+}
+
+/// A directed ring 1→2→…→N→1 (strongly connected) plus random chords, random weights in
+/// [0.2, 3): weight-unbalanced in general.
+fn digraph_strategy(n_range: std::ops::Range<usize>) -> impl Strategy<Value = Digraph> {
+    n_range
+        .prop_flat_map(|n| {
+            (
+                Just(n),
+                prop::collection::vec(0.2f64..3.0, n),
+                prop::collection::vec((0..n, 0..n, 0.2f64..3.0), 0..2 * n),
+            )
+        })
+        .prop_map(|(n, ring_w, chords)| {
+            let mut edges: Vec<Edge> = (0..n)
+                .map(|i| Edge {
+                    from: Player::new(i),
+                    to: Player::new((i + 1) % n),
+                    weight: ring_w[i],
+                })
+                .collect();
+            for (a, b, w) in chords {
+                let exists = edges
+                    .iter()
+                    .any(|e| e.from.index() == a && e.to.index() == b);
+                if a != b && !exists {
+                    edges.push(Edge {
+                        from: Player::new(a),
+                        to: Player::new(b),
+                        weight: w,
+                    });
+                }
+            }
+            Digraph::from_edges(n, &edges).unwrap()
+        })
+}
+
+/// A random quadratic game with symmetric Q_i; `monotone` adds a multiple of the identity large
+/// enough to make the pseudo-gradient Jacobian strongly monotone.
+fn quadratic_strategy(n: usize, m: usize) -> impl Strategy<Value = QuadraticGame> {
+    let nm = n * m;
+    (
+        prop::collection::vec(prop::collection::vec(-0.3f64..0.3, nm * nm), n),
+        prop::collection::vec(prop::collection::vec(-2.0f64..2.0, nm), n),
+    )
+        .prop_map(move |(raw, q)| {
+            let mats: Vec<Vec<Vec<f64>>> = raw
+                .iter()
+                .map(|r| {
+                    (0..nm)
+                        .map(|a| {
+                            (0..nm)
+                                .map(|b| {
+                                    let s = 0.5 * (r[a * nm + b] + r[b * nm + a]);
+                                    if a == b { s + 1.0 + 0.3 * nm as f64 } else { s }
+                                })
+                                .collect()
+                        })
+                        .collect()
+                })
+                .collect();
+            QuadraticGame::new(m, &mats, &q).unwrap()
+        })
+}
+
+/// The Jacobian of F for a quadratic game, G (constant), and g = F(0).
+fn affine_pseudo_gradient(game: &QuadraticGame) -> (DMatrix<f64>, DVector<f64>) {
+    let nm = game.players() * game.dim();
+    let g = nashflow::game::pseudo_gradient_jacobian(game, &vec![0.0; nm]);
+    let f0 = nashflow::game::pseudo_gradient(game, &vec![0.0; nm]);
+    (g, DVector::from_vec(f0))
+}
+
+/// The estimator (s.algc) alone with the decisions x frozen.
+struct FrozenEstimator<'a> {
+    graph: &'a Digraph,
+    x: &'a [f64],
+    zero: &'a [f64],
+    m: usize,
+    alpha3: f64,
+}
+
+impl FrozenEstimator<'_> {
+    fn eval(&self, y: &[f64], x: &[f64], out: &mut [f64]) {
+        let s = self.graph.players() * self.m;
+        for i in Player::all(self.graph.players()) {
+            let inbox = self.graph.in_neighbours(i).map(|(k, w)| Message {
+                from: k,
+                weight: w,
+                estimates: &y[k.index() * s..(k.index() + 1) * s],
+                decision: &x[k.index() * self.m..(k.index() + 1) * self.m],
+            });
+            estimator_rhs_into(
+                self.alpha3,
+                &y[i.index() * s..(i.index() + 1) * s],
+                inbox,
+                &mut out[i.index() * s..(i.index() + 1) * s],
+            );
+        }
+    }
+}
+
+impl OdeSystem for FrozenEstimator<'_> {
+    fn len(&self) -> usize {
+        let n = self.graph.players();
+        n * n * self.m
+    }
+    fn rhs_into(&self, _t: f64, y: &[f64], out: &mut [f64]) {
+        self.eval(y, self.x, out);
+    }
+    fn jvp_into(&self, _t: f64, _y: &[f64], v: &[f64], out: &mut [f64]) {
+        // affine in y: the JVP is the map with the frozen decisions set to zero
+        self.eval(v, self.zero, out);
+    }
+}
+
+#[test]
+fn estimator_with_frozen_decisions_equals_the_matrix_exponential() {
+    let mut runner = runner(8);
+    runner
+        .run(&(digraph_strategy(2..6), 1usize..3), |(graph, m)| {
+            let n = graph.players();
+            let alpha3 = 1.7;
+            let x: Vec<f64> = (0..n * m).map(|k| (k as f64 * 0.37).sin() * 3.0).collect();
+            let y0: Vec<f64> = (0..n * n * m).map(|k| (k as f64 * 0.91).cos()).collect();
+            let t = 1.3;
+            let zero = vec![0.0; n * m];
+            let sys = FrozenEstimator {
+                graph: &graph,
+                x: &x,
+                zero: &zero,
+                m,
+                alpha3,
+            };
+            let config = SolverConfig {
+                method: Method::Tsit45,
+                rtol: 1e-11,
+                atol: vec![1e-13],
+                max_steps: 1_000_000,
+            };
+            let y_num = with_integrator(&sys, &y0, &config, |integ| {
+                integ.set_stop_time(t).unwrap();
+                while integ.t() < t {
+                    integ.step().unwrap();
+                }
+                integ.state().to_vec()
+            })
+            .unwrap();
+            // Oracle: x̂(t) = 1⊗x + exp(−α3 ((L⊗I_N + M)⊗I_m) t)(x̂0 − 1⊗x)
+            let l = graph.laplacian();
+            let a = graph.adjacency();
+            let mut big = l.kronecker(&DMatrix::identity(n, n));
+            for i in 0..n {
+                for j in 0..n {
+                    big[(i * n + j, i * n + j)] += a[(i, j)];
+                }
+            }
+            let big = big.kronecker(&DMatrix::identity(m, m));
+            let ones_x = DVector::from_iterator(n * n * m, (0..n).flat_map(|_| x.iter().copied()));
+            let e = (big * (-alpha3 * t)).exp();
+            let y_exact = &ones_x + e * (DVector::from_vec(y0.clone()) - &ones_x);
+            let err = (DVector::from_vec(y_num) - &y_exact).amax();
+            prop_assert!(err < 1e-8, "N = {n}, m = {m}: max error {err}");
+            Ok(())
+        })
+        .unwrap();
+}
+
+/// The closed loop of a quadratic game with integrator players, assembled explicitly in the
+/// paper's stacked coordinates (x, x^(1), …, x^(n−1), y, x̂) as one matrix: (csys) is linear.
+fn stacked_matrix(
+    graph: &Digraph,
+    game: &QuadraticGame,
+    law: &StateLaw,
+) -> (DMatrix<f64>, DVector<f64>) {
+    let (n, m, order) = (graph.players(), game.dim(), law.order());
+    let nm = n * m;
+    let size = order * nm + nm + n * n * m;
+    let (g_full, g0) = affine_pseudo_gradient(game);
+    // F(x, x̂) = G_own x + G_est x̂ + g0: own columns from x, the others from i's estimates
+    let mut g_own = DMatrix::zeros(nm, nm);
+    let mut g_est = DMatrix::zeros(nm, n * nm);
+    for i in 0..n {
+        for j in 0..n {
+            for a in 0..m {
+                for b in 0..m {
+                    let v = g_full[(i * m + a, j * m + b)];
+                    if i == j {
+                        g_own[(i * m + a, j * m + b)] = v;
+                    } else {
+                        g_est[(i * m + a, i * nm + j * m + b)] = v;
+                    }
+                }
+            }
+        }
+    }
+    let gains = law.gains();
+    let k = law.polynomial().coefficients();
+    let eps = gains.eps;
+    let mut a = DMatrix::zeros(size, size);
+    let mut c = DVector::zeros(size);
+    let x_block = |l: usize| l * nm; // x^(l)
+    let y0 = order * nm;
+    let e0 = y0 + nm;
+    let eye = DMatrix::<f64>::identity(nm, nm);
+    for l in 0..order - 1 {
+        a.view_mut((x_block(l), x_block(l + 1)), (nm, nm))
+            .copy_from(&eye);
+    }
+    let xn = x_block(order - 1);
+    // x^(n) = −Σ ε^{n−l} k_l x^(l) − α1 F − α2 y
+    for l in 1..order {
+        let coef = -eps.powi((order - l) as i32) * k[l - 1];
+        a.view_mut((xn, x_block(l)), (nm, nm))
+            .copy_from(&(&eye * coef));
+    }
+    a.view_mut((xn, 0), (nm, nm))
+        .copy_from(&(&g_own * -gains.alpha1));
+    a.view_mut((xn, e0), (nm, n * nm))
+        .copy_from(&(&g_est * -gains.alpha1));
+    a.view_mut((xn, y0), (nm, nm))
+        .copy_from(&(&eye * -gains.alpha2));
+    c.rows_mut(xn, nm).copy_from(&(&g0 * -gains.alpha1));
+    // ẏ = Σ ε^{1−l} k_l x^(l) + α1/ε^{n−1} F
+    let fy = gains.alpha1 / eps.powi(order as i32 - 1);
+    for l in 1..order {
+        a.view_mut((y0, x_block(l)), (nm, nm))
+            .copy_from(&(&eye * (eps.powi(1 - l as i32) * k[l - 1])));
+    }
+    a.view_mut((y0, 0), (nm, nm)).copy_from(&(&g_own * fy));
+    a.view_mut((y0, e0), (nm, n * nm)).copy_from(&(&g_est * fy));
+    c.rows_mut(y0, nm).copy_from(&(&g0 * fy));
+    // dx̂/dt = −α3 (((L⊗I_N)⊗I_m) x̂ + (M⊗I_m)(x̂ − 1_N⊗x))
+    let lap = graph.laplacian();
+    let adj = graph.adjacency();
+    let im = DMatrix::<f64>::identity(m, m);
+    let l_big = lap.kronecker(&DMatrix::identity(n, n)).kronecker(&im);
+    let mut m_diag = DMatrix::zeros(n * n, n * n);
+    for i in 0..n {
+        for j in 0..n {
+            m_diag[(i * n + j, i * n + j)] = adj[(i, j)];
+        }
+    }
+    let m_big = m_diag.kronecker(&im);
+    let ones = DMatrix::from_fn(n, 1, |_, _| 1.0).kronecker(&eye); // 1_N ⊗ I_{Nm}
+    a.view_mut((e0, e0), (n * nm, n * nm))
+        .copy_from(&((&l_big + &m_big) * -gains.alpha3));
+    a.view_mut((e0, 0), (n * nm, nm))
+        .copy_from(&(&m_big * ones * gains.alpha3));
+    (a, c)
+}
+
+/// Our layout → the paper's stacked coordinates.
+fn to_stacked<G: Game>(cl: &ClosedLoop<G, Integrator>, state: &[f64]) -> DVector<f64> {
+    let l = cl.layout();
+    let (n, m, order) = (l.players(), l.dim(), l.order());
+    let mut v = Vec::with_capacity(l.len());
+    for lvl in 0..order {
+        for i in Player::all(n) {
+            v.extend_from_slice(&state[l.derivative(i, lvl)]);
+        }
+    }
+    for i in Player::all(n) {
+        v.extend_from_slice(&state[l.integral(i)]);
+    }
+    for i in Player::all(n) {
+        v.extend_from_slice(&state[l.estimates(i)]);
+    }
+    let _ = m;
+    DVector::from_vec(v)
+}
+
+#[test]
+fn assembled_rhs_and_jvp_equal_the_stacked_kronecker_form() {
+    let mut runner = runner(24);
+    let strategy = (digraph_strategy(2..6), 1usize..3, 1usize..5).prop_flat_map(|(g, m, order)| {
+        let n = g.players();
+        (Just(g), quadratic_strategy(n, m), Just(order), 0.5f64..3.0)
+    });
+    runner
+        .run(&strategy, |(graph, game, order, eps)| {
+            let law = StateLaw::new(
+                Gains {
+                    alpha1: 1.3,
+                    alpha2: 0.7,
+                    alpha3: 2.1,
+                    eps,
+                },
+                HurwitzPolynomial::binomial(order - 1, 1.5),
+            )
+            .unwrap();
+            let (a, c) = stacked_matrix(&graph, &game, &law);
+            let cl = ClosedLoop::new(graph, game, Integrator::new(order).unwrap(), law).unwrap();
+            let len = cl.layout().len();
+            let state: Vec<f64> = (0..len)
+                .map(|k| ((k * 31 % 17) as f64 - 8.0) * 0.21)
+                .collect();
+            let dir: Vec<f64> = (0..len)
+                .map(|k| ((k * 13 % 11) as f64 - 5.0) * 0.3)
+                .collect();
+            let mut out = vec![0.0; len];
+            cl.rhs_into(0.0, &state, &mut out);
+            let expected = &a * to_stacked(&cl, &state) + &c;
+            let err = (to_stacked(&cl, &out) - &expected).amax();
+            prop_assert!(err < 1e-11 * (1.0 + expected.amax()), "rhs error {err}");
+            cl.jvp_into(0.0, &state, &dir, &mut out);
+            let expected = &a * to_stacked(&cl, &dir);
+            let err = (to_stacked(&cl, &out) - &expected).amax();
+            prop_assert!(err < 1e-11 * (1.0 + expected.amax()), "jvp error {err}");
+            Ok(())
+        })
+        .unwrap();
+}
+
+#[test]
+fn quadratic_games_converge_to_their_closed_form_equilibrium() {
+    let cases = std::cell::Cell::new(0);
+    for order in 1..=3 {
+        for m in 1..=2 {
+            let strategy = (digraph_strategy(3..5), 0u8..1).prop_flat_map(move |(g, _)| {
+                let n = g.players();
+                (Just(g), quadratic_strategy(n, m))
+            });
+            runner(1)
+                .run(&strategy, |(graph, game)| {
+                    let (g, g0) = affine_pseudo_gradient(&game);
+                    let x_star = g.lu().solve(&(-g0)).unwrap();
+                    let newton = solve_equilibrium(&game, &NewtonOptions::default()).unwrap();
+                    prop_assert!((DVector::from_vec(newton.x.clone()) - &x_star).amax() < 1e-10);
+                    let law = StateLaw::new(
+                        Gains {
+                            alpha1: 3.0,
+                            alpha2: 2.2,
+                            alpha3: 18.0,
+                            eps: 2.0,
+                        },
+                        HurwitzPolynomial::binomial(order - 1, 1.0),
+                    )
+                    .unwrap();
+                    let cl =
+                        ClosedLoop::new(graph, game, Integrator::new(order).unwrap(), law).unwrap();
+                    let l = *cl.layout();
+                    let mut init = vec![0.0; l.len()];
+                    for i in Player::all(l.players()) {
+                        for (k, v) in init[l.decision(i)].iter_mut().enumerate() {
+                            *v = 2.0 + i.index() as f64 - k as f64;
+                        }
+                    }
+                    let config = SimConfig {
+                        t_end: 150.0,
+                        samples: 301,
+                        solver: SolverConfig {
+                            method: Method::Tsit45,
+                            rtol: 1e-9,
+                            atol: vec![1e-11],
+                            max_steps: 1_000_000,
+                        },
+                    };
+                    let r = simulate(&cl, &init, x_star.as_slice(), &config).unwrap();
+                    prop_assert!(r.stop.is_finished());
+                    let rel = *r.relative_distance().last().unwrap();
+                    prop_assert!(
+                        rel < 1e-6,
+                        "order {order}, m = {m}: relative distance {rel}"
+                    );
+                    cases.set(cases.get() + 1);
+                    Ok(())
+                })
+                .unwrap();
+        }
+    }
+    assert_eq!(cases.get(), 6);
+}
