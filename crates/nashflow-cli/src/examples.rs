@@ -1,10 +1,24 @@
 //! The shipped scenarios, embedded in the binary so `nashflow examples` works anywhere.
 
 /// (file name, contents) of every shipped scenario.
-pub const EXAMPLES: &[(&str, &str)] = &[(
-    "paper-example2-state.toml",
-    include_str!("../../../scenarios/paper-example2-state.toml"),
-)];
+pub const EXAMPLES: &[(&str, &str)] = &[
+    (
+        "paper-example1-state.toml",
+        include_str!("../../../scenarios/paper-example1-state.toml"),
+    ),
+    (
+        "paper-example1-output.toml",
+        include_str!("../../../scenarios/paper-example1-output.toml"),
+    ),
+    (
+        "paper-example2-state.toml",
+        include_str!("../../../scenarios/paper-example2-state.toml"),
+    ),
+    (
+        "paper-example2-output.toml",
+        include_str!("../../../scenarios/paper-example2-output.toml"),
+    ),
+];
 
 /// The `description` of a scenario text, if it has one.
 fn description(text: &str) -> String {

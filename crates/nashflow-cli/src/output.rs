@@ -55,6 +55,10 @@ struct Gains {
     alpha3: f64,
     eps: f64,
     k: Vec<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    mu: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    beta: Option<Vec<f64>>,
 }
 
 #[derive(Serialize, Debug)]
@@ -80,7 +84,12 @@ impl Summary {
         let g = law.gains();
         Summary {
             scenario: scenario.resolved.scenario.name.clone(),
-            algorithm: "state".into(),
+            algorithm: if scenario.closed_loop.observer().is_some() {
+                "output"
+            } else {
+                "state"
+            }
+            .into(),
             players: result.players,
             dim: result.dim,
             order: law.order(),
@@ -105,6 +114,8 @@ impl Summary {
                 alpha3: g.alpha3,
                 eps: g.eps,
                 k: law.polynomial().coefficients().to_vec(),
+                mu: scenario.closed_loop.observer().map(|o| o.mu()),
+                beta: scenario.resolved.algorithm.beta.clone(),
             },
             solver: Solver {
                 method: result.method.name().into(),

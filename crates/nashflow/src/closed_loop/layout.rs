@@ -5,7 +5,9 @@
 //!    player's physical state is contiguous, as [`crate::dynamics::PlayerDynamics`] reads it;
 //! 2. the integral states y_1, …, y_N (N·m);
 //! 3. the estimates, holder-major: x̂^i = (x̂_1^i, …, x̂_N^i) for i = 1..N (N²·m), as in (csys),
-//!    so the vector a holder's neighbours read is contiguous.
+//!    so the vector a holder's neighbours read is contiguous;
+//! 4. for the output-based law (o.al) only, the observers in scaled error coordinates
+//!    ẽ_i^(0), …, ẽ_i^(n−1) for i = 1..N (N·n·m; see [`crate::control::observer`]).
 //!
 //! The paper's stacked vectors x^(l) = col(x_1^(l), …, x_N^(l)) are a permutation of block 1.
 
@@ -18,6 +20,7 @@ pub struct StateLayout {
     players: usize,
     dim: usize,
     order: usize,
+    observer: bool,
 }
 
 /// What one entry of the state vector is, for messages (1-based like the paper).
@@ -36,6 +39,15 @@ pub enum Block {
     Integral {
         /// The player.
         player: Player,
+        /// Component.
+        component: usize,
+    },
+    /// The observer's scaled error ẽ_i^(l), component k.
+    Observer {
+        /// The player.
+        player: Player,
+        /// Derivative order l.
+        derivative: usize,
         /// Component.
         component: usize,
     },
@@ -72,6 +84,15 @@ impl std::fmt::Display for Block {
             Block::Integral { player, component } => {
                 write!(f, "integral state y_{player} (component {})", component + 1)
             }
+            Block::Observer {
+                player,
+                derivative,
+                component,
+            } => write!(
+                f,
+                "observer error of x_{player}^({derivative}) (component {})",
+                component + 1
+            ),
             Block::Estimate {
                 holder,
                 about,
@@ -92,7 +113,21 @@ impl StateLayout {
             players,
             dim,
             order,
+            observer: false,
         }
+    }
+
+    /// The same layout with the observer block of the output-based law appended.
+    pub fn with_observer(self) -> Self {
+        StateLayout {
+            observer: true,
+            ..self
+        }
+    }
+
+    /// Whether the layout has observer states.
+    pub fn has_observer(&self) -> bool {
+        self.observer
     }
 
     /// N.
@@ -110,9 +145,29 @@ impl StateLayout {
         self.order
     }
 
-    /// Total number of states, N·n·m + N·m + N²·m.
+    /// Total number of states, N·n·m + N·m + N²·m (+ N·n·m with an observer).
     pub fn len(&self) -> usize {
+        let obs = if self.observer {
+            self.players * self.order * self.dim
+        } else {
+            0
+        };
+        self.observer_offset() + obs
+    }
+
+    /// Where the observer states start (the end of the estimates).
+    pub fn observer_offset(&self) -> usize {
         self.estimates_offset() + self.players * self.players * self.dim
+    }
+
+    /// Player i's observer states ẽ_i^(0..n−1) (empty without an observer).
+    pub fn observer(&self, i: Player) -> Range<usize> {
+        if !self.observer {
+            return self.observer_offset()..self.observer_offset();
+        }
+        let s = self.order * self.dim;
+        let start = self.observer_offset() + i.index() * s;
+        start..start + s
     }
 
     /// Always false: a layout has at least one player.
@@ -186,6 +241,15 @@ impl StateLayout {
             let r = index - self.integral_offset();
             Block::Integral {
                 player: Player::new(r / m),
+                component: r % m,
+            }
+        } else if index >= self.observer_offset() {
+            let r = index - self.observer_offset();
+            let player = Player::new(r / (n * m));
+            let r = r % (n * m);
+            Block::Observer {
+                player,
+                derivative: r / m,
                 component: r % m,
             }
         } else {

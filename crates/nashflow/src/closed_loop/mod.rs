@@ -1,5 +1,7 @@
 //! The closed loop (csys): plants (sys) under the state-based law (s.al) with the estimator
-//! (s.algc), assembled into one right-hand side from the per-player pieces.
+//! (s.algc), assembled into one right-hand side from the per-player pieces; with an observer,
+//! the closed loop (csys1) of the output-based law (o.al), which feeds the observer's z_i^(l)
+//! to the same law in place of x_i^(l).
 //!
 //! For each player i the right-hand side
 //! 1. shifts the derivative chain, d/dt x_i^(l−1) = x_i^(l);
@@ -16,7 +18,7 @@ mod layout;
 
 pub use layout::{Block, StateLayout};
 
-use crate::control::{Message, StateLaw, estimator_rhs_into};
+use crate::control::{Message, Observer, StateLaw, estimator_rhs_into};
 use crate::dynamics::PlayerDynamics;
 use crate::game::{Game, View};
 use crate::graph::{Digraph, Player};
@@ -31,6 +33,16 @@ pub enum ClosedLoopError {
         game: usize,
         /// N of the graph.
         graph: usize,
+    },
+    /// The observer's polynomial does not fit the dynamics' order.
+    #[error(
+        "the dynamics have order {dynamics} but the observer polynomial has degree {observer} (needs the order)"
+    )]
+    ObserverOrder {
+        /// n of the dynamics.
+        dynamics: usize,
+        /// β's degree.
+        observer: usize,
     },
     /// The law's polynomial does not fit the dynamics' order.
     #[error(
@@ -53,6 +65,7 @@ pub struct ClosedLoop<G, D> {
     game: G,
     dynamics: D,
     law: StateLaw,
+    observer: Option<Observer>,
 }
 
 impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
@@ -81,7 +94,26 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             game,
             dynamics,
             law,
+            observer: None,
         })
+    }
+
+    /// Switches to the output-based law (o.al): the law reads the observer's z^(l).
+    pub fn with_observer(mut self, observer: Observer) -> Result<Self, ClosedLoopError> {
+        if observer.order() != self.layout.order() {
+            return Err(ClosedLoopError::ObserverOrder {
+                dynamics: self.layout.order(),
+                observer: observer.order(),
+            });
+        }
+        self.layout = self.layout.with_observer();
+        self.observer = Some(observer);
+        Ok(self)
+    }
+
+    /// The observer of the output-based law, if any.
+    pub fn observer(&self) -> Option<&Observer> {
+        self.observer.as_ref()
     }
 
     /// The state layout.
@@ -146,7 +178,8 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         let n = l.order();
         let src = direction.unwrap_or(state);
         let (plant_out, rest_out) = out.split_at_mut(l.integral_offset());
-        let (y_out, est_out) = rest_out.split_at_mut(l.estimates_offset() - l.integral_offset());
+        let (y_out, rest_out) = rest_out.split_at_mut(l.estimates_offset() - l.integral_offset());
+        let (est_out, obs_out) = rest_out.split_at_mut(l.observer_offset() - l.estimates_offset());
         let m = l.dim();
         for i in Player::all(l.players()) {
             let plant = l.plant(i);
@@ -177,9 +210,36 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
                     self.game.gradient_jvp_into(&view, &dview, ydot);
                 }
             }
-            // 3. the law (s.alga)-(s.algb)
-            self.law
-                .apply(&src[l.derivatives(i)], &src[l.integral(i)], ydot, accel);
+            // 3. the law (s.alga)-(s.algb), on x^(l) or on the observer's z^(l)
+            let obs = l.observer(i);
+            match &self.observer {
+                None => self.law.apply(
+                    |lvl, c| src[base + lvl * m + c],
+                    &src[l.integral(i)],
+                    ydot,
+                    accel,
+                ),
+                Some(observer) => {
+                    self.law.apply(
+                        |lvl, c| {
+                            observer.estimate(
+                                lvl,
+                                src[base + lvl * m + c],
+                                src[obs.start + lvl * m + c],
+                            )
+                        },
+                        &src[l.integral(i)],
+                        ydot,
+                        accel,
+                    );
+                    let off = l.observer_offset();
+                    observer.rhs_into(
+                        &src[obs.clone()],
+                        accel,
+                        &mut obs_out[obs.start - off..obs.end - off],
+                    );
+                }
+            }
             // 4. the estimator (s.algc), from in-neighbours' messages only
             let inbox = self.graph.in_neighbours(i).map(|(k, weight)| Message {
                 from: k,

@@ -101,27 +101,28 @@ impl StateLaw {
 
     /// Applies the law for one player with decisions in R^m.
     ///
-    /// - `derivatives`: x_i^(1), …, x_i^(n−1) (or the observer's z_i^(l)), (n−1)·m values;
+    /// - `derivative(l, c)`: component c of x_i^(l) (state law) or of the observer's z_i^(l)
+    ///   (output law), l = 1..n−1;
     /// - `y`: y_i (m values);
     /// - `grad_then_ydot`: on entry ∇_{x_i}J_i on the player's view, on exit dy_i/dt (m values);
     /// - `accel`: u_i is *added* to it (it typically holds the drift f_i already).
     ///
     /// Working in place keeps the right-hand side free of scratch buffers.
+    #[inline]
     pub fn apply(
         &self,
-        derivatives: &[f64],
+        derivative: impl Fn(usize, usize) -> f64,
         y: &[f64],
         grad_then_ydot: &mut [f64],
         accel: &mut [f64],
     ) {
-        let m = y.len();
         let Gains { alpha1, alpha2, .. } = self.gains;
-        for c in 0..m {
+        for c in 0..y.len() {
             let g = grad_then_ydot[c];
             let mut u = -alpha1 * g - alpha2 * y[c];
             let mut ydot = self.y_grad * g;
             for (l, (cu, cy)) in self.u_coeff.iter().zip(&self.y_coeff).enumerate() {
-                let d = derivatives[l * m + c];
+                let d = derivative(l + 1, c);
                 u -= cu * d;
                 ydot += cy * d;
             }
@@ -149,7 +150,8 @@ mod tests {
         let (x1, x2, y, g) = (0.7, -1.1, 0.3, 2.5);
         let mut gy = [g];
         let mut acc = [10.0];
-        law.apply(&[x1, x2], &[y], &mut gy, &mut acc);
+        let d = [x1, x2];
+        law.apply(|l, _| d[l - 1], &[y], &mut gy, &mut acc);
         let u = -(4.0 * 2.0 * x1 + 2.0 * 3.0 * x2) - 3.0 * g - 5.0 * y;
         let ydot = 2.0 * x1 + 3.0 * x2 / 2.0 + 3.0 * g / 4.0;
         assert!((acc[0] - 10.0 - u).abs() < 1e-14);

@@ -5,8 +5,10 @@
 //! A player's physical state is laid out as n blocks of m values: x_i, x_i^(1), …, x_i^(n−1).
 
 mod integrator;
+mod vehicle;
 
 pub use integrator::Integrator;
+pub use vehicle::{DragLaw, VehicleParams, Vehicles};
 
 use crate::graph::Player;
 

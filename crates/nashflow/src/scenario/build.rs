@@ -109,13 +109,57 @@ impl Scenario {
             .map_err(|e| cx.err("graph", e.to_string()))?;
 
         // dynamics (its order sizes the rest)
-        let (dynamics, order): (Box<dyn PlayerDynamics>, usize) = match &resolved.dynamics {
+        let (dynamics, order): (Box<dyn PlayerDynamics>, usize) = match &mut resolved.dynamics {
             DynamicsSpec::Integrator { order } => {
                 let order = cx.count("dynamics.order", *order, 1, 64)?;
                 (
                     Box::new(dynamics::Integrator::new(order).expect("order ≥ 1")),
                     order,
                 )
+            }
+            DynamicsSpec::Vehicle {
+                order,
+                drag,
+                air_density,
+                players,
+            } => {
+                if order.is_some_and(|o| o != 2) {
+                    return Err(cx.err("dynamics.order", "vehicles are of order 2 by nature"));
+                }
+                *order = Some(2);
+                if players.len() != n {
+                    return Err(cx.err(
+                        "dynamics.players",
+                        format!(
+                            "has {} vehicles, expected {n} (one per player)",
+                            players.len()
+                        ),
+                    ));
+                }
+                let law = match *drag.get_or_insert(DragSpec::Signed) {
+                    DragSpec::Signed => dynamics::DragLaw::Signed,
+                    DragSpec::Paper => dynamics::DragLaw::Paper,
+                };
+                let rho = *air_density.get_or_insert(1.225);
+                if rho < 0.0 {
+                    return Err(cx.err("dynamics.air_density", format!("{rho} must be ≥ 0")));
+                }
+                let params: Vec<dynamics::VehicleParams> = players
+                    .iter()
+                    .map(|p| dynamics::VehicleParams {
+                        mass: p.mass,
+                        area: p.area,
+                        drag_coeff: p.drag_coeff,
+                        mech_drag: p.mech_drag,
+                    })
+                    .collect();
+                let veh = dynamics::Vehicles::new(&params, rho, law).map_err(|i| {
+                    cx.err(
+                        format!("dynamics.players[{}]", i + 1),
+                        "mass must be > 0, area and drag_coeff ≥ 0",
+                    )
+                })?;
+                (Box::new(veh), 2)
             }
         };
 
@@ -132,18 +176,18 @@ impl Scenario {
 
         // algorithm
         let alg = &mut resolved.algorithm;
-        if alg.kind == AlgorithmKind::Output {
-            return Err(cx.err(
-                "algorithm.kind",
-                "the output-based law (o.al) is not available in this version; use \"state\"",
-            ));
-        }
-        for (key, present) in [
-            ("algorithm.mu", alg.mu.is_some()),
-            ("algorithm.beta", alg.beta.is_some()),
-        ] {
-            if present {
-                return Err(cx.err(key, "only used by the output-based law (kind = \"output\")"));
+        let output = alg.kind == AlgorithmKind::Output;
+        if !output {
+            for (key, present) in [
+                ("algorithm.mu", alg.mu.is_some()),
+                ("algorithm.beta", alg.beta.is_some()),
+                ("initial.observer", resolved.initial.observer.is_some()),
+            ] {
+                if present {
+                    return Err(
+                        cx.err(key, "only used by the output-based law (kind = \"output\")")
+                    );
+                }
             }
         }
         let k = match &alg.k {
@@ -173,8 +217,42 @@ impl Scenario {
         let law = StateLaw::new(gains, k)
             .map_err(|e| cx.err(format!("algorithm.{}", e.name), e.to_string()))?;
 
-        let closed_loop = ClosedLoop::new(graph, game, dynamics, law)
+        let mut closed_loop = ClosedLoop::new(graph, game, dynamics, law)
             .map_err(|e| cx.err("game.players", e.to_string()))?;
+        if output {
+            let mu = alg.mu.ok_or_else(|| {
+                cx.err(
+                    "algorithm.mu",
+                    "the output-based law needs the observer gain mu > 0",
+                )
+            })?;
+            if mu <= 0.0 {
+                return Err(cx.err("algorithm.mu", format!("{mu} must be > 0")));
+            }
+            let beta = match &alg.beta {
+                Some(b) => {
+                    if b.len() != order {
+                        return Err(cx.err(
+                            "algorithm.beta",
+                            format!(
+                                "has {} coefficients, expected the order {order} (β_1..β_n)",
+                                b.len()
+                            ),
+                        ));
+                    }
+                    // β_l is the coefficient of s^{n−l}: constant term last
+                    HurwitzPolynomial::new(b.iter().rev().copied().collect())
+                        .map_err(|e| cx.err("algorithm.beta", e.to_string()))?
+                }
+                None => HurwitzPolynomial::binomial(order, 1.0),
+            };
+            alg.beta = Some(beta.coefficients().iter().rev().copied().collect());
+            let observer = crate::control::Observer::new(alg.eps, mu, beta)
+                .ok_or_else(|| cx.err("algorithm.mu", "mu and eps must be finite and > 0"))?;
+            closed_loop = closed_loop
+                .with_observer(observer)
+                .map_err(|e| cx.err("algorithm.beta", e.to_string()))?;
+        }
 
         let initial = build_initial(&cx, &mut resolved.initial, &closed_loop)?;
         let sim = build_simulation(&cx, &mut resolved.simulation, &closed_loop, &initial)?;
@@ -366,6 +444,9 @@ fn build_initial(
         None => vec![0.0; n * m],
     };
     let estimates = *spec.estimates.get_or_insert(EstimateStart::Zero);
+    let observer_start = cl
+        .observer()
+        .map(|_| *spec.observer.get_or_insert(ObserverStart::Measured));
     for i in Player::all(n) {
         let own = i.index() * m..(i.index() + 1) * m;
         state[l.decision(i)].copy_from_slice(&x[own.clone()]);
@@ -375,6 +456,21 @@ fn build_initial(
         state[l.integral(i)].copy_from_slice(&y[own]);
         if estimates == EstimateStart::True {
             state[l.estimates(i)].copy_from_slice(&x);
+        }
+        if let (Some(obs), Some(start)) = (cl.observer(), observer_start) {
+            // ẽ^(l) = (z^(l) − x^(l))/r^l with z(0) = x(0) (measured) or 0, z^(l)(0) = 0
+            let block = l.observer(i);
+            for lvl in 0..order {
+                for c in 0..m {
+                    let x_l = state[l.derivative(i, lvl).start + c];
+                    let z_l = if lvl == 0 && start == ObserverStart::Measured {
+                        x_l
+                    } else {
+                        0.0
+                    };
+                    state[block.start + lvl * m + c] = obs.scaled_error(lvl, z_l, x_l);
+                }
+            }
         }
     }
     spec.derivatives = Some(

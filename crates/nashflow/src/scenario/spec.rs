@@ -143,6 +143,44 @@ pub enum DynamicsSpec {
         /// n ≥ 1.
         order: i64,
     },
+    /// Example 1's vehicles: ṗ = v, v̇ = −(ρ A C_d/2m)·drag(v) − d_m/m + u, per axis.
+    Vehicle {
+        /// Must be 2 if given.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        order: Option<i64>,
+        /// signed (default: c·v·|v|) | paper (c·v², as printed).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        drag: Option<DragSpec>,
+        /// ρ in kg/m³, default 1.225.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        air_density: Option<f64>,
+        /// One entry per player.
+        players: Vec<VehicleSpec>,
+    },
+}
+
+/// `dynamics.drag`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DragSpec {
+    /// c·v·|v|.
+    Signed,
+    /// c·v².
+    Paper,
+}
+
+/// One vehicle of `dynamics.players` (`tab.veh`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleSpec {
+    /// m_i, kg.
+    pub mass: f64,
+    /// A_i, m².
+    pub area: f64,
+    /// C_di.
+    pub drag_coeff: f64,
+    /// d_mi, N.
+    pub mech_drag: f64,
 }
 
 /// `algorithm.kind`.
@@ -205,6 +243,19 @@ pub struct InitialSpec {
     /// zero (default) | true.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub estimates: Option<EstimateStart>,
+    /// Output law only: measured (default: z(0) = x(0), z^(l)(0) = 0) | zero (z(0) = 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub observer: Option<ObserverStart>,
+}
+
+/// `initial.observer`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ObserverStart {
+    /// z(0) = x(0), z^(l)(0) = 0.
+    Measured,
+    /// z^(l)(0) = 0 for every l (the observer peaks).
+    Zero,
 }
 
 /// `[simulation]`.
