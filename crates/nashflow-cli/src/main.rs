@@ -4,6 +4,7 @@
 
 mod examples;
 mod output;
+mod plots;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
@@ -32,6 +33,22 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
         /// Override a key of the scenario, e.g. --set algorithm.eps=10 (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+        /// Do not draw the figures.
+        #[arg(long)]
+        no_plots: bool,
+    },
+    /// Run several scenarios and overlay their distance-to-NE curves (compare.png/.svg) with a
+    /// table of settling time, rate, steps and wall time.
+    Compare {
+        /// Two or more scenario files.
+        #[arg(required = true, num_args = 2..)]
+        scenarios: Vec<PathBuf>,
+        /// Output folder (default: out/compare/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a key in every scenario (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
     },
@@ -86,7 +103,13 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             scenario,
             out,
             overrides,
-        } => run(&scenario, out, &overrides),
+            no_plots,
+        } => run(&scenario, out, &overrides, !no_plots),
+        Command::Compare {
+            scenarios,
+            out,
+            overrides,
+        } => compare(&scenarios, out, &overrides),
         Command::Equilibrium {
             scenario,
             overrides,
@@ -135,13 +158,19 @@ fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), Fail
     Ok(())
 }
 
-fn run(path: &Path, out: Option<PathBuf>, overrides: &[String]) -> Result<(), Failure> {
+/// A scenario, its reference equilibrium and its simulated run.
+struct Executed {
+    scenario: Scenario,
+    eq: nashflow::game::Equilibrium,
+    result: nashflow::sim::SimResult,
+}
+
+fn execute(path: &Path, overrides: &[String]) -> Result<Executed, Failure> {
     let scenario = load(path, overrides)?;
     let eq =
         solve_equilibrium(scenario.closed_loop.game(), &NewtonOptions::default()).map_err(|e| {
             bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display())))
         })?;
-    let out = out.unwrap_or_else(|| Path::new("out").join(&scenario.resolved.scenario.name));
     let result = simulate(
         &scenario.closed_loop,
         &scenario.initial,
@@ -152,10 +181,35 @@ fn run(path: &Path, out: Option<PathBuf>, overrides: &[String]) -> Result<(), Fa
         code: 1,
         error: e.into(),
     })?;
+    Ok(Executed {
+        scenario,
+        eq,
+        result,
+    })
+}
+
+fn run(
+    path: &Path,
+    out: Option<PathBuf>,
+    overrides: &[String],
+    plots: bool,
+) -> Result<(), Failure> {
+    let Executed {
+        scenario,
+        eq,
+        result,
+    } = execute(path, overrides)?;
+    let out = out.unwrap_or_else(|| Path::new("out").join(&scenario.resolved.scenario.name));
     let summary = output::Summary::new(&scenario, &eq, &result);
+    let write_failed = |error| Failure { code: 1, error };
     output::write_all(&out, &scenario, &summary, &result)
         .with_context(|| format!("writing the output folder {}", out.display()))
-        .map_err(|error| Failure { code: 1, error })?;
+        .map_err(write_failed)?;
+    if plots {
+        plots::render_run(&out, &run_series(&scenario, &eq, &result))
+            .with_context(|| format!("drawing the figures in {}", out.display()))
+            .map_err(write_failed)?;
+    }
     println!("{}", summary.paragraph(&out));
     if result.stop.is_finished() {
         Ok(())
@@ -167,6 +221,90 @@ fn run(path: &Path, out: Option<PathBuf>, overrides: &[String]) -> Result<(), Fa
                 result.stop,
                 out.display()
             ),
+        })
+    }
+}
+
+/// The figure inputs of a run, with the scenario's axis labels.
+fn run_series<'a>(
+    scenario: &Scenario,
+    eq: &'a nashflow::game::Equilibrium,
+    result: &'a nashflow::sim::SimResult,
+) -> plots::RunSeries<'a> {
+    let meta = &scenario.resolved.scenario;
+    let time_label = match &meta.time_unit {
+        Some(u) => format!("time ({u})"),
+        None => "time".to_owned(),
+    };
+    plots::RunSeries {
+        title: format!(
+            "{} ({}-based law)",
+            meta.name,
+            output::algorithm_name(scenario)
+        ),
+        decision_label: meta
+            .decision_label
+            .clone()
+            .unwrap_or_else(|| "decision x_i".into()),
+        decision_unit: meta.decision_unit.clone(),
+        outline: nashflow::game::Game::kind(scenario.closed_loop.game()) == "formation",
+        time_label,
+        players: result.players,
+        dim: result.dim,
+        times: &result.times,
+        decisions: &result.decisions,
+        equilibrium: &eq.x,
+        distance: &result.distance,
+        estimate_error: &result.estimate_error,
+    }
+}
+
+fn compare(paths: &[PathBuf], out: Option<PathBuf>, overrides: &[String]) -> Result<(), Failure> {
+    let runs = paths
+        .iter()
+        .map(|p| execute(p, overrides))
+        .collect::<Result<Vec<_>, _>>()?;
+    let out = out.unwrap_or_else(|| Path::new("out").join("compare"));
+    let write_failed = |error| Failure { code: 1, error };
+    std::fs::create_dir_all(&out)
+        .with_context(|| format!("creating {}", out.display()))
+        .map_err(write_failed)?;
+    let relative: Vec<Vec<f64>> = runs.iter().map(|r| r.result.relative_distance()).collect();
+    let curves: Vec<plots::Curve<'_>> = runs
+        .iter()
+        .zip(&relative)
+        .map(|(r, rel)| plots::Curve {
+            label: format!(
+                "{} ({})",
+                r.scenario.resolved.scenario.name,
+                output::algorithm_name(&r.scenario)
+            ),
+            times: &r.result.times,
+            values: rel,
+        })
+        .collect();
+    plots::render_compare(&out, &curves).map_err(write_failed)?;
+    let summaries: Vec<output::Summary> = runs
+        .iter()
+        .map(|r| output::Summary::new(&r.scenario, &r.eq, &r.result))
+        .collect();
+    let table = output::comparison_table(&summaries);
+    output::write_atomic(&out.join("compare.txt"), table.as_bytes()).map_err(write_failed)?;
+    let json = serde_json::to_string_pretty(&summaries).expect("json") + "\n";
+    output::write_atomic(&out.join("compare.json"), json.as_bytes()).map_err(write_failed)?;
+    print!("{table}");
+    println!("Output: {}", out.display());
+    let failed: Vec<&str> = runs
+        .iter()
+        .filter(|r| !r.result.stop.is_finished())
+        .map(|r| r.scenario.resolved.scenario.name.as_str())
+        .collect();
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(Failure {
+            code: 1,
+            error: anyhow::anyhow!("runs stopped early: {}", failed.join(", ")),
         })
     }
 }

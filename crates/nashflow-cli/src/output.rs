@@ -17,6 +17,41 @@ pub fn rows(flat: &[f64], m: usize) -> Vec<Vec<f64>> {
     flat.chunks(m).map(<[f64]>::to_vec).collect()
 }
 
+/// `"state"` or `"output"`: the law the scenario runs.
+pub fn algorithm_name(scenario: &Scenario) -> &'static str {
+    if scenario.closed_loop.observer().is_some() {
+        "output"
+    } else {
+        "state"
+    }
+}
+
+/// The table `nashflow compare` prints and writes to `compare.txt`.
+pub fn comparison_table(summaries: &[Summary]) -> String {
+    let mut t = format!(
+        "{:<28} {:<9} {:>12} {:>11} {:>10} {:>8} {:>9} {:>10}\n",
+        "scenario", "law", "rel. dist.", "settling", "rate (1/s)", "method", "steps", "wall (s)"
+    );
+    for s in summaries {
+        let settle = s
+            .settling_time
+            .map_or("never".into(), |v| format!("{v:.3}"));
+        let rate = s.convergence_rate.map_or("-".into(), |v| format!("{v:.4}"));
+        t.push_str(&format!(
+            "{:<28} {:<9} {:>12.3e} {:>11} {:>10} {:>8} {:>9} {:>10.4}\n",
+            s.scenario,
+            s.algorithm,
+            s.last.relative_distance,
+            settle,
+            rate,
+            s.solver.method,
+            s.solver.steps,
+            s.solver.wall_seconds
+        ));
+    }
+    t
+}
+
 /// `summary.json`.
 #[derive(Serialize, Debug)]
 pub struct Summary {
@@ -211,7 +246,7 @@ fn trajectory_csv(result: &SimResult) -> anyhow::Result<Vec<u8>> {
 }
 
 /// Writes `bytes` to a temporary file beside `path`, syncs it and renames it over `path`.
-fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     use std::io::Write;
     let dir = path.parent().unwrap_or(Path::new("."));
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");

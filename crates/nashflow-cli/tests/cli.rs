@@ -240,3 +240,110 @@ fn a_failed_run_exits_1_and_keeps_its_partial_results() {
     let rows = csv.lines().count() - 1;
     assert!((1..2001).contains(&rows), "{rows} rows");
 }
+
+/// Solid series in an SVG written by plotters: each is one data polyline of width 2 plus one
+/// legend sample of width 2.
+fn solid_series(svg: &str) -> usize {
+    svg.split("<polyline")
+        .skip(1)
+        .filter(|p| {
+            p.split('>')
+                .next()
+                .unwrap_or("")
+                .contains("stroke-width=\"2\"")
+        })
+        .count()
+        / 2
+}
+
+fn check_png(path: &Path) {
+    let decoder = png::Decoder::new(std::fs::File::open(path).unwrap());
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!((info.width, info.height), (1000, 700), "{}", path.display());
+    // not blank: more than a handful of distinct colours
+    let mut colours: Vec<&[u8]> = buf.chunks(3).collect();
+    colours.sort();
+    colours.dedup();
+    assert!(colours.len() > 20, "{} looks blank", path.display());
+}
+
+fn check_svg(path: &Path) -> String {
+    let svg = std::fs::read_to_string(path).unwrap();
+    assert!(
+        svg.trim_start().starts_with("<svg") && svg.trim_end().ends_with("</svg>"),
+        "{}",
+        path.display()
+    );
+    svg
+}
+
+#[test]
+fn figures_render_with_the_expected_series() {
+    let text = std::fs::read_to_string(repo().join("scenarios/paper-example1-state.toml")).unwrap();
+    let (o, d) = run_text(&text, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = d.path().join("out");
+    // N = 10 players, m = 2
+    for (stem, series) in [("decisions", 20), ("paths", 10), ("convergence", 2)] {
+        check_png(&out.join(format!("{stem}.png")));
+        let svg = check_svg(&out.join(format!("{stem}.svg")));
+        assert_eq!(solid_series(&svg), series, "{stem}");
+        assert!(
+            svg.contains("paper-example1-state (state-based law)"),
+            "{stem}: title"
+        );
+    }
+    let svg = check_svg(&out.join("decisions.svg"));
+    assert!(
+        svg.contains("position p_i (m)") && svg.contains("time (s)"),
+        "axis labels"
+    );
+    assert!(svg.contains("Nash equilibrium (dashed)"));
+    // m = 1: no paths figure; --no-plots: no figures at all
+    let (o, d) = run_text(&example2(), &["--set", "simulation.t_end=10"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(d.path().join("out/decisions.png").exists());
+    assert!(!d.path().join("out/paths.png").exists());
+    let (o, d) = run_text(&example2(), &["--no-plots", "--set", "simulation.t_end=10"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!d.path().join("out/decisions.png").exists());
+    assert!(d.path().join("out/summary.json").exists());
+}
+
+#[test]
+fn compare_overlays_runs_and_tabulates_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = repo().join("scenarios/paper-example2-state.toml");
+    let b = repo().join("scenarios/paper-example2-output.toml");
+    let o = nashflow(
+        &[
+            "compare",
+            a.to_str().unwrap(),
+            b.to_str().unwrap(),
+            "--out",
+            "cmp",
+            "--set",
+            "simulation.t_end=100",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        table.contains("paper-example2-state") && table.contains("paper-example2-output"),
+        "{table}"
+    );
+    assert!(
+        table.contains("settling") && table.contains("wall"),
+        "{table}"
+    );
+    let out = dir.path().join("cmp");
+    check_png(&out.join("compare.png"));
+    assert_eq!(solid_series(&check_svg(&out.join("compare.svg"))), 2);
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
+    assert_eq!(json.as_array().unwrap().len(), 2);
+    assert_eq!(json[1]["algorithm"], "output");
+}

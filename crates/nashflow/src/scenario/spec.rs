@@ -33,6 +33,15 @@ pub struct MetaSpec {
     /// Free text.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub description: Option<String>,
+    /// Unit of time for figure axes, e.g. `"s"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_unit: Option<String>,
+    /// What a decision is, for figure axes, e.g. `"output power P_i"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub decision_label: Option<String>,
+    /// Unit of the decisions, e.g. `"MW"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub decision_unit: Option<String>,
 }
 
 /// `[graph]`: `nodes` and exactly one of `edges` and `adjacency`.

@@ -1,0 +1,447 @@
+//! Figures of a run, as PNG and SVG, with plotters and an embedded DejaVu Sans font (no system
+//! fonts needed; identical output on every machine):
+//! - `decisions`: each decision component against time, one colour per player, the Nash
+//!   equilibrium as dashed lines (the paper's Figs. `fig.generator_state_s`/`_output_s`);
+//! - `paths` (m = 2 only): the x–y paths with start triangles and end dots (Figs.
+//!   `fig.form_state_s`/`_output_s`);
+//! - `convergence`: distance to the NE and estimate error on a log scale.
+//!
+//! `compare` overlays the relative distance of several runs.
+
+use anyhow::{Context, anyhow};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+static REGISTER: Once = Once::new();
+
+/// Registers the embedded font under plotters' generic family names, once.
+fn register_font() {
+    REGISTER.call_once(|| {
+        for family in ["sans-serif", "serif", "monospace"] {
+            for style in [
+                FontStyle::Normal,
+                FontStyle::Bold,
+                FontStyle::Italic,
+                FontStyle::Oblique,
+            ] {
+                // the font is embedded and known valid: failure would be a build defect
+                plotters::style::register_font(family, style, FONT)
+                    .unwrap_or_else(|_| panic!("embedded DejaVu Sans is a valid font"));
+            }
+        }
+    });
+}
+
+/// What one figure needs to know about a run.
+pub struct RunSeries<'a> {
+    /// Title: scenario and algorithm.
+    pub title: String,
+    /// What a decision is, e.g. "output power P_i".
+    pub decision_label: String,
+    /// The unit of the decisions, if the scenario gives one.
+    pub decision_unit: Option<String>,
+    /// Connect the final decisions in player order (the formation's outline, m = 2).
+    pub outline: bool,
+    /// Label of the time axis.
+    pub time_label: String,
+    /// N, m.
+    pub players: usize,
+    /// m.
+    pub dim: usize,
+    /// Sample times.
+    pub times: &'a [f64],
+    /// Decisions, samples × N·m.
+    pub decisions: &'a [f64],
+    /// The reference NE (N·m).
+    pub equilibrium: &'a [f64],
+    /// ‖x − x*‖.
+    pub distance: &'a [f64],
+    /// ‖x̂ − 1 ⊗ x‖.
+    pub estimate_error: &'a [f64],
+}
+
+/// The colour of player i (a qualitative palette that stays readable for 10+ players).
+/// `label (unit)`, or `label` without a unit.
+fn with_unit(label: &str, unit: Option<&str>) -> String {
+    match unit {
+        Some(u) => format!("{label} ({u})"),
+        None => label.to_owned(),
+    }
+}
+
+fn colour(i: usize) -> RGBColor {
+    const PALETTE: [RGBColor; 10] = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(127, 127, 127),
+        RGBColor(188, 189, 34),
+        RGBColor(23, 190, 207),
+    ];
+    PALETTE[i % PALETTE.len()]
+}
+
+const SIZE: (u32, u32) = (1000, 700);
+
+/// One figure, drawable on any plotters backend.
+enum Figure<'r, 'a> {
+    Decisions(&'r RunSeries<'a>),
+    Paths(&'r RunSeries<'a>),
+    Log {
+        title: &'r str,
+        time_label: &'r str,
+        y_label: &'r str,
+        curves: &'r [Curve<'a>],
+    },
+}
+
+impl Figure<'_, '_> {
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> anyhow::Result<()> {
+        match self {
+            Figure::Decisions(run) => decisions(root, run),
+            Figure::Paths(run) => paths(root, run),
+            Figure::Log {
+                title,
+                time_label,
+                y_label,
+                curves,
+            } => log_curves(root, title, time_label, y_label, curves),
+        }
+    }
+}
+
+/// Renders `figure` to `<stem>.png` and `<stem>.svg` in `dir`, each written atomically.
+fn render(dir: &Path, stem: &str, figure: &Figure<'_, '_>) -> anyhow::Result<Vec<PathBuf>> {
+    register_font();
+    let mut svg = String::new();
+    figure.draw(SVGBackend::with_string(&mut svg, SIZE).into_drawing_area())?;
+    let svg_path = dir.join(format!("{stem}.svg"));
+    crate::output::write_atomic(&svg_path, svg.as_bytes())?;
+    let mut pixels = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
+    figure.draw(BitMapBackend::with_buffer(&mut pixels, SIZE).into_drawing_area())?;
+    let png_path = dir.join(format!("{stem}.png"));
+    let mut bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut bytes, SIZE.0, SIZE.1);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc.write_header().context("encoding PNG")?;
+        w.write_image_data(&pixels).context("encoding PNG")?;
+    }
+    crate::output::write_atomic(&png_path, &bytes)?;
+    Ok(vec![png_path, svg_path])
+}
+
+fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow!("drawing failed: {e:?}")
+}
+
+fn bounds(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-9 * hi.abs().max(1.0));
+    (lo - pad, hi + pad)
+}
+
+fn decisions<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    run: &RunSeries<'_>,
+) -> anyhow::Result<()> {
+    root.fill(&WHITE).map_err(err)?;
+    let nm = run.players * run.dim;
+    let samples = run.times.len();
+    let (lo, hi) = bounds(
+        run.decisions
+            .iter()
+            .copied()
+            .chain(run.equilibrium.iter().copied()),
+    );
+    let t_end = *run.times.last().unwrap_or(&1.0);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("{} — decisions", run.title), ("sans-serif", 26))
+        .margin(16)
+        .x_label_area_size(48)
+        .y_label_area_size(80)
+        .build_cartesian_2d(0.0..t_end.max(f64::MIN_POSITIVE), lo..hi)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(&run.time_label)
+        .y_desc(with_unit(&run.decision_label, run.decision_unit.as_deref()))
+        .label_style(("sans-serif", 18))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(err)?;
+    for i in 0..run.players {
+        for k in 0..run.dim {
+            let idx = i * run.dim + k;
+            let style = ShapeStyle::from(colour(i)).stroke_width(2);
+            let label = if run.dim == 1 {
+                format!("player {}", i + 1)
+            } else {
+                format!("x_{},{}", i + 1, k + 1)
+            };
+            chart
+                .draw_series(LineSeries::new(
+                    (0..samples).map(|s| (run.times[s], run.decisions[s * nm + idx])),
+                    style,
+                ))
+                .map_err(err)?
+                .label(label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+            let ne = run.equilibrium[idx];
+            chart
+                .draw_series(DashedLineSeries::new(
+                    [(0.0, ne), (t_end, ne)],
+                    8,
+                    6,
+                    ShapeStyle::from(colour(i)).stroke_width(1),
+                ))
+                .map_err(err)?;
+        }
+    }
+    // legend entry for the dashed equilibrium lines
+    chart
+        .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+        .map_err(err)?
+        .label("Nash equilibrium (dashed)")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(1)));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 16))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+fn paths<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    run: &RunSeries<'_>,
+) -> anyhow::Result<()> {
+    root.fill(&WHITE).map_err(err)?;
+    let nm = run.players * run.dim;
+    let samples = run.times.len();
+    let xs = (0..samples * run.players)
+        .map(|q| run.decisions[(q / run.players) * nm + (q % run.players) * 2]);
+    let ys = (0..samples * run.players)
+        .map(|q| run.decisions[(q / run.players) * nm + (q % run.players) * 2 + 1]);
+    let (xlo, xhi) = bounds(xs);
+    let (ylo, yhi) = bounds(ys);
+    // equal scales on both axes, so the formation keeps its shape
+    let span = (xhi - xlo).max(yhi - ylo);
+    let (xc, yc) = ((xlo + xhi) / 2.0, (ylo + yhi) / 2.0);
+    let (xr, yr) = (span * 0.5 * SIZE.0 as f64 / SIZE.1 as f64, span * 0.5);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("{} — paths", run.title), ("sans-serif", 26))
+        .margin(16)
+        .x_label_area_size(48)
+        .y_label_area_size(70)
+        .build_cartesian_2d(xc - xr..xc + xr, yc - yr..yc + yr)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(with_unit(
+            &format!("{}, component 1", run.decision_label),
+            run.decision_unit.as_deref(),
+        ))
+        .y_desc(with_unit(
+            &format!("{}, component 2", run.decision_label),
+            run.decision_unit.as_deref(),
+        ))
+        .label_style(("sans-serif", 18))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(err)?;
+    for i in 0..run.players {
+        let style = ShapeStyle::from(colour(i)).stroke_width(2);
+        let at = |s: usize| {
+            (
+                run.decisions[s * nm + i * 2],
+                run.decisions[s * nm + i * 2 + 1],
+            )
+        };
+        chart
+            .draw_series(LineSeries::new((0..samples).map(at), style))
+            .map_err(err)?
+            .label(format!("player {}", i + 1))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+        chart
+            .draw_series(std::iter::once(TriangleMarker::new(
+                at(0),
+                9,
+                colour(i).filled(),
+            )))
+            .map_err(err)?;
+        chart
+            .draw_series(std::iter::once(Circle::new(
+                at(samples - 1),
+                6,
+                colour(i).filled(),
+            )))
+            .map_err(err)?;
+    }
+    if run.outline {
+        let last = samples - 1;
+        let corner = |i: usize| {
+            (
+                run.decisions[last * nm + i * 2],
+                run.decisions[last * nm + i * 2 + 1],
+            )
+        };
+        chart
+            .draw_series(DashedLineSeries::new(
+                (0..=run.players).map(|i| corner(i % run.players)),
+                6,
+                4,
+                BLACK.stroke_width(1),
+            ))
+            .map_err(err)?
+            .label("final formation")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(1)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 16))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+/// One curve of a log-scale convergence plot.
+pub struct Curve<'a> {
+    /// Legend entry.
+    pub label: String,
+    /// x values.
+    pub times: &'a [f64],
+    /// y values (> 0 are drawn).
+    pub values: &'a [f64],
+}
+
+fn log_curves<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    title: &str,
+    time_label: &str,
+    y_label: &str,
+    curves: &[Curve<'_>],
+) -> anyhow::Result<()> {
+    root.fill(&WHITE).map_err(err)?;
+    let positive = curves
+        .iter()
+        .flat_map(|c| c.values.iter().copied())
+        .filter(|v| *v > 0.0 && v.is_finite());
+    let (lo, hi) = positive.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
+    let (lo, hi) = if lo.is_finite() {
+        (lo / 2.0, hi * 2.0)
+    } else {
+        (1e-12, 1.0)
+    };
+    let t_end = curves
+        .iter()
+        .filter_map(|c| c.times.last().copied())
+        .fold(0.0, f64::max);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 26))
+        .margin(16)
+        .x_label_area_size(48)
+        .y_label_area_size(90)
+        .build_cartesian_2d(0.0..t_end.max(f64::MIN_POSITIVE), (lo..hi).log_scale())
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(time_label)
+        .y_desc(y_label)
+        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .label_style(("sans-serif", 18))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(err)?;
+    for (c, curve) in curves.iter().enumerate() {
+        let style = ShapeStyle::from(colour(c)).stroke_width(2);
+        chart
+            .draw_series(LineSeries::new(
+                curve
+                    .times
+                    .iter()
+                    .zip(curve.values)
+                    .filter(|(_, v)| **v > 0.0 && v.is_finite())
+                    .map(|(t, v)| (*t, *v)),
+                style,
+            ))
+            .map_err(err)?
+            .label(curve.label.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 16))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+/// Writes every figure of a run into `dir`; returns the files written.
+pub fn render_run(dir: &Path, run: &RunSeries<'_>) -> anyhow::Result<Vec<PathBuf>> {
+    let mut files = render(dir, "decisions", &Figure::Decisions(run))?;
+    if run.dim == 2 {
+        files.extend(render(dir, "paths", &Figure::Paths(run))?);
+    }
+    let curves = [
+        Curve {
+            label: "distance to the NE ‖x − x*‖".into(),
+            times: run.times,
+            values: run.distance,
+        },
+        Curve {
+            label: "estimate error (all N² estimates against the true x)".into(),
+            times: run.times,
+            values: run.estimate_error,
+        },
+    ];
+    let title = format!("{} — convergence", run.title);
+    let figure = Figure::Log {
+        title: &title,
+        time_label: &run.time_label,
+        y_label: "distance (log scale)",
+        curves: &curves,
+    };
+    files.extend(render(dir, "convergence", &figure)?);
+    Ok(files)
+}
+
+/// Writes `compare.png`/`compare.svg`: the relative distances of several runs.
+pub fn render_compare(dir: &Path, curves: &[Curve<'_>]) -> anyhow::Result<Vec<PathBuf>> {
+    let figure = Figure::Log {
+        title: "relative distance to the Nash equilibrium",
+        time_label: "time",
+        y_label: "‖x − x*‖ / ‖x(0) − x*‖ (log scale)",
+        curves,
+    };
+    render(dir, "compare", &figure)
+}
