@@ -2,6 +2,7 @@
 //!
 //! Exit codes: 0 success, 1 a run that failed midway (partial results kept), 2 bad input.
 
+mod check;
 mod examples;
 mod output;
 mod plots;
@@ -51,6 +52,23 @@ enum Command {
         /// Override a key in every scenario (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
+    },
+    /// Report the paper's assumptions, its gain certificates and the local picture.
+    Check {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// Override a key of the scenario (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+        /// Also simulate, and report the measured rate beside the predicted one.
+        #[arg(long)]
+        run: bool,
+        /// Bound on |x^(l)| for Lipschitz constants that only hold locally (e.g. vehicle drag).
+        #[arg(long, default_value_t = 10.0)]
+        region: f64,
     },
     /// Print the reference Nash equilibrium of a scenario's game.
     Equilibrium {
@@ -115,6 +133,13 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             overrides,
             json,
         } => equilibrium(&scenario, &overrides, json),
+        Command::Check {
+            scenario,
+            overrides,
+            json,
+            run,
+            region,
+        } => check_cmd(&scenario, &overrides, json, run, region),
         Command::Examples => {
             examples::print();
             Ok(())
@@ -126,6 +151,59 @@ fn load(path: &Path, overrides: &[String]) -> Result<Scenario, Failure> {
     Scenario::load(path, overrides).map_err(bad_input)
 }
 
+fn check_cmd(
+    path: &Path,
+    overrides: &[String],
+    json: bool,
+    run: bool,
+    region: f64,
+) -> Result<(), Failure> {
+    if !(region.is_finite() && region > 0.0) {
+        return Err(bad_input(anyhow::anyhow!(
+            "--region {region}: must be finite and > 0"
+        )));
+    }
+    let spec = nashflow::scenario::load(path, overrides).map_err(bad_input)?;
+    let (scenario, connectivity) = Scenario::build_unconnected(spec, path).map_err(bad_input)?;
+    let options = nashflow::check::CheckOptions {
+        region,
+        ..Default::default()
+    };
+    let mut report = nashflow::check::check(&scenario.closed_loop, connectivity.as_ref(), &options);
+    let mut note = None;
+    if run {
+        match (&report.equilibrium, &connectivity) {
+            (_, Some(_)) => {
+                note = Some("--run skipped: the graph is not strongly connected".to_string())
+            }
+            (None, _) => note = Some("--run skipped: no reference equilibrium".to_string()),
+            (Some(x), None) => {
+                let r = simulate(&scenario.closed_loop, &scenario.initial, x, &scenario.sim)
+                    .map_err(|e| Failure {
+                        code: 1,
+                        error: e.into(),
+                    })?;
+                report.measured_rate =
+                    nashflow::sim::metrics::convergence_rate(&r.times, &r.distance);
+            }
+        }
+    }
+    let name = &scenario.resolved.scenario.name;
+    let algorithm = output::algorithm_name(&scenario);
+    if json {
+        let mut v = serde_json::to_value(&report).expect("report serialises");
+        v["scenario"] = serde_json::json!(name);
+        v["algorithm"] = serde_json::json!(algorithm);
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+    } else {
+        print!("{}", check::render(name, algorithm, &report));
+        if let Some(n) = note {
+            println!("  {n}");
+        }
+    }
+    Ok(())
+}
+
 fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), Failure> {
     let scenario = load(path, overrides)?;
     let game = scenario.closed_loop.game();
@@ -133,12 +211,16 @@ fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), Fail
         bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display())))
     })?;
     let m = nashflow::game::Game::dim(game);
+    let mono = nashflow::check::monotonicity(game, Some(&eq.x), &Default::default());
     if json {
         let v = serde_json::json!({
             "scenario": scenario.resolved.scenario.name,
             "equilibrium": output::rows(&eq.x, m),
             "residual": eq.residual,
             "iterations": eq.iterations,
+            "omega": mono.omega,
+            "theta": mono.theta,
+            "estimated": mono.estimated,
         });
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
     } else {
@@ -154,6 +236,16 @@ fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), Fail
             let vals: Vec<String> = row.iter().map(|v| format!("{v:.10}")).collect();
             println!("  x_{} = [{}]", i + 1, vals.join(", "));
         }
+        println!(
+            "ω = {:.6e} (strong monotonicity), θ = {:.6e} (Lipschitz){}",
+            mono.omega,
+            mono.theta,
+            if mono.estimated {
+                ", estimated over a box around x*"
+            } else {
+                ", exact"
+            }
+        );
     }
     Ok(())
 }

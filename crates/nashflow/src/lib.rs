@@ -11,6 +11,7 @@
 //! (eq. (F(x))).
 //!
 //! Layers, from maths to machinery:
+//! - [`check`]: the assumptions, the gain certificates and the local picture;
 //! - [`graph`]: the communication digraph, its Laplacian and strong connectivity;
 //! - [`game`]: games, their pseudo-gradients and the reference equilibrium;
 //! - [`dynamics`]: the players' physical dynamics;
@@ -23,6 +24,7 @@
 //! Indices are 0-based inside the library and 1-based (as in the paper) in files and messages;
 //! [`graph::Player`] is the one place that converts.
 
+pub mod check;
 pub mod closed_loop;
 pub mod control;
 pub mod dynamics;

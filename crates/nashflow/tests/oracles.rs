@@ -11,6 +11,9 @@ use nashflow::graph::{Digraph, Edge, Player};
 use nashflow::sim::{SimConfig, simulate};
 use nashflow::solve::{Method, OdeSystem, SolverConfig, with_integrator};
 use proptest::prelude::*;
+
+mod common;
+use common::{affine_pseudo_gradient, stacked_matrix};
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 
 /// A seeded runner: the same cases on every machine.
@@ -85,14 +88,6 @@ fn quadratic_strategy(n: usize, m: usize) -> impl Strategy<Value = QuadraticGame
                 .collect();
             QuadraticGame::new(m, &mats, &q).unwrap()
         })
-}
-
-/// The Jacobian of F for a quadratic game, G (constant), and g = F(0).
-fn affine_pseudo_gradient(game: &QuadraticGame) -> (DMatrix<f64>, DVector<f64>) {
-    let nm = game.players() * game.dim();
-    let g = nashflow::game::pseudo_gradient_jacobian(game, &vec![0.0; nm]);
-    let f0 = nashflow::game::pseudo_gradient(game, &vec![0.0; nm]);
-    (g, DVector::from_vec(f0))
 }
 
 /// The estimator (s.algc) alone with the decisions x frozen.
@@ -188,90 +183,6 @@ fn estimator_with_frozen_decisions_equals_the_matrix_exponential() {
             Ok(())
         })
         .unwrap();
-}
-
-/// The closed loop of a quadratic game with integrator players, assembled explicitly in the
-/// paper's stacked coordinates (x, x^(1), …, x^(n−1), y, x̂) as one matrix: (csys) is linear.
-fn stacked_matrix(
-    graph: &Digraph,
-    game: &QuadraticGame,
-    law: &StateLaw,
-) -> (DMatrix<f64>, DVector<f64>) {
-    let (n, m, order) = (graph.players(), game.dim(), law.order());
-    let nm = n * m;
-    let size = order * nm + nm + n * n * m;
-    let (g_full, g0) = affine_pseudo_gradient(game);
-    // F(x, x̂) = G_own x + G_est x̂ + g0: own columns from x, the others from i's estimates
-    let mut g_own = DMatrix::zeros(nm, nm);
-    let mut g_est = DMatrix::zeros(nm, n * nm);
-    for i in 0..n {
-        for j in 0..n {
-            for a in 0..m {
-                for b in 0..m {
-                    let v = g_full[(i * m + a, j * m + b)];
-                    if i == j {
-                        g_own[(i * m + a, j * m + b)] = v;
-                    } else {
-                        g_est[(i * m + a, i * nm + j * m + b)] = v;
-                    }
-                }
-            }
-        }
-    }
-    let gains = law.gains();
-    let k = law.polynomial().coefficients();
-    let eps = gains.eps;
-    let mut a = DMatrix::zeros(size, size);
-    let mut c = DVector::zeros(size);
-    let x_block = |l: usize| l * nm; // x^(l)
-    let y0 = order * nm;
-    let e0 = y0 + nm;
-    let eye = DMatrix::<f64>::identity(nm, nm);
-    for l in 0..order - 1 {
-        a.view_mut((x_block(l), x_block(l + 1)), (nm, nm))
-            .copy_from(&eye);
-    }
-    let xn = x_block(order - 1);
-    // x^(n) = −Σ ε^{n−l} k_l x^(l) − α1 F − α2 y
-    for l in 1..order {
-        let coef = -eps.powi((order - l) as i32) * k[l - 1];
-        a.view_mut((xn, x_block(l)), (nm, nm))
-            .copy_from(&(&eye * coef));
-    }
-    a.view_mut((xn, 0), (nm, nm))
-        .copy_from(&(&g_own * -gains.alpha1));
-    a.view_mut((xn, e0), (nm, n * nm))
-        .copy_from(&(&g_est * -gains.alpha1));
-    a.view_mut((xn, y0), (nm, nm))
-        .copy_from(&(&eye * -gains.alpha2));
-    c.rows_mut(xn, nm).copy_from(&(&g0 * -gains.alpha1));
-    // ẏ = Σ ε^{1−l} k_l x^(l) + α1/ε^{n−1} F
-    let fy = gains.alpha1 / eps.powi(order as i32 - 1);
-    for l in 1..order {
-        a.view_mut((y0, x_block(l)), (nm, nm))
-            .copy_from(&(&eye * (eps.powi(1 - l as i32) * k[l - 1])));
-    }
-    a.view_mut((y0, 0), (nm, nm)).copy_from(&(&g_own * fy));
-    a.view_mut((y0, e0), (nm, n * nm)).copy_from(&(&g_est * fy));
-    c.rows_mut(y0, nm).copy_from(&(&g0 * fy));
-    // dx̂/dt = −α3 (((L⊗I_N)⊗I_m) x̂ + (M⊗I_m)(x̂ − 1_N⊗x))
-    let lap = graph.laplacian();
-    let adj = graph.adjacency();
-    let im = DMatrix::<f64>::identity(m, m);
-    let l_big = lap.kronecker(&DMatrix::identity(n, n)).kronecker(&im);
-    let mut m_diag = DMatrix::zeros(n * n, n * n);
-    for i in 0..n {
-        for j in 0..n {
-            m_diag[(i * n + j, i * n + j)] = adj[(i, j)];
-        }
-    }
-    let m_big = m_diag.kronecker(&im);
-    let ones = DMatrix::from_fn(n, 1, |_, _| 1.0).kronecker(&eye); // 1_N ⊗ I_{Nm}
-    a.view_mut((e0, e0), (n * nm, n * nm))
-        .copy_from(&((&l_big + &m_big) * -gains.alpha3));
-    a.view_mut((e0, 0), (n * nm, nm))
-        .copy_from(&(&m_big * ones * gains.alpha3));
-    (a, c)
 }
 
 /// Our layout → the paper's stacked coordinates.

@@ -33,4 +33,12 @@ impl PlayerDynamics for Integrator {
     fn kind(&self) -> &'static str {
         "integrator"
     }
+
+    fn lipschitz(&self, _region: f64) -> Option<super::LipschitzBound> {
+        Some(super::LipschitzBound {
+            l_x: 0.0,
+            l_derivatives: vec![0.0; self.order - 1],
+            region: None,
+        })
+    }
 }

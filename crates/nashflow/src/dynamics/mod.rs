@@ -34,6 +34,25 @@ pub trait PlayerDynamics: Send + Sync {
 
     /// A short name for reports, e.g. `"integrator"`.
     fn kind(&self) -> &'static str;
+
+    /// The constants of Assumption 2 (`ass.non`) for every player at once: exact when the
+    /// drift is globally Lipschitz, else a bound valid where every |x_i^(l)| component is at
+    /// most `region`; `None` when unknown (the default).
+    fn lipschitz(&self, region: f64) -> Option<LipschitzBound> {
+        let _ = region;
+        None
+    }
+}
+
+/// Lipschitz-like constants of Assumption 2: ‖f(x, …) − f(x̌, …)‖ ≤ l_x‖x − x̌‖ + Σ_l l_{x^(l)}‖x^(l) − x̌^(l)‖.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LipschitzBound {
+    /// l_x.
+    pub l_x: f64,
+    /// l_{x^(1)}, …, l_{x^(n−1)}.
+    pub l_derivatives: Vec<f64>,
+    /// `None` when global; else the bound on |x^(l)| components the constants hold within.
+    pub region: Option<f64>,
 }
 
 impl<D: PlayerDynamics + ?Sized> PlayerDynamics for Box<D> {
@@ -55,5 +74,8 @@ impl<D: PlayerDynamics + ?Sized> PlayerDynamics for Box<D> {
     }
     fn kind(&self) -> &'static str {
         (**self).kind()
+    }
+    fn lipschitz(&self, region: f64) -> Option<LipschitzBound> {
+        (**self).lipschitz(region)
     }
 }

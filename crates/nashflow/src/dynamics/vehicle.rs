@@ -117,6 +117,17 @@ impl PlayerDynamics for Vehicles {
     fn kind(&self) -> &'static str {
         "vehicle"
     }
+
+    /// l_x = 0; the drag c·v|v| (or c·v²) has slope 2c|v| ≤ 2·max_i c_i·V for speeds
+    /// |v| ≤ V = `region`, per component, hence in the Euclidean norm too.
+    fn lipschitz(&self, region: f64) -> Option<super::LipschitzBound> {
+        let c = self.drag.iter().copied().fold(0.0, f64::max);
+        Some(super::LipschitzBound {
+            l_x: 0.0,
+            l_derivatives: vec![2.0 * c * region],
+            region: Some(region),
+        })
+    }
 }
 
 #[cfg(test)]

@@ -53,6 +53,10 @@ impl Game for FormationGame {
         "formation"
     }
 
+    fn jacobian_is_constant(&self) -> bool {
+        true
+    }
+
     fn cost(&self, view: &View<'_>) -> f64 {
         let n = self.players as f64;
         let d = self.offset(view.player().index());

@@ -90,6 +90,10 @@ impl Game for MarketGame {
         "market"
     }
 
+    fn jacobian_is_constant(&self) -> bool {
+        true
+    }
+
     fn cost(&self, view: &View<'_>) -> f64 {
         let i = view.player().index();
         (0..self.dim)

@@ -107,6 +107,12 @@ pub trait Game: Send + Sync {
     /// A short name for reports, e.g. `"market"`.
     fn kind(&self) -> &'static str;
 
+    /// True when the Jacobian of F is the same everywhere (F affine): then ω and θ computed
+    /// at one point are exact. Default: false (the checker samples).
+    fn jacobian_is_constant(&self) -> bool {
+        false
+    }
+
     /// ∇_{x_i}J_i on `view`, allocating.
     fn gradient(&self, view: &View<'_>) -> Vec<f64> {
         let mut g = vec![0.0; self.dim()];
@@ -133,6 +139,9 @@ impl<G: Game + ?Sized> Game for Box<G> {
     }
     fn kind(&self) -> &'static str {
         (**self).kind()
+    }
+    fn jacobian_is_constant(&self) -> bool {
+        (**self).jacobian_is_constant()
     }
 }
 

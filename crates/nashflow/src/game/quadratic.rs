@@ -88,6 +88,10 @@ impl Game for QuadraticGame {
         "quadratic"
     }
 
+    fn jacobian_is_constant(&self) -> bool {
+        true
+    }
+
     fn cost(&self, view: &View<'_>) -> f64 {
         let i = view.player().index();
         let mut total = 0.0;

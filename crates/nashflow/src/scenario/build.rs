@@ -84,8 +84,26 @@ impl Ctx<'_> {
 }
 
 impl Scenario {
-    /// Validates `spec` (from `file`, for messages) and builds it.
+    /// Validates `spec` (from `file`, for messages) and builds it. A graph that is not strongly
+    /// connected (Assumption 1) is an error.
     pub fn build(spec: ScenarioFile, file: &Path) -> Result<Scenario, ScenarioError> {
+        let (scenario, connectivity) = Scenario::build_unconnected(spec, file)?;
+        match connectivity {
+            Some(e) => Err(ScenarioError::Invalid {
+                file: file.to_path_buf(),
+                key: "graph".into(),
+                message: e.to_string(),
+            }),
+            None => Ok(scenario),
+        }
+    }
+
+    /// Like [`Scenario::build`], but a graph that is not strongly connected is returned beside
+    /// the scenario instead of refused: for `nashflow check`, which reports it as a verdict.
+    pub fn build_unconnected(
+        spec: ScenarioFile,
+        file: &Path,
+    ) -> Result<(Scenario, Option<crate::graph::GraphError>), ScenarioError> {
         let cx = Ctx { file };
         let mut resolved = spec;
         let name = &resolved.scenario.name;
@@ -104,9 +122,7 @@ impl Scenario {
         // graph
         let n = cx.count("graph.nodes", resolved.graph.nodes, 1, 100_000)?;
         let graph = build_graph(&cx, &resolved.graph, n)?;
-        graph
-            .check_strongly_connected()
-            .map_err(|e| cx.err("graph", e.to_string()))?;
+        let connectivity = graph.check_strongly_connected().err();
 
         // dynamics (its order sizes the rest)
         let (dynamics, order): (Box<dyn PlayerDynamics>, usize) = match &mut resolved.dynamics {
@@ -256,12 +272,15 @@ impl Scenario {
 
         let initial = build_initial(&cx, &mut resolved.initial, &closed_loop)?;
         let sim = build_simulation(&cx, &mut resolved.simulation, &closed_loop, &initial)?;
-        Ok(Scenario {
-            resolved,
-            closed_loop,
-            initial,
-            sim,
-        })
+        Ok((
+            Scenario {
+                resolved,
+                closed_loop,
+                initial,
+                sim,
+            },
+            connectivity,
+        ))
     }
 
     /// Loads, overrides, validates and builds the scenario at `path`.

@@ -2,10 +2,13 @@
 //!
 //! - Settling time: the first sample time after which the relative distance
 //!   ‖x − x*‖/‖x(0) − x*‖ stays ≤ a tolerance (1e-3 in summaries) until the end.
-//! - Convergence rate: −slope of a least-squares line through ln‖x − x*‖ against t, over the
-//!   samples whose relative distance lies in [1e-9, 1e-1] after it first drops below 1e-1: the
-//!   exponential phase, past the transient and above the integration-error floor. Falls back to
-//!   every sample with a positive distance when that window has fewer than 3 points.
+//! - Convergence rate: the asymptotic exponential rate, −slope of a least-squares line through
+//!   ln‖x − x*‖ against t over the samples whose relative distance lies in [1e-9, 1e-5] after
+//!   it first drops below 1e-1: the tail of the exponential phase, where the slowest mode that
+//!   the decisions see dominates, above the integration-error floor. (Over [1e-9, 1e-1] the fit
+//!   would average the slowest modes: 0.0234/s instead of 0.0204/s for Example 2, whose two
+//!   slowest modes enter the decisions with weights 0.03 and 0.5.) Falls back to [1e-9, 1e-1],
+//!   then to every positive sample, when a window has fewer than 3 points.
 
 /// The settling time of `relative` (sampled at `times`) for `tolerance`; `None` if the last
 /// sample is above it.
@@ -22,26 +25,27 @@ pub fn settling_time(times: &[f64], relative: &[f64], tolerance: f64) -> Option<
 pub fn convergence_rate(times: &[f64], distance: &[f64]) -> Option<f64> {
     let d0 = distance.first().copied().filter(|d| *d > 0.0)?;
     let start = distance.iter().position(|d| d / d0 <= 1e-1).unwrap_or(0);
-    let window: Vec<(f64, f64)> = times
-        .iter()
-        .zip(distance)
-        .skip(start)
-        .filter(|(_, d)| {
-            let r = *d / d0;
-            (1e-9..=1e-1).contains(&r)
-        })
-        .map(|(t, d)| (*t, d.ln()))
-        .collect();
-    let points = if window.len() >= 3 {
-        window
-    } else {
+    let window = |lo: f64, hi: f64| -> Vec<(f64, f64)> {
         times
+            .iter()
+            .zip(distance)
+            .skip(start)
+            .filter(|(_, d)| (lo..=hi).contains(&(*d / d0)))
+            .map(|(t, d)| (*t, d.ln()))
+            .collect()
+    };
+    let mut points = window(1e-9, 1e-5);
+    if points.len() < 3 {
+        points = window(1e-9, 1e-1);
+    }
+    if points.len() < 3 {
+        points = times
             .iter()
             .zip(distance)
             .filter(|(_, d)| **d > 0.0)
             .map(|(t, d)| (*t, d.ln()))
-            .collect()
-    };
+            .collect();
+    }
     if points.len() < 3 {
         return None;
     }
