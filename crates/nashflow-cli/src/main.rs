@@ -6,6 +6,7 @@ mod check;
 mod examples;
 mod output;
 mod plots;
+mod tune;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
@@ -70,6 +71,31 @@ enum Command {
         #[arg(long, default_value_t = 10.0)]
         region: f64,
     },
+    /// Suggest gains: maximise the predicted local rate, or satisfy the paper's certificate
+    /// with the least gain, within bounds; writes the tuned scenario.
+    Tune {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// rate (default) | certificate.
+        #[arg(long, default_value = "rate")]
+        goal: String,
+        /// Bounds of one gain, e.g. --bound eps=1:100 (default: a decade either side of the
+        /// scenario's value). Gains: eps, alpha1, alpha2, alpha3, mu.
+        #[arg(long = "bound", value_name = "GAIN=LO:HI")]
+        bounds: Vec<String>,
+        /// Candidates to evaluate.
+        #[arg(long, default_value_t = 400)]
+        budget: usize,
+        /// Where to write the tuned scenario (default: out/<name>-tuned.toml).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a key of the scenario (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+        /// Do not simulate the original and the tuned scenario to compare measured rates.
+        #[arg(long)]
+        no_run: bool,
+    },
     /// Print the reference Nash equilibrium of a scenario's game.
     Equilibrium {
         /// The scenario file (TOML).
@@ -86,12 +112,12 @@ enum Command {
 }
 
 /// An error with the exit code it maps to.
-struct Failure {
-    code: u8,
-    error: anyhow::Error,
+pub(crate) struct Failure {
+    pub(crate) code: u8,
+    pub(crate) error: anyhow::Error,
 }
 
-fn bad_input(error: impl Into<anyhow::Error>) -> Failure {
+pub(crate) fn bad_input(error: impl Into<anyhow::Error>) -> Failure {
     Failure {
         code: 2,
         error: error.into(),
@@ -140,6 +166,23 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             run,
             region,
         } => check_cmd(&scenario, &overrides, json, run, region),
+        Command::Tune {
+            scenario,
+            goal,
+            bounds,
+            budget,
+            out,
+            overrides,
+            no_run,
+        } => tune::run(&tune::Args {
+            path: &scenario,
+            goal: &goal,
+            bounds: &bounds,
+            budget,
+            out,
+            overrides: &overrides,
+            simulate: !no_run,
+        }),
         Command::Examples => {
             examples::print();
             Ok(())

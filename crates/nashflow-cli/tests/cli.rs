@@ -347,3 +347,96 @@ fn compare_overlays_runs_and_tabulates_them() {
     assert_eq!(json.as_array().unwrap().len(), 2);
     assert_eq!(json[1]["algorithm"], "output");
 }
+
+/// `check --json` keeps its shape: a snapshot of the keys, the verdicts and the headline
+/// numbers (6 significant digits) for Example 2 with the output law.
+#[test]
+fn check_json_is_stable() {
+    let o = nashflow(
+        &["check", "scenarios/paper-example2-output.toml", "--json"],
+        &repo(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let obj = v.as_object().unwrap();
+    for key in [
+        "strongly_connected",
+        "balanced",
+        "omega",
+        "theta",
+        "lemma_m_min_real_eig",
+        "rho",
+        "rho_hat",
+        "guideline",
+        "spectral_abscissa",
+        "predicted_rate",
+        "verdicts",
+    ] {
+        assert!(obj.contains_key(key), "check --json lacks {key}");
+    }
+    assert_eq!(v["rho"].as_array().unwrap().len(), 4);
+    assert_eq!(v["rho_hat"].as_array().unwrap().len(), 5);
+    let sig = |x: &serde_json::Value| {
+        x.as_f64()
+            .map_or("null".to_string(), |f| format!("{f:.5e}"))
+    };
+    let mut lines: Vec<String> = obj.keys().map(|k| format!("key {k}")).collect();
+    for k in [
+        "omega",
+        "theta",
+        "lemma_m_min_real_eig",
+        "spectral_abscissa",
+        "predicted_rate",
+    ] {
+        lines.push(format!("{k} = {}", sig(&v[k])));
+    }
+    for (k, arr) in [("rho", &v["rho"]), ("rho_hat", &v["rho_hat"])] {
+        let vals: Vec<String> = arr.as_array().unwrap().iter().map(sig).collect();
+        lines.push(format!("{k} = [{}]", vals.join(", ")));
+    }
+    for item in v["verdicts"].as_array().unwrap() {
+        lines.push(format!(
+            "{}: {}",
+            item["verdict"].as_str().unwrap(),
+            item["item"].as_str().unwrap()
+        ));
+    }
+    insta::assert_snapshot!(lines.join("\n"));
+}
+
+#[test]
+fn check_reports_a_disconnected_graph_and_tune_writes_a_scenario() {
+    let text = example2().replace(r#""6->1", "#, "");
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("s.toml"), &text).unwrap();
+    let o = nashflow(&["check", "s.toml"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("[FAILS  ] Assumption 1") && out.contains("cannot be reached"),
+        "{out}"
+    );
+    let o = nashflow(&["tune", "s.toml"], dir.path());
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "tune refuses a disconnected graph"
+    );
+    std::fs::write(dir.path().join("ok.toml"), example2()).unwrap();
+    let o = nashflow(
+        &["tune", "ok.toml", "--budget", "60", "--out", "tuned.toml"],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let tuned = std::fs::read_to_string(dir.path().join("tuned.toml")).unwrap();
+    assert!(tuned.contains("name = \"paper-example2-state-tuned\""));
+    let o = nashflow(&["run", "tuned.toml", "--no-plots"], dir.path());
+    assert!(
+        o.status.success(),
+        "the tuned scenario runs: {}",
+        stderr(&o)
+    );
+    let o = nashflow(&["tune", "ok.toml", "--bound", "eps=5"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("LO:HI"));
+}

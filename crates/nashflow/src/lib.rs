@@ -19,7 +19,8 @@
 //! - [`closed_loop`]: the state layout and the assembled right-hand side (csys);
 //! - [`solve`]: our integrator trait over diffsol;
 //! - [`sim`]: the simulation loop, the recorder and the metrics;
-//! - [`scenario`]: the TOML scenario format, from text to a ready-to-run problem.
+//! - [`scenario`]: the TOML scenario format, from text to a ready-to-run problem;
+//! - [`tune`]: gain suggestion by search over the local rate or the certificates.
 //!
 //! Indices are 0-based inside the library and 1-based (as in the paper) in files and messages;
 //! [`graph::Player`] is the one place that converts.
@@ -33,3 +34,4 @@ pub mod graph;
 pub mod scenario;
 pub mod sim;
 pub mod solve;
+pub mod tune;

@@ -708,7 +708,7 @@ pub fn monotonicity<G: Game + ?Sized>(
 }
 
 /// The Halton sequence: element `index` (≥ 1) in dimension `dim`, in [0, 1).
-fn halton(index: usize, dim: usize) -> f64 {
+pub(crate) fn halton(index: usize, dim: usize) -> f64 {
     const PRIMES: [usize; 16] = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53];
     let base = PRIMES[dim % PRIMES.len()];
     let (mut f, mut r, mut i) = (1.0, 0.0, index);

@@ -1,0 +1,158 @@
+//! `nashflow tune`: gain suggestion, printed beside the scenario's own gains, with measured
+//! runs of both.
+
+use crate::{Failure, bad_input};
+use nashflow::game::{NewtonOptions, solve_equilibrium};
+use nashflow::scenario::{Scenario, ScenarioFile};
+use nashflow::sim::{metrics, simulate};
+use nashflow::tune::{Bounds, Candidate, Goal, TunedGains, tune};
+use std::path::{Path, PathBuf};
+
+/// The command's arguments.
+pub struct Args<'a> {
+    pub path: &'a Path,
+    pub goal: &'a str,
+    pub bounds: &'a [String],
+    pub budget: usize,
+    pub out: Option<PathBuf>,
+    pub overrides: &'a [String],
+    pub simulate: bool,
+}
+
+const GAINS: [&str; 5] = ["eps", "alpha1", "alpha2", "alpha3", "mu"];
+
+fn parse_bounds(args: &[String], gains: &TunedGains) -> Result<Bounds, Failure> {
+    let mut bounds = Bounds::around(gains);
+    for arg in args {
+        let err = |m: &str| bad_input(anyhow::anyhow!("--bound {arg}: {m}"));
+        let (name, range) = arg
+            .split_once('=')
+            .ok_or_else(|| err("expected GAIN=LO:HI"))?;
+        let idx = GAINS
+            .iter()
+            .position(|g| *g == name.trim())
+            .filter(|&i| i < bounds.0.len())
+            .ok_or_else(|| {
+                err("unknown gain (eps, alpha1, alpha2, alpha3, and mu for the output law)")
+            })?;
+        let (lo, hi) = range.split_once(':').ok_or_else(|| err("expected LO:HI"))?;
+        let lo: f64 = lo.trim().parse().map_err(|_| err("LO is not a number"))?;
+        let hi: f64 = hi.trim().parse().map_err(|_| err("HI is not a number"))?;
+        if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi) {
+            return Err(err("need 0 < LO ≤ HI, finite"));
+        }
+        bounds.0[idx] = (lo, hi);
+    }
+    Ok(bounds)
+}
+
+/// Measured (settling time, rate) of a scenario's run.
+fn measure(spec: &ScenarioFile, path: &Path) -> Result<(Option<f64>, Option<f64>, usize), Failure> {
+    let sc = Scenario::build(spec.clone(), path).map_err(bad_input)?;
+    let eq = solve_equilibrium(sc.closed_loop.game(), &NewtonOptions::default())
+        .map_err(|e| bad_input(anyhow::Error::new(e)))?;
+    let r = simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).map_err(|e| Failure {
+        code: 1,
+        error: e.into(),
+    })?;
+    let rel = r.relative_distance();
+    Ok((
+        metrics::settling_time(&r.times, &rel, crate::output::SETTLING_TOLERANCE),
+        metrics::convergence_rate(&r.times, &r.distance),
+        r.stats.steps,
+    ))
+}
+
+fn describe(c: &Candidate) -> String {
+    let g = c.gains;
+    let mut s = format!(
+        "ε = {:.4}, α1 = {:.4}, α2 = {:.4}, α3 = {:.4}",
+        g.eps, g.alpha1, g.alpha2, g.alpha3
+    );
+    if let Some(mu) = g.mu {
+        s.push_str(&format!(", μ = {mu:.5}"));
+    }
+    let rate = c.predicted_rate.map_or("?".into(), |r| format!("{r:.5}/s"));
+    let cert = match c.certificate_margin {
+        Some(m) if m > 0.0 => format!("certificate holds (min ρ = {m:.3e})"),
+        Some(m) => format!("certificate fails (min ρ = {m:.3e})"),
+        None => "no certificate".into(),
+    };
+    format!("{s}\n      predicted local rate {rate}; {cert}")
+}
+
+/// Runs the command.
+pub fn run(args: &Args<'_>) -> Result<(), Failure> {
+    let goal = match args.goal {
+        "rate" => Goal::Rate,
+        "certificate" => Goal::Certificate,
+        other => {
+            return Err(bad_input(anyhow::anyhow!(
+                "--goal {other}: expected rate or certificate"
+            )));
+        }
+    };
+    if args.budget < 2 {
+        return Err(bad_input(anyhow::anyhow!(
+            "--budget {}: must be at least 2",
+            args.budget
+        )));
+    }
+    let spec = nashflow::scenario::load(args.path, args.overrides).map_err(bad_input)?;
+    let bounds = parse_bounds(args.bounds, &TunedGains::of(&spec))?;
+    let tuned = tune(&spec, args.path, &bounds, goal, args.budget).map_err(bad_input)?;
+    let name = spec.scenario.name.clone();
+    println!(
+        "Tuning {name} for {} over {} candidates",
+        args.goal, tuned.evaluated
+    );
+    for (g, b) in GAINS.iter().zip(&bounds.0) {
+        println!("  {g} in [{}, {}]", b.0, b.1);
+    }
+    println!("  scenario's gains: {}", describe(&tuned.original));
+    println!("  tuned gains:      {}", describe(&tuned.best));
+    if goal == Goal::Certificate && !tuned.certificate_found {
+        println!(
+            "  no gains within the bounds satisfy the sufficient conditions; the best margin is shown"
+        );
+    }
+    let mut out_spec = tuned.best.gains.apply(&spec);
+    out_spec.scenario.name = format!("{name}-tuned");
+    out_spec.scenario.description = Some(format!(
+        "{} — gains tuned by `nashflow tune --goal {}`",
+        spec.scenario.description.clone().unwrap_or_default(),
+        args.goal
+    ));
+    let resolved = Scenario::build(out_spec, args.path).map_err(bad_input)?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("out").join(format!("{name}-tuned.toml")));
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| Failure {
+            code: 1,
+            error: e.into(),
+        })?;
+    }
+    crate::output::write_atomic(&out, resolved.resolved_toml().as_bytes())
+        .map_err(|error| Failure { code: 1, error })?;
+    if args.simulate {
+        let (s0, r0, n0) = measure(&spec, args.path)?;
+        let (s1, r1, n1) = measure(&resolved.resolved, args.path)?;
+        let rate = |v: Option<f64>| v.map_or("?".into(), |v| format!("{v:.5}/s"));
+        let settle =
+            |v: Option<f64>| v.map_or("never (within t_end)".into(), |v| format!("{v:.4} s"));
+        println!(
+            "  measured: scenario's gains rate {}, settling {} ({n0} steps)",
+            rate(r0),
+            settle(s0)
+        );
+        println!(
+            "            tuned gains      rate {}, settling {} ({n1} steps)",
+            rate(r1),
+            settle(s1)
+        );
+    }
+    println!("Tuned scenario: {}", out.display());
+    Ok(())
+}
