@@ -3,6 +3,10 @@
 /// (file name, contents) of every shipped scenario.
 pub const EXAMPLES: &[(&str, &str)] = &[
     (
+        "formula-quartic-n3.toml",
+        include_str!("../../../scenarios/formula-quartic-n3.toml"),
+    ),
+    (
         "paper-example1-state.toml",
         include_str!("../../../scenarios/paper-example1-state.toml"),
     ),

@@ -440,3 +440,73 @@ fn check_reports_a_disconnected_graph_and_tune_writes_a_scenario() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("LO:HI"));
 }
+
+/// Each kind of formula error exits 2 and points at file:line:column with the span underlined.
+#[test]
+fn formula_diagnostics_point_into_the_file() {
+    let base = std::fs::read_to_string(repo().join("scenarios/formula-quartic-n3.toml")).unwrap();
+    let cost = r#"cost = "x^4/4 + x^2 + c*x*(sum(j, x_j) - x) + a*x""#;
+    assert!(base.contains(cost));
+    let line = base.lines().position(|l| l.starts_with("cost = ")).unwrap() + 1;
+    let cases: Vec<(&str, String, Vec<String>)> = vec![
+        (
+            "parse error",
+            base.replace(cost, r#"cost = "x^4/4 + * x""#),
+            vec![format!("s.toml:{line}:17"), "expected a number".into()],
+        ),
+        (
+            "unknown variable",
+            base.replace(cost, r#"cost = "x^2 + q*x""#),
+            vec![format!("s.toml:{line}:15"), "unknown name `q`".into()],
+        ),
+        (
+            "unknown function",
+            base.replace(cost, r#"cost = "x^2 + erf(x)""#),
+            vec![format!("s.toml:{line}:15"), "unknown function `erf`".into()],
+        ),
+        (
+            "wrong arity",
+            base.replace(cost, r#"cost = "x^2 + max(x)""#),
+            vec![
+                format!("s.toml:{line}:15"),
+                "`max` takes 2 arguments, got 1".into(),
+            ],
+        ),
+        (
+            "per-player array of the wrong length",
+            base.replace("a = [1.0, -2.0, 0.5]", "a = [1.0, -2.0]"),
+            vec![
+                "`game.params.a`".into(),
+                "has 2 values, expected one per player (3)".into(),
+            ],
+        ),
+        (
+            "NaN at the initial state",
+            base.replace(cost, r#"cost = "x^2 + log(x - 5)""#),
+            vec![format!("s.toml:{line}:9"), "at the initial state".into()],
+        ),
+    ];
+    for (what, text, needles) in cases {
+        let (o, _d) = run_text(&text, &[]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{what}: {err}");
+        for n in needles {
+            assert!(err.contains(&n), "{what}: lacks {n:?} in\n{err}");
+        }
+        assert!(
+            err.contains('^') || err.contains('┬') || err.contains('─'),
+            "{what}: no underline\n{err}"
+        );
+    }
+    // several errors, in the game and in the dynamics, are reported together
+    let text = base
+        .replace(cost, r#"cost = "x^2 + q*x + erf(x)""#)
+        .replace("w = [0.1, 0.2, 0.3]", "w = [0.1]");
+    let (o, _d) = run_text(&text, &[]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        err.contains("`q`") && err.contains("`erf`") && err.contains("dynamics.unknown.w"),
+        "{err}"
+    );
+}

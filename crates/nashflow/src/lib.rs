@@ -29,6 +29,7 @@ pub mod check;
 pub mod closed_loop;
 pub mod control;
 pub mod dynamics;
+pub mod expr;
 pub mod game;
 pub mod graph;
 pub mod scenario;

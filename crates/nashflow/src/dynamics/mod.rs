@@ -4,9 +4,11 @@
 //! controller never reads (the closed loop hands the controller only measured states).
 //! A player's physical state is laid out as n blocks of m values: x_i, x_i^(1), …, x_i^(n−1).
 
+mod expr;
 mod integrator;
 mod vehicle;
 
+pub use expr::ExprDynamics;
 pub use integrator::Integrator;
 pub use vehicle::{DragLaw, VehicleParams, Vehicles};
 

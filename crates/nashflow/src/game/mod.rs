@@ -9,11 +9,13 @@
 //! F(x).
 
 mod equilibrium;
+mod expr;
 mod formation;
 mod market;
 mod quadratic;
 
 pub use equilibrium::{Equilibrium, EquilibriumError, NewtonOptions, solve_equilibrium};
+pub use expr::ExprGame;
 pub use formation::FormationGame;
 pub use market::{MarketCosts, MarketGame, MarketPrice};
 pub use quadratic::QuadraticGame;

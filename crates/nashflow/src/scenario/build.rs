@@ -1,6 +1,7 @@
 //! Validation and assembly of a parsed scenario.
 
 use super::ScenarioError;
+use super::formulas;
 use super::spec::*;
 use crate::closed_loop::ClosedLoop;
 use crate::control::{Gains, HurwitzPolynomial, StateLaw};
@@ -124,12 +125,81 @@ impl Scenario {
         let graph = build_graph(&cx, &resolved.graph, n)?;
         let connectivity = graph.check_strongly_connected().err();
 
+        // game
+        let game = match build_game(&cx, &mut resolved.game, n, resolved.source.as_ref()) {
+            Ok(game) => game,
+            Err(ScenarioError::Formula {
+                origin,
+                mut diagnostics,
+            }) => {
+                // report the drift's formula errors too, all together
+                if let (
+                    GameSpec::Expr { dim, .. },
+                    DynamicsSpec::Expr {
+                        order,
+                        params,
+                        unknown,
+                        drift,
+                    },
+                ) = (&resolved.game, &resolved.dynamics)
+                    && let Ok(order) = cx.count("dynamics.order", *order, 1, 64)
+                {
+                    let origin = formulas::Origin {
+                        file,
+                        source: resolved.source.as_ref(),
+                        players: n,
+                        dim: dim.unwrap_or(1).clamp(1, 1024) as usize,
+                    };
+                    if let Err(ScenarioError::Formula {
+                        diagnostics: more, ..
+                    }) = formulas::expr_dynamics(
+                        &origin,
+                        order,
+                        params.as_ref(),
+                        unknown.as_ref(),
+                        drift,
+                    ) {
+                        diagnostics.extend(more);
+                    }
+                }
+                return Err(ScenarioError::Formula {
+                    origin,
+                    diagnostics,
+                });
+            }
+            Err(e) => return Err(e),
+        };
+        let m = game.dim();
         // dynamics (its order sizes the rest)
         let (dynamics, order): (Box<dyn PlayerDynamics>, usize) = match &mut resolved.dynamics {
             DynamicsSpec::Integrator { order } => {
                 let order = cx.count("dynamics.order", *order, 1, 64)?;
                 (
                     Box::new(dynamics::Integrator::new(order).expect("order ≥ 1")),
+                    order,
+                )
+            }
+            DynamicsSpec::Expr {
+                order,
+                params,
+                unknown,
+                drift,
+            } => {
+                let order = cx.count("dynamics.order", *order, 1, 64)?;
+                let origin = formulas::Origin {
+                    file,
+                    source: resolved.source.as_ref(),
+                    players: n,
+                    dim: m,
+                };
+                (
+                    formulas::expr_dynamics(
+                        &origin,
+                        order,
+                        params.as_ref(),
+                        unknown.as_ref(),
+                        drift,
+                    )?,
                     order,
                 )
             }
@@ -179,9 +249,6 @@ impl Scenario {
             }
         };
 
-        // game
-        let game = build_game(&cx, &mut resolved.game, n)?;
-        let m = game.dim();
         let states = (n as u64) * (n as u64 + order as u64 + 1) * m as u64;
         if states > MAX_STATES {
             return Err(cx.err(
@@ -271,6 +338,20 @@ impl Scenario {
         }
 
         let initial = build_initial(&cx, &mut resolved.initial, &closed_loop)?;
+        let game_key = match &resolved.game {
+            GameSpec::Expr { cost: Some(_), .. } => Some("game.cost"),
+            GameSpec::Expr { .. } => Some("game.costs"),
+            _ => None,
+        };
+        let drift = matches!(resolved.dynamics, DynamicsSpec::Expr { .. });
+        formulas::check_initial_values(
+            file,
+            resolved.source.as_ref(),
+            &closed_loop,
+            &initial,
+            game_key,
+            drift,
+        )?;
         let sim = build_simulation(&cx, &mut resolved.simulation, &closed_loop, &initial)?;
         Ok((
             Scenario {
@@ -349,11 +430,17 @@ fn build_graph(cx: &Ctx<'_>, spec: &GraphSpec, n: usize) -> Result<Digraph, Scen
     }
 }
 
-fn build_game(cx: &Ctx<'_>, spec: &mut GameSpec, n: usize) -> Result<Box<dyn Game>, ScenarioError> {
+fn build_game(
+    cx: &Ctx<'_>,
+    spec: &mut GameSpec,
+    n: usize,
+    source: Option<&Source>,
+) -> Result<Box<dyn Game>, ScenarioError> {
     let players = match spec {
         GameSpec::Market { players, .. }
         | GameSpec::Quadratic { players, .. }
-        | GameSpec::Formation { players, .. } => *players,
+        | GameSpec::Formation { players, .. }
+        | GameSpec::Expr { players, .. } => *players,
     };
     if players != n as i64 {
         return Err(cx.err(
@@ -410,6 +497,23 @@ fn build_game(cx: &Ctx<'_>, spec: &mut GameSpec, n: usize) -> Result<Box<dyn Gam
                 ));
             }
             Box::new(game::QuadraticGame::new(m, q_mat, q).map_err(game_err)?)
+        }
+        GameSpec::Expr {
+            dim,
+            params,
+            cost,
+            costs,
+            ..
+        } => {
+            let m = cx.count("game.dim", dim.unwrap_or(1), 1, 1024)?;
+            *dim = Some(m as i64);
+            let origin = formulas::Origin {
+                file: cx.file,
+                source,
+                players: n,
+                dim: m,
+            };
+            formulas::expr_game(&origin, params.as_ref(), cost.as_ref(), costs.as_ref())?
         }
         GameSpec::Formation { dim, offsets, .. } => {
             let rows = offsets.len();

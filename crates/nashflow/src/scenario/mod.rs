@@ -10,6 +10,7 @@
 //! Errors carry the file and the dotted key (1-based entries, e.g. `initial.x[3]`).
 
 mod build;
+mod formulas;
 pub mod spec;
 
 pub use build::Scenario;
@@ -46,6 +47,14 @@ pub enum ScenarioError {
         /// What is wrong.
         message: String,
     },
+    /// Errors inside formulas (or their parameters), each at a place in the scenario text.
+    #[error("{}", render_diagnostics(origin, diagnostics))]
+    Formula {
+        /// The text the spans point into.
+        origin: spec::Source,
+        /// Every error found, in order.
+        diagnostics: Vec<Diagnostic>,
+    },
     /// A malformed `--set`.
     #[error("--set {argument}: {message}")]
     Override {
@@ -54,6 +63,36 @@ pub enum ScenarioError {
         /// What is wrong.
         message: String,
     },
+}
+
+/// One error at a byte span of a scenario's text.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Diagnostic {
+    /// The dotted key, e.g. `game.cost`.
+    pub key: String,
+    /// Byte range in the scenario text.
+    pub span: std::ops::Range<usize>,
+    /// What is wrong.
+    pub message: String,
+}
+
+/// 1-based line and column (in characters) of byte `offset` of `text`.
+pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, col)
+}
+
+fn render_diagnostics(source: &spec::Source, diagnostics: &[Diagnostic]) -> String {
+    diagnostics
+        .iter()
+        .map(|d| {
+            let (line, col) = line_column(&source.text, d.span.start);
+            format!("{}:{line}:{col}: `{}`: {}", source.name, d.key, d.message)
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 /// Reads and parses a scenario file, applying `overrides` (`KEY=VALUE`, dotted keys).
@@ -74,9 +113,14 @@ pub fn parse(text: &str, file: &Path, overrides: &[String]) -> Result<ScenarioFi
     // Parse the text as written first, so that errors point into the file.
     let mut table: toml::Table = toml::from_str(text).map_err(|e| parse_err(e, ""))?;
     let direct: Result<ScenarioFile, _> = toml::from_str(text);
+    let name = file.display().to_string();
     if overrides.is_empty() {
-        let spec = direct.map_err(|e| parse_err(e, ""))?;
+        let mut spec = direct.map_err(|e| parse_err(e, ""))?;
         reject_non_finite(&toml::Value::Table(table), "", file)?;
+        spec.source = Some(spec::Source {
+            name,
+            text: text.into(),
+        });
         return Ok(spec);
     }
     for arg in overrides {
@@ -87,8 +131,13 @@ pub fn parse(text: &str, file: &Path, overrides: &[String]) -> Result<ScenarioFi
         file: file.to_owned(),
         message: e.to_string(),
     })?;
-    toml::from_str(&merged)
-        .map_err(|e| parse_err(e, "\n(in the scenario after applying --set overrides)"))
+    let mut spec: ScenarioFile = toml::from_str(&merged)
+        .map_err(|e| parse_err(e, "\n(in the scenario after applying --set overrides)"))?;
+    spec.source = Some(spec::Source {
+        name: format!("{name} (after --set overrides)"),
+        text: merged.into(),
+    });
+    Ok(spec)
 }
 
 /// Applies one `KEY=VALUE`: VALUE is a TOML value (`10`, `1e-6`, `"bdf"`, `[1, 2]`), or a bare

@@ -3,6 +3,7 @@
 //! serialise the resolved scenario.
 
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
 /// A whole scenario file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -22,6 +23,38 @@ pub struct ScenarioFile {
     pub initial: InitialSpec,
     /// `[simulation]`.
     pub simulation: SimulationSpec,
+    /// The TOML text this was parsed from (for diagnostics that point into it), and its label.
+    #[serde(skip)]
+    pub source: Option<Source>,
+}
+
+/// The text a scenario was parsed from, for diagnostics with line and column.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Source {
+    /// How to call it in messages, e.g. the file name.
+    pub name: String,
+    /// The text.
+    pub text: std::sync::Arc<str>,
+}
+
+/// A parameter of a formula: one value for every player, or one per player.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum ParamSpec {
+    /// The same value for everyone.
+    Scalar(f64),
+    /// One value per player.
+    PerPlayer(Vec<f64>),
+}
+
+/// One formula, or one per component / player.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum FormulaSpec {
+    /// A single formula.
+    One(String),
+    /// A list of formulas.
+    Many(Vec<String>),
 }
 
 /// `[scenario]`: name (used for the output folder) and description.
@@ -109,6 +142,23 @@ pub enum GameSpec {
         /// q_1..q_N, each of length Nm.
         q: Vec<Vec<f64>>,
     },
+    /// Costs written as formulas (see `crate::expr`).
+    Expr {
+        /// N.
+        players: i64,
+        /// m (default 1).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        dim: Option<i64>,
+        /// Named parameters: a scalar, or one value per player.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        params: Option<BTreeMap<String, ParamSpec>>,
+        /// One cost formula for every player.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        cost: Option<String>,
+        /// One cost formula per player.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        costs: Option<Vec<String>>,
+    },
     /// J_i = 1/(2N)‖x_i − 2 d_i‖² + (1/N) x_iᵀ Σ_j x_j.
     Formation {
         /// N.
@@ -151,6 +201,19 @@ pub enum DynamicsSpec {
     Integrator {
         /// n ≥ 1.
         order: i64,
+    },
+    /// A drift written as formulas: x^(n) = f(x, x1, …, t) + u.
+    Expr {
+        /// n ≥ 1.
+        order: i64,
+        /// Named parameters: a scalar, or one value per player.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        params: Option<BTreeMap<String, ParamSpec>>,
+        /// The paper's unknown w_i: the plant has them, the controller never reads them.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        unknown: Option<BTreeMap<String, ParamSpec>>,
+        /// The drift: one formula (m = 1) or one per component.
+        drift: FormulaSpec,
     },
     /// Example 1's vehicles: ṗ = v, v̇ = −(ρ A C_d/2m)·drag(v) − d_m/m + u, per axis.
     Vehicle {
