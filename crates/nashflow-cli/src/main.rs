@@ -12,9 +12,11 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use nashflow::game::{NewtonOptions, solve_equilibrium};
 use nashflow::scenario::Scenario;
-use nashflow::sim::simulate;
+use nashflow::sim::{simulate, simulate_until};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, OnceLock};
 
 /// Distributed Nash-equilibrium seeking for high-order nonlinear players over
 /// weight-unbalanced digraphs (Deng & Luo).
@@ -40,6 +42,9 @@ enum Command {
         /// Do not draw the figures.
         #[arg(long)]
         no_plots: bool,
+        /// Overwrite an existing, non-empty output folder.
+        #[arg(long)]
+        force: bool,
     },
     /// Run several scenarios and overlay their distance-to-NE curves (compare.png/.svg) with a
     /// table of settling time, rate, steps and wall time.
@@ -50,6 +55,9 @@ enum Command {
         /// Output folder (default: out/compare/).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Overwrite an existing, non-empty output folder.
+        #[arg(long)]
+        force: bool,
         /// Override a key in every scenario (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
@@ -186,12 +194,14 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             out,
             overrides,
             no_plots,
-        } => run(&scenario, out, &overrides, !no_plots),
+            force,
+        } => run(&scenario, out, &overrides, !no_plots, force),
         Command::Compare {
             scenarios,
             out,
             overrides,
-        } => compare(&scenarios, out, &overrides),
+            force,
+        } => compare(&scenarios, out, &overrides, force),
         Command::Equilibrium {
             scenario,
             overrides,
@@ -338,17 +348,42 @@ struct Executed {
     result: nashflow::sim::SimResult,
 }
 
-fn execute(path: &Path, overrides: &[String]) -> Result<Executed, Failure> {
-    let scenario = load(path, overrides)?;
+/// Set by SIGINT/SIGTERM: the run stops at its next step and keeps what it computed.
+fn interrupt_flag() -> &'static Arc<AtomicBool> {
+    static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
+    FLAG.get_or_init(|| {
+        let flag = Arc::new(AtomicBool::new(false));
+        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+            // registration only fails for forbidden signals; these two are allowed
+            let _ = signal_hook::flag::register(sig, Arc::clone(&flag));
+        }
+        flag
+    })
+}
+
+/// Refuses to write into an existing, non-empty folder unless `force`.
+fn check_out_dir(out: &Path, force: bool) -> Result<(), Failure> {
+    let non_empty = std::fs::read_dir(out).is_ok_and(|mut d| d.next().is_some());
+    if non_empty && !force {
+        return Err(bad_input(anyhow::anyhow!(
+            "output folder {} already exists and is not empty: pass --force to overwrite it, or --out DIR",
+            out.display()
+        )));
+    }
+    Ok(())
+}
+
+fn execute(scenario: Scenario, path: &Path) -> Result<Executed, Failure> {
     let eq =
         solve_equilibrium(scenario.closed_loop.game(), &NewtonOptions::default()).map_err(|e| {
             bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display())))
         })?;
-    let result = simulate(
+    let result = simulate_until(
         &scenario.closed_loop,
         &scenario.initial,
         &eq.x,
         &scenario.sim,
+        interrupt_flag(),
     )
     .map_err(|e| Failure {
         code: 1,
@@ -366,13 +401,16 @@ fn run(
     out: Option<PathBuf>,
     overrides: &[String],
     plots: bool,
+    force: bool,
 ) -> Result<(), Failure> {
+    let scenario = load(path, overrides)?;
+    let out = out.unwrap_or_else(|| Path::new("out").join(&scenario.resolved.scenario.name));
+    check_out_dir(&out, force)?;
     let Executed {
         scenario,
         eq,
         result,
-    } = execute(path, overrides)?;
-    let out = out.unwrap_or_else(|| Path::new("out").join(&scenario.resolved.scenario.name));
+    } = execute(scenario, path)?;
     let summary = output::Summary::new(&scenario, &eq, &result);
     let write_failed = |error| Failure { code: 1, error };
     output::write_all(&out, &scenario, &summary, &result)
@@ -385,17 +423,21 @@ fn run(
     }
     println!("{}", summary.paragraph(&out));
     if result.stop.is_finished() {
-        Ok(())
-    } else {
-        Err(Failure {
-            code: 1,
-            error: anyhow::anyhow!(
-                "the run stopped early: {} (partial results written to {})",
-                result.stop,
-                out.display()
-            ),
-        })
+        return Ok(());
     }
+    let hint = result
+        .stop
+        .hint(result.method)
+        .map_or(String::new(), |h| format!("\nhint: {h}"));
+    let interrupted = matches!(result.stop, nashflow::sim::StopReason::Interrupted { .. });
+    Err(Failure {
+        code: if interrupted { 130 } else { 1 },
+        error: anyhow::anyhow!(
+            "the run stopped early: {} (partial results written to {}){hint}",
+            result.stop,
+            out.display()
+        ),
+    })
 }
 
 /// The figure inputs of a run, with the scenario's axis labels.
@@ -432,12 +474,18 @@ fn run_series<'a>(
     }
 }
 
-fn compare(paths: &[PathBuf], out: Option<PathBuf>, overrides: &[String]) -> Result<(), Failure> {
+fn compare(
+    paths: &[PathBuf],
+    out: Option<PathBuf>,
+    overrides: &[String],
+    force: bool,
+) -> Result<(), Failure> {
+    let out = out.unwrap_or_else(|| Path::new("out").join("compare"));
+    check_out_dir(&out, force)?;
     let runs = paths
         .iter()
-        .map(|p| execute(p, overrides))
+        .map(|p| execute(load(p, overrides)?, p))
         .collect::<Result<Vec<_>, _>>()?;
-    let out = out.unwrap_or_else(|| Path::new("out").join("compare"));
     let write_failed = |error| Failure { code: 1, error };
     std::fs::create_dir_all(&out)
         .with_context(|| format!("creating {}", out.display()))

@@ -70,6 +70,9 @@ pub struct Summary {
     settling_time: Option<f64>,
     convergence_rate: Option<f64>,
     stop_reason: String,
+    stop_kind: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    hint: Option<String>,
     gains: Gains,
     solver: Solver,
 }
@@ -143,6 +146,8 @@ impl Summary {
             settling_time,
             convergence_rate: metrics::convergence_rate(&result.times, &result.distance),
             stop_reason: result.stop.to_string(),
+            stop_kind: result.stop.kind().into(),
+            hint: result.stop.hint(result.method),
             gains: Gains {
                 alpha1: g.alpha1,
                 alpha2: g.alpha2,

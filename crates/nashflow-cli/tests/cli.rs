@@ -510,3 +510,177 @@ fn formula_diagnostics_point_into_the_file() {
         "{err}"
     );
 }
+
+/// The hostile-input corpus: every file exits with its expected code and message and none
+/// panics (exit 101). The expectation is in the file's first two comment lines.
+#[test]
+fn bad_scenario_corpus() {
+    let dir = repo().join("tests/bad-scenarios");
+    let mut count = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let bytes = std::fs::read(&path).unwrap();
+        let head = String::from_utf8_lossy(&bytes);
+        let mut lines = head.lines();
+        let code: i32 = lines
+            .next()
+            .unwrap()
+            .trim_start_matches("# expect-exit:")
+            .trim()
+            .parse()
+            .unwrap();
+        let fragment = lines
+            .next()
+            .unwrap()
+            .trim_start_matches("# expect-message:")
+            .trim()
+            .to_string();
+        let out = tempfile::tempdir().unwrap();
+        let o = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+            .args(["run", path.to_str().unwrap(), "--no-plots", "--out"])
+            .arg(out.path().join("o"))
+            .output()
+            .unwrap();
+        let err = stderr(&o);
+        assert_ne!(
+            o.status.code(),
+            Some(101),
+            "{}: panicked\n{err}",
+            path.display()
+        );
+        assert_eq!(
+            o.status.code(),
+            Some(code),
+            "{}: exit {:?}\n{err}",
+            path.display(),
+            o.status.code()
+        );
+        assert!(
+            err.contains(&fragment),
+            "{}: message lacks {fragment:?}\n{err}",
+            path.display()
+        );
+        count += 1;
+    }
+    assert!(count >= 40, "only {count} bad scenarios");
+}
+
+fn summary_of(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("out/summary.json")).unwrap()).unwrap()
+}
+
+fn csv_rows(dir: &Path) -> usize {
+    std::fs::read_to_string(dir.join("out/trajectory.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1
+}
+
+#[test]
+fn divergence_stops_with_a_reason_a_hint_and_partial_files() {
+    // ε = 2 makes Example 2's closed loop unstable
+    let (o, d) = run_text(&example2(), &["--no-plots", "--set", "algorithm.eps=2"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("diverged at t =") && err.contains("hint:") && err.contains("nashflow check"),
+        "{err}"
+    );
+    let s = summary_of(d.path());
+    assert_eq!(s["stop_kind"], "diverged");
+    assert_eq!(s["converged"], false);
+    let rows = csv_rows(d.path());
+    assert!((2..2001).contains(&rows), "{rows} rows kept");
+}
+
+#[test]
+fn collapsing_step_size_stops_with_its_reason() {
+    // a drift that blows up at t = 3: x''' = 1/(3 − t)²
+    let text = std::fs::read_to_string(repo().join("scenarios/formula-quartic-n3.toml"))
+        .unwrap()
+        .replace(
+            r#"drift = "-sin(x) + w*x1 - b*x2""#,
+            r#"drift = "1/(3 - t)^2""#,
+        );
+    let (o, d) = run_text(
+        &text,
+        &["--no-plots", "--set", "simulation.divergence_bound=1e300"],
+    );
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("step size collapsed"), "{err}");
+    let s = summary_of(d.path());
+    assert_eq!(s["stop_kind"], "step_size_too_small");
+    assert!(s["final"]["t"].as_f64().unwrap() < 3.0);
+    assert!(csv_rows(d.path()) >= 2);
+}
+
+#[test]
+fn sigint_stops_at_the_next_step_keeps_partial_results_and_exits_130() {
+    let dir = tempfile::tempdir().unwrap();
+    // a long explicit run: Example 2 with tsit45 over a long horizon takes seconds
+    std::fs::write(dir.path().join("s.toml"), example2()).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        .args(["run", "s.toml", "--out", "out", "--no-plots"])
+        .args([
+            "--set",
+            "simulation.solver=tsit45",
+            "--set",
+            "simulation.t_end=200000",
+        ])
+        .args(["--set", "simulation.samples=200001"])
+        .current_dir(dir.path())
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let killed = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let o = child.wait_with_output().unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(err.contains("interrupted at t ="), "{err}");
+    let s = summary_of(dir.path());
+    assert_eq!(s["stop_kind"], "interrupted");
+    let rows = csv_rows(dir.path());
+    assert!((1..200001).contains(&rows), "{rows} rows");
+}
+
+#[test]
+fn an_existing_output_folder_is_not_overwritten_without_force() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("s.toml"), example2()).unwrap();
+    let args = [
+        "run",
+        "s.toml",
+        "--out",
+        "out",
+        "--no-plots",
+        "--set",
+        "simulation.t_end=5",
+    ];
+    assert!(nashflow(&args, dir.path()).status.success());
+    let before = std::fs::read_to_string(dir.path().join("out/summary.json")).unwrap();
+    let o = nashflow(&args, dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("out/summary.json")).unwrap(),
+        before
+    );
+    let mut forced = args.to_vec();
+    forced.push("--force");
+    assert!(nashflow(&forced, dir.path()).status.success());
+    // no temporary files are left behind
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path().join("out"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.contains(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}

@@ -142,6 +142,7 @@ pub fn main() {
             atol: vec![1e-11],
             max_steps: 1_000_000,
         },
+        divergence_bound: 1e12,
     };
     let run = simulate(&cl, &x0, &eq.x, &config).expect("solver set up");
     let last = run.times.len() - 1;

@@ -12,9 +12,9 @@ use crate::sim::SimConfig;
 use crate::solve::{self, Method, SolverConfig};
 use std::path::{Path, PathBuf};
 
-/// Upper bound on the closed-loop state length (N·n·m + N·m + N²·m): about 800 MB of f64 per
+/// Upper bound on the closed-loop state length (N·n·m + N·m + N²·m): 160 MB of f64 per
 /// copy of the state. Larger scenarios are refused before anything is allocated.
-pub const MAX_STATES: u64 = 100_000_000;
+pub const MAX_STATES: u64 = 20_000_000;
 
 /// The closed loop as scenarios build it (dynamic game and dynamics).
 pub type DynClosedLoop = ClosedLoop<Box<dyn Game>, Box<dyn PlayerDynamics>>;
@@ -643,6 +643,14 @@ fn build_simulation(
             .map_err(|e| cx.err("simulation.solver", e))?
     };
     spec.solver = Some(method.name().into());
+    let scale = initial.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+    let divergence_bound = *spec.divergence_bound.get_or_insert(1e10 * scale);
+    if divergence_bound <= 0.0 {
+        return Err(cx.err(
+            "simulation.divergence_bound",
+            format!("{divergence_bound} must be > 0"),
+        ));
+    }
     Ok(SimConfig {
         t_end: spec.t_end,
         samples,
@@ -652,5 +660,6 @@ fn build_simulation(
             atol: vec![atol],
             max_steps,
         },
+        divergence_bound,
     })
 }

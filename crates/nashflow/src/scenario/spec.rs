@@ -351,4 +351,8 @@ pub struct SimulationSpec {
     /// Cap on integrator steps, default 10 000 000.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_steps: Option<i64>,
+    /// The run stops as diverged when any state entry exceeds this in absolute value; default
+    /// 1e10 · max(1, max |initial state entry|).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub divergence_bound: Option<f64>,
 }

@@ -13,6 +13,7 @@ use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
 use crate::graph::Player;
 use crate::solve::{Method, SolveError, SolverConfig, SolverStats, with_integrator};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// What the simulation is asked to do.
@@ -24,6 +25,8 @@ pub struct SimConfig {
     pub samples: usize,
     /// Integration method and tolerances.
     pub solver: SolverConfig,
+    /// The run stops as diverged when any state entry exceeds this in absolute value.
+    pub divergence_bound: f64,
 }
 
 /// Why a run stopped.
@@ -37,6 +40,25 @@ pub enum StopReason {
         t: f64,
         /// What the integrator said.
         message: String,
+    },
+    /// The state grew past the divergence bound.
+    Diverged {
+        /// Time reached.
+        t: f64,
+        /// max |state entry| at that time.
+        norm: f64,
+    },
+    /// The step size collapsed.
+    StepSizeTooSmall {
+        /// Time reached.
+        t: f64,
+        /// The last step size.
+        h: f64,
+    },
+    /// The run was interrupted (Ctrl-C, SIGTERM) at the next step after the request.
+    Interrupted {
+        /// Time reached.
+        t: f64,
     },
     /// The state became NaN or infinite.
     NonFinite {
@@ -63,6 +85,50 @@ impl std::fmt::Display for StopReason {
             }
             StopReason::NonFinite { t, block } => {
                 write!(f, "state became non-finite at t = {t}: {block}")
+            }
+            StopReason::Diverged { t, norm } => {
+                write!(
+                    f,
+                    "diverged at t = {t}: max |state| = {norm:e} passed the divergence bound"
+                )
+            }
+            StopReason::StepSizeTooSmall { t, h } => {
+                write!(f, "step size collapsed to h = {h:e} at t = {t}")
+            }
+            StopReason::Interrupted { t } => write!(f, "interrupted at t = {t}"),
+        }
+    }
+}
+
+impl StopReason {
+    /// The kind, for scripts: `finished`, `solver_failed`, `diverged`, `step_size_too_small`,
+    /// `interrupted`, `non_finite`.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            StopReason::Finished => "finished",
+            StopReason::SolverFailed { .. } => "solver_failed",
+            StopReason::Diverged { .. } => "diverged",
+            StopReason::StepSizeTooSmall { .. } => "step_size_too_small",
+            StopReason::Interrupted { .. } => "interrupted",
+            StopReason::NonFinite { .. } => "non_finite",
+        }
+    }
+
+    /// A likely cause and what to try, for failures.
+    pub fn hint(&self, method: Method) -> Option<String> {
+        match self {
+            StopReason::Finished | StopReason::Interrupted { .. } => None,
+            StopReason::Diverged { .. } | StopReason::NonFinite { .. } => Some(
+                "the closed loop is unstable with these gains or this start: run `nashflow check` \
+                 (do the sufficient conditions hold? is the spectral abscissa negative?) or `nashflow tune`"
+                    .into(),
+            ),
+            StopReason::StepSizeTooSmall { .. } | StopReason::SolverFailed { .. } => {
+                Some(if method.is_stiff() {
+                    "the solution may blow up: check the gains with `nashflow check`, or loosen rtol/atol".into()
+                } else {
+                    "an explicit method on a stiff problem? try simulation.solver = \"bdf\" (or \"auto\")".into()
+                })
             }
         }
     }
@@ -124,6 +190,24 @@ pub fn simulate<G: Game, D: PlayerDynamics>(
     x_star: &[f64],
     config: &SimConfig,
 ) -> Result<SimResult, SolveError> {
+    simulate_until(
+        closed_loop,
+        initial,
+        x_star,
+        config,
+        &AtomicBool::new(false),
+    )
+}
+
+/// [`simulate`], stopping at the next step once `stop` is set (e.g. by a signal handler), with
+/// [`StopReason::Interrupted`] and everything recorded so far.
+pub fn simulate_until<G: Game, D: PlayerDynamics>(
+    closed_loop: &ClosedLoop<G, D>,
+    initial: &[f64],
+    x_star: &[f64],
+    config: &SimConfig,
+    stop: &AtomicBool,
+) -> Result<SimResult, SolveError> {
     let layout = *closed_loop.layout();
     let recorder = Recorder::new(layout, x_star, config.samples);
     let started = Instant::now();
@@ -143,12 +227,19 @@ pub fn simulate<G: Game, D: PlayerDynamics>(
                     return (failed(e), integ.stats(), last);
                 }
                 let t = integ.t();
+                if stop.load(Ordering::Relaxed) {
+                    return (StopReason::Interrupted { t }, integ.stats(), last);
+                }
                 if let Some(bad) = integ.state().iter().position(|v| !v.is_finite()) {
                     let stop = StopReason::NonFinite {
                         t,
                         block: layout.block_of(bad).to_string(),
                     };
                     return (stop, integ.stats(), last);
+                }
+                let norm = integ.state().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                if norm > config.divergence_bound {
+                    return (StopReason::Diverged { t, norm }, integ.stats(), last);
                 }
                 while next < config.samples && grid(next) <= t {
                     let tk = if next == config.samples - 1 {
@@ -179,6 +270,7 @@ pub fn simulate<G: Game, D: PlayerDynamics>(
 
 fn failed(e: SolveError) -> StopReason {
     match e {
+        SolveError::StepSizeTooSmall { t, h, .. } => StopReason::StepSizeTooSmall { t, h },
         SolveError::Step { t, message, .. } => StopReason::SolverFailed { t, message },
         SolveError::Setup { message, .. } => StopReason::SolverFailed { t: 0.0, message },
     }

@@ -128,7 +128,17 @@ pub enum SolveError {
         /// diffsol's message.
         message: String,
     },
-    /// A step failed (e.g. the step size collapsed).
+    /// The step size collapsed.
+    #[error("the {method} solver's step size collapsed to h = {h:e} at t = {t}")]
+    StepSizeTooSmall {
+        /// The method.
+        method: Method,
+        /// Time reached.
+        t: f64,
+        /// The last step size.
+        h: f64,
+    },
+    /// A step failed otherwise.
     #[error("the {method} solver failed at t = {t}: {message}")]
     Step {
         /// The method.
@@ -286,6 +296,13 @@ where
         match self.solver.step() {
             Ok(OdeSolverStopReason::InternalTimestep | OdeSolverStopReason::TstopReached) => Ok(()),
             Ok(OdeSolverStopReason::RootFound(..)) => Ok(()),
+            Err(diffsol::DiffsolError::OdeSolverError(
+                diffsol::error::OdeSolverError::StepSizeTooSmall { time },
+            )) => Err(SolveError::StepSizeTooSmall {
+                method: self.method,
+                t: time,
+                h: self.solver.state().h,
+            }),
             Err(e) => Err(SolveError::Step {
                 method: self.method,
                 t: self.t(),
