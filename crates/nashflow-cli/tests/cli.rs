@@ -621,7 +621,7 @@ fn sigint_stops_at_the_next_step_keeps_partial_results_and_exits_130() {
     let dir = tempfile::tempdir().unwrap();
     // a long explicit run: Example 2 with tsit45 over a long horizon takes seconds
     std::fs::write(dir.path().join("s.toml"), example2()).unwrap();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+    let child = Command::new(env!("CARGO_BIN_EXE_nashflow"))
         .args(["run", "s.toml", "--out", "out", "--no-plots"])
         .args([
             "--set",
