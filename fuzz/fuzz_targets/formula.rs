@@ -10,13 +10,21 @@ fuzz_target!(|data: &[u8]| {
         let names = ["a".to_string(), "c".to_string()];
         for ctx in [
             Context::Cost { players: 3, dim: 2 },
-            Context::Drift { players: 3, dim: 2, order: 3 },
+            Context::Drift {
+                players: 3,
+                dim: 2,
+                order: 3,
+            },
         ] {
             match compile(text, &ctx, &names) {
                 Ok(_) => {}
                 Err(errors) => {
                     for e in errors {
-                        assert!(e.span.start <= e.span.end && e.span.end <= text.len() + 1, "span {:?} outside input", e.span);
+                        assert!(
+                            e.span.start <= e.span.end && e.span.end <= text.len() + 1,
+                            "span {:?} outside input",
+                            e.span
+                        );
                     }
                 }
             }

@@ -307,3 +307,46 @@ fn quadratic_games_converge_to_their_closed_form_equilibrium() {
     }
     assert_eq!(cases.get(), 6);
 }
+
+#[test]
+fn random_digraphs_give_lemma_m_spectra_and_a_valid_q() {
+    runner(48)
+        .run(&digraph_strategy(2..9), |graph| {
+            let n = graph.players();
+            let (lap, adj) = (graph.laplacian(), graph.adjacency());
+            for j in 0..n {
+                // block j of L ⊗ I_N + M: L + diag(a_1j, …, a_Nj)
+                let mut h = lap.clone();
+                for i in 0..n {
+                    h[(i, i)] += adj[(i, j)];
+                }
+                // every player receives from someone on a ring, and some player pins j
+                let ev = nashflow::check::local::eigenvalues(&h).unwrap();
+                let min_re = ev.iter().map(|z| z.re).fold(f64::INFINITY, f64::min);
+                prop_assert!(min_re > 0.0, "block {j}: min Re λ = {min_re}");
+                let eye = DMatrix::identity(n, n);
+                let q = nashflow::check::lyapunov::solve(&h, &eye).unwrap();
+                prop_assert!(nashflow::check::lyapunov::residual(&h, &q, &eye) < 1e-10);
+                prop_assert!(
+                    q.symmetric_eigenvalues().min() > 0.0,
+                    "Q not positive definite"
+                );
+            }
+            Ok(())
+        })
+        .unwrap();
+}
+
+#[test]
+fn reference_ne_of_random_monotone_quadratic_games_zeroes_f() {
+    let strategy = (2usize..6, 1usize..3).prop_flat_map(|(n, m)| quadratic_strategy(n, m));
+    runner(32)
+        .run(&strategy, |game| {
+            let eq = solve_equilibrium(&game, &NewtonOptions::default()).unwrap();
+            let f = nashflow::game::pseudo_gradient(&game, &eq.x);
+            let norm = f.iter().map(|v| v * v).sum::<f64>().sqrt();
+            prop_assert!(norm < 1e-10, "‖F(x*)‖ = {norm}");
+            Ok(())
+        })
+        .unwrap();
+}
