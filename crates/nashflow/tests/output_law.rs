@@ -287,3 +287,51 @@ fn example1_forms_the_star_with_both_laws_and_both_drag_readings() {
         assert!(err <= 1e-3, "{file} ({drag}): formation error {err} m");
     }
 }
+
+/// A model whose drift is NaN for player 2 from the start: the run stops at t = 0 with a
+/// non-finite reason naming the block, and keeps the initial sample.
+#[test]
+fn a_non_finite_model_is_named() {
+    struct Broken;
+    impl nashflow::dynamics::PlayerDynamics for Broken {
+        fn order(&self) -> usize {
+            4
+        }
+        fn kind(&self) -> &'static str {
+            "broken"
+        }
+        fn drift_into(&self, p: Player, _t: f64, _s: &[f64], out: &mut [f64]) {
+            out.fill(if p.index() == 1 { f64::NAN } else { 0.0 });
+        }
+        fn drift_jvp_into(&self, _: Player, _: f64, _: &[f64], _: &[f64], out: &mut [f64]) {
+            out.fill(0.0);
+        }
+    }
+    let sc = shipped("paper-example2-state.toml", &["simulation.t_end=5"]);
+    let cl = nashflow::closed_loop::ClosedLoop::new(
+        sc.closed_loop.graph().clone(),
+        nashflow::game::MarketGame::new(
+            nashflow::game::MarketCosts {
+                a: vec![0.0; 6],
+                b: vec![1.0; 6],
+                c: vec![0.1; 6],
+            },
+            nashflow::game::MarketPrice { p0: 10.0, p1: 0.1 },
+            1,
+        )
+        .unwrap(),
+        Broken,
+        sc.closed_loop.law().clone(),
+    )
+    .unwrap();
+    let r = simulate(&cl, &sc.initial, &[0.0; 6], &sc.sim).unwrap();
+    match &r.stop {
+        nashflow::sim::StopReason::NonFinite { t, block } => {
+            assert_eq!(*t, 0.0);
+            assert!(block.contains("x_2^(3)"), "{block}");
+        }
+        other => panic!("expected NonFinite, got {other}"),
+    }
+    assert_eq!(r.times.len(), 1);
+    assert_eq!(r.stop.kind(), "non_finite");
+}

@@ -214,6 +214,18 @@ pub fn simulate_until<G: Game, D: PlayerDynamics>(
     let mut recorder = recorder;
     recorder.record(0.0, initial);
     let grid = |k: usize| config.t_end * k as f64 / (config.samples - 1) as f64;
+    // A right-hand side that is already non-finite at t = 0 (a model's NaN) would only show up
+    // as a collapsing step size later: name its block now.
+    let mut rate = vec![0.0; layout.len()];
+    closed_loop.rhs_into(0.0, initial, &mut rate);
+    if let Some(bad) = rate.iter().position(|v| !v.is_finite()) {
+        let stop = StopReason::NonFinite {
+            t: 0.0,
+            block: format!("the time derivative of the {}", layout.block_of(bad)),
+        };
+        let stats = SolverStats::default();
+        return Ok(recorder.finish(initial.to_vec(), stop, config.solver.method, stats, 0.0));
+    }
     let (stop, stats, final_state) =
         with_integrator(closed_loop, initial, &config.solver, |integ| {
             let mut buf = vec![0.0; layout.len()];
