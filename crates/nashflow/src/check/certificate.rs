@@ -73,20 +73,48 @@ impl CertificateInputs {
             .sum()
     }
 
+    /// The quantities both theorems use, named as in the formulas.
+    fn terms(&self) -> Terms {
+        Terms {
+            n: self.order as f64,
+            nn: self.players as f64,
+            a1: self.alpha1,
+            a2: self.alpha2,
+            a3: self.alpha3,
+            e: self.eps,
+            w: self.omega,
+            th: self.theta,
+            lx: self.l_x,
+            k1: self.k[0],
+            en1: self.eps.powi(self.order as i32 - 1),
+            en: self.eps.powi(self.order as i32),
+            s: self.s(),
+            pb: self.p_bar(),
+        }
+    }
+
     fn l_max(&self) -> f64 {
         self.l_derivatives.iter().copied().fold(self.l_x, f64::max)
     }
 
     /// ρ1..ρ4 of Theorem `lem.con1`.
     pub fn rho(&self) -> [f64; 4] {
-        let n = self.order as f64;
-        let (a1, a2, a3, e) = (self.alpha1, self.alpha2, self.alpha3, self.eps);
-        let (w, th, lx, k1) = (self.omega, self.theta, self.l_x, self.k[0]);
-        let en1 = e.powi(self.order as i32 - 1);
-        let en = e.powi(self.order as i32);
-        let s = self.s();
-        let pb = self.p_bar();
-        let nn = self.players as f64;
+        let Terms {
+            n,
+            nn,
+            a1,
+            a2,
+            a3,
+            e,
+            w,
+            th,
+            lx,
+            k1,
+            en1,
+            en,
+            s,
+            pb,
+        } = self.terms();
         [
             (k1 * w * a1 - k1 * k1 * a2 - lx * (2.0 * k1 + n) - k1 * s) / (2.0 * en1),
             (2.0 * en
@@ -109,14 +137,22 @@ impl CertificateInputs {
 
     /// ρ̂1..ρ̂5 of Theorem `Th.con2` for observer gain μ and R of the observer.
     pub fn rho_hat(&self, mu: f64, r: &DMatrix<f64>) -> [f64; 5] {
-        let n = self.order as f64;
-        let (a1, a2, a3, e) = (self.alpha1, self.alpha2, self.alpha3, self.eps);
-        let (w, th, lx, k1) = (self.omega, self.theta, self.l_x, self.k[0]);
-        let en1 = e.powi(self.order as i32 - 1);
-        let en = e.powi(self.order as i32);
-        let s = self.s();
-        let pb = self.p_bar();
-        let nn = self.players as f64;
+        let Terms {
+            n,
+            nn,
+            a1,
+            a2,
+            a3,
+            e,
+            w,
+            th,
+            lx,
+            k1,
+            en1,
+            en,
+            s,
+            pb,
+        } = self.terms();
         let mb = self.mu_bar(mu);
         let last = r.ncols() - 1;
         let r_bar = (0..r.nrows())
@@ -143,6 +179,24 @@ impl CertificateInputs {
         let en = self.eps.powi(self.order as i32);
         en1 < self.alpha2 && self.alpha2 < self.alpha1 && self.alpha1 < en
     }
+}
+
+/// n, N, α1, α2, α3, ε, ω, θ, l_x, k_1, ε^{n−1}, εⁿ, S and p̄.
+struct Terms {
+    n: f64,
+    nn: f64,
+    a1: f64,
+    a2: f64,
+    a3: f64,
+    e: f64,
+    w: f64,
+    th: f64,
+    lx: f64,
+    k1: f64,
+    en1: f64,
+    en: f64,
+    s: f64,
+    pb: f64,
 }
 
 /// B of the observer proof (ct.sys): first column −β_1..−β_n, I_{n−1} on the super-diagonal.

@@ -229,6 +229,20 @@ pub(super) struct Origin<'a> {
     pub dim: usize,
 }
 
+impl<'a> Origin<'a> {
+    /// The span index of the text and an empty report against it.
+    fn start(&self) -> (Spans<'a>, Report<'a>) {
+        (
+            Spans::new(self.source),
+            Report {
+                source: self.source,
+                file: self.file,
+                diagnostics: Vec::new(),
+            },
+        )
+    }
+}
+
 /// A formula game.
 pub(super) fn expr_game(
     origin: &Origin<'_>,
@@ -236,18 +250,8 @@ pub(super) fn expr_game(
     cost: Option<&String>,
     costs: Option<&Vec<String>>,
 ) -> Result<Box<dyn Game>, ScenarioError> {
-    let Origin {
-        file,
-        source,
-        players,
-        dim,
-    } = *origin;
-    let spans = Spans::new(source);
-    let mut report = Report {
-        source,
-        file,
-        diagnostics: Vec::new(),
-    };
+    let (players, dim) = (origin.players, origin.dim);
+    let (spans, mut report) = origin.start();
     let (names, values) = param_table(
         &mut report,
         &[("game.params", spans.doc.game.params.as_ref(), params)],
@@ -307,18 +311,8 @@ pub(super) fn expr_dynamics(
     unknown: Option<&BTreeMap<String, ParamSpec>>,
     drift: &FormulaSpec,
 ) -> Result<Box<dyn PlayerDynamics>, ScenarioError> {
-    let Origin {
-        file,
-        source,
-        players,
-        dim,
-    } = *origin;
-    let spans = Spans::new(source);
-    let mut report = Report {
-        source,
-        file,
-        diagnostics: Vec::new(),
-    };
+    let (players, dim) = (origin.players, origin.dim);
+    let (spans, mut report) = origin.start();
     let (names, values) = param_table(
         &mut report,
         &[
