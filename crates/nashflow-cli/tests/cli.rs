@@ -684,3 +684,44 @@ fn an_existing_output_folder_is_not_overwritten_without_force() {
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 }
+
+#[test]
+fn a_non_finite_state_derivative_stops_the_run_naming_the_block() {
+    // Q = 1e308·I overflows the gradient at x(0) = 10: the right-hand side is infinite at t = 0
+    let text = r#"
+[scenario]
+name = "overflow"
+[graph]
+nodes = 2
+edges = ["1->2", "2->1"]
+[game]
+kind = "quadratic"
+players = 2
+dim = 1
+Q = [[[1e308, 0.0], [0.0, 1.0]], [[1.0, 0.0], [0.0, 1.0]]]
+q = [[1.0, 0.0], [0.0, 1.0]]
+[dynamics]
+kind = "integrator"
+order = 2
+[algorithm]
+kind = "state"
+alpha1 = 1.0
+alpha2 = 1.0
+alpha3 = 1.0
+eps = 1.0
+[initial]
+x = [[10.0], [0.0]]
+[simulation]
+t_end = 1.0
+"#;
+    let (o, d) = run_text(text, &["--no-plots"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("non-finite") && err.contains("x_1^(1)"),
+        "{err}"
+    );
+    let s = summary_of(d.path());
+    assert_eq!(s["stop_kind"], "non_finite");
+    assert_eq!(csv_rows(d.path()), 1, "the initial sample is kept");
+}
