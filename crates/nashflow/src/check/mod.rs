@@ -377,111 +377,83 @@ pub fn check<G: Game, D: PlayerDynamics>(
             false,
         ));
     } else {
-        let a = law.polynomial().companion();
-        let minus_i = -DMatrix::<f64>::identity(order - 1, order - 1);
-        match lyapunov::solve(&a, &minus_i) {
-            Ok(p) => {
-                let res = lyapunov::residual(&a, &p, &minus_i);
-                p_residual = Some(res);
-                let pmin = p.symmetric_eigenvalues().min();
-                verdicts.push(item(
-                    "Lemma lem.cp: P > 0 with PA + AᵀP = −I",
-                    sign_verdict(pmin),
-                    Some(pmin),
-                    format!("λ_min(P) = {pmin:.6e}, residual {res:.1e}"),
-                    false,
-                ));
-                let (l_x, l_derivatives) = match &lip {
-                    Some(l) => (l.l_x, l.l_derivatives.clone()),
-                    None => (f64::NAN, vec![f64::NAN; order - 1]),
-                };
-                let inputs = CertificateInputs {
-                    order,
-                    players: n_players,
-                    k: k.clone(),
-                    alpha1: gains.alpha1,
-                    alpha2: gains.alpha2,
-                    alpha3: gains.alpha3,
-                    eps: gains.eps,
-                    omega,
-                    theta,
-                    l_x,
-                    l_derivatives,
-                    p,
-                };
-                p_bar = Some(inputs.p_bar());
-                let g = inputs.guideline();
-                guideline = Some(g);
-                let r4 = inputs.rho();
-                rho = Some(r4);
-                verdicts.push(certificate_item(
-                    "Theorem lem.con1: ρ1..ρ4 > 0",
-                    "ρ",
-                    &r4,
-                    mono.estimated,
-                ));
-                verdicts.push(item(
-                    "guideline ε^{n−1} < α2 < α1 < ε^n",
-                    if g { Verdict::Holds } else { Verdict::Fails },
-                    None,
-                    format!(
-                        "ε^{{n−1}} = {}, α2 = {}, α1 = {}, ε^n = {}",
-                        gains.eps.powi(order as i32 - 1),
-                        gains.alpha2,
-                        gains.alpha1,
-                        gains.eps.powi(order as i32)
-                    ),
-                    false,
-                ));
-                if let Some(obs) = cl.observer() {
-                    let beta: Vec<f64> = obs
-                        .polynomial()
-                        .coefficients()
-                        .iter()
-                        .rev()
-                        .copied()
-                        .collect();
-                    let b = observer_matrix(&beta);
-                    let minus_i = -DMatrix::<f64>::identity(order, order);
-                    match lyapunov::solve(&b, &minus_i) {
-                        Ok(r) => {
-                            let res = lyapunov::residual(&b, &r, &minus_i);
-                            r_residual = Some(res);
-                            let rmin = r.symmetric_eigenvalues().min();
-                            verdicts.push(item(
-                                "Lemma lem.cp: R > 0 with RB + BᵀR = −I (observer)",
-                                sign_verdict(rmin),
-                                Some(rmin),
-                                format!("λ_min(R) = {rmin:.6e}, residual {res:.1e}"),
-                                false,
-                            ));
-                            mu_bar = Some(inputs.mu_bar(obs.mu()));
-                            let r5 = inputs.rho_hat(obs.mu(), &r);
-                            rho_hat = Some(r5);
-                            verdicts.push(certificate_item(
-                                "Theorem Th.con2: ρ̂1..ρ̂5 > 0",
-                                "ρ̂",
-                                &r5,
-                                mono.estimated,
-                            ));
-                        }
-                        Err(e) => verdicts.push(item(
-                            "Lemma lem.cp: R > 0 with RB + BᵀR = −I (observer)",
-                            Verdict::Fails,
-                            None,
-                            e.to_string(),
-                            false,
-                        )),
-                    }
+        let (p_solution, p_item) = lyapunov_verdict(
+            "Lemma lem.cp: P > 0 with PA + AᵀP = −I",
+            "P",
+            &law.polynomial().companion(),
+        );
+        verdicts.push(p_item);
+        if let Some((p, res)) = p_solution {
+            p_residual = Some(res);
+            let (l_x, l_derivatives) = match &lip {
+                Some(l) => (l.l_x, l.l_derivatives.clone()),
+                None => (f64::NAN, vec![f64::NAN; order - 1]),
+            };
+            let inputs = CertificateInputs {
+                order,
+                players: n_players,
+                k: k.clone(),
+                alpha1: gains.alpha1,
+                alpha2: gains.alpha2,
+                alpha3: gains.alpha3,
+                eps: gains.eps,
+                omega,
+                theta,
+                l_x,
+                l_derivatives,
+                p,
+            };
+            p_bar = Some(inputs.p_bar());
+            let g = inputs.guideline();
+            guideline = Some(g);
+            let r4 = inputs.rho();
+            rho = Some(r4);
+            verdicts.push(certificate_item(
+                "Theorem lem.con1: ρ1..ρ4 > 0",
+                "ρ",
+                &r4,
+                mono.estimated,
+            ));
+            verdicts.push(item(
+                "guideline ε^{n−1} < α2 < α1 < ε^n",
+                if g { Verdict::Holds } else { Verdict::Fails },
+                None,
+                format!(
+                    "ε^{{n−1}} = {}, α2 = {}, α1 = {}, ε^n = {}",
+                    gains.eps.powi(order as i32 - 1),
+                    gains.alpha2,
+                    gains.alpha1,
+                    gains.eps.powi(order as i32)
+                ),
+                false,
+            ));
+            if let Some(obs) = cl.observer() {
+                let beta: Vec<f64> = obs
+                    .polynomial()
+                    .coefficients()
+                    .iter()
+                    .rev()
+                    .copied()
+                    .collect();
+                let (r_solution, r_item) = lyapunov_verdict(
+                    "Lemma lem.cp: R > 0 with RB + BᵀR = −I (observer)",
+                    "R",
+                    &observer_matrix(&beta),
+                );
+                verdicts.push(r_item);
+                if let Some((r, res)) = r_solution {
+                    r_residual = Some(res);
+                    mu_bar = Some(inputs.mu_bar(obs.mu()));
+                    let r5 = inputs.rho_hat(obs.mu(), &r);
+                    rho_hat = Some(r5);
+                    verdicts.push(certificate_item(
+                        "Theorem Th.con2: ρ̂1..ρ̂5 > 0",
+                        "ρ̂",
+                        &r5,
+                        mono.estimated,
+                    ));
                 }
             }
-            Err(e) => verdicts.push(item(
-                "Lemma lem.cp: P > 0 with PA + AᵀP = −I",
-                Verdict::Fails,
-                None,
-                e.to_string(),
-                false,
-            )),
         }
     }
 
@@ -572,6 +544,31 @@ pub fn check<G: Game, D: PlayerDynamics>(
         predicted_rate: spectral_abscissa.map(|s| -s),
         measured_rate: None,
         verdicts,
+    }
+}
+
+/// Solves X A + Aᵀ X = −I and reports X > 0 as the verdict `name` (`symbol` is X's name in
+/// the reason); returns X with its residual when the equation is solvable.
+fn lyapunov_verdict(
+    name: &str,
+    symbol: &str,
+    a: &DMatrix<f64>,
+) -> (Option<(DMatrix<f64>, f64)>, Item) {
+    let minus_i = -DMatrix::<f64>::identity(a.nrows(), a.nrows());
+    match lyapunov::solve(a, &minus_i) {
+        Ok(x) => {
+            let res = lyapunov::residual(a, &x, &minus_i);
+            let min = x.symmetric_eigenvalues().min();
+            let it = item(
+                name,
+                sign_verdict(min),
+                Some(min),
+                format!("λ_min({symbol}) = {min:.6e}, residual {res:.1e}"),
+                false,
+            );
+            (Some((x, res)), it)
+        }
+        Err(e) => (None, item(name, Verdict::Fails, None, e.to_string(), false)),
     }
 }
 
