@@ -22,6 +22,10 @@ pub const EXAMPLES: &[(&str, &str)] = &[
         "paper-example2-output.toml",
         include_str!("../../../scenarios/paper-example2-output.toml"),
     ),
+    (
+        "ring-10-state.toml",
+        include_str!("../../../scenarios/ring-10-state.toml"),
+    ),
 ];
 
 /// The `description` of a scenario text, if it has one.

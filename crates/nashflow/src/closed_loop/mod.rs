@@ -22,6 +22,7 @@ use crate::control::{Message, Observer, StateLaw, estimator_rhs_into};
 use crate::dynamics::PlayerDynamics;
 use crate::game::{Game, View};
 use crate::graph::{Digraph, Player};
+use rayon::prelude::*;
 
 /// A mismatch between the pieces of a closed loop.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -66,6 +67,7 @@ pub struct ClosedLoop<G, D> {
     dynamics: D,
     law: StateLaw,
     observer: Option<Observer>,
+    parallel_from: usize,
 }
 
 impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
@@ -95,6 +97,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             dynamics,
             law,
             observer: None,
+            parallel_from: PARALLEL_ESTIMATES,
         })
     }
 
@@ -109,6 +112,13 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         self.layout = self.layout.with_observer();
         self.observer = Some(observer);
         Ok(self)
+    }
+
+    /// Evaluations split across threads from `estimates` estimate entries (N²·m) on
+    /// (default [`PARALLEL_ESTIMATES`]; `usize::MAX` keeps them in one thread).
+    pub fn with_parallel_threshold(mut self, estimates: usize) -> Self {
+        self.parallel_from = estimates;
+        self
     }
 
     /// The observer of the output-based law, if any.
@@ -171,26 +181,105 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         s
     }
 
+    /// The Jacobian's diagonal where it is cheap and exact, 0 elsewhere: the estimator block
+    /// (s.algc) has ∂(dx̂_j^i/dt)/∂x̂_j^i = −α3 (Σ_k a_ik + a_ij), constant. This block
+    /// carries the stiff consensus modes, so it is what the Krylov solver's preconditioner
+    /// needs.
+    pub fn jacobian_diagonal_into(&self, out: &mut [f64]) {
+        let l = &self.layout;
+        let m = l.dim();
+        out.fill(0.0);
+        let alpha3 = self.law.gains().alpha3;
+        for i in Player::all(l.players()) {
+            let est = &mut out[l.estimates(i)];
+            let degree: f64 = self.graph.in_neighbours(i).map(|(_, w)| w).sum();
+            est.iter_mut().for_each(|d| *d = -alpha3 * degree);
+            for (k, w) in self.graph.in_neighbours(i) {
+                est[k.index() * m..(k.index() + 1) * m]
+                    .iter_mut()
+                    .for_each(|d| *d -= alpha3 * w);
+            }
+        }
+    }
+
     /// One evaluation: the right-hand side (`direction = None`) or its JVP. The law and the
     /// estimator are linear, so they read `direction` in place of `state` for the JVP.
+    ///
+    /// The output is split into blocks of consecutive players (their plant, integral,
+    /// estimate and observer slices are each contiguous); from [`PARALLEL_ESTIMATES`]
+    /// estimate entries on, the blocks run on rayon's threads, below it in this thread.
     fn eval(&self, t: f64, state: &[f64], direction: Option<&[f64]>, out: &mut [f64]) {
         let l = &self.layout;
-        let n = l.order();
-        let src = direction.unwrap_or(state);
+        let (n, m, players) = (l.order(), l.dim(), l.players());
         let (plant_out, rest_out) = out.split_at_mut(l.integral_offset());
         let (y_out, rest_out) = rest_out.split_at_mut(l.estimates_offset() - l.integral_offset());
         let (est_out, obs_out) = rest_out.split_at_mut(l.observer_offset() - l.estimates_offset());
-        let m = l.dim();
-        for i in Player::all(l.players()) {
+        let estimates = players * players * m;
+        if estimates < self.parallel_from {
+            let outputs = Outputs {
+                plant: plant_out,
+                ydot: y_out,
+                estimates: est_out,
+                observer: obs_out,
+            };
+            self.eval_block(t, state, direction, 0, outputs);
+            return;
+        }
+        let block = (PARALLEL_ESTIMATES / 4 / (players * m))
+            .max(1)
+            .min(players.div_ceil(2));
+        let (bp, by, be) = (block * n * m, block * m, block * players * m);
+        let chunks = plant_out
+            .par_chunks_mut(bp)
+            .zip(y_out.par_chunks_mut(by))
+            .zip(est_out.par_chunks_mut(be))
+            .enumerate();
+        if obs_out.is_empty() {
+            chunks.for_each(|(b, ((plant, ydot), estimates))| {
+                let outputs = Outputs {
+                    plant,
+                    ydot,
+                    estimates,
+                    observer: &mut [],
+                };
+                self.eval_block(t, state, direction, b * block, outputs);
+            });
+        } else {
+            chunks.zip(obs_out.par_chunks_mut(bp)).for_each(
+                |((b, ((plant, ydot), estimates)), observer)| {
+                    let outputs = Outputs {
+                        plant,
+                        ydot,
+                        estimates,
+                        observer,
+                    };
+                    self.eval_block(t, state, direction, b * block, outputs);
+                },
+            );
+        }
+    }
+
+    /// [`ClosedLoop::eval`] for the consecutive players from `first` whose outputs are given.
+    fn eval_block(
+        &self,
+        t: f64,
+        state: &[f64],
+        direction: Option<&[f64]>,
+        first: usize,
+        out: Outputs<'_>,
+    ) {
+        let l = &self.layout;
+        let (n, m) = (l.order(), l.dim());
+        let src = direction.unwrap_or(state);
+        let count = out.ydot.len() / m;
+        for (b, i) in (first..first + count).map(Player::new).enumerate() {
             let plant = l.plant(i);
             let base = plant.start;
+            let plant_out = &mut out.plant[b * n * m..(b + 1) * n * m];
+            let (chain, accel) = plant_out.split_at_mut((n - 1) * m);
             // 1. the derivative chain
-            plant_out[base..base + (n - 1) * m].copy_from_slice(&src[base + m..plant.end]);
-            let accel_range = l.derivative(i, n - 1);
-            let accel = &mut plant_out[accel_range];
-            let y_range = l.integral(i);
-            let ydot =
-                &mut y_out[y_range.start - l.integral_offset()..y_range.end - l.integral_offset()];
+            chain.copy_from_slice(&src[base + m..plant.end]);
+            let ydot = &mut out.ydot[b * m..(b + 1) * m];
             // 2. drift and gradient on i's own view
             let view = View::new(i, &state[l.decision(i)], &state[l.estimates(i)]);
             match direction {
@@ -232,11 +321,10 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
                         ydot,
                         accel,
                     );
-                    let off = l.observer_offset();
                     observer.rhs_into(
                         &src[obs.clone()],
                         accel,
-                        &mut obs_out[obs.start - off..obs.end - off],
+                        &mut out.observer[b * n * m..(b + 1) * n * m],
                     );
                 }
             }
@@ -247,16 +335,27 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
                 estimates: &src[l.estimates(k)],
                 decision: &src[l.decision(k)],
             });
-            let est = l.estimates(i);
-            let off = l.estimates_offset();
+            let nm = l.players() * m;
             estimator_rhs_into(
                 self.law.gains().alpha3,
-                &src[est.clone()],
+                &src[l.estimates(i)],
                 inbox,
-                &mut est_out[est.start - off..est.end - off],
+                &mut out.estimates[b * nm..(b + 1) * nm],
             );
         }
     }
+}
+
+/// From this many estimate entries (N²·m) on, one evaluation is split across threads:
+/// about 32 k entries, i.e. N ≳ 180 for m = 1, where an evaluation takes some 100 µs.
+pub const PARALLEL_ESTIMATES: usize = 1 << 15;
+
+/// The output slices of a block of consecutive players.
+struct Outputs<'a> {
+    plant: &'a mut [f64],
+    ydot: &'a mut [f64],
+    estimates: &'a mut [f64],
+    observer: &'a mut [f64],
 }
 
 impl<G: Game, D: PlayerDynamics> crate::solve::OdeSystem for ClosedLoop<G, D> {
@@ -270,5 +369,9 @@ impl<G: Game, D: PlayerDynamics> crate::solve::OdeSystem for ClosedLoop<G, D> {
 
     fn jvp_into(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]) {
         ClosedLoop::jvp_into(self, t, y, v, out);
+    }
+
+    fn jacobian_diagonal_into(&self, _t: f64, _y: &[f64], out: &mut [f64]) {
+        ClosedLoop::jacobian_diagonal_into(self, out);
     }
 }

@@ -10,6 +10,8 @@
 //! Storage is CSR over receivers: for each player i the list of its in-neighbours j with a_ij,
 //! which is exactly what the estimator of player i reads.
 
+pub mod generate;
+
 use nalgebra::DMatrix;
 use petgraph::graph::{DiGraph, NodeIndex};
 use petgraph::visit::{Bfs, Reversed};

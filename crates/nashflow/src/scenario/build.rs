@@ -1,6 +1,7 @@
 //! Validation and assembly of a parsed scenario.
 
 use super::ScenarioError;
+use super::draw;
 use super::formulas;
 use super::spec::*;
 use crate::closed_loop::ClosedLoop;
@@ -122,8 +123,9 @@ impl Scenario {
 
         // graph
         let n = cx.count("graph.nodes", resolved.graph.nodes, 1, 100_000)?;
-        let graph = build_graph(&cx, &resolved.graph, n)?;
+        let graph = build_graph(&cx, &mut resolved.graph, n)?;
         let connectivity = graph.check_strongly_connected().err();
+        resolve_draws(&cx, &mut resolved, n)?;
 
         // game
         let game = match build_game(&cx, &mut resolved.game, n, resolved.source.as_ref()) {
@@ -380,10 +382,50 @@ impl Scenario {
     }
 }
 
-fn build_graph(cx: &Ctx<'_>, spec: &GraphSpec, n: usize) -> Result<Digraph, ScenarioError> {
+/// Replaces every `{ uniform, seed }` draw of the game and the dynamics by its values
+/// (`initial.x` is drawn once m is known, in [`build_initial`]).
+fn resolve_draws(cx: &Ctx<'_>, spec: &mut ScenarioFile, n: usize) -> Result<(), ScenarioError> {
+    if let GameSpec::Expr { params, .. } = &mut spec.game {
+        draw::params(cx.file, "game.params", params.as_mut(), n)?;
+    }
+    if let DynamicsSpec::Expr {
+        params, unknown, ..
+    } = &mut spec.dynamics
+    {
+        draw::params(cx.file, "dynamics.params", params.as_mut(), n)?;
+        draw::params(cx.file, "dynamics.unknown", unknown.as_mut(), n)?;
+    }
+    Ok(())
+}
+
+/// Builds the digraph; a generator is run and replaced by the edges it made, so the resolved
+/// scenario lists them.
+fn build_graph(cx: &Ctx<'_>, spec: &mut GraphSpec, n: usize) -> Result<Digraph, ScenarioError> {
+    if let Some(generator) = spec.generator.take() {
+        if spec.edges.is_some() || spec.adjacency.is_some() {
+            return Err(cx.err(
+                "graph.generator",
+                "give one of `edges`, `adjacency` and `generator`",
+            ));
+        }
+        let graph = generate_graph(cx, &generator, n)?;
+        spec.edges = Some(
+            graph
+                .edges()
+                .map(|e| {
+                    EdgeSpec::Weighted(WeightedEdge {
+                        from: e.from.one_based() as i64,
+                        to: e.to.one_based() as i64,
+                        weight: Some(e.weight),
+                    })
+                })
+                .collect(),
+        );
+        return Ok(graph);
+    }
     match (&spec.edges, &spec.adjacency) {
         (Some(_), Some(_)) => Err(cx.err("graph", "give either `edges` or `adjacency`, not both")),
-        (None, None) => Err(cx.err("graph", "missing `edges` (or `adjacency`)")),
+        (None, None) => Err(cx.err("graph", "missing `edges` (or `adjacency`, or `generator`)")),
         (None, Some(rows)) => {
             if rows.len() != n {
                 return Err(cx.err(
@@ -430,6 +472,104 @@ fn build_graph(cx: &Ctx<'_>, spec: &GraphSpec, n: usize) -> Result<Digraph, Scen
     }
 }
 
+fn generate_graph(cx: &Ctx<'_>, spec: &GeneratorSpec, n: usize) -> Result<Digraph, ScenarioError> {
+    use crate::graph::generate::{self, Weights};
+    let key = "graph.generator";
+    let weights = |w: &Option<WeightSpec>| -> Result<Weights, ScenarioError> {
+        let weights = match w {
+            None => Weights::Fixed(1.0),
+            Some(WeightSpec::Fixed(v)) => Weights::Fixed(*v),
+            Some(WeightSpec::Drawn(Draw {
+                uniform: [lo, hi],
+                seed,
+            })) => Weights::Uniform {
+                lo: *lo,
+                hi: *hi,
+                seed: *seed,
+            },
+        };
+        let (lo, hi) = match weights {
+            Weights::Fixed(v) => (v, v),
+            Weights::Uniform { lo, hi, .. } => (lo, hi),
+        };
+        if !(lo > 0.0 && lo <= hi && hi.is_finite()) {
+            return Err(cx.err(
+                format!("{key}.weight"),
+                "weights must be finite and > 0 (and lo ≤ hi)",
+            ));
+        }
+        Ok(weights)
+    };
+    let gen_err = |e: generate::GenerateError| cx.err(key, e.to_string());
+    match spec {
+        GeneratorSpec::Ring {
+            chords,
+            seed,
+            weight,
+        } => {
+            let chords = cx.count(&format!("{key}.chords"), chords.unwrap_or(0), 0, i64::MAX)?;
+            generate::ring_with_chords(n, chords, *seed, weights(weight)?).map_err(gen_err)
+        }
+        GeneratorSpec::ErdosRenyi { p, seed, weight } => {
+            generate::erdos_renyi_strong(n, *p, *seed, weights(weight)?).map_err(gen_err)
+        }
+        GeneratorSpec::Csv { path } => {
+            let full = cx.file.parent().unwrap_or(Path::new("")).join(path);
+            let key = format!("{key}.path");
+            let text = std::fs::read_to_string(&full)
+                .map_err(|e| cx.err(&key, format!("cannot read {}: {e}", full.display())))?;
+            let edges = edges_from_csv(&text, n)
+                .map_err(|m| cx.err(&key, format!("{}: {m}", full.display())))?;
+            Digraph::from_edges(n, &edges)
+                .map_err(|e| cx.err(&key, format!("{}: {e}", full.display())))
+        }
+    }
+}
+
+/// Edges from CSV text `from,to[,weight]`, 1-based; a first line that is not numeric is a
+/// header. Errors name the line.
+fn edges_from_csv(text: &str, n: usize) -> Result<Vec<Edge>, String> {
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .comment(Some(b'#'))
+        .from_reader(text.as_bytes());
+    let mut edges = Vec::new();
+    for (idx, record) in reader.records().enumerate() {
+        let record = record.map_err(|e| e.to_string())?;
+        let line = record.position().map_or(idx + 1, |p| p.line() as usize);
+        let field = |k: usize| record.get(k).unwrap_or("");
+        if idx == 0 && field(0).parse::<i64>().is_err() {
+            continue; // header
+        }
+        if !(2..=3).contains(&record.len()) {
+            return Err(format!(
+                "line {line}: expected `from,to[,weight]`, got {} fields",
+                record.len()
+            ));
+        }
+        let player = |k: usize| -> Result<Player, String> {
+            let v: i64 = field(k)
+                .parse()
+                .map_err(|_| format!("line {line}: {:?} is not a player number", field(k)))?;
+            Player::from_one_based(v, n).map_err(|e| format!("line {line}: {e}"))
+        };
+        let weight = match record.get(2) {
+            None => 1.0,
+            Some(w) => w
+                .parse::<f64>()
+                .map_err(|_| format!("line {line}: weight {w:?} is not a number"))?,
+        };
+        edges.push(Edge {
+            from: player(0)?,
+            to: player(1)?,
+            weight,
+        });
+    }
+    Ok(edges)
+}
+
 fn build_game(
     cx: &Ctx<'_>,
     spec: &mut GameSpec,
@@ -460,21 +600,19 @@ fn build_game(
         } => {
             let m = cx.count("game.dim", dim.unwrap_or(1), 1, 1024)?;
             *dim = Some(m as i64);
-            if cost.a.len() != n {
+            let a = draw::values(cx.file, "game.cost.a", &mut cost.a, n)?;
+            if a.len() != n {
                 return Err(cx.err(
                     "game.cost.a",
-                    format!(
-                        "has {} entries, expected {n} (one per player)",
-                        cost.a.len()
-                    ),
+                    format!("has {} entries, expected {n} (one per player)", a.len()),
                 ));
             }
             Box::new(
                 game::MarketGame::new(
                     game::MarketCosts {
-                        a: cost.a.clone(),
-                        b: cost.b.clone(),
-                        c: cost.c.clone(),
+                        a,
+                        b: draw::values(cx.file, "game.cost.b", &mut cost.b, n)?,
+                        c: draw::values(cx.file, "game.cost.c", &mut cost.c, n)?,
                     },
                     game::MarketPrice {
                         p0: price.p0,
@@ -546,7 +684,11 @@ fn build_initial(
     let l = *cl.layout();
     let (n, m, order) = (l.players(), l.dim(), l.order());
     let mut state = vec![0.0; l.len()];
-    let x = cx.rows("initial.x", &spec.x, n, m)?;
+    draw::rows(cx.file, "initial.x", &mut spec.x, n, m)?;
+    let Rows::Table(rows) = &spec.x else {
+        unreachable!("draw::rows lists the values")
+    };
+    let x = cx.rows("initial.x", rows, n, m)?;
     let derivatives = match &spec.derivatives {
         Some(d) => {
             if d.len() != order - 1 {

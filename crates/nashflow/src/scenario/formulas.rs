@@ -173,6 +173,7 @@ fn param_table(
                     }
                     ParamValue::PerPlayer(v.clone())
                 }
+                ParamSpec::Drawn(_) => unreachable!("draws are resolved before formulas build"),
             };
             names.push(name.clone());
             values.push(value);

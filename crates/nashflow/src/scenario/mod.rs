@@ -10,6 +10,7 @@
 //! Errors carry the file and the dotted key (1-based entries, e.g. `initial.x[3]`).
 
 mod build;
+mod draw;
 mod formulas;
 pub mod spec;
 

@@ -37,7 +37,7 @@ pub struct Source {
     pub text: std::sync::Arc<str>,
 }
 
-/// A parameter of a formula: one value for every player, or one per player.
+/// A parameter of a formula: one value for every player, or one per player (listed or drawn).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum ParamSpec {
@@ -45,6 +45,39 @@ pub enum ParamSpec {
     Scalar(f64),
     /// One value per player.
     PerPlayer(Vec<f64>),
+    /// One value per player, drawn; the resolved scenario lists the values.
+    Drawn(Draw),
+}
+
+/// `{ uniform = [lo, hi], seed = s }`: independent draws, uniform in [lo, hi], from a ChaCha8
+/// stream seeded with s (one stream per key, values in player order).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Draw {
+    /// [lo, hi], lo ≤ hi.
+    pub uniform: [f64; 2],
+    /// The seed.
+    pub seed: u64,
+}
+
+/// One value per player: listed, or drawn (the resolved scenario lists the values).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Values {
+    /// The values, one per player.
+    List(Vec<f64>),
+    /// Drawn.
+    Drawn(Draw),
+}
+
+/// N rows of m values: listed, or drawn row by row (the resolved scenario lists them).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Rows {
+    /// One row per player.
+    Table(Vec<Vec<f64>>),
+    /// Drawn, N·m values in player-major order.
+    Drawn(Draw),
 }
 
 /// One formula, or one per component / player.
@@ -77,18 +110,64 @@ pub struct MetaSpec {
     pub decision_unit: Option<String>,
 }
 
-/// `[graph]`: `nodes` and exactly one of `edges` and `adjacency`.
+/// `[graph]`: `nodes` and exactly one of `edges`, `adjacency` and `generator`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GraphSpec {
     /// N.
     pub nodes: i64,
+    /// A seeded generator; the resolved scenario replaces it by the edges it made.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub generator: Option<GeneratorSpec>,
     /// Edges, `"j->i"` (i receives from j, weight 1) or `{ from, to, weight }`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub edges: Option<Vec<EdgeSpec>>,
     /// Row i = receiver: a_ij.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub adjacency: Option<Vec<Vec<f64>>>,
+}
+
+/// `graph.generator`, by `kind`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum GeneratorSpec {
+    /// The directed ring 1→2→…→N→1 plus `chords` distinct random edges.
+    Ring {
+        /// Extra random edges (default 0).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        chords: Option<i64>,
+        /// The seed of the chords.
+        seed: u64,
+        /// Edge weights: a number (default 1) or `{ uniform = [lo, hi], seed = s }`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        weight: Option<WeightSpec>,
+    },
+    /// Erdős–Rényi G(N, p), redrawn until strongly connected.
+    ErdosRenyi {
+        /// Edge probability.
+        p: f64,
+        /// The seed.
+        seed: u64,
+        /// Edge weights: a number (default 1) or `{ uniform = [lo, hi], seed = s }`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        weight: Option<WeightSpec>,
+    },
+    /// Edges from a CSV file with columns `from,to[,weight]` (1-based, header optional); the
+    /// path is relative to the scenario file.
+    Csv {
+        /// The CSV file.
+        path: String,
+    },
+}
+
+/// `weight` of a generator.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum WeightSpec {
+    /// Every edge the same.
+    Fixed(f64),
+    /// Drawn per edge.
+    Drawn(Draw),
 }
 
 /// One edge of `graph.edges`.
@@ -176,11 +255,11 @@ pub enum GameSpec {
 #[serde(deny_unknown_fields)]
 pub struct MarketCostSpec {
     /// a_i.
-    pub a: Vec<f64>,
+    pub a: Values,
     /// b_i.
-    pub b: Vec<f64>,
+    pub b: Values,
     /// c_i.
-    pub c: Vec<f64>,
+    pub c: Values,
 }
 
 /// `game.price` of the market game.
@@ -304,8 +383,8 @@ pub enum EstimateStart {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InitialSpec {
-    /// x_i(0), one row of m values per player.
-    pub x: Vec<Vec<f64>>,
+    /// x_i(0), one row of m values per player (or drawn).
+    pub x: Rows,
     /// x^(l)(0) for l = 1..n−1, each N rows of m values; default zero.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub derivatives: Option<Vec<Vec<Vec<f64>>>>,

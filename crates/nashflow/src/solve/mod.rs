@@ -1,12 +1,27 @@
 //! Time integration: our own small [`Integrator`] trait over diffsol (pinned `=0.19.0`, used
-//! nowhere else in the workspace).
+//! nowhere else in the workspace) and over two integrators of our own that scale.
 //!
-//! Methods: the explicit Tsitouras 5(4) pair `tsit45`, and the stiff `bdf` (variable-order
-//! NDF/BDF), `esdirk34` and `tr_bdf2`. The stiff methods get the exact Jacobian-vector product
-//! of the system; diffsol detects the Jacobian's sparsity from it once and assembles a sparse
-//! Jacobian (faer sparse LU) by graph colouring: no finite differences. The integrator does
-//! not own the problem; it is created inside [`with_integrator`], which scopes diffsol's
-//! borrowed problem.
+//! Methods:
+//! - `dopri5` (ours, [`dopri5`]): explicit Dormand–Prince 5(4) with fused stage arithmetic;
+//!   no Jacobian, nine state vectors: the default for non-stiff problems at every size;
+//! - `tr_bdf2_krylov` (ours, [`krylov`]): L-stable TR-BDF2 with matrix-free Newton–GMRES on
+//!   the exact Jacobian-vector product: the default for stiff problems of
+//!   [`KRYLOV_STATES`] states or more, where a sparse LU of the Jacobian fills in (every
+//!   player's gradient reads all N of its estimates);
+//! - diffsol's explicit Tsitouras 5(4) `tsit45`, and its stiff `bdf` (variable-order NDF/BDF),
+//!   `esdirk34` and `tr_bdf2`. diffsol detects the Jacobian's sparsity from the exact JVP once
+//!   (one JVP per state, even for `tsit45`) and assembles a sparse Jacobian (faer sparse LU) by
+//!   graph colouring: no finite differences. Best for small stiff problems.
+//!
+//! The integrator does not own the problem; it is created inside [`with_integrator`], which
+//! scopes diffsol's borrowed problem.
+
+mod dopri5;
+mod gmres;
+mod krylov;
+pub mod stage;
+
+pub use gmres::{Gmres, GmresOutcome};
 
 use diffsol::{
     FaerSparseLU, FaerSparseMat, OdeBuilder, OdeEquations, OdeSolverMethod, OdeSolverStopReason,
@@ -31,12 +46,23 @@ pub trait OdeSystem {
 
     /// (∂g/∂y)(t, y)·v into `out`.
     fn jvp_into(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]);
+
+    /// An approximation of the Jacobian's diagonal at (t, y) into `out`, for the
+    /// preconditioner of `tr_bdf2_krylov`; exact entries where cheap, 0 elsewhere (the
+    /// default: no preconditioning).
+    fn jacobian_diagonal_into(&self, _t: f64, _y: &[f64], out: &mut [f64]) {
+        out.fill(0.0);
+    }
 }
 
 /// An integration method.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Method {
-    /// Explicit Tsitouras 5(4), for non-stiff problems.
+    /// Explicit Dormand–Prince 5(4), ours: fused stages, no Jacobian, any size.
+    Dopri5,
+    /// TR-BDF2 with matrix-free Newton–Krylov (GMRES), ours: stiff problems at scale.
+    TrBdf2Krylov,
+    /// Explicit Tsitouras 5(4) (diffsol), for non-stiff problems.
     Tsit45,
     /// Variable-order BDF (NDF), for stiff problems.
     Bdf,
@@ -48,7 +74,9 @@ pub enum Method {
 
 impl Method {
     /// All methods.
-    pub const ALL: [Method; 4] = [
+    pub const ALL: [Method; 6] = [
+        Method::Dopri5,
+        Method::TrBdf2Krylov,
         Method::Tsit45,
         Method::Bdf,
         Method::Esdirk34,
@@ -58,6 +86,8 @@ impl Method {
     /// The name used in scenario files.
     pub fn name(self) -> &'static str {
         match self {
+            Method::Dopri5 => "dopri5",
+            Method::TrBdf2Krylov => "tr_bdf2_krylov",
             Method::Tsit45 => "tsit45",
             Method::Bdf => "bdf",
             Method::Esdirk34 => "esdirk34",
@@ -67,7 +97,7 @@ impl Method {
 
     /// Whether the method is implicit (uses the Jacobian).
     pub fn is_stiff(self) -> bool {
-        self != Method::Tsit45
+        !matches!(self, Method::Tsit45 | Method::Dopri5)
     }
 }
 
@@ -84,7 +114,7 @@ impl FromStr for Method {
             .into_iter()
             .find(|m| m.name() == s)
             .ok_or_else(|| {
-                format!("unknown solver `{s}`: expected auto, tsit45, bdf, esdirk34 or tr_bdf2")
+                format!("unknown solver `{s}`: expected auto, dopri5, tr_bdf2_krylov, tsit45, bdf, esdirk34 or tr_bdf2")
             })
     }
 }
@@ -191,14 +221,21 @@ pub fn spectral_radius_estimate<S: OdeSystem>(system: &S, y: &[f64]) -> f64 {
     rho
 }
 
-/// `solver = "auto"`: an explicit method needs about ρ·t_end/3.5 steps for stability alone
-/// (ρ the spectral radius of the Jacobian, 3.5 the real stability limit of tsit45); above
-/// 5·10⁴·(1/3.5) ≈ 14 000 such steps the problem counts as stiff and gets BDF, else tsit45.
+/// From this many states on, `auto` gives stiff problems `tr_bdf2_krylov` instead of `bdf`
+/// (the ring family's N = 50 has 2650: there diffsol's sparse LU already fills in 29×).
+pub const KRYLOV_STATES: usize = 2500;
+
+/// `solver = "auto"`: an explicit method needs about ρ·t_end/3.3 steps for stability alone
+/// (ρ the spectral radius of the Jacobian, 3.3 the real stability limit of dopri5); above
+/// 5·10⁴/3.3 ≈ 15 000 such steps the problem counts as stiff and gets BDF (or
+/// `tr_bdf2_krylov` from [`KRYLOV_STATES`] states on), else dopri5.
 pub fn choose_method<S: OdeSystem>(system: &S, y0: &[f64], t_end: f64) -> Method {
-    if spectral_radius_estimate(system, y0) * t_end > 5e4 {
-        Method::Bdf
+    if spectral_radius_estimate(system, y0) * t_end <= 5e4 {
+        Method::Dopri5
+    } else if system.len() >= KRYLOV_STATES {
+        Method::TrBdf2Krylov
     } else {
-        Method::Tsit45
+        Method::Bdf
     }
 }
 
@@ -209,6 +246,13 @@ pub fn with_integrator<S: OdeSystem, R>(
     config: &SolverConfig,
     body: impl FnOnce(&mut dyn Integrator) -> R,
 ) -> Result<R, SolveError> {
+    match config.method {
+        Method::Dopri5 => return Ok(body(&mut dopri5::Dopri5::new(system, y0, config))),
+        Method::TrBdf2Krylov => {
+            return Ok(body(&mut krylov::TrBdf2Krylov::new(system, y0, config)));
+        }
+        _ => {}
+    }
     let nstates = system.len();
     let rhs_count = Cell::new(0usize);
     let jvp_count = Cell::new(0usize);
@@ -258,6 +302,7 @@ pub fn with_integrator<S: OdeSystem, R>(
         Method::Bdf => run!(problem.bdf::<FaerSparseLU<f64>>()),
         Method::Esdirk34 => run!(problem.esdirk34::<FaerSparseLU<f64>>()),
         Method::TrBdf2 => run!(problem.tr_bdf2::<FaerSparseLU<f64>>()),
+        Method::Dopri5 | Method::TrBdf2Krylov => unreachable!("handled above"),
     }
 }
 
@@ -378,7 +423,10 @@ mod tests {
                 let s = integ.stats();
                 assert!(s.steps > 0 && s.rhs_evaluations > 0);
                 if method.is_stiff() {
-                    assert!(s.jacobian_evaluations > 0, "{method}: {s:?}");
+                    assert!(
+                        s.jacobian_evaluations + s.jvp_evaluations > 0,
+                        "{method}: {s:?}"
+                    );
                 }
                 (integ.t(), integ.state().to_vec())
             })
@@ -388,6 +436,69 @@ mod tests {
             let (y0, y1) = (e * (20.0f64).cos(), -e * (20.0f64).sin());
             let err = ((y[0] - y0).powi(2) + (y[1] - y1).powi(2)).sqrt();
             assert!(err < 1e-5, "{method}: error {err}");
+        }
+    }
+
+    /// Our own methods: the global error follows the tolerance (their orders), the dense
+    /// output matches the closed form inside a step, and the stop time is hit exactly.
+    /// The non-stiff part of [`Linear`]: accuracy, not stability, sets the step.
+    struct Oscillator;
+    impl OdeSystem for Oscillator {
+        fn len(&self) -> usize {
+            2
+        }
+        fn rhs_into(&self, _t: f64, y: &[f64], out: &mut [f64]) {
+            out[0] = -y[0] + 10.0 * y[1];
+            out[1] = -10.0 * y[0] - y[1];
+        }
+        fn jvp_into(&self, t: f64, _y: &[f64], v: &[f64], out: &mut [f64]) {
+            self.rhs_into(t, v, out);
+        }
+    }
+
+    #[test]
+    fn own_methods_converge_with_the_tolerance_and_interpolate() {
+        for method in [Method::Dopri5, Method::TrBdf2Krylov] {
+            let mut errors = Vec::new();
+            for rtol in [1e-5, 1e-7, 1e-9] {
+                let config = SolverConfig {
+                    method,
+                    rtol,
+                    atol: vec![rtol * 1e-2],
+                    max_steps: 1_000_000,
+                };
+                let (err, interp_err, steps) =
+                    with_integrator(&Oscillator, &[1.0, 0.0], &config, |integ| {
+                        integ.set_stop_time(2.0).unwrap();
+                        let mut interp_err: f64 = 0.0;
+                        let mut out = [0.0; 2];
+                        while integ.t() < 2.0 {
+                            let t0 = integ.t();
+                            integ.step().unwrap();
+                            let tm = 0.5 * (t0 + integ.t());
+                            integ.interpolate_into(tm, &mut out).unwrap();
+                            let e = (-tm).exp();
+                            interp_err = interp_err.max((out[0] - e * (10.0 * tm).cos()).abs());
+                        }
+                        assert_eq!(integ.t(), 2.0);
+                        let y = integ.state();
+                        let e = (-2.0f64).exp();
+                        let err = (y[0] - e * (20.0f64).cos()).abs();
+                        (err, interp_err, integ.stats().steps)
+                    })
+                    .unwrap();
+                assert!(
+                    interp_err < 100.0 * rtol.sqrt(),
+                    "{method} {rtol}: {interp_err}"
+                );
+                errors.push((err, steps));
+            }
+            // tolerance proportionality: each 100× tighter tolerance lowers the error ≥ 20×
+            for w in errors.windows(2) {
+                assert!(w[1].0 < w[0].0 / 20.0, "{method}: {errors:?}");
+                assert!(w[1].1 > w[0].1, "{method}: {errors:?}");
+            }
+            assert!(errors[2].0 < 1e-6, "{method}: {errors:?}");
         }
     }
 }

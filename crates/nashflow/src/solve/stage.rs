@@ -1,0 +1,260 @@
+//! Fused stage arithmetic and error norms shared by our own integrators.
+//!
+//! A Runge–Kutta stage input y + h·Σ_j a_j k_j is formed in one pass over memory (every
+//! operand read once, the result written once) instead of one axpy per term: at scale the
+//! closed loop is memory-bound, and the stage arithmetic moves more bytes than the right-hand
+//! side. Above [`PARALLEL_LEN`] entries the pass is split across rayon's threads.
+
+use super::{Method, SolveError};
+use rayon::prelude::*;
+
+/// Vectors at least this long are combined in parallel (below it, thread hand-off costs more
+/// than it saves).
+pub const PARALLEL_LEN: usize = 1 << 15;
+
+/// Chunk length of the parallel passes.
+const CHUNK: usize = 1 << 13;
+
+/// out = y + Σ_j c_j·k_j, in one pass.
+pub fn combine<const K: usize>(out: &mut [f64], y: &[f64], c: [f64; K], k: [&[f64]; K]) {
+    let body = |(offset, out): (usize, &mut [f64])| {
+        let y = &y[offset..offset + out.len()];
+        let k: [&[f64]; K] = std::array::from_fn(|j| &k[j][offset..offset + out.len()]);
+        for (i, (o, &yi)) in out.iter_mut().zip(y).enumerate() {
+            let mut s = yi;
+            for j in 0..K {
+                s += c[j] * k[j][i];
+            }
+            *o = s;
+        }
+    };
+    if out.len() >= PARALLEL_LEN {
+        out.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(n, chunk)| body((n * CHUNK, chunk)));
+    } else {
+        body((0, out));
+    }
+}
+
+/// Weighted RMS norm of Σ_j c_j·k_j with weights 1/(atol_i + rtol·max(|a_i|, |b_i|)), in one
+/// pass (the error estimate of an embedded pair; `a`, `b` the states at both ends of the step).
+pub fn error_norm<const K: usize>(
+    c: [f64; K],
+    k: [&[f64]; K],
+    a: &[f64],
+    b: &[f64],
+    rtol: f64,
+    atol: &[f64],
+) -> f64 {
+    let n = a.len();
+    let body = |range: std::ops::Range<usize>| {
+        let mut sum = 0.0;
+        for i in range {
+            let mut e = 0.0;
+            for j in 0..K {
+                e += c[j] * k[j][i];
+            }
+            let tol = atol_at(atol, i) + rtol * a[i].abs().max(b[i].abs());
+            sum += (e / tol).powi(2);
+        }
+        sum
+    };
+    let sum: f64 = if n >= PARALLEL_LEN {
+        (0..n.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| body(c * CHUNK..((c + 1) * CHUNK).min(n)))
+            .sum()
+    } else {
+        body(0..n)
+    };
+    (sum / n.max(1) as f64).sqrt()
+}
+
+/// Weighted RMS norm of `v` with weights 1/(atol_i + rtol·|y_i|).
+pub fn wrms(v: &[f64], y: &[f64], rtol: f64, atol: &[f64]) -> f64 {
+    error_norm([1.0], [v], y, y, rtol, atol)
+}
+
+/// atol for entry i: one value for all, or one per entry.
+#[inline]
+pub fn atol_at(atol: &[f64], i: usize) -> f64 {
+    if atol.len() == 1 { atol[0] } else { atol[i] }
+}
+
+/// Cubic Hermite interpolation on [t0, t1] from the states and derivatives at both ends, into
+/// `out` (third-order accurate; the recorder's dense output).
+#[allow(clippy::too_many_arguments)]
+pub fn hermite_into(
+    t0: f64,
+    t1: f64,
+    y0: &[f64],
+    f0: &[f64],
+    y1: &[f64],
+    f1: &[f64],
+    t: f64,
+    out: &mut [f64],
+) {
+    let h = t1 - t0;
+    let s = (t - t0) / h;
+    let h00 = (1.0 + 2.0 * s) * (1.0 - s) * (1.0 - s);
+    let h10 = s * (1.0 - s) * (1.0 - s);
+    let h01 = s * s * (3.0 - 2.0 * s);
+    let h11 = s * s * (s - 1.0);
+    for i in 0..out.len() {
+        out[i] = h00 * y0[i] + h * h10 * f0[i] + h01 * y1[i] + h * h11 * f1[i];
+    }
+}
+
+/// Time keeping of an adaptive one-step method: the current and previous times, the
+/// proposed step and the stop time (shared by `dopri5` and `tr_bdf2_krylov`).
+#[derive(Clone, Copy, Debug)]
+pub struct Clock {
+    /// Current time.
+    pub t: f64,
+    /// Start of the last accepted step.
+    pub t_prev: f64,
+    /// Proposed next step.
+    pub h: f64,
+    /// Steps never pass this.
+    pub t_stop: f64,
+    method: Method,
+}
+
+impl Clock {
+    /// At t = 0 with a first step `h`.
+    pub fn new(method: Method, h: f64) -> Self {
+        Clock {
+            t: 0.0,
+            t_prev: 0.0,
+            h,
+            t_stop: f64::INFINITY,
+            method,
+        }
+    }
+
+    /// The next trial step, shortened to the stop time; an error once it underflows.
+    pub fn trial(&self) -> Result<f64, SolveError> {
+        let h = self.h.min(self.t_stop - self.t);
+        if h.partial_cmp(&(1e-14 * self.t.abs().max(1.0))) != Some(std::cmp::Ordering::Greater) {
+            return Err(SolveError::StepSizeTooSmall {
+                method: self.method,
+                t: self.t,
+                h,
+            });
+        }
+        Ok(h)
+    }
+
+    /// Accepts a step of size h and proposes h·`factor` next (a step shortened to meet the
+    /// stop time keeps the earlier proposal).
+    pub fn accept(&mut self, h: f64, factor: f64) {
+        self.t_prev = self.t;
+        self.t = if h == self.t_stop - self.t {
+            self.t_stop
+        } else {
+            self.t + h
+        };
+        self.h = if h < self.h { self.h } else { h * factor };
+    }
+
+    /// Rejects a step of size h and proposes h·`factor` instead.
+    pub fn reject(&mut self, h: f64, factor: f64) {
+        self.h = h * factor;
+    }
+
+    /// Sets the stop time (after the current time).
+    pub fn set_stop(&mut self, t: f64) -> Result<(), SolveError> {
+        if t <= self.t {
+            return Err(self.error(format!("stop time {t} is not after the current time")));
+        }
+        self.t_stop = t;
+        Ok(())
+    }
+
+    /// Checks that t lies in the last accepted step.
+    pub fn check_interpolation(&self, steps: usize, t: f64) -> Result<(), SolveError> {
+        if steps == 0 || t < self.t_prev || t > self.t {
+            return Err(self.error(format!(
+                "cannot interpolate at t = {t} outside the last step [{}, {}]",
+                self.t_prev, self.t
+            )));
+        }
+        Ok(())
+    }
+
+    /// A step failure at the current time.
+    pub fn error(&self, message: String) -> SolveError {
+        SolveError::Step {
+            method: self.method,
+            t: self.t,
+            message,
+        }
+    }
+
+    /// The error of a run that reached its step cap.
+    pub fn check_cap(&self, steps: usize, cap: usize) -> Result<(), SolveError> {
+        if steps >= cap {
+            return Err(self.error(format!("reached the cap of {cap} steps")));
+        }
+        Ok(())
+    }
+}
+
+/// The step-size factor of an error-per-step controller for a method whose local error is
+/// O(h^(order+1)): 0.9·err^(−1/(order+1)), within [0.2, `max`].
+pub fn step_factor(err: f64, order: u32, max: f64) -> f64 {
+    if err == 0.0 {
+        max
+    } else if err.is_finite() {
+        (0.9 * err.powf(-1.0 / f64::from(order + 1))).clamp(0.2, max)
+    } else {
+        0.2
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn combine_matches_the_plain_sum_serial_and_parallel() {
+        for n in [7, PARALLEL_LEN + 123] {
+            let y: Vec<f64> = (0..n).map(|i| i as f64).collect();
+            let a: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
+            let b: Vec<f64> = (0..n).map(|i| (i as f64).cos()).collect();
+            let mut out = vec![0.0; n];
+            combine(&mut out, &y, [0.5, -2.0], [&a, &b]);
+            for i in 0..n {
+                assert_eq!(out[i], y[i] + 0.5 * a[i] + -2.0 * b[i]);
+            }
+            let e = error_norm([1.0, 1.0], [&a, &b], &y, &y, 0.0, &[2.0]);
+            let want = (a
+                .iter()
+                .zip(&b)
+                .map(|(p, q)| ((p + q) / 2.0).powi(2))
+                .sum::<f64>()
+                / n as f64)
+                .sqrt();
+            assert!((e - want).abs() < 1e-12 * want);
+        }
+    }
+
+    #[test]
+    fn hermite_is_exact_on_cubics() {
+        let p = |t: f64| 1.0 - 2.0 * t + 0.5 * t * t + 0.25 * t * t * t;
+        let dp = |t: f64| -2.0 + t + 0.75 * t * t;
+        let mut out = [0.0];
+        hermite_into(
+            1.0,
+            3.0,
+            &[p(1.0)],
+            &[dp(1.0)],
+            &[p(3.0)],
+            &[dp(3.0)],
+            2.3,
+            &mut out,
+        );
+        assert!((out[0] - p(2.3)).abs() < 1e-13);
+    }
+}
