@@ -103,7 +103,7 @@ fn bad_generators_and_draws_name_the_key() {
             r#"generator = { kind = "ring", seed = 1, weight = -1.0 }"#,
             "graph.generator.weight",
         ),
-        (r#"generator = { kind = "star", seed = 1 }"#, "line 7"),
+        (r#"generator = { kind = "star", seed = 1 }"#, "line 11"),
     ];
     for (line, key) in cases {
         let text = ring_text().replace(
