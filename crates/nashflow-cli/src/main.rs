@@ -6,6 +6,7 @@ mod check;
 mod examples;
 mod output;
 mod plots;
+mod sweep;
 mod tune;
 
 use anyhow::Context;
@@ -114,6 +115,53 @@ enum Command {
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
+    },
+    /// Run every combination of the --grid values in parallel: a table (sweep.csv and the
+    /// terminal) of converged / settling time / rate / final distance / wall time per point,
+    /// and a heat map for two axes. Interrupted sweeps keep finished points (--resume).
+    Sweep {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// One axis, KEY=V1,V2,… (repeatable; points are all combinations).
+        #[arg(long = "grid", value_name = "KEY=V1,V2,…")]
+        grids: Vec<String>,
+        /// Points run at once (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Output folder (default: out/<scenario name>-sweep[-KofM]/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue an interrupted sweep in its folder: run only the missing points.
+        #[arg(long, conflicts_with = "force")]
+        resume: bool,
+        /// Overwrite an existing, non-empty output folder.
+        #[arg(long)]
+        force: bool,
+        /// Run one slice of the grid, K/M (points k with k mod M = K − 1), e.g. for a Slurm
+        /// array; join the slices with sweep-merge.
+        #[arg(long, value_name = "K/M")]
+        shard: Option<String>,
+        /// Override a key in every point (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+        /// Do not draw the heat map.
+        #[arg(long)]
+        no_plots: bool,
+    },
+    /// Join the folders of sharded sweeps into one table (and heat map).
+    SweepMerge {
+        /// The shard folders.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Overwrite an existing, non-empty output folder.
+        #[arg(long)]
+        force: bool,
+        /// Do not draw the heat map.
+        #[arg(long)]
+        no_plots: bool,
     },
     /// List the shipped scenarios.
     Examples,
@@ -231,6 +279,33 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             overrides: &overrides,
             simulate: !no_run,
         }),
+        Command::Sweep {
+            scenario,
+            grids,
+            jobs,
+            out,
+            resume,
+            force,
+            shard,
+            overrides,
+            no_plots,
+        } => sweep::run(&sweep::Args {
+            path: &scenario,
+            grids: &grids,
+            overrides: &overrides,
+            jobs,
+            out,
+            resume,
+            force,
+            shard: shard.as_deref(),
+            plots: !no_plots,
+        }),
+        Command::SweepMerge {
+            dirs,
+            out,
+            force,
+            no_plots,
+        } => sweep::merge(&dirs, &out, force, !no_plots),
         Command::Examples => {
             examples::print();
             Ok(())
@@ -349,7 +424,7 @@ struct Executed {
 }
 
 /// Set by SIGINT/SIGTERM: the run stops at its next step and keeps what it computed.
-fn interrupt_flag() -> &'static Arc<AtomicBool> {
+pub(crate) fn interrupt_flag() -> &'static Arc<AtomicBool> {
     static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
     FLAG.get_or_init(|| {
         let flag = Arc::new(AtomicBool::new(false));
@@ -362,7 +437,7 @@ fn interrupt_flag() -> &'static Arc<AtomicBool> {
 }
 
 /// Refuses to write into an existing, non-empty folder unless `force`.
-fn check_out_dir(out: &Path, force: bool) -> Result<(), Failure> {
+pub(crate) fn check_out_dir(out: &Path, force: bool) -> Result<(), Failure> {
     let non_empty = std::fs::read_dir(out).is_ok_and(|mut d| d.next().is_some());
     if non_empty && !force {
         return Err(bad_input(anyhow::anyhow!(

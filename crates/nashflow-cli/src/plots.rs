@@ -100,11 +100,117 @@ enum Figure<'r, 'a> {
         y_label: &'r str,
         curves: &'r [Curve<'a>],
     },
+    /// A sweep's heat map.
+    Heatmap(&'r Heatmap<'a>),
+}
+
+/// A two-axis sweep: one cell per grid point, coloured by the settling time (dark: faster)
+/// and labelled with it; points that never settled are grey, labelled with their final
+/// relative distance to the NE.
+pub struct Heatmap<'a> {
+    /// Title.
+    pub title: String,
+    /// The columns' axis (the sweep's second `--grid`).
+    pub x: &'a crate::sweep::Axis,
+    /// The rows' axis (the first `--grid`).
+    pub y: &'a crate::sweep::Axis,
+    /// (final relative distance, settling time) per point, row-major (y outer).
+    pub cells: Vec<(Option<f64>, Option<f64>)>,
+}
+
+/// Colour of t ∈ [0, 1] on a dark-blue → teal → yellow ramp (perceptually ordered).
+fn ramp(t: f64) -> RGBColor {
+    const STOPS: [(f64, f64, f64); 4] = [
+        (68.0, 1.0, 84.0),
+        (49.0, 104.0, 142.0),
+        (53.0, 183.0, 121.0),
+        (253.0, 231.0, 37.0),
+    ];
+    let x = t.clamp(0.0, 1.0) * (STOPS.len() - 1) as f64;
+    let i = (x.floor() as usize).min(STOPS.len() - 2);
+    let f = x - i as f64;
+    let (a, b) = (STOPS[i], STOPS[i + 1]);
+    let mix = |p: f64, q: f64| (p + (q - p) * f).round() as u8;
+    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+fn heatmap<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    map: &Heatmap<'_>,
+) -> anyhow::Result<()> {
+    use plotters::coord::ranged1d::SegmentValue;
+    root.fill(&WHITE).map_err(err)?;
+    let (nx, ny) = (map.x.values.len(), map.y.values.len());
+    let (lo, hi) = bounds(map.cells.iter().filter_map(|c| c.1));
+    let mut chart = ChartBuilder::on(&root)
+        .caption(&map.title, ("sans-serif", 20))
+        .margin(16)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
+        .build_cartesian_2d(
+            (0..nx.saturating_sub(1)).into_segmented(),
+            (0..ny.saturating_sub(1)).into_segmented(),
+        )
+        .map_err(err)?;
+    let label = |values: &[String], v: &SegmentValue<usize>| match v {
+        SegmentValue::CenterOf(i) | SegmentValue::Exact(i) => {
+            values.get(*i).cloned().unwrap_or_default()
+        }
+        SegmentValue::Last => String::new(),
+    };
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(&map.x.key)
+        .y_desc(&map.y.key)
+        .x_labels(nx)
+        .y_labels(ny)
+        .x_label_formatter(&|v| label(&map.x.values, v))
+        .y_label_formatter(&|v| label(&map.y.values, v))
+        .label_style(("sans-serif", 16))
+        .draw()
+        .map_err(err)?;
+    for (k, (dist, settling)) in map.cells.iter().enumerate() {
+        let (row, col) = (k / nx, k % nx);
+        let fill = match settling {
+            Some(t) => ramp(if hi > lo { (t - lo) / (hi - lo) } else { 0.5 }),
+            None => RGBColor(190, 190, 190),
+        };
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [
+                    (SegmentValue::Exact(col), SegmentValue::Exact(row)),
+                    (SegmentValue::Exact(col + 1), SegmentValue::Exact(row + 1)),
+                ],
+                fill.filled(),
+            )))
+            .map_err(err)?;
+        let text = match (dist, settling) {
+            (_, Some(t)) => format!("{t:.3}"),
+            (Some(d), None) => format!("d={d:.1e}"),
+            (None, None) => "failed".into(),
+        };
+        let ink = if fill.1 > 150 { BLACK } else { WHITE };
+        chart
+            .draw_series(std::iter::once(Text::new(
+                text,
+                (SegmentValue::CenterOf(col), SegmentValue::CenterOf(row)),
+                ("sans-serif", 16).into_font().color(&ink),
+            )))
+            .map_err(err)?;
+    }
+    root.present().map_err(err)
+}
+
+/// Renders a sweep's heat map to `heatmap.png` and `heatmap.svg` in `dir`.
+pub fn render_heatmap(dir: &Path, map: &Heatmap<'_>) -> anyhow::Result<Vec<PathBuf>> {
+    render(dir, "heatmap", &Figure::Heatmap(map))
 }
 
 impl Figure<'_, '_> {
     fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> anyhow::Result<()> {
         match self {
+            Figure::Heatmap(map) => heatmap(root, map),
             Figure::Decisions(run) => decisions(root, run),
             Figure::Paths(run) => paths(root, run),
             Figure::Log {

@@ -1,0 +1,557 @@
+//! `nashflow sweep`: every combination of `--grid KEY=V1,V2,…` axes run in parallel, with a
+//! progress bar, a results table (CSV and terminal) and, for two axes, a heat map; and
+//! `nashflow sweep-merge`, which joins the folders of `--shard K/M` slices.
+//!
+//! The folder holds `sweep.json` (the manifest: scenario, overrides, axes, shard), one
+//! `points/<index>.json` per finished point (each written atomically the moment it finishes,
+//! so an interrupted sweep keeps them and `--resume` runs only the rest), `sweep.csv` (the
+//! table in grid order) and `heatmap.png`/`.svg`. Point k of the grid is the row-major index
+//! over the axes in the order given (the last axis varies fastest); shard K/M runs the points
+//! with k mod M = K − 1.
+
+use crate::{Failure, bad_input, interrupt_flag, output};
+use anyhow::{Context, anyhow};
+use nashflow::game::{NewtonOptions, solve_equilibrium};
+use nashflow::scenario::Scenario;
+use nashflow::sim::simulate_until;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+use std::time::Instant;
+
+/// One `--grid` axis.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Axis {
+    /// A dotted scenario key, as for `--set`.
+    pub key: String,
+    /// Its values, as written.
+    pub values: Vec<String>,
+}
+
+/// `sweep.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// The scenario file.
+    pub scenario: PathBuf,
+    /// `--set` overrides applied to every point.
+    pub overrides: Vec<String>,
+    /// The axes.
+    pub grid: Vec<Axis>,
+    /// Points in the whole grid.
+    pub points: usize,
+    /// `[K, M]` when this folder holds one slice.
+    pub shard: Option<[usize; 2]>,
+}
+
+/// `points/<index>.json`: the outcome of one grid point (`index` 0-based; the tables show
+/// the 1-based point number).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    /// Row-major index in the grid.
+    pub index: usize,
+    /// One value per axis.
+    pub values: Vec<String>,
+    /// finished | diverged | … | invalid (the point's scenario was refused).
+    pub stop_kind: String,
+    /// The stop reason or the error, in words.
+    pub message: String,
+    /// Whether the run reached the NE (summary.json's `converged`).
+    pub converged: bool,
+    /// summary.json's `settling_time`.
+    pub settling_time: Option<f64>,
+    /// summary.json's `convergence_rate`.
+    pub convergence_rate: Option<f64>,
+    /// summary.json's `final.relative_distance`.
+    pub final_relative_distance: Option<f64>,
+    /// Solver steps.
+    pub steps: Option<u64>,
+    /// Wall time of the point (building, equilibrium and simulation).
+    pub wall_seconds: f64,
+    /// Start and end of the point, seconds after the sweep (or the resumed sweep) started.
+    pub span: [f64; 2],
+}
+
+/// What `nashflow sweep` was asked.
+pub struct Args<'a> {
+    /// The scenario file.
+    pub path: &'a Path,
+    /// `--grid` axes, as written.
+    pub grids: &'a [String],
+    /// `--set` overrides.
+    pub overrides: &'a [String],
+    /// `--jobs`.
+    pub jobs: Option<usize>,
+    /// `--out`.
+    pub out: Option<PathBuf>,
+    /// `--resume`.
+    pub resume: bool,
+    /// `--force`.
+    pub force: bool,
+    /// `--shard K/M`.
+    pub shard: Option<&'a str>,
+    /// Draw the heat map.
+    pub plots: bool,
+}
+
+fn parse_axis(text: &str) -> Result<Axis, Failure> {
+    let (key, values) = text.split_once('=').ok_or_else(|| {
+        bad_input(anyhow!(
+            "--grid {text:?}: expected KEY=V1,V2,… (e.g. algorithm.eps=5,10,20)"
+        ))
+    })?;
+    let values: Vec<String> = values.split(',').map(|v| v.trim().to_owned()).collect();
+    if key.trim().is_empty() || values.iter().any(String::is_empty) {
+        return Err(bad_input(anyhow!(
+            "--grid {text:?}: the key and every value must be non-empty"
+        )));
+    }
+    Ok(Axis {
+        key: key.trim().to_owned(),
+        values,
+    })
+}
+
+fn parse_shard(text: &str) -> Result<[usize; 2], Failure> {
+    let bad = || bad_input(anyhow!("--shard {text:?}: expected K/M with 1 ≤ K ≤ M"));
+    let (k, m) = text.split_once('/').ok_or_else(bad)?;
+    let (k, m): (usize, usize) = (
+        k.trim().parse().map_err(|_| bad())?,
+        m.trim().parse().map_err(|_| bad())?,
+    );
+    if k == 0 || k > m {
+        return Err(bad());
+    }
+    Ok([k, m])
+}
+
+/// The values of point `index` (row-major, last axis fastest).
+fn values_of(grid: &[Axis], mut index: usize) -> Vec<String> {
+    let mut values = vec![String::new(); grid.len()];
+    for (slot, axis) in values.iter_mut().zip(grid).rev() {
+        *slot = axis.values[index % axis.values.len()].clone();
+        index /= axis.values.len();
+    }
+    values
+}
+
+/// The `--set` list of one point.
+fn point_overrides(manifest: &Manifest, values: &[String]) -> Vec<String> {
+    let mut all = manifest.overrides.clone();
+    all.extend(
+        manifest
+            .grid
+            .iter()
+            .zip(values)
+            .map(|(a, v)| format!("{}={v}", a.key)),
+    );
+    all
+}
+
+/// Runs one point; `None` when interrupted (nothing is recorded, `--resume` reruns it).
+fn run_point(manifest: &Manifest, index: usize, epoch: Instant) -> Option<Point> {
+    let started = epoch.elapsed().as_secs_f64();
+    let values = values_of(&manifest.grid, index);
+    let mut point = Point {
+        index,
+        values: values.clone(),
+        stop_kind: "invalid".into(),
+        message: String::new(),
+        converged: false,
+        settling_time: None,
+        convergence_rate: None,
+        final_relative_distance: None,
+        steps: None,
+        wall_seconds: 0.0,
+        span: [started, started],
+    };
+    let outcome = (|| -> anyhow::Result<Option<serde_json::Value>> {
+        let scenario = Scenario::load(&manifest.scenario, &point_overrides(manifest, &values))?;
+        let eq = solve_equilibrium(scenario.closed_loop.game(), &NewtonOptions::default())?;
+        let result = simulate_until(
+            &scenario.closed_loop,
+            &scenario.initial,
+            &eq.x,
+            &scenario.sim,
+            interrupt_flag(),
+        )?;
+        if matches!(result.stop, nashflow::sim::StopReason::Interrupted { .. }) {
+            return Ok(None);
+        }
+        let summary = output::Summary::new(&scenario, &eq, &result);
+        Ok(Some(
+            serde_json::to_value(&summary).expect("summary serialises"),
+        ))
+    })();
+    match outcome {
+        Ok(None) => return None,
+        Ok(Some(s)) => {
+            point.stop_kind = s["stop_kind"].as_str().unwrap_or("").to_owned();
+            point.message = s["stop_reason"].as_str().unwrap_or("").to_owned();
+            point.converged = s["converged"].as_bool().unwrap_or(false);
+            point.settling_time = s["settling_time"].as_f64();
+            point.convergence_rate = s["convergence_rate"].as_f64();
+            point.final_relative_distance = s["final"]["relative_distance"].as_f64();
+            point.steps = s["solver"]["steps"].as_u64();
+        }
+        Err(e) => point.message = format!("{e:#}"),
+    }
+    let finished = epoch.elapsed().as_secs_f64();
+    point.wall_seconds = finished - started;
+    point.span = [started, finished];
+    Some(point)
+}
+
+fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> anyhow::Result<T> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+}
+
+/// The finished points of a sweep folder, by index.
+fn read_points(dir: &Path) -> anyhow::Result<Vec<Point>> {
+    let mut points = Vec::new();
+    let pdir = dir.join("points");
+    if let Ok(entries) = std::fs::read_dir(&pdir) {
+        for entry in entries {
+            let path = entry?.path();
+            if path.extension().is_some_and(|e| e == "json") {
+                points.push(read_json::<Point>(&path)?);
+            }
+        }
+    }
+    points.sort_by_key(|p| p.index);
+    Ok(points)
+}
+
+/// `nashflow sweep`.
+pub fn run(args: &Args<'_>) -> Result<(), Failure> {
+    interrupt_flag(); // handle SIGINT from the start: finished points are kept
+    if args.grids.is_empty() {
+        return Err(bad_input(anyhow!("give at least one --grid KEY=V1,V2,…")));
+    }
+    let grid = args
+        .grids
+        .iter()
+        .map(|g| parse_axis(g))
+        .collect::<Result<Vec<_>, _>>()?;
+    let shard = args.shard.map(parse_shard).transpose()?;
+    let jobs = match args.jobs {
+        Some(0) => return Err(bad_input(anyhow!("--jobs 0: need at least one job"))),
+        Some(j) => j,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    let manifest = Manifest {
+        scenario: args.path.to_path_buf(),
+        overrides: args.overrides.to_vec(),
+        points: grid.iter().map(|a| a.values.len()).product(),
+        grid,
+        shard,
+    };
+    // the first point's scenario must build: a wrong key or file is bad input for the sweep
+    let first = Scenario::load(
+        args.path,
+        &point_overrides(&manifest, &values_of(&manifest.grid, 0)),
+    )
+    .map_err(bad_input)?;
+    let mut name = format!("{}-sweep", first.resolved.scenario.name);
+    if let Some([k, m]) = shard {
+        name.push_str(&format!("-{k}of{m}"));
+    }
+    drop(first);
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("out").join(name));
+    let fail = |error: anyhow::Error| Failure { code: 1, error };
+    let done = if args.resume {
+        let previous: Manifest = read_json(&out.join("sweep.json")).map_err(bad_input)?;
+        if previous != manifest {
+            return Err(bad_input(anyhow!(
+                "--resume: {} was started with other arguments ({}); rerun with the same scenario, --set, --grid and --shard",
+                out.display(),
+                serde_json::to_string(&previous).unwrap_or_default()
+            )));
+        }
+        read_points(&out).map_err(bad_input)?
+    } else {
+        crate::check_out_dir(&out, args.force)?;
+        if args.force {
+            let _ = std::fs::remove_dir_all(out.join("points"));
+        }
+        Vec::new()
+    };
+    std::fs::create_dir_all(out.join("points"))
+        .with_context(|| format!("creating {}", out.display()))
+        .map_err(fail)?;
+    output::write_atomic(
+        &out.join("sweep.json"),
+        serde_json::to_string_pretty(&manifest)
+            .expect("json")
+            .as_bytes(),
+    )
+    .map_err(fail)?;
+
+    let mine: Vec<usize> = (0..manifest.points)
+        .filter(|k| shard.is_none_or(|[s, m]| k % m == s - 1))
+        .collect();
+    let todo: Vec<usize> = mine
+        .iter()
+        .copied()
+        .filter(|k| !done.iter().any(|p| p.index == *k))
+        .collect();
+    let bar = indicatif::ProgressBar::new(mine.len() as u64)
+        .with_position((mine.len() - todo.len()) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} points, ETA {eta}",
+        )
+        .expect("valid template"),
+    );
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .map_err(|e| fail(e.into()))?;
+    let epoch = Instant::now();
+    let written: Vec<anyhow::Result<()>> = pool.install(|| {
+        todo.par_iter()
+            .with_max_len(1)
+            .filter_map(|&k| {
+                if interrupt_flag().load(Ordering::Relaxed) {
+                    return None;
+                }
+                let point = run_point(&manifest, k, epoch)?;
+                let path = out.join("points").join(format!("{k}.json"));
+                let r = output::write_atomic(
+                    &path,
+                    serde_json::to_string_pretty(&point)
+                        .expect("json")
+                        .as_bytes(),
+                );
+                bar.inc(1);
+                Some(r)
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let wall = epoch.elapsed().as_secs_f64();
+    for r in written {
+        r.map_err(fail)?;
+    }
+    let points = read_points(&out).map_err(fail)?;
+    let ran = points.len() - done.len().min(points.len());
+    write_table(&out, &manifest, &points, args.plots).map_err(fail)?;
+    print!("{}", terminal_table(&manifest, &points));
+    let busy: f64 = points
+        .iter()
+        .filter(|p| !done.iter().any(|d| d.index == p.index))
+        .map(|p| p.wall_seconds)
+        .sum();
+    println!(
+        "{ran} points run in {wall:.2} s with {jobs} job(s) ({:.2} points/s; busy {:.0} % of {jobs} job(s)); table: {}",
+        ran as f64 / wall.max(1e-9),
+        100.0 * busy / (wall.max(1e-9) * jobs as f64),
+        out.join("sweep.csv").display()
+    );
+    if points.len() < mine.len() {
+        return Err(Failure {
+            code: 130,
+            error: anyhow!(
+                "the sweep was interrupted: {} of {} points done (kept in {}); continue with --resume",
+                points.len(),
+                mine.len(),
+                out.display()
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// The CSV header: the axes, then the outcome columns.
+fn header(manifest: &Manifest) -> Vec<String> {
+    let mut h = vec!["point".to_owned()];
+    h.extend(manifest.grid.iter().map(|a| a.key.clone()));
+    h.extend(
+        [
+            "stop_kind",
+            "converged",
+            "settling_time",
+            "convergence_rate",
+            "final_relative_distance",
+            "steps",
+            "wall_seconds",
+            "message",
+        ]
+        .map(String::from),
+    );
+    h
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or(String::new(), |x| format!("{x:e}"))
+}
+
+/// `sweep.csv` (and the heat map for two complete axes), written whole.
+fn write_table(
+    out: &Path,
+    manifest: &Manifest,
+    points: &[Point],
+    plots: bool,
+) -> anyhow::Result<()> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(header(manifest))?;
+    for p in points {
+        let mut row = vec![(p.index + 1).to_string()];
+        row.extend(p.values.iter().cloned());
+        row.extend([
+            p.stop_kind.clone(),
+            p.converged.to_string(),
+            opt(p.settling_time),
+            opt(p.convergence_rate),
+            opt(p.final_relative_distance),
+            p.steps.map_or(String::new(), |s| s.to_string()),
+            format!("{:.6}", p.wall_seconds),
+            p.message.clone(),
+        ]);
+        w.write_record(row)?;
+    }
+    let bytes = w.into_inner().map_err(|e| anyhow!("{e}"))?;
+    output::write_atomic(&out.join("sweep.csv"), &bytes)?;
+    if plots && manifest.grid.len() == 2 && points.len() == manifest.points {
+        crate::plots::render_heatmap(out, &heatmap(manifest, points))?;
+    }
+    Ok(())
+}
+
+fn heatmap<'a>(manifest: &'a Manifest, points: &[Point]) -> crate::plots::Heatmap<'a> {
+    crate::plots::Heatmap {
+        title: format!(
+            "{}: settling time to a relative distance of 1e-3 (grey: never; d = final distance)",
+            manifest
+                .scenario
+                .file_stem()
+                .and_then(|s| s.to_str())
+                .unwrap_or("sweep")
+        ),
+        x: &manifest.grid[1],
+        y: &manifest.grid[0],
+        cells: points
+            .iter()
+            .map(|p| (p.final_relative_distance, p.settling_time))
+            .collect(),
+    }
+}
+
+/// The table for the terminal.
+fn terminal_table(manifest: &Manifest, points: &[Point]) -> String {
+    let mut s = String::new();
+    let keys: Vec<&str> = manifest.grid.iter().map(|a| a.key.as_str()).collect();
+    s.push_str(&format!(
+        "{:>5}  {}  {:>10} {:>9} {:>11} {:>10} {:>11} {:>9}\n",
+        "point",
+        keys.iter()
+            .map(|k| format!("{k:>16}"))
+            .collect::<Vec<_>>()
+            .join(" "),
+        "stop",
+        "converged",
+        "settling",
+        "rate",
+        "final dist",
+        "wall (s)"
+    ));
+    let f = |v: Option<f64>| v.map_or("—".to_owned(), |x| format!("{x:.4e}"));
+    for p in points {
+        s.push_str(&format!(
+            "{:>5}  {}  {:>10} {:>9} {:>11} {:>10} {:>11} {:>9.3}\n",
+            p.index + 1,
+            p.values
+                .iter()
+                .map(|v| format!("{v:>16}"))
+                .collect::<Vec<_>>()
+                .join(" "),
+            p.stop_kind,
+            p.converged,
+            f(p.settling_time),
+            f(p.convergence_rate),
+            f(p.final_relative_distance),
+            p.wall_seconds
+        ));
+    }
+    s
+}
+
+/// `nashflow sweep-merge`: joins shard folders into one table.
+pub fn merge(dirs: &[PathBuf], out: &Path, force: bool, plots: bool) -> Result<(), Failure> {
+    let mut manifest: Option<Manifest> = None;
+    let mut points: Vec<Point> = Vec::new();
+    for dir in dirs {
+        let m: Manifest = read_json(&dir.join("sweep.json")).map_err(bad_input)?;
+        let same = |a: &Manifest| {
+            a.scenario == m.scenario && a.overrides == m.overrides && a.grid == m.grid
+        };
+        match &manifest {
+            Some(first) if !same(first) => {
+                return Err(bad_input(anyhow!(
+                    "{} belongs to another sweep (scenario, --set or --grid differ from {})",
+                    dir.display(),
+                    dirs[0].display()
+                )));
+            }
+            _ => {}
+        }
+        for p in read_points(dir).map_err(bad_input)? {
+            if !points.iter().any(|q| q.index == p.index) {
+                points.push(p);
+            }
+        }
+        manifest.get_or_insert(Manifest { shard: None, ..m });
+    }
+    let Some(manifest) = manifest else {
+        return Err(bad_input(anyhow!("give at least one sweep folder")));
+    };
+    points.sort_by_key(|p| p.index);
+    crate::check_out_dir(out, force)?;
+    let fail = |error: anyhow::Error| Failure { code: 1, error };
+    std::fs::create_dir_all(out.join("points"))
+        .with_context(|| format!("creating {}", out.display()))
+        .map_err(fail)?;
+    output::write_atomic(
+        &out.join("sweep.json"),
+        serde_json::to_string_pretty(&manifest)
+            .expect("json")
+            .as_bytes(),
+    )
+    .map_err(fail)?;
+    for p in &points {
+        output::write_atomic(
+            &out.join("points").join(format!("{}.json", p.index)),
+            serde_json::to_string_pretty(p).expect("json").as_bytes(),
+        )
+        .map_err(fail)?;
+    }
+    write_table(out, &manifest, &points, plots).map_err(fail)?;
+    print!("{}", terminal_table(&manifest, &points));
+    println!(
+        "merged {} of {} points from {} folder(s) into {}",
+        points.len(),
+        manifest.points,
+        dirs.len(),
+        out.join("sweep.csv").display()
+    );
+    if points.len() < manifest.points {
+        let missing: Vec<String> = (0..manifest.points)
+            .filter(|k| !points.iter().any(|p| p.index == *k))
+            .take(10)
+            .map(|k| (k + 1).to_string())
+            .collect();
+        return Err(Failure {
+            code: 1,
+            error: anyhow!(
+                "the merged table is incomplete: points {} … are missing (run or resume their shards)",
+                missing.join(", ")
+            ),
+        });
+    }
+    Ok(())
+}

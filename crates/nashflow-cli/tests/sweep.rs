@@ -1,0 +1,235 @@
+//! `nashflow sweep` and `sweep-merge` end to end: a 4×4 grid on paper Example 1 in parallel,
+//! interruption and `--resume`, shards merged to the same table.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn scenario() -> String {
+    repo()
+        .join("scenarios/paper-example1-state.toml")
+        .display()
+        .to_string()
+}
+
+const GRID: [&str; 4] = [
+    "--grid",
+    "algorithm.eps=2,3,4,5",
+    "--grid",
+    "algorithm.alpha3=5,10,20,40",
+];
+
+fn sweep(extra: &[&str], out: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        .arg("sweep")
+        .arg(scenario())
+        .args(GRID)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+/// The table without the timing column: what must not depend on how the sweep was run.
+fn table(dir: &Path) -> Vec<Vec<String>> {
+    let mut r = csv::Reader::from_path(dir.join("sweep.csv")).unwrap();
+    let headers = r.headers().unwrap().clone();
+    let wall = headers.iter().position(|h| h == "wall_seconds").unwrap();
+    r.records()
+        .map(|rec| {
+            rec.unwrap()
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| *k != wall)
+                .map(|(_, v)| v.to_owned())
+                .collect()
+        })
+        .collect()
+}
+
+fn spans(dir: &Path) -> Vec<[f64; 2]> {
+    std::fs::read_dir(dir.join("points"))
+        .unwrap()
+        .map(|e| {
+            let v: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(e.unwrap().path()).unwrap()).unwrap();
+            [
+                v["span"][0].as_f64().unwrap(),
+                v["span"][1].as_f64().unwrap(),
+            ]
+        })
+        .collect()
+}
+
+#[test]
+fn a_4x4_grid_runs_in_parallel_and_shards_merge_to_the_same_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let full = dir.path().join("full");
+    let o = sweep(&["--jobs", "2"], &full);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = table(&full);
+    assert_eq!(rows.len(), 16);
+    // point numbers 1..16 in grid order, the last axis fastest
+    assert_eq!(rows[0][..3], ["1", "2", "5"]);
+    assert_eq!(rows[5][..3], ["6", "3", "10"]);
+    assert!(
+        rows.iter().all(|r| r[3] == "finished" && r[4] == "true"),
+        "{rows:?}"
+    );
+    for f in ["heatmap.png", "heatmap.svg", "sweep.json"] {
+        assert!(full.join(f).is_file(), "{f}");
+    }
+    // two jobs: some two points ran at the same time
+    let s = spans(&full);
+    let overlap = s
+        .iter()
+        .enumerate()
+        .any(|(i, a)| s.iter().skip(i + 1).any(|b| a[0] < b[1] && b[0] < a[1]));
+    assert!(overlap, "no two points overlapped: {s:?}");
+
+    let one = dir.path().join("one");
+    let two = dir.path().join("two");
+    assert!(
+        sweep(&["--shard", "1/2", "--jobs", "1"], &one)
+            .status
+            .success()
+    );
+    assert!(
+        sweep(&["--shard", "2/2", "--jobs", "1"], &two)
+            .status
+            .success()
+    );
+    assert_eq!(table(&one).len(), 8);
+    let merged = dir.path().join("merged");
+    let o = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        .arg("sweep-merge")
+        .args([&one, &two])
+        .arg("--out")
+        .arg(&merged)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(table(&merged), rows);
+    assert!(merged.join("heatmap.png").is_file());
+
+    // a missing shard is reported, exit 1
+    let partial = dir.path().join("partial");
+    let o = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        .arg("sweep-merge")
+        .arg(&one)
+        .arg("--out")
+        .arg(&partial)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("incomplete"));
+}
+
+#[test]
+fn an_interrupted_sweep_keeps_its_points_and_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s");
+    // longer points (t_end = 3000 s) so the interruption lands mid-sweep
+    let slow = [
+        "--jobs",
+        "1",
+        "--set",
+        "simulation.t_end=3000",
+        "--no-plots",
+    ];
+    let child = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        .arg("sweep")
+        .arg(scenario())
+        .args(GRID)
+        .arg("--out")
+        .arg(&out)
+        .args(slow)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let count = || {
+        std::fs::read_dir(out.join("points"))
+            .map(|d| {
+                d.filter(|e| {
+                    e.as_ref()
+                        .is_ok_and(|e| e.path().extension().is_some_and(|x| x == "json"))
+                })
+                .count()
+            })
+            .unwrap_or(0)
+    };
+    let started = std::time::Instant::now();
+    while count() < 2 && started.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let killed = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(err.contains("--resume"), "{err}");
+    let kept = table(&out).len();
+    assert!((2..16).contains(&kept), "{kept} points kept");
+    // resuming runs only the rest
+    let o = sweep(&[slow.as_slice(), &["--resume"]].concat(), &out);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains(&format!("{} points run", 16 - kept)),
+        "{stdout}"
+    );
+    let resumed = table(&out);
+    assert_eq!(resumed.len(), 16);
+    // the same table as an uninterrupted sweep
+    let fresh = dir.path().join("fresh");
+    let o = sweep(
+        &[
+            "--jobs",
+            "2",
+            "--set",
+            "simulation.t_end=3000",
+            "--no-plots",
+        ],
+        &fresh,
+    );
+    assert!(o.status.success());
+    assert_eq!(table(&fresh), resumed);
+    // resuming with other arguments is refused
+    let o = sweep(&["--resume", "--jobs", "1"], &out);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn bad_sweep_arguments_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x");
+    for (args, says) in [
+        (vec!["--grid", "algorithm.eps"], "KEY=V1"),
+        (vec!["--grid", "algorithm.epsilon=1,2"], "epsilon"),
+        (
+            vec!["--grid", "algorithm.eps=1,2", "--shard", "3/2"],
+            "--shard",
+        ),
+        (vec!["--grid", "algorithm.eps=1,2", "--jobs", "0"], "--jobs"),
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+            .arg("sweep")
+            .arg(scenario())
+            .args(&args)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+}
