@@ -226,11 +226,13 @@ pub fn simulate_until<G: Game, D: PlayerDynamics>(
         let stats = SolverStats::default();
         return Ok(recorder.finish(initial.to_vec(), stop, config.solver.method, stats, 0.0));
     }
+    drop(rate); // at scale every state-sized vector counts: the integrator needs nine
+
     let (stop, stats, final_state) =
         with_integrator(closed_loop, initial, &config.solver, |integ| {
-            let mut buf = vec![0.0; layout.len()];
-            let mut next = 1;
+            // the last recorded sample (returned as the final state)
             let mut last = initial.to_vec();
+            let mut next = 1;
             if let Err(e) = integ.set_stop_time(config.t_end) {
                 return (failed(e), integ.stats(), last);
             }
@@ -260,12 +262,11 @@ pub fn simulate_until<G: Game, D: PlayerDynamics>(
                         grid(next)
                     };
                     if tk >= t {
-                        buf.copy_from_slice(integ.state());
-                    } else if let Err(e) = integ.interpolate_into(tk, &mut buf) {
+                        last.copy_from_slice(integ.state());
+                    } else if let Err(e) = integ.interpolate_into(tk, &mut last) {
                         return (failed(e), integ.stats(), last);
                     }
-                    recorder.record(tk, &buf);
-                    last.copy_from_slice(&buf);
+                    recorder.record(tk, &last);
                     next += 1;
                 }
             }
