@@ -127,3 +127,62 @@ fn tempdir() -> PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// The ring family at N = 5 with the output law: the exact JVP (what `tr_bdf2_krylov`'s GMRES
+/// applies; no Jacobian is ever formed) matches central differences, and the Krylov method
+/// lands where dopri5 does.
+#[test]
+fn ring_output_law_jvp_matches_differences_and_krylov_matches_dopri5() {
+    use nashflow::game::{NewtonOptions, solve_equilibrium};
+    use nashflow::sim::simulate;
+    use nashflow::solve::Method;
+    let text = ring_text()
+        .replace("nodes = 10", "nodes = 5")
+        .replace("players = 10", "players = 5")
+        .replace("chords = 10", "chords = 5")
+        .replace(r#"kind = "state""#, "kind = \"output\"\nmu = 0.05");
+    let mut sc = build(&text, Path::new("ring5.toml")).unwrap();
+    let cl = &sc.closed_loop;
+    let len = cl.layout().len();
+    assert!(cl.observer().is_some());
+    let y: Vec<f64> = (0..len)
+        .map(|k| sc.initial[k] + (k as f64 * 0.37).sin())
+        .collect();
+    let v: Vec<f64> = (0..len).map(|k| (k as f64 * 1.3).cos()).collect();
+    let mut jv = vec![0.0; len];
+    cl.jvp_into(0.0, &y, &v, &mut jv);
+    let h = 1e-6;
+    let shifted = |s: f64| -> Vec<f64> {
+        let p: Vec<f64> = y.iter().zip(&v).map(|(a, b)| a + s * h * b).collect();
+        let mut out = vec![0.0; len];
+        cl.rhs_into(0.0, &p, &mut out);
+        out
+    };
+    let (plus, minus) = (shifted(1.0), shifted(-1.0));
+    let scale = jv.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    for k in 0..len {
+        let fd = (plus[k] - minus[k]) / (2.0 * h);
+        assert!(
+            (fd - jv[k]).abs() <= 1e-6 * scale,
+            "entry {k}: {fd} vs {}",
+            jv[k]
+        );
+    }
+    let eq = solve_equilibrium(cl.game(), &NewtonOptions::default()).unwrap();
+    sc.sim.t_end = 5.0;
+    let mut finals = Vec::new();
+    for method in [Method::Dopri5, Method::TrBdf2Krylov] {
+        sc.sim.solver.method = method;
+        let r = simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).unwrap();
+        assert!(r.stop.is_finished(), "{method}: {}", r.stop);
+        assert_eq!(
+            r.stats.jacobian_evaluations, 0,
+            "{method} formed a Jacobian"
+        );
+        finals.push(r.decisions_at(r.times.len() - 1).to_vec());
+    }
+    let scale = finals[0].iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    for (a, b) in finals[0].iter().zip(&finals[1]) {
+        assert!((a - b).abs() < 1e-4 * scale, "{a} vs {b}");
+    }
+}
