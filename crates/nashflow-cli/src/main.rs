@@ -417,7 +417,7 @@ fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), Fail
 }
 
 /// A scenario, its reference equilibrium and its simulated run.
-struct Executed {
+pub(crate) struct Executed {
     scenario: Scenario,
     eq: nashflow::game::Equilibrium,
     result: nashflow::sim::SimResult,
@@ -448,7 +448,7 @@ pub(crate) fn check_out_dir(out: &Path, force: bool) -> Result<(), Failure> {
     Ok(())
 }
 
-fn execute(scenario: Scenario, path: &Path) -> Result<Executed, Failure> {
+pub(crate) fn execute(scenario: Scenario, path: &Path) -> Result<Executed, Failure> {
     let eq =
         solve_equilibrium(scenario.closed_loop.game(), &NewtonOptions::default()).map_err(|e| {
             bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display())))

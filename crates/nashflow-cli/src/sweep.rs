@@ -11,9 +11,7 @@
 
 use crate::{Failure, bad_input, interrupt_flag, output};
 use anyhow::{Context, anyhow};
-use nashflow::game::{NewtonOptions, solve_equilibrium};
 use nashflow::scenario::Scenario;
-use nashflow::sim::simulate_until;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -167,18 +165,14 @@ fn run_point(manifest: &Manifest, index: usize, epoch: Instant) -> Option<Point>
     };
     let outcome = (|| -> anyhow::Result<Option<serde_json::Value>> {
         let scenario = Scenario::load(&manifest.scenario, &point_overrides(manifest, &values))?;
-        let eq = solve_equilibrium(scenario.closed_loop.game(), &NewtonOptions::default())?;
-        let result = simulate_until(
-            &scenario.closed_loop,
-            &scenario.initial,
-            &eq.x,
-            &scenario.sim,
-            interrupt_flag(),
-        )?;
-        if matches!(result.stop, nashflow::sim::StopReason::Interrupted { .. }) {
+        let ran = crate::execute(scenario, &manifest.scenario).map_err(|f| f.error)?;
+        if matches!(
+            ran.result.stop,
+            nashflow::sim::StopReason::Interrupted { .. }
+        ) {
             return Ok(None);
         }
-        let summary = output::Summary::new(&scenario, &eq, &result);
+        let summary = output::Summary::new(&ran.scenario, &ran.eq, &ran.result);
         Ok(Some(
             serde_json::to_value(&summary).expect("summary serialises"),
         ))
@@ -200,6 +194,24 @@ fn run_point(manifest: &Manifest, index: usize, epoch: Instant) -> Option<Point>
     point.wall_seconds = finished - started;
     point.span = [started, finished];
     Some(point)
+}
+
+/// Writes `value` as pretty JSON to `path`, atomically.
+fn write_json(path: &Path, value: &impl Serialize) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(value).expect("sweep records serialise");
+    output::write_atomic(path, text.as_bytes())
+}
+
+/// Creates `out/points/` and writes the manifest `out/sweep.json`.
+fn start_folder(out: &Path, manifest: &Manifest) -> anyhow::Result<()> {
+    std::fs::create_dir_all(out.join("points"))
+        .with_context(|| format!("creating {}", out.display()))?;
+    write_json(&out.join("sweep.json"), manifest)
+}
+
+/// The file of point `index` in a sweep folder.
+fn point_path(out: &Path, index: usize) -> PathBuf {
+    out.join("points").join(format!("{index}.json"))
 }
 
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> anyhow::Result<T> {
@@ -281,16 +293,7 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         }
         Vec::new()
     };
-    std::fs::create_dir_all(out.join("points"))
-        .with_context(|| format!("creating {}", out.display()))
-        .map_err(fail)?;
-    output::write_atomic(
-        &out.join("sweep.json"),
-        serde_json::to_string_pretty(&manifest)
-            .expect("json")
-            .as_bytes(),
-    )
-    .map_err(fail)?;
+    start_folder(&out, &manifest).map_err(fail)?;
 
     let mine: Vec<usize> = (0..manifest.points)
         .filter(|k| shard.is_none_or(|[s, m]| k % m == s - 1))
@@ -321,13 +324,7 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
                     return None;
                 }
                 let point = run_point(&manifest, k, epoch)?;
-                let path = out.join("points").join(format!("{k}.json"));
-                let r = output::write_atomic(
-                    &path,
-                    serde_json::to_string_pretty(&point)
-                        .expect("json")
-                        .as_bytes(),
-                );
+                let r = write_json(&point_path(&out, k), &point);
                 bar.inc(1);
                 Some(r)
             })
@@ -513,22 +510,9 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool, plots: bool) -> Result<(
     points.sort_by_key(|p| p.index);
     crate::check_out_dir(out, force)?;
     let fail = |error: anyhow::Error| Failure { code: 1, error };
-    std::fs::create_dir_all(out.join("points"))
-        .with_context(|| format!("creating {}", out.display()))
-        .map_err(fail)?;
-    output::write_atomic(
-        &out.join("sweep.json"),
-        serde_json::to_string_pretty(&manifest)
-            .expect("json")
-            .as_bytes(),
-    )
-    .map_err(fail)?;
+    start_folder(out, &manifest).map_err(fail)?;
     for p in &points {
-        output::write_atomic(
-            &out.join("points").join(format!("{}.json", p.index)),
-            serde_json::to_string_pretty(p).expect("json").as_bytes(),
-        )
-        .map_err(fail)?;
+        write_json(&point_path(out, p.index), p).map_err(fail)?;
     }
     write_table(out, &manifest, &points, plots).map_err(fail)?;
     print!("{}", terminal_table(&manifest, &points));

@@ -3,6 +3,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+mod common;
+
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
@@ -636,14 +638,8 @@ fn sigint_stops_at_the_next_step_keeps_partial_results_and_exits_130() {
         .spawn()
         .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(1500));
-    let killed = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
-    let o = child.wait_with_output().unwrap();
+    let o = common::interrupt(child);
     let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(130), "{err}");
     assert!(err.contains("interrupted at t ="), "{err}");
     let s = summary_of(dir.path());
     assert_eq!(s["stop_kind"], "interrupted");

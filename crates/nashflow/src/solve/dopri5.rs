@@ -7,8 +7,9 @@
 //! Written by hand because the step must be fused with the memory layout of the closed loop;
 //! the coefficients are the published ones and the order is tested below.
 
-use super::stage::{Clock, combine, error_norm, hermite_into, step_factor};
-use super::{Integrator, Method, OdeSystem, SolveError, SolverConfig, SolverStats};
+use super::adaptive::{Adaptive, OneStep};
+use super::stage::{combine, error_norm, hermite_into};
+use super::{Method, OdeSystem, SolverConfig, SolverStats};
 
 // Butcher tableau.
 const C: [f64; 7] = [0.0, 0.2, 0.3, 0.8, 8.0 / 9.0, 1.0, 1.0];
@@ -47,26 +48,20 @@ const E: [f64; 6] = [
     -1.0 / 40.0,
 ];
 
-/// Largest step growth per accepted step.
-const FAC_MAX: f64 = 10.0;
-
-/// The integrator state of one `dopri5` run.
+/// The stepper of one `dopri5` run (driven by [`Adaptive`]).
 pub struct Dopri5<'s, S: OdeSystem + ?Sized> {
     system: &'s S,
     rtol: f64,
     atol: Vec<f64>,
-    max_steps: usize,
-    clock: Clock,
     y: Vec<f64>,
     /// Trial state; after an accepted step, the previous state.
     trial: Vec<f64>,
     k: [Vec<f64>; 7],
-    stats: SolverStats,
 }
 
 impl<'s, S: OdeSystem + ?Sized> Dopri5<'s, S> {
-    /// Starts at t = 0 from `y0`.
-    pub fn new(system: &'s S, y0: &[f64], config: &SolverConfig) -> Self {
+    /// The integrator from `y0` at t = 0.
+    pub fn start(system: &'s S, y0: &[f64], config: &SolverConfig) -> Adaptive<Self> {
         let n = y0.len();
         let mut k: [Vec<f64>; 7] = std::array::from_fn(|_| vec![0.0; n]);
         system.rhs_into(0.0, y0, &mut k[0]);
@@ -74,18 +69,16 @@ impl<'s, S: OdeSystem + ?Sized> Dopri5<'s, S> {
             system,
             rtol: config.rtol,
             atol: config.atol.clone(),
-            max_steps: config.max_steps,
-            clock: Clock::new(Method::Dopri5, 0.0),
             y: y0.to_vec(),
             trial: vec![0.0; n],
             k,
-            stats: SolverStats {
-                rhs_evaluations: 1,
-                ..SolverStats::default()
-            },
         };
-        me.clock.h = me.initial_step();
-        me
+        let h0 = me.initial_step();
+        let stats = SolverStats {
+            rhs_evaluations: 2,
+            ..SolverStats::default()
+        };
+        Adaptive::new(me, h0, stats, config.max_steps)
     }
 
     /// Hairer's starting step: h0 = 0.01·‖y0‖/‖f0‖, refined by one Euler probe so that
@@ -102,7 +95,6 @@ impl<'s, S: OdeSystem + ?Sized> Dopri5<'s, S> {
         let (head, tail) = self.k.split_at_mut(1);
         combine(&mut self.trial, y, [h0], [head[0].as_slice()]);
         self.system.rhs_into(h0, &self.trial, &mut tail[0]);
-        self.stats.rhs_evaluations += 1;
         let d2 = error_norm(
             [1.0 / h0, -1.0 / h0],
             [tail[0].as_slice(), head[0].as_slice()],
@@ -120,8 +112,7 @@ impl<'s, S: OdeSystem + ?Sized> Dopri5<'s, S> {
     }
 
     /// One trial step of size h from (t, y): the stages, the trial state and its error norm.
-    fn attempt(&mut self, h: f64) -> f64 {
-        let t = self.clock.t;
+    fn trial_step(&mut self, t: f64, h: f64) -> f64 {
         let (sys, y) = (self.system, &self.y);
         let [k1, k2, k3, k4, k5, k6, k7] = &mut self.k;
         let trial = &mut self.trial;
@@ -152,7 +143,6 @@ impl<'s, S: OdeSystem + ?Sized> Dopri5<'s, S> {
             [k1, k3, k4, k5, k6],
         );
         sys.rhs_into(t + h, trial, k7);
-        self.stats.rhs_evaluations += 6;
         error_norm(
             E.map(|e| e * h),
             [k1, k3, k4, k5, k6, k7],
@@ -164,58 +154,27 @@ impl<'s, S: OdeSystem + ?Sized> Dopri5<'s, S> {
     }
 }
 
-impl<S: OdeSystem + ?Sized> Integrator for Dopri5<'_, S> {
-    fn method(&self) -> Method {
-        Method::Dopri5
+impl<S: OdeSystem + ?Sized> OneStep for Dopri5<'_, S> {
+    const METHOD: Method = Method::Dopri5;
+    const ORDER: u32 = 4;
+    const FAC_MAX: f64 = 10.0;
+
+    fn attempt(&mut self, t: f64, h: f64, stats: &mut SolverStats) -> Option<f64> {
+        stats.rhs_evaluations += 6;
+        Some(self.trial_step(t, h))
     }
 
-    fn t(&self) -> f64 {
-        self.clock.t
+    fn accept(&mut self, _t: f64, _stats: &mut SolverStats) {
+        std::mem::swap(&mut self.y, &mut self.trial);
+        self.k.swap(0, 6); // FSAL: f(y_new) is the next k1
     }
 
     fn state(&self) -> &[f64] {
         &self.y
     }
 
-    fn step(&mut self) -> Result<(), SolveError> {
-        self.clock.check_cap(self.stats.steps, self.max_steps)?;
-        loop {
-            let h = self.clock.trial()?;
-            let err = self.attempt(h);
-            if err <= 1.0 {
-                self.clock.accept(h, step_factor(err, 4, FAC_MAX));
-                std::mem::swap(&mut self.y, &mut self.trial);
-                self.k.swap(0, 6);
-                self.stats.steps += 1;
-                return Ok(());
-            }
-            self.stats.rejected_steps += 1;
-            self.clock.reject(h, step_factor(err, 4, 1.0));
-        }
-    }
-
-    fn set_stop_time(&mut self, t: f64) -> Result<(), SolveError> {
-        self.clock.set_stop(t)
-    }
-
-    fn interpolate_into(&self, t: f64, out: &mut [f64]) -> Result<(), SolveError> {
-        self.clock.check_interpolation(self.stats.steps, t)?;
-        // after the swaps: trial = y(t_prev), k[6] = f(t_prev), y = y(t), k[0] = f(t)
-        let c = &self.clock;
-        hermite_into(
-            c.t_prev,
-            c.t,
-            &self.trial,
-            &self.k[6],
-            &self.y,
-            &self.k[0],
-            t,
-            out,
-        );
-        Ok(())
-    }
-
-    fn stats(&self) -> SolverStats {
-        self.stats
+    fn interpolate_into(&self, t0: f64, t1: f64, t: f64, out: &mut [f64]) {
+        // after accept: trial = y(t0), k[6] = f(t0), y = y(t1), k[0] = f(t1)
+        hermite_into(t0, t1, &self.trial, &self.k[6], &self.y, &self.k[0], t, out);
     }
 }

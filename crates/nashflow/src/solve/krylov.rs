@@ -18,9 +18,10 @@
 //! Counters: `rhs_evaluations` = Newton residuals + one f(yₙ₊₁) per accepted step;
 //! `jvp_evaluations` = GMRES operator applications; `jacobian_evaluations` = 0 (none formed).
 
+use super::adaptive::{Adaptive, OneStep};
 use super::gmres::Gmres;
-use super::stage::{Clock, atol_at, combine, hermite_into, step_factor, wrms};
-use super::{Integrator, Method, OdeSystem, SolveError, SolverConfig, SolverStats};
+use super::stage::{atol_at, combine, hermite_into, wrms};
+use super::{Method, OdeSystem, SolverConfig, SolverStats};
 
 const GAMMA: f64 = 2.0 - std::f64::consts::SQRT_2;
 const D: f64 = GAMMA / 2.0;
@@ -35,8 +36,6 @@ pub const LINEAR_TOL: f64 = 0.005;
 const RESTART: usize = 30;
 /// Cap on GMRES operator applications per linear solve.
 const LINEAR_MAX: usize = 150;
-/// Largest step growth per accepted step.
-const FAC_MAX: f64 = 5.0;
 
 /// Work vectors of the Newton–Krylov solves.
 struct Work {
@@ -53,13 +52,11 @@ struct Work {
     gmres: Gmres,
 }
 
-/// The integrator state of one `tr_bdf2_krylov` run.
+/// The stepper of one `tr_bdf2_krylov` run (driven by [`Adaptive`]).
 pub struct TrBdf2Krylov<'s, S: OdeSystem + ?Sized> {
     system: &'s S,
     rtol: f64,
     atol: Vec<f64>,
-    max_steps: usize,
-    clock: Clock,
     y: Vec<f64>,
     f: Vec<f64>,
     y_prev: Vec<f64>,
@@ -69,25 +66,22 @@ pub struct TrBdf2Krylov<'s, S: OdeSystem + ?Sized> {
     z3: Vec<f64>,
     psi: Vec<f64>,
     work: Work,
-    stats: SolverStats,
 }
 
 /// Why a stage solve failed (the step is retried smaller).
 struct NewtonFailed;
 
 impl<'s, S: OdeSystem + ?Sized> TrBdf2Krylov<'s, S> {
-    /// Starts at t = 0 from `y0`.
-    pub fn new(system: &'s S, y0: &[f64], config: &SolverConfig) -> Self {
+    /// The integrator from `y0` at t = 0.
+    pub fn start(system: &'s S, y0: &[f64], config: &SolverConfig) -> Adaptive<Self> {
         let n = y0.len();
         let v = || vec![0.0; n];
         let mut f = v();
         system.rhs_into(0.0, y0, &mut f);
-        let mut me = TrBdf2Krylov {
+        let me = TrBdf2Krylov {
             system,
             rtol: config.rtol,
             atol: config.atol.clone(),
-            max_steps: config.max_steps,
-            clock: Clock::new(Method::TrBdf2Krylov, 0.0),
             y: y0.to_vec(),
             f,
             y_prev: v(),
@@ -107,24 +101,24 @@ impl<'s, S: OdeSystem + ?Sized> TrBdf2Krylov<'s, S> {
                 jv: v(),
                 gmres: Gmres::new(n, RESTART),
             },
-            stats: SolverStats {
-                rhs_evaluations: 1,
-                ..SolverStats::default()
-            },
         };
         let d0 = wrms(&me.y, &me.y, me.rtol, &me.atol);
         let d1 = wrms(&me.f, &me.y, me.rtol, &me.atol);
-        me.clock.h = if d0 < 1e-5 || d1 < 1e-5 {
+        let h0 = if d0 < 1e-5 || d1 < 1e-5 {
             1e-6
         } else {
             (0.01 * d0 / d1).min(1.0)
         };
-        me
+        let stats = SolverStats {
+            rhs_evaluations: 1,
+            ..SolverStats::default()
+        };
+        Adaptive::new(me, h0, stats, config.max_steps)
     }
 
-    /// One trial step of size h; Ok(error norm) or a failed stage solve.
-    fn attempt(&mut self, h: f64) -> Result<f64, NewtonFailed> {
-        let (t, dh) = (self.clock.t, D * h);
+    /// One trial step of size h from t; Ok(error norm) or a failed stage solve.
+    fn trial_step(&mut self, t: f64, h: f64, stats: &mut SolverStats) -> Result<f64, NewtonFailed> {
+        let dh = D * h;
         let sys = self.system;
         let work = &mut self.work;
         for (i, w) in work.weights.iter_mut().enumerate() {
@@ -137,37 +131,21 @@ impl<'s, S: OdeSystem + ?Sized> TrBdf2Krylov<'s, S> {
         // trapezoidal stage
         combine(&mut self.psi, &self.y, [dh], [&self.f]);
         combine(&mut self.z2, &self.y, [GAMMA * h], [&self.f]);
-        newton(
-            sys,
-            &mut self.stats,
-            work,
-            t + GAMMA * h,
-            dh,
-            &self.psi,
-            &mut self.z2,
-        )?;
+        newton(sys, stats, work, t + GAMMA * h, dh, &self.psi, &mut self.z2)?;
         for ((f2, z), p) in self.f2.iter_mut().zip(&self.z2).zip(&self.psi) {
             *f2 = (z - p) / dh;
         }
         // BDF2 stage
         combine(&mut self.psi, &self.y, [W * h, W * h], [&self.f, &self.f2]);
         combine(&mut self.z3, &self.psi, [dh], [&self.f2]);
-        newton(
-            sys,
-            &mut self.stats,
-            work,
-            t + h,
-            dh,
-            &self.psi,
-            &mut self.z3,
-        )?;
+        newton(sys, stats, work, t + h, dh, &self.psi, &mut self.z3)?;
         // error estimate, filtered by (I − d·h·J)⁻¹ (Hosea & Shampine)
         let [e1, e2, e3] = [h * (4.0 * W - 1.0) / 3.0, -h / 3.0, h * 2.0 * D / 3.0];
         for i in 0..self.y.len() {
             let f3 = (self.z3[i] - self.psi[i]) / dh;
             work.residual[i] = work.weights[i] * (e1 * self.f[i] + e2 * self.f2[i] + e3 * f3);
         }
-        linear_solve(sys, &mut self.stats, work, t + h, dh, &self.z3);
+        linear_solve(sys, stats, work, t + h, dh, &self.z3);
         let n = self.y.len() as f64;
         Ok((work.delta.iter().map(|d| d * d).sum::<f64>() / n).sqrt())
     }
@@ -254,67 +232,28 @@ fn newton<S: OdeSystem + ?Sized>(
     Err(NewtonFailed)
 }
 
-impl<S: OdeSystem + ?Sized> Integrator for TrBdf2Krylov<'_, S> {
-    fn method(&self) -> Method {
-        Method::TrBdf2Krylov
+impl<S: OdeSystem + ?Sized> OneStep for TrBdf2Krylov<'_, S> {
+    const METHOD: Method = Method::TrBdf2Krylov;
+    const ORDER: u32 = 2;
+    const FAC_MAX: f64 = 5.0;
+
+    fn attempt(&mut self, t: f64, h: f64, stats: &mut SolverStats) -> Option<f64> {
+        self.trial_step(t, h, stats).ok()
     }
 
-    fn t(&self) -> f64 {
-        self.clock.t
+    fn accept(&mut self, t: f64, stats: &mut SolverStats) {
+        std::mem::swap(&mut self.y_prev, &mut self.y);
+        std::mem::swap(&mut self.f_prev, &mut self.f);
+        std::mem::swap(&mut self.y, &mut self.z3);
+        self.system.rhs_into(t, &self.y, &mut self.f);
+        stats.rhs_evaluations += 1;
     }
 
     fn state(&self) -> &[f64] {
         &self.y
     }
 
-    fn step(&mut self) -> Result<(), SolveError> {
-        self.clock.check_cap(self.stats.steps, self.max_steps)?;
-        loop {
-            let h = self.clock.trial()?;
-            match self.attempt(h) {
-                Ok(err) if err <= 1.0 => {
-                    self.clock.accept(h, step_factor(err, 2, FAC_MAX));
-                    std::mem::swap(&mut self.y_prev, &mut self.y);
-                    std::mem::swap(&mut self.f_prev, &mut self.f);
-                    std::mem::swap(&mut self.y, &mut self.z3);
-                    self.system.rhs_into(self.clock.t, &self.y, &mut self.f);
-                    self.stats.rhs_evaluations += 1;
-                    self.stats.steps += 1;
-                    return Ok(());
-                }
-                Ok(err) => {
-                    self.stats.rejected_steps += 1;
-                    self.clock.reject(h, step_factor(err, 2, 1.0));
-                }
-                Err(NewtonFailed) => {
-                    self.stats.rejected_steps += 1;
-                    self.clock.reject(h, 0.25);
-                }
-            }
-        }
-    }
-
-    fn set_stop_time(&mut self, t: f64) -> Result<(), SolveError> {
-        self.clock.set_stop(t)
-    }
-
-    fn interpolate_into(&self, t: f64, out: &mut [f64]) -> Result<(), SolveError> {
-        self.clock.check_interpolation(self.stats.steps, t)?;
-        let c = &self.clock;
-        hermite_into(
-            c.t_prev,
-            c.t,
-            &self.y_prev,
-            &self.f_prev,
-            &self.y,
-            &self.f,
-            t,
-            out,
-        );
-        Ok(())
-    }
-
-    fn stats(&self) -> SolverStats {
-        self.stats
+    fn interpolate_into(&self, t0: f64, t1: f64, t: f64, out: &mut [f64]) {
+        hermite_into(t0, t1, &self.y_prev, &self.f_prev, &self.y, &self.f, t, out);
     }
 }

@@ -16,6 +16,7 @@
 //! The integrator does not own the problem; it is created inside [`with_integrator`], which
 //! scopes diffsol's borrowed problem.
 
+mod adaptive;
 mod dopri5;
 mod gmres;
 mod krylov;
@@ -247,9 +248,9 @@ pub fn with_integrator<S: OdeSystem, R>(
     body: impl FnOnce(&mut dyn Integrator) -> R,
 ) -> Result<R, SolveError> {
     match config.method {
-        Method::Dopri5 => return Ok(body(&mut dopri5::Dopri5::new(system, y0, config))),
+        Method::Dopri5 => return Ok(body(&mut dopri5::Dopri5::start(system, y0, config))),
         Method::TrBdf2Krylov => {
-            return Ok(body(&mut krylov::TrBdf2Krylov::new(system, y0, config)));
+            return Ok(body(&mut krylov::TrBdf2Krylov::start(system, y0, config)));
         }
         _ => {}
     }

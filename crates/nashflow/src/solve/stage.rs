@@ -5,7 +5,6 @@
 //! closed loop is memory-bound, and the stage arithmetic moves more bytes than the right-hand
 //! side. Above [`PARALLEL_LEN`] entries the pass is split across rayon's threads.
 
-use super::{Method, SolveError};
 use rayon::prelude::*;
 
 /// Vectors at least this long are combined in parallel (below it, thread hand-off costs more
@@ -103,113 +102,6 @@ pub fn hermite_into(
     let h11 = s * s * (s - 1.0);
     for i in 0..out.len() {
         out[i] = h00 * y0[i] + h * h10 * f0[i] + h01 * y1[i] + h * h11 * f1[i];
-    }
-}
-
-/// Time keeping of an adaptive one-step method: the current and previous times, the
-/// proposed step and the stop time (shared by `dopri5` and `tr_bdf2_krylov`).
-#[derive(Clone, Copy, Debug)]
-pub struct Clock {
-    /// Current time.
-    pub t: f64,
-    /// Start of the last accepted step.
-    pub t_prev: f64,
-    /// Proposed next step.
-    pub h: f64,
-    /// Steps never pass this.
-    pub t_stop: f64,
-    method: Method,
-}
-
-impl Clock {
-    /// At t = 0 with a first step `h`.
-    pub fn new(method: Method, h: f64) -> Self {
-        Clock {
-            t: 0.0,
-            t_prev: 0.0,
-            h,
-            t_stop: f64::INFINITY,
-            method,
-        }
-    }
-
-    /// The next trial step, shortened to the stop time; an error once it underflows.
-    pub fn trial(&self) -> Result<f64, SolveError> {
-        let h = self.h.min(self.t_stop - self.t);
-        if h.partial_cmp(&(1e-14 * self.t.abs().max(1.0))) != Some(std::cmp::Ordering::Greater) {
-            return Err(SolveError::StepSizeTooSmall {
-                method: self.method,
-                t: self.t,
-                h,
-            });
-        }
-        Ok(h)
-    }
-
-    /// Accepts a step of size h and proposes h·`factor` next (a step shortened to meet the
-    /// stop time keeps the earlier proposal).
-    pub fn accept(&mut self, h: f64, factor: f64) {
-        self.t_prev = self.t;
-        self.t = if h == self.t_stop - self.t {
-            self.t_stop
-        } else {
-            self.t + h
-        };
-        self.h = if h < self.h { self.h } else { h * factor };
-    }
-
-    /// Rejects a step of size h and proposes h·`factor` instead.
-    pub fn reject(&mut self, h: f64, factor: f64) {
-        self.h = h * factor;
-    }
-
-    /// Sets the stop time (after the current time).
-    pub fn set_stop(&mut self, t: f64) -> Result<(), SolveError> {
-        if t <= self.t {
-            return Err(self.error(format!("stop time {t} is not after the current time")));
-        }
-        self.t_stop = t;
-        Ok(())
-    }
-
-    /// Checks that t lies in the last accepted step.
-    pub fn check_interpolation(&self, steps: usize, t: f64) -> Result<(), SolveError> {
-        if steps == 0 || t < self.t_prev || t > self.t {
-            return Err(self.error(format!(
-                "cannot interpolate at t = {t} outside the last step [{}, {}]",
-                self.t_prev, self.t
-            )));
-        }
-        Ok(())
-    }
-
-    /// A step failure at the current time.
-    pub fn error(&self, message: String) -> SolveError {
-        SolveError::Step {
-            method: self.method,
-            t: self.t,
-            message,
-        }
-    }
-
-    /// The error of a run that reached its step cap.
-    pub fn check_cap(&self, steps: usize, cap: usize) -> Result<(), SolveError> {
-        if steps >= cap {
-            return Err(self.error(format!("reached the cap of {cap} steps")));
-        }
-        Ok(())
-    }
-}
-
-/// The step-size factor of an error-per-step controller for a method whose local error is
-/// O(h^(order+1)): 0.9·err^(−1/(order+1)), within [0.2, `max`].
-pub fn step_factor(err: f64, order: u32, max: f64) -> f64 {
-    if err == 0.0 {
-        max
-    } else if err.is_finite() {
-        (0.9 * err.powf(-1.0 / f64::from(order + 1))).clamp(0.2, max)
-    } else {
-        0.2
     }
 }
 

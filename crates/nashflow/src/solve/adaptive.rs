@@ -1,0 +1,196 @@
+//! The adaptive step driver shared by our own one-step methods (`dopri5`, `tr_bdf2_krylov`):
+//! time keeping, the stop time, the step cap, the error-per-step controller
+//! h_new = h·clamp(0.9·err^(−1/(p+1)), 0.2, fac_max) (p the order of the error estimate's
+//! lower-order solution; after a rejection the factor is at most 1), and the [`Integrator`]
+//! trait on top. A method supplies only [`OneStep`]: one trial step, its acceptance and its
+//! dense output.
+
+use super::{Integrator, Method, SolveError, SolverStats};
+
+/// What a one-step method gives the driver.
+pub trait OneStep {
+    /// The method.
+    const METHOD: Method;
+    /// p: the local error estimate is O(h^(p+1)).
+    const ORDER: u32;
+    /// Largest step growth per accepted step.
+    const FAC_MAX: f64;
+    /// Tries a step of size h from t: the weighted RMS error estimate (≤ 1 accepts), or
+    /// `None` when the step's stage equations could not be solved (retried at h/4).
+    fn attempt(&mut self, t: f64, h: f64, stats: &mut SolverStats) -> Option<f64>;
+    /// Makes the last trial step the current state, now at `t`.
+    fn accept(&mut self, t: f64, stats: &mut SolverStats);
+    /// The current state.
+    fn state(&self) -> &[f64];
+    /// The dense output at `t` within the last accepted step [t0, t1], into `out`.
+    fn interpolate_into(&self, t0: f64, t1: f64, t: f64, out: &mut [f64]);
+}
+
+/// A [`OneStep`] method under the adaptive driver.
+pub struct Adaptive<M> {
+    stepper: M,
+    clock: Clock,
+    stats: SolverStats,
+    max_steps: usize,
+}
+
+impl<M: OneStep> Adaptive<M> {
+    /// Starts at t = 0 with a first step `h0` and the counters of the setup (e.g. f(y0)).
+    pub fn new(stepper: M, h0: f64, stats: SolverStats, max_steps: usize) -> Self {
+        Adaptive {
+            stepper,
+            clock: Clock::new(M::METHOD, h0),
+            stats,
+            max_steps,
+        }
+    }
+}
+
+impl<M: OneStep> Integrator for Adaptive<M> {
+    fn method(&self) -> Method {
+        M::METHOD
+    }
+
+    fn t(&self) -> f64 {
+        self.clock.t
+    }
+
+    fn state(&self) -> &[f64] {
+        self.stepper.state()
+    }
+
+    fn step(&mut self) -> Result<(), SolveError> {
+        if self.stats.steps >= self.max_steps {
+            return Err(self
+                .clock
+                .error(format!("reached the cap of {} steps", self.max_steps)));
+        }
+        loop {
+            let h = self.clock.trial()?;
+            match self.stepper.attempt(self.clock.t, h, &mut self.stats) {
+                Some(err) if err <= 1.0 => {
+                    self.clock.accept(h, step_factor(err, M::ORDER, M::FAC_MAX));
+                    self.stepper.accept(self.clock.t, &mut self.stats);
+                    self.stats.steps += 1;
+                    return Ok(());
+                }
+                Some(err) => {
+                    self.stats.rejected_steps += 1;
+                    self.clock.reject(h, step_factor(err, M::ORDER, 1.0));
+                }
+                None => {
+                    self.stats.rejected_steps += 1;
+                    self.clock.reject(h, 0.25);
+                }
+            }
+        }
+    }
+
+    fn set_stop_time(&mut self, t: f64) -> Result<(), SolveError> {
+        self.clock.set_stop(t)
+    }
+
+    fn interpolate_into(&self, t: f64, out: &mut [f64]) -> Result<(), SolveError> {
+        let c = &self.clock;
+        if self.stats.steps == 0 || t < c.t_prev || t > c.t {
+            return Err(c.error(format!(
+                "cannot interpolate at t = {t} outside the last step [{}, {}]",
+                c.t_prev, c.t
+            )));
+        }
+        self.stepper.interpolate_into(c.t_prev, c.t, t, out);
+        Ok(())
+    }
+
+    fn stats(&self) -> SolverStats {
+        self.stats
+    }
+}
+
+/// Time keeping of an adaptive one-step method: the current and previous times, the
+/// proposed step and the stop time (shared by `dopri5` and `tr_bdf2_krylov`).
+#[derive(Clone, Copy, Debug)]
+struct Clock {
+    /// Current time.
+    t: f64,
+    /// Start of the last accepted step.
+    t_prev: f64,
+    /// Proposed next step.
+    h: f64,
+    /// Steps never pass this.
+    t_stop: f64,
+    method: Method,
+}
+
+impl Clock {
+    /// At t = 0 with a first step `h`.
+    fn new(method: Method, h: f64) -> Self {
+        Clock {
+            t: 0.0,
+            t_prev: 0.0,
+            h,
+            t_stop: f64::INFINITY,
+            method,
+        }
+    }
+
+    /// The next trial step, shortened to the stop time; an error once it underflows.
+    fn trial(&self) -> Result<f64, SolveError> {
+        let h = self.h.min(self.t_stop - self.t);
+        if h.partial_cmp(&(1e-14 * self.t.abs().max(1.0))) != Some(std::cmp::Ordering::Greater) {
+            return Err(SolveError::StepSizeTooSmall {
+                method: self.method,
+                t: self.t,
+                h,
+            });
+        }
+        Ok(h)
+    }
+
+    /// Accepts a step of size h and proposes h·`factor` next (a step shortened to meet the
+    /// stop time keeps the earlier proposal).
+    fn accept(&mut self, h: f64, factor: f64) {
+        self.t_prev = self.t;
+        self.t = if h == self.t_stop - self.t {
+            self.t_stop
+        } else {
+            self.t + h
+        };
+        self.h = if h < self.h { self.h } else { h * factor };
+    }
+
+    /// Rejects a step of size h and proposes h·`factor` instead.
+    fn reject(&mut self, h: f64, factor: f64) {
+        self.h = h * factor;
+    }
+
+    /// Sets the stop time (after the current time).
+    fn set_stop(&mut self, t: f64) -> Result<(), SolveError> {
+        if t <= self.t {
+            return Err(self.error(format!("stop time {t} is not after the current time")));
+        }
+        self.t_stop = t;
+        Ok(())
+    }
+
+    /// A step failure at the current time.
+    fn error(&self, message: String) -> SolveError {
+        SolveError::Step {
+            method: self.method,
+            t: self.t,
+            message,
+        }
+    }
+}
+
+/// The step-size factor of an error-per-step controller for a method whose local error is
+/// O(h^(order+1)): 0.9·err^(−1/(order+1)), within [0.2, `max`].
+fn step_factor(err: f64, order: u32, max: f64) -> f64 {
+    if err == 0.0 {
+        max
+    } else if err.is_finite() {
+        (0.9 * err.powf(-1.0 / f64::from(order + 1))).clamp(0.2, max)
+    } else {
+        0.2
+    }
+}
