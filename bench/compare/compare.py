@@ -9,7 +9,9 @@ with numpy from the resolved file alone, and times at the same rtol/atol:
 - SUNDIALS CVODE through scikit-sundae: BDF with a dense direct solver (up to
   --implicit-max states) and BDF with matrix-free GMRES;
 - diffrax: Tsit5 and Kvaerno5 (JIT compilation timed separately and excluded);
-- nashflow itself (``nashflow run`` with each of its solvers), in the same session.
+- nashflow itself (``nashflow run`` with each of its solvers, recording only the first and
+  last samples as the Python runs return only the final state), in the same session; its time
+  is summary.json's ``solver.wall_seconds`` (the integration, as for the Python rows).
 
 Every result is checked against a tight-tolerance nashflow reference (final decisions,
 relative max error); the table gives wall times (integration only, median of --repeat runs)
@@ -30,7 +32,6 @@ import sys
 import tempfile
 import time
 import tomllib
-from math import comb
 
 import numpy as np
 import scipy.sparse as sp
@@ -77,9 +78,7 @@ class ClosedLoop:
         self.b, self.c = np.array(c["b"], float), np.array(c["c"], float)
         self.p0, self.p1 = g["price"]["p0"], g["price"]["p1"]
         self.a1, self.a2, self.a3, eps = a["alpha1"], a["alpha2"], a["alpha3"], a["eps"]
-        k = a.get("k") or [comb(n - 1, l) for l in range(1, n)][::-1]
-        # HurwitzPolynomial default (s+1)^(n-1): k_l = C(n-1, l-1)... as resolved lists it
-        self.k = np.array(k, float)
+        self.k = np.array(a.get("k", []), float)  # the resolved scenario always lists k
         self.u_coeff = np.array([eps ** (n - l) * self.k[l - 1] for l in range(1, n)])
         self.y_coeff = np.array([eps ** (1 - l) * self.k[l - 1] for l in range(1, n)])
         self.y_grad = self.a1 / eps ** (n - 1)
@@ -260,7 +259,8 @@ def main():
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--implicit-max", type=int, default=3000,
                    help="largest system given dense-Jacobian solvers (default 3000 states)")
-    p.add_argument("--skip", action="append", default=[], help="skip a solver by name")
+    p.add_argument("--skip", action="append", default=[],
+                   help='skip a solver by its table name, e.g. --skip "scipy Radau"')
     p.add_argument("--json", help="also write the table as JSON here")
     args = p.parse_args()
     if not os.path.exists(NASHFLOW):
@@ -291,7 +291,9 @@ def main():
     for solver in ["dopri5", "tr_bdf2_krylov", "bdf", "tsit45"]:
         if solver in args.skip or (solver in ("bdf", "tsit45") and cl.len > args.implicit_max):
             continue
-        runs = [nashflow_run(resolved, [f"simulation.solver={solver}"], os.path.join(work, solver))
+        # the Python solvers return only the final state: nashflow records only t = 0 and t_end
+        sets = [f"simulation.solver={solver}", "simulation.samples=2"]
+        runs = [nashflow_run(resolved, sets, os.path.join(work, solver))
                 for _ in range(args.repeat)]
         secs = statistics.median(r["solver"]["wall_seconds"] for r in runs)
         s = runs[0]["solver"]

@@ -76,12 +76,30 @@ impl<'a> View<'a> {
         let m = self.own.len();
         let n = self.estimates.len() / m;
         let i = self.player.index();
-        let mut s = self.own[k];
-        for j in (0..n).filter(|&j| j != i) {
-            s += self.estimates[j * m + k];
-        }
-        s
+        // Σ over every estimate, then the self-estimate swapped for the own decision: one
+        // branch-free (vectorisable) pass instead of a loop that skips j = i
+        let all: f64 = if m == 1 {
+            sum4(self.estimates)
+        } else {
+            self.estimates[k..].iter().step_by(m).sum()
+        };
+        debug_assert_eq!(self.estimates.len(), n * m);
+        all - self.estimates[i * m + k] + self.own[k]
     }
+}
+
+/// Σ v with four independent partial sums (the additions of one long chain wait on each
+/// other; four chains keep the floating-point unit busy and vectorise).
+fn sum4(v: &[f64]) -> f64 {
+    let mut lanes = [0.0; 4];
+    let mut chunks = v.chunks_exact(4);
+    for c in &mut chunks {
+        for (l, x) in lanes.iter_mut().zip(c) {
+            *l += x;
+        }
+    }
+    let tail: f64 = chunks.remainder().iter().sum();
+    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) + tail
 }
 
 /// A noncooperative game of N players with decisions in R^m.

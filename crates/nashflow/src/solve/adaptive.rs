@@ -1,8 +1,14 @@
 //! The adaptive step driver shared by our own one-step methods (`dopri5`, `tr_bdf2_krylov`):
-//! time keeping, the stop time, the step cap, the error-per-step controller
-//! h_new = h·clamp(0.9·err^(−1/(p+1)), 0.2, fac_max) (p the order of the error estimate's
-//! lower-order solution; after a rejection the factor is at most 1), and the [`Integrator`]
-//! trait on top. A method supplies only [`OneStep`]: one trial step, its acceptance and its
+//! time keeping, the stop time, the step cap, the step-size controller and the
+//! [`Integrator`] trait on top.
+//!
+//! The controller is Gustafsson's PI control in the form of Hairer & Wanner (*Solving ODEs I*,
+//! §II.4, with β = 0.04 for DOPRI5): after an accepted step with error estimate err (weighted
+//! RMS, ≤ 1) and the previous accepted one's err_prev,
+//! h_new = h·clamp(0.9·err^(−α)·err_prev^β, 0.2, fac_max), β = 0.2/(p+1), α = 1/(p+1) − 0.75β,
+//! with p the order of the estimate's lower-order solution. The β term damps the step-size
+//! oscillation of explicit methods at their stability limit, where a pure I controller
+//! rejects every third step or so. After a rejection, h·clamp(0.9·err^(−1/(p+1)), 0.2, 1). A method supplies only [`OneStep`]: one trial step, its acceptance and its
 //! dense output.
 
 use super::{Integrator, Method, SolveError, SolverStats};
@@ -32,6 +38,8 @@ pub struct Adaptive<M> {
     clock: Clock,
     stats: SolverStats,
     max_steps: usize,
+    /// The error estimate of the last accepted step (1e-4 before the first).
+    err_prev: f64,
 }
 
 impl<M: OneStep> Adaptive<M> {
@@ -42,6 +50,7 @@ impl<M: OneStep> Adaptive<M> {
             clock: Clock::new(M::METHOD, h0),
             stats,
             max_steps,
+            err_prev: 1e-4,
         }
     }
 }
@@ -69,7 +78,9 @@ impl<M: OneStep> Integrator for Adaptive<M> {
             let h = self.clock.trial()?;
             match self.stepper.attempt(self.clock.t, h, &mut self.stats) {
                 Some(err) if err <= 1.0 => {
-                    self.clock.accept(h, step_factor(err, M::ORDER, M::FAC_MAX));
+                    let factor = pi_factor(err, self.err_prev, M::ORDER, M::FAC_MAX);
+                    self.err_prev = err.max(1e-4);
+                    self.clock.accept(h, factor);
                     self.stepper.accept(self.clock.t, &mut self.stats);
                     self.stats.steps += 1;
                     return Ok(());
@@ -183,7 +194,7 @@ impl Clock {
     }
 }
 
-/// The step-size factor of an error-per-step controller for a method whose local error is
+/// The step-size factor after a rejected step of a method whose local error is
 /// O(h^(order+1)): 0.9·err^(−1/(order+1)), within [0.2, `max`].
 fn step_factor(err: f64, order: u32, max: f64) -> f64 {
     if err == 0.0 {
@@ -192,5 +203,16 @@ fn step_factor(err: f64, order: u32, max: f64) -> f64 {
         (0.9 * err.powf(-1.0 / f64::from(order + 1))).clamp(0.2, max)
     } else {
         0.2
+    }
+}
+
+/// The PI factor after an accepted step (see the module documentation).
+fn pi_factor(err: f64, err_prev: f64, order: u32, max: f64) -> f64 {
+    let beta = 0.2 / f64::from(order + 1);
+    let alpha = 1.0 / f64::from(order + 1) - 0.75 * beta;
+    if err == 0.0 {
+        max
+    } else {
+        (0.9 * err.powf(-alpha) * err_prev.powf(beta)).clamp(0.2, max)
     }
 }

@@ -47,17 +47,21 @@ pub fn error_norm<const K: usize>(
     atol: &[f64],
 ) -> f64 {
     let n = a.len();
-    let body = |range: std::ops::Range<usize>| {
-        let mut sum = 0.0;
-        for i in range {
-            let mut e = 0.0;
-            for j in 0..K {
-                e += c[j] * k[j][i];
-            }
-            let tol = atol_at(atol, i) + rtol * a[i].abs().max(b[i].abs());
-            sum += (e / tol).powi(2);
+    let term = |i: usize, atol: f64| {
+        let mut e = 0.0;
+        for j in 0..K {
+            e += c[j] * k[j][i];
         }
-        sum
+        let r = e / (atol + rtol * a[i].abs().max(b[i].abs()));
+        r * r
+    };
+    // one loop per atol shape, so that neither has a branch per entry, and four partial sums
+    // so that the additions do not wait on each other
+    let body = |range: std::ops::Range<usize>| -> f64 {
+        match atol {
+            [one] => sum_lanes(range, |i| term(i, *one)),
+            _ => sum_lanes(range, |i| term(i, atol[i])),
+        }
     };
     let sum: f64 = if n >= PARALLEL_LEN {
         (0..n.div_ceil(CHUNK))
@@ -68,6 +72,21 @@ pub fn error_norm<const K: usize>(
         body(0..n)
     };
     (sum / n.max(1) as f64).sqrt()
+}
+
+/// Σ_{i ∈ range} f(i) with four partial sums.
+#[inline(always)]
+fn sum_lanes(range: std::ops::Range<usize>, f: impl Fn(usize) -> f64) -> f64 {
+    let mut acc = [0.0; 4];
+    let mut i = range.start;
+    while i + 4 <= range.end {
+        for (l, a) in acc.iter_mut().enumerate() {
+            *a += f(i + l);
+        }
+        i += 4;
+    }
+    let tail: f64 = (i..range.end).map(f).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 /// Weighted RMS norm of `v` with weights 1/(atol_i + rtol·|y_i|).
