@@ -20,6 +20,7 @@ mod adaptive;
 mod dopri5;
 mod gmres;
 mod krylov;
+mod newton_krylov;
 pub mod stage;
 
 pub use gmres::{Gmres, GmresOutcome};

@@ -1,0 +1,185 @@
+//! Matrix-free inexact Newton–Krylov solves of implicit-step equations
+//! G(z) = z − ψ − c·f(t, z) = 0 (c = d·h for TR-BDF2's stages, h/α_k for BDF), shared by
+//! `tr_bdf2_krylov` and `bdf_krylov`.
+//!
+//! Everything runs in the scaled variables W·z, W = diag 1/(atol + rtol·|y|), so every norm is
+//! the weighted RMS of the error test (1 = the tolerance). Each Newton correction solves
+//! (I − c·J(z))·δ = −G(z) by restarted GMRES to a residual of [`LINEAR_TOL`], with J·v the
+//! system's exact Jacobian-vector product at the current iterate (so the iteration is a true
+//! Newton iteration, not a modified one) and the right preconditioner 1/(1 − c·diag J) from
+//! [`OdeSystem::jacobian_diagonal_into`] (for the closed loop: the estimator block, which
+//! carries the stiff consensus modes). No matrix is ever formed.
+
+use super::gmres::Gmres;
+use super::stage::atol_at;
+use super::{OdeSystem, SolverStats};
+
+/// Newton stops when the weighted RMS of the correction falls below this.
+const NEWTON_TOL: f64 = 0.05;
+/// At most this many Newton iterations before the step is retried smaller.
+const NEWTON_MAX: usize = 6;
+/// GMRES stops at this weighted RMS residual.
+pub const LINEAR_TOL: f64 = 0.005;
+/// Krylov subspace dimension before a restart.
+const RESTART: usize = 30;
+/// Cap on GMRES operator applications per linear solve.
+const LINEAR_MAX: usize = 150;
+
+/// The stage equations could not be solved (the step is retried smaller).
+pub struct NewtonFailed;
+
+/// Work vectors of the Newton–Krylov solves, allocated once per run.
+pub struct Work {
+    weights: Vec<f64>,
+    inv_weights: Vec<f64>,
+    /// 1 / (1 − c·diag J).
+    precond: Vec<f64>,
+    diag: Vec<f64>,
+    fz: Vec<f64>,
+    /// The right-hand side of the last linear solve, scaled.
+    pub residual: Vec<f64>,
+    /// The solution of the last linear solve, scaled.
+    pub delta: Vec<f64>,
+    unscaled: Vec<f64>,
+    jv: Vec<f64>,
+    gmres: Gmres,
+    /// c of the iteration matrix I − c·J the preconditioner was set up for.
+    c: f64,
+}
+
+impl Work {
+    /// Work vectors for `n` states.
+    pub fn new(n: usize) -> Self {
+        let v = || vec![0.0; n];
+        Work {
+            weights: v(),
+            inv_weights: v(),
+            precond: v(),
+            diag: v(),
+            fz: v(),
+            residual: v(),
+            delta: v(),
+            unscaled: v(),
+            jv: v(),
+            gmres: Gmres::new(n, RESTART),
+            c: f64::NAN,
+        }
+    }
+
+    /// Sets the weights from the state `y` and the preconditioner for I − c·J at (t, y).
+    pub fn prepare<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &S,
+        t: f64,
+        y: &[f64],
+        rtol: f64,
+        atol: &[f64],
+        c: f64,
+    ) {
+        for (i, (w, iw)) in self
+            .weights
+            .iter_mut()
+            .zip(&mut self.inv_weights)
+            .enumerate()
+        {
+            *iw = atol_at(atol, i) + rtol * y[i].abs();
+            *w = 1.0 / *iw;
+        }
+        sys.jacobian_diagonal_into(t, y, &mut self.diag);
+        for (p, d) in self.precond.iter_mut().zip(&self.diag) {
+            *p = 1.0 / (1.0 - c * d).max(1.0);
+        }
+        self.c = c;
+    }
+
+    /// W·v, entry i.
+    pub fn scaled(&self, i: usize, v: f64) -> f64 {
+        self.weights[i] * v
+    }
+
+    /// Weighted RMS of the last solution `delta`.
+    pub fn delta_norm(&self) -> f64 {
+        let n = self.delta.len().max(1) as f64;
+        (self.delta.iter().map(|d| d * d).sum::<f64>() / n).sqrt()
+    }
+
+    /// Solves (I − c·J(t, z))·δ = `residual` (both scaled) into `delta`; whether GMRES met
+    /// [`LINEAR_TOL`].
+    pub fn linear_solve<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &S,
+        stats: &mut SolverStats,
+        t: f64,
+        z: &[f64],
+    ) -> bool {
+        let Work {
+            weights,
+            inv_weights,
+            precond,
+            residual,
+            delta,
+            unscaled,
+            jv,
+            gmres,
+            c,
+            ..
+        } = self;
+        let c = *c;
+        let tol = LINEAR_TOL * (z.len() as f64).sqrt();
+        let out = gmres.solve(
+            |v, out| {
+                for ((u, vi), iw) in unscaled.iter_mut().zip(v).zip(inv_weights.iter()) {
+                    *u = vi * iw;
+                }
+                sys.jvp_into(t, z, unscaled, jv);
+                for (((o, vi), j), w) in out.iter_mut().zip(v).zip(jv.iter()).zip(weights.iter()) {
+                    *o = vi - c * j * w;
+                }
+            },
+            |v| v.iter_mut().zip(precond.iter()).for_each(|(a, p)| *a *= p),
+            residual,
+            delta,
+            tol,
+            LINEAR_MAX,
+        );
+        stats.jvp_evaluations += out.iterations;
+        out.converged
+    }
+
+    /// Newton's method for z − ψ − c·f(t, z) = 0 from the guess in `z` (c as prepared); on
+    /// success f(t, z) at the last iterate before the final correction is in [`Work::fz`].
+    pub fn newton<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &S,
+        stats: &mut SolverStats,
+        t: f64,
+        psi: &[f64],
+        z: &mut [f64],
+    ) -> Result<usize, NewtonFailed> {
+        let mut previous = f64::INFINITY;
+        for iteration in 1..=NEWTON_MAX {
+            sys.rhs_into(t, z, &mut self.fz);
+            stats.rhs_evaluations += 1;
+            for i in 0..z.len() {
+                self.residual[i] = self.weights[i] * (psi[i] + self.c * self.fz[i] - z[i]);
+            }
+            if self.residual.iter().any(|r| !r.is_finite()) {
+                return Err(NewtonFailed);
+            }
+            self.linear_solve(sys, stats, t, z);
+            let norm = self.delta_norm();
+            for ((zi, d), iw) in z.iter_mut().zip(&self.delta).zip(&self.inv_weights) {
+                *zi += d * iw;
+            }
+            let rate = norm / previous;
+            if norm <= NEWTON_TOL || (rate < 1.0 && rate / (1.0 - rate) * norm <= NEWTON_TOL) {
+                return Ok(iteration);
+            }
+            if !norm.is_finite() || rate > 0.9 {
+                return Err(NewtonFailed);
+            }
+            previous = norm;
+        }
+        Err(NewtonFailed)
+    }
+}
