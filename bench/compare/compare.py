@@ -288,7 +288,7 @@ def main():
         print(f"  {name:<28} {seconds:9.4f} s   final error {err:.1e} {extra}", flush=True)
 
     nash = {}
-    for solver in ["dopri5", "tr_bdf2_krylov", "bdf", "tsit45"]:
+    for solver in ["dopri5", "bdf_krylov", "tr_bdf2_krylov", "bdf", "tsit45"]:
         if solver in args.skip or (solver in ("bdf", "tsit45") and cl.len > args.implicit_max):
             continue
         # the Python solvers return only the final state: nashflow records only t = 0 and t_end

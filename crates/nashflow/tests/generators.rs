@@ -128,9 +128,9 @@ fn tempdir() -> PathBuf {
     d
 }
 
-/// The ring family at N = 5 with the output law: the exact JVP (what `tr_bdf2_krylov`'s GMRES
-/// applies; no Jacobian is ever formed) matches central differences, and the Krylov method
-/// lands where dopri5 does.
+/// The ring family at N = 5 with the output law: the exact JVP (what the Krylov methods'
+/// GMRES applies; no Jacobian is ever formed) matches central differences, and both Krylov
+/// methods land where dopri5 does.
 #[test]
 fn ring_output_law_jvp_matches_differences_and_krylov_matches_dopri5() {
     use nashflow::game::{NewtonOptions, solve_equilibrium};
@@ -171,7 +171,7 @@ fn ring_output_law_jvp_matches_differences_and_krylov_matches_dopri5() {
     let eq = solve_equilibrium(cl.game(), &NewtonOptions::default()).unwrap();
     sc.sim.t_end = 5.0;
     let mut finals = Vec::new();
-    for method in [Method::Dopri5, Method::TrBdf2Krylov] {
+    for method in [Method::Dopri5, Method::TrBdf2Krylov, Method::BdfKrylov] {
         sc.sim.solver.method = method;
         let r = simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).unwrap();
         assert!(r.stop.is_finished(), "{method}: {}", r.stop);
@@ -182,7 +182,59 @@ fn ring_output_law_jvp_matches_differences_and_krylov_matches_dopri5() {
         finals.push(r.decisions_at(r.times.len() - 1).to_vec());
     }
     let scale = finals[0].iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    for (a, b) in finals[0].iter().zip(&finals[1]) {
-        assert!((a - b).abs() < 1e-4 * scale, "{a} vs {b}");
+    for other in &finals[1..] {
+        for (a, b) in finals[0].iter().zip(other) {
+            assert!((a - b).abs() < 1e-4 * scale, "{a} vs {b}");
+        }
+    }
+}
+
+/// The Krylov preconditioner of the closed loop is the symmetric Gauss–Seidel operator
+/// (D − U)⁻¹·D·(D − L)⁻¹ of the estimator block's I − c·J, per estimated player j, built here
+/// as explicit matrices and solved by faer's LU; other entries are left as they are.
+#[test]
+fn preconditioner_is_symmetric_gauss_seidel_of_the_estimator_block() {
+    use faer::Mat;
+    use faer::linalg::solvers::Solve;
+    let sc = build(&ring_text(), Path::new("ring.toml")).unwrap();
+    let cl = &sc.closed_loop;
+    let l = cl.layout();
+    let n = l.players();
+    let c = 0.7;
+    let ca = c * cl.law().gains().alpha3;
+    let len = l.len();
+    let v: Vec<f64> = (0..len).map(|k| (k as f64 * 0.61).sin()).collect();
+    let mut got = v.clone();
+    cl.precondition_into(c, &mut got);
+    let a = cl.graph().adjacency();
+    for k in 0..l.estimates_offset() {
+        assert_eq!(
+            got[k], v[k],
+            "entry {k} outside the estimator block changed"
+        );
+    }
+    for j in 0..n {
+        // the estimator block's I − c·J for estimated player j, over holders i
+        let m = Mat::<f64>::from_fn(n, n, |i, k| {
+            if i == k {
+                1.0 + ca * ((0..n).map(|q| a[(i, q)]).sum::<f64>() + a[(i, j)])
+            } else {
+                -ca * a[(i, k)]
+            }
+        });
+        let lower = Mat::<f64>::from_fn(n, n, |i, k| if k <= i { m[(i, k)] } else { 0.0 });
+        let upper = Mat::<f64>::from_fn(n, n, |i, k| if k >= i { m[(i, k)] } else { 0.0 });
+        let idx = |i: usize| l.estimates_offset() + i * n + j; // m = 1
+        let rhs = Mat::<f64>::from_fn(n, 1, |i, _| v[idx(i)]);
+        let w = lower.partial_piv_lu().solve(&rhs);
+        let dw = Mat::<f64>::from_fn(n, 1, |i, _| m[(i, i)] * w[(i, 0)]);
+        let u = upper.partial_piv_lu().solve(&dw);
+        for i in 0..n {
+            let (want, have) = (u[(i, 0)], got[idx(i)]);
+            assert!(
+                (want - have).abs() < 1e-12 * (1.0 + want.abs()),
+                "j {j} i {i}: {want} vs {have}"
+            );
+        }
     }
 }

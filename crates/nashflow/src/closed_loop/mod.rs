@@ -202,6 +202,84 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         }
     }
 
+    /// Replaces v by an approximate solution of (I − c·J)·u = v, the Krylov solvers'
+    /// preconditioner: a symmetric Gauss–Seidel sweep (forward, then backward, in holder
+    /// order) of the estimator block (s.algc), whose part of I − c·J is, for each estimated
+    /// player j, (1 + c·α3·(Σ_k a_ik + a_ij))·u_i − c·α3·Σ_k a_ik·u_k, i.e. u ↦
+    /// (D − U)⁻¹·D·(D − L)⁻¹ with D, L, U its diagonal, lower and upper parts over holders.
+    /// The plant, integral and observer entries and the coupling to the decisions are left as
+    /// they are. Costs about two estimator evaluations.
+    pub fn precondition_into(&self, c: f64, v: &mut [f64]) {
+        let players = self.layout.players();
+        // forward: w_i = (v_i + c·α3·Σ_{k<i} a_ik·w_k) / D_i
+        for i in Player::all(players) {
+            self.sweep_holder(c, v, i, |k| k < i, true);
+        }
+        // backward: u_i = w_i + c·α3·Σ_{k>i} a_ik·u_k / D_i
+        for i in (0..players).rev().map(Player::new) {
+            self.sweep_holder(c, v, i, |k| k > i, false);
+        }
+    }
+
+    /// One holder's update of [`ClosedLoop::precondition_into`], in place and allocation
+    /// free: v_i ← (v_i·[forward] + c·α3·Σ_{k: take(k)} a_ik·v_k) / D_i + v_i·[!forward], with
+    /// D_i = 1 + c·α3·(Σ_k a_ik + a_ij) per estimated player j.
+    #[allow(clippy::needless_range_loop)] // e indexes own and every neighbour's block alike
+    fn sweep_holder(
+        &self,
+        c: f64,
+        v: &mut [f64],
+        i: Player,
+        take: impl Fn(Player) -> bool,
+        forward: bool,
+    ) {
+        let l = &self.layout;
+        let m = l.dim();
+        let nm = l.players() * m;
+        let ca = c * self.law.gains().alpha3;
+        let start = l.estimates_offset();
+        let (lo, hi) = v.split_at_mut(start + i.index() * nm);
+        let (own, above) = hi.split_at_mut(nm);
+        let neighbour = |k: Player| -> &[f64] {
+            if k < i {
+                &lo[start + k.index() * nm..start + (k.index() + 1) * nm]
+            } else {
+                let off = (k.index() - i.index() - 1) * nm;
+                &above[off..off + nm]
+            }
+        };
+        let degree: f64 = self.graph.in_neighbours(i).map(|(_, w)| w).sum();
+        let base = 1.0 / (1.0 + ca * degree);
+        if forward {
+            own.iter_mut().for_each(|o| *o *= base);
+        }
+        for (k, w) in self.graph.in_neighbours(i).filter(|(k, _)| take(*k)) {
+            let f = ca * w * base;
+            own.iter_mut()
+                .zip(neighbour(k))
+                .for_each(|(o, t)| *o += f * t);
+        }
+        // the entries of in-neighbours j have the larger diagonal 1 + c·α3·(degree + a_ij):
+        // rescale what was divided by the base diagonal above
+        for (j, a_ij) in self.graph.in_neighbours(i) {
+            let ratio = (1.0 + ca * degree) / (1.0 + ca * (degree + a_ij));
+            for e in j.index() * m..(j.index() + 1) * m {
+                let added: f64 = self
+                    .graph
+                    .in_neighbours(i)
+                    .filter(|(k, _)| take(*k))
+                    .map(|(k, w)| ca * w * base * neighbour(k)[e])
+                    .sum();
+                let kept = own[e] - added; // v_i·base (forward) or the old u_i (backward)
+                own[e] = if forward {
+                    own[e] * ratio
+                } else {
+                    kept + added * ratio
+                };
+            }
+        }
+    }
+
     /// One evaluation: the right-hand side (`direction = None`) or its JVP. The law and the
     /// estimator are linear, so they read `direction` in place of `state` for the JVP.
     ///
@@ -373,5 +451,10 @@ impl<G: Game, D: PlayerDynamics> crate::solve::OdeSystem for ClosedLoop<G, D> {
 
     fn jacobian_diagonal_into(&self, _t: f64, _y: &[f64], out: &mut [f64]) {
         ClosedLoop::jacobian_diagonal_into(self, out);
+    }
+
+    fn precondition(&self, c: f64, v: &mut [f64]) -> bool {
+        self.precondition_into(c, v);
+        true
     }
 }

@@ -17,15 +17,16 @@ use super::{Integrator, Method, SolveError, SolverStats};
 pub trait OneStep {
     /// The method.
     const METHOD: Method;
-    /// p: the local error estimate is O(h^(p+1)).
-    const ORDER: u32;
+    /// p: the local error estimate is O(h^(p+1)) (may change from step to step).
+    fn order(&self) -> u32;
     /// Largest step growth per accepted step.
     const FAC_MAX: f64;
     /// Tries a step of size h from t: the weighted RMS error estimate (≤ 1 accepts), or
     /// `None` when the step's stage equations could not be solved (retried at h/4).
     fn attempt(&mut self, t: f64, h: f64, stats: &mut SolverStats) -> Option<f64>;
-    /// Makes the last trial step the current state, now at `t`.
-    fn accept(&mut self, t: f64, stats: &mut SolverStats);
+    /// Makes the last trial step (error estimate `err`) the current state, now at `t`;
+    /// `Some(factor)` overrides the PI controller's next step (h·factor).
+    fn accept(&mut self, t: f64, err: f64, stats: &mut SolverStats) -> Option<f64>;
     /// The current state.
     fn state(&self) -> &[f64];
     /// The dense output at `t` within the last accepted step [t0, t1], into `out`.
@@ -78,16 +79,20 @@ impl<M: OneStep> Integrator for Adaptive<M> {
             let h = self.clock.trial()?;
             match self.stepper.attempt(self.clock.t, h, &mut self.stats) {
                 Some(err) if err <= 1.0 => {
-                    let factor = pi_factor(err, self.err_prev, M::ORDER, M::FAC_MAX);
+                    let order = self.stepper.order();
+                    let own = self
+                        .stepper
+                        .accept(self.clock.after(h), err, &mut self.stats);
+                    let pi = pi_factor(err, self.err_prev, order, M::FAC_MAX);
                     self.err_prev = err.max(1e-4);
-                    self.clock.accept(h, factor);
-                    self.stepper.accept(self.clock.t, &mut self.stats);
+                    self.clock.accept(h, own.unwrap_or(pi));
                     self.stats.steps += 1;
                     return Ok(());
                 }
                 Some(err) => {
                     self.stats.rejected_steps += 1;
-                    self.clock.reject(h, step_factor(err, M::ORDER, 1.0));
+                    self.clock
+                        .reject(h, step_factor(err, self.stepper.order(), 1.0));
                 }
                 None => {
                     self.stats.rejected_steps += 1;
@@ -160,13 +165,18 @@ impl Clock {
 
     /// Accepts a step of size h and proposes h·`factor` next (a step shortened to meet the
     /// stop time keeps the earlier proposal).
-    fn accept(&mut self, h: f64, factor: f64) {
-        self.t_prev = self.t;
-        self.t = if h == self.t_stop - self.t {
+    /// The time after a step of size h (the stop time exactly when h reaches it).
+    fn after(&self, h: f64) -> f64 {
+        if h == self.t_stop - self.t {
             self.t_stop
         } else {
             self.t + h
-        };
+        }
+    }
+
+    fn accept(&mut self, h: f64, factor: f64) {
+        self.t_prev = self.t;
+        self.t = self.after(h);
         self.h = if h < self.h { self.h } else { h * factor };
     }
 

@@ -156,17 +156,21 @@ impl<'s, S: OdeSystem + ?Sized> Dopri5<'s, S> {
 
 impl<S: OdeSystem + ?Sized> OneStep for Dopri5<'_, S> {
     const METHOD: Method = Method::Dopri5;
-    const ORDER: u32 = 4;
     const FAC_MAX: f64 = 10.0;
+
+    fn order(&self) -> u32 {
+        4
+    }
 
     fn attempt(&mut self, t: f64, h: f64, stats: &mut SolverStats) -> Option<f64> {
         stats.rhs_evaluations += 6;
         Some(self.trial_step(t, h))
     }
 
-    fn accept(&mut self, _t: f64, _stats: &mut SolverStats) {
+    fn accept(&mut self, _t: f64, _err: f64, _stats: &mut SolverStats) -> Option<f64> {
         std::mem::swap(&mut self.y, &mut self.trial);
         self.k.swap(0, 6); // FSAL: f(y_new) is the next k1
+        None
     }
 
     fn state(&self) -> &[f64] {

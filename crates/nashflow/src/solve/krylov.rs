@@ -105,19 +105,23 @@ impl<'s, S: OdeSystem + ?Sized> TrBdf2Krylov<'s, S> {
 
 impl<S: OdeSystem + ?Sized> OneStep for TrBdf2Krylov<'_, S> {
     const METHOD: Method = Method::TrBdf2Krylov;
-    const ORDER: u32 = 2;
     const FAC_MAX: f64 = 5.0;
+
+    fn order(&self) -> u32 {
+        2
+    }
 
     fn attempt(&mut self, t: f64, h: f64, stats: &mut SolverStats) -> Option<f64> {
         self.trial_step(t, h, stats).ok()
     }
 
-    fn accept(&mut self, t: f64, stats: &mut SolverStats) {
+    fn accept(&mut self, t: f64, _err: f64, stats: &mut SolverStats) -> Option<f64> {
         std::mem::swap(&mut self.y_prev, &mut self.y);
         std::mem::swap(&mut self.f_prev, &mut self.f);
         std::mem::swap(&mut self.y, &mut self.z3);
         self.system.rhs_into(t, &self.y, &mut self.f);
         stats.rhs_evaluations += 1;
+        None
     }
 
     fn state(&self) -> &[f64] {

@@ -4,10 +4,13 @@
 //! Methods:
 //! - `dopri5` (ours, [`dopri5`]): explicit Dormand–Prince 5(4) with fused stage arithmetic;
 //!   no Jacobian, nine state vectors: the default for non-stiff problems at every size;
-//! - `tr_bdf2_krylov` (ours, [`krylov`]): L-stable TR-BDF2 with matrix-free Newton–GMRES on
-//!   the exact Jacobian-vector product: the default for stiff problems of
+//! - `bdf_krylov` (ours, [`bdf_krylov`]): variable-order (1–5) NDF/BDF with matrix-free
+//!   Newton–GMRES on the exact Jacobian-vector product, preconditioned by a symmetric
+//!   Gauss–Seidel sweep of the estimator block: the default for stiff problems of
 //!   [`KRYLOV_STATES`] states or more, where a sparse LU of the Jacobian fills in (every
 //!   player's gradient reads all N of its estimates);
+//! - `tr_bdf2_krylov` (ours, [`krylov`]): L-stable TR-BDF2 on the same Newton–GMRES (order 2:
+//!   more steps than `bdf_krylov` on long horizons, one-step so it restarts cheaply);
 //! - diffsol's explicit Tsitouras 5(4) `tsit45`, and its stiff `bdf` (variable-order NDF/BDF),
 //!   `esdirk34` and `tr_bdf2`. diffsol detects the Jacobian's sparsity from the exact JVP once
 //!   (one JVP per state, even for `tsit45`) and assembles a sparse Jacobian (faer sparse LU) by
@@ -17,6 +20,7 @@
 //! scopes diffsol's borrowed problem.
 
 mod adaptive;
+mod bdf_krylov;
 mod dopri5;
 mod gmres;
 mod krylov;
@@ -55,6 +59,13 @@ pub trait OdeSystem {
     fn jacobian_diagonal_into(&self, _t: f64, _y: &[f64], out: &mut [f64]) {
         out.fill(0.0);
     }
+
+    /// Replaces v by an approximation of (I − c·J)⁻¹·v, the preconditioner of the Krylov
+    /// methods, and returns true; the default returns false, and the solvers then use
+    /// 1/(1 − c·diag J) from [`OdeSystem::jacobian_diagonal_into`].
+    fn precondition(&self, _c: f64, _v: &mut [f64]) -> bool {
+        false
+    }
 }
 
 /// An integration method.
@@ -62,8 +73,11 @@ pub trait OdeSystem {
 pub enum Method {
     /// Explicit Dormand–Prince 5(4), ours: fused stages, no Jacobian, any size.
     Dopri5,
-    /// TR-BDF2 with matrix-free Newton–Krylov (GMRES), ours: stiff problems at scale.
+    /// TR-BDF2 with matrix-free Newton–Krylov (GMRES), ours.
     TrBdf2Krylov,
+    /// Variable-order NDF/BDF (1–5) with matrix-free Newton–Krylov (GMRES), ours: stiff
+    /// problems at scale.
+    BdfKrylov,
     /// Explicit Tsitouras 5(4) (diffsol), for non-stiff problems.
     Tsit45,
     /// Variable-order BDF (NDF), for stiff problems.
@@ -76,8 +90,9 @@ pub enum Method {
 
 impl Method {
     /// All methods.
-    pub const ALL: [Method; 6] = [
+    pub const ALL: [Method; 7] = [
         Method::Dopri5,
+        Method::BdfKrylov,
         Method::TrBdf2Krylov,
         Method::Tsit45,
         Method::Bdf,
@@ -90,6 +105,7 @@ impl Method {
         match self {
             Method::Dopri5 => "dopri5",
             Method::TrBdf2Krylov => "tr_bdf2_krylov",
+            Method::BdfKrylov => "bdf_krylov",
             Method::Tsit45 => "tsit45",
             Method::Bdf => "bdf",
             Method::Esdirk34 => "esdirk34",
@@ -116,7 +132,7 @@ impl FromStr for Method {
             .into_iter()
             .find(|m| m.name() == s)
             .ok_or_else(|| {
-                format!("unknown solver `{s}`: expected auto, dopri5, tr_bdf2_krylov, tsit45, bdf, esdirk34 or tr_bdf2")
+                format!("unknown solver `{s}`: expected auto, dopri5, bdf_krylov, tr_bdf2_krylov, tsit45, bdf, esdirk34 or tr_bdf2")
             })
     }
 }
@@ -223,19 +239,19 @@ pub fn spectral_radius_estimate<S: OdeSystem>(system: &S, y: &[f64]) -> f64 {
     rho
 }
 
-/// From this many states on, `auto` gives stiff problems `tr_bdf2_krylov` instead of `bdf`
+/// From this many states on, `auto` gives stiff problems `bdf_krylov` instead of `bdf`
 /// (the ring family's N = 50 has 2650: there diffsol's sparse LU already fills in 29×).
 pub const KRYLOV_STATES: usize = 2500;
 
 /// `solver = "auto"`: an explicit method needs about ρ·t_end/3.3 steps for stability alone
 /// (ρ the spectral radius of the Jacobian, 3.3 the real stability limit of dopri5); above
 /// 5·10⁴/3.3 ≈ 15 000 such steps the problem counts as stiff and gets BDF (or
-/// `tr_bdf2_krylov` from [`KRYLOV_STATES`] states on), else dopri5.
+/// `bdf_krylov` from [`KRYLOV_STATES`] states on), else dopri5.
 pub fn choose_method<S: OdeSystem>(system: &S, y0: &[f64], t_end: f64) -> Method {
     if spectral_radius_estimate(system, y0) * t_end <= 5e4 {
         Method::Dopri5
     } else if system.len() >= KRYLOV_STATES {
-        Method::TrBdf2Krylov
+        Method::BdfKrylov
     } else {
         Method::Bdf
     }
@@ -252,6 +268,9 @@ pub fn with_integrator<S: OdeSystem, R>(
         Method::Dopri5 => return Ok(body(&mut dopri5::Dopri5::start(system, y0, config))),
         Method::TrBdf2Krylov => {
             return Ok(body(&mut krylov::TrBdf2Krylov::start(system, y0, config)));
+        }
+        Method::BdfKrylov => {
+            return Ok(body(&mut bdf_krylov::BdfKrylov::start(system, y0, config)));
         }
         _ => {}
     }
@@ -304,7 +323,9 @@ pub fn with_integrator<S: OdeSystem, R>(
         Method::Bdf => run!(problem.bdf::<FaerSparseLU<f64>>()),
         Method::Esdirk34 => run!(problem.esdirk34::<FaerSparseLU<f64>>()),
         Method::TrBdf2 => run!(problem.tr_bdf2::<FaerSparseLU<f64>>()),
-        Method::Dopri5 | Method::TrBdf2Krylov => unreachable!("handled above"),
+        Method::Dopri5 | Method::TrBdf2Krylov | Method::BdfKrylov => {
+            unreachable!("handled above")
+        }
     }
 }
 
@@ -460,7 +481,7 @@ mod tests {
 
     #[test]
     fn own_methods_converge_with_the_tolerance_and_interpolate() {
-        for method in [Method::Dopri5, Method::TrBdf2Krylov] {
+        for method in [Method::Dopri5, Method::TrBdf2Krylov, Method::BdfKrylov] {
             let mut errors = Vec::new();
             for rtol in [1e-5, 1e-7, 1e-9] {
                 let config = SolverConfig {
@@ -495,10 +516,19 @@ mod tests {
                 );
                 errors.push((err, steps));
             }
-            // tolerance proportionality: each 100× tighter tolerance lowers the error ≥ 20×
             for w in errors.windows(2) {
-                assert!(w[1].0 < w[0].0 / 20.0, "{method}: {errors:?}");
                 assert!(w[1].1 > w[0].1, "{method}: {errors:?}");
+                // one-step methods: each 100× tighter tolerance lowers the error ≥ 20×
+                if method != Method::BdfKrylov {
+                    assert!(w[1].0 < w[0].0 / 20.0, "{method}: {errors:?}");
+                }
+            }
+            // BDF's global error stays within a small multiple of rtol
+            for ((err, _), rtol) in errors.iter().zip([1e-5, 1e-7, 1e-9]) {
+                assert!(
+                    method != Method::BdfKrylov || *err < 50.0 * rtol,
+                    "{errors:?}"
+                );
             }
             assert!(errors[2].0 < 1e-6, "{method}: {errors:?}");
         }

@@ -6,9 +6,10 @@
 //! the weighted RMS of the error test (1 = the tolerance). Each Newton correction solves
 //! (I − c·J(z))·δ = −G(z) by restarted GMRES to a residual of [`LINEAR_TOL`], with J·v the
 //! system's exact Jacobian-vector product at the current iterate (so the iteration is a true
-//! Newton iteration, not a modified one) and the right preconditioner 1/(1 − c·diag J) from
-//! [`OdeSystem::jacobian_diagonal_into`] (for the closed loop: the estimator block, which
-//! carries the stiff consensus modes). No matrix is ever formed.
+//! Newton iteration, not a modified one) and the system's right preconditioner
+//! ([`OdeSystem::precondition`]; for the closed loop a Gauss–Seidel sweep of the estimator
+//! block, which carries the stiff consensus modes), else 1/(1 − c·diag J) from
+//! [`OdeSystem::jacobian_diagonal_into`]. No matrix is ever formed.
 
 use super::gmres::Gmres;
 use super::stage::atol_at;
@@ -136,7 +137,16 @@ impl Work {
                     *o = vi - c * j * w;
                 }
             },
-            |v| v.iter_mut().zip(precond.iter()).for_each(|(a, p)| *a *= p),
+            |v| {
+                // the system's own preconditioner acts on unscaled vectors: W·P⁻¹·W⁻¹
+                v.iter_mut()
+                    .zip(inv_weights.iter())
+                    .for_each(|(a, iw)| *a *= iw);
+                if !sys.precondition(c, v) {
+                    v.iter_mut().zip(precond.iter()).for_each(|(a, p)| *a *= p);
+                }
+                v.iter_mut().zip(weights.iter()).for_each(|(a, w)| *a *= w);
+            },
             residual,
             delta,
             tol,
