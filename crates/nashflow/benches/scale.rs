@@ -7,7 +7,9 @@
 //!   (an evaluation at N = 2000 moves about 3 state vectors: read state, write out, plus the
 //!   neighbours' estimate vectors, mostly from cache);
 //! - `run/<case>`: whole runs to t = 20 with `dopri5` (N ≤ 200; runs at N = 1000 and 2000
-//!   take minutes per sample and are timed with `nashflow run` instead, see the README).
+//!   take minutes per sample and are timed with `nashflow run` instead, see the README);
+//! - `compared_<method>/<case>`: the runs of the side-by-side table of `bench/compare/`
+//!   (paper Example 2 to t = 10, ring N = 10 to t = 20, ring N = 50 to t = 300), in process.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nashflow::game::{NewtonOptions, solve_equilibrium};
@@ -81,5 +83,34 @@ fn runs(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, rhs, runs);
+/// The runs of the side-by-side table (`bench/compare/`), in process: the harness's settings
+/// (rtol 1e-6, atol 1e-9, two samples) and the method nashflow is fastest with.
+fn compared(c: &mut Criterion) {
+    let mut group = c.benchmark_group("scale");
+    group.sample_size(10);
+    let cases = [
+        ("example2-state", 0, "10", Method::BdfKrylov),
+        ("example2-output", 1, "10", Method::BdfKrylov),
+        ("ring10-state", 2, "20", Method::Dopri5),
+        ("ring50-state", 4, "300", Method::BdfKrylov),
+    ];
+    for (name, case, t_end, method) in cases {
+        let t_end = format!("simulation.t_end={t_end}");
+        let sets = [
+            t_end.as_str(),
+            "simulation.rtol=1e-6",
+            "simulation.atol=1e-9",
+            "simulation.samples=2",
+        ];
+        let mut sc = load(CASES[case].1, &sets);
+        sc.sim.solver.method = method;
+        let eq = solve_equilibrium(sc.closed_loop.game(), &NewtonOptions::default()).unwrap();
+        group.bench_function(format!("compared_{}/{name}", method.name()), |b| {
+            b.iter(|| simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).unwrap())
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, rhs, runs, compared);
 criterion_main!(benches);

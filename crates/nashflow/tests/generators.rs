@@ -1,6 +1,7 @@
 //! Graph generators and seeded draws in scenario files: the resolved scenario lists
 //! everything explicitly and rebuilds the same problem.
 
+use nashflow::graph::Player;
 use nashflow::scenario::{Scenario, parse};
 use std::path::{Path, PathBuf};
 
@@ -234,6 +235,50 @@ fn preconditioner_is_symmetric_gauss_seidel_of_the_estimator_block() {
             assert!(
                 (want - have).abs() < 1e-12 * (1.0 + want.abs()),
                 "j {j} i {i}: {want} vs {have}"
+            );
+        }
+    }
+}
+
+/// With the output-based law the preconditioner solves each player's observer block of
+/// I − c·J exactly: the block is read off the closed loop's own Jacobian-vector products
+/// (paper Example 2: n = 4, so a 4×4 block per player) and solved by faer's LU.
+#[test]
+fn preconditioner_solves_the_observer_block_exactly() {
+    use faer::Mat;
+    use faer::linalg::solvers::Solve;
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios/paper-example2-output.toml");
+    let sc = build(&std::fs::read_to_string(&p).unwrap(), &p).unwrap();
+    let cl = &sc.closed_loop;
+    let l = cl.layout();
+    let len = l.len();
+    let c = 0.013;
+    let v: Vec<f64> = (0..len).map(|k| (k as f64 * 0.37).cos()).collect();
+    let mut got = v.clone();
+    cl.precondition_into(c, &mut got);
+    for k in 0..l.estimates_offset() {
+        assert_eq!(got[k], v[k], "plant or integral entry {k} changed");
+    }
+    let mut unit = vec![0.0; len];
+    let mut column = vec![0.0; len];
+    for i in Player::all(l.players()) {
+        let obs = l.observer(i);
+        let n = obs.len();
+        let block = Mat::<f64>::from_fn(n, n, |r, q| {
+            unit.fill(0.0);
+            unit[obs.start + q] = 1.0;
+            cl.jvp_into(0.0, &sc.initial, &unit, &mut column);
+            let j = column[obs.start + r];
+            if r == q { 1.0 - c * j } else { -c * j }
+        });
+        let rhs = Mat::<f64>::from_fn(n, 1, |r, _| v[obs.start + r]);
+        let want = block.partial_piv_lu().solve(&rhs);
+        for r in 0..n {
+            let (want, have) = (want[(r, 0)], got[obs.start + r]);
+            assert!(
+                (want - have).abs() < 1e-10 * (1.0 + want.abs()),
+                "player {i:?} entry {r}: {want} vs {have}"
             );
         }
     }

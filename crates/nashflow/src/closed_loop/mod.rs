@@ -15,6 +15,7 @@
 //! directional derivatives of the game and the drift (the law and the estimator are linear).
 
 mod layout;
+mod observer_block;
 
 pub use layout::{Block, StateLayout};
 
@@ -22,6 +23,7 @@ use crate::control::{Message, Observer, StateLaw, estimator_rhs_into};
 use crate::dynamics::PlayerDynamics;
 use crate::game::{Game, View};
 use crate::graph::{Digraph, Player};
+use observer_block::ObserverBlock;
 use rayon::prelude::*;
 
 /// A mismatch between the pieces of a closed loop.
@@ -67,6 +69,8 @@ pub struct ClosedLoop<G, D> {
     dynamics: D,
     law: StateLaw,
     observer: Option<Observer>,
+    /// The observer block of the preconditioner (with `observer`).
+    observer_block: Option<ObserverBlock>,
     parallel_from: usize,
 }
 
@@ -97,6 +101,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             dynamics,
             law,
             observer: None,
+            observer_block: None,
             parallel_from: PARALLEL_ESTIMATES,
         })
     }
@@ -110,6 +115,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             });
         }
         self.layout = self.layout.with_observer();
+        self.observer_block = Some(ObserverBlock::new(&observer, &self.law));
         self.observer = Some(observer);
         Ok(self)
     }
@@ -207,9 +213,15 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     /// order) of the estimator block (s.algc), whose part of I − c·J is, for each estimated
     /// player j, (1 + c·α3·(Σ_k a_ik + a_ij))·u_i − c·α3·Σ_k a_ik·u_k, i.e. u ↦
     /// (D − U)⁻¹·D·(D − L)⁻¹ with D, L, U its diagonal, lower and upper parts over holders.
-    /// The plant, integral and observer entries and the coupling to the decisions are left as
-    /// they are. Costs about two estimator evaluations.
+    /// With the output-based law the observer entries are solved exactly for their own block,
+    /// (I − c·J_o)⁻¹ per player and component (see [`observer_block`]). The plant and integral
+    /// entries and the couplings between blocks are left as they are. Costs about two
+    /// estimator evaluations.
     pub fn precondition_into(&self, c: f64, v: &mut [f64]) {
+        if let Some(block) = &self.observer_block {
+            let start = self.layout.observer_offset();
+            block.solve_in_place(c, self.layout.dim(), &mut v[start..]);
+        }
         let players = self.layout.players();
         // forward: w_i = (v_i + c·α3·Σ_{k<i} a_ik·w_k) / D_i
         for i in Player::all(players) {
@@ -453,8 +465,11 @@ impl<G: Game, D: PlayerDynamics> crate::solve::OdeSystem for ClosedLoop<G, D> {
         ClosedLoop::jacobian_diagonal_into(self, out);
     }
 
-    fn precondition(&self, c: f64, v: &mut [f64]) -> bool {
-        self.precondition_into(c, v);
+    fn has_preconditioner(&self) -> bool {
         true
+    }
+
+    fn precondition(&self, c: f64, v: &mut [f64]) {
+        self.precondition_into(c, v);
     }
 }

@@ -19,7 +19,7 @@
 
 use super::adaptive::{Adaptive, OneStep};
 use super::newton_krylov::Work;
-use super::stage::{error_norm, wrms};
+use super::stage::{atol_at, error_norm, wrms};
 use super::{Method, OdeSystem, SolverConfig, SolverStats};
 
 const MAX_ORDER: usize = 5;
@@ -141,12 +141,6 @@ impl<'s, S: OdeSystem + ?Sized> BdfKrylov<'s, S> {
         self.h = h;
         self.equal_steps = 0;
     }
-
-    /// Weighted RMS of c·D_j at the current state.
-    fn diff_norm(&self, c: f64, j: usize) -> f64 {
-        let y = &self.diffs[0];
-        error_norm([c], [&self.diffs[j]], y, y, self.rtol, &self.atol)
-    }
 }
 
 impl<S: OdeSystem + ?Sized> OneStep for BdfKrylov<'_, S> {
@@ -165,29 +159,33 @@ impl<S: OdeSystem + ?Sized> OneStep for BdfKrylov<'_, S> {
         let (a, c) = (alpha(k), h / alpha(k));
         let g: [f64; MAX_ORDER + 1] = std::array::from_fn(|j| gamma(j) / a);
         let diffs = &self.diffs[..=k];
-        for (e, (pred, psi)) in self.predicted.iter_mut().zip(&mut self.psi).enumerate() {
+        for (e, ((pred, psi), z)) in self
+            .predicted
+            .iter_mut()
+            .zip(&mut self.psi)
+            .zip(&mut self.z)
+            .enumerate()
+        {
             let (mut p, mut q) = (0.0, 0.0);
             for (d, gj) in diffs.iter().zip(&g) {
                 p += d[e];
                 q += gj * d[e];
             }
             *pred = p;
+            *z = p;
             *psi = p - q; // z = ψ' + c·f(z) with ψ' = y⁽⁰⁾ − Σ γ_j D_j / α_k (γ_0 = 0)
         }
-        self.z.copy_from_slice(&self.predicted);
         let sys = self.system;
         self.work
             .prepare(sys, t + h, &self.predicted, self.rtol, &self.atol, c);
         self.work
             .newton(sys, stats, t + h, &self.psi, &mut self.z)
             .ok()?;
-        // d = z − y⁽⁰⁾ kept in `psi` (no longer needed)
-        for ((d, z), p) in self.psi.iter_mut().zip(&self.z).zip(&self.predicted) {
-            *d = z - p;
-        }
+        // the error of d = z − y⁽⁰⁾, without forming d (accept does, in its one pass)
+        let e = error_constant(k);
         Some(error_norm(
-            [error_constant(k)],
-            [&self.psi],
+            [e, -e],
+            [&self.z, &self.predicted],
             &self.z,
             &self.z,
             self.rtol,
@@ -197,28 +195,41 @@ impl<S: OdeSystem + ?Sized> OneStep for BdfKrylov<'_, S> {
 
     fn accept(&mut self, _t: f64, err: f64, _stats: &mut SolverStats) -> Option<f64> {
         let k = self.order;
-        let d = &self.psi;
-        let (head, tail) = self.diffs.split_at_mut(k + 2);
-        for ((top, next), di) in tail[0].iter_mut().zip(&mut head[k + 1]).zip(d) {
-            *top = di - *next; // D_{k+2} = d − D_{k+1}
-            *next = *di; // D_{k+1} = d
-        }
-        for j in (0..=k).rev() {
-            let (lo, hi) = self.diffs.split_at_mut(j + 1);
-            lo[j].iter_mut().zip(&hi[0]).for_each(|(a, b)| *a += b);
-        }
         self.equal_steps += 1;
-        if self.equal_steps < k + 1 {
+        let select = self.equal_steps > k;
+        // one pass: d = z − y⁽⁰⁾, D_{k+2} = d − D_{k+1}, D_{k+1} = d, D_j += D_{j+1} for
+        // j = k..0; and, when the order is up for selection, the norms of D_k and D_{k+2}
+        // at the new state
+        let [d0, d1, d2, d3, d4, d5, d6, d7] = &mut self.diffs[..] else {
+            unreachable!("MAX_ORDER + 3 differences")
+        };
+        let cols: [&mut [f64]; MAX_ORDER + 3] = [d0, d1, d2, d3, d4, d5, d6, d7];
+        let (mut sum_k, mut sum_up) = (0.0, 0.0);
+        for (e, (z, p)) in self.z.iter().zip(&self.predicted).enumerate() {
+            let d = z - p;
+            cols[k + 2][e] = d - cols[k + 1][e];
+            cols[k + 1][e] = d;
+            for j in (0..=k).rev() {
+                cols[j][e] += cols[j + 1][e];
+            }
+            if select {
+                let w = 1.0 / (atol_at(&self.atol, e) + self.rtol * cols[0][e].abs());
+                sum_k += (cols[k][e] * w).powi(2);
+                sum_up += (cols[k + 2][e] * w).powi(2);
+            }
+        }
+        if !select {
             return Some(1.0);
         }
+        let len = self.z.len().max(1) as f64;
         // order selection: the order whose estimate allows the largest step
         let down = if k > 1 {
-            self.diff_norm(error_constant(k - 1), k)
+            error_constant(k - 1) * (sum_k / len).sqrt()
         } else {
             f64::INFINITY
         };
         let up = if k < MAX_ORDER {
-            self.diff_norm(error_constant(k + 1), k + 2)
+            error_constant(k + 1) * (sum_up / len).sqrt()
         } else {
             f64::INFINITY
         };

@@ -2,11 +2,14 @@
 //! operator is any closure v ↦ A·v (here the exact Jacobian-vector product of the closed
 //! loop), so no matrix is ever formed.
 //!
-//! Solves A·x = b for x starting from x = 0, with A·M⁻¹ u = b, x = M⁻¹ u, M⁻¹ applied in
-//! place by `precondition`. The Arnoldi basis is orthogonalised by modified Gram–Schmidt and
-//! the least-squares problem is kept triangular by Givens rotations, so the residual norm is
-//! known at every iteration without forming x. Storage: `restart + 1` basis vectors plus one
-//! work vector, allocated once in [`Gmres::new`] and reused by every solve.
+//! Solves A·x = b for x starting from x = 0 by solving (A·M⁻¹)·u = b and setting x = M⁻¹·u.
+//! The caller supplies the right-preconditioned operator v ↦ A·M⁻¹·v as one closure (so it
+//! can fuse the two, e.g. skip a scaling that one applies and the other undoes) and M⁻¹ for
+//! the final x; u accumulates across restarts, so M⁻¹ is applied once per solve. The Arnoldi
+//! basis is orthogonalised by modified Gram–Schmidt and the least-squares problem is kept
+//! triangular by Givens rotations, so the residual norm is known at every iteration without
+//! forming x. Storage: `restart + 1` basis vectors, allocated once in [`Gmres::new`] and
+//! reused by every solve.
 //!
 //! Written by hand: the Rust Krylov crates either form sparse matrices or tie to one linear
 //! algebra type; this loop is forty lines over plain slices.
@@ -15,7 +18,6 @@
 pub struct Gmres {
     restart: usize,
     basis: Vec<Vec<f64>>,
-    work: Vec<f64>,
     /// Hessenberg matrix, column-major, (restart + 1) × restart.
     hess: Vec<f64>,
     cs: Vec<f64>,
@@ -59,7 +61,6 @@ impl Gmres {
         Gmres {
             restart,
             basis: (0..=restart).map(|_| vec![0.0; n]).collect(),
-            work: vec![0.0; n],
             hess: vec![0.0; (restart + 1) * restart],
             cs: vec![0.0; restart],
             sn: vec![0.0; restart],
@@ -68,10 +69,10 @@ impl Gmres {
     }
 
     /// Solves A·x = b to ‖b − A·x‖₂ ≤ tol with at most `max_iterations` operator
-    /// applications; `apply(v, out)` writes A·v, `precondition(v)` replaces v by M⁻¹·v.
+    /// applications; `operator(v, out)` writes A·M⁻¹·v, `precondition(v)` replaces v by M⁻¹·v.
     pub fn solve(
         &mut self,
-        mut apply: impl FnMut(&[f64], &mut [f64]),
+        mut operator: impl FnMut(&[f64], &mut [f64]),
         mut precondition: impl FnMut(&mut [f64]),
         b: &[f64],
         x: &mut [f64],
@@ -79,18 +80,14 @@ impl Gmres {
         max_iterations: usize,
     ) -> GmresOutcome {
         let m = self.restart;
+        // x holds u (x = M⁻¹·u at the end); r0 = b − A·M⁻¹·u with u = 0
         x.fill(0.0);
         let mut iterations = 0;
-        // r0 = b − A·x with x = 0
         self.basis[0].copy_from_slice(b);
         let mut beta = dot(b, b).sqrt();
         loop {
             if beta <= tol || iterations >= max_iterations {
-                return GmresOutcome {
-                    iterations,
-                    residual: beta,
-                    converged: beta <= tol,
-                };
+                break;
             }
             self.basis[0].iter_mut().for_each(|v| *v /= beta);
             self.g.fill(0.0);
@@ -99,10 +96,8 @@ impl Gmres {
             let mut residual = beta;
             while k < m && iterations < max_iterations {
                 // w = A M⁻¹ v_k
-                self.work.copy_from_slice(&self.basis[k]);
-                precondition(&mut self.work);
                 let (head, tail) = self.basis.split_at_mut(k + 1);
-                apply(&self.work, &mut tail[0]);
+                operator(&head[k], &mut tail[0]);
                 iterations += 1;
                 let w = &mut tail[0];
                 let col = &mut self.hess[k * (m + 1)..(k + 1) * (m + 1)];
@@ -137,7 +132,7 @@ impl Gmres {
                     break;
                 }
             }
-            // y = H⁻¹ g (upper triangular k × k), u = Σ y_j v_j, x += M⁻¹ u
+            // y = H⁻¹ g (upper triangular k × k), u += Σ y_j v_j
             let y = &mut self.g[..k];
             for i in (0..k).rev() {
                 let mut s = y[i];
@@ -146,28 +141,30 @@ impl Gmres {
                 }
                 y[i] = s / self.hess[i * (m + 1) + i];
             }
-            self.work.fill(0.0);
             for (j, yj) in y.iter().enumerate() {
-                self.work
-                    .iter_mut()
+                x.iter_mut()
                     .zip(&self.basis[j])
                     .for_each(|(a, v)| *a += yj * v);
             }
-            precondition(&mut self.work);
-            x.iter_mut().zip(&self.work).for_each(|(a, b)| *a += b);
+            beta = residual;
             if residual <= tol || iterations >= max_iterations {
-                return GmresOutcome {
-                    iterations,
-                    residual,
-                    converged: residual <= tol,
-                };
+                break;
             }
-            // restart: r = b − A·x
-            apply(x, &mut self.work);
-            for ((r, bi), ax) in self.basis[0].iter_mut().zip(b).zip(&self.work) {
+            // restart: r = b − A·M⁻¹·u
+            operator(x, &mut self.basis[1]);
+            let (r, ax) = self.basis.split_at_mut(1);
+            for ((r, bi), ax) in r[0].iter_mut().zip(b).zip(&ax[0]) {
                 *r = bi - ax;
             }
             beta = dot(&self.basis[0], &self.basis[0]).sqrt();
+        }
+        if iterations > 0 {
+            precondition(x);
+        }
+        GmresOutcome {
+            iterations,
+            residual: beta,
+            converged: beta <= tol,
         }
     }
 }
@@ -206,13 +203,19 @@ mod tests {
         for (restart, jacobi) in [(5, false), (5, true), (80, false)] {
             let mut g = Gmres::new(n, restart);
             let mut x = vec![0.0; n];
+            let precondition = |v: &mut [f64]| {
+                if jacobi {
+                    v.iter_mut().enumerate().for_each(|(i, x)| *x /= a(i, i));
+                }
+            };
+            let mut scratch = vec![0.0; n];
             let out = g.solve(
-                apply,
-                |v| {
-                    if jacobi {
-                        v.iter_mut().enumerate().for_each(|(i, x)| *x /= a(i, i));
-                    }
+                |v, out| {
+                    scratch.copy_from_slice(v);
+                    precondition(&mut scratch);
+                    apply(&scratch, out);
                 },
+                precondition,
                 &b,
                 &mut x,
                 1e-11,

@@ -60,12 +60,17 @@ pub trait OdeSystem {
         out.fill(0.0);
     }
 
-    /// Replaces v by an approximation of (I − c·J)⁻¹·v, the preconditioner of the Krylov
-    /// methods, and returns true; the default returns false, and the solvers then use
-    /// 1/(1 − c·diag J) from [`OdeSystem::jacobian_diagonal_into`].
-    fn precondition(&self, _c: f64, _v: &mut [f64]) -> bool {
+    /// Whether the system has its own preconditioner ([`OdeSystem::precondition`]); without
+    /// one (the default) the Krylov methods use 1/(1 − c·diag J) from
+    /// [`OdeSystem::jacobian_diagonal_into`].
+    fn has_preconditioner(&self) -> bool {
         false
     }
+
+    /// Replaces v by an approximation of (I − c·J)⁻¹·v, the preconditioner of the Krylov
+    /// methods; called only when [`OdeSystem::has_preconditioner`] says so (the default
+    /// leaves v as it is).
+    fn precondition(&self, _c: f64, _v: &mut [f64]) {}
 }
 
 /// An integration method.

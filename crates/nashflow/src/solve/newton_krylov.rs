@@ -86,9 +86,11 @@ impl Work {
             *iw = atol_at(atol, i) + rtol * y[i].abs();
             *w = 1.0 / *iw;
         }
-        sys.jacobian_diagonal_into(t, y, &mut self.diag);
-        for (p, d) in self.precond.iter_mut().zip(&self.diag) {
-            *p = 1.0 / (1.0 - c * d).max(1.0);
+        if !sys.has_preconditioner() {
+            sys.jacobian_diagonal_into(t, y, &mut self.diag);
+            for (p, d) in self.precond.iter_mut().zip(&self.diag) {
+                *p = 1.0 / (1.0 - c * d).max(1.0);
+            }
         }
         self.c = c;
     }
@@ -106,6 +108,11 @@ impl Work {
 
     /// Solves (I − c·J(t, z))·δ = `residual` (both scaled) into `delta`; whether GMRES met
     /// [`LINEAR_TOL`].
+    ///
+    /// In the scaled variables the operator is W·(I − c·J)·W⁻¹ and the preconditioner
+    /// W·P⁻¹·W⁻¹, so their product W·(I − c·J)·P⁻¹·W⁻¹ needs neither the inner W⁻¹·W pair:
+    /// per GMRES iteration one pass unscales (and applies a diagonal P⁻¹), the system's P⁻¹
+    /// and the JVP act in place, and one pass scales back.
     pub fn linear_solve<S: OdeSystem + ?Sized>(
         &mut self,
         sys: &S,
@@ -126,26 +133,50 @@ impl Work {
             ..
         } = self;
         let c = *c;
+        let own = sys.has_preconditioner();
         let tol = LINEAR_TOL * (z.len() as f64).sqrt();
-        let out = gmres.solve(
-            |v, out| {
-                for ((u, vi), iw) in unscaled.iter_mut().zip(v).zip(inv_weights.iter()) {
+        // P⁻¹·W⁻¹·v into `out`
+        let unscale = |v: &[f64], out: &mut [f64]| {
+            if own {
+                for ((u, vi), iw) in out.iter_mut().zip(v).zip(inv_weights.iter()) {
                     *u = vi * iw;
                 }
+                sys.precondition(c, out);
+            } else {
+                for (((u, vi), iw), p) in out
+                    .iter_mut()
+                    .zip(v)
+                    .zip(inv_weights.iter())
+                    .zip(precond.iter())
+                {
+                    *u = vi * iw * p;
+                }
+            }
+        };
+        let out = gmres.solve(
+            |v, out| {
+                unscale(v, unscaled);
                 sys.jvp_into(t, z, unscaled, jv);
-                for (((o, vi), j), w) in out.iter_mut().zip(v).zip(jv.iter()).zip(weights.iter()) {
-                    *o = vi - c * j * w;
+                for (((o, u), j), w) in out
+                    .iter_mut()
+                    .zip(unscaled.iter())
+                    .zip(jv.iter())
+                    .zip(weights.iter())
+                {
+                    *o = (u - c * j) * w;
                 }
             },
             |v| {
-                // the system's own preconditioner acts on unscaled vectors: W·P⁻¹·W⁻¹
-                v.iter_mut()
-                    .zip(inv_weights.iter())
-                    .for_each(|(a, iw)| *a *= iw);
-                if !sys.precondition(c, v) {
+                // in place, once per solve: W·P⁻¹·W⁻¹·v
+                if own {
+                    v.iter_mut()
+                        .zip(inv_weights.iter())
+                        .for_each(|(a, iw)| *a *= iw);
+                    sys.precondition(c, v);
+                    v.iter_mut().zip(weights.iter()).for_each(|(a, w)| *a *= w);
+                } else {
                     v.iter_mut().zip(precond.iter()).for_each(|(a, p)| *a *= p);
                 }
-                v.iter_mut().zip(weights.iter()).for_each(|(a, w)| *a *= w);
             },
             residual,
             delta,
@@ -170,17 +201,29 @@ impl Work {
         for iteration in 1..=NEWTON_MAX {
             sys.rhs_into(t, z, &mut self.fz);
             stats.rhs_evaluations += 1;
-            for i in 0..z.len() {
-                self.residual[i] = self.weights[i] * (psi[i] + self.c * self.fz[i] - z[i]);
+            let c = self.c;
+            let mut finite = true;
+            for ((((r, w), p), f), zi) in self
+                .residual
+                .iter_mut()
+                .zip(&self.weights)
+                .zip(psi)
+                .zip(&self.fz)
+                .zip(z.iter())
+            {
+                *r = w * (p + c * f - zi);
+                finite &= r.is_finite();
             }
-            if self.residual.iter().any(|r| !r.is_finite()) {
+            if !finite {
                 return Err(NewtonFailed);
             }
             self.linear_solve(sys, stats, t, z);
-            let norm = self.delta_norm();
+            let mut sum = 0.0;
             for ((zi, d), iw) in z.iter_mut().zip(&self.delta).zip(&self.inv_weights) {
+                sum += d * d;
                 *zi += d * iw;
             }
+            let norm = (sum / z.len().max(1) as f64).sqrt();
             let rate = norm / previous;
             if norm <= NEWTON_TOL || (rate < 1.0 && rate / (1.0 - rate) * norm <= NEWTON_TOL) {
                 return Ok(iteration);
