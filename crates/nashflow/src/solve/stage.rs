@@ -47,20 +47,23 @@ pub fn error_norm<const K: usize>(
     atol: &[f64],
 ) -> f64 {
     let n = a.len();
-    let term = |i: usize, atol: f64| {
-        let mut e = 0.0;
-        for j in 0..K {
-            e += c[j] * k[j][i];
-        }
-        let r = e / (atol + rtol * a[i].abs().max(b[i].abs()));
-        r * r
-    };
-    // one loop per atol shape, so that neither has a branch per entry, and four partial sums
-    // so that the additions do not wait on each other
     let body = |range: std::ops::Range<usize>| -> f64 {
+        let k: [&[f64]; K] = std::array::from_fn(|j| &k[j][range.clone()]);
+        let (a, b) = (&a[range.clone()], &b[range.clone()]);
         match atol {
-            [one] => sum_lanes(range, |i| term(i, *one)),
-            _ => sum_lanes(range, |i| term(i, atol[i])),
+            [one] => weighted_squares(c, k, a, b, rtol, |_| [*one; 4], |_| *one),
+            _ => {
+                let atol = &atol[range];
+                weighted_squares(
+                    c,
+                    k,
+                    a,
+                    b,
+                    rtol,
+                    |q| atol[4 * q..4 * q + 4].try_into().expect("four entries"),
+                    |i| atol[i],
+                )
+            }
         }
     };
     let sum: f64 = if n >= PARALLEL_LEN {
@@ -74,18 +77,47 @@ pub fn error_norm<const K: usize>(
     (sum / n.max(1) as f64).sqrt()
 }
 
-/// Σ_{i ∈ range} f(i) with four partial sums.
+/// Σ_i (Σ_j c_j·k_j[i] / (atol_i + rtol·max(|a_i|, |b_i|)))², four entries at a time (the
+/// division and the sums then vectorise: a scalar division per entry costs more than the
+/// memory traffic); `atol4(q)` gives atol for entries 4q..4q+4, `atol1(i)` for entry i.
 #[inline(always)]
-fn sum_lanes(range: std::ops::Range<usize>, f: impl Fn(usize) -> f64) -> f64 {
+fn weighted_squares<const K: usize>(
+    c: [f64; K],
+    k: [&[f64]; K],
+    a: &[f64],
+    b: &[f64],
+    rtol: f64,
+    atol4: impl Fn(usize) -> [f64; 4],
+    atol1: impl Fn(usize) -> f64,
+) -> f64 {
+    let n = a.len();
     let mut acc = [0.0; 4];
-    let mut i = range.start;
-    while i + 4 <= range.end {
-        for (l, a) in acc.iter_mut().enumerate() {
-            *a += f(i + l);
+    for q in 0..n / 4 {
+        let r = 4 * q..4 * q + 4;
+        let (a4, b4): (&[f64; 4], &[f64; 4]) = (
+            a[r.clone()].try_into().expect("four entries"),
+            b[r.clone()].try_into().expect("four entries"),
+        );
+        let mut e = [0.0; 4];
+        for j in 0..K {
+            let kj: &[f64; 4] = k[j][r.clone()].try_into().expect("four entries");
+            for l in 0..4 {
+                e[l] += c[j] * kj[l];
+            }
         }
-        i += 4;
+        let tol = atol4(q);
+        for l in 0..4 {
+            let x = e[l] / (tol[l] + rtol * a4[l].abs().max(b4[l].abs()));
+            acc[l] += x * x;
+        }
     }
-    let tail: f64 = (i..range.end).map(f).sum();
+    let tail: f64 = (n / 4 * 4..n)
+        .map(|i| {
+            let e: f64 = (0..K).map(|j| c[j] * k[j][i]).sum();
+            let x = e / (atol1(i) + rtol * a[i].abs().max(b[i].abs()));
+            x * x
+        })
+        .sum();
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
