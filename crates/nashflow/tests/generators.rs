@@ -240,46 +240,78 @@ fn preconditioner_is_symmetric_gauss_seidel_of_the_estimator_block() {
     }
 }
 
-/// With the output-based law the preconditioner solves each player's observer block of
-/// I − c·J exactly: the block is read off the closed loop's own Jacobian-vector products
-/// (paper Example 2: n = 4, so a 4×4 block per player) and solved by faer's LU.
-#[test]
-fn preconditioner_solves_the_observer_block_exactly() {
+/// Checks that `got` (the preconditioned `v`) solves (I − c·J)·u = v on the entries `block`
+/// exactly, J read off the closed loop's full Jacobian-vector products and solved by faer's LU.
+fn assert_block_solved(sc: &Scenario, c: f64, v: &[f64], got: &[f64], block: &[usize], what: &str) {
     use faer::Mat;
     use faer::linalg::solvers::Solve;
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../scenarios/paper-example2-output.toml");
-    let sc = build(&std::fs::read_to_string(&p).unwrap(), &p).unwrap();
     let cl = &sc.closed_loop;
-    let l = cl.layout();
-    let len = l.len();
-    let c = 0.013;
-    let v: Vec<f64> = (0..len).map(|k| (k as f64 * 0.37).cos()).collect();
-    let mut got = v.clone();
-    cl.precondition_into(c, &mut got);
-    for k in 0..l.estimates_offset() {
-        assert_eq!(got[k], v[k], "plant or integral entry {k} changed");
-    }
+    let len = cl.layout().len();
+    let n = block.len();
     let mut unit = vec![0.0; len];
     let mut column = vec![0.0; len];
-    for i in Player::all(l.players()) {
-        let obs = l.observer(i);
-        let n = obs.len();
-        let block = Mat::<f64>::from_fn(n, n, |r, q| {
-            unit.fill(0.0);
-            unit[obs.start + q] = 1.0;
-            cl.jvp_into(0.0, &sc.initial, &unit, &mut column);
-            let j = column[obs.start + r];
-            if r == q { 1.0 - c * j } else { -c * j }
-        });
-        let rhs = Mat::<f64>::from_fn(n, 1, |r, _| v[obs.start + r]);
-        let want = block.partial_piv_lu().solve(&rhs);
-        for r in 0..n {
-            let (want, have) = (want[(r, 0)], got[obs.start + r]);
-            assert!(
-                (want - have).abs() < 1e-10 * (1.0 + want.abs()),
-                "player {i:?} entry {r}: {want} vs {have}"
+    let mut a = Mat::<f64>::zeros(n, n);
+    for (q, &col) in block.iter().enumerate() {
+        unit.fill(0.0);
+        unit[col] = 1.0;
+        cl.jvp_into(0.0, &sc.initial, &unit, &mut column);
+        for (r, &row) in block.iter().enumerate() {
+            a[(r, q)] = if r == q { 1.0 } else { 0.0 } - c * column[row];
+        }
+    }
+    let rhs = Mat::<f64>::from_fn(n, 1, |r, _| v[block[r]]);
+    let want = a.partial_piv_lu().solve(&rhs);
+    for r in 0..n {
+        let (want, have) = (want[(r, 0)], got[block[r]]);
+        assert!(
+            (want - have).abs() < 1e-10 * (1.0 + want.abs()),
+            "{what}, entry {r}: {want} vs {have}"
+        );
+    }
+}
+
+/// After `prepare_preconditioner` the preconditioner solves each player's own block (plant
+/// and integral) exactly, and with the output-based law each player's observer block: paper
+/// Example 2 (n = 4) with both laws and the ring (n = 2).
+#[test]
+fn preconditioner_solves_the_player_and_observer_blocks_exactly() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    for file in [
+        "scenarios/paper-example2-output.toml",
+        "scenarios/paper-example2-state.toml",
+        "scenarios/ring-10-state.toml",
+    ] {
+        let p = root.join(file);
+        let sc = build(&std::fs::read_to_string(&p).unwrap(), &p).unwrap();
+        let cl = &sc.closed_loop;
+        let l = cl.layout();
+        let len = l.len();
+        let c = 0.013;
+        let v: Vec<f64> = (0..len).map(|k| (k as f64 * 0.37).cos()).collect();
+        let mut unprepared = v.clone();
+        cl.precondition_into(c, &mut unprepared);
+        assert_eq!(
+            unprepared[..l.estimates_offset()],
+            v[..l.estimates_offset()],
+            "{file}: the player blocks act before any preparation"
+        );
+        cl.prepare_preconditioner(0.0, &sc.initial, true);
+        let mut got = v.clone();
+        cl.precondition_into(c, &mut got);
+        for i in Player::all(l.players()) {
+            let own: Vec<usize> = l.plant(i).chain(l.integral(i)).collect();
+            assert_block_solved(
+                &sc,
+                c,
+                &v,
+                &got,
+                &own,
+                &format!("{file}, {i:?}'s own block"),
             );
+            if cl.observer().is_some() {
+                let obs: Vec<usize> = l.observer(i).collect();
+                assert_block_solved(&sc, c, &v, &got, &obs, &format!("{file}, {i:?}'s observer"));
+            }
         }
     }
 }

@@ -16,6 +16,7 @@
 
 mod layout;
 mod observer_block;
+mod player_blocks;
 
 pub use layout::{Block, StateLayout};
 
@@ -24,6 +25,7 @@ use crate::dynamics::PlayerDynamics;
 use crate::game::{Game, View};
 use crate::graph::{Digraph, Player};
 use observer_block::ObserverBlock;
+use player_blocks::PlayerBlocks;
 use rayon::prelude::*;
 
 /// A mismatch between the pieces of a closed loop.
@@ -71,6 +73,8 @@ pub struct ClosedLoop<G, D> {
     observer: Option<Observer>,
     /// The observer block of the preconditioner (with `observer`).
     observer_block: Option<ObserverBlock>,
+    /// The player blocks of the preconditioner.
+    player_blocks: PlayerBlocks,
     parallel_from: usize,
 }
 
@@ -102,6 +106,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             law,
             observer: None,
             observer_block: None,
+            player_blocks: PlayerBlocks::default(),
             parallel_from: PARALLEL_ESTIMATES,
         })
     }
@@ -208,16 +213,65 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         }
     }
 
+    /// Reads each player's block J_i of the Jacobian at (t, state) for
+    /// [`ClosedLoop::precondition_into`] when `refresh` is set or none has been read yet: (n+1)·m
+    /// per-player JVPs of unit directions, without the estimator (about (n+1)·m right-hand
+    /// sides in all).
+    pub fn prepare_preconditioner(&self, t: f64, state: &[f64], refresh: bool) {
+        if !refresh && self.player_blocks.is_set() {
+            return;
+        }
+        let l = &self.layout;
+        let (n, m) = (l.order(), l.dim());
+        let mut direction = vec![0.0; l.len()];
+        let (mut plant, mut ydot) = (vec![0.0; n * m], vec![0.0; m]);
+        let mut observer = vec![0.0; if self.observer.is_some() { n * m } else { 0 }];
+        self.player_blocks
+            .refresh(l.players(), (n + 1) * m, |i, q, column| {
+                let i = Player::new(i);
+                let entry = if q < n * m {
+                    l.plant(i).start + q
+                } else {
+                    l.integral(i).start + q - n * m
+                };
+                direction[entry] = 1.0;
+                self.eval_player(
+                    t,
+                    state,
+                    Some(&direction),
+                    i,
+                    &mut plant,
+                    &mut ydot,
+                    &mut observer,
+                );
+                direction[entry] = 0.0;
+                column[..n * m].copy_from_slice(&plant);
+                column[n * m..].copy_from_slice(&ydot);
+            });
+    }
+
     /// Replaces v by an approximate solution of (I − c·J)·u = v, the Krylov solvers'
     /// preconditioner: a symmetric Gauss–Seidel sweep (forward, then backward, in holder
     /// order) of the estimator block (s.algc), whose part of I − c·J is, for each estimated
     /// player j, (1 + c·α3·(Σ_k a_ik + a_ij))·u_i − c·α3·Σ_k a_ik·u_k, i.e. u ↦
     /// (D − U)⁻¹·D·(D − L)⁻¹ with D, L, U its diagonal, lower and upper parts over holders.
-    /// With the output-based law the observer entries are solved exactly for their own block,
-    /// (I − c·J_o)⁻¹ per player and component (see [`observer_block`]). The plant and integral
-    /// entries and the couplings between blocks are left as they are. Costs about two
-    /// estimator evaluations.
+    /// Each player's own states (plant and integral) are solved exactly for their block,
+    /// (I − c·J_i)⁻¹ with J_i from the last [`ClosedLoop::prepare_preconditioner`] (left as
+    /// they are before the first; see [`player_blocks`]). With the output-based law the
+    /// observer entries are solved exactly for their own block, (I − c·J_o)⁻¹ per player and
+    /// component (see [`observer_block`]). The couplings between blocks are left to the
+    /// Krylov iteration. Costs about two estimator evaluations.
     pub fn precondition_into(&self, c: f64, v: &mut [f64]) {
+        let l = &self.layout;
+        let nm = l.order() * l.dim();
+        self.player_blocks.solve_in_place(c, v, |i, q| {
+            let i = Player::new(i);
+            if q < nm {
+                l.plant(i).start + q
+            } else {
+                l.integral(i).start + q - nm
+            }
+        });
         if let Some(block) = &self.observer_block {
             let start = self.layout.observer_offset();
             block.solve_in_place(c, self.layout.dim(), &mut v[start..]);
@@ -349,6 +403,69 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         }
     }
 
+    /// Steps 1–3 of the right-hand side (or of its JVP) for player i: the derivative chain,
+    /// drift and gradient, the law, and with the output-based law the observer, into the
+    /// player's `plant_out` (n·m), `ydot` (m) and `observer_out` (n·m, empty without observer).
+    #[allow(clippy::too_many_arguments)]
+    fn eval_player(
+        &self,
+        t: f64,
+        state: &[f64],
+        direction: Option<&[f64]>,
+        i: Player,
+        plant_out: &mut [f64],
+        ydot: &mut [f64],
+        observer_out: &mut [f64],
+    ) {
+        let l = &self.layout;
+        let (n, m) = (l.order(), l.dim());
+        let src = direction.unwrap_or(state);
+        let plant = l.plant(i);
+        let base = plant.start;
+        let (chain, accel) = plant_out.split_at_mut((n - 1) * m);
+        // 1. the derivative chain
+        chain.copy_from_slice(&src[base + m..plant.end]);
+        // 2. drift and gradient on i's own view
+        let view = View::new(i, &state[l.decision(i)], &state[l.estimates(i)]);
+        match direction {
+            None => {
+                self.dynamics.drift_into(i, t, &state[plant.clone()], accel);
+                self.game.gradient_into(&view, ydot);
+            }
+            Some(d) => {
+                self.dynamics
+                    .drift_jvp_into(i, t, &state[plant.clone()], &d[plant.clone()], accel);
+                let dview = View::new(i, &d[l.decision(i)], &d[l.estimates(i)]);
+                self.game.gradient_jvp_into(&view, &dview, ydot);
+            }
+        }
+        // 3. the law (s.alga)-(s.algb), on x^(l) or on the observer's z^(l)
+        let obs = l.observer(i);
+        match &self.observer {
+            None => self.law.apply(
+                |lvl, c| src[base + lvl * m + c],
+                &src[l.integral(i)],
+                ydot,
+                accel,
+            ),
+            Some(observer) => {
+                self.law.apply(
+                    |lvl, c| {
+                        observer.estimate(
+                            lvl,
+                            src[base + lvl * m + c],
+                            src[obs.start + lvl * m + c],
+                        )
+                    },
+                    &src[l.integral(i)],
+                    ydot,
+                    accel,
+                );
+                observer.rhs_into(&src[obs.clone()], accel, observer_out);
+            }
+        }
+    }
+
     /// [`ClosedLoop::eval`] for the consecutive players from `first` whose outputs are given.
     fn eval_block(
         &self,
@@ -363,61 +480,20 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         let src = direction.unwrap_or(state);
         let count = out.ydot.len() / m;
         for (b, i) in (first..first + count).map(Player::new).enumerate() {
-            let plant = l.plant(i);
-            let base = plant.start;
-            let plant_out = &mut out.plant[b * n * m..(b + 1) * n * m];
-            let (chain, accel) = plant_out.split_at_mut((n - 1) * m);
-            // 1. the derivative chain
-            chain.copy_from_slice(&src[base + m..plant.end]);
-            let ydot = &mut out.ydot[b * m..(b + 1) * m];
-            // 2. drift and gradient on i's own view
-            let view = View::new(i, &state[l.decision(i)], &state[l.estimates(i)]);
-            match direction {
-                None => {
-                    self.dynamics.drift_into(i, t, &state[plant.clone()], accel);
-                    self.game.gradient_into(&view, ydot);
-                }
-                Some(d) => {
-                    self.dynamics.drift_jvp_into(
-                        i,
-                        t,
-                        &state[plant.clone()],
-                        &d[plant.clone()],
-                        accel,
-                    );
-                    let dview = View::new(i, &d[l.decision(i)], &d[l.estimates(i)]);
-                    self.game.gradient_jvp_into(&view, &dview, ydot);
-                }
-            }
-            // 3. the law (s.alga)-(s.algb), on x^(l) or on the observer's z^(l)
-            let obs = l.observer(i);
-            match &self.observer {
-                None => self.law.apply(
-                    |lvl, c| src[base + lvl * m + c],
-                    &src[l.integral(i)],
-                    ydot,
-                    accel,
-                ),
-                Some(observer) => {
-                    self.law.apply(
-                        |lvl, c| {
-                            observer.estimate(
-                                lvl,
-                                src[base + lvl * m + c],
-                                src[obs.start + lvl * m + c],
-                            )
-                        },
-                        &src[l.integral(i)],
-                        ydot,
-                        accel,
-                    );
-                    observer.rhs_into(
-                        &src[obs.clone()],
-                        accel,
-                        &mut out.observer[b * n * m..(b + 1) * n * m],
-                    );
-                }
-            }
+            let observer_out = if self.observer.is_some() {
+                &mut out.observer[b * n * m..(b + 1) * n * m]
+            } else {
+                &mut []
+            };
+            self.eval_player(
+                t,
+                state,
+                direction,
+                i,
+                &mut out.plant[b * n * m..(b + 1) * n * m],
+                &mut out.ydot[b * m..(b + 1) * m],
+                observer_out,
+            );
             // 4. the estimator (s.algc), from in-neighbours' messages only
             let inbox = self.graph.in_neighbours(i).map(|(k, weight)| Message {
                 from: k,
@@ -467,6 +543,10 @@ impl<G: Game, D: PlayerDynamics> crate::solve::OdeSystem for ClosedLoop<G, D> {
 
     fn has_preconditioner(&self) -> bool {
         true
+    }
+
+    fn prepare_preconditioner(&self, t: f64, y: &[f64], refresh: bool) {
+        ClosedLoop::prepare_preconditioner(self, t, y, refresh);
     }
 
     fn precondition(&self, c: f64, v: &mut [f64]) {

@@ -202,9 +202,10 @@ pub fn simulate<G: Game, D: PlayerDynamics>(
 /// [`simulate`], stopping at the next step once `stop` is set (e.g. by a signal handler), with
 /// [`StopReason::Interrupted`] and everything recorded so far.
 ///
-/// The run executes on one of rayon's worker threads, so that the parallel passes of every
-/// step (right-hand side, stage arithmetic) are forks of that worker, not jobs sent from
-/// outside the pool, each of which would cost a sleep and a wake-up of the calling thread.
+/// A run large enough for parallel passes (right-hand side, stage arithmetic) executes on one
+/// of rayon's worker threads, so that those passes are forks of that worker, not jobs sent
+/// from outside the pool, each of which would cost a sleep and a wake-up of the calling
+/// thread. Smaller runs stay in the calling thread.
 pub fn simulate_until<G: Game, D: PlayerDynamics>(
     closed_loop: &ClosedLoop<G, D>,
     initial: &[f64],
@@ -212,7 +213,12 @@ pub fn simulate_until<G: Game, D: PlayerDynamics>(
     config: &SimConfig,
     stop: &AtomicBool,
 ) -> Result<SimResult, SolveError> {
-    rayon::scope(|_| simulate_here(closed_loop, initial, x_star, config, stop))
+    let run = || simulate_here(closed_loop, initial, x_star, config, stop);
+    if initial.len() >= crate::solve::stage::PARALLEL_LEN {
+        rayon::scope(|_| run())
+    } else {
+        run()
+    }
 }
 
 /// [`simulate_until`] in the calling thread.

@@ -67,6 +67,12 @@ pub trait OdeSystem {
         false
     }
 
+    /// Called by the Krylov methods before the [`OdeSystem::precondition`] calls of a step at
+    /// (t, y): a system may read what its preconditioner needs (Jacobian blocks) when
+    /// `refresh` is set, and keep what it has otherwise (the solvers refresh every few steps
+    /// and after a failed Newton iteration, as CVODE's preconditioner setup does).
+    fn prepare_preconditioner(&self, _t: f64, _y: &[f64], _refresh: bool) {}
+
     /// Replaces v by an approximation of (I − c·J)⁻¹·v, the preconditioner of the Krylov
     /// methods; called only when [`OdeSystem::has_preconditioner`] says so (the default
     /// leaves v as it is).

@@ -25,6 +25,9 @@ pub const LINEAR_TOL: f64 = 0.005;
 const RESTART: usize = 30;
 /// Cap on GMRES operator applications per linear solve.
 const LINEAR_MAX: usize = 150;
+/// The system's preconditioner is refreshed after this many preparations (and after a failed
+/// Newton iteration).
+const REFRESH_EVERY: usize = 20;
 
 /// The stage equations could not be solved (the step is retried smaller).
 pub struct NewtonFailed;
@@ -46,6 +49,8 @@ pub struct Work {
     gmres: Gmres,
     /// c of the iteration matrix I − c·J the preconditioner was set up for.
     c: f64,
+    /// Preparations since the system's preconditioner was last refreshed.
+    since_refresh: usize,
 }
 
 impl Work {
@@ -64,6 +69,7 @@ impl Work {
             jv: v(),
             gmres: Gmres::new(n, RESTART),
             c: f64::NAN,
+            since_refresh: REFRESH_EVERY,
         }
     }
 
@@ -86,7 +92,11 @@ impl Work {
             *iw = atol_at(atol, i) + rtol * y[i].abs();
             *w = 1.0 / *iw;
         }
-        if !sys.has_preconditioner() {
+        if sys.has_preconditioner() {
+            let refresh = self.since_refresh >= REFRESH_EVERY;
+            sys.prepare_preconditioner(t, y, refresh);
+            self.since_refresh = if refresh { 1 } else { self.since_refresh + 1 };
+        } else {
             sys.jacobian_diagonal_into(t, y, &mut self.diag);
             for (p, d) in self.precond.iter_mut().zip(&self.diag) {
                 *p = 1.0 / (1.0 - c * d).max(1.0);
@@ -189,6 +199,7 @@ impl Work {
 
     /// Newton's method for z − ψ − c·f(t, z) = 0 from the guess in `z` (c as prepared); on
     /// success f(t, z) at the last iterate before the final correction is in [`Work::fz`].
+    /// A failure marks the system's preconditioner for a refresh at the next preparation.
     pub fn newton<S: OdeSystem + ?Sized>(
         &mut self,
         sys: &S,
@@ -197,42 +208,48 @@ impl Work {
         psi: &[f64],
         z: &mut [f64],
     ) -> Result<usize, NewtonFailed> {
-        let mut previous = f64::INFINITY;
-        for iteration in 1..=NEWTON_MAX {
-            sys.rhs_into(t, z, &mut self.fz);
-            stats.rhs_evaluations += 1;
-            let c = self.c;
-            let mut finite = true;
-            for ((((r, w), p), f), zi) in self
-                .residual
-                .iter_mut()
-                .zip(&self.weights)
-                .zip(psi)
-                .zip(&self.fz)
-                .zip(z.iter())
-            {
-                *r = w * (p + c * f - zi);
-                finite &= r.is_finite();
+        let out = 'solve: {
+            let mut previous = f64::INFINITY;
+            for iteration in 1..=NEWTON_MAX {
+                sys.rhs_into(t, z, &mut self.fz);
+                stats.rhs_evaluations += 1;
+                let c = self.c;
+                let mut finite = true;
+                for ((((r, w), p), f), zi) in self
+                    .residual
+                    .iter_mut()
+                    .zip(&self.weights)
+                    .zip(psi)
+                    .zip(&self.fz)
+                    .zip(z.iter())
+                {
+                    *r = w * (p + c * f - zi);
+                    finite &= r.is_finite();
+                }
+                if !finite {
+                    break 'solve Err(NewtonFailed);
+                }
+                self.linear_solve(sys, stats, t, z);
+                let mut sum = 0.0;
+                for ((zi, d), iw) in z.iter_mut().zip(&self.delta).zip(&self.inv_weights) {
+                    sum += d * d;
+                    *zi += d * iw;
+                }
+                let norm = (sum / z.len().max(1) as f64).sqrt();
+                let rate = norm / previous;
+                if norm <= NEWTON_TOL || (rate < 1.0 && rate / (1.0 - rate) * norm <= NEWTON_TOL) {
+                    break 'solve Ok(iteration);
+                }
+                if !norm.is_finite() || rate > 0.9 {
+                    break 'solve Err(NewtonFailed);
+                }
+                previous = norm;
             }
-            if !finite {
-                return Err(NewtonFailed);
-            }
-            self.linear_solve(sys, stats, t, z);
-            let mut sum = 0.0;
-            for ((zi, d), iw) in z.iter_mut().zip(&self.delta).zip(&self.inv_weights) {
-                sum += d * d;
-                *zi += d * iw;
-            }
-            let norm = (sum / z.len().max(1) as f64).sqrt();
-            let rate = norm / previous;
-            if norm <= NEWTON_TOL || (rate < 1.0 && rate / (1.0 - rate) * norm <= NEWTON_TOL) {
-                return Ok(iteration);
-            }
-            if !norm.is_finite() || rate > 0.9 {
-                return Err(NewtonFailed);
-            }
-            previous = norm;
+            Err(NewtonFailed)
+        };
+        if out.is_err() {
+            self.since_refresh = REFRESH_EVERY;
         }
-        Err(NewtonFailed)
+        out
     }
 }

@@ -1,0 +1,124 @@
+//! The player blocks of the Krylov preconditioner.
+//!
+//! Player i's own states, its plant x_i^(0..n−1) and its integral y_i ((n+1)·m values), are
+//! coupled to each other by the chain, the drift f_i, the law (s.alga)–(s.algb) and the
+//! gradient's dependence on the player's own decision x_i; to the rest of the closed loop only
+//! through the estimates x̂^i (and, with the output-based law, the observer). Block-Jacobi
+//! over players solves (I − c·J_i)·u = v exactly for each player's (n+1)·m × (n+1)·m block
+//! J_i, leaving those couplings to GMRES.
+//!
+//! J_i is read off the closed loop's own per-player Jacobian-vector product, column by column
+//! (a unit direction in one of i's states; the probe skips the estimator, so a refresh costs
+//! about (n+1)·m right-hand sides in all). It depends on the state only through the drift and
+//! the game, so, as CVODE does with its preconditioner setup, the blocks are refreshed only when
+//! the solver asks (every few steps, and after a failed Newton iteration); the inverses of
+//! I − c·J_i are formed again whenever c changes.
+
+use nalgebra::DMatrix;
+use std::sync::Mutex;
+
+/// J_i of every player at the last refresh and (I − c·J_i)⁻¹ for the last c.
+#[derive(Default)]
+pub(super) struct PlayerBlocks {
+    state: Mutex<Blocks>,
+}
+
+#[derive(Default)]
+struct Blocks {
+    /// (n+1)·m.
+    size: usize,
+    /// J_i, one column-major size×size matrix per player; empty until the first refresh.
+    jacobians: Vec<DMatrix<f64>>,
+    /// c of `inverses` (None: not formed yet).
+    c: Option<f64>,
+    inverses: Vec<DMatrix<f64>>,
+    /// i's states gathered (size values).
+    work: Vec<f64>,
+}
+
+impl PlayerBlocks {
+    /// Sets every J_i from `column(i, q, out)`, which writes column q of J_i into `out`.
+    pub(super) fn refresh(
+        &self,
+        players: usize,
+        size: usize,
+        mut column: impl FnMut(usize, usize, &mut [f64]),
+    ) {
+        let mut b = self.lock();
+        let mut col = vec![0.0; size];
+        b.jacobians = (0..players)
+            .map(|i| {
+                let mut j = DMatrix::zeros(size, size);
+                for q in 0..size {
+                    column(i, q, &mut col);
+                    j.column_mut(q).copy_from_slice(&col);
+                }
+                j
+            })
+            .collect();
+        b.size = size;
+        b.c = None;
+        b.work = vec![0.0; size];
+    }
+
+    /// Whether J_i are set.
+    pub(super) fn is_set(&self) -> bool {
+        !self.lock().jacobians.is_empty()
+    }
+
+    /// Replaces player i's states in `v`, read and written through `index(i, q)` (q < size),
+    /// by the solution of (I − c·J_i)·u = v; leaves `v` as it is before the first refresh,
+    /// and a player's entries as they are where its I − c·J_i is singular.
+    pub(super) fn solve_in_place(
+        &self,
+        c: f64,
+        v: &mut [f64],
+        index: impl Fn(usize, usize) -> usize,
+    ) {
+        let mut guard = self.lock();
+        let b = &mut *guard;
+        if b.jacobians.is_empty() {
+            return;
+        }
+        if b.c != Some(c) {
+            let size = b.size;
+            b.inverses = b
+                .jacobians
+                .iter()
+                .map(|j| {
+                    (DMatrix::identity(size, size) - j * c)
+                        .try_inverse()
+                        .unwrap_or_else(|| DMatrix::identity(size, size))
+                })
+                .collect();
+            b.c = Some(c);
+        }
+        for (i, inv) in b.inverses.iter().enumerate() {
+            for (q, w) in b.work.iter_mut().enumerate() {
+                *w = v[index(i, q)];
+            }
+            for r in 0..b.size {
+                v[index(i, r)] = (0..b.size).map(|q| inv[(r, q)] * b.work[q]).sum();
+            }
+        }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Blocks> {
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+impl Clone for PlayerBlocks {
+    /// A copy without the blocks (they are refreshed on the next preparation).
+    fn clone(&self) -> Self {
+        PlayerBlocks::default()
+    }
+}
+
+impl std::fmt::Debug for PlayerBlocks {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PlayerBlocks")
+            .field("set", &self.is_set())
+            .finish_non_exhaustive()
+    }
+}
