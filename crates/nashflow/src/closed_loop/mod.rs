@@ -75,6 +75,8 @@ pub struct ClosedLoop<G, D> {
     observer_block: Option<ObserverBlock>,
     /// The player blocks of the preconditioner.
     player_blocks: PlayerBlocks,
+    /// d_in^i = Σ_k a_ik per player.
+    in_degree: Vec<f64>,
     parallel_from: usize,
 }
 
@@ -98,6 +100,9 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
                 law: law.order(),
             });
         }
+        let in_degree = Player::all(graph.players())
+            .map(|i| graph.in_degree(i))
+            .collect();
         Ok(ClosedLoop {
             layout: StateLayout::new(graph.players(), game.dim(), dynamics.order()),
             graph,
@@ -107,6 +112,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             observer: None,
             observer_block: None,
             player_blocks: PlayerBlocks::default(),
+            in_degree,
             parallel_from: PARALLEL_ESTIMATES,
         })
     }
@@ -263,15 +269,10 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     /// Krylov iteration. Costs about two estimator evaluations.
     pub fn precondition_into(&self, c: f64, v: &mut [f64]) {
         let l = &self.layout;
-        let nm = l.order() * l.dim();
-        self.player_blocks.solve_in_place(c, v, |i, q| {
-            let i = Player::new(i);
-            if q < nm {
-                l.plant(i).start + q
-            } else {
-                l.integral(i).start + q - nm
-            }
-        });
+        let (plants, rest) = v.split_at_mut(l.integral_offset());
+        let integrals = &mut rest[..l.estimates_offset() - l.integral_offset()];
+        self.player_blocks
+            .solve_in_place(c, l.order() * l.dim(), plants, integrals);
         if let Some(block) = &self.observer_block {
             let start = self.layout.observer_offset();
             block.solve_in_place(c, self.layout.dim(), &mut v[start..]);
@@ -289,7 +290,8 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
 
     /// One holder's update of [`ClosedLoop::precondition_into`], in place and allocation
     /// free: v_i ← (v_i·[forward] + c·α3·Σ_{k: take(k)} a_ik·v_k) / D_i + v_i·[!forward], with
-    /// D_i = 1 + c·α3·(Σ_k a_ik + a_ij) per estimated player j.
+    /// D_i = 1 + c·α3·(Σ_k a_ik + a_ij) per estimated player j. The taken neighbours are read
+    /// four per pass over v_i, as in [`estimator_rhs_into`].
     #[allow(clippy::needless_range_loop)] // e indexes own and every neighbour's block alike
     fn sweep_holder(
         &self,
@@ -314,34 +316,54 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
                 &above[off..off + nm]
             }
         };
-        let degree: f64 = self.graph.in_neighbours(i).map(|(_, w)| w).sum();
+        let degree = self.in_degree[i.index()];
         let base = 1.0 / (1.0 + ca * degree);
-        if forward {
-            own.iter_mut().for_each(|o| *o *= base);
-        }
-        for (k, w) in self.graph.in_neighbours(i).filter(|(k, _)| take(*k)) {
-            let f = ca * w * base;
-            own.iter_mut()
-                .zip(neighbour(k))
-                .for_each(|(o, t)| *o += f * t);
+        // own ← own·scale + Σ g_k·v_k, g_k = c·α3·a_ik / (1 + c·α3·degree)
+        let mut taken = self
+            .graph
+            .in_neighbours(i)
+            .filter(|(k, _)| take(*k))
+            .map(|(k, w)| (neighbour(k), ca * w * base));
+        let mut scale = if forward { base } else { 1.0 };
+        loop {
+            let mut batch: [(&[f64], f64); SWEEP_BATCH] = [(&[], 0.0); SWEEP_BATCH];
+            let mut count = 0;
+            for (slot, item) in batch.iter_mut().zip(&mut taken) {
+                *slot = item;
+                count += 1;
+            }
+            match count {
+                0 => {
+                    if scale != 1.0 {
+                        own.iter_mut().for_each(|o| *o *= scale);
+                    }
+                }
+                1 => sweep_pass::<1>(own, scale, &batch),
+                2 => sweep_pass::<2>(own, scale, &batch),
+                3 => sweep_pass::<3>(own, scale, &batch),
+                _ => sweep_pass::<SWEEP_BATCH>(own, scale, &batch),
+            }
+            scale = 1.0;
+            if count < SWEEP_BATCH {
+                break;
+            }
         }
         // the entries of in-neighbours j have the larger diagonal 1 + c·α3·(degree + a_ij):
-        // rescale what was divided by the base diagonal above
+        // rescale what was divided by the base diagonal above (backward: only what was added)
         for (j, a_ij) in self.graph.in_neighbours(i) {
             let ratio = (1.0 + ca * degree) / (1.0 + ca * (degree + a_ij));
             for e in j.index() * m..(j.index() + 1) * m {
-                let added: f64 = self
-                    .graph
-                    .in_neighbours(i)
-                    .filter(|(k, _)| take(*k))
-                    .map(|(k, w)| ca * w * base * neighbour(k)[e])
-                    .sum();
-                let kept = own[e] - added; // v_i·base (forward) or the old u_i (backward)
-                own[e] = if forward {
-                    own[e] * ratio
+                if forward {
+                    own[e] *= ratio;
                 } else {
-                    kept + added * ratio
-                };
+                    let added: f64 = self
+                        .graph
+                        .in_neighbours(i)
+                        .filter(|(k, _)| take(*k))
+                        .map(|(k, w)| ca * w * base * neighbour(k)[e])
+                        .sum();
+                    own[e] += added * (ratio - 1.0);
+                }
             }
         }
     }
@@ -515,6 +537,24 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
 /// From this many estimate entries (N²·m) on, one evaluation is split across threads:
 /// about 32 k entries, i.e. N ≳ 180 for m = 1, where an evaluation takes some 100 µs.
 pub const PARALLEL_ESTIMATES: usize = 1 << 15;
+
+/// Neighbours per pass of the preconditioner's sweep.
+const SWEEP_BATCH: usize = 4;
+
+/// own ← own·scale + Σ_{j<K} g_j·v_j over the first K of `batch` ((v_j, g_j) pairs), one pass.
+#[inline(always)]
+fn sweep_pass<const K: usize>(own: &mut [f64], scale: f64, batch: &[(&[f64], f64)]) {
+    let n = own.len();
+    let v: [&[f64]; K] = std::array::from_fn(|j| &batch[j].0[..n]);
+    let g: [f64; K] = std::array::from_fn(|j| batch[j].1);
+    for (e, o) in own.iter_mut().enumerate() {
+        let mut s = *o * scale;
+        for j in 0..K {
+            s += g[j] * v[j][e];
+        }
+        *o = s;
+    }
+}
 
 /// The output slices of a block of consecutive players.
 struct Outputs<'a> {

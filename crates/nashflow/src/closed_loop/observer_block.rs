@@ -26,10 +26,10 @@ pub(super) struct ObserverBlock {
     cache: Mutex<Inverse>,
 }
 
-/// (I − c·J_o)⁻¹ for one c, and a work vector of n values.
+/// (I − c·J_o)⁻¹ for one c (row-major), and a work vector of n values.
 struct Inverse {
     c: f64,
-    inverse: DMatrix<f64>,
+    inverse: Vec<f64>,
     work: Vec<f64>,
 }
 
@@ -64,7 +64,7 @@ impl ObserverBlock {
             jacobian,
             cache: Mutex::new(Inverse {
                 c: f64::NAN,
-                inverse: DMatrix::zeros(n, n),
+                inverse: Vec::new(),
                 work: vec![0.0; n],
             }),
         }
@@ -82,19 +82,19 @@ impl ObserverBlock {
         } = &mut *cache;
         if *at != c {
             let b = DMatrix::identity(n, n) - &self.jacobian * c;
-            match b.try_inverse() {
-                Some(inv) => *inverse = inv,
-                None => inverse.fill_with_identity(),
-            }
+            let inv = b.try_inverse().unwrap_or_else(|| DMatrix::identity(n, n));
+            // row-major, for the products below
+            inverse.clear();
+            inverse.extend(inv.transpose().iter());
             *at = c;
         }
         for player in v.chunks_exact_mut(n * m) {
             for comp in 0..m {
                 for (l, w) in work.iter_mut().enumerate() {
-                    *w = (0..n).map(|q| inverse[(l, q)] * player[q * m + comp]).sum();
+                    *w = player[l * m + comp];
                 }
-                for (l, w) in work.iter().enumerate() {
-                    player[l * m + comp] = *w;
+                for (l, row) in inverse.chunks_exact(n).enumerate() {
+                    player[l * m + comp] = row.iter().zip(work.iter()).map(|(a, w)| a * w).sum();
                 }
             }
         }

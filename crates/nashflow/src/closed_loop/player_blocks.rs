@@ -31,7 +31,8 @@ struct Blocks {
     jacobians: Vec<DMatrix<f64>>,
     /// c of `inverses` (None: not formed yet).
     c: Option<f64>,
-    inverses: Vec<DMatrix<f64>>,
+    /// (I − c·J_i)⁻¹, row-major, one block after another.
+    inverses: Vec<f64>,
     /// i's states gathered (size values).
     work: Vec<f64>,
 }
@@ -66,39 +67,46 @@ impl PlayerBlocks {
         !self.lock().jacobians.is_empty()
     }
 
-    /// Replaces player i's states in `v`, read and written through `index(i, q)` (q < size),
-    /// by the solution of (I − c·J_i)·u = v; leaves `v` as it is before the first refresh,
-    /// and a player's entries as they are where its I − c·J_i is singular.
+    /// Replaces every player's states, its plant entries in `plants` (players × `split`
+    /// values) and its integral entries in `integrals` (players × (size − split)), by the
+    /// solution of (I − c·J_i)·u = v; leaves them as they are before the first refresh, and a
+    /// player's entries as they are where its I − c·J_i is singular.
     pub(super) fn solve_in_place(
         &self,
         c: f64,
-        v: &mut [f64],
-        index: impl Fn(usize, usize) -> usize,
+        split: usize,
+        plants: &mut [f64],
+        integrals: &mut [f64],
     ) {
         let mut guard = self.lock();
         let b = &mut *guard;
         if b.jacobians.is_empty() {
             return;
         }
+        let size = b.size;
         if b.c != Some(c) {
-            let size = b.size;
-            b.inverses = b
-                .jacobians
-                .iter()
-                .map(|j| {
-                    (DMatrix::identity(size, size) - j * c)
-                        .try_inverse()
-                        .unwrap_or_else(|| DMatrix::identity(size, size))
-                })
-                .collect();
+            // row-major, one size×size block per player, for the matrix-vector products below
+            b.inverses.clear();
+            for j in &b.jacobians {
+                let inv = (DMatrix::identity(size, size) - j * c)
+                    .try_inverse()
+                    .unwrap_or_else(|| DMatrix::identity(size, size));
+                b.inverses.extend(inv.transpose().iter());
+            }
             b.c = Some(c);
         }
-        for (i, inv) in b.inverses.iter().enumerate() {
-            for (q, w) in b.work.iter_mut().enumerate() {
-                *w = v[index(i, q)];
-            }
-            for r in 0..b.size {
-                v[index(i, r)] = (0..b.size).map(|q| inv[(r, q)] * b.work[q]).sum();
+        let rest = size - split;
+        for ((inv, plant), integral) in b
+            .inverses
+            .chunks_exact(size * size)
+            .zip(plants.chunks_exact_mut(split))
+            .zip(integrals.chunks_exact_mut(rest))
+        {
+            b.work[..split].copy_from_slice(plant);
+            b.work[split..].copy_from_slice(integral);
+            let mut rows = inv.chunks_exact(size);
+            for (o, row) in plant.iter_mut().chain(integral.iter_mut()).zip(&mut rows) {
+                *o = row.iter().zip(&b.work).map(|(a, w)| a * w).sum();
             }
         }
     }

@@ -28,6 +28,14 @@ const KAPPA: [f64; MAX_ORDER + 1] = [0.0, -0.1850, -1.0 / 9.0, -0.0823, -0.0415,
 /// Largest step growth at an order/step change.
 const FAC_MAX: f64 = 10.0;
 
+/// Entries per block of the fused passes over the differences (8 columns of them fit in L1).
+const BLOCK: usize = 256;
+
+/// 0..n in consecutive ranges of [`BLOCK`] entries.
+fn blocks(n: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
+    (0..n).step_by(BLOCK).map(move |s| s..(s + BLOCK).min(n))
+}
+
 /// γ_k = Σ_{j=1}^{k} 1/j.
 fn gamma(k: usize) -> f64 {
     (1..=k).map(|j| 1.0 / j as f64).sum()
@@ -158,22 +166,28 @@ impl<S: OdeSystem + ?Sized> OneStep for BdfKrylov<'_, S> {
         let k = self.order;
         let (a, c) = (alpha(k), h / alpha(k));
         let g: [f64; MAX_ORDER + 1] = std::array::from_fn(|j| gamma(j) / a);
+        // blocks of BLOCK entries, column by column (each column pass vectorises, the block
+        // stays in L1 across the k + 1 columns)
         let diffs = &self.diffs[..=k];
-        for (e, ((pred, psi), z)) in self
-            .predicted
-            .iter_mut()
-            .zip(&mut self.psi)
-            .zip(&mut self.z)
-            .enumerate()
-        {
-            let (mut p, mut q) = (0.0, 0.0);
-            for (d, gj) in diffs.iter().zip(&g) {
-                p += d[e];
-                q += gj * d[e];
+        for r in blocks(self.z.len()) {
+            let (pred, psi, z) = (
+                &mut self.predicted[r.clone()],
+                &mut self.psi[r.clone()],
+                &mut self.z[r.clone()],
+            );
+            pred.copy_from_slice(&diffs[0][r.clone()]);
+            psi.fill(0.0);
+            for (d, gj) in diffs.iter().zip(&g).skip(1) {
+                for ((p, q), dj) in pred.iter_mut().zip(psi.iter_mut()).zip(&d[r.clone()]) {
+                    *p += dj;
+                    *q += gj * dj;
+                }
             }
-            *pred = p;
-            *z = p;
-            *psi = p - q; // z = ψ' + c·f(z) with ψ' = y⁽⁰⁾ − Σ γ_j D_j / α_k (γ_0 = 0)
+            // z = ψ' + c·f(z) with ψ' = y⁽⁰⁾ − Σ γ_j D_j / α_k (γ_0 = 0)
+            for ((q, p), zi) in psi.iter_mut().zip(pred.iter()).zip(z.iter_mut()) {
+                *q = p - *q;
+                *zi = *p;
+            }
         }
         let sys = self.system;
         self.work
@@ -197,25 +211,37 @@ impl<S: OdeSystem + ?Sized> OneStep for BdfKrylov<'_, S> {
         let k = self.order;
         self.equal_steps += 1;
         let select = self.equal_steps > k;
-        // one pass: d = z − y⁽⁰⁾, D_{k+2} = d − D_{k+1}, D_{k+1} = d, D_j += D_{j+1} for
-        // j = k..0; and, when the order is up for selection, the norms of D_k and D_{k+2}
-        // at the new state
-        let [d0, d1, d2, d3, d4, d5, d6, d7] = &mut self.diffs[..] else {
-            unreachable!("MAX_ORDER + 3 differences")
-        };
-        let cols: [&mut [f64]; MAX_ORDER + 3] = [d0, d1, d2, d3, d4, d5, d6, d7];
+        // one pass over blocks of BLOCK entries: d = z − y⁽⁰⁾, D_{k+2} = d − D_{k+1},
+        // D_{k+1} = d, D_j += D_{j+1} for j = k..0; and, when the order is up for selection,
+        // the norms of D_k and D_{k+2} at the new state
+        let cols = &mut self.diffs[..];
         let (mut sum_k, mut sum_up) = (0.0, 0.0);
-        for (e, (z, p)) in self.z.iter().zip(&self.predicted).enumerate() {
-            let d = z - p;
-            cols[k + 2][e] = d - cols[k + 1][e];
-            cols[k + 1][e] = d;
+        for r in blocks(self.z.len()) {
+            {
+                let (lo, hi) = cols.split_at_mut(k + 2);
+                let (next, top) = (&mut lo[k + 1][r.clone()], &mut hi[0][r.clone()]);
+                for ((t, n), (z, p)) in top
+                    .iter_mut()
+                    .zip(next.iter_mut())
+                    .zip(self.z[r.clone()].iter().zip(&self.predicted[r.clone()]))
+                {
+                    let d = z - p;
+                    *t = d - *n;
+                    *n = d;
+                }
+            }
             for j in (0..=k).rev() {
-                cols[j][e] += cols[j + 1][e];
+                let (lo, hi) = cols.split_at_mut(j + 1);
+                for (a, b) in lo[j][r.clone()].iter_mut().zip(&hi[0][r.clone()]) {
+                    *a += b;
+                }
             }
             if select {
-                let w = 1.0 / (atol_at(&self.atol, e) + self.rtol * cols[0][e].abs());
-                sum_k += (cols[k][e] * w).powi(2);
-                sum_up += (cols[k + 2][e] * w).powi(2);
+                for e in r {
+                    let w = 1.0 / (atol_at(&self.atol, e) + self.rtol * cols[0][e].abs());
+                    sum_k += (cols[k][e] * w).powi(2);
+                    sum_up += (cols[k + 2][e] * w).powi(2);
+                }
             }
         }
         if !select {
