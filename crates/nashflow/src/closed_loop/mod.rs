@@ -13,6 +13,10 @@
 //! i.e. about 3·|E|·N·m in all (the dominant term), plus N gradient evaluations of the game
 //! and N drift evaluations. The Jacobian-vector product runs the same code with the
 //! directional derivatives of the game and the drift (the law and the estimator are linear).
+//!
+//! For the Krylov solvers the closed loop also offers a preconditioner for I − c·J
+//! ([`ClosedLoop::precondition_into`]): block-Jacobi over each player's own states and over
+//! each player's observer, and a symmetric Gauss–Seidel sweep of the estimator block.
 
 mod layout;
 mod observer_block;

@@ -6,7 +6,9 @@
 //! Stacked over i this is dx̂/dt = −α3 ((L ⊗ I_N ⊗ I_m) x̂ + (M ⊗ I_m)(x̂ − 1_N ⊗ x)) (csys).
 //! Player i needs only what its in-neighbours k send: their estimate vectors x̂^k and their own
 //! decisions x_k (the pinning term a_ij (x̂_j^i − x_j) is non-zero only for in-neighbours j).
-//! Cost per in-edge: 3·N·m + 3·m flops.
+//! Cost per in-edge: 3·N·m + 3·m flops. Memory: holder i's N·m estimates are read and written
+//! once per four in-neighbours (each neighbour's vector read once), so at the ring's in-degree
+//! of about two one evaluation moves about four state vectors' worth of estimates.
 
 use crate::graph::Player;
 

@@ -265,14 +265,15 @@ fn simulate_here<G: Game, D: PlayerDynamics>(
                 if stop.load(Ordering::Relaxed) {
                     return (StopReason::Interrupted { t }, integ.stats(), last);
                 }
-                if let Some(bad) = integ.state().iter().position(|v| !v.is_finite()) {
+                let norm = max_abs(integ.state());
+                if !norm.is_finite() {
+                    let bad = integ.state().iter().position(|v| !v.is_finite());
                     let stop = StopReason::NonFinite {
                         t,
-                        block: layout.block_of(bad).to_string(),
+                        block: layout.block_of(bad.unwrap_or(0)).to_string(),
                     };
                     return (stop, integ.stats(), last);
                 }
-                let norm = integ.state().iter().fold(0.0f64, |m, v| m.max(v.abs()));
                 if norm > config.divergence_bound {
                     return (StopReason::Diverged { t, norm }, integ.stats(), last);
                 }
@@ -300,6 +301,30 @@ fn simulate_here<G: Game, D: PlayerDynamics>(
         stats,
         started.elapsed().as_secs_f64(),
     ))
+}
+
+/// max_i |v_i|, or NaN when an entry is not finite, in one pass with four lanes.
+fn max_abs(v: &[f64]) -> f64 {
+    let mut lanes = [0.0f64; 4];
+    let mut finite = true;
+    let mut quads = v.chunks_exact(4);
+    for q in &mut quads {
+        for (m, x) in lanes.iter_mut().zip(q) {
+            let a = x.abs();
+            finite &= a <= f64::MAX;
+            *m = if a > *m { a } else { *m };
+        }
+    }
+    for x in quads.remainder() {
+        let a = x.abs();
+        finite &= a <= f64::MAX;
+        lanes[0] = if a > lanes[0] { a } else { lanes[0] };
+    }
+    if finite {
+        lanes.into_iter().fold(0.0, f64::max)
+    } else {
+        f64::NAN
+    }
 }
 
 fn failed(e: SolveError) -> StopReason {

@@ -17,10 +17,25 @@ const CHUNK: usize = 1 << 13;
 /// out = y + Σ_j c_j·k_j, in one pass.
 pub fn combine<const K: usize>(out: &mut [f64], y: &[f64], c: [f64; K], k: [&[f64]; K]) {
     let body = |(offset, out): (usize, &mut [f64])| {
-        let y = &y[offset..offset + out.len()];
-        let k: [&[f64]; K] = std::array::from_fn(|j| &k[j][offset..offset + out.len()]);
-        for (i, (o, &yi)) in out.iter_mut().zip(y).enumerate() {
-            let mut s = yi;
+        let n = out.len();
+        let y = &y[offset..offset + n];
+        let k: [&[f64]; K] = std::array::from_fn(|j| &k[j][offset..offset + n]);
+        // four entries at a time through fixed-size arrays: no bounds check per entry, so the
+        // sums vectorise
+        let mut quads = out.chunks_exact_mut(4);
+        for (q, o) in (&mut quads).enumerate() {
+            let r = 4 * q..4 * q + 4;
+            let mut s: [f64; 4] = y[r.clone()].try_into().expect("four entries");
+            for j in 0..K {
+                let kj: &[f64; 4] = k[j][r.clone()].try_into().expect("four entries");
+                for l in 0..4 {
+                    s[l] += c[j] * kj[l];
+                }
+            }
+            o.copy_from_slice(&s);
+        }
+        for (i, o) in (n / 4 * 4..n).zip(quads.into_remainder()) {
+            let mut s = y[i];
             for j in 0..K {
                 s += c[j] * k[j][i];
             }
