@@ -250,16 +250,23 @@ pub fn spectral_radius_estimate<S: OdeSystem>(system: &S, y: &[f64]) -> f64 {
     rho
 }
 
+/// ρ·t_end above which `auto` treats a problem as stiff. BDF's steps are set by accuracy
+/// alone (300–400 at rtol 1e-6 on the ring family and Example 2, whatever the horizon) and
+/// cost about ten right-hand sides each, dopri5's six: measured on the ring family, dopri5
+/// wins at ρ·t_end ≈ 10³ (t = 20) by 1.7× and loses from ≈ 5·10³ on (1.3× at N = 50,
+/// t = 100; 7× at N = 10, t = 300).
+pub const STIFF_RHO_T: f64 = 4e3;
+
 /// From this many states on, `auto` gives stiff problems `bdf_krylov` instead of `bdf`
 /// (the ring family's N = 50 has 2650: there diffsol's sparse LU already fills in 29×).
 pub const KRYLOV_STATES: usize = 2500;
 
 /// `solver = "auto"`: an explicit method needs about ρ·t_end/3.3 steps for stability alone
 /// (ρ the spectral radius of the Jacobian, 3.3 the real stability limit of dopri5); above
-/// 5·10⁴/3.3 ≈ 15 000 such steps the problem counts as stiff and gets BDF (or
+/// [`STIFF_RHO_T`]/3.3 ≈ 1200 such steps the problem counts as stiff and gets BDF (or
 /// `bdf_krylov` from [`KRYLOV_STATES`] states on), else dopri5.
 pub fn choose_method<S: OdeSystem>(system: &S, y0: &[f64], t_end: f64) -> Method {
-    if spectral_radius_estimate(system, y0) * t_end <= 5e4 {
+    if spectral_radius_estimate(system, y0) * t_end <= STIFF_RHO_T {
         Method::Dopri5
     } else if system.len() >= KRYLOV_STATES {
         Method::BdfKrylov
