@@ -267,10 +267,10 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     /// (D − U)⁻¹·D·(D − L)⁻¹ with D, L, U its diagonal, lower and upper parts over holders.
     /// Each player's own states (plant and integral) are solved exactly for their block,
     /// (I − c·J_i)⁻¹ with J_i from the last [`ClosedLoop::prepare_preconditioner`] (left as
-    /// they are before the first; see [`player_blocks`]). With the output-based law the
-    /// observer entries are solved exactly for their own block, (I − c·J_o)⁻¹ per player and
-    /// component (see [`observer_block`]). The couplings between blocks are left to the
-    /// Krylov iteration. Costs about two estimator evaluations.
+    /// they are before the first; module `closed_loop::player_blocks`). With the output-based
+    /// law the observer entries are solved exactly for their own block, (I − c·J_o)⁻¹ per
+    /// player and component (module `closed_loop::observer_block`). The couplings between
+    /// blocks are left to the Krylov iteration. Costs about two estimator evaluations.
     pub fn precondition_into(&self, c: f64, v: &mut [f64]) {
         let l = &self.layout;
         let (plants, rest) = v.split_at_mut(l.integral_offset());

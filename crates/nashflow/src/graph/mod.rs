@@ -276,7 +276,7 @@ impl Digraph {
             .sum()
     }
 
-    /// The dense adjacency matrix A = [a_ij].
+    /// The dense adjacency matrix A = (a_ij).
     pub fn adjacency(&self) -> DMatrix<f64> {
         let mut a = DMatrix::zeros(self.players, self.players);
         for e in self.edges() {

@@ -1,5 +1,5 @@
 //! The serde types of the scenario file (DESIGN.md §3). Unknown keys are errors everywhere.
-//! Optional keys are `Option`s here; [`super::build`] fills them in, so the same types
+//! Optional keys are `Option`s here; `scenario::build` fills them in, so the same types
 //! serialise the resolved scenario.
 
 use serde::{Deserialize, Serialize};

@@ -2,14 +2,15 @@
 //! nowhere else in the workspace) and over two integrators of our own that scale.
 //!
 //! Methods:
-//! - `dopri5` (ours, [`dopri5`]): explicit Dormand–Prince 5(4) with fused stage arithmetic;
+//! - `dopri5` (ours, module `dopri5`): explicit Dormand–Prince 5(4) with fused stage arithmetic;
 //!   no Jacobian, nine state vectors: the default for non-stiff problems at every size;
-//! - `bdf_krylov` (ours, [`bdf_krylov`]): variable-order (1–5) NDF/BDF with matrix-free
-//!   Newton–GMRES on the exact Jacobian-vector product, preconditioned by a symmetric
-//!   Gauss–Seidel sweep of the estimator block: the default for stiff problems of
+//! - `bdf_krylov` (ours, module `bdf_krylov`): variable-order (1–5) NDF/BDF with matrix-free
+//!   Newton–GMRES on the exact Jacobian-vector product, preconditioned by the system
+//!   ([`OdeSystem::precondition`]; for the closed loop, exact player and observer blocks and a
+//!   Gauss–Seidel sweep of the estimator block): the default for stiff problems of
 //!   [`KRYLOV_STATES`] states or more, where a sparse LU of the Jacobian fills in (every
 //!   player's gradient reads all N of its estimates);
-//! - `tr_bdf2_krylov` (ours, [`krylov`]): L-stable TR-BDF2 on the same Newton–GMRES (order 2:
+//! - `tr_bdf2_krylov` (ours, module `krylov`): L-stable TR-BDF2 on the same Newton–GMRES (order 2:
 //!   more steps than `bdf_krylov` on long horizons, one-step so it restarts cheaply);
 //! - diffsol's explicit Tsitouras 5(4) `tsit45`, and its stiff `bdf` (variable-order NDF/BDF),
 //!   `esdirk34` and `tr_bdf2`. diffsol detects the Jacobian's sparsity from the exact JVP once
