@@ -271,7 +271,8 @@ fn assert_block_solved(sc: &Scenario, c: f64, v: &[f64], got: &[f64], block: &[u
 }
 
 /// After `prepare_preconditioner` the preconditioner solves each player's own block (plant
-/// and integral) exactly, and with the output-based law each player's observer block: paper
+/// and integral) exactly, and with the output-based law each player's observer block, for
+/// the c its inverses were formed for (kept while c stays within a factor 1.5): paper
 /// Example 2 (n = 4) with both laws and the ring (n = 2).
 #[test]
 fn preconditioner_solves_the_player_and_observer_blocks_exactly() {
@@ -296,21 +297,33 @@ fn preconditioner_solves_the_player_and_observer_blocks_exactly() {
             "{file}: the player blocks act before any preparation"
         );
         cl.prepare_preconditioner(0.0, &sc.initial, true);
-        let mut got = v.clone();
-        cl.precondition_into(c, &mut got);
-        for i in Player::all(l.players()) {
-            let own: Vec<usize> = l.plant(i).chain(l.integral(i)).collect();
-            assert_block_solved(
-                &sc,
-                c,
-                &v,
-                &got,
-                &own,
-                &format!("{file}, {i:?}'s own block"),
-            );
-            if cl.observer().is_some() {
-                let obs: Vec<usize> = l.observer(i).collect();
-                assert_block_solved(&sc, c, &v, &got, &obs, &format!("{file}, {i:?}'s observer"));
+        // at c the blocks are solved for c; within a factor 1.5 (1.2·c) the inverses formed
+        // for c are kept; beyond it (2·c) they are formed again for the new c
+        for (asked, solved_for) in [(c, c), (1.2 * c, c), (2.0 * c, 2.0 * c)] {
+            let mut got = v.clone();
+            cl.precondition_into(asked, &mut got);
+            for i in Player::all(l.players()) {
+                let what = format!("{file}, c = {asked}, {i:?}");
+                let own: Vec<usize> = l.plant(i).chain(l.integral(i)).collect();
+                assert_block_solved(
+                    &sc,
+                    solved_for,
+                    &v,
+                    &got,
+                    &own,
+                    &format!("{what}'s own block"),
+                );
+                if cl.observer().is_some() {
+                    let obs: Vec<usize> = l.observer(i).collect();
+                    assert_block_solved(
+                        &sc,
+                        solved_for,
+                        &v,
+                        &got,
+                        &obs,
+                        &format!("{what}'s observer"),
+                    );
+                }
             }
         }
     }

@@ -21,6 +21,7 @@
 mod layout;
 mod observer_block;
 mod player_blocks;
+mod shifted_inverse;
 
 pub use layout::{Block, StateLayout};
 
@@ -269,8 +270,10 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     /// (I − c·J_i)⁻¹ with J_i from the last [`ClosedLoop::prepare_preconditioner`] (left as
     /// they are before the first; module `closed_loop::player_blocks`). With the output-based
     /// law the observer entries are solved exactly for their own block, (I − c·J_o)⁻¹ per
-    /// player and component (module `closed_loop::observer_block`). The couplings between
-    /// blocks are left to the Krylov iteration. Costs about two estimator evaluations.
+    /// player and component (module `closed_loop::observer_block`). Both block inverses are
+    /// exact for the c they were formed for and kept while c stays within a factor 1.5 of it
+    /// (module `closed_loop::shifted_inverse`). The couplings between blocks are left to the
+    /// Krylov iteration. Costs about two estimator evaluations.
     pub fn precondition_into(&self, c: f64, v: &mut [f64]) {
         let l = &self.layout;
         let (plants, rest) = v.split_at_mut(l.integral_offset());

@@ -10,12 +10,14 @@
 //! shared). Its entries grow like ε/μ: with μ small this block is the stiffest of the closed
 //! loop, and J_o is close to a Jordan block (β binomial gives one repeated root), which an
 //! unpreconditioned GMRES handles badly. The preconditioner therefore solves
-//! (I − c·J_o)·u = v exactly, player by player and component by component, with the inverse
-//! formed once per c.
+//! (I − c·J_o)·u = v, player by player and component by component, with the inverse formed
+//! again only when c has moved by more than a factor 1.5 (module `shifted_inverse`), exact
+//! for the c it was formed for.
 //!
 //! J_o is read off the law and the observer themselves, column by column (unit errors in,
 //! derivatives out), so it follows whatever they compute.
 
+use super::shifted_inverse::{serves, shifted_inverse_into};
 use crate::control::{Observer, StateLaw};
 use nalgebra::DMatrix;
 use std::sync::Mutex;
@@ -26,11 +28,13 @@ pub(super) struct ObserverBlock {
     cache: Mutex<Inverse>,
 }
 
-/// (I − c·J_o)⁻¹ for one c (row-major), and a work vector of n values.
+/// (I − c·J_o)⁻¹ for one c (row-major), a work vector of n values and the inversion's
+/// scratch (2·n² values).
 struct Inverse {
     c: f64,
     inverse: Vec<f64>,
     work: Vec<f64>,
+    scratch: Vec<f64>,
 }
 
 impl ObserverBlock {
@@ -64,14 +68,16 @@ impl ObserverBlock {
             jacobian,
             cache: Mutex::new(Inverse {
                 c: f64::NAN,
-                inverse: Vec::new(),
+                inverse: vec![0.0; n * n],
                 work: vec![0.0; n],
+                scratch: vec![0.0; 2 * n * n],
             }),
         }
     }
 
     /// Replaces the observer entries `v` (players × n × m, the layout's order) by the
-    /// solution of (I − c·J_o)·u = v; leaves them as they are where I − c·J_o is singular.
+    /// solution of (I − c₀·J_o)·u = v, c₀ the c the inverse was last formed for (within a
+    /// factor 1.5 of c); leaves them as they are where I − c₀·J_o is singular.
     pub(super) fn solve_in_place(&self, c: f64, m: usize, v: &mut [f64]) {
         let n = self.jacobian.nrows();
         let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
@@ -79,13 +85,11 @@ impl ObserverBlock {
             c: at,
             inverse,
             work,
+            scratch,
         } = &mut *cache;
-        if *at != c {
-            let b = DMatrix::identity(n, n) - &self.jacobian * c;
-            let inv = b.try_inverse().unwrap_or_else(|| DMatrix::identity(n, n));
+        if !serves(*at, c) {
             // row-major, for the products below
-            inverse.clear();
-            inverse.extend(inv.transpose().iter());
+            shifted_inverse_into(self.jacobian.as_slice(), c, scratch, inverse);
             *at = c;
         }
         for player in v.chunks_exact_mut(n * m) {

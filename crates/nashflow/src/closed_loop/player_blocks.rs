@@ -12,8 +12,10 @@
 //! about (n+1)·m right-hand sides in all). It depends on the state only through the drift and
 //! the game, so, as CVODE does with its preconditioner setup, the blocks are refreshed only when
 //! the solver asks (every few steps, and after a failed Newton iteration); the inverses of
-//! I − c·J_i are formed again whenever c changes.
+//! I − c·J_i are formed again at a refresh and when c has moved by more than a factor 1.5
+//! (module `shifted_inverse`).
 
+use super::shifted_inverse::{serves, shifted_inverse_into};
 use nalgebra::DMatrix;
 use std::sync::Mutex;
 
@@ -35,6 +37,8 @@ struct Blocks {
     inverses: Vec<f64>,
     /// i's states gathered (size values).
     work: Vec<f64>,
+    /// Scratch of the inversions (2·size² values).
+    scratch: Vec<f64>,
 }
 
 impl PlayerBlocks {
@@ -60,6 +64,8 @@ impl PlayerBlocks {
         b.size = size;
         b.c = None;
         b.work = vec![0.0; size];
+        b.scratch = vec![0.0; 2 * size * size];
+        b.inverses = vec![0.0; players * size * size];
     }
 
     /// Whether J_i are set.
@@ -69,8 +75,9 @@ impl PlayerBlocks {
 
     /// Replaces every player's states, its plant entries in `plants` (players × `split`
     /// values) and its integral entries in `integrals` (players × (size − split)), by the
-    /// solution of (I − c·J_i)·u = v; leaves them as they are before the first refresh, and a
-    /// player's entries as they are where its I − c·J_i is singular.
+    /// solution of (I − c₀·J_i)·u = v, c₀ the c the inverses were last formed for (within a
+    /// factor 1.5 of c); leaves them as they are before the first refresh, and a player's
+    /// entries as they are where its I − c₀·J_i is singular.
     pub(super) fn solve_in_place(
         &self,
         c: f64,
@@ -84,14 +91,14 @@ impl PlayerBlocks {
             return;
         }
         let size = b.size;
-        if b.c != Some(c) {
+        if !b.c.is_some_and(|formed_for| serves(formed_for, c)) {
             // row-major, one size×size block per player, for the matrix-vector products below
-            b.inverses.clear();
-            for j in &b.jacobians {
-                let inv = (DMatrix::identity(size, size) - j * c)
-                    .try_inverse()
-                    .unwrap_or_else(|| DMatrix::identity(size, size));
-                b.inverses.extend(inv.transpose().iter());
+            for (j, inv) in b
+                .jacobians
+                .iter()
+                .zip(b.inverses.chunks_exact_mut(size * size))
+            {
+                shifted_inverse_into(j.as_slice(), c, &mut b.scratch, inv);
             }
             b.c = Some(c);
         }

@@ -1,23 +1,31 @@
 //! Restarted GMRES (Saad & Schultz 1986) with right preconditioning, matrix-free: the
-//! operator is any closure v ↦ A·v (here the exact Jacobian-vector product of the closed
+//! operator is any closure z ↦ A·z (here the exact Jacobian-vector product of the closed
 //! loop), so no matrix is ever formed.
 //!
-//! Solves A·x = b for x starting from x = 0 by solving (A·M⁻¹)·u = b and setting x = M⁻¹·u.
-//! The caller supplies the right-preconditioned operator v ↦ A·M⁻¹·v as one closure (so it
-//! can fuse the two, e.g. skip a scaling that one applies and the other undoes) and M⁻¹ for
-//! the final x; u accumulates across restarts, so M⁻¹ is applied once per solve. The Arnoldi
-//! basis is orthogonalised by modified Gram–Schmidt and the least-squares problem is kept
-//! triangular by Givens rotations, so the residual norm is known at every iteration without
-//! forming x. Storage: `restart + 1` basis vectors, allocated once in [`Gmres::new`] and
-//! reused by every solve.
+//! Solves A·x = b from x = 0 by solving (A·M⁻¹)·u = b, x = M⁻¹·u. Each iteration applies
+//! M⁻¹ to the newest Arnoldi vector v_k (z_k = M⁻¹·v_k) and then A to z_k. The first
+//! [`KEPT`] of the z_k are kept, as flexible GMRES (Saad 1993) keeps all of them, so the part
+//! of x along them is Σ y_k·z_k and needs no further M⁻¹; M⁻¹ is applied once more at the
+//! end only to the rest of u, when a solve took more than [`KEPT`] iterations (with the
+//! closed loop's block preconditioner most take one or two). M⁻¹ must be linear and fixed
+//! during a solve. The Arnoldi basis is orthogonalised by modified Gram–Schmidt and the
+//! least-squares problem is kept triangular by Givens rotations, so the residual norm is known
+//! at every iteration without forming x. Storage: `restart + 1` basis vectors and
+//! [`KEPT`] + 1 preconditioned ones, allocated once in [`Gmres::new`] and reused by every
+//! solve.
 //!
 //! Written by hand: the Rust Krylov crates either form sparse matrices or tie to one linear
 //! algebra type; this loop is forty lines over plain slices.
+
+/// Preconditioned vectors kept from the first cycle of a solve.
+pub const KEPT: usize = 2;
 
 /// Reusable GMRES workspace.
 pub struct Gmres {
     restart: usize,
     basis: Vec<Vec<f64>>,
+    /// z_k = M⁻¹·v_k for k < [`KEPT`] of the first cycle, then a scratch z.
+    kept: Vec<Vec<f64>>,
     /// Hessenberg matrix, column-major, (restart + 1) × restart.
     hess: Vec<f64>,
     cs: Vec<f64>,
@@ -61,6 +69,7 @@ impl Gmres {
         Gmres {
             restart,
             basis: (0..=restart).map(|_| vec![0.0; n]).collect(),
+            kept: (0..=KEPT).map(|_| vec![0.0; n]).collect(),
             hess: vec![0.0; (restart + 1) * restart],
             cs: vec![0.0; restart],
             sn: vec![0.0; restart],
@@ -69,22 +78,22 @@ impl Gmres {
     }
 
     /// Solves A·x = b to ‖b − A·x‖₂ ≤ tol with at most `max_iterations` operator
-    /// applications; `operator(v, out)` writes A·M⁻¹·v, `precondition(v)` replaces v by M⁻¹·v.
+    /// applications; `precondition(v, z)` writes z = M⁻¹·v, `operator(z, out)` writes A·z.
     pub fn solve(
         &mut self,
+        mut precondition: impl FnMut(&[f64], &mut [f64]),
         mut operator: impl FnMut(&[f64], &mut [f64]),
-        mut precondition: impl FnMut(&mut [f64]),
         b: &[f64],
         x: &mut [f64],
         tol: f64,
         max_iterations: usize,
     ) -> GmresOutcome {
         let m = self.restart;
-        // x holds u (x = M⁻¹·u at the end); r0 = b − A·M⁻¹·u with u = 0
         x.fill(0.0);
         let mut iterations = 0;
         self.basis[0].copy_from_slice(b);
         let mut beta = dot(b, b).sqrt();
+        let mut first_cycle = true;
         loop {
             if beta <= tol || iterations >= max_iterations {
                 break;
@@ -95,9 +104,11 @@ impl Gmres {
             let mut k = 0;
             let mut residual = beta;
             while k < m && iterations < max_iterations {
-                // w = A M⁻¹ v_k
+                // w = A·z_k, z_k = M⁻¹·v_k
+                let z = &mut self.kept[if first_cycle { k.min(KEPT) } else { KEPT }];
                 let (head, tail) = self.basis.split_at_mut(k + 1);
-                operator(&head[k], &mut tail[0]);
+                precondition(&head[k], z);
+                operator(z, &mut tail[0]);
                 iterations += 1;
                 let w = &mut tail[0];
                 let col = &mut self.hess[k * (m + 1)..(k + 1) * (m + 1)];
@@ -132,7 +143,8 @@ impl Gmres {
                     break;
                 }
             }
-            // y = H⁻¹ g (upper triangular k × k), u += Σ y_j v_j
+            // y = H⁻¹ g (upper triangular k × k); x += Σ y_j z_j over the kept z_j and
+            // M⁻¹·Σ y_j v_j over the rest
             let y = &mut self.g[..k];
             for i in (0..k).rev() {
                 let mut s = y[i];
@@ -141,25 +153,34 @@ impl Gmres {
                 }
                 y[i] = s / self.hess[i * (m + 1) + i];
             }
-            for (j, yj) in y.iter().enumerate() {
-                x.iter_mut()
-                    .zip(&self.basis[j])
-                    .for_each(|(a, v)| *a += yj * v);
+            let kept = if first_cycle { k.min(KEPT) } else { 0 };
+            for (yj, z) in y.iter().zip(&self.kept).take(kept) {
+                x.iter_mut().zip(z).for_each(|(a, z)| *a += yj * z);
             }
+            if k > kept {
+                // u = Σ_{j ≥ kept} y_j v_j into v_k (free: y has k entries), x += M⁻¹·u
+                let (v, rest) = self.basis.split_at_mut(k);
+                let u = &mut rest[0];
+                u.fill(0.0);
+                for (yj, v) in y.iter().zip(v.iter()).skip(kept) {
+                    u.iter_mut().zip(v).for_each(|(a, v)| *a += yj * v);
+                }
+                let z = &mut self.kept[KEPT];
+                precondition(u, z);
+                x.iter_mut().zip(z.iter()).for_each(|(a, z)| *a += z);
+            }
+            first_cycle = false;
             beta = residual;
             if residual <= tol || iterations >= max_iterations {
                 break;
             }
-            // restart: r = b − A·M⁻¹·u
+            // restart: r = b − A·x
             operator(x, &mut self.basis[1]);
             let (r, ax) = self.basis.split_at_mut(1);
             for ((r, bi), ax) in r[0].iter_mut().zip(b).zip(&ax[0]) {
                 *r = bi - ax;
             }
             beta = dot(&self.basis[0], &self.basis[0]).sqrt();
-        }
-        if iterations > 0 {
-            precondition(x);
         }
         GmresOutcome {
             iterations,
@@ -203,19 +224,13 @@ mod tests {
         for (restart, jacobi) in [(5, false), (5, true), (80, false)] {
             let mut g = Gmres::new(n, restart);
             let mut x = vec![0.0; n];
-            let precondition = |v: &mut [f64]| {
-                if jacobi {
-                    v.iter_mut().enumerate().for_each(|(i, x)| *x /= a(i, i));
-                }
-            };
-            let mut scratch = vec![0.0; n];
             let out = g.solve(
-                |v, out| {
-                    scratch.copy_from_slice(v);
-                    precondition(&mut scratch);
-                    apply(&scratch, out);
+                |v, z| {
+                    for i in 0..n {
+                        z[i] = if jacobi { v[i] / a(i, i) } else { v[i] };
+                    }
                 },
-                precondition,
+                apply,
                 &b,
                 &mut x,
                 1e-11,

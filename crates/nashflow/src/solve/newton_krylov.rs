@@ -46,7 +46,6 @@ pub struct Work {
     pub residual: Vec<f64>,
     /// The solution of the last linear solve, scaled.
     pub delta: Vec<f64>,
-    unscaled: Vec<f64>,
     jv: Vec<f64>,
     gmres: Gmres,
     /// c of the iteration matrix I − c·J the preconditioner was set up for.
@@ -67,7 +66,6 @@ impl Work {
             fz: v(),
             residual: v(),
             delta: v(),
-            unscaled: v(),
             jv: v(),
             gmres: Gmres::new(n, RESTART),
             c: f64::NAN,
@@ -122,9 +120,10 @@ impl Work {
     /// [`LINEAR_TOL`].
     ///
     /// In the scaled variables the operator is W·(I − c·J)·W⁻¹ and the preconditioner
-    /// W·P⁻¹·W⁻¹, so their product W·(I − c·J)·P⁻¹·W⁻¹ needs neither the inner W⁻¹·W pair:
-    /// per GMRES iteration one pass unscales (and applies a diagonal P⁻¹), the system's P⁻¹
-    /// and the JVP act in place, and one pass scales back.
+    /// W·P⁻¹·W⁻¹; GMRES runs on the unscaled preconditioned vectors z = P⁻¹·W⁻¹·v, so the
+    /// inner W⁻¹·W pair never appears: per iteration one pass unscales (and applies a
+    /// diagonal P⁻¹) before the system's P⁻¹, the JVP acts on z, and one pass forms
+    /// W·(z − c·J·z). The solution comes out unscaled and is scaled once.
     pub fn linear_solve<S: OdeSystem + ?Sized>(
         &mut self,
         sys: &S,
@@ -138,7 +137,6 @@ impl Work {
             precond,
             residual,
             delta,
-            unscaled,
             jv,
             gmres,
             c,
@@ -147,47 +145,35 @@ impl Work {
         let c = *c;
         let own = sys.has_preconditioner();
         let tol = LINEAR_TOL * (z.len() as f64).sqrt();
-        // P⁻¹·W⁻¹·v into `out`
-        let unscale = |v: &[f64], out: &mut [f64]| {
-            if own {
-                for ((u, vi), iw) in out.iter_mut().zip(v).zip(inv_weights.iter()) {
-                    *u = vi * iw;
-                }
-                sys.precondition(c, out);
-            } else {
-                for (((u, vi), iw), p) in out
-                    .iter_mut()
-                    .zip(v)
-                    .zip(inv_weights.iter())
-                    .zip(precond.iter())
-                {
-                    *u = vi * iw * p;
-                }
-            }
-        };
         let out = gmres.solve(
+            // P⁻¹·W⁻¹·v
             |v, out| {
-                unscale(v, unscaled);
-                sys.jvp_into(t, z, unscaled, jv);
+                if own {
+                    for ((u, vi), iw) in out.iter_mut().zip(v).zip(inv_weights.iter()) {
+                        *u = vi * iw;
+                    }
+                    sys.precondition(c, out);
+                } else {
+                    for (((u, vi), iw), p) in out
+                        .iter_mut()
+                        .zip(v)
+                        .zip(inv_weights.iter())
+                        .zip(precond.iter())
+                    {
+                        *u = vi * iw * p;
+                    }
+                }
+            },
+            // W·(I − c·J)·u
+            |u, out| {
+                sys.jvp_into(t, z, u, jv);
                 for (((o, u), j), w) in out
                     .iter_mut()
-                    .zip(unscaled.iter())
+                    .zip(u.iter())
                     .zip(jv.iter())
                     .zip(weights.iter())
                 {
                     *o = (u - c * j) * w;
-                }
-            },
-            |v| {
-                // in place, once per solve: W·P⁻¹·W⁻¹·v
-                if own {
-                    v.iter_mut()
-                        .zip(inv_weights.iter())
-                        .for_each(|(a, iw)| *a *= iw);
-                    sys.precondition(c, v);
-                    v.iter_mut().zip(weights.iter()).for_each(|(a, w)| *a *= w);
-                } else {
-                    v.iter_mut().zip(precond.iter()).for_each(|(a, p)| *a *= p);
                 }
             },
             residual,
@@ -195,6 +181,10 @@ impl Work {
             tol,
             LINEAR_MAX,
         );
+        delta
+            .iter_mut()
+            .zip(weights.iter())
+            .for_each(|(d, w)| *d *= w);
         stats.jvp_evaluations += out.iterations;
         out.converged
     }
