@@ -194,6 +194,43 @@ impl Gmres {
 mod tests {
     use super::*;
 
+    /// A matrix with two distinct eigenvalues is solved in two iterations, from the kept
+    /// preconditioned vectors alone: M⁻¹ is applied once per iteration and not again.
+    #[test]
+    fn two_iterations_need_no_final_preconditioning() {
+        let n = 12;
+        let diag = |i: usize| if i.is_multiple_of(3) { 2.0 } else { 5.0 };
+        let b: Vec<f64> = (0..n).map(|i| 1.0 + i as f64).collect();
+        let mut g = Gmres::new(n, 10);
+        let mut x = vec![0.0; n];
+        let mut calls = 0;
+        let out = g.solve(
+            |v, z| {
+                calls += 1;
+                z.iter_mut().zip(v).for_each(|(z, v)| *z = 0.5 * v);
+            },
+            |z, out| {
+                for i in 0..n {
+                    out[i] = diag(i) * z[i];
+                }
+            },
+            &b,
+            &mut x,
+            1e-12,
+            50,
+        );
+        assert!(out.converged && out.iterations == 2, "{out:?}");
+        assert_eq!(calls, 2, "M⁻¹ applied {calls} times in two iterations");
+        for i in 0..n {
+            let want = b[i] / diag(i);
+            assert!(
+                (x[i] - want).abs() < 1e-12 * want,
+                "{i}: {} against {want}",
+                x[i]
+            );
+        }
+    }
+
     /// A non-symmetric, diagonally dominated tridiagonal system against a dense LU (faer).
     #[test]
     #[allow(clippy::needless_range_loop)]
