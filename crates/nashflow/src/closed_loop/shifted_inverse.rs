@@ -2,9 +2,9 @@
 //! observer's n), formed again when the solver's c has moved by more than [`REUSE_WITHIN`].
 //!
 //! Gauss–Jordan elimination with partial pivoting on the augmented rows [I − c·J | I], in
-//! buffers the caller keeps. Written by hand because the blocks are a few entries wide and are inverted hundreds
-//! of times a run: nalgebra's and faer's inverses allocate their result and pivots on every
-//! call and are tuned for large matrices; this loop allocates nothing.
+//! buffers the caller keeps. Written by hand because the blocks are a few entries wide and
+//! are inverted hundreds of times a run: nalgebra's and faer's inverses allocate their result
+//! and pivots on every call and are tuned for large matrices; this loop allocates nothing.
 
 /// Pivots below this fraction of the matrix's largest entry count as zero (singular).
 const SINGULAR: f64 = 1e-14;
