@@ -168,7 +168,7 @@ def scipy_solver(cl, method, t_end, rtol, atol):
         r = solve_ivp(cl.rhs, (0, t_end), cl.y0, method=method, rtol=rtol, atol=atol)
         if not r.success:
             raise RuntimeError(r.message)
-        return cl.decisions(r.y[:, -1]), r.nfev
+        return cl.decisions(r.y[:, -1]), f"{len(r.t) - 1} steps, {r.nfev} rhs"
     return go
 
 
@@ -186,7 +186,7 @@ def cvode_solver(cl, linsolver, t_end, rtol, atol):
         r = CVODE(f, **opts).solve([0.0, t_end], cl.y0)
         if not r.success:
             raise RuntimeError(r.message)
-        return cl.decisions(r.y[-1]), None
+        return cl.decisions(r.y[-1]), f"{r.nfev} rhs"
     return go
 
 
@@ -238,7 +238,7 @@ def diffrax_solver(cl, name, t_end, rtol, atol):
     def solve(y0):
         sol = diffrax.diffeqsolve(term, solver, 0.0, t_end, None, y0, stepsize_controller=ctrl,
                                   max_steps=10**6, saveat=diffrax.SaveAt(t1=True))
-        return sol.ys[-1]
+        return sol.ys[-1], sol.stats["num_accepted_steps"], sol.stats["num_steps"]
 
     y0 = jnp.array(cl.y0)
     t0 = time.perf_counter()
@@ -246,8 +246,10 @@ def diffrax_solver(cl, name, t_end, rtol, atol):
     jit_seconds = time.perf_counter() - t0
 
     def go():
-        y = compiled(y0).block_until_ready()
-        return cl.decisions(np.asarray(y)), None
+        y, accepted, steps = compiled(y0)
+        y = y.block_until_ready()
+        return (cl.decisions(np.asarray(y)),
+                f"{int(accepted)} steps ({int(steps) - int(accepted)} rejected)")
     go.jit_seconds = jit_seconds
     return go
 
@@ -299,7 +301,7 @@ def main():
         s = runs[0]["solver"]
         nash[solver] = secs
         record(f"nashflow {solver}", secs, np.array(runs[0]["final"]["x"]).ravel(),
-               f"({s['rhs_evaluations']} rhs, {s['jvp_evaluations']} jvp)")
+               f"({s['steps']} steps, {s['rhs_evaluations']} rhs, {s['jvp_evaluations']} jvp)")
     candidates = [("scipy RK45", lambda: scipy_solver(cl, "RK45", t_end, rtol, atol)),
                   ("scipy DOP853", lambda: scipy_solver(cl, "DOP853", t_end, rtol, atol))]
     if cl.len <= args.implicit_max:
@@ -314,8 +316,9 @@ def main():
             continue
         try:
             go = make()
-            seconds, (x, _) = timed(go, args.repeat)
-            extra = f"(JIT {go.jit_seconds:.2f} s excluded)" if hasattr(go, "jit_seconds") else ""
+            seconds, (x, work) = timed(go, args.repeat)
+            extra = f"({work}"
+            extra += f"; JIT {go.jit_seconds:.2f} s excluded)" if hasattr(go, "jit_seconds") else ")"
             record(name, seconds, x, extra)
         except Exception as e:  # a solver that fails is reported, not hidden
             rows.append(dict(solver=name, seconds=None, error=None, note=f"failed: {e}"))
@@ -323,12 +326,13 @@ def main():
     fastest_ours = min(nash.values())
     ok = [r for r in rows if r["seconds"] is not None and not r["solver"].startswith("nashflow")
           and r["error"] <= 1e-3]
-    print("\n| solver | wall (s) | final error | × fastest nashflow |\n|---|---|---|---|")
+    print("\n| solver | wall (s) | final error | work | × fastest nashflow |\n|---|---|---|---|---|")
     for r in rows:
         if r["seconds"] is None:
-            print(f"| {r['solver']} | — | — | {r['note']} |")
+            print(f"| {r['solver']} | — | — | — | {r['note']} |")
         else:
-            print(f"| {r['solver']} | {r['seconds']:.4f} | {r['error']:.1e} | "
+            work = r["note"].strip("()").split("; JIT")[0]
+            print(f"| {r['solver']} | {r['seconds']:.4f} | {r['error']:.1e} | {work} | "
                   f"{r['seconds'] / fastest_ours:.1f} |")
     if ok:
         best = min(ok, key=lambda r: r["seconds"])
