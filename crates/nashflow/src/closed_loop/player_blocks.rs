@@ -50,22 +50,23 @@ impl PlayerBlocks {
         mut column: impl FnMut(usize, usize, &mut [f64]),
     ) {
         let mut b = self.lock();
-        let mut col = vec![0.0; size];
-        b.jacobians = (0..players)
-            .map(|i| {
-                let mut j = DMatrix::zeros(size, size);
-                for q in 0..size {
-                    column(i, q, &mut col);
-                    j.column_mut(q).copy_from_slice(&col);
-                }
-                j
-            })
-            .collect();
+        // sized at the first refresh; later ones write into the same buffers
+        b.jacobians
+            .resize_with(players, || DMatrix::zeros(size, size));
+        b.work.resize(size, 0.0);
+        let Blocks {
+            jacobians, work, ..
+        } = &mut *b;
+        for (i, j) in jacobians.iter_mut().enumerate() {
+            for q in 0..size {
+                column(i, q, work);
+                j.column_mut(q).copy_from_slice(work);
+            }
+        }
         b.size = size;
         b.c = None;
-        b.work = vec![0.0; size];
-        b.scratch = vec![0.0; 2 * size * size];
-        b.inverses = vec![0.0; players * size * size];
+        b.scratch.resize(2 * size * size, 0.0);
+        b.inverses.resize(players * size * size, 0.0);
     }
 
     /// Whether J_i are set.
