@@ -214,7 +214,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         let alpha3 = self.law.gains().alpha3;
         for i in Player::all(l.players()) {
             let est = &mut out[l.estimates(i)];
-            let degree: f64 = self.graph.in_neighbours(i).map(|(_, w)| w).sum();
+            let degree = self.in_degree[i.index()];
             est.iter_mut().for_each(|d| *d = -alpha3 * degree);
             for (k, w) in self.graph.in_neighbours(i) {
                 est[k.index() * m..(k.index() + 1) * m]

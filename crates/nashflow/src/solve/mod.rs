@@ -6,8 +6,9 @@
 //!   no Jacobian, nine state vectors: the default for non-stiff problems at every size;
 //! - `bdf_krylov` (ours, module `bdf_krylov`): variable-order (1–5) NDF/BDF with matrix-free
 //!   Newton–GMRES on the exact Jacobian-vector product, preconditioned by the system
-//!   ([`OdeSystem::precondition`]; for the closed loop, exact player and observer blocks and a
-//!   Gauss–Seidel sweep of the estimator block): the default for stiff problems of
+//!   ([`OdeSystem::precondition`]; for the closed loop, player and observer blocks solved
+//!   exactly for the c their inverses were last formed for, and a Gauss–Seidel sweep of the
+//!   estimator block): the default for stiff problems of
 //!   [`KRYLOV_STATES`] states or more, where a sparse LU of the Jacobian fills in (every
 //!   player's gradient reads all N of its estimates);
 //! - `tr_bdf2_krylov` (ours, module `krylov`): L-stable TR-BDF2 on the same Newton–GMRES (order 2:

@@ -7,8 +7,9 @@
 //! (I − c·J(z))·δ = −G(z) by restarted GMRES to a residual of [`LINEAR_TOL`], with J·v the
 //! system's exact Jacobian-vector product at the current iterate (so the iteration is a true
 //! Newton iteration, not a modified one) and the system's right preconditioner
-//! ([`OdeSystem::precondition`]; for the closed loop exact player and observer blocks and a
-//! Gauss–Seidel sweep of the estimator block), set up by
+//! ([`OdeSystem::precondition`]; for the closed loop the player and observer blocks, exact for
+//! the c their inverses were last formed for, and a Gauss–Seidel sweep of the estimator
+//! block), set up by
 //! [`OdeSystem::prepare_preconditioner`] every [`REFRESH_EVERY`] preparations and after a
 //! failed Newton iteration; without one, 1/(1 − c·diag J) from
 //! [`OdeSystem::jacobian_diagonal_into`]. No matrix is ever formed.
