@@ -7,17 +7,19 @@ pub fn render(name: &str, algorithm: &str, report: &Report) -> String {
     let mut out = format!("Check of {name} ({algorithm}-based law)\n");
     for item in &report.verdicts {
         let tag = match item.verdict {
-            Verdict::Holds => "holds  ",
-            Verdict::Fails => "FAILS  ",
-            Verdict::Unknown => "unknown",
+            Verdict::Holds { .. } => "holds  ",
+            Verdict::Fails { .. } => "FAILS  ",
+            _ => "unknown",
         };
         let est = if item.estimated { " [estimated]" } else { "" };
         let margin = item
-            .margin
+            .verdict
+            .margin()
             .map_or(String::new(), |m| format!(" (margin {m:.4e})"));
         out.push_str(&format!(
             "  [{tag}] {}{margin}{est}\n            {}\n",
-            item.item, item.reason
+            item.id.title(),
+            item.reason()
         ));
     }
     let unbalanced: Vec<String> = report

@@ -331,11 +331,8 @@ fn check_cmd(
     }
     let spec = nashflow::scenario::load(path, overrides).map_err(bad_input)?;
     let (scenario, connectivity) = Scenario::build_unconnected(spec, path).map_err(bad_input)?;
-    let options = nashflow::check::CheckOptions {
-        region,
-        ..Default::default()
-    };
-    let mut report = nashflow::check::check(&scenario.closed_loop, connectivity.as_ref(), &options);
+    let options = nashflow::check::CheckOptions::default().with_region(region);
+    let mut report = nashflow::check::check(&scenario.closed_loop, &options);
     let mut note = None;
     if run {
         match (&report.equilibrium, &connectivity) {
@@ -386,7 +383,7 @@ fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), Fail
             "iterations": eq.iterations,
             "omega": mono.omega,
             "theta": mono.theta,
-            "estimated": mono.estimated,
+            "estimated": mono.estimated(),
         });
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
     } else {
@@ -406,7 +403,7 @@ fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), Fail
             "ω = {:.6e} (strong monotonicity), θ = {:.6e} (Lipschitz){}",
             mono.omega,
             mono.theta,
-            if mono.estimated {
+            if mono.estimated() {
                 ", estimated over a box around x*"
             } else {
                 ", exact"

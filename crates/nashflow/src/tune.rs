@@ -9,7 +9,7 @@
 //! by a compass (pattern) search whose step halves when no neighbour improves. Every candidate
 //! is a full scenario rebuilt with the new gains, so nothing outside the algorithm changes.
 
-use crate::check::{CheckOptions, Report, check, halton};
+use crate::check::{CheckOptions, Halton, Report, check};
 use crate::scenario::{Scenario, ScenarioError, ScenarioFile, spec::AlgorithmKind};
 use std::path::Path;
 
@@ -123,7 +123,7 @@ pub struct Tuned {
 
 fn evaluate(spec: &ScenarioFile, file: &Path, gains: TunedGains) -> Option<Candidate> {
     let sc = Scenario::build(gains.apply(spec), file).ok()?;
-    let report: Report = check(&sc.closed_loop, None, &CheckOptions::default());
+    let report: Report = check(&sc.closed_loop, &CheckOptions::default());
     let certificate_margin = match (&report.rho_hat, &report.rho) {
         (Some(r), _) => Some(r.iter().copied().fold(f64::INFINITY, f64::min)),
         (None, Some(r)) => Some(r.iter().copied().fold(f64::INFINITY, f64::min)),
@@ -185,9 +185,10 @@ pub fn tune(
     let mut best = original.clone();
     let mut best_u: Vec<f64> = original_gains.to_vec().iter().map(|g| g.ln()).collect();
     let global = budget * 3 / 4;
+    let halton = Halton::new(dims);
     for s in 1..=global {
         let u: Vec<f64> = (0..dims)
-            .map(|d| lo[d] + (hi[d] - lo[d]) * halton(s, d))
+            .map(|d| lo[d] + (hi[d] - lo[d]) * halton.coordinate(s, d))
             .collect();
         if let Some(c) = evaluate(spec, file, to_gains(&u)) {
             certificate_found |= c.certificate_margin.is_some_and(|m| m > 0.0);

@@ -3,7 +3,7 @@
 //! and a measured run.
 
 use nalgebra::DMatrix;
-use nashflow::check::{CheckOptions, Verdict, check};
+use nashflow::check::{CheckId, CheckOptions, check};
 use nashflow::closed_loop::ClosedLoop;
 use nashflow::control::{Gains, HurwitzPolynomial, StateLaw};
 use nashflow::dynamics::Integrator;
@@ -35,7 +35,7 @@ fn example2_omega_theta_and_lyapunov_residuals() {
     let eig = jac.clone().symmetric_eigenvalues();
     for file in ["paper-example2-state.toml", "paper-example2-output.toml"] {
         let sc = Scenario::load(&shipped(file), &[]).unwrap();
-        let r = check(&sc.closed_loop, None, &CheckOptions::default());
+        let r = check(&sc.closed_loop, &CheckOptions::default());
         assert!((r.omega.unwrap() - eig.min()).abs() < 1e-12, "{file}: ω");
         assert!((r.theta.unwrap() - eig.max()).abs() < 1e-12, "{file}: θ");
         assert!(!r.monotonicity_estimated);
@@ -60,7 +60,7 @@ fn example2_omega_theta_and_lyapunov_residuals() {
 fn example1_residuals_both_laws() {
     for file in ["paper-example1-state.toml", "paper-example1-output.toml"] {
         let sc = Scenario::load(&shipped(file), &[]).unwrap();
-        let r = check(&sc.closed_loop, None, &CheckOptions::default());
+        let r = check(&sc.closed_loop, &CheckOptions::default());
         assert!(
             r.p_residual.unwrap() <= 1e-10 && r.q_residual.unwrap() <= 1e-10,
             "{file}"
@@ -109,7 +109,7 @@ fn market_as_quadratic() -> QuadraticGame {
 #[test]
 fn spectral_abscissa_matches_the_explicitly_assembled_closed_loop() {
     let sc = Scenario::load(&shipped("paper-example2-state.toml"), &[]).unwrap();
-    let r = check(&sc.closed_loop, None, &CheckOptions::default());
+    let r = check(&sc.closed_loop, &CheckOptions::default());
     // the same closed loop assembled in the paper's stacked coordinates and eigen-decomposed
     // unbalanced; that the abscissa is an eigenvalue is confirmed independently by the
     // smallest singular value of A − λI (nalgebra's SVD)
@@ -140,7 +140,7 @@ fn spectral_abscissa_matches_the_explicitly_assembled_closed_loop() {
 fn measured_rate_is_within_10_percent_of_the_predicted_one() {
     for file in ["paper-example2-state.toml", "paper-example2-output.toml"] {
         let sc = Scenario::load(&shipped(file), &[]).unwrap();
-        let r = check(&sc.closed_loop, None, &CheckOptions::default());
+        let r = check(&sc.closed_loop, &CheckOptions::default());
         let predicted = r.predicted_rate.unwrap();
         let eq = solve_equilibrium(sc.closed_loop.game(), &NewtonOptions::default()).unwrap();
         let run = simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).unwrap();
@@ -160,16 +160,16 @@ fn disconnected_graph_fails_naming_the_unreachable_players() {
         .unwrap()
         .replace(r#""6->1", "#, "");
     let spec = nashflow::scenario::parse(&text, &path, &[]).unwrap();
-    let (sc, conn) = Scenario::build_unconnected(spec.clone(), &path).unwrap();
-    let r = check(&sc.closed_loop, conn.as_ref(), &CheckOptions::default());
+    let (sc, _) = Scenario::build_unconnected(spec.clone(), &path).unwrap();
+    let r = check(&sc.closed_loop, &CheckOptions::default());
     assert!(!r.strongly_connected);
-    let item = r.item("Assumption 1").unwrap();
-    assert_eq!(item.verdict, Verdict::Fails);
+    let item = r.item(CheckId::StronglyConnected).unwrap();
+    assert!(item.verdict.fails());
     assert!(
-        item.reason
+        item.reason()
             .contains("players [1] cannot be reached from player 2"),
         "{}",
-        item.reason
+        item.reason()
     );
     assert!(Scenario::build(spec, &path).is_err(), "run must refuse it");
 }
@@ -204,20 +204,18 @@ fn non_monotone_game_fails_with_a_witness() {
     )
     .unwrap();
     let cl = ClosedLoop::new(graph, game, Integrator::new(2).unwrap(), law).unwrap();
-    let r = check(&cl, None, &CheckOptions::default());
-    let item = r
-        .item("Assumption 4 (ass.func): F ω-strongly monotone")
-        .unwrap();
-    assert_eq!(item.verdict, Verdict::Fails);
+    let r = check(&cl, &CheckOptions::default());
+    let item = r.item(CheckId::StrongMonotonicity).unwrap();
+    assert!(item.verdict.fails());
     let w = r.monotonicity_witness.as_ref().expect("a witness pair");
     // verify the witness independently: (x − y)ᵀ(F(x) − F(y)) < 0
     let f = |x: &[f64]| [x[0] + 0.3 * x[1] + 1.0, 0.4 * x[0] - 0.5 * x[1] + 1.0];
     let (fx, fy) = (f(&w.x), f(&w.y));
     let ip: f64 = (0..2).map(|k| (w.x[k] - w.y[k]) * (fx[k] - fy[k])).sum();
     assert!(ip < 0.0 && (ip - w.inner_product).abs() < 1e-12);
-    assert!(item.reason.contains("witness"));
+    assert!(item.reason().contains("witness"));
     // J_2 is concave in x_2: Assumption 3 fails too
-    assert_eq!(r.item("Assumption 3").unwrap().verdict, Verdict::Fails);
+    assert!(r.item(CheckId::Convexity).unwrap().verdict.fails());
 }
 
 #[test]
@@ -248,6 +246,6 @@ fn tune_finds_faster_gains_and_certified_gains_for_example2() {
     assert!(cert.best.certificate_margin.unwrap() > 0.0);
     // and the certified gains really pass the checker
     let sc = Scenario::build(cert.best.gains.apply(&spec), &path).unwrap();
-    let r = check(&sc.closed_loop, None, &CheckOptions::default());
-    assert_eq!(r.item("Theorem lem.con1").unwrap().verdict, Verdict::Holds);
+    let r = check(&sc.closed_loop, &CheckOptions::default());
+    assert!(r.item(CheckId::StateCertificate).unwrap().verdict.holds());
 }
