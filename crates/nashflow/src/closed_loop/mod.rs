@@ -66,6 +66,9 @@ pub enum ClosedLoopError {
     },
 }
 
+/// The closed loop with a game and dynamics chosen at run time, as scenarios build it.
+pub type DynClosedLoop = ClosedLoop<Box<dyn Game>, Box<dyn PlayerDynamics>>;
+
 /// The closed-loop system (csys), generic over the game and the dynamics (static dispatch in
 /// the hot loop; `Box<dyn …>` works too).
 #[derive(Clone, Debug)]

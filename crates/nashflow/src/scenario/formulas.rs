@@ -368,7 +368,7 @@ pub(super) fn expr_dynamics(
 pub(super) fn check_initial_values(
     file: &std::path::Path,
     source: Option<&Source>,
-    cl: &super::build::DynClosedLoop,
+    cl: &crate::closed_loop::DynClosedLoop,
     initial: &[f64],
     game_key: Option<&str>,
     drift: bool,

@@ -9,12 +9,22 @@
 //!
 //! Errors carry the file and the dotted key (1-based entries, e.g. `initial.x[3]`).
 
+mod algorithm;
 mod build;
+mod context;
 mod draw;
+mod dynamics;
 mod formulas;
+mod game;
+mod graph;
+mod initial;
+pub mod resolve;
+mod simulation;
 pub mod spec;
 
-pub use build::Scenario;
+pub use crate::closed_loop::DynClosedLoop;
+pub use build::{MAX_PLAYERS, MAX_STATES, Scenario};
+pub use dynamics::MAX_ORDER;
 pub use spec::ScenarioFile;
 
 use std::path::{Path, PathBuf};

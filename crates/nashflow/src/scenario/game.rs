@@ -1,0 +1,123 @@
+//! `[game]`: the built-in games and formula games, sized against the graph.
+
+use super::ScenarioError;
+use super::context::Ctx;
+use super::draw;
+use super::formulas;
+use super::spec::*;
+use crate::game::{self, Game};
+
+/// The decision dimension the game section declares (1 where it says nothing or something
+/// out of range), for sizing the drift's formulas when the game itself fails to build.
+pub(super) fn declared_dim(spec: &GameSpec) -> usize {
+    let dim = match spec {
+        GameSpec::Market { dim, .. }
+        | GameSpec::Expr { dim, .. }
+        | GameSpec::Formation { dim, .. } => *dim,
+        GameSpec::Quadratic { dim, .. } => Some(*dim),
+    };
+    dim.unwrap_or(1).clamp(1, 1024) as usize
+}
+
+pub(super) fn build_game(
+    cx: &Ctx<'_>,
+    spec: &mut GameSpec,
+    n: usize,
+    source: Option<&Source>,
+) -> Result<Box<dyn Game>, ScenarioError> {
+    let players = match spec {
+        GameSpec::Market { players, .. }
+        | GameSpec::Quadratic { players, .. }
+        | GameSpec::Formation { players, .. }
+        | GameSpec::Expr { players, .. } => *players,
+    };
+    if players != n as i64 {
+        return Err(cx.err(
+            "game.players",
+            format!("is {players} but graph.nodes is {n}"),
+        ));
+    }
+    let game_err = |e: game::GameError| match &e {
+        game::GameError::WrongLength { key, .. } | game::GameError::BadValue { key, .. } => {
+            cx.err(format!("game.{key}"), e.to_string())
+        }
+        game::GameError::Empty { .. } => cx.err("game", e.to_string()),
+    };
+    Ok(match spec {
+        GameSpec::Market {
+            dim, cost, price, ..
+        } => {
+            let m = cx.count("game.dim", dim.unwrap_or(1), 1, 1024)?;
+            let a = draw::values(cx.file, "game.cost.a", &mut cost.a, n)?;
+            if a.len() != n {
+                return Err(cx.err(
+                    "game.cost.a",
+                    format!("has {} entries, expected {n} (one per player)", a.len()),
+                ));
+            }
+            Box::new(
+                game::MarketGame::new(
+                    game::MarketCosts {
+                        a,
+                        b: draw::values(cx.file, "game.cost.b", &mut cost.b, n)?,
+                        c: draw::values(cx.file, "game.cost.c", &mut cost.c, n)?,
+                    },
+                    game::MarketPrice {
+                        p0: price.p0,
+                        p1: price.p1,
+                    },
+                    m,
+                )
+                .map_err(game_err)?,
+            )
+        }
+        GameSpec::Quadratic { dim, q_mat, q, .. } => {
+            let m = cx.count("game.dim", *dim, 1, 1024)?;
+            if q_mat.len() != n {
+                return Err(cx.err(
+                    "game.Q",
+                    format!(
+                        "has {} matrices, expected {n} (one per player)",
+                        q_mat.len()
+                    ),
+                ));
+            }
+            Box::new(game::QuadraticGame::new(m, q_mat, q).map_err(game_err)?)
+        }
+        GameSpec::Expr {
+            dim,
+            params,
+            cost,
+            costs,
+            ..
+        } => {
+            let m = cx.count("game.dim", dim.unwrap_or(1), 1, 1024)?;
+            let origin = formulas::Origin {
+                file: cx.file,
+                source,
+                players: n,
+                dim: m,
+            };
+            formulas::expr_game(&origin, params.as_ref(), cost.as_ref(), costs.as_ref())?
+        }
+        GameSpec::Formation { dim, offsets, .. } => {
+            let rows = offsets.len();
+            if rows != n {
+                return Err(cx.err(
+                    "game.offsets",
+                    format!("has {rows} rows, expected {n} (one per player)"),
+                ));
+            }
+            let m = offsets[0].len();
+            if let Some(d) = dim
+                && *d != m as i64
+            {
+                return Err(cx.err(
+                    "game.dim",
+                    format!("is {d} but the offsets have {m} components"),
+                ));
+            }
+            Box::new(game::FormationGame::new(offsets).map_err(game_err)?)
+        }
+    })
+}
