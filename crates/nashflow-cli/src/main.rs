@@ -1,23 +1,19 @@
-//! The `nashflow` command-line tool (DESIGN.md §3): `run`, `equilibrium`, `examples`.
+//! The `nashflow` command-line tool: one module per verb under `commands/`.
 //!
-//! Exit codes: 0 success, 1 a run that failed midway (partial results kept), 2 bad input.
+//! Exit codes ([`exit::Exit`]): 0 success, 1 a run that failed midway (partial results kept),
+//! 2 bad input (checked before computing), 130 interrupted.
 
-mod check;
-mod examples;
+mod commands;
+mod exit;
 mod output;
 mod plots;
-mod sweep;
-mod tune;
+mod render;
 
-use anyhow::Context;
 use clap::{Parser, Subcommand};
-use nashflow::game::{NewtonOptions, solve_equilibrium};
-use nashflow::scenario::Scenario;
-use nashflow::sim::{simulate, simulate_until};
-use std::path::{Path, PathBuf};
+use commands::{check, compare, equilibrium, examples, run, sweep, tune};
+use exit::{Exit, Failure};
+use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::AtomicBool;
-use std::sync::{Arc, OnceLock};
 
 /// Distributed Nash-equilibrium seeking for high-order nonlinear players over
 /// weight-unbalanced digraphs (Deng & Luo).
@@ -86,8 +82,8 @@ enum Command {
         /// The scenario file (TOML).
         scenario: PathBuf,
         /// rate (default) | certificate.
-        #[arg(long, default_value = "rate")]
-        goal: String,
+        #[arg(long, value_enum, default_value_t = tune::GoalArg::Rate)]
+        goal: tune::GoalArg,
         /// Bounds of one gain, e.g. --bound eps=1:100 (default: a decade either side of the
         /// scenario's value). Gains: eps, alpha1, alpha2, alpha3, mu.
         #[arg(long = "bound", value_name = "GAIN=LO:HI")]
@@ -140,7 +136,7 @@ enum Command {
         /// Run one slice of the grid, K/M (points k with k mod M = K − 1), e.g. for a Slurm
         /// array; join the slices with sweep-merge.
         #[arg(long, value_name = "K/M")]
-        shard: Option<String>,
+        shard: Option<sweep::Shard>,
         /// Override a key in every point (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
@@ -167,72 +163,26 @@ enum Command {
     Examples,
 }
 
-/// An error with the exit code it maps to.
-pub(crate) struct Failure {
-    pub(crate) code: u8,
-    pub(crate) error: anyhow::Error,
-}
-
-pub(crate) fn bad_input(error: impl Into<anyhow::Error>) -> Failure {
-    Failure {
-        code: 2,
-        error: error.into(),
-    }
-}
-
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {
             let _ = e.print();
-            return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
+            let exit = if e.use_stderr() {
+                Exit::BadInput
+            } else {
+                Exit::Success
+            };
+            return exit.into();
         }
     };
     match dispatch(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(Failure { code, error }) => {
-            eprintln!("{}", render_error(&error));
-            ExitCode::from(code)
+        Err(Failure { exit, error }) => {
+            eprintln!("{}", render::render_error(&error));
+            exit.into()
         }
     }
-}
-
-/// Renders an error for people: formula errors as miette diagnostics that underline the
-/// offending span in the scenario text (each with file, line and column), others as text.
-fn render_error(error: &anyhow::Error) -> String {
-    use miette::{
-        GraphicalReportHandler, GraphicalTheme, LabeledSpan, MietteDiagnostic, NamedSource,
-    };
-    let Some(nashflow::scenario::ScenarioError::Formula {
-        origin,
-        diagnostics,
-    }) = error.downcast_ref::<nashflow::scenario::ScenarioError>()
-    else {
-        return format!("error: {error:#}");
-    };
-    let handler = GraphicalReportHandler::new_themed(GraphicalTheme::unicode_nocolor());
-    let mut out = String::new();
-    for d in diagnostics {
-        let (line, col) = nashflow::scenario::line_column(&origin.text, d.span.start);
-        let diag = MietteDiagnostic::new(format!(
-            "{}:{line}:{col}: `{}`: {}",
-            origin.name, d.key, d.message
-        ))
-        .with_label(LabeledSpan::at(d.span.clone(), d.message.clone()));
-        let report = miette::Report::new(diag).with_source_code(NamedSource::new(
-            origin.name.clone(),
-            origin.text.to_string(),
-        ));
-        let mut text = String::new();
-        if handler.render_report(&mut text, report.as_ref()).is_err() {
-            text = format!(
-                "error: {}:{line}:{col}: `{}`: {}",
-                origin.name, d.key, d.message
-            );
-        }
-        out.push_str(&text);
-    }
-    out.trim_end().to_owned()
 }
 
 fn dispatch(command: Command) -> Result<(), Failure> {
@@ -243,25 +193,25 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             overrides,
             no_plots,
             force,
-        } => run(&scenario, out, &overrides, !no_plots, force),
+        } => run::run(&scenario, out, &overrides, !no_plots, force),
         Command::Compare {
             scenarios,
             out,
             overrides,
             force,
-        } => compare(&scenarios, out, &overrides, force),
+        } => compare::compare(&scenarios, out, &overrides, force),
         Command::Equilibrium {
             scenario,
             overrides,
             json,
-        } => equilibrium(&scenario, &overrides, json),
+        } => equilibrium::equilibrium(&scenario, &overrides, json),
         Command::Check {
             scenario,
             overrides,
             json,
             run,
             region,
-        } => check_cmd(&scenario, &overrides, json, run, region),
+        } => check::check_cmd(&scenario, &overrides, json, run, region),
         Command::Tune {
             scenario,
             goal,
@@ -272,7 +222,7 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             no_run,
         } => tune::run(&tune::Args {
             path: &scenario,
-            goal: &goal,
+            goal: goal.into(),
             bounds: &bounds,
             budget,
             out,
@@ -297,7 +247,7 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             out,
             resume,
             force,
-            shard: shard.as_deref(),
+            shard,
             plots: !no_plots,
         }),
         Command::SweepMerge {
@@ -310,294 +260,5 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             examples::print();
             Ok(())
         }
-    }
-}
-
-fn load(path: &Path, overrides: &[String]) -> Result<Scenario, Failure> {
-    Scenario::load(path, overrides).map_err(bad_input)
-}
-
-fn check_cmd(
-    path: &Path,
-    overrides: &[String],
-    json: bool,
-    run: bool,
-    region: f64,
-) -> Result<(), Failure> {
-    if !(region.is_finite() && region > 0.0) {
-        return Err(bad_input(anyhow::anyhow!(
-            "--region {region}: must be finite and > 0"
-        )));
-    }
-    let spec = nashflow::scenario::load(path, overrides).map_err(bad_input)?;
-    let (scenario, connectivity) = Scenario::build_unconnected(spec, path).map_err(bad_input)?;
-    let options = nashflow::check::CheckOptions::default().with_region(region);
-    let mut report = nashflow::check::check(&scenario.closed_loop, &options);
-    let mut note = None;
-    if run {
-        match (&report.equilibrium, &connectivity) {
-            (_, Some(_)) => {
-                note = Some("--run skipped: the graph is not strongly connected".to_string())
-            }
-            (None, _) => note = Some("--run skipped: no reference equilibrium".to_string()),
-            (Some(x), None) => {
-                let r = simulate(&scenario.closed_loop, &scenario.initial, x, &scenario.sim)
-                    .map_err(|e| Failure {
-                        code: 1,
-                        error: e.into(),
-                    })?;
-                report.measured_rate =
-                    nashflow::sim::metrics::convergence_rate(&r.times, &r.distance);
-            }
-        }
-    }
-    let name = &scenario.resolved.scenario.name;
-    let algorithm = output::algorithm_name(&scenario);
-    if json {
-        let mut v = serde_json::to_value(&report).expect("report serialises");
-        v["scenario"] = serde_json::json!(name);
-        v["algorithm"] = serde_json::json!(algorithm);
-        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
-    } else {
-        print!("{}", check::render(name, algorithm, &report));
-        if let Some(n) = note {
-            println!("  {n}");
-        }
-    }
-    Ok(())
-}
-
-fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), Failure> {
-    let scenario = load(path, overrides)?;
-    let game = scenario.closed_loop.game();
-    let eq = solve_equilibrium(game, &NewtonOptions::default()).map_err(|e| {
-        bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display())))
-    })?;
-    let m = nashflow::game::Game::dim(game);
-    let mono = nashflow::check::monotonicity(game, Some(&eq.x), &Default::default());
-    if json {
-        let v = serde_json::json!({
-            "scenario": scenario.resolved.scenario.name,
-            "equilibrium": output::rows(&eq.x, m),
-            "residual": eq.residual,
-            "iterations": eq.iterations,
-            "omega": mono.omega,
-            "theta": mono.theta,
-            "estimated": mono.estimated(),
-        });
-        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
-    } else {
-        println!(
-            "Nash equilibrium of {} ({} game, {} players, m = {m}), ‖F(x*)‖ = {:.3e} after {} Newton iterations:",
-            scenario.resolved.scenario.name,
-            nashflow::game::Game::kind(game),
-            eq.x.len() / m,
-            eq.residual,
-            eq.iterations
-        );
-        for (i, row) in eq.x.chunks(m).enumerate() {
-            let vals: Vec<String> = row.iter().map(|v| format!("{v:.10}")).collect();
-            println!("  x_{} = [{}]", i + 1, vals.join(", "));
-        }
-        println!(
-            "ω = {:.6e} (strong monotonicity), θ = {:.6e} (Lipschitz){}",
-            mono.omega,
-            mono.theta,
-            if mono.estimated() {
-                ", estimated over a box around x*"
-            } else {
-                ", exact"
-            }
-        );
-    }
-    Ok(())
-}
-
-/// A scenario, its reference equilibrium and its simulated run.
-pub(crate) struct Executed {
-    scenario: Scenario,
-    eq: nashflow::game::Equilibrium,
-    result: nashflow::sim::SimResult,
-}
-
-/// Set by SIGINT/SIGTERM: the run stops at its next step and keeps what it computed.
-pub(crate) fn interrupt_flag() -> &'static Arc<AtomicBool> {
-    static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
-    FLAG.get_or_init(|| {
-        let flag = Arc::new(AtomicBool::new(false));
-        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-            // registration only fails for forbidden signals; these two are allowed
-            let _ = signal_hook::flag::register(sig, Arc::clone(&flag));
-        }
-        flag
-    })
-}
-
-/// Refuses to write into an existing, non-empty folder unless `force`.
-pub(crate) fn check_out_dir(out: &Path, force: bool) -> Result<(), Failure> {
-    let non_empty = std::fs::read_dir(out).is_ok_and(|mut d| d.next().is_some());
-    if non_empty && !force {
-        return Err(bad_input(anyhow::anyhow!(
-            "output folder {} already exists and is not empty: pass --force to overwrite it, or --out DIR",
-            out.display()
-        )));
-    }
-    Ok(())
-}
-
-pub(crate) fn execute(scenario: Scenario, path: &Path) -> Result<Executed, Failure> {
-    let eq =
-        solve_equilibrium(scenario.closed_loop.game(), &NewtonOptions::default()).map_err(|e| {
-            bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display())))
-        })?;
-    let result = simulate_until(
-        &scenario.closed_loop,
-        &scenario.initial,
-        &eq.x,
-        &scenario.sim,
-        interrupt_flag(),
-    )
-    .map_err(|e| Failure {
-        code: 1,
-        error: e.into(),
-    })?;
-    Ok(Executed {
-        scenario,
-        eq,
-        result,
-    })
-}
-
-fn run(
-    path: &Path,
-    out: Option<PathBuf>,
-    overrides: &[String],
-    plots: bool,
-    force: bool,
-) -> Result<(), Failure> {
-    let scenario = load(path, overrides)?;
-    let out = out.unwrap_or_else(|| Path::new("out").join(&scenario.resolved.scenario.name));
-    check_out_dir(&out, force)?;
-    let Executed {
-        scenario,
-        eq,
-        result,
-    } = execute(scenario, path)?;
-    let summary = output::Summary::new(&scenario, &eq, &result);
-    let write_failed = |error| Failure { code: 1, error };
-    output::write_all(&out, &scenario, &summary, &result)
-        .with_context(|| format!("writing the output folder {}", out.display()))
-        .map_err(write_failed)?;
-    if plots {
-        plots::render_run(&out, &run_series(&scenario, &eq, &result))
-            .with_context(|| format!("drawing the figures in {}", out.display()))
-            .map_err(write_failed)?;
-    }
-    println!("{}", summary.paragraph(&out));
-    if result.stop.is_finished() {
-        return Ok(());
-    }
-    let hint = result
-        .stop
-        .hint(result.method)
-        .map_or(String::new(), |h| format!("\nhint: {h}"));
-    let interrupted = matches!(result.stop, nashflow::sim::StopReason::Interrupted { .. });
-    Err(Failure {
-        code: if interrupted { 130 } else { 1 },
-        error: anyhow::anyhow!(
-            "the run stopped early: {} (partial results written to {}){hint}",
-            result.stop,
-            out.display()
-        ),
-    })
-}
-
-/// The figure inputs of a run, with the scenario's axis labels.
-fn run_series<'a>(
-    scenario: &Scenario,
-    eq: &'a nashflow::game::Equilibrium,
-    result: &'a nashflow::sim::SimResult,
-) -> plots::RunSeries<'a> {
-    let meta = &scenario.resolved.scenario;
-    let time_label = match &meta.time_unit {
-        Some(u) => format!("time ({u})"),
-        None => "time".to_owned(),
-    };
-    plots::RunSeries {
-        title: format!(
-            "{} ({}-based law)",
-            meta.name,
-            output::algorithm_name(scenario)
-        ),
-        decision_label: meta
-            .decision_label
-            .clone()
-            .unwrap_or_else(|| "decision x_i".into()),
-        decision_unit: meta.decision_unit.clone(),
-        outline: nashflow::game::Game::kind(scenario.closed_loop.game()) == "formation",
-        time_label,
-        players: result.players,
-        dim: result.dim,
-        times: &result.times,
-        decisions: &result.decisions,
-        equilibrium: &eq.x,
-        distance: &result.distance,
-        estimate_error: &result.estimate_error,
-    }
-}
-
-fn compare(
-    paths: &[PathBuf],
-    out: Option<PathBuf>,
-    overrides: &[String],
-    force: bool,
-) -> Result<(), Failure> {
-    let out = out.unwrap_or_else(|| Path::new("out").join("compare"));
-    check_out_dir(&out, force)?;
-    let runs = paths
-        .iter()
-        .map(|p| execute(load(p, overrides)?, p))
-        .collect::<Result<Vec<_>, _>>()?;
-    let write_failed = |error| Failure { code: 1, error };
-    std::fs::create_dir_all(&out)
-        .with_context(|| format!("creating {}", out.display()))
-        .map_err(write_failed)?;
-    let relative: Vec<Vec<f64>> = runs.iter().map(|r| r.result.relative_distance()).collect();
-    let curves: Vec<plots::Curve<'_>> = runs
-        .iter()
-        .zip(&relative)
-        .map(|(r, rel)| plots::Curve {
-            label: format!(
-                "{} ({})",
-                r.scenario.resolved.scenario.name,
-                output::algorithm_name(&r.scenario)
-            ),
-            times: &r.result.times,
-            values: rel,
-        })
-        .collect();
-    plots::render_compare(&out, &curves).map_err(write_failed)?;
-    let summaries: Vec<output::Summary> = runs
-        .iter()
-        .map(|r| output::Summary::new(&r.scenario, &r.eq, &r.result))
-        .collect();
-    let table = output::comparison_table(&summaries);
-    output::write_atomic(&out.join("compare.txt"), table.as_bytes()).map_err(write_failed)?;
-    let json = serde_json::to_string_pretty(&summaries).expect("json") + "\n";
-    output::write_atomic(&out.join("compare.json"), json.as_bytes()).map_err(write_failed)?;
-    print!("{table}");
-    println!("Output: {}", out.display());
-    let failed: Vec<&str> = runs
-        .iter()
-        .filter(|r| !r.result.stop.is_finished())
-        .map(|r| r.scenario.resolved.scenario.name.as_str())
-        .collect();
-    if failed.is_empty() {
-        Ok(())
-    } else {
-        Err(Failure {
-            code: 1,
-            error: anyhow::anyhow!("runs stopped early: {}", failed.join(", ")),
-        })
     }
 }

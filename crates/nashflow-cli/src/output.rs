@@ -65,24 +65,24 @@ pub struct Summary {
     equilibrium_residual: f64,
     initial_distance: f64,
     #[serde(rename = "final")]
-    last: Final,
-    converged: bool,
-    settling_time: Option<f64>,
-    convergence_rate: Option<f64>,
-    stop_reason: String,
-    stop_kind: String,
+    pub(crate) last: Final,
+    pub(crate) converged: bool,
+    pub(crate) settling_time: Option<f64>,
+    pub(crate) convergence_rate: Option<f64>,
+    pub(crate) stop_reason: String,
+    pub(crate) stop_kind: nashflow::sim::StopKind,
     #[serde(skip_serializing_if = "Option::is_none")]
     hint: Option<String>,
     gains: Gains,
-    solver: Solver,
+    pub(crate) solver: Solver,
 }
 
 #[derive(Serialize, Debug)]
-struct Final {
+pub(crate) struct Final {
     t: f64,
     x: Vec<Vec<f64>>,
     distance: f64,
-    relative_distance: f64,
+    pub(crate) relative_distance: f64,
     estimate_error: f64,
 }
 
@@ -100,11 +100,11 @@ struct Gains {
 }
 
 #[derive(Serialize, Debug)]
-struct Solver {
+pub(crate) struct Solver {
     method: String,
     rtol: f64,
     atol: f64,
-    steps: usize,
+    pub(crate) steps: usize,
     rejected_steps: usize,
     rhs_evaluations: usize,
     jacobian_evaluations: usize,
@@ -146,7 +146,7 @@ impl Summary {
             settling_time,
             convergence_rate: metrics::convergence_rate(&result.times, &result.distance),
             stop_reason: result.stop.to_string(),
-            stop_kind: result.stop.kind().into(),
+            stop_kind: result.stop.kind(),
             hint: result.stop.hint(result.method),
             gains: Gains {
                 alpha1: g.alpha1,

@@ -111,11 +111,19 @@ pub struct Heatmap<'a> {
     /// Title.
     pub title: String,
     /// The columns' axis (the sweep's second `--grid`).
-    pub x: &'a crate::sweep::Axis,
+    pub x: HeatAxis<'a>,
     /// The rows' axis (the first `--grid`).
-    pub y: &'a crate::sweep::Axis,
+    pub y: HeatAxis<'a>,
     /// (final relative distance, settling time) per point, row-major (y outer).
     pub cells: Vec<(Option<f64>, Option<f64>)>,
+}
+
+/// One axis of a heat map: its name and the labels of its cells.
+pub struct HeatAxis<'a> {
+    /// The axis name, e.g. `algorithm.eps`.
+    pub key: &'a str,
+    /// One label per cell.
+    pub values: &'a [String],
 }
 
 /// Colour of t ∈ [0, 1] on a dark-blue → teal → yellow ramp (perceptually ordered).
@@ -161,12 +169,12 @@ fn heatmap<DB: DrawingBackend>(
     chart
         .configure_mesh()
         .disable_mesh()
-        .x_desc(&map.x.key)
-        .y_desc(&map.y.key)
+        .x_desc(map.x.key)
+        .y_desc(map.y.key)
         .x_labels(nx)
         .y_labels(ny)
-        .x_label_formatter(&|v| label(&map.x.values, v))
-        .y_label_formatter(&|v| label(&map.y.values, v))
+        .x_label_formatter(&|v| label(map.x.values, v))
+        .y_label_formatter(&|v| label(map.y.values, v))
         .label_style(("sans-serif", 16))
         .draw()
         .map_err(err)?;

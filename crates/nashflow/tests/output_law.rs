@@ -333,5 +333,5 @@ fn a_non_finite_model_is_named() {
         other => panic!("expected NonFinite, got {other}"),
     }
     assert_eq!(r.times.len(), 1);
-    assert_eq!(r.stop.kind(), "non_finite");
+    assert_eq!(r.stop.kind(), nashflow::sim::StopKind::NonFinite);
 }

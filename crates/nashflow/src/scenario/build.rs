@@ -154,13 +154,12 @@ fn formula_cost_key(spec: &GameSpec) -> Option<&'static str> {
     }
 }
 
+/// A game and dynamics chosen at run time.
+type Models = (Box<dyn Game>, Box<dyn PlayerDynamics>);
+
 /// The game and the dynamics. Both are built even when the game fails, so that the errors of
 /// the cost and the drift formulas are reported together.
-fn models(
-    cx: &Ctx<'_>,
-    spec: &mut ScenarioFile,
-    n: usize,
-) -> Result<(Box<dyn Game>, Box<dyn PlayerDynamics>), ScenarioError> {
+fn models(cx: &Ctx<'_>, spec: &mut ScenarioFile, n: usize) -> Result<Models, ScenarioError> {
     let source = spec.source.as_ref();
     let game = game::build_game(cx, &mut spec.game, n, source);
     let m = match &game {

@@ -31,6 +31,7 @@ pub struct SimConfig {
 
 /// Why a run stopped.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum StopReason {
     /// Reached t_end.
     Finished,
@@ -100,17 +101,56 @@ impl std::fmt::Display for StopReason {
     }
 }
 
-impl StopReason {
-    /// The kind, for scripts: `finished`, `solver_failed`, `diverged`, `step_size_too_small`,
-    /// `interrupted`, `non_finite`.
-    pub fn kind(&self) -> &'static str {
+/// The kind of a [`StopReason`], without its data: what `summary.json`'s `stop_kind` holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum StopKind {
+    /// Reached t_end.
+    Finished,
+    /// The integrator failed.
+    SolverFailed,
+    /// The state grew past the divergence bound.
+    Diverged,
+    /// The step size collapsed.
+    StepSizeTooSmall,
+    /// Interrupted.
+    Interrupted,
+    /// The state became NaN or infinite.
+    NonFinite,
+}
+
+impl StopKind {
+    /// The name scripts read: `finished`, `solver_failed`, `diverged`,
+    /// `step_size_too_small`, `interrupted`, `non_finite`.
+    pub fn name(self) -> &'static str {
         match self {
-            StopReason::Finished => "finished",
-            StopReason::SolverFailed { .. } => "solver_failed",
-            StopReason::Diverged { .. } => "diverged",
-            StopReason::StepSizeTooSmall { .. } => "step_size_too_small",
-            StopReason::Interrupted { .. } => "interrupted",
-            StopReason::NonFinite { .. } => "non_finite",
+            StopKind::Finished => "finished",
+            StopKind::SolverFailed => "solver_failed",
+            StopKind::Diverged => "diverged",
+            StopKind::StepSizeTooSmall => "step_size_too_small",
+            StopKind::Interrupted => "interrupted",
+            StopKind::NonFinite => "non_finite",
+        }
+    }
+}
+
+impl std::fmt::Display for StopKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl StopReason {
+    /// The kind, for scripts.
+    pub fn kind(&self) -> StopKind {
+        match self {
+            StopReason::Finished => StopKind::Finished,
+            StopReason::SolverFailed { .. } => StopKind::SolverFailed,
+            StopReason::Diverged { .. } => StopKind::Diverged,
+            StopReason::StepSizeTooSmall { .. } => StopKind::StepSizeTooSmall,
+            StopReason::Interrupted { .. } => StopKind::Interrupted,
+            StopReason::NonFinite { .. } => StopKind::NonFinite,
         }
     }
 

@@ -9,7 +9,9 @@
 //! over the axes in the order given (the last axis varies fastest); shard K/M runs the points
 //! with k mod M = K − 1.
 
-use crate::{Failure, bad_input, interrupt_flag, output};
+use super::{check_out_dir, execute, interrupt_flag};
+use crate::exit::{Exit, Failure, bad_input};
+use crate::output;
 use anyhow::{Context, anyhow};
 use nashflow::scenario::Scenario;
 use rayon::prelude::*;
@@ -25,6 +27,16 @@ pub struct Axis {
     pub key: String,
     /// Its values, as written.
     pub values: Vec<String>,
+}
+
+impl Axis {
+    /// The axis as a heat map labels it.
+    fn heat_axis(&self) -> crate::plots::HeatAxis<'_> {
+        crate::plots::HeatAxis {
+            key: &self.key,
+            values: &self.values,
+        }
+    }
 }
 
 /// `sweep.json`.
@@ -87,7 +99,7 @@ pub struct Args<'a> {
     /// `--force`.
     pub force: bool,
     /// `--shard K/M`.
-    pub shard: Option<&'a str>,
+    pub shard: Option<Shard>,
     /// Draw the heat map.
     pub plots: bool,
 }
@@ -110,17 +122,24 @@ fn parse_axis(text: &str) -> Result<Axis, Failure> {
     })
 }
 
-fn parse_shard(text: &str) -> Result<[usize; 2], Failure> {
-    let bad = || bad_input(anyhow!("--shard {text:?}: expected K/M with 1 ≤ K ≤ M"));
-    let (k, m) = text.split_once('/').ok_or_else(bad)?;
-    let (k, m): (usize, usize) = (
-        k.trim().parse().map_err(|_| bad())?,
-        m.trim().parse().map_err(|_| bad())?,
-    );
-    if k == 0 || k > m {
-        return Err(bad());
+/// `--shard K/M`: slice K (1-based) of M.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard(pub [usize; 2]);
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Self, String> {
+        let bad = || format!("--shard {text:?}: expected K/M with 1 ≤ K ≤ M");
+        let (k, m) = text.split_once('/').ok_or_else(bad)?;
+        let (k, m): (usize, usize) = (
+            k.trim().parse().map_err(|_| bad())?,
+            m.trim().parse().map_err(|_| bad())?,
+        );
+        if k == 0 || k > m {
+            return Err(bad());
+        }
+        Ok(Shard([k, m]))
     }
-    Ok([k, m])
 }
 
 /// The values of point `index` (row-major, last axis fastest).
@@ -163,30 +182,32 @@ fn run_point(manifest: &Manifest, index: usize, epoch: Instant) -> Option<Point>
         wall_seconds: 0.0,
         span: [started, started],
     };
-    let outcome = (|| -> anyhow::Result<Option<serde_json::Value>> {
+    let outcome = (|| -> anyhow::Result<Option<output::Summary>> {
         let scenario = Scenario::load(&manifest.scenario, &point_overrides(manifest, &values))?;
-        let ran = crate::execute(scenario, &manifest.scenario).map_err(|f| f.error)?;
+        let ran = execute(scenario, &manifest.scenario).map_err(|f| f.error)?;
         if matches!(
             ran.result.stop,
             nashflow::sim::StopReason::Interrupted { .. }
         ) {
             return Ok(None);
         }
-        let summary = output::Summary::new(&ran.scenario, &ran.eq, &ran.result);
-        Ok(Some(
-            serde_json::to_value(&summary).expect("summary serialises"),
-        ))
+        Ok(Some(output::Summary::new(
+            &ran.scenario,
+            &ran.eq,
+            &ran.result,
+        )))
     })();
     match outcome {
         Ok(None) => return None,
         Ok(Some(s)) => {
-            point.stop_kind = s["stop_kind"].as_str().unwrap_or("").to_owned();
-            point.message = s["stop_reason"].as_str().unwrap_or("").to_owned();
-            point.converged = s["converged"].as_bool().unwrap_or(false);
-            point.settling_time = s["settling_time"].as_f64();
-            point.convergence_rate = s["convergence_rate"].as_f64();
-            point.final_relative_distance = s["final"]["relative_distance"].as_f64();
-            point.steps = s["solver"]["steps"].as_u64();
+            point.stop_kind = s.stop_kind.to_string();
+            point.message = s.stop_reason;
+            point.converged = s.converged;
+            point.settling_time = s.settling_time;
+            point.convergence_rate = s.convergence_rate;
+            point.final_relative_distance =
+                Some(s.last.relative_distance).filter(|v| v.is_finite());
+            point.steps = Some(s.solver.steps as u64);
         }
         Err(e) => point.message = format!("{e:#}"),
     }
@@ -236,6 +257,44 @@ fn read_points(dir: &Path) -> anyhow::Result<Vec<Point>> {
     Ok(points)
 }
 
+/// The sweep's folder, checked (or, with `--resume`, matched against the manifest it was
+/// started with), and the points it already holds.
+fn prepare_folder(args: &Args<'_>, manifest: &Manifest) -> Result<(PathBuf, Vec<Point>), Failure> {
+    // the first point's scenario must build: a wrong key or file is bad input for the sweep
+    let first = Scenario::load(
+        args.path,
+        &point_overrides(manifest, &values_of(&manifest.grid, 0)),
+    )
+    .map_err(bad_input)?;
+    let mut name = format!("{}-sweep", first.resolved.scenario.name);
+    if let Some([k, m]) = manifest.shard {
+        name.push_str(&format!("-{k}of{m}"));
+    }
+    drop(first);
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("out").join(name));
+    let done = if args.resume {
+        let previous: Manifest = read_json(&out.join("sweep.json")).map_err(bad_input)?;
+        if previous != *manifest {
+            return Err(bad_input(anyhow!(
+                "--resume: {} was started with other arguments ({}); rerun with the same scenario, --set, --grid and --shard",
+                out.display(),
+                serde_json::to_string(&previous).unwrap_or_default()
+            )));
+        }
+        read_points(&out).map_err(bad_input)?
+    } else {
+        check_out_dir(&out, args.force)?;
+        if args.force {
+            let _ = std::fs::remove_dir_all(out.join("points"));
+        }
+        Vec::new()
+    };
+    Ok((out, done))
+}
+
 /// `nashflow sweep`.
 pub fn run(args: &Args<'_>) -> Result<(), Failure> {
     interrupt_flag(); // handle SIGINT from the start: finished points are kept
@@ -247,7 +306,7 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         .iter()
         .map(|g| parse_axis(g))
         .collect::<Result<Vec<_>, _>>()?;
-    let shard = args.shard.map(parse_shard).transpose()?;
+    let shard = args.shard.map(|s| s.0);
     let jobs = match args.jobs {
         Some(0) => return Err(bad_input(anyhow!("--jobs 0: need at least one job"))),
         Some(j) => j,
@@ -260,39 +319,8 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         grid,
         shard,
     };
-    // the first point's scenario must build: a wrong key or file is bad input for the sweep
-    let first = Scenario::load(
-        args.path,
-        &point_overrides(&manifest, &values_of(&manifest.grid, 0)),
-    )
-    .map_err(bad_input)?;
-    let mut name = format!("{}-sweep", first.resolved.scenario.name);
-    if let Some([k, m]) = shard {
-        name.push_str(&format!("-{k}of{m}"));
-    }
-    drop(first);
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| Path::new("out").join(name));
-    let fail = |error: anyhow::Error| Failure { code: 1, error };
-    let done = if args.resume {
-        let previous: Manifest = read_json(&out.join("sweep.json")).map_err(bad_input)?;
-        if previous != manifest {
-            return Err(bad_input(anyhow!(
-                "--resume: {} was started with other arguments ({}); rerun with the same scenario, --set, --grid and --shard",
-                out.display(),
-                serde_json::to_string(&previous).unwrap_or_default()
-            )));
-        }
-        read_points(&out).map_err(bad_input)?
-    } else {
-        crate::check_out_dir(&out, args.force)?;
-        if args.force {
-            let _ = std::fs::remove_dir_all(out.join("points"));
-        }
-        Vec::new()
-    };
+    let (out, done) = prepare_folder(args, &manifest)?;
+    let fail = |error: anyhow::Error| Failure::run(error);
     start_folder(&out, &manifest).map_err(fail)?;
 
     let mine: Vec<usize> = (0..manifest.points)
@@ -352,7 +380,7 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
     );
     if points.len() < mine.len() {
         return Err(Failure {
-            code: 130,
+            exit: Exit::Interrupted,
             error: anyhow!(
                 "the sweep was interrupted: {} of {} points done (kept in {}); continue with --resume",
                 points.len(),
@@ -430,8 +458,8 @@ fn heatmap<'a>(manifest: &'a Manifest, points: &[Point]) -> crate::plots::Heatma
                 .and_then(|s| s.to_str())
                 .unwrap_or("sweep")
         ),
-        x: &manifest.grid[1],
-        y: &manifest.grid[0],
+        x: manifest.grid[1].heat_axis(),
+        y: manifest.grid[0].heat_axis(),
         cells: points
             .iter()
             .map(|p| (p.final_relative_distance, p.settling_time))
@@ -508,8 +536,8 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool, plots: bool) -> Result<(
         return Err(bad_input(anyhow!("give at least one sweep folder")));
     };
     points.sort_by_key(|p| p.index);
-    crate::check_out_dir(out, force)?;
-    let fail = |error: anyhow::Error| Failure { code: 1, error };
+    check_out_dir(out, force)?;
+    let fail = |error: anyhow::Error| Failure::run(error);
     start_folder(out, &manifest).map_err(fail)?;
     for p in &points {
         write_json(&point_path(out, p.index), p).map_err(fail)?;
@@ -530,7 +558,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool, plots: bool) -> Result<(
             .map(|k| (k + 1).to_string())
             .collect();
         return Err(Failure {
-            code: 1,
+            exit: Exit::RunFailed,
             error: anyhow!(
                 "the merged table is incomplete: points {} … are missing (run or resume their shards)",
                 missing.join(", ")

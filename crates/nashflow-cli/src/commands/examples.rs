@@ -4,27 +4,27 @@
 pub const EXAMPLES: &[(&str, &str)] = &[
     (
         "formula-quartic-n3.toml",
-        include_str!("../../../scenarios/formula-quartic-n3.toml"),
+        include_str!("../../../../scenarios/formula-quartic-n3.toml"),
     ),
     (
         "paper-example1-state.toml",
-        include_str!("../../../scenarios/paper-example1-state.toml"),
+        include_str!("../../../../scenarios/paper-example1-state.toml"),
     ),
     (
         "paper-example1-output.toml",
-        include_str!("../../../scenarios/paper-example1-output.toml"),
+        include_str!("../../../../scenarios/paper-example1-output.toml"),
     ),
     (
         "paper-example2-state.toml",
-        include_str!("../../../scenarios/paper-example2-state.toml"),
+        include_str!("../../../../scenarios/paper-example2-state.toml"),
     ),
     (
         "paper-example2-output.toml",
-        include_str!("../../../scenarios/paper-example2-output.toml"),
+        include_str!("../../../../scenarios/paper-example2-output.toml"),
     ),
     (
         "ring-10-state.toml",
-        include_str!("../../../scenarios/ring-10-state.toml"),
+        include_str!("../../../../scenarios/ring-10-state.toml"),
     ),
 ];
 

@@ -1,7 +1,7 @@
 //! `nashflow tune`: gain suggestion, printed beside the scenario's own gains, with measured
 //! runs of both.
 
-use crate::{Failure, bad_input};
+use crate::exit::{Failure, bad_input};
 use nashflow::game::{NewtonOptions, solve_equilibrium};
 use nashflow::scenario::{Scenario, ScenarioFile};
 use nashflow::sim::{metrics, simulate};
@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 /// The command's arguments.
 pub struct Args<'a> {
     pub path: &'a Path,
-    pub goal: &'a str,
+    pub goal: Goal,
     pub bounds: &'a [String],
     pub budget: usize,
     pub out: Option<PathBuf>,
@@ -52,7 +52,7 @@ fn measure(spec: &ScenarioFile, path: &Path) -> Result<(Option<f64>, Option<f64>
     let eq = solve_equilibrium(sc.closed_loop.game(), &NewtonOptions::default())
         .map_err(|e| bad_input(anyhow::Error::new(e)))?;
     let r = simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).map_err(|e| Failure {
-        code: 1,
+        exit: crate::exit::Exit::RunFailed,
         error: e.into(),
     })?;
     let rel = r.relative_distance();
@@ -81,17 +81,35 @@ fn describe(c: &Candidate) -> String {
     format!("{s}\n      predicted local rate {rate}; {cert}")
 }
 
+/// `--goal`'s values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum GoalArg {
+    /// Maximise the predicted local rate.
+    Rate,
+    /// Satisfy the sufficient conditions with the least gain.
+    Certificate,
+}
+
+impl From<GoalArg> for Goal {
+    fn from(goal: GoalArg) -> Self {
+        match goal {
+            GoalArg::Rate => Goal::Rate,
+            GoalArg::Certificate => Goal::Certificate,
+        }
+    }
+}
+
+/// The goal as `--goal` names it.
+fn goal_name(goal: Goal) -> &'static str {
+    match goal {
+        Goal::Rate => "rate",
+        Goal::Certificate => "certificate",
+    }
+}
+
 /// Runs the command.
 pub fn run(args: &Args<'_>) -> Result<(), Failure> {
-    let goal = match args.goal {
-        "rate" => Goal::Rate,
-        "certificate" => Goal::Certificate,
-        other => {
-            return Err(bad_input(anyhow::anyhow!(
-                "--goal {other}: expected rate or certificate"
-            )));
-        }
-    };
+    let goal = args.goal;
     if args.budget < 2 {
         return Err(bad_input(anyhow::anyhow!(
             "--budget {}: must be at least 2",
@@ -104,7 +122,8 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
     let name = spec.scenario.name.clone();
     println!(
         "Tuning {name} for {} over {} candidates",
-        args.goal, tuned.evaluated
+        goal_name(goal),
+        tuned.evaluated
     );
     for (g, b) in GAINS.iter().zip(&bounds.0) {
         println!("  {g} in [{}, {}]", b.0, b.1);
@@ -121,7 +140,7 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
     out_spec.scenario.description = Some(format!(
         "{} — gains tuned by `nashflow tune --goal {}`",
         spec.scenario.description.clone().unwrap_or_default(),
-        args.goal
+        goal_name(goal)
     ));
     let resolved = Scenario::build(out_spec, args.path).map_err(bad_input)?;
     let out = args
@@ -130,12 +149,12 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         .unwrap_or_else(|| Path::new("out").join(format!("{name}-tuned.toml")));
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| Failure {
-            code: 1,
+            exit: crate::exit::Exit::RunFailed,
             error: e.into(),
         })?;
     }
     crate::output::write_atomic(&out, resolved.resolved_toml().as_bytes())
-        .map_err(|error| Failure { code: 1, error })?;
+        .map_err(|error| Failure::run(error))?;
     if args.simulate {
         let (s0, r0, n0) = measure(&spec, args.path)?;
         let (s1, r1, n1) = measure(&resolved.resolved, args.path)?;

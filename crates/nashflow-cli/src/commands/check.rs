@@ -1,0 +1,99 @@
+//! `nashflow check`: the assumption and gain report, as text or JSON.
+
+use crate::exit::{Failure, bad_input};
+use crate::output;
+use nashflow::check::{Report, Verdict};
+use nashflow::scenario::Scenario;
+use nashflow::sim::simulate;
+use std::path::Path;
+
+pub fn check_cmd(
+    path: &Path,
+    overrides: &[String],
+    json: bool,
+    run: bool,
+    region: f64,
+) -> Result<(), Failure> {
+    if !(region.is_finite() && region > 0.0) {
+        return Err(bad_input(anyhow::anyhow!(
+            "--region {region}: must be finite and > 0"
+        )));
+    }
+    let spec = nashflow::scenario::load(path, overrides).map_err(bad_input)?;
+    let (scenario, connectivity) = Scenario::build_unconnected(spec, path).map_err(bad_input)?;
+    let options = nashflow::check::CheckOptions::default().with_region(region);
+    let mut report = nashflow::check::check(&scenario.closed_loop, &options);
+    let mut note = None;
+    if run {
+        match (&report.equilibrium, &connectivity) {
+            (_, Some(_)) => {
+                note = Some("--run skipped: the graph is not strongly connected".to_string())
+            }
+            (None, _) => note = Some("--run skipped: no reference equilibrium".to_string()),
+            (Some(x), None) => {
+                let r = simulate(&scenario.closed_loop, &scenario.initial, x, &scenario.sim)
+                    .map_err(Failure::run)?;
+                report.measured_rate =
+                    nashflow::sim::metrics::convergence_rate(&r.times, &r.distance);
+            }
+        }
+    }
+    let name = &scenario.resolved.scenario.name;
+    let algorithm = output::algorithm_name(&scenario);
+    if json {
+        let mut v = serde_json::to_value(&report).expect("report serialises");
+        v["scenario"] = serde_json::json!(name);
+        v["algorithm"] = serde_json::json!(algorithm);
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+    } else {
+        print!("{}", render(name, algorithm, &report));
+        if let Some(n) = note {
+            println!("  {n}");
+        }
+    }
+    Ok(())
+}
+
+/// The text form of a report.
+pub fn render(name: &str, algorithm: &str, report: &Report) -> String {
+    let mut out = format!("Check of {name} ({algorithm}-based law)\n");
+    for item in &report.verdicts {
+        let tag = match item.verdict {
+            Verdict::Holds { .. } => "holds  ",
+            Verdict::Fails { .. } => "FAILS  ",
+            _ => "unknown",
+        };
+        let est = if item.estimated { " [estimated]" } else { "" };
+        let margin = item
+            .verdict
+            .margin()
+            .map_or(String::new(), |m| format!(" (margin {m:.4e})"));
+        out.push_str(&format!(
+            "  [{tag}] {}{margin}{est}\n            {}\n",
+            item.id.title(),
+            item.reason()
+        ));
+    }
+    let unbalanced: Vec<String> = report
+        .degrees
+        .iter()
+        .enumerate()
+        .filter(|(_, d)| (d[0] - d[1]).abs() > 1e-12 * d[0].abs().max(d[1].abs()).max(1.0))
+        .map(|(i, d)| format!("{} (in {}, out {})", i + 1, d[0], d[1]))
+        .collect();
+    if report.balanced {
+        out.push_str("  weight-balanced digraph\n");
+    } else {
+        out.push_str(&format!(
+            "  weight-unbalanced digraph (allowed by the paper): players {}\n",
+            unbalanced.join(", ")
+        ));
+    }
+    if let (Some(p), Some(m)) = (report.predicted_rate, report.measured_rate) {
+        out.push_str(&format!(
+            "  local rate: predicted {p:.6e}/s, measured in a run {m:.6e}/s ({:+.1} %)\n",
+            100.0 * (m - p) / p
+        ));
+    }
+    out
+}

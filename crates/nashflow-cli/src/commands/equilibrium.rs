@@ -1,0 +1,53 @@
+//! `nashflow equilibrium`: the reference Nash equilibrium of a scenario's game.
+
+use super::load;
+use crate::exit::{Failure, bad_input};
+use crate::output;
+use nashflow::game::{NewtonOptions, solve_equilibrium};
+use std::path::Path;
+
+pub fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), Failure> {
+    let scenario = load(path, overrides)?;
+    let game = scenario.closed_loop.game();
+    let eq = solve_equilibrium(game, &NewtonOptions::default()).map_err(|e| {
+        bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display())))
+    })?;
+    let m = nashflow::game::Game::dim(game);
+    let mono = nashflow::check::monotonicity(game, Some(&eq.x), &Default::default());
+    if json {
+        let v = serde_json::json!({
+            "scenario": scenario.resolved.scenario.name,
+            "equilibrium": output::rows(&eq.x, m),
+            "residual": eq.residual,
+            "iterations": eq.iterations,
+            "omega": mono.omega,
+            "theta": mono.theta,
+            "estimated": mono.estimated(),
+        });
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+    } else {
+        println!(
+            "Nash equilibrium of {} ({} game, {} players, m = {m}), ‖F(x*)‖ = {:.3e} after {} Newton iterations:",
+            scenario.resolved.scenario.name,
+            nashflow::game::Game::kind(game),
+            eq.x.len() / m,
+            eq.residual,
+            eq.iterations
+        );
+        for (i, row) in eq.x.chunks(m).enumerate() {
+            let vals: Vec<String> = row.iter().map(|v| format!("{v:.10}")).collect();
+            println!("  x_{} = [{}]", i + 1, vals.join(", "));
+        }
+        println!(
+            "ω = {:.6e} (strong monotonicity), θ = {:.6e} (Lipschitz){}",
+            mono.omega,
+            mono.theta,
+            if mono.estimated() {
+                ", estimated over a box around x*"
+            } else {
+                ", exact"
+            }
+        );
+    }
+    Ok(())
+}
