@@ -1,4 +1,4 @@
-//! The output folder of `nashflow run` (DESIGN.md §3): `summary.json`, `trajectory.csv` and
+//! The output folder of `nashflow run` (the output folder of the README): `summary.json`, `trajectory.csv` and
 //! `scenario.resolved.toml`. Every file is written to a temporary name in the folder and renamed
 //! into place, so a file is either whole or absent.
 

@@ -1,8 +1,10 @@
 //! # nashflow
 //!
 //! Distributed Nash-equilibrium seeking for noncooperative games of high-order nonlinear
-//! multi-agent systems over weight-unbalanced digraphs, after Deng & Luo (the paper in
-//! `paper/deng-luo-dnes.tex`; equations are cited by their LaTeX labels).
+//! multi-agent systems over weight-unbalanced digraphs, after Deng & Luo, *Distributed Nash
+//! equilibrium seeking for noncooperative games of high-order nonlinear multi-agent systems
+//! over weight-unbalanced digraphs* (equations are cited by the paper's LaTeX labels; the
+//! repository's `docs/notation.md` lists them with our notation).
 //!
 //! N players each pick a decision x_i ∈ R^m to minimise their own cost J_i (eq. (q)); each is a
 //! physical system of order n, x_i^(n) = f_i(x_i, …, x_i^(n−1), w_i) + u_i (eq. (sys)), and each
@@ -17,6 +19,7 @@
 //! - [`dynamics`]: the players' physical dynamics;
 //! - [`control`]: Hurwitz polynomials, the estimator (s.algc) and the law (s.al);
 //! - [`closed_loop`]: the state layout and the assembled right-hand side (csys);
+//! - [`smooth`]: costs and drifts written once, derivatives by dual numbers;
 //! - [`solve`]: our integrator trait over diffsol;
 //! - [`sim`]: the simulation loop, the recorder and the metrics;
 //! - [`scenario`]: the TOML scenario format, from text to a ready-to-run problem;
@@ -25,14 +28,41 @@
 //! Indices are 0-based inside the library and 1-based (as in the paper) in files and messages;
 //! [`graph::Player`] is the one place that converts.
 
+//!
+//! Start with the [`prelude`]; [`Error`] is the one error type `?` needs.
+
 pub mod check;
 pub mod closed_loop;
 pub mod control;
 pub mod dynamics;
+mod error;
 pub mod expr;
 pub mod game;
 pub mod graph;
 pub mod scenario;
 pub mod sim;
+pub mod smooth;
 pub mod solve;
 pub mod tune;
+
+pub use error::Error;
+
+/// What a program that builds and runs closed loops needs, in one `use`.
+pub mod prelude {
+    pub use crate::Error;
+    pub use crate::check::{CheckId, CheckOptions, Report, Verdict, check};
+    pub use crate::closed_loop::{ClosedLoop, EstimatesStart, ObserverStart};
+    pub use crate::control::{Gains, HurwitzPolynomial, Observer, StateLaw};
+    pub use crate::dynamics::{Integrator, PlayerDynamics, Vehicles};
+    pub use crate::game::{
+        FormationGame, Game, MarketCosts, MarketGame, MarketPrice, NewtonOptions, QuadraticGame,
+        View, solve_equilibrium,
+    };
+    pub use crate::graph::{Digraph, Player};
+    pub use crate::scenario::Scenario;
+    pub use crate::sim::{
+        Flow, Sample, SimConfig, SimResult, StopReason, simulate, simulate_observed,
+    };
+    pub use crate::smooth::{PlantState, Profile, Scalar, Smooth, SmoothDynamics, SmoothGame};
+    pub use crate::solve::Method;
+}

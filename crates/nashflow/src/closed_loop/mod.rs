@@ -18,11 +18,13 @@
 //! ([`ClosedLoop::precondition_into`]): block-Jacobi over each player's own states and over
 //! each player's observer, and a symmetric Gauss–Seidel sweep of the estimator block.
 
+mod initial;
 mod layout;
 mod observer_block;
 mod player_blocks;
 mod shifted_inverse;
 
+pub use initial::{EstimatesStart, InitialState, ObserverStart};
 pub use layout::{Block, StateLayout};
 
 use crate::control::{Message, Observer, StateLaw, estimator_rhs_into};
@@ -35,6 +37,7 @@ use rayon::prelude::*;
 
 /// A mismatch between the pieces of a closed loop.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum ClosedLoopError {
     /// The game and the graph disagree on N.
     #[error("the game has {game} players but the graph has {graph}")]
@@ -53,6 +56,16 @@ pub enum ClosedLoopError {
         dynamics: usize,
         /// β's degree.
         observer: usize,
+    },
+    /// An initial profile of the wrong length.
+    #[error("the initial {what} have {found} values, expected {expected} (N·m)")]
+    InitialLength {
+        /// Which part of the state.
+        what: &'static str,
+        /// Values given.
+        found: usize,
+        /// N·m.
+        expected: usize,
     },
     /// The law's polynomial does not fit the dynamics' order.
     #[error(

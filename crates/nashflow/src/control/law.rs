@@ -23,6 +23,18 @@ pub struct Gains {
     pub eps: f64,
 }
 
+impl Gains {
+    /// The gains α1, α2, α3 and ε of (s.al) (checked by [`StateLaw::new`]).
+    pub fn new(alpha1: f64, alpha2: f64, alpha3: f64, eps: f64) -> Self {
+        Gains {
+            alpha1,
+            alpha2,
+            alpha3,
+            eps,
+        }
+    }
+}
+
 /// A gain that is not a finite positive number.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("gain `{name}` = {value}: must be finite and > 0")]

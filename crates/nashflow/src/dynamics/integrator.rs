@@ -1,7 +1,7 @@
 //! The chain of integrators x_i^(n) = u_i (f_i ≡ 0), e.g. the turbine generators of the paper's
 //! Example 2 with fixed valve positions, P_i^(4) = u_i.
 
-use super::PlayerDynamics;
+use super::{DynamicsError, PlayerDynamics};
 use crate::graph::Player;
 
 /// n-th order integrators, x_i^(n) = u_i, for every player.
@@ -11,9 +11,15 @@ pub struct Integrator {
 }
 
 impl Integrator {
-    /// Integrators of order `order`; `None` when `order` is 0.
-    pub fn new(order: usize) -> Option<Self> {
-        (order >= 1).then_some(Integrator { order })
+    /// Integrators of order `order`.
+    ///
+    /// # Errors
+    /// [`DynamicsError::ZeroOrder`] when `order` is 0.
+    pub fn new(order: usize) -> Result<Self, DynamicsError> {
+        if order == 0 {
+            return Err(DynamicsError::ZeroOrder);
+        }
+        Ok(Integrator { order })
     }
 }
 

@@ -14,6 +14,15 @@ pub use vehicle::{DragLaw, VehicleParams, Vehicles};
 
 use crate::graph::Player;
 
+/// Parameters of built-in dynamics that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum DynamicsError {
+    /// Order 0: the law needs n ≥ 1.
+    #[error("the order must be ≥ 1")]
+    ZeroOrder,
+}
+
 /// The physical dynamics of every player, eq. (sys).
 pub trait PlayerDynamics: Send + Sync {
     /// The order n ≥ 1.
@@ -34,8 +43,10 @@ pub trait PlayerDynamics: Send + Sync {
         out: &mut [f64],
     );
 
-    /// A short name for reports, e.g. `"integrator"`.
-    fn kind(&self) -> &'static str;
+    /// A short name for reports, e.g. `"integrator"` (default `"custom"`).
+    fn kind(&self) -> &'static str {
+        "custom"
+    }
 
     /// The constants of Assumption 2 (`ass.non`) for every player at once: exact when the
     /// drift is globally Lipschitz, else a bound valid where every |x_i^(l)| component is at

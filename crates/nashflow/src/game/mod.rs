@@ -51,6 +51,11 @@ impl<'a> View<'a> {
         View::new(player, &x[i * dim..(i + 1) * dim], x)
     }
 
+    /// N.
+    pub fn players(&self) -> usize {
+        self.estimates.len() / self.own.len().max(1)
+    }
+
     /// The owner of the view.
     pub fn player(&self) -> Player {
         self.player
@@ -124,8 +129,10 @@ pub trait Game: Send + Sync {
     /// owner: the perturbation of x_i and of the estimates), written into `out` (m values).
     fn gradient_jvp_into(&self, view: &View<'_>, direction: &View<'_>, out: &mut [f64]);
 
-    /// A short name for reports, e.g. `"market"`.
-    fn kind(&self) -> &'static str;
+    /// A short name for reports, e.g. `"market"` (default `"custom"`).
+    fn kind(&self) -> &'static str {
+        "custom"
+    }
 
     /// True when the Jacobian of F is the same everywhere (F affine): then ω and θ computed
     /// at one point are exact. Default: false (the checker samples).

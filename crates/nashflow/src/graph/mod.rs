@@ -203,6 +203,49 @@ impl Digraph {
         })
     }
 
+    /// Builds a digraph from 1-based arrows `(j, i)`, "j → i": i receives from j with weight
+    /// 1, as in scenario files' `"j->i"`.
+    ///
+    /// # Errors
+    /// As [`Digraph::from_edges`], and a player number of 0 or above `players`.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use nashflow::graph::{Digraph, Player};
+    ///
+    /// let ring = Digraph::from_arrows(3, &[(1, 2), (2, 3), (3, 1)])?;
+    /// assert_eq!(ring.weight(Player::new(1), Player::new(0)), 1.0); // a_21
+    /// assert!(ring.check_strongly_connected().is_ok());
+    /// # Ok::<(), nashflow::graph::GraphError>(())
+    /// ```
+    pub fn from_arrows(players: usize, arrows: &[(usize, usize)]) -> Result<Self, GraphError> {
+        let weighted: Vec<(usize, usize, f64)> = arrows.iter().map(|&(j, i)| (j, i, 1.0)).collect();
+        Digraph::from_weighted_arrows(players, &weighted)
+    }
+
+    /// Builds a digraph from 1-based weighted arrows `(j, i, a_ij)`.
+    ///
+    /// # Errors
+    /// As [`Digraph::from_arrows`].
+    pub fn from_weighted_arrows(
+        players: usize,
+        arrows: &[(usize, usize, f64)],
+    ) -> Result<Self, GraphError> {
+        let player = |p: usize| Player::from_one_based(p as i64, players);
+        let edges = arrows
+            .iter()
+            .map(|&(j, i, weight)| {
+                Ok(Edge {
+                    from: player(j)?,
+                    to: player(i)?,
+                    weight,
+                })
+            })
+            .collect::<Result<Vec<_>, GraphError>>()?;
+        Digraph::from_edges(players, &edges)
+    }
+
     /// Builds a digraph from its adjacency matrix, row i = receiver: `adjacency[i][j]` = a_ij.
     /// Zeros mean "no edge"; negative or non-finite entries and a non-zero diagonal are errors.
     pub fn from_adjacency(adjacency: &[Vec<f64>]) -> Result<Self, GraphError> {

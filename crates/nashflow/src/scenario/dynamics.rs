@@ -21,7 +21,7 @@ pub(super) fn build_dynamics(
         DynamicsSpec::Integrator { order } => {
             let order = cx.count("dynamics.order", *order, 1, MAX_ORDER)?;
             let plant = dynamics::Integrator::new(order)
-                .ok_or_else(|| cx.err("dynamics.order", "must be ≥ 1"))?;
+                .map_err(|e| cx.err("dynamics.order", e.to_string()))?;
             Ok(Box::new(plant))
         }
         DynamicsSpec::Expr {

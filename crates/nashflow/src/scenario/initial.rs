@@ -4,9 +4,9 @@ use super::ScenarioError;
 use super::context::Ctx;
 use super::draw;
 use super::spec::*;
-use crate::closed_loop::DynClosedLoop;
-use crate::graph::Player;
+use crate::closed_loop::{self, DynClosedLoop, EstimatesStart};
 
+/// The initial state; records the derivatives and integral states it used in `spec`.
 pub(super) fn build_initial(
     cx: &Ctx<'_>,
     spec: &mut InitialSpec,
@@ -14,7 +14,6 @@ pub(super) fn build_initial(
 ) -> Result<Vec<f64>, ScenarioError> {
     let l = *cl.layout();
     let (n, m, order) = (l.players(), l.dim(), l.order());
-    let mut state = vec![0.0; l.len()];
     draw::rows(cx.file, "initial.x", &mut spec.x, n, m)?;
     let Rows::Table(rows) = &spec.x else {
         unreachable!("draw::rows lists the values")
@@ -39,36 +38,27 @@ pub(super) fn build_initial(
         Some(rows) => cx.rows("initial.y", rows, n, m)?,
         None => vec![0.0; n * m],
     };
-    let estimates = spec.estimates.unwrap_or(EstimateStart::Zero);
-    let observer_start = cl
-        .observer()
-        .map(|_| spec.observer.unwrap_or(ObserverStart::Measured));
-    for i in Player::all(n) {
-        let own = i.index() * m..(i.index() + 1) * m;
-        state[l.decision(i)].copy_from_slice(&x[own.clone()]);
-        for (lvl, d) in derivatives.iter().enumerate() {
-            state[l.derivative(i, lvl + 1)].copy_from_slice(&d[own.clone()]);
-        }
-        state[l.integral(i)].copy_from_slice(&y[own]);
-        if estimates == EstimateStart::True {
-            state[l.estimates(i)].copy_from_slice(&x);
-        }
-        if let (Some(obs), Some(start)) = (cl.observer(), observer_start) {
-            // ẽ^(l) = (z^(l) − x^(l))/r^l with z(0) = x(0) (measured) or 0, z^(l)(0) = 0
-            let block = l.observer(i);
-            for lvl in 0..order {
-                for c in 0..m {
-                    let x_l = state[l.derivative(i, lvl).start + c];
-                    let z_l = if lvl == 0 && start == ObserverStart::Measured {
-                        x_l
-                    } else {
-                        0.0
-                    };
-                    state[block.start + lvl * m + c] = obs.scaled_error(lvl, z_l, x_l);
-                }
-            }
-        }
+    let start = cl
+        .initial_state()
+        .estimates(match spec.estimates.unwrap_or(EstimateStart::Zero) {
+            EstimateStart::Zero => EstimatesStart::Zero,
+            EstimateStart::True => EstimatesStart::True,
+        })
+        .observer(match spec.observer.unwrap_or(ObserverStart::Measured) {
+            ObserverStart::Measured => closed_loop::ObserverStart::Measured,
+            ObserverStart::Zero => closed_loop::ObserverStart::Zero,
+        });
+    // every length was checked above, with its key
+    let lengths = |e: closed_loop::ClosedLoopError| cx.err("initial", e.to_string());
+    let mut start = start
+        .decisions(&x)
+        .map_err(lengths)?
+        .integral(&y)
+        .map_err(lengths)?;
+    for (lvl, d) in derivatives.iter().enumerate() {
+        start = start.derivative(lvl + 1, d).map_err(lengths)?;
     }
+    let state = start.build();
     spec.derivatives = Some(
         derivatives
             .iter()

@@ -1,4 +1,4 @@
-//! The TOML scenario format of DESIGN.md §3: strict parse → overrides → validate → build.
+//! The TOML scenario format (see the README): strict parse → overrides → validate → build.
 //!
 //! 1. [`parse`] reads the text (unknown keys and wrong types are errors with line and column,
 //!    from `toml`), applies `--set KEY=VALUE` overrides, and rejects NaN/inf literals naming

@@ -1,4 +1,4 @@
-//! The serde types of the scenario file (DESIGN.md §3). Unknown keys are errors everywhere.
+//! The serde types of the scenario file (the scenario format of the README). Unknown keys are errors everywhere.
 //! Optional keys are `Option`s here; `scenario::build` fills them in, so the same types
 //! serialise the resolved scenario.
 

@@ -29,6 +29,84 @@ pub struct SimConfig {
     pub divergence_bound: f64,
 }
 
+impl Default for SimConfig {
+    /// t_end = 10, 2001 samples, [`SolverConfig::default`], divergence bound 10¹⁰.
+    fn default() -> Self {
+        SimConfig {
+            t_end: 10.0,
+            samples: 2001,
+            solver: SolverConfig::default(),
+            divergence_bound: 1e10,
+        }
+    }
+}
+
+impl SimConfig {
+    /// The defaults with final time `t_end`.
+    pub fn new(t_end: f64) -> Self {
+        SimConfig {
+            t_end,
+            ..SimConfig::default()
+        }
+    }
+
+    /// With `samples` points on the output grid.
+    pub fn samples(mut self, samples: usize) -> Self {
+        self.samples = samples;
+        self
+    }
+
+    /// With the integration method `method`.
+    pub fn method(mut self, method: Method) -> Self {
+        self.solver.method = method;
+        self
+    }
+
+    /// With relative and absolute tolerances.
+    pub fn tolerances(mut self, rtol: f64, atol: f64) -> Self {
+        self.solver.rtol = rtol;
+        self.solver.atol = vec![atol];
+        self
+    }
+}
+
+/// What an observer of a run sees at each recorded sample.
+#[derive(Clone, Copy, Debug)]
+pub struct Sample<'a> {
+    /// The sample's time.
+    pub t: f64,
+    /// The run's final time.
+    pub t_end: f64,
+    /// The full closed-loop state at `t`.
+    pub state: &'a [f64],
+    /// ‖x(t) − x*‖.
+    pub distance: f64,
+    /// Integrator steps so far.
+    pub steps: usize,
+}
+
+/// An observer's answer: go on, or stop the run here ([`StopReason::Stopped`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Flow {
+    /// Go on.
+    Continue,
+    /// Stop, keeping what was recorded.
+    Stop,
+}
+
+/// Watches a run sample by sample (progress, logging, early stop); it reads the sample and
+/// cannot change the run otherwise. Closures `FnMut(&Sample) -> Flow` are observers.
+pub trait Observe: Send {
+    /// Called at every recorded sample after the first.
+    fn observe(&mut self, sample: &Sample<'_>) -> Flow;
+}
+
+impl<F: FnMut(&Sample<'_>) -> Flow + Send> Observe for F {
+    fn observe(&mut self, sample: &Sample<'_>) -> Flow {
+        self(sample)
+    }
+}
+
 /// Why a run stopped.
 #[derive(Clone, Debug, PartialEq)]
 #[non_exhaustive]
@@ -55,6 +133,11 @@ pub enum StopReason {
         t: f64,
         /// The last step size.
         h: f64,
+    },
+    /// An observer asked the run to stop ([`Flow::Stop`]).
+    Stopped {
+        /// Time reached.
+        t: f64,
     },
     /// The run was interrupted (Ctrl-C, SIGTERM) at the next step after the request.
     Interrupted {
@@ -97,6 +180,7 @@ impl std::fmt::Display for StopReason {
                 write!(f, "step size collapsed to h = {h:e} at t = {t}")
             }
             StopReason::Interrupted { t } => write!(f, "interrupted at t = {t}"),
+            StopReason::Stopped { t } => write!(f, "stopped by its observer at t = {t}"),
         }
     }
 }
@@ -116,6 +200,8 @@ pub enum StopKind {
     StepSizeTooSmall,
     /// Interrupted.
     Interrupted,
+    /// Stopped by an observer.
+    Stopped,
     /// The state became NaN or infinite.
     NonFinite,
 }
@@ -130,6 +216,7 @@ impl StopKind {
             StopKind::Diverged => "diverged",
             StopKind::StepSizeTooSmall => "step_size_too_small",
             StopKind::Interrupted => "interrupted",
+            StopKind::Stopped => "stopped",
             StopKind::NonFinite => "non_finite",
         }
     }
@@ -150,6 +237,7 @@ impl StopReason {
             StopReason::Diverged { .. } => StopKind::Diverged,
             StopReason::StepSizeTooSmall { .. } => StopKind::StepSizeTooSmall,
             StopReason::Interrupted { .. } => StopKind::Interrupted,
+            StopReason::Stopped { .. } => StopKind::Stopped,
             StopReason::NonFinite { .. } => StopKind::NonFinite,
         }
     }
@@ -157,7 +245,9 @@ impl StopReason {
     /// A likely cause and what to try, for failures.
     pub fn hint(&self, method: Method) -> Option<String> {
         match self {
-            StopReason::Finished | StopReason::Interrupted { .. } => None,
+            StopReason::Finished | StopReason::Interrupted { .. } | StopReason::Stopped { .. } => {
+                None
+            }
             StopReason::Diverged { .. } | StopReason::NonFinite { .. } => Some(
                 "the closed loop is unstable with these gains or this start: run `nashflow check` \
                  (do the sufficient conditions hold? is the spectral abscissa negative?) or `nashflow tune`"
@@ -222,8 +312,12 @@ impl SimResult {
 }
 
 /// Integrates `closed_loop` from `initial` (a full state, see [`StateLayout`]) and measures
-/// it against the reference equilibrium `x_star`. Never fails: a run that stops early returns
-/// what it recorded with the reason in [`SimResult::stop`].
+/// it against the reference equilibrium `x_star`. A run that stops early (diverged, step
+/// size collapsed, …) is not an error: it returns what it recorded with the reason in
+/// [`SimResult::stop`].
+///
+/// # Errors
+/// [`SolveError::Setup`] when the integrator cannot be set up.
 pub fn simulate<G: Game, D: PlayerDynamics>(
     closed_loop: &ClosedLoop<G, D>,
     initial: &[f64],
@@ -237,6 +331,55 @@ pub fn simulate<G: Game, D: PlayerDynamics>(
         config,
         &AtomicBool::new(false),
     )
+}
+
+/// [`simulate`], showing every recorded sample to `observer`, which may stop the run early
+/// ([`StopReason::Stopped`]).
+///
+/// # Errors
+/// As [`simulate`].
+///
+/// # Examples
+///
+/// ```
+/// use nashflow::prelude::*;
+///
+/// let graph = Digraph::from_arrows(2, &[(1, 2), (2, 1)])?;
+/// let game = MarketGame::new(
+///     MarketCosts { a: vec![0.0; 2], b: vec![1.0, 2.0], c: vec![1.0, 1.0] },
+///     MarketPrice { p0: 10.0, p1: 0.1 },
+///     1,
+/// )?;
+/// let law = StateLaw::new(Gains::new(2.0, 1.0, 5.0, 2.0), HurwitzPolynomial::binomial(1, 1.0))?;
+/// let cl = ClosedLoop::new(graph, game, Integrator::new(2)?, law)?;
+/// let eq = solve_equilibrium(cl.game(), &NewtonOptions::default())?;
+/// let y0 = cl.initial_state().decisions(&[0.0, 0.0])?.build();
+/// // stop as soon as the distance to the NE is below 1 % of where it started
+/// let d0 = eq.x.iter().map(|v| v * v).sum::<f64>().sqrt();
+/// let mut seen = 0;
+/// let run = simulate_observed(&cl, &y0, &eq.x, &SimConfig::new(100.0), &mut |s: &Sample<'_>| {
+///     seen += 1;
+///     if s.distance < 0.01 * d0 { Flow::Stop } else { Flow::Continue }
+/// })?;
+/// assert!(matches!(run.stop, StopReason::Stopped { .. }));
+/// assert_eq!(run.times.len(), seen + 1);
+/// assert!(*run.distance.last().unwrap() < 0.01 * d0);
+/// # Ok::<(), nashflow::Error>(())
+/// ```
+pub fn simulate_observed<G: Game, D: PlayerDynamics>(
+    closed_loop: &ClosedLoop<G, D>,
+    initial: &[f64],
+    x_star: &[f64],
+    config: &SimConfig,
+    observer: &mut dyn Observe,
+) -> Result<SimResult, SolveError> {
+    let stop = AtomicBool::new(false);
+    simulate_with(closed_loop, initial, x_star, config, &stop, observer)
+}
+
+/// Observes nothing.
+fn unobserved(_: &Sample<'_>) -> Flow {
+    Flow::Continue
 }
 
 /// [`simulate`], stopping at the next step once `stop` is set (e.g. by a signal handler), with
@@ -253,7 +396,19 @@ pub fn simulate_until<G: Game, D: PlayerDynamics>(
     config: &SimConfig,
     stop: &AtomicBool,
 ) -> Result<SimResult, SolveError> {
-    let run = || simulate_here(closed_loop, initial, x_star, config, stop);
+    simulate_with(closed_loop, initial, x_star, config, stop, &mut unobserved)
+}
+
+/// [`simulate_until`] with an observer.
+fn simulate_with<G: Game, D: PlayerDynamics>(
+    closed_loop: &ClosedLoop<G, D>,
+    initial: &[f64],
+    x_star: &[f64],
+    config: &SimConfig,
+    stop: &AtomicBool,
+    observer: &mut dyn Observe,
+) -> Result<SimResult, SolveError> {
+    let mut run = || simulate_here(closed_loop, initial, x_star, config, stop, observer);
     if initial.len() >= crate::solve::stage::PARALLEL_LEN {
         rayon::scope(|_| run())
     } else {
@@ -268,6 +423,7 @@ fn simulate_here<G: Game, D: PlayerDynamics>(
     x_star: &[f64],
     config: &SimConfig,
     stop: &AtomicBool,
+    observer: &mut dyn Observe,
 ) -> Result<SimResult, SolveError> {
     let layout = *closed_loop.layout();
     let recorder = Recorder::new(layout, x_star, config.samples);
@@ -330,6 +486,16 @@ fn simulate_here<G: Game, D: PlayerDynamics>(
                     }
                     recorder.record(tk, &last);
                     next += 1;
+                    let sample = Sample {
+                        t: tk,
+                        t_end: config.t_end,
+                        state: &last,
+                        distance: recorder.distance[recorder.distance.len() - 1],
+                        steps: integ.stats().steps,
+                    };
+                    if observer.observe(&sample) == Flow::Stop {
+                        return (StopReason::Stopped { t: tk }, integ.stats(), last);
+                    }
                 }
             }
             (StopReason::Finished, integ.stats(), last)

@@ -163,6 +163,18 @@ pub struct SolverConfig {
     pub max_steps: usize,
 }
 
+impl Default for SolverConfig {
+    /// dopri5, rtol 1e-8, atol 1e-10 (the scenario file's defaults), at most 10⁷ steps.
+    fn default() -> Self {
+        SolverConfig {
+            method: Method::Dopri5,
+            rtol: 1e-8,
+            atol: vec![1e-10],
+            max_steps: 10_000_000,
+        }
+    }
+}
+
 /// Counters of one integration.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct SolverStats {
