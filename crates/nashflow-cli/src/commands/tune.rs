@@ -153,8 +153,7 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
             error: e.into(),
         })?;
     }
-    crate::output::write_atomic(&out, resolved.resolved_toml().as_bytes())
-        .map_err(Failure::run)?;
+    crate::output::write_atomic(&out, resolved.resolved_toml().as_bytes()).map_err(Failure::run)?;
     if args.simulate {
         let (s0, r0, n0) = measure(&spec, args.path)?;
         let (s1, r1, n1) = measure(&resolved.resolved, args.path)?;
