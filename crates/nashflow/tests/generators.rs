@@ -3,6 +3,7 @@
 
 use nashflow::graph::Player;
 use nashflow::scenario::{Scenario, parse};
+use nashflow::solve::{OdeSystem, Preconditioner};
 use std::path::{Path, PathBuf};
 
 fn ring_text() -> String {
@@ -206,7 +207,7 @@ fn preconditioner_is_symmetric_gauss_seidel_of_the_estimator_block() {
     let len = l.len();
     let v: Vec<f64> = (0..len).map(|k| (k as f64 * 0.61).sin()).collect();
     let mut got = v.clone();
-    cl.precondition_into(c, &mut got);
+    cl.preconditioner().apply(cl, c, &mut got);
     let a = cl.graph().adjacency();
     for k in 0..l.estimates_offset() {
         assert_eq!(
@@ -270,7 +271,7 @@ fn assert_block_solved(sc: &Scenario, c: f64, v: &[f64], got: &[f64], block: &[u
     }
 }
 
-/// After `prepare_preconditioner` the preconditioner solves each player's own block (plant
+/// After `prepare` the closed loop's preconditioner solves each player's own block (plant
 /// and integral) exactly, and with the output-based law each player's observer block, for
 /// the c its inverses were formed for (kept while c stays within a factor 1.5): paper
 /// Example 2 (n = 4) with both laws and the ring (n = 2).
@@ -289,19 +290,20 @@ fn preconditioner_solves_the_player_and_observer_blocks_exactly() {
         let len = l.len();
         let c = 0.013;
         let v: Vec<f64> = (0..len).map(|k| (k as f64 * 0.37).cos()).collect();
+        let mut pre = cl.preconditioner();
         let mut unprepared = v.clone();
-        cl.precondition_into(c, &mut unprepared);
+        pre.apply(cl, c, &mut unprepared);
         assert_eq!(
             unprepared[..l.estimates_offset()],
             v[..l.estimates_offset()],
             "{file}: the player blocks act before any preparation"
         );
-        cl.prepare_preconditioner(0.0, &sc.initial, true);
+        pre.prepare(cl, 0.0, &sc.initial, true);
         // at c the blocks are solved for c; within a factor 1.5 (1.2·c) the inverses formed
         // for c are kept; beyond it (2·c) they are formed again for the new c
         for (asked, solved_for) in [(c, c), (1.2 * c, c), (2.0 * c, 2.0 * c)] {
             let mut got = v.clone();
-            cl.precondition_into(asked, &mut got);
+            pre.apply(cl, asked, &mut got);
             for i in Player::all(l.players()) {
                 let what = format!("{file}, c = {asked}, {i:?}");
                 let own: Vec<usize> = l.plant(i).chain(l.integral(i)).collect();

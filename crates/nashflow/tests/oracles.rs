@@ -120,6 +120,10 @@ impl FrozenEstimator<'_> {
 }
 
 impl OdeSystem for FrozenEstimator<'_> {
+    type Preconditioner = nashflow::solve::Unpreconditioned;
+    fn preconditioner(&self) -> Self::Preconditioner {
+        nashflow::solve::Unpreconditioned
+    }
     fn len(&self) -> usize {
         let n = self.graph.players();
         n * n * self.m

@@ -7,7 +7,7 @@ use nashflow::game::{NewtonOptions, solve_equilibrium};
 use nashflow::graph::Player;
 use nashflow::scenario::Scenario;
 use nashflow::sim::simulate;
-use nashflow::solve::{Method, OdeSystem, SolverConfig, with_integrator};
+use nashflow::solve::{Method, OdeSystem, SolverConfig, Unpreconditioned, with_integrator};
 use std::path::PathBuf;
 
 fn shipped(name: &str, overrides: &[&str]) -> Scenario {
@@ -56,6 +56,10 @@ struct PrintedObserver {
 }
 
 impl OdeSystem for PrintedObserver {
+    type Preconditioner = Unpreconditioned;
+    fn preconditioner(&self) -> Unpreconditioned {
+        Unpreconditioned
+    }
     fn len(&self) -> usize {
         N_OBS
     }
@@ -80,6 +84,10 @@ impl OdeSystem for PrintedObserver {
 struct ScaledObserver<'a>(&'a Observer);
 
 impl OdeSystem for ScaledObserver<'_> {
+    type Preconditioner = Unpreconditioned;
+    fn preconditioner(&self) -> Unpreconditioned {
+        Unpreconditioned
+    }
     fn len(&self) -> usize {
         N_OBS
     }

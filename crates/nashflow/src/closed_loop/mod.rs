@@ -14,25 +14,26 @@
 //! and N drift evaluations. The Jacobian-vector product runs the same code with the
 //! directional derivatives of the game and the drift (the law and the estimator are linear).
 //!
-//! For the Krylov solvers the closed loop also offers a preconditioner for I − c·J
-//! ([`ClosedLoop::precondition_into`]): block-Jacobi over each player's own states and over
-//! each player's observer, and a symmetric Gauss–Seidel sweep of the estimator block.
+//! The closed loop is a pure right-hand side. For the Krylov solvers it builds a
+//! preconditioner of I − c·J ([`BlockPreconditioner`], owned and refreshed by the
+//! integrator): block-Jacobi over each player's own states and over each player's observer,
+//! and a symmetric Gauss–Seidel sweep of the estimator block.
 
 mod initial;
 mod layout;
 mod observer_block;
 mod player_blocks;
+mod preconditioner;
 mod shifted_inverse;
 
 pub use initial::{EstimatesStart, InitialState, ObserverStart};
 pub use layout::{Block, StateLayout};
+pub use preconditioner::BlockPreconditioner;
 
 use crate::control::{Message, Observer, StateLaw, estimator_rhs_into};
 use crate::dynamics::PlayerDynamics;
 use crate::game::{Game, View};
 use crate::graph::{Digraph, Player};
-use observer_block::ObserverBlock;
-use player_blocks::PlayerBlocks;
 use rayon::prelude::*;
 
 /// A mismatch between the pieces of a closed loop.
@@ -92,10 +93,6 @@ pub struct ClosedLoop<G, D> {
     dynamics: D,
     law: StateLaw,
     observer: Option<Observer>,
-    /// The observer block of the preconditioner (with `observer`).
-    observer_block: Option<ObserverBlock>,
-    /// The player blocks of the preconditioner.
-    player_blocks: PlayerBlocks,
     /// d_in^i = Σ_k a_ik per player.
     in_degree: Vec<f64>,
     parallel_from: usize,
@@ -131,8 +128,6 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             dynamics,
             law,
             observer: None,
-            observer_block: None,
-            player_blocks: PlayerBlocks::default(),
             in_degree,
             parallel_from: PARALLEL_ESTIMATES,
         })
@@ -147,7 +142,6 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             });
         }
         self.layout = self.layout.with_observer();
-        self.observer_block = Some(ObserverBlock::new(&observer, &self.law));
         self.observer = Some(observer);
         Ok(self)
     }
@@ -217,178 +211,6 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             s[l.estimates(i)].copy_from_slice(x_star);
         }
         s
-    }
-
-    /// The Jacobian's diagonal where it is cheap and exact, 0 elsewhere: the estimator block
-    /// (s.algc) has ∂(dx̂_j^i/dt)/∂x̂_j^i = −α3 (Σ_k a_ik + a_ij), constant. This block
-    /// carries the stiff consensus modes, so it is what the Krylov solver's preconditioner
-    /// needs.
-    pub fn jacobian_diagonal_into(&self, out: &mut [f64]) {
-        let l = &self.layout;
-        let m = l.dim();
-        out.fill(0.0);
-        let alpha3 = self.law.gains().alpha3;
-        for i in Player::all(l.players()) {
-            let est = &mut out[l.estimates(i)];
-            let degree = self.in_degree[i.index()];
-            est.iter_mut().for_each(|d| *d = -alpha3 * degree);
-            for (k, w) in self.graph.in_neighbours(i) {
-                est[k.index() * m..(k.index() + 1) * m]
-                    .iter_mut()
-                    .for_each(|d| *d -= alpha3 * w);
-            }
-        }
-    }
-
-    /// Reads each player's block J_i of the Jacobian at (t, state) for
-    /// [`ClosedLoop::precondition_into`] when `refresh` is set or none has been read yet: (n+1)·m
-    /// per-player JVPs of unit directions, without the estimator (about (n+1)·m right-hand
-    /// sides in all).
-    pub fn prepare_preconditioner(&self, t: f64, state: &[f64], refresh: bool) {
-        if !refresh && self.player_blocks.is_set() {
-            return;
-        }
-        let l = &self.layout;
-        let (n, m) = (l.order(), l.dim());
-        let mut direction = vec![0.0; l.len()];
-        let (mut plant, mut ydot) = (vec![0.0; n * m], vec![0.0; m]);
-        let mut observer = vec![0.0; if self.observer.is_some() { n * m } else { 0 }];
-        self.player_blocks
-            .refresh(l.players(), (n + 1) * m, |i, q, column| {
-                let i = Player::new(i);
-                let entry = if q < n * m {
-                    l.plant(i).start + q
-                } else {
-                    l.integral(i).start + q - n * m
-                };
-                direction[entry] = 1.0;
-                self.eval_player(
-                    t,
-                    state,
-                    Some(&direction),
-                    i,
-                    &mut plant,
-                    &mut ydot,
-                    &mut observer,
-                );
-                direction[entry] = 0.0;
-                column[..n * m].copy_from_slice(&plant);
-                column[n * m..].copy_from_slice(&ydot);
-            });
-    }
-
-    /// Replaces v by an approximate solution of (I − c·J)·u = v, the Krylov solvers'
-    /// preconditioner: a symmetric Gauss–Seidel sweep (forward, then backward, in holder
-    /// order) of the estimator block (s.algc), whose part of I − c·J is, for each estimated
-    /// player j, (1 + c·α3·(Σ_k a_ik + a_ij))·u_i − c·α3·Σ_k a_ik·u_k, i.e. u ↦
-    /// (D − U)⁻¹·D·(D − L)⁻¹ with D, L, U its diagonal, lower and upper parts over holders.
-    /// Each player's own states (plant and integral) are solved exactly for their block,
-    /// (I − c·J_i)⁻¹ with J_i from the last [`ClosedLoop::prepare_preconditioner`] (left as
-    /// they are before the first; module `closed_loop::player_blocks`). With the output-based
-    /// law the observer entries are solved exactly for their own block, (I − c·J_o)⁻¹ per
-    /// player and component (module `closed_loop::observer_block`). Both block inverses are
-    /// exact for the c they were formed for and kept while c stays within a factor 1.5 of it
-    /// (module `closed_loop::shifted_inverse`). The couplings between blocks are left to the
-    /// Krylov iteration. Costs about two estimator evaluations.
-    pub fn precondition_into(&self, c: f64, v: &mut [f64]) {
-        let l = &self.layout;
-        let (plants, rest) = v.split_at_mut(l.integral_offset());
-        let integrals = &mut rest[..l.estimates_offset() - l.integral_offset()];
-        self.player_blocks
-            .solve_in_place(c, l.order() * l.dim(), plants, integrals);
-        if let Some(block) = &self.observer_block {
-            let start = self.layout.observer_offset();
-            block.solve_in_place(c, self.layout.dim(), &mut v[start..]);
-        }
-        let players = self.layout.players();
-        // forward: w_i = (v_i + c·α3·Σ_{k<i} a_ik·w_k) / D_i
-        for i in Player::all(players) {
-            self.sweep_holder(c, v, i, |k| k < i, true);
-        }
-        // backward: u_i = w_i + c·α3·Σ_{k>i} a_ik·u_k / D_i
-        for i in (0..players).rev().map(Player::new) {
-            self.sweep_holder(c, v, i, |k| k > i, false);
-        }
-    }
-
-    /// One holder's update of [`ClosedLoop::precondition_into`], in place and allocation
-    /// free: v_i ← (v_i·[forward] + c·α3·Σ_{k: take(k)} a_ik·v_k) / D_i + v_i·[!forward], with
-    /// D_i = 1 + c·α3·(Σ_k a_ik + a_ij) per estimated player j. The taken neighbours are read
-    /// four per pass over v_i, as in [`estimator_rhs_into`].
-    #[allow(clippy::needless_range_loop)] // e indexes own and every neighbour's block alike
-    fn sweep_holder(
-        &self,
-        c: f64,
-        v: &mut [f64],
-        i: Player,
-        take: impl Fn(Player) -> bool,
-        forward: bool,
-    ) {
-        let l = &self.layout;
-        let m = l.dim();
-        let nm = l.players() * m;
-        let ca = c * self.law.gains().alpha3;
-        let start = l.estimates_offset();
-        let (lo, hi) = v.split_at_mut(start + i.index() * nm);
-        let (own, above) = hi.split_at_mut(nm);
-        let neighbour = |k: Player| -> &[f64] {
-            if k < i {
-                &lo[start + k.index() * nm..start + (k.index() + 1) * nm]
-            } else {
-                let off = (k.index() - i.index() - 1) * nm;
-                &above[off..off + nm]
-            }
-        };
-        let degree = self.in_degree[i.index()];
-        let base = 1.0 / (1.0 + ca * degree);
-        // own ← own·scale + Σ g_k·v_k, g_k = c·α3·a_ik / (1 + c·α3·degree)
-        let mut taken = self
-            .graph
-            .in_neighbours(i)
-            .filter(|(k, _)| take(*k))
-            .map(|(k, w)| (neighbour(k), ca * w * base));
-        let mut scale = if forward { base } else { 1.0 };
-        loop {
-            let mut batch: [(&[f64], f64); SWEEP_BATCH] = [(&[], 0.0); SWEEP_BATCH];
-            let mut count = 0;
-            for (slot, item) in batch.iter_mut().zip(&mut taken) {
-                *slot = item;
-                count += 1;
-            }
-            match count {
-                0 => {
-                    if scale != 1.0 {
-                        own.iter_mut().for_each(|o| *o *= scale);
-                    }
-                }
-                1 => sweep_pass::<1>(own, scale, &batch),
-                2 => sweep_pass::<2>(own, scale, &batch),
-                3 => sweep_pass::<3>(own, scale, &batch),
-                _ => sweep_pass::<SWEEP_BATCH>(own, scale, &batch),
-            }
-            scale = 1.0;
-            if count < SWEEP_BATCH {
-                break;
-            }
-        }
-        // the entries of in-neighbours j have the larger diagonal 1 + c·α3·(degree + a_ij):
-        // rescale what was divided by the base diagonal above (backward: only what was added)
-        for (j, a_ij) in self.graph.in_neighbours(i) {
-            let ratio = (1.0 + ca * degree) / (1.0 + ca * (degree + a_ij));
-            for e in j.index() * m..(j.index() + 1) * m {
-                if forward {
-                    own[e] *= ratio;
-                } else {
-                    let added: f64 = self
-                        .graph
-                        .in_neighbours(i)
-                        .filter(|(k, _)| take(*k))
-                        .map(|(k, w)| ca * w * base * neighbour(k)[e])
-                        .sum();
-                    own[e] += added * (ratio - 1.0);
-                }
-            }
-        }
     }
 
     /// One evaluation: the right-hand side (`direction = None`) or its JVP. The law and the
@@ -561,24 +383,6 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
 /// about 32 k entries, i.e. N ≳ 180 for m = 1, where an evaluation takes some 100 µs.
 pub const PARALLEL_ESTIMATES: usize = 1 << 15;
 
-/// Neighbours per pass of the preconditioner's sweep.
-const SWEEP_BATCH: usize = 4;
-
-/// own ← own·scale + Σ_{j<K} g_j·v_j over the first K of `batch` ((v_j, g_j) pairs), one pass.
-#[inline(always)]
-fn sweep_pass<const K: usize>(own: &mut [f64], scale: f64, batch: &[(&[f64], f64)]) {
-    let n = own.len();
-    let v: [&[f64]; K] = std::array::from_fn(|j| &batch[j].0[..n]);
-    let g: [f64; K] = std::array::from_fn(|j| batch[j].1);
-    for (e, o) in own.iter_mut().enumerate() {
-        let mut s = *o * scale;
-        for j in 0..K {
-            s += g[j] * v[j][e];
-        }
-        *o = s;
-    }
-}
-
 /// The output slices of a block of consecutive players.
 struct Outputs<'a> {
     plant: &'a mut [f64],
@@ -588,6 +392,8 @@ struct Outputs<'a> {
 }
 
 impl<G: Game, D: PlayerDynamics> crate::solve::OdeSystem for ClosedLoop<G, D> {
+    type Preconditioner = BlockPreconditioner;
+
     fn len(&self) -> usize {
         self.layout.len()
     }
@@ -600,19 +406,7 @@ impl<G: Game, D: PlayerDynamics> crate::solve::OdeSystem for ClosedLoop<G, D> {
         ClosedLoop::jvp_into(self, t, y, v, out);
     }
 
-    fn jacobian_diagonal_into(&self, _t: f64, _y: &[f64], out: &mut [f64]) {
-        ClosedLoop::jacobian_diagonal_into(self, out);
-    }
-
-    fn has_preconditioner(&self) -> bool {
-        true
-    }
-
-    fn prepare_preconditioner(&self, t: f64, y: &[f64], refresh: bool) {
-        ClosedLoop::prepare_preconditioner(self, t, y, refresh);
-    }
-
-    fn precondition(&self, c: f64, v: &mut [f64]) {
-        self.precondition_into(c, v);
+    fn preconditioner(&self) -> BlockPreconditioner {
+        BlockPreconditioner::new(self)
     }
 }

@@ -20,16 +20,17 @@
 use super::shifted_inverse::{serves, shifted_inverse_into};
 use crate::control::{Observer, StateLaw};
 use nalgebra::DMatrix;
-use std::sync::Mutex;
 
 /// J_o and the inverse of I − c·J_o for the last c used.
+#[derive(Clone, Debug)]
 pub(super) struct ObserverBlock {
     jacobian: DMatrix<f64>,
-    cache: Mutex<Inverse>,
+    cache: Inverse,
 }
 
 /// (I − c·J_o)⁻¹ for one c (row-major), a work vector of n values and the inversion's
 /// scratch (2·n² values).
+#[derive(Clone, Debug)]
 struct Inverse {
     c: f64,
     inverse: Vec<f64>,
@@ -66,27 +67,26 @@ impl ObserverBlock {
         let n = jacobian.nrows();
         ObserverBlock {
             jacobian,
-            cache: Mutex::new(Inverse {
+            cache: Inverse {
                 c: f64::NAN,
                 inverse: vec![0.0; n * n],
                 work: vec![0.0; n],
                 scratch: vec![0.0; 2 * n * n],
-            }),
+            },
         }
     }
 
     /// Replaces the observer entries `v` (players × n × m, the layout's order) by the
     /// solution of (I − c₀·J_o)·u = v, c₀ the c the inverse was last formed for (within a
     /// factor 1.5 of c); leaves them as they are where I − c₀·J_o is singular.
-    pub(super) fn solve_in_place(&self, c: f64, m: usize, v: &mut [f64]) {
+    pub(super) fn solve_in_place(&mut self, c: f64, m: usize, v: &mut [f64]) {
         let n = self.jacobian.nrows();
-        let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
         let Inverse {
             c: at,
             inverse,
             work,
             scratch,
-        } = &mut *cache;
+        } = &mut self.cache;
         if !serves(*at, c) {
             // row-major, for the products below
             shifted_inverse_into(self.jacobian.as_slice(), c, scratch, inverse);
@@ -102,19 +102,5 @@ impl ObserverBlock {
                 }
             }
         }
-    }
-}
-
-impl Clone for ObserverBlock {
-    fn clone(&self) -> Self {
-        Self::from_jacobian(self.jacobian.clone())
-    }
-}
-
-impl std::fmt::Debug for ObserverBlock {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("ObserverBlock")
-            .field("jacobian", &self.jacobian)
-            .finish_non_exhaustive()
     }
 }

@@ -17,16 +17,10 @@
 
 use super::shifted_inverse::{serves, shifted_inverse_into};
 use nalgebra::DMatrix;
-use std::sync::Mutex;
 
 /// J_i of every player at the last refresh and (I − c·J_i)⁻¹ for the last c.
-#[derive(Default)]
+#[derive(Clone, Debug, Default)]
 pub(super) struct PlayerBlocks {
-    state: Mutex<Blocks>,
-}
-
-#[derive(Default)]
-struct Blocks {
     /// (n+1)·m.
     size: usize,
     /// J_i, one column-major size×size matrix per player; empty until the first refresh.
@@ -44,19 +38,19 @@ struct Blocks {
 impl PlayerBlocks {
     /// Sets every J_i from `column(i, q, out)`, which writes column q of J_i into `out`.
     pub(super) fn refresh(
-        &self,
+        &mut self,
         players: usize,
         size: usize,
         mut column: impl FnMut(usize, usize, &mut [f64]),
     ) {
-        let mut b = self.lock();
+        let b = self;
         // sized at the first refresh; later ones write into the same buffers
         b.jacobians
             .resize_with(players, || DMatrix::zeros(size, size));
         b.work.resize(size, 0.0);
-        let Blocks {
+        let PlayerBlocks {
             jacobians, work, ..
-        } = &mut *b;
+        } = b;
         for (i, j) in jacobians.iter_mut().enumerate() {
             for q in 0..size {
                 column(i, q, work);
@@ -71,7 +65,7 @@ impl PlayerBlocks {
 
     /// Whether J_i are set.
     pub(super) fn is_set(&self) -> bool {
-        !self.lock().jacobians.is_empty()
+        !self.jacobians.is_empty()
     }
 
     /// Replaces every player's states, its plant entries in `plants` (players × `split`
@@ -80,14 +74,13 @@ impl PlayerBlocks {
     /// factor 1.5 of c); leaves them as they are before the first refresh, and a player's
     /// entries as they are where its I − c₀·J_i is singular.
     pub(super) fn solve_in_place(
-        &self,
+        &mut self,
         c: f64,
         split: usize,
         plants: &mut [f64],
         integrals: &mut [f64],
     ) {
-        let mut guard = self.lock();
-        let b = &mut *guard;
+        let b = self;
         if b.jacobians.is_empty() {
             return;
         }
@@ -117,24 +110,5 @@ impl PlayerBlocks {
                 *o = row.iter().zip(&b.work).map(|(a, w)| a * w).sum();
             }
         }
-    }
-
-    fn lock(&self) -> std::sync::MutexGuard<'_, Blocks> {
-        self.state.lock().unwrap_or_else(|e| e.into_inner())
-    }
-}
-
-impl Clone for PlayerBlocks {
-    /// A copy without the blocks (they are refreshed on the next preparation).
-    fn clone(&self) -> Self {
-        PlayerBlocks::default()
-    }
-}
-
-impl std::fmt::Debug for PlayerBlocks {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("PlayerBlocks")
-            .field("set", &self.is_set())
-            .finish_non_exhaustive()
     }
 }

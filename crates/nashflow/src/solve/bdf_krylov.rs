@@ -84,7 +84,7 @@ pub struct BdfKrylov<'s, S: OdeSystem + ?Sized> {
     predicted: Vec<f64>,
     psi: Vec<f64>,
     z: Vec<f64>,
-    work: Work,
+    work: Work<S::Preconditioner>,
 }
 
 impl<'s, S: OdeSystem + ?Sized> BdfKrylov<'s, S> {
@@ -116,7 +116,7 @@ impl<'s, S: OdeSystem + ?Sized> BdfKrylov<'s, S> {
             predicted: vec![0.0; n],
             psi: vec![0.0; n],
             z: vec![0.0; n],
-            work: Work::new(n),
+            work: Work::new(n, system.preconditioner()),
         };
         let stats = SolverStats {
             rhs_evaluations: 1,

@@ -37,7 +37,7 @@ pub struct TrBdf2Krylov<'s, S: OdeSystem + ?Sized> {
     f2: Vec<f64>,
     z3: Vec<f64>,
     psi: Vec<f64>,
-    work: Work,
+    work: Work<S::Preconditioner>,
 }
 
 impl<'s, S: OdeSystem + ?Sized> TrBdf2Krylov<'s, S> {
@@ -59,7 +59,7 @@ impl<'s, S: OdeSystem + ?Sized> TrBdf2Krylov<'s, S> {
             f2: v(),
             z3: v(),
             psi: v(),
-            work: Work::new(n),
+            work: Work::new(n, system.preconditioner()),
         };
         let d0 = wrms(&me.y, &me.y, me.rtol, &me.atol);
         let d1 = wrms(&me.f, &me.y, me.rtol, &me.atol);

@@ -5,8 +5,8 @@
 //! - `dopri5` (ours, module `dopri5`): explicit Dormand–Prince 5(4) with fused stage arithmetic;
 //!   no Jacobian, nine state vectors: the default for non-stiff problems at every size;
 //! - `bdf_krylov` (ours, module `bdf_krylov`): variable-order (1–5) NDF/BDF with matrix-free
-//!   Newton–GMRES on the exact Jacobian-vector product, preconditioned by the system
-//!   ([`OdeSystem::precondition`]; for the closed loop, player and observer blocks solved
+//!   Newton–GMRES on the exact Jacobian-vector product, preconditioned by the system's
+//!   [`OdeSystem::Preconditioner`] (for the closed loop, player and observer blocks solved
 //!   exactly for the c their inverses were last formed for, and a Gauss–Seidel sweep of the
 //!   estimator block): the default for stiff problems of
 //!   [`KRYLOV_STATES`] states or more, where a sparse LU of the Jacobian fills in (every
@@ -39,8 +39,14 @@ use std::cell::Cell;
 use std::marker::PhantomData;
 use std::str::FromStr;
 
-/// A first-order ODE system dy/dt = g(t, y) with an exact Jacobian-vector product.
+/// A first-order ODE system dy/dt = g(t, y) with an exact Jacobian-vector product: a pure
+/// right-hand side. What the Krylov methods need beyond it, a preconditioner, the system
+/// builds and the integrator owns.
 pub trait OdeSystem {
+    /// The system's preconditioner of I − c·J for the Krylov methods
+    /// ([`Unpreconditioned`] for none).
+    type Preconditioner: Preconditioner<Self>;
+
     /// The number of states.
     fn len(&self) -> usize;
 
@@ -55,30 +61,29 @@ pub trait OdeSystem {
     /// (∂g/∂y)(t, y)·v into `out`.
     fn jvp_into(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]);
 
-    /// An approximation of the Jacobian's diagonal at (t, y) into `out`, for the
-    /// preconditioner of `tr_bdf2_krylov`; exact entries where cheap, 0 elsewhere (the
-    /// default: no preconditioning).
-    fn jacobian_diagonal_into(&self, _t: f64, _y: &[f64], out: &mut [f64]) {
-        out.fill(0.0);
-    }
+    /// A fresh preconditioner, which the integrator owns for the run.
+    fn preconditioner(&self) -> Self::Preconditioner;
+}
 
-    /// Whether the system has its own preconditioner ([`OdeSystem::precondition`]); without
-    /// one (the default) the Krylov methods use 1/(1 − c·diag J) from
-    /// [`OdeSystem::jacobian_diagonal_into`].
-    fn has_preconditioner(&self) -> bool {
-        false
-    }
+/// An approximation of (I − c·J)⁻¹ for the Krylov methods, owned by the integrator and set
+/// up from its system.
+pub trait Preconditioner<S: ?Sized> {
+    /// Reads what it needs of the Jacobian of `system` at (t, y) when `refresh` is set or
+    /// nothing has been read yet, and keeps what it has otherwise (the solvers refresh every
+    /// few steps and after a failed Newton iteration, as CVODE's preconditioner setup does).
+    fn prepare(&mut self, system: &S, t: f64, y: &[f64], refresh: bool);
 
-    /// Called by the Krylov methods before the [`OdeSystem::precondition`] calls of a step at
-    /// (t, y): a system may read what its preconditioner needs (Jacobian blocks) when
-    /// `refresh` is set, and keep what it has otherwise (the solvers refresh every few steps
-    /// and after a failed Newton iteration, as CVODE's preconditioner setup does).
-    fn prepare_preconditioner(&self, _t: f64, _y: &[f64], _refresh: bool) {}
+    /// Replaces v by an approximation of (I − c·J)⁻¹·v.
+    fn apply(&mut self, system: &S, c: f64, v: &mut [f64]);
+}
 
-    /// Replaces v by an approximation of (I − c·J)⁻¹·v, the preconditioner of the Krylov
-    /// methods; called only when [`OdeSystem::has_preconditioner`] says so (the default
-    /// leaves v as it is).
-    fn precondition(&self, _c: f64, _v: &mut [f64]) {}
+/// No preconditioning: v is left as it is.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Unpreconditioned;
+
+impl<S: ?Sized> Preconditioner<S> for Unpreconditioned {
+    fn prepare(&mut self, _: &S, _: f64, _: &[f64], _: bool) {}
+    fn apply(&mut self, _: &S, _: f64, _: &mut [f64]) {}
 }
 
 /// An integration method.
@@ -448,6 +453,10 @@ mod tests {
     /// y' = A y with A = [[-1, 10], [-10, -1]] (decaying oscillation) plus a stiff mode -1000.
     struct Linear;
     impl OdeSystem for Linear {
+        type Preconditioner = Unpreconditioned;
+        fn preconditioner(&self) -> Unpreconditioned {
+            Unpreconditioned
+        }
         fn len(&self) -> usize {
             3
         }
@@ -499,6 +508,10 @@ mod tests {
     /// The non-stiff part of [`Linear`]: accuracy, not stability, sets the step.
     struct Oscillator;
     impl OdeSystem for Oscillator {
+        type Preconditioner = Unpreconditioned;
+        fn preconditioner(&self) -> Unpreconditioned {
+            Unpreconditioned
+        }
         fn len(&self) -> usize {
             2
         }

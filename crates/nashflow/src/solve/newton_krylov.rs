@@ -7,16 +7,14 @@
 //! (I − c·J(z))·δ = −G(z) by restarted GMRES to a residual of [`LINEAR_TOL`], with J·v the
 //! system's exact Jacobian-vector product at the current iterate (so the iteration is a true
 //! Newton iteration, not a modified one) and the system's right preconditioner
-//! ([`OdeSystem::precondition`]; for the closed loop the player and observer blocks, exact for
-//! the c their inverses were last formed for, and a Gauss–Seidel sweep of the estimator
-//! block), set up by
-//! [`OdeSystem::prepare_preconditioner`] every [`REFRESH_EVERY`] preparations and after a
-//! failed Newton iteration; without one, 1/(1 − c·diag J) from
-//! [`OdeSystem::jacobian_diagonal_into`]. No matrix is ever formed.
+//! ([`OdeSystem::Preconditioner`], owned here; for the closed loop the player and observer
+//! blocks, exact for the c their inverses were last formed for, and a Gauss–Seidel sweep of
+//! the estimator block), set up every [`REFRESH_EVERY`] preparations and after a failed
+//! Newton iteration. No matrix is ever formed.
 
 use super::gmres::Gmres;
 use super::stage::atol_at;
-use super::{OdeSystem, SolverStats};
+use super::{OdeSystem, Preconditioner, SolverStats};
 
 /// Newton stops when the weighted RMS of the correction falls below this.
 const NEWTON_TOL: f64 = 0.05;
@@ -35,13 +33,12 @@ const REFRESH_EVERY: usize = 20;
 /// The stage equations could not be solved (the step is retried smaller).
 pub struct NewtonFailed;
 
-/// Work vectors of the Newton–Krylov solves, allocated once per run.
-pub struct Work {
+/// Work vectors of the Newton–Krylov solves, allocated once per run, and the system's
+/// preconditioner `P`.
+pub struct Work<P> {
     weights: Vec<f64>,
     inv_weights: Vec<f64>,
-    /// 1 / (1 − c·diag J).
-    precond: Vec<f64>,
-    diag: Vec<f64>,
+    preconditioner: P,
     fz: Vec<f64>,
     /// The right-hand side of the last linear solve, scaled.
     pub residual: Vec<f64>,
@@ -55,15 +52,14 @@ pub struct Work {
     since_refresh: usize,
 }
 
-impl Work {
-    /// Work vectors for `n` states.
-    pub fn new(n: usize) -> Self {
+impl<P> Work<P> {
+    /// Work vectors for `n` states, with `preconditioner`.
+    pub fn new(n: usize, preconditioner: P) -> Self {
         let v = || vec![0.0; n];
         Work {
             weights: v(),
             inv_weights: v(),
-            precond: v(),
-            diag: v(),
+            preconditioner,
             fz: v(),
             residual: v(),
             delta: v(),
@@ -75,7 +71,7 @@ impl Work {
     }
 
     /// Sets the weights from the state `y` and the preconditioner for I − c·J at (t, y).
-    pub fn prepare<S: OdeSystem + ?Sized>(
+    pub fn prepare<S: OdeSystem<Preconditioner = P> + ?Sized>(
         &mut self,
         sys: &S,
         t: f64,
@@ -83,7 +79,9 @@ impl Work {
         rtol: f64,
         atol: &[f64],
         c: f64,
-    ) {
+    ) where
+        P: Preconditioner<S>,
+    {
         for (i, (w, iw)) in self
             .weights
             .iter_mut()
@@ -93,16 +91,9 @@ impl Work {
             *iw = atol_at(atol, i) + rtol * y[i].abs();
             *w = 1.0 / *iw;
         }
-        if sys.has_preconditioner() {
-            let refresh = self.since_refresh >= REFRESH_EVERY;
-            sys.prepare_preconditioner(t, y, refresh);
-            self.since_refresh = if refresh { 1 } else { self.since_refresh + 1 };
-        } else {
-            sys.jacobian_diagonal_into(t, y, &mut self.diag);
-            for (p, d) in self.precond.iter_mut().zip(&self.diag) {
-                *p = 1.0 / (1.0 - c * d).max(1.0);
-            }
-        }
+        let refresh = self.since_refresh >= REFRESH_EVERY;
+        self.preconditioner.prepare(sys, t, y, refresh);
+        self.since_refresh = if refresh { 1 } else { self.since_refresh + 1 };
         self.c = c;
     }
 
@@ -122,20 +113,23 @@ impl Work {
     ///
     /// In the scaled variables the operator is W·(I − c·J)·W⁻¹ and the preconditioner
     /// W·P⁻¹·W⁻¹; GMRES runs on the unscaled preconditioned vectors z = P⁻¹·W⁻¹·v, so the
-    /// inner W⁻¹·W pair never appears: per iteration one pass unscales (and applies a
-    /// diagonal P⁻¹) before the system's P⁻¹, the JVP acts on z, and one pass forms
+    /// inner W⁻¹·W pair never appears: per iteration one pass unscales before the system's
+    /// P⁻¹, the JVP acts on z, and one pass forms
     /// W·(z − c·J·z). The solution comes out unscaled and is scaled once.
-    pub fn linear_solve<S: OdeSystem + ?Sized>(
+    pub fn linear_solve<S: OdeSystem<Preconditioner = P> + ?Sized>(
         &mut self,
         sys: &S,
         stats: &mut SolverStats,
         t: f64,
         z: &[f64],
-    ) -> bool {
+    ) -> bool
+    where
+        P: Preconditioner<S>,
+    {
         let Work {
             weights,
             inv_weights,
-            precond,
+            preconditioner,
             residual,
             delta,
             jv,
@@ -144,26 +138,14 @@ impl Work {
             ..
         } = self;
         let c = *c;
-        let own = sys.has_preconditioner();
         let tol = LINEAR_TOL * (z.len() as f64).sqrt();
         let out = gmres.solve(
             // P⁻¹·W⁻¹·v
             |v, out| {
-                if own {
-                    for ((u, vi), iw) in out.iter_mut().zip(v).zip(inv_weights.iter()) {
-                        *u = vi * iw;
-                    }
-                    sys.precondition(c, out);
-                } else {
-                    for (((u, vi), iw), p) in out
-                        .iter_mut()
-                        .zip(v)
-                        .zip(inv_weights.iter())
-                        .zip(precond.iter())
-                    {
-                        *u = vi * iw * p;
-                    }
+                for ((u, vi), iw) in out.iter_mut().zip(v).zip(inv_weights.iter()) {
+                    *u = vi * iw;
                 }
+                preconditioner.apply(sys, c, out);
             },
             // W·(I − c·J)·u
             |u, out| {
@@ -193,14 +175,17 @@ impl Work {
     /// Newton's method for z − ψ − c·f(t, z) = 0 from the guess in `z` (c as prepared); on
     /// success f(t, z) at the last iterate before the final correction is in [`Work::fz`].
     /// A failure marks the system's preconditioner for a refresh at the next preparation.
-    pub fn newton<S: OdeSystem + ?Sized>(
+    pub fn newton<S: OdeSystem<Preconditioner = P> + ?Sized>(
         &mut self,
         sys: &S,
         stats: &mut SolverStats,
         t: f64,
         psi: &[f64],
         z: &mut [f64],
-    ) -> Result<usize, NewtonFailed> {
+    ) -> Result<usize, NewtonFailed>
+    where
+        P: Preconditioner<S>,
+    {
         let out = 'solve: {
             let mut previous = f64::INFINITY;
             for iteration in 1..=NEWTON_MAX {
