@@ -6,12 +6,16 @@
 //!   ρ̂1..ρ̂5 > 0 for the output law) with the least gain, measured as Σ ln(gain).
 //!
 //! The search samples the log-scaled box with a Halton sequence, then refines the best point
-//! by a compass (pattern) search whose step halves when no neighbour improves. Every candidate
-//! is a full scenario rebuilt with the new gains, so nothing outside the algorithm changes.
+//! by a compass (pattern) search whose step halves when no neighbour improves. Candidates are
+//! closed loops built by the caller's `Fn(&TunedGains) -> Result<ClosedLoop, Error>` (for a
+//! scenario, [`crate::scenario::Scenario::tuner`]: its closed loop with the law's gains
+//! replaced), so nothing outside the algorithm changes and no file is read again.
 
-use crate::check::{CheckOptions, Halton, Report, check};
-use crate::scenario::{Scenario, ScenarioError, ScenarioFile, spec::AlgorithmKind};
-use std::path::Path;
+use crate::Error;
+use crate::check::{CheckOptions, Halton, check};
+use crate::closed_loop::ClosedLoop;
+use crate::dynamics::PlayerDynamics;
+use crate::game::Game;
 
 /// What to optimise.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -20,6 +24,48 @@ pub enum Goal {
     Rate,
     /// Satisfy the sufficient conditions with the least gain.
     Certificate,
+}
+
+/// One gain the search moves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum GainAxis {
+    /// ε.
+    Eps,
+    /// α1.
+    Alpha1,
+    /// α2.
+    Alpha2,
+    /// α3.
+    Alpha3,
+    /// μ (output law only).
+    Mu,
+}
+
+impl GainAxis {
+    /// Every axis, μ last.
+    pub const ALL: [GainAxis; 5] = [
+        GainAxis::Eps,
+        GainAxis::Alpha1,
+        GainAxis::Alpha2,
+        GainAxis::Alpha3,
+        GainAxis::Mu,
+    ];
+
+    /// The name in scenario files and on the command line: `eps`, `alpha1`, …, `mu`.
+    pub fn name(self) -> &'static str {
+        match self {
+            GainAxis::Eps => "eps",
+            GainAxis::Alpha1 => "alpha1",
+            GainAxis::Alpha2 => "alpha2",
+            GainAxis::Alpha3 => "alpha3",
+            GainAxis::Mu => "mu",
+        }
+    }
+
+    /// The axis called `name`.
+    pub fn from_name(name: &str) -> Option<GainAxis> {
+        GainAxis::ALL.into_iter().find(|a| a.name() == name)
+    }
 }
 
 /// The tuned gains (μ only for the output law).
@@ -38,62 +84,73 @@ pub struct TunedGains {
 }
 
 impl TunedGains {
-    fn to_vec(self) -> Vec<f64> {
-        let mut v = vec![self.eps, self.alpha1, self.alpha2, self.alpha3];
-        v.extend(self.mu);
-        v
+    /// The axes these gains have: ε, α1, α2, α3, and μ when set.
+    pub fn axes(&self) -> &'static [GainAxis] {
+        let n = if self.mu.is_some() { 5 } else { 4 };
+        &GainAxis::ALL[..n]
     }
 
-    fn from_slice(v: &[f64]) -> Self {
+    /// The gain on `axis` (NaN for μ of the state law).
+    pub fn get(&self, axis: GainAxis) -> f64 {
+        match axis {
+            GainAxis::Eps => self.eps,
+            GainAxis::Alpha1 => self.alpha1,
+            GainAxis::Alpha2 => self.alpha2,
+            GainAxis::Alpha3 => self.alpha3,
+            GainAxis::Mu => self.mu.unwrap_or(f64::NAN),
+        }
+    }
+
+    /// These gains with `axis` set to `value`.
+    pub fn with(mut self, axis: GainAxis, value: f64) -> Self {
+        match axis {
+            GainAxis::Eps => self.eps = value,
+            GainAxis::Alpha1 => self.alpha1 = value,
+            GainAxis::Alpha2 => self.alpha2 = value,
+            GainAxis::Alpha3 => self.alpha3 = value,
+            GainAxis::Mu => self.mu = Some(value),
+        }
+        self
+    }
+
+    /// The gains of a closed loop (μ when it has an observer).
+    pub fn of_closed_loop<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>) -> Self {
+        let g = cl.law().gains();
         TunedGains {
-            eps: v[0],
-            alpha1: v[1],
-            alpha2: v[2],
-            alpha3: v[3],
-            mu: v.get(4).copied(),
+            eps: g.eps,
+            alpha1: g.alpha1,
+            alpha2: g.alpha2,
+            alpha3: g.alpha3,
+            mu: cl.observer().map(|o| o.mu()),
         }
-    }
-
-    /// The gains of a scenario.
-    pub fn of(spec: &ScenarioFile) -> Self {
-        let a = &spec.algorithm;
-        TunedGains {
-            eps: a.eps,
-            alpha1: a.alpha1,
-            alpha2: a.alpha2,
-            alpha3: a.alpha3,
-            mu: a.mu.filter(|_| a.kind == AlgorithmKind::Output),
-        }
-    }
-
-    /// `spec` with these gains.
-    pub fn apply(&self, spec: &ScenarioFile) -> ScenarioFile {
-        let mut s = spec.clone();
-        s.algorithm.eps = self.eps;
-        s.algorithm.alpha1 = self.alpha1;
-        s.algorithm.alpha2 = self.alpha2;
-        s.algorithm.alpha3 = self.alpha3;
-        if self.mu.is_some() {
-            s.algorithm.mu = self.mu;
-        }
-        s
     }
 }
 
-/// Closed intervals [lo, hi] (0 < lo ≤ hi) for each gain, in the order ε, α1, α2, α3, μ.
+/// Closed intervals [lo, hi] (0 < lo ≤ hi) for each gain the search moves.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Bounds(pub Vec<(f64, f64)>);
+pub struct Bounds(pub Vec<(GainAxis, f64, f64)>);
 
 impl Bounds {
-    /// [g/10, 10·g] around the scenario's own gains.
+    /// [g/10, 10·g] around each of `gains`.
     pub fn around(gains: &TunedGains) -> Self {
         Bounds(
             gains
-                .to_vec()
+                .axes()
                 .iter()
-                .map(|g| (g / 10.0, g * 10.0))
+                .map(|&a| (a, gains.get(a) / 10.0, gains.get(a) * 10.0))
                 .collect(),
         )
+    }
+
+    /// Sets the interval of `axis`; false when the bounds have no such axis.
+    pub fn set(&mut self, axis: GainAxis, lo: f64, hi: f64) -> bool {
+        match self.0.iter_mut().find(|b| b.0 == axis) {
+            Some(b) => {
+                (b.1, b.2) = (lo, hi);
+                true
+            }
+            None => false,
+        }
     }
 }
 
@@ -113,7 +170,7 @@ pub struct Candidate {
 pub struct Tuned {
     /// The best candidate for the goal.
     pub best: Candidate,
-    /// The scenario's own gains, evaluated the same way.
+    /// The starting gains, evaluated the same way.
     pub original: Candidate,
     /// Whether any evaluated candidate satisfied the certificate.
     pub certificate_found: bool,
@@ -121,9 +178,12 @@ pub struct Tuned {
     pub evaluated: usize,
 }
 
-fn evaluate(spec: &ScenarioFile, file: &Path, gains: TunedGains) -> Option<Candidate> {
-    let sc = Scenario::build(gains.apply(spec), file).ok()?;
-    let report: Report = check(&sc.closed_loop, &CheckOptions::default());
+/// The closed loop `build` makes for `gains`, checked; `None` when it cannot be built.
+fn evaluate<G: Game, D: PlayerDynamics>(
+    build: &impl Fn(&TunedGains) -> Result<ClosedLoop<G, D>, Error>,
+    gains: TunedGains,
+) -> Option<Candidate> {
+    let report = check(&build(&gains).ok()?, &CheckOptions::default());
     let certificate_margin = match (&report.rho_hat, &report.rho) {
         (Some(r), _) => Some(r.iter().copied().fold(f64::INFINITY, f64::min)),
         (None, Some(r)) => Some(r.iter().copied().fold(f64::INFINITY, f64::min)),
@@ -142,83 +202,137 @@ fn score(c: &Candidate, goal: Goal) -> f64 {
         Goal::Rate => c.predicted_rate.unwrap_or(f64::NEG_INFINITY),
         Goal::Certificate => match c.certificate_margin {
             // feasible points beat infeasible ones; among them, the least total gain wins
-            Some(m) if m > 0.0 => 1e6 - c.gains.to_vec().iter().map(|g| g.ln()).sum::<f64>(),
+            Some(m) if m > 0.0 => {
+                1e6 - c
+                    .gains
+                    .axes()
+                    .iter()
+                    .map(|&a| c.gains.get(a).ln())
+                    .sum::<f64>()
+            }
             Some(m) => -1e6 + m.max(-1e5),
             None => f64::NEG_INFINITY,
         },
     }
 }
 
-/// Searches `bounds` for the best gains for `goal`, evaluating at most `budget` candidates.
-pub fn tune(
-    spec: &ScenarioFile,
-    file: &Path,
+/// The best candidate so far and its point in log space.
+struct Search<'b, B> {
+    build: &'b B,
+    goal: Goal,
+    start: TunedGains,
+    axes: Vec<GainAxis>,
+    best: Candidate,
+    best_u: Vec<f64>,
+    certificate_found: bool,
+    evaluated: usize,
+}
+
+impl<B> Search<'_, B> {
+    /// Evaluates the point `u` (ln of each axis' gain) and keeps it if it is better.
+    fn try_point<G: Game, D: PlayerDynamics>(&mut self, u: Vec<f64>) -> bool
+    where
+        B: Fn(&TunedGains) -> Result<ClosedLoop<G, D>, Error>,
+    {
+        self.evaluated += 1;
+        let gains = self
+            .axes
+            .iter()
+            .zip(&u)
+            .fold(self.start, |g, (&a, v)| g.with(a, v.exp()));
+        let Some(c) = evaluate(self.build, gains) else {
+            return false;
+        };
+        self.certificate_found |= c.certificate_margin.is_some_and(|m| m > 0.0);
+        let better = score(&c, self.goal) > score(&self.best, self.goal);
+        if better {
+            self.best = c;
+            self.best_u = u;
+        }
+        better
+    }
+}
+
+/// Searches `bounds` around the gains `start` for the best gains for `goal`, evaluating at
+/// most `budget` candidates, each the closed loop `build` makes for them.
+///
+/// # Errors
+/// [`Error::Invalid`] when the starting gains cannot be built or checked.
+///
+/// # Examples
+///
+/// Faster gains for a two-player market on second-order integrators:
+///
+/// ```
+/// use nashflow::prelude::*;
+/// use nashflow::tune::{Bounds, Goal, TunedGains, tune};
+///
+/// let build = |g: &TunedGains| -> Result<_, Error> {
+///     let graph = Digraph::from_arrows(2, &[(1, 2), (2, 1)])?;
+///     let game = MarketGame::new(
+///         MarketCosts { a: vec![0.0; 2], b: vec![1.0, 2.0], c: vec![1.0, 1.0] },
+///         MarketPrice { p0: 10.0, p1: 0.1 },
+///         1,
+///     )?;
+///     let gains = Gains::new(g.alpha1, g.alpha2, g.alpha3, g.eps);
+///     let law = StateLaw::new(gains, HurwitzPolynomial::binomial(1, 1.0))?;
+///     Ok(ClosedLoop::new(graph, game, Integrator::new(2)?, law)?)
+/// };
+/// let start = TunedGains { eps: 1.0, alpha1: 1.0, alpha2: 1.0, alpha3: 1.0, mu: None };
+/// let tuned = tune(build, start, &Bounds::around(&start), Goal::Rate, 40)?;
+/// assert!(tuned.best.predicted_rate > tuned.original.predicted_rate);
+/// # Ok::<(), nashflow::Error>(())
+/// ```
+pub fn tune<G, D, B>(
+    build: B,
+    start: TunedGains,
     bounds: &Bounds,
     goal: Goal,
     budget: usize,
-) -> Result<Tuned, ScenarioError> {
-    // the scenario itself must build
-    Scenario::build(spec.clone(), file)?;
-    let original_gains = TunedGains::of(spec);
-    let dims = original_gains.to_vec().len();
-    if bounds.0.len() != dims {
-        return Err(ScenarioError::Invalid {
-            file: file.to_path_buf(),
-            key: "algorithm".into(),
-            message: format!(
-                "tune needs {dims} bounds (ε, α1, α2, α3[, μ]), got {}",
-                bounds.0.len()
-            ),
-        });
-    }
-    let original = evaluate(spec, file, original_gains).ok_or_else(|| ScenarioError::Invalid {
-        file: file.to_path_buf(),
-        key: "algorithm".into(),
-        message: "the scenario's own gains cannot be evaluated".into(),
+) -> Result<Tuned, Error>
+where
+    G: Game,
+    D: PlayerDynamics,
+    B: Fn(&TunedGains) -> Result<ClosedLoop<G, D>, Error>,
+{
+    build(&start)?;
+    let original = evaluate(&build, start).ok_or_else(|| Error::Invalid {
+        what: "algorithm".into(),
+        message: "the starting gains cannot be evaluated".into(),
     })?;
-    let lo: Vec<f64> = bounds.0.iter().map(|b| b.0.ln()).collect();
-    let hi: Vec<f64> = bounds.0.iter().map(|b| b.1.ln()).collect();
-    let to_gains =
-        |u: &[f64]| TunedGains::from_slice(&u.iter().map(|v| v.exp()).collect::<Vec<_>>());
-    let mut evaluated = 1;
-    let mut certificate_found = original.certificate_margin.is_some_and(|m| m > 0.0);
-    let mut best = original.clone();
-    let mut best_u: Vec<f64> = original_gains.to_vec().iter().map(|g| g.ln()).collect();
-    let global = budget * 3 / 4;
+    let axes: Vec<GainAxis> = bounds.0.iter().map(|b| b.0).collect();
+    let lo: Vec<f64> = bounds.0.iter().map(|b| b.1.ln()).collect();
+    let hi: Vec<f64> = bounds.0.iter().map(|b| b.2.ln()).collect();
+    let mut search = Search {
+        build: &build,
+        goal,
+        start,
+        best_u: axes.iter().map(|&a| start.get(a).ln()).collect(),
+        axes,
+        certificate_found: original.certificate_margin.is_some_and(|m| m > 0.0),
+        best: original.clone(),
+        evaluated: 1,
+    };
+    let dims = lo.len();
     let halton = Halton::new(dims);
-    for s in 1..=global {
-        let u: Vec<f64> = (0..dims)
+    for s in 1..=budget * 3 / 4 {
+        let u = (0..dims)
             .map(|d| lo[d] + (hi[d] - lo[d]) * halton.coordinate(s, d))
             .collect();
-        if let Some(c) = evaluate(spec, file, to_gains(&u)) {
-            certificate_found |= c.certificate_margin.is_some_and(|m| m > 0.0);
-            if score(&c, goal) > score(&best, goal) {
-                best = c;
-                best_u = u;
-            }
-        }
-        evaluated += 1;
+        search.try_point(u);
     }
     // compass search from the best point
     let mut step = 0.25;
-    while evaluated < budget && step > 1e-3 {
+    while search.evaluated < budget && step > 1e-3 {
         let mut improved = false;
         'dims: for d in 0..dims {
             for sign in [1.0, -1.0] {
-                if evaluated >= budget {
+                if search.evaluated >= budget {
                     break 'dims;
                 }
-                let mut u = best_u.clone();
+                let mut u = search.best_u.clone();
                 u[d] = (u[d] + sign * step).clamp(lo[d], hi[d]);
-                evaluated += 1;
-                if let Some(c) = evaluate(spec, file, to_gains(&u)) {
-                    certificate_found |= c.certificate_margin.is_some_and(|m| m > 0.0);
-                    if score(&c, goal) > score(&best, goal) {
-                        best = c;
-                        best_u = u;
-                        improved = true;
-                    }
-                }
+                improved |= search.try_point(u);
             }
         }
         if !improved {
@@ -226,9 +340,9 @@ pub fn tune(
         }
     }
     Ok(Tuned {
-        best,
+        best: search.best,
         original,
-        certificate_found,
-        evaluated,
+        certificate_found: search.certificate_found,
+        evaluated: search.evaluated,
     })
 }

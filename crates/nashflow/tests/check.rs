@@ -223,9 +223,10 @@ fn tune_finds_faster_gains_and_certified_gains_for_example2() {
     use nashflow::tune::{Bounds, Goal, tune};
     let path = shipped("paper-example2-state.toml");
     let spec = nashflow::scenario::load(&path, &[]).unwrap();
-    let own = nashflow::tune::TunedGains::of(&spec);
+    let sc = Scenario::build(spec.clone(), &path).unwrap();
+    let own = sc.gains();
     // the default box: a decade either side
-    let fast = tune(&spec, &path, &Bounds::around(&own), Goal::Rate, 200).unwrap();
+    let fast = tune(sc.tuner(), own, &Bounds::around(&own), Goal::Rate, 200).unwrap();
     let (p0, p1) = (
         fast.original.predicted_rate.unwrap(),
         fast.best.predicted_rate.unwrap(),
@@ -233,19 +234,25 @@ fn tune_finds_faster_gains_and_certified_gains_for_example2() {
     assert!(p1 > 10.0 * p0, "tuned predicted rate {p1} vs {p0}");
     // measured: the tuned scenario really converges faster
     let measured = |g: &nashflow::tune::TunedGains| {
-        let sc = Scenario::build(g.apply(&spec), &path).unwrap();
+        let sc = Scenario::build(spec.with_gains(g), &path).unwrap();
         let eq = solve_equilibrium(sc.closed_loop.game(), &NewtonOptions::default()).unwrap();
         let r = simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).unwrap();
         metrics::convergence_rate(&r.times, &r.distance).unwrap()
     };
     assert!(measured(&fast.best.gains) > 10.0 * measured(&own));
     // certificate: impossible near the paper's gains? reported either way; with a wide box found
-    let wide = Bounds(vec![(1.0, 200.0), (1.0, 1e4), (0.1, 1e4), (1.0, 1e5)]);
-    let cert = tune(&spec, &path, &wide, Goal::Certificate, 200).unwrap();
+    use nashflow::tune::GainAxis::*;
+    let wide = Bounds(vec![
+        (Eps, 1.0, 200.0),
+        (Alpha1, 1.0, 1e4),
+        (Alpha2, 0.1, 1e4),
+        (Alpha3, 1.0, 1e5),
+    ]);
+    let cert = tune(sc.tuner(), own, &wide, Goal::Certificate, 200).unwrap();
     assert!(cert.certificate_found);
     assert!(cert.best.certificate_margin.unwrap() > 0.0);
     // and the certified gains really pass the checker
-    let sc = Scenario::build(cert.best.gains.apply(&spec), &path).unwrap();
+    let sc = Scenario::build(spec.with_gains(&cert.best.gains), &path).unwrap();
     let r = check(&sc.closed_loop, &CheckOptions::default());
     assert!(r.item(CheckId::StateCertificate).unwrap().verdict.holds());
 }

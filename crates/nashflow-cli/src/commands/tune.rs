@@ -5,7 +5,7 @@ use crate::exit::{Failure, bad_input};
 use nashflow::game::{NewtonOptions, solve_equilibrium};
 use nashflow::scenario::{Scenario, ScenarioFile};
 use nashflow::sim::{metrics, simulate};
-use nashflow::tune::{Bounds, Candidate, Goal, TunedGains, tune};
+use nashflow::tune::{Bounds, Candidate, GainAxis, Goal, TunedGains, tune};
 use std::path::{Path, PathBuf};
 
 /// The command's arguments.
@@ -19,8 +19,6 @@ pub struct Args<'a> {
     pub simulate: bool,
 }
 
-const GAINS: [&str; 5] = ["eps", "alpha1", "alpha2", "alpha3", "mu"];
-
 fn parse_bounds(args: &[String], gains: &TunedGains) -> Result<Bounds, Failure> {
     let mut bounds = Bounds::around(gains);
     for arg in args {
@@ -28,20 +26,18 @@ fn parse_bounds(args: &[String], gains: &TunedGains) -> Result<Bounds, Failure> 
         let (name, range) = arg
             .split_once('=')
             .ok_or_else(|| err("expected GAIN=LO:HI"))?;
-        let idx = GAINS
-            .iter()
-            .position(|g| *g == name.trim())
-            .filter(|&i| i < bounds.0.len())
-            .ok_or_else(|| {
-                err("unknown gain (eps, alpha1, alpha2, alpha3, and mu for the output law)")
-            })?;
+        let unknown =
+            || err("unknown gain (eps, alpha1, alpha2, alpha3, and mu for the output law)");
+        let axis = GainAxis::from_name(name.trim()).ok_or_else(unknown)?;
         let (lo, hi) = range.split_once(':').ok_or_else(|| err("expected LO:HI"))?;
         let lo: f64 = lo.trim().parse().map_err(|_| err("LO is not a number"))?;
         let hi: f64 = hi.trim().parse().map_err(|_| err("HI is not a number"))?;
         if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi) {
             return Err(err("need 0 < LO ≤ HI, finite"));
         }
-        bounds.0[idx] = (lo, hi);
+        if !bounds.set(axis, lo, hi) {
+            return Err(unknown());
+        }
     }
     Ok(bounds)
 }
@@ -117,16 +113,24 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         )));
     }
     let spec = nashflow::scenario::load(args.path, args.overrides).map_err(bad_input)?;
-    let bounds = parse_bounds(args.bounds, &TunedGains::of(&spec))?;
-    let tuned = tune(&spec, args.path, &bounds, goal, args.budget).map_err(bad_input)?;
+    let scenario = Scenario::build(spec.clone(), args.path).map_err(bad_input)?;
+    let bounds = parse_bounds(args.bounds, &scenario.gains())?;
+    let tuned = tune(
+        scenario.tuner(),
+        scenario.gains(),
+        &bounds,
+        goal,
+        args.budget,
+    )
+    .map_err(bad_input)?;
     let name = spec.scenario.name.clone();
     println!(
         "Tuning {name} for {} over {} candidates",
         goal_name(goal),
         tuned.evaluated
     );
-    for (g, b) in GAINS.iter().zip(&bounds.0) {
-        println!("  {g} in [{}, {}]", b.0, b.1);
+    for (axis, lo, hi) in &bounds.0 {
+        println!("  {} in [{lo}, {hi}]", axis.name());
     }
     println!("  scenario's gains: {}", describe(&tuned.original));
     println!("  tuned gains:      {}", describe(&tuned.best));
@@ -135,7 +139,7 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
             "  no gains within the bounds satisfy the sufficient conditions; the best margin is shown"
         );
     }
-    let mut out_spec = tuned.best.gains.apply(&spec);
+    let mut out_spec = spec.with_gains(&tuned.best.gains);
     out_spec.scenario.name = format!("{name}-tuned");
     out_spec.scenario.description = Some(format!(
         "{} — gains tuned by `nashflow tune --goal {}`",

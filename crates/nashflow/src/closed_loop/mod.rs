@@ -30,11 +30,12 @@ pub use initial::{EstimatesStart, InitialState, ObserverStart};
 pub use layout::{Block, StateLayout};
 pub use preconditioner::BlockPreconditioner;
 
-use crate::control::{Message, Observer, StateLaw, estimator_rhs_into};
+use crate::control::{Gains, GainsError, Message, Observer, StateLaw, estimator_rhs_into};
 use crate::dynamics::PlayerDynamics;
 use crate::game::{Game, View};
 use crate::graph::{Digraph, Player};
 use rayon::prelude::*;
+use std::sync::Arc;
 
 /// A mismatch between the pieces of a closed loop.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -57,6 +58,17 @@ pub enum ClosedLoopError {
         dynamics: usize,
         /// β's degree.
         observer: usize,
+    },
+    /// A gain of the law that is not finite and positive.
+    #[error(transparent)]
+    Gains(#[from] GainsError),
+    /// Observer gains that are not finite and positive.
+    #[error("observer gains ε = {eps}, μ = {mu}: both must be finite and > 0")]
+    ObserverGains {
+        /// ε.
+        eps: f64,
+        /// μ.
+        mu: f64,
     },
     /// An initial profile of the wrong length.
     #[error("the initial {what} have {found} values, expected {expected} (N·m)")]
@@ -81,7 +93,8 @@ pub enum ClosedLoopError {
 }
 
 /// The closed loop with a game and dynamics chosen at run time, as scenarios build it.
-pub type DynClosedLoop = ClosedLoop<Box<dyn Game>, Box<dyn PlayerDynamics>>;
+/// Game and dynamics are shared (`Arc`), so that copies with other gains are cheap.
+pub type DynClosedLoop = ClosedLoop<Arc<dyn Game>, Arc<dyn PlayerDynamics>>;
 
 /// The closed-loop system (csys), generic over the game and the dynamics (static dispatch in
 /// the hot loop; `Box<dyn …>` works too).
@@ -143,6 +156,24 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         }
         self.layout = self.layout.with_observer();
         self.observer = Some(observer);
+        Ok(self)
+    }
+
+    /// This closed loop with the law's gains replaced, and with an observer its μ (and its ε,
+    /// which follows the law's); k and β are kept.
+    ///
+    /// # Errors
+    /// [`ClosedLoopError::Gains`] for a gain that is not finite and positive.
+    pub fn with_gains(mut self, gains: Gains, mu: Option<f64>) -> Result<Self, ClosedLoopError> {
+        self.law = StateLaw::new(gains, self.law.polynomial().clone())?;
+        if let Some(observer) = &self.observer {
+            let mu = mu.unwrap_or(observer.mu());
+            let beta = observer.polynomial().clone();
+            self.observer = Some(
+                Observer::new(gains.eps, mu, beta)
+                    .ok_or(ClosedLoopError::ObserverGains { eps: gains.eps, mu })?,
+            );
+        }
         Ok(self)
     }
 

@@ -92,3 +92,28 @@ impl<D: PlayerDynamics + ?Sized> PlayerDynamics for Box<D> {
         (**self).lipschitz(region)
     }
 }
+
+impl<D: PlayerDynamics + ?Sized> PlayerDynamics for std::sync::Arc<D> {
+    fn order(&self) -> usize {
+        (**self).order()
+    }
+    fn drift_into(&self, player: Player, t: f64, state: &[f64], out: &mut [f64]) {
+        (**self).drift_into(player, t, state, out)
+    }
+    fn drift_jvp_into(
+        &self,
+        player: Player,
+        t: f64,
+        state: &[f64],
+        direction: &[f64],
+        out: &mut [f64],
+    ) {
+        (**self).drift_jvp_into(player, t, state, direction, out)
+    }
+    fn kind(&self) -> &'static str {
+        (**self).kind()
+    }
+    fn lipschitz(&self, region: f64) -> Option<LipschitzBound> {
+        (**self).lipschitz(region)
+    }
+}

@@ -172,6 +172,30 @@ impl<G: Game + ?Sized> Game for Box<G> {
     }
 }
 
+impl<G: Game + ?Sized> Game for std::sync::Arc<G> {
+    fn players(&self) -> usize {
+        (**self).players()
+    }
+    fn dim(&self) -> usize {
+        (**self).dim()
+    }
+    fn cost(&self, view: &View<'_>) -> f64 {
+        (**self).cost(view)
+    }
+    fn gradient_into(&self, view: &View<'_>, out: &mut [f64]) {
+        (**self).gradient_into(view, out)
+    }
+    fn gradient_jvp_into(&self, view: &View<'_>, direction: &View<'_>, out: &mut [f64]) {
+        (**self).gradient_jvp_into(view, direction, out)
+    }
+    fn kind(&self) -> &'static str {
+        (**self).kind()
+    }
+    fn jacobian_is_constant(&self) -> bool {
+        (**self).jacobian_is_constant()
+    }
+}
+
 /// The pseudo-gradient F(x), eq. (F(x)), written into `out` (N·m values).
 pub fn pseudo_gradient_into<G: Game + ?Sized>(game: &G, x: &[f64], out: &mut [f64]) {
     let m = game.dim();

@@ -12,6 +12,7 @@ use crate::game::Game;
 use crate::graph::GraphError;
 use crate::sim::SimConfig;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Upper bound on the closed-loop state length (N·n·m + N·m + N²·m): 160 MB of f64 per
 /// copy of the state. Larger scenarios are refused before anything is allocated.
@@ -111,6 +112,23 @@ impl Scenario {
         toml::to_string(&self.resolved).expect("scenario types always serialise")
     }
 
+    /// The scenario's closed loop for other gains, for [`crate::tune::tune`]: the same graph,
+    /// game, dynamics, k and β, with the law's gains (and μ) replaced; nothing is parsed or
+    /// validated again.
+    pub fn tuner(
+        &self,
+    ) -> impl Fn(&crate::tune::TunedGains) -> Result<DynClosedLoop, crate::Error> + '_ {
+        move |g| {
+            let gains = crate::control::Gains::new(g.alpha1, g.alpha2, g.alpha3, g.eps);
+            Ok(self.closed_loop.clone().with_gains(gains, g.mu)?)
+        }
+    }
+
+    /// The scenario's gains.
+    pub fn gains(&self) -> crate::tune::TunedGains {
+        crate::tune::TunedGains::of_closed_loop(&self.closed_loop)
+    }
+
     /// The file the scenario names for messages (a placeholder when built from text).
     pub fn default_file() -> PathBuf {
         PathBuf::from("<scenario>")
@@ -155,7 +173,7 @@ fn formula_cost_key(spec: &GameSpec) -> Option<&'static str> {
 }
 
 /// A game and dynamics chosen at run time.
-type Models = (Box<dyn Game>, Box<dyn PlayerDynamics>);
+type Models = (Arc<dyn Game>, Arc<dyn PlayerDynamics>);
 
 /// The game and the dynamics. Both are built even when the game fails, so that the errors of
 /// the cost and the drift formulas are reported together.
@@ -168,7 +186,7 @@ fn models(cx: &Ctx<'_>, spec: &mut ScenarioFile, n: usize) -> Result<Models, Sce
     };
     let dynamics = dynamics::build_dynamics(cx, &spec.dynamics, n, m, source);
     match (game, dynamics) {
-        (Ok(game), Ok(dynamics)) => Ok((game, dynamics)),
+        (Ok(game), Ok(dynamics)) => Ok((Arc::from(game), Arc::from(dynamics))),
         (
             Err(ScenarioError::Formula {
                 origin,
@@ -202,4 +220,17 @@ fn resolve_draws(cx: &Ctx<'_>, spec: &mut ScenarioFile, n: usize) -> Result<(), 
         draw::params(cx.file, "dynamics.unknown", unknown.as_mut(), n)?;
     }
     Ok(())
+}
+
+impl ScenarioFile {
+    /// This scenario with the gains `g` (μ only where the law has an observer).
+    pub fn with_gains(&self, g: &crate::tune::TunedGains) -> ScenarioFile {
+        let mut s = self.clone();
+        let a = &mut s.algorithm;
+        (a.eps, a.alpha1, a.alpha2, a.alpha3) = (g.eps, g.alpha1, g.alpha2, g.alpha3);
+        if g.mu.is_some() {
+            a.mu = g.mu;
+        }
+        s
+    }
 }
