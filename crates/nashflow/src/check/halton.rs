@@ -29,6 +29,15 @@ impl Halton {
     }
 
     /// Coordinate `dim` of point `index` (≥ 1), in [0, 1).
+    /// # Examples
+    ///
+    /// ```
+    /// use nashflow::check::Halton;
+    ///
+    /// let h = Halton::new(2); // bases 2 and 3
+    /// assert_eq!((h.coordinate(1, 0), h.coordinate(2, 0), h.coordinate(3, 0)), (0.5, 0.25, 0.75));
+    /// assert!((h.coordinate(1, 1) - 1.0 / 3.0).abs() < 1e-15);
+    /// ```
     pub fn coordinate(&self, index: usize, dim: usize) -> f64 {
         let base = self.bases[dim];
         let (mut f, mut r, mut i) = (1.0, 0.0, index as u64);

@@ -32,6 +32,19 @@ pub struct LemmaM {
 
 impl LemmaM {
     /// Solves the N blocks of `graph`.
+    /// # Examples
+    ///
+    /// The paper's Example 2 graph, a weight-unbalanced digraph: Q > 0 exists.
+    ///
+    /// ```
+    /// use nashflow::check::LemmaM;
+    /// use nashflow::graph::Digraph;
+    ///
+    /// let arrows = [(1, 2), (2, 3), (3, 4), (4, 5), (5, 6), (6, 1), (1, 5), (4, 2)];
+    /// let lemma = LemmaM::of(&Digraph::from_arrows(6, &arrows)?);
+    /// assert!(lemma.min_real_eig > 0.0 && lemma.q.is_some_and(|(lo, _, res)| lo > 0.0 && res < 1e-10));
+    /// # Ok::<(), nashflow::graph::GraphError>(())
+    /// ```
     pub fn of(graph: &Digraph) -> Self {
         let n = graph.players();
         let (lap, adj) = (graph.laplacian(), graph.adjacency());

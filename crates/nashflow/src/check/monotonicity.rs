@@ -69,6 +69,19 @@ impl Monotonicity {
 
 /// ω, θ and convexity from the Jacobian of F: at one point when it is constant, else over a
 /// deterministic (Halton) sample of the box around x* (`x_star`, or 0 when unknown).
+/// # Examples
+///
+/// For the formation game ω = 2/N and θ = (N+2)/N exactly:
+///
+/// ```
+/// use nashflow::check::{CheckOptions, monotonicity};
+/// use nashflow::game::FormationGame;
+///
+/// let game = FormationGame::new(&[vec![1.0], vec![0.0], vec![-1.0], vec![2.0]])?;
+/// let m = monotonicity(&game, None, &CheckOptions::default());
+/// assert!((m.omega - 0.5).abs() < 1e-12 && (m.theta - 1.5).abs() < 1e-12 && !m.estimated());
+/// # Ok::<(), nashflow::game::GameError>(())
+/// ```
 pub fn monotonicity<G: Game + ?Sized>(
     game: &G,
     x_star: Option<&[f64]>,

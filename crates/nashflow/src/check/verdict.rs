@@ -29,6 +29,14 @@ pub enum Verdict {
 
 impl Verdict {
     /// Holds when `margin > 0`, fails otherwise (a NaN margin fails with no margin).
+    /// # Examples
+    ///
+    /// ```
+    /// use nashflow::check::Verdict;
+    ///
+    /// assert!(Verdict::positive(0.5).holds() && Verdict::positive(-0.5).fails());
+    /// assert_eq!(Verdict::positive(f64::NAN).margin(), None);
+    /// ```
     pub fn positive(margin: f64) -> Verdict {
         if margin > 0.0 {
             Verdict::Holds {

@@ -164,6 +164,24 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     ///
     /// # Errors
     /// [`ClosedLoopError::Gains`] for a gain that is not finite and positive.
+    /// # Examples
+    ///
+    /// ```
+    /// use nashflow::prelude::*;
+    ///
+    /// let graph = Digraph::from_arrows(2, &[(1, 2), (2, 1)])?;
+    /// let game = MarketGame::new(
+    ///     MarketCosts { a: vec![0.0; 2], b: vec![1.0, 2.0], c: vec![1.0, 1.0] },
+    ///     MarketPrice { p0: 10.0, p1: 0.1 },
+    ///     1,
+    /// )?;
+    /// let law = StateLaw::new(Gains::new(1.0, 1.0, 1.0, 1.0), HurwitzPolynomial::binomial(1, 1.0))?;
+    /// let cl = ClosedLoop::new(graph, game, Integrator::new(2)?, law)?;
+    /// let faster = cl.with_gains(Gains::new(4.0, 2.0, 10.0, 2.0), None)?;
+    /// assert_eq!(faster.law().gains().alpha3, 10.0);
+    /// assert_eq!(faster.law().polynomial().coefficients(), [1.0]); // k kept
+    /// # Ok::<(), nashflow::Error>(())
+    /// ```
     pub fn with_gains(mut self, gains: Gains, mu: Option<f64>) -> Result<Self, ClosedLoopError> {
         self.law = StateLaw::new(gains, self.law.polynomial().clone())?;
         if let Some(observer) = &self.observer {

@@ -40,6 +40,20 @@ pub enum HurwitzError {
 
 impl HurwitzPolynomial {
     /// The polynomial with coefficients c_0..c_{d−1} (constant term first), checked.
+    /// # Errors
+    /// [`HurwitzError`] for a coefficient that is not finite or a root with Re ≥ 0.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use nashflow::control::HurwitzPolynomial;
+    ///
+    /// // s² + 3s + 2 = (s + 1)(s + 2), constant term first
+    /// let p = HurwitzPolynomial::new(vec![2.0, 3.0])?;
+    /// assert_eq!(p.degree(), 2);
+    /// assert!(HurwitzPolynomial::new(vec![-1.0, 0.0]).is_err()); // s² − 1 has the root 1
+    /// # Ok::<(), nashflow::control::HurwitzError>(())
+    /// ```
     pub fn new(coefficients: Vec<f64>) -> Result<Self, HurwitzError> {
         for (i, &c) in coefficients.iter().enumerate() {
             if !c.is_finite() {
@@ -65,6 +79,14 @@ impl HurwitzPolynomial {
     }
 
     /// (s + a)^degree, a > 0: coefficients C(d, j)·a^{d−j}.
+    /// # Examples
+    ///
+    /// ```
+    /// use nashflow::control::HurwitzPolynomial;
+    ///
+    /// // (s + 1)³ = s³ + 3s² + 3s + 1
+    /// assert_eq!(HurwitzPolynomial::binomial(3, 1.0).coefficients(), [1.0, 3.0, 3.0]);
+    /// ```
     pub fn binomial(degree: usize, a: f64) -> Self {
         let mut c = vec![0.0; degree];
         let mut binom = 1.0; // C(d, j)

@@ -77,6 +77,21 @@ pub struct StateLaw {
 
 impl StateLaw {
     /// The law for order n = `k.degree() + 1`.
+    /// # Errors
+    /// [`GainsError`] naming a gain that is not finite and positive.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use nashflow::control::{Gains, HurwitzPolynomial, StateLaw};
+    ///
+    /// let k = HurwitzPolynomial::binomial(3, 1.0); // n = 4
+    /// let law = StateLaw::new(Gains::new(500.0, 400.0, 400.0, 20.0), k.clone())?;
+    /// assert_eq!(law.order(), 4);
+    /// let bad = StateLaw::new(Gains::new(500.0, -1.0, 400.0, 20.0), k).unwrap_err();
+    /// assert_eq!(bad.name, "alpha2");
+    /// # Ok::<(), nashflow::control::GainsError>(())
+    /// ```
     pub fn new(gains: Gains, k: HurwitzPolynomial) -> Result<Self, GainsError> {
         gains.validate()?;
         let n = k.degree() + 1;

@@ -35,6 +35,15 @@ pub struct Observer {
 
 impl Observer {
     /// The observer for order n = `beta.degree()` with gains ε and μ (> 0, finite).
+    /// # Examples
+    ///
+    /// ```
+    /// use nashflow::control::{HurwitzPolynomial, Observer};
+    ///
+    /// let obs = Observer::new(20.0, 0.01, HurwitzPolynomial::binomial(4, 1.0)).unwrap();
+    /// assert_eq!((obs.order(), obs.mu()), (4, 0.01));
+    /// assert!(Observer::new(20.0, 0.0, HurwitzPolynomial::binomial(4, 1.0)).is_none());
+    /// ```
     pub fn new(eps: f64, mu: f64, beta: HurwitzPolynomial) -> Option<Self> {
         if !(mu.is_finite() && mu > 0.0 && eps.is_finite() && eps > 0.0) {
             return None;

@@ -69,6 +69,24 @@ pub enum EquilibriumError {
 }
 
 /// Solves F(x*) = 0 by damped Newton.
+/// # Errors
+/// [`EquilibriumError`] when Newton does not reach the tolerance.
+///
+/// # Examples
+///
+/// ```
+/// use nashflow::game::{MarketCosts, MarketGame, MarketPrice, NewtonOptions, pseudo_gradient, solve_equilibrium};
+///
+/// let game = MarketGame::new(
+///     MarketCosts { a: vec![0.0; 3], b: vec![1.0, 2.0, 3.0], c: vec![1.0, 0.5, 2.0] },
+///     MarketPrice { p0: 50.0, p1: 0.2 },
+///     1,
+/// )?;
+/// let eq = solve_equilibrium(&game, &NewtonOptions::default())?;
+/// let f = pseudo_gradient(&game, &eq.x);
+/// assert!(f.iter().all(|v| v.abs() < 1e-10) && eq.residual < 1e-10);
+/// # Ok::<(), nashflow::Error>(())
+/// ```
 pub fn solve_equilibrium<G: Game + ?Sized>(
     game: &G,
     options: &NewtonOptions,

@@ -18,6 +18,21 @@ pub struct FormationGame {
 
 impl FormationGame {
     /// A formation game with desired offsets `offsets[i]` = d_i ∈ R^m.
+    /// # Errors
+    /// [`GameError`] for no offsets or rows of different lengths.
+    ///
+    /// # Examples
+    ///
+    /// The equilibrium x_i* = d_i − Σ_j d_j/(N+2) in closed form:
+    ///
+    /// ```
+    /// use nashflow::game::{FormationGame, NewtonOptions, solve_equilibrium};
+    ///
+    /// let game = FormationGame::new(&[vec![2.0], vec![0.0]])?;
+    /// let eq = solve_equilibrium(&game, &NewtonOptions::default())?;
+    /// assert!((eq.x[0] - 1.5).abs() < 1e-12 && (eq.x[1] + 0.5).abs() < 1e-12);
+    /// # Ok::<(), nashflow::Error>(())
+    /// ```
     pub fn new(offsets: &[Vec<f64>]) -> Result<Self, GameError> {
         let players = offsets.len();
         let dim = offsets.first().map_or(0, Vec::len);

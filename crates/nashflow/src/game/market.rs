@@ -23,6 +23,25 @@ impl MarketGame {
     /// A market of `a.len()` players with generation costs a_i + b_i x + c_i x² and price
     /// p0 − p1·Σx, in `dim` independent components. Requires c_i ≥ 0 and p1 ≥ 0 (convexity,
     /// Assumption 3) and equal lengths.
+    /// # Errors
+    /// [`GameError`] for lists of different lengths or a negative c_i or p1.
+    ///
+    /// # Examples
+    ///
+    /// ∇_{x_i}J_i = b_i + (2c_i + p1)·x_i − p0 + p1·Σ_j x_j, here at x = (1, 2):
+    ///
+    /// ```
+    /// use nashflow::game::{MarketCosts, MarketGame, MarketPrice, pseudo_gradient};
+    ///
+    /// let game = MarketGame::new(
+    ///     MarketCosts { a: vec![0.0; 2], b: vec![1.0, 2.0], c: vec![1.0, 1.0] },
+    ///     MarketPrice { p0: 10.0, p1: 0.1 },
+    ///     1,
+    /// )?;
+    /// let f = pseudo_gradient(&game, &[1.0, 2.0]);
+    /// assert!((f[0] + 6.6).abs() < 1e-12 && (f[1] + 3.5).abs() < 1e-12);
+    /// # Ok::<(), nashflow::game::GameError>(())
+    /// ```
     pub fn new(cost: MarketCosts, price: MarketPrice, dim: usize) -> Result<Self, GameError> {
         let n = cost.a.len();
         if n == 0 || dim == 0 {

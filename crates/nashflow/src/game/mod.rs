@@ -214,6 +214,22 @@ pub fn pseudo_gradient<G: Game + ?Sized>(game: &G, x: &[f64]) -> Vec<f64> {
 
 /// The Jacobian of F at x (dense, N·m × N·m), assembled column by column from
 /// [`Game::gradient_jvp_into`]: exact, no finite differences.
+/// # Examples
+///
+/// The market game's Jacobian is the constant diag(2c_i + p1) + p1·1 1ᵀ:
+///
+/// ```
+/// use nashflow::game::{MarketCosts, MarketGame, MarketPrice, pseudo_gradient_jacobian};
+///
+/// let game = MarketGame::new(
+///     MarketCosts { a: vec![0.0; 2], b: vec![1.0, 2.0], c: vec![1.0, 3.0] },
+///     MarketPrice { p0: 10.0, p1: 0.5 },
+///     1,
+/// )?;
+/// let j = pseudo_gradient_jacobian(&game, &[0.3, -0.7]);
+/// assert_eq!((j[(0, 0)], j[(0, 1)], j[(1, 1)]), (3.0, 0.5, 7.0));
+/// # Ok::<(), nashflow::game::GameError>(())
+/// ```
 pub fn pseudo_gradient_jacobian<G: Game + ?Sized>(game: &G, x: &[f64]) -> DMatrix<f64> {
     let (n, m) = (game.players(), game.dim());
     let nm = n * m;

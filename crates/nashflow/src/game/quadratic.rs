@@ -17,6 +17,23 @@ pub struct QuadraticGame {
 impl QuadraticGame {
     /// A quadratic game of N = `q_mat.len()` players with decisions in R^`dim`.
     /// `q_mat[i]` is Q_i as Nm rows of Nm values (symmetric to 1e-12 relative), `q_vec[i]` is q_i.
+    /// # Errors
+    /// [`GameError`] for matrices or vectors of the wrong size, or a Q_i that is not symmetric.
+    ///
+    /// # Examples
+    ///
+    /// F(x) = (2x₁ + x₂/2 − 1, x₁/2 + 2x₂ − 1): the equilibrium is x₁ = x₂ = 0.4.
+    ///
+    /// ```
+    /// use nashflow::game::{NewtonOptions, QuadraticGame, solve_equilibrium};
+    ///
+    /// let q1 = vec![vec![2.0, 0.5], vec![0.5, 0.0]];
+    /// let q2 = vec![vec![0.0, 0.5], vec![0.5, 2.0]];
+    /// let game = QuadraticGame::new(1, &[q1, q2], &[vec![-1.0, 0.0], vec![0.0, -1.0]])?;
+    /// let eq = solve_equilibrium(&game, &NewtonOptions::default())?;
+    /// assert!(eq.x.iter().all(|x| (x - 0.4).abs() < 1e-12));
+    /// # Ok::<(), nashflow::Error>(())
+    /// ```
     pub fn new(dim: usize, q_mat: &[Vec<Vec<f64>>], q_vec: &[Vec<f64>]) -> Result<Self, GameError> {
         let players = q_mat.len();
         if players == 0 || dim == 0 {

@@ -30,6 +30,18 @@ impl Player {
     }
 
     /// Converts a 1-based index from a file or a message, checking it against `players`.
+    /// # Errors
+    /// [`GraphError::PlayerOutOfRange`] outside 1..=`players`.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use nashflow::graph::Player;
+    ///
+    /// assert_eq!(Player::from_one_based(3, 5)?.index(), 2);
+    /// assert!(Player::from_one_based(0, 5).is_err() && Player::from_one_based(6, 5).is_err());
+    /// # Ok::<(), nashflow::graph::GraphError>(())
+    /// ```
     pub fn from_one_based(index: i64, players: usize) -> Result<Self, GraphError> {
         if index < 1 || index as u64 > players as u64 {
             return Err(GraphError::PlayerOutOfRange { index, players });
@@ -147,6 +159,21 @@ impl Digraph {
     /// Builds a digraph of `players` nodes from its edges, rejecting self-loops, duplicate
     /// edges, bad weights and an empty edge set. Connectivity is checked separately by
     /// [`Digraph::check_strongly_connected`].
+    /// # Errors
+    /// [`GraphError`] for no players or edges, a self-loop, a duplicate edge, a weight that is not
+    /// finite and positive, or a player out of range.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use nashflow::graph::{Digraph, Edge, Player};
+    ///
+    /// let e = |from, to, weight| Edge { from: Player::new(from), to: Player::new(to), weight };
+    /// let g = Digraph::from_edges(3, &[e(0, 1, 1.0), e(1, 2, 2.0), e(2, 0, 0.5)])?;
+    /// assert_eq!(g.in_degree(Player::new(2)), 2.0); // d_in^3 = a_32
+    /// assert!(Digraph::from_edges(2, &[e(0, 0, 1.0)]).is_err()); // a self-loop
+    /// # Ok::<(), nashflow::graph::GraphError>(())
+    /// ```
     pub fn from_edges(players: usize, edges: &[Edge]) -> Result<Self, GraphError> {
         if players == 0 {
             return Err(GraphError::NoPlayers);
@@ -329,6 +356,19 @@ impl Digraph {
     }
 
     /// The Laplacian L = D_in − A (dense; for checks and tests, not for the hot loop).
+    /// # Examples
+    ///
+    /// ```
+    /// use nashflow::graph::Digraph;
+    ///
+    /// let g = Digraph::from_weighted_arrows(3, &[(1, 2, 1.0), (2, 3, 2.0), (3, 1, 0.5), (1, 3, 1.0)])?;
+    /// let l = g.laplacian();
+    /// for i in 0..3 {
+    ///     assert!((0..3).map(|j| l[(i, j)]).sum::<f64>().abs() < 1e-15); // rows sum to zero
+    /// }
+    /// assert_eq!(l[(2, 2)], 3.0); // d_in^3 = a_32 + a_31
+    /// # Ok::<(), nashflow::graph::GraphError>(())
+    /// ```
     pub fn laplacian(&self) -> DMatrix<f64> {
         let mut l = -self.adjacency();
         for i in 0..self.players {
@@ -357,6 +397,19 @@ impl Digraph {
     ///
     /// On failure, names a start player and the players it cannot reach (petgraph BFS over
     /// the information-flow direction j → i).
+    /// # Errors
+    /// [`GraphError::NotStronglyConnected`] naming the players that cannot be reached.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use nashflow::graph::Digraph;
+    ///
+    /// assert!(Digraph::from_arrows(3, &[(1, 2), (2, 3), (3, 1)])?.check_strongly_connected().is_ok());
+    /// let chain = Digraph::from_arrows(3, &[(1, 2), (2, 3)])?;
+    /// assert!(chain.check_strongly_connected().is_err());
+    /// # Ok::<(), nashflow::graph::GraphError>(())
+    /// ```
     pub fn check_strongly_connected(&self) -> Result<(), GraphError> {
         let mut g = DiGraph::<(), ()>::with_capacity(self.players, self.edge_count());
         let nodes: Vec<NodeIndex> = (0..self.players).map(|_| g.add_node(())).collect();

@@ -39,6 +39,44 @@ impl Scenario {
     ///
     /// # Errors
     /// The first invalid value, naming its key; every formula error at once.
+    /// # Examples
+    ///
+    /// A scenario from TOML text (the same keys as a scenario file):
+    ///
+    /// ```
+    /// use nashflow::scenario::{Scenario, parse};
+    /// use std::path::Path;
+    ///
+    /// # let text = r#"
+    /// # [scenario]
+    /// # name = "two"
+    /// # [graph]
+    /// # nodes = 2
+    /// # edges = ["1->2", "2->1"]
+    /// # [game]
+    /// # kind = "market"
+    /// # players = 2
+    /// # cost = { a = [0, 0], b = [1, 2], c = [1, 1] }
+    /// # price = { p0 = 10.0, p1 = 0.1 }
+    /// # [dynamics]
+    /// # kind = "integrator"
+    /// # order = 2
+    /// # [algorithm]
+    /// # kind = "state"
+    /// # alpha1 = 2.0
+    /// # alpha2 = 1.0
+    /// # alpha3 = 5.0
+    /// # eps = 2.0
+    /// # [initial]
+    /// # x = [[0.0], [0.0]]
+    /// # [simulation]
+    /// # t_end = 40.0
+    /// # "#;
+    /// let sc = Scenario::build(parse(text, Path::new("two.toml"), &[])?, Path::new("two.toml"))?;
+    /// assert_eq!(sc.closed_loop.layout().players(), 2);
+    /// assert_eq!(sc.resolved.simulation.rtol, Some(1e-8)); // the defaults are filled in
+    /// # Ok::<(), nashflow::Error>(())
+    /// ```
     pub fn build(spec: ScenarioFile, file: &Path) -> Result<Scenario, ScenarioError> {
         let (scenario, connectivity) = Scenario::build_unconnected(spec, file)?;
         match connectivity {
@@ -108,6 +146,44 @@ impl Scenario {
     }
 
     /// The resolved scenario as TOML text, rerunnable as is.
+    /// # Examples
+    ///
+    /// ```
+    /// use nashflow::scenario::{Scenario, parse};
+    /// use std::path::Path;
+    ///
+    /// # let text = r#"
+    /// # [scenario]
+    /// # name = "two"
+    /// # [graph]
+    /// # nodes = 2
+    /// # edges = ["1->2", "2->1"]
+    /// # [game]
+    /// # kind = "market"
+    /// # players = 2
+    /// # cost = { a = [0, 0], b = [1, 2], c = [1, 1] }
+    /// # price = { p0 = 10.0, p1 = 0.1 }
+    /// # [dynamics]
+    /// # kind = "integrator"
+    /// # order = 2
+    /// # [algorithm]
+    /// # kind = "state"
+    /// # alpha1 = 2.0
+    /// # alpha2 = 1.0
+    /// # alpha3 = 5.0
+    /// # eps = 2.0
+    /// # [initial]
+    /// # x = [[0.0], [0.0]]
+    /// # [simulation]
+    /// # t_end = 40.0
+    /// # "#;
+    /// let file = Path::new("two.toml");
+    /// let sc = Scenario::build(parse(text, file, &["algorithm.eps=3".into()])?, file)?;
+    /// let again = Scenario::build(parse(&sc.resolved_toml(), file, &[])?, file)?;
+    /// assert_eq!(again.resolved.algorithm.eps, 3.0);
+    /// assert_eq!(again.resolved_toml(), sc.resolved_toml());
+    /// # Ok::<(), nashflow::Error>(())
+    /// ```
     pub fn resolved_toml(&self) -> String {
         toml::to_string(&self.resolved).expect("scenario types always serialise")
     }
@@ -115,6 +191,46 @@ impl Scenario {
     /// The scenario's closed loop for other gains, for [`crate::tune::tune`]: the same graph,
     /// game, dynamics, k and β, with the law's gains (and μ) replaced; nothing is parsed or
     /// validated again.
+    /// # Examples
+    ///
+    /// Faster gains for a scenario, searched without reading the file again:
+    ///
+    /// ```
+    /// use nashflow::scenario::{Scenario, parse};
+    /// use nashflow::tune::{Bounds, Goal, tune};
+    /// use std::path::Path;
+    ///
+    /// # let text = r#"
+    /// # [scenario]
+    /// # name = "two"
+    /// # [graph]
+    /// # nodes = 2
+    /// # edges = ["1->2", "2->1"]
+    /// # [game]
+    /// # kind = "market"
+    /// # players = 2
+    /// # cost = { a = [0, 0], b = [1, 2], c = [1, 1] }
+    /// # price = { p0 = 10.0, p1 = 0.1 }
+    /// # [dynamics]
+    /// # kind = "integrator"
+    /// # order = 2
+    /// # [algorithm]
+    /// # kind = "state"
+    /// # alpha1 = 2.0
+    /// # alpha2 = 1.0
+    /// # alpha3 = 5.0
+    /// # eps = 2.0
+    /// # [initial]
+    /// # x = [[0.0], [0.0]]
+    /// # [simulation]
+    /// # t_end = 40.0
+    /// # "#;
+    /// let file = Path::new("two.toml");
+    /// let sc = Scenario::build(parse(text, file, &[])?, file)?;
+    /// let tuned = tune(sc.tuner(), sc.gains(), &Bounds::around(&sc.gains()), Goal::Rate, 30)?;
+    /// assert!(tuned.best.predicted_rate > tuned.original.predicted_rate);
+    /// # Ok::<(), nashflow::Error>(())
+    /// ```
     pub fn tuner(
         &self,
     ) -> impl Fn(&crate::tune::TunedGains) -> Result<DynClosedLoop, crate::Error> + '_ {

@@ -88,6 +88,11 @@ pub struct Diagnostic {
 }
 
 /// 1-based line and column (in characters) of byte `offset` of `text`.
+/// # Examples
+///
+/// ```
+/// assert_eq!(nashflow::scenario::line_column("a = 1\nb = 2", 6), (2, 1));
+/// ```
 pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
     let before = &text[..offset.min(text.len())];
     let line = before.matches('\n').count() + 1;

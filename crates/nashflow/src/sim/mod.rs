@@ -43,6 +43,16 @@ impl Default for SimConfig {
 
 impl SimConfig {
     /// The defaults with final time `t_end`.
+    /// # Examples
+    ///
+    /// ```
+    /// use nashflow::sim::SimConfig;
+    /// use nashflow::solve::Method;
+    ///
+    /// let c = SimConfig::new(50.0).samples(11).method(Method::BdfKrylov).tolerances(1e-6, 1e-9);
+    /// assert_eq!((c.t_end, c.samples, c.solver.rtol), (50.0, 11, 1e-6));
+    /// assert_eq!(SimConfig::default().solver.method, Method::Dopri5);
+    /// ```
     pub fn new(t_end: f64) -> Self {
         SimConfig {
             t_end,
@@ -209,6 +219,15 @@ pub enum StopKind {
 impl StopKind {
     /// The name scripts read: `finished`, `solver_failed`, `diverged`,
     /// `step_size_too_small`, `interrupted`, `non_finite`.
+    /// # Examples
+    ///
+    /// ```
+    /// use nashflow::sim::{StopKind, StopReason};
+    ///
+    /// let stop = StopReason::Diverged { t: 1.0, norm: 1e12 };
+    /// assert_eq!(stop.kind(), StopKind::Diverged);
+    /// assert_eq!(stop.kind().name(), "diverged");
+    /// ```
     pub fn name(self) -> &'static str {
         match self {
             StopKind::Finished => "finished",
@@ -318,6 +337,26 @@ impl SimResult {
 ///
 /// # Errors
 /// [`SolveError::Setup`] when the integrator cannot be set up.
+/// # Examples
+///
+/// ```
+/// use nashflow::prelude::*;
+///
+/// let graph = Digraph::from_arrows(2, &[(1, 2), (2, 1)])?;
+/// let game = MarketGame::new(
+///     MarketCosts { a: vec![0.0; 2], b: vec![1.0, 2.0], c: vec![1.0, 1.0] },
+///     MarketPrice { p0: 10.0, p1: 0.1 },
+///     1,
+/// )?;
+/// let law = StateLaw::new(Gains::new(2.0, 1.0, 5.0, 2.0), HurwitzPolynomial::binomial(1, 1.0))?;
+/// let cl = ClosedLoop::new(graph, game, Integrator::new(2)?, law)?;
+/// let eq = solve_equilibrium(cl.game(), &NewtonOptions::default())?;
+/// let y0 = cl.initial_state().decisions(&[0.0, 0.0])?.build();
+/// let run = simulate(&cl, &y0, &eq.x, &SimConfig::new(60.0).samples(61))?;
+/// assert!(run.stop.is_finished() && run.times.len() == 61);
+/// assert!(run.relative_distance()[60] < 1e-3); // at the Nash equilibrium
+/// # Ok::<(), nashflow::Error>(())
+/// ```
 pub fn simulate<G: Game, D: PlayerDynamics>(
     closed_loop: &ClosedLoop<G, D>,
     initial: &[f64],

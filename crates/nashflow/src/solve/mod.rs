@@ -87,6 +87,17 @@ impl<S: ?Sized> Preconditioner<S> for Unpreconditioned {
 }
 
 /// An integration method.
+///
+/// # Examples
+///
+/// ```
+/// use nashflow::solve::Method;
+///
+/// let m: Method = "bdf_krylov".parse()?;
+/// assert!(m.is_stiff() && m.name() == "bdf_krylov");
+/// assert!("rk4".parse::<Method>().is_err());
+/// # Ok::<(), String>(())
+/// ```
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Method {
     /// Explicit Dormand–Prince 5(4), ours: fused stages, no Jacobian, any size.
