@@ -4,7 +4,8 @@
 //! multi-agent systems over weight-unbalanced digraphs, after Deng & Luo, *Distributed Nash
 //! equilibrium seeking for noncooperative games of high-order nonlinear multi-agent systems
 //! over weight-unbalanced digraphs* (equations are cited by the paper's LaTeX labels; the
-//! repository's `docs/notation.md` lists them with our notation).
+//! repository's `docs/maths.md` states the equations implemented and our readings, and
+//! `docs/notation.md` maps the symbols to the code).
 //!
 //! N players each pick a decision x_i ∈ R^m to minimise their own cost J_i (eq. (q)); each is a
 //! physical system of order n, x_i^(n) = f_i(x_i, …, x_i^(n−1), w_i) + u_i (eq. (sys)), and each

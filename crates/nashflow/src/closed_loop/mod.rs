@@ -428,8 +428,8 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     }
 }
 
-/// From this many estimate entries (N²·m) on, one evaluation is split across threads:
-/// about 32 k entries, i.e. N ≳ 180 for m = 1, where an evaluation takes some 100 µs.
+/// From this many estimate entries (N²·m) on, one evaluation is split across threads (why
+/// this many: `bench/README.md`).
 pub const PARALLEL_ESTIMATES: usize = 1 << 15;
 
 /// The output slices of a block of consecutive players.

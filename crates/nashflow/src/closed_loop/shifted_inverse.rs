@@ -17,8 +17,7 @@ pub(super) const REUSE_WITHIN: f64 = 1.5;
 /// stiff modes (c·|λ| ≫ 1) the preconditioned operator (I − c·J)·(I − c₀·J)⁻¹ ≈ c/c₀ stays
 /// within [1/1.5, 1.5], which GMRES resolves in an iteration or two. As CVODE keeps its
 /// preconditioner until γ has changed by 30 %, this avoids forming the inverses again at
-/// every order or step change (measured: 10–15 % faster on paper Example 2 over a spread of
-/// horizons and tolerances, neutral on the long-horizon and ring runs).
+/// every order or step change (the measurement behind it: `bench/README.md`).
 pub(super) fn serves(formed_for: f64, c: f64) -> bool {
     c <= formed_for * REUSE_WITHIN && formed_for <= c * REUSE_WITHIN
 }

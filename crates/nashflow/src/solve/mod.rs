@@ -280,15 +280,13 @@ pub fn spectral_radius_estimate<S: OdeSystem>(system: &S, y: &[f64]) -> f64 {
     rho
 }
 
-/// ρ·t_end above which `auto` treats a problem as stiff. BDF's steps are set by accuracy
-/// alone (300–400 at rtol 1e-6 on the ring family and Example 2, whatever the horizon) and
-/// cost about ten right-hand sides each, dopri5's six: measured on the ring family, dopri5
-/// wins at ρ·t_end ≈ 10³ (t = 20) by 1.7× and loses from ≈ 5·10³ on (1.3× at N = 50,
-/// t = 100; 7× at N = 10, t = 300).
+/// ρ·t_end above which `auto` treats a problem as stiff: BDF's steps are set by accuracy
+/// alone, dopri5's by stability, and the crossover was measured on the ring family
+/// (`bench/README.md`).
 pub const STIFF_RHO_T: f64 = 4e3;
 
-/// From this many states on, `auto` gives stiff problems `bdf_krylov` instead of `bdf`
-/// (the ring family's N = 50 has 2650: there diffsol's sparse LU already fills in 29×).
+/// From this many states on, `auto` gives stiff problems `bdf_krylov` instead of `bdf`,
+/// where diffsol's sparse LU fills in (measured: `bench/README.md`).
 pub const KRYLOV_STATES: usize = 2500;
 
 /// `solver = "auto"`: an explicit method needs about ρ·t_end/3.3 steps for stability alone
