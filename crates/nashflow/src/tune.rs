@@ -19,6 +19,7 @@ use crate::game::Game;
 
 /// What to optimise.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum Goal {
     /// Maximise the predicted local rate.
     Rate,
@@ -26,8 +27,19 @@ pub enum Goal {
     Certificate,
 }
 
+impl Goal {
+    /// `rate` or `certificate`, as `nashflow tune --goal` names it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Goal::Rate => "rate",
+            Goal::Certificate => "certificate",
+        }
+    }
+}
+
 /// One gain the search moves.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
 pub enum GainAxis {
     /// ε.
     Eps,

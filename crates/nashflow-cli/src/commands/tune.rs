@@ -95,14 +95,6 @@ impl From<GoalArg> for Goal {
     }
 }
 
-/// The goal as `--goal` names it.
-fn goal_name(goal: Goal) -> &'static str {
-    match goal {
-        Goal::Rate => "rate",
-        Goal::Certificate => "certificate",
-    }
-}
-
 /// Runs the command.
 pub fn run(args: &Args<'_>) -> Result<(), Failure> {
     let goal = args.goal;
@@ -126,7 +118,7 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
     let name = spec.scenario.name.clone();
     println!(
         "Tuning {name} for {} over {} candidates",
-        goal_name(goal),
+        goal.name(),
         tuned.evaluated
     );
     for (axis, lo, hi) in &bounds.0 {
@@ -144,7 +136,7 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
     out_spec.scenario.description = Some(format!(
         "{} — gains tuned by `nashflow tune --goal {}`",
         spec.scenario.description.clone().unwrap_or_default(),
-        goal_name(goal)
+        goal.name()
     ));
     let resolved = Scenario::build(out_spec, args.path).map_err(bad_input)?;
     let out = args

@@ -196,7 +196,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     }
 
     /// Evaluations split across threads from `estimates` estimate entries (N²·m) on
-    /// (default [`PARALLEL_ESTIMATES`]; `usize::MAX` keeps them in one thread).
+    /// (default 2¹⁵; `usize::MAX` keeps them in one thread).
     pub fn with_parallel_threshold(mut self, estimates: usize) -> Self {
         self.parallel_from = estimates;
         self
@@ -430,7 +430,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
 
 /// From this many estimate entries (N²·m) on, one evaluation is split across threads (why
 /// this many: `bench/README.md`).
-pub const PARALLEL_ESTIMATES: usize = 1 << 15;
+pub(crate) const PARALLEL_ESTIMATES: usize = 1 << 15;
 
 /// The output slices of a block of consecutive players.
 struct Outputs<'a> {

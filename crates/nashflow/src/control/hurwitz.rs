@@ -17,6 +17,7 @@ pub struct HurwitzPolynomial {
 
 /// A polynomial that is not Hurwitz.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum HurwitzError {
     /// A root with non-negative real part.
     #[error(

@@ -13,6 +13,7 @@ use crate::graph::Player;
 
 /// How the drag term reads `v²`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum DragLaw {
     /// c·v·|v|: physical, opposes the motion.
     Signed,

@@ -41,6 +41,7 @@ pub struct Equilibrium {
 
 /// Why the equilibrium solve failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum EquilibriumError {
     /// No convergence within the iteration cap.
     #[error(

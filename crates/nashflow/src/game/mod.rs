@@ -253,6 +253,7 @@ pub fn pseudo_gradient_jacobian<G: Game + ?Sized>(game: &G, x: &[f64]) -> DMatri
 
 /// Errors in the parameters of a built-in game.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum GameError {
     /// A per-player list of the wrong length.
     #[error("`{key}` has {found} entries, expected {expected}")]

@@ -15,6 +15,7 @@ use std::collections::HashSet;
 
 /// A generator's failure.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum GenerateError {
     /// More chords were asked for than the complete digraph has room for.
     #[error("{chords} chords do not fit: a ring of {players} players has room for {room}")]

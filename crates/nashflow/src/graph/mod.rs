@@ -84,6 +84,7 @@ pub struct Edge {
 
 /// Errors building or checking a digraph. Player numbers in messages are 1-based.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum GraphError {
     /// The graph has no players.
     #[error("the graph has no players")]

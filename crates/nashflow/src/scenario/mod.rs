@@ -31,6 +31,7 @@ use std::path::{Path, PathBuf};
 
 /// A scenario that cannot be used, with where and why.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum ScenarioError {
     /// The file cannot be read.
     #[error("{file}: cannot read: {message}")]

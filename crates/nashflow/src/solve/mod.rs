@@ -27,9 +27,7 @@ mod dopri5;
 mod gmres;
 mod krylov;
 mod newton_krylov;
-pub mod stage;
-
-pub use gmres::{Gmres, GmresOutcome};
+pub(crate) mod stage;
 
 use diffsol::{
     FaerSparseLU, FaerSparseMat, OdeBuilder, OdeEquations, OdeSolverMethod, OdeSolverStopReason,
@@ -99,6 +97,7 @@ impl<S: ?Sized> Preconditioner<S> for Unpreconditioned {
 /// # Ok::<(), String>(())
 /// ```
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
 pub enum Method {
     /// Explicit Dormand–Prince 5(4), ours: fused stages, no Jacobian, any size.
     Dopri5,
@@ -208,6 +207,7 @@ pub struct SolverStats {
 
 /// An integration failure.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum SolveError {
     /// diffsol refused to set the problem up.
     #[error("could not set up the {method} solver: {message}")]
