@@ -311,6 +311,7 @@ impl Digraph {
     }
 
     /// The in-neighbours j of `receiver` with their weights a_ij, in increasing j.
+    #[inline]
     pub fn in_neighbours(&self, receiver: Player) -> impl ExactSizeIterator<Item = (Player, f64)> {
         let range = self.in_start[receiver.index()]..self.in_start[receiver.index() + 1];
         self.in_from[range.clone()]
@@ -335,6 +336,7 @@ impl Digraph {
     }
 
     /// d_in^i = Σ_j a_ij.
+    #[inline]
     pub fn in_degree(&self, player: Player) -> f64 {
         self.in_neighbours(player).map(|(_, w)| w).sum()
     }
