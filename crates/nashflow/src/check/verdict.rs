@@ -38,27 +38,21 @@ impl Verdict {
     /// assert_eq!(Verdict::positive(f64::NAN).margin(), None);
     /// ```
     pub fn positive(margin: f64) -> Verdict {
-        if margin > 0.0 {
-            Verdict::Holds {
-                margin: Some(margin),
-            }
-        } else {
-            Verdict::Fails {
-                margin: Some(margin).filter(|m| !m.is_nan()),
-            }
-        }
+        Verdict::by_margin(margin, margin > 0.0)
     }
 
     /// Holds when `margin ≥ 0`, fails otherwise.
     pub fn non_negative(margin: f64) -> Verdict {
-        if margin >= 0.0 {
-            Verdict::Holds {
-                margin: Some(margin),
-            }
+        Verdict::by_margin(margin, margin >= 0.0)
+    }
+
+    /// Holds with `margin` when `holds`, else fails with it (a NaN margin is dropped).
+    fn by_margin(margin: f64, holds: bool) -> Verdict {
+        let margin = Some(margin).filter(|m| !m.is_nan());
+        if holds {
+            Verdict::Holds { margin }
         } else {
-            Verdict::Fails {
-                margin: Some(margin).filter(|m| !m.is_nan()),
-            }
+            Verdict::Fails { margin }
         }
     }
 

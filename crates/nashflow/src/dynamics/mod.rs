@@ -68,52 +68,35 @@ pub struct LipschitzBound {
     pub region: Option<f64>,
 }
 
-impl<D: PlayerDynamics + ?Sized> PlayerDynamics for Box<D> {
-    fn order(&self) -> usize {
-        (**self).order()
-    }
-    fn drift_into(&self, player: Player, t: f64, state: &[f64], out: &mut [f64]) {
-        (**self).drift_into(player, t, state, out)
-    }
-    fn drift_jvp_into(
-        &self,
-        player: Player,
-        t: f64,
-        state: &[f64],
-        direction: &[f64],
-        out: &mut [f64],
-    ) {
-        (**self).drift_jvp_into(player, t, state, direction, out)
-    }
-    fn kind(&self) -> &'static str {
-        (**self).kind()
-    }
-    fn lipschitz(&self, region: f64) -> Option<LipschitzBound> {
-        (**self).lipschitz(region)
-    }
+/// `PlayerDynamics` for smart pointers (`Box<dyn …>`, `Arc<dyn …>`), forwarding every method.
+macro_rules! forward_dynamics {
+    ($($pointer:ident)::+) => {
+        impl<D: PlayerDynamics + ?Sized> PlayerDynamics for $($pointer)::+<D> {
+            fn order(&self) -> usize {
+                (**self).order()
+            }
+            fn drift_into(&self, player: Player, t: f64, state: &[f64], out: &mut [f64]) {
+                (**self).drift_into(player, t, state, out)
+            }
+            fn drift_jvp_into(
+                &self,
+                player: Player,
+                t: f64,
+                state: &[f64],
+                direction: &[f64],
+                out: &mut [f64],
+            ) {
+                (**self).drift_jvp_into(player, t, state, direction, out)
+            }
+            fn kind(&self) -> &'static str {
+                (**self).kind()
+            }
+            fn lipschitz(&self, region: f64) -> Option<LipschitzBound> {
+                (**self).lipschitz(region)
+            }
+        }
+    };
 }
 
-impl<D: PlayerDynamics + ?Sized> PlayerDynamics for std::sync::Arc<D> {
-    fn order(&self) -> usize {
-        (**self).order()
-    }
-    fn drift_into(&self, player: Player, t: f64, state: &[f64], out: &mut [f64]) {
-        (**self).drift_into(player, t, state, out)
-    }
-    fn drift_jvp_into(
-        &self,
-        player: Player,
-        t: f64,
-        state: &[f64],
-        direction: &[f64],
-        out: &mut [f64],
-    ) {
-        (**self).drift_jvp_into(player, t, state, direction, out)
-    }
-    fn kind(&self) -> &'static str {
-        (**self).kind()
-    }
-    fn lipschitz(&self, region: f64) -> Option<LipschitzBound> {
-        (**self).lipschitz(region)
-    }
-}
+forward_dynamics!(Box);
+forward_dynamics!(std::sync::Arc);

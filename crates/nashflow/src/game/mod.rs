@@ -148,53 +148,38 @@ pub trait Game: Send + Sync {
     }
 }
 
-impl<G: Game + ?Sized> Game for Box<G> {
-    fn players(&self) -> usize {
-        (**self).players()
-    }
-    fn dim(&self) -> usize {
-        (**self).dim()
-    }
-    fn cost(&self, view: &View<'_>) -> f64 {
-        (**self).cost(view)
-    }
-    fn gradient_into(&self, view: &View<'_>, out: &mut [f64]) {
-        (**self).gradient_into(view, out)
-    }
-    fn gradient_jvp_into(&self, view: &View<'_>, direction: &View<'_>, out: &mut [f64]) {
-        (**self).gradient_jvp_into(view, direction, out)
-    }
-    fn kind(&self) -> &'static str {
-        (**self).kind()
-    }
-    fn jacobian_is_constant(&self) -> bool {
-        (**self).jacobian_is_constant()
-    }
+/// `Game` for smart pointers to games (`Box<dyn Game>`, `Arc<dyn Game>`), forwarding every
+/// method.
+macro_rules! forward_game {
+    ($($pointer:ident)::+) => {
+        impl<G: Game + ?Sized> Game for $($pointer)::+<G> {
+            fn players(&self) -> usize {
+                (**self).players()
+            }
+            fn dim(&self) -> usize {
+                (**self).dim()
+            }
+            fn cost(&self, view: &View<'_>) -> f64 {
+                (**self).cost(view)
+            }
+            fn gradient_into(&self, view: &View<'_>, out: &mut [f64]) {
+                (**self).gradient_into(view, out)
+            }
+            fn gradient_jvp_into(&self, view: &View<'_>, direction: &View<'_>, out: &mut [f64]) {
+                (**self).gradient_jvp_into(view, direction, out)
+            }
+            fn kind(&self) -> &'static str {
+                (**self).kind()
+            }
+            fn jacobian_is_constant(&self) -> bool {
+                (**self).jacobian_is_constant()
+            }
+        }
+    };
 }
 
-impl<G: Game + ?Sized> Game for std::sync::Arc<G> {
-    fn players(&self) -> usize {
-        (**self).players()
-    }
-    fn dim(&self) -> usize {
-        (**self).dim()
-    }
-    fn cost(&self, view: &View<'_>) -> f64 {
-        (**self).cost(view)
-    }
-    fn gradient_into(&self, view: &View<'_>, out: &mut [f64]) {
-        (**self).gradient_into(view, out)
-    }
-    fn gradient_jvp_into(&self, view: &View<'_>, direction: &View<'_>, out: &mut [f64]) {
-        (**self).gradient_jvp_into(view, direction, out)
-    }
-    fn kind(&self) -> &'static str {
-        (**self).kind()
-    }
-    fn jacobian_is_constant(&self) -> bool {
-        (**self).jacobian_is_constant()
-    }
-}
+forward_game!(Box);
+forward_game!(std::sync::Arc);
 
 /// The pseudo-gradient F(x), eq. (F(x)), written into `out` (N·m values).
 pub fn pseudo_gradient_into<G: Game + ?Sized>(game: &G, x: &[f64], out: &mut [f64]) {
