@@ -320,8 +320,7 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         shard,
     };
     let (out, done) = prepare_folder(args, &manifest)?;
-    let fail = |error: anyhow::Error| Failure::run(error);
-    start_folder(&out, &manifest).map_err(fail)?;
+    start_folder(&out, &manifest).map_err(Failure::run)?;
 
     let mine: Vec<usize> = (0..manifest.points)
         .filter(|k| shard.is_none_or(|[s, m]| k % m == s - 1))
@@ -342,7 +341,7 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
-        .map_err(|e| fail(e.into()))?;
+        .map_err(Failure::run)?;
     let epoch = Instant::now();
     let written: Vec<anyhow::Result<()>> = pool.install(|| {
         todo.par_iter()
@@ -361,11 +360,11 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
     bar.finish_and_clear();
     let wall = epoch.elapsed().as_secs_f64();
     for r in written {
-        r.map_err(fail)?;
+        r.map_err(Failure::run)?;
     }
-    let points = read_points(&out).map_err(fail)?;
+    let points = read_points(&out).map_err(Failure::run)?;
     let ran = points.len() - done.len().min(points.len());
-    write_table(&out, &manifest, &points, args.plots).map_err(fail)?;
+    write_table(&out, &manifest, &points, args.plots).map_err(Failure::run)?;
     print!("{}", terminal_table(&manifest, &points));
     let busy: f64 = points
         .iter()
@@ -537,12 +536,11 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool, plots: bool) -> Result<(
     };
     points.sort_by_key(|p| p.index);
     check_out_dir(out, force)?;
-    let fail = |error: anyhow::Error| Failure::run(error);
-    start_folder(out, &manifest).map_err(fail)?;
+    start_folder(out, &manifest).map_err(Failure::run)?;
     for p in &points {
-        write_json(&point_path(out, p.index), p).map_err(fail)?;
+        write_json(&point_path(out, p.index), p).map_err(Failure::run)?;
     }
-    write_table(out, &manifest, &points, plots).map_err(fail)?;
+    write_table(out, &manifest, &points, plots).map_err(Failure::run)?;
     print!("{}", terminal_table(&manifest, &points));
     println!(
         "merged {} of {} points from {} folder(s) into {}",

@@ -1,11 +1,14 @@
-//! The TOML scenario format (see the README): strict parse → overrides → validate → build.
+//! The TOML scenario format (see the README): strict parse → overrides → resolve → validate
+//! and build.
 //!
 //! 1. [`parse`] reads the text (unknown keys and wrong types are errors with line and column,
 //!    from `toml`), applies `--set KEY=VALUE` overrides, and rejects NaN/inf literals naming
 //!    their key;
-//! 2. [`build`](Scenario::build) validates every value against the others (sizes, ranges,
-//!    Hurwitz polynomials, strong connectivity), fills in every default, and assembles the
-//!    closed loop, the initial state and the simulation settings.
+//! 2. [`resolve`] fills in every default that does not depend on other values, in one place;
+//! 3. [`build`](Scenario::build) validates each section in its own module (sizes, ranges,
+//!    Hurwitz polynomials, strong connectivity), records the values derived from others (k,
+//!    β, draws, generated edges, the method `auto` picks), and assembles the closed loop, the
+//!    initial state and the simulation settings.
 //!
 //! Errors carry the file and the dotted key (1-based entries, e.g. `initial.x[3]`).
 
