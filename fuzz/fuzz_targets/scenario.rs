@@ -9,7 +9,7 @@ fuzz_target!(|data: &[u8]| {
     if let Ok(text) = std::str::from_utf8(data) {
         let path = Path::new("fuzz.toml");
         if let Ok(spec) = nashflow::scenario::parse(text, path, &[]) {
-            let _ = nashflow::scenario::Scenario::build_unconnected(spec, path);
+            let _ = nashflow::Problem::build_unconnected(spec, path);
         }
     }
 });

@@ -1,10 +1,10 @@
 //! The output folder of `nashflow run` (the output folder of the README): `summary.json`, `trajectory.csv` and
-//! `scenario.resolved.toml`. Every file is written to a temporary name in the folder and renamed
+//! `scenario.spec().toml`. Every file is written to a temporary name in the folder and renamed
 //! into place, so a file is either whole or absent.
 
 use anyhow::Context;
 use nashflow::game::Equilibrium;
-use nashflow::scenario::Scenario;
+use nashflow::scenario::Problem;
 use nashflow::sim::{SimResult, metrics};
 use serde::Serialize;
 use std::path::Path;
@@ -18,8 +18,8 @@ pub fn rows(flat: &[f64], m: usize) -> Vec<Vec<f64>> {
 }
 
 /// `"state"` or `"output"`: the law the scenario runs.
-pub fn algorithm_name(scenario: &Scenario) -> &'static str {
-    if scenario.closed_loop.observer().is_some() {
+pub fn algorithm_name(scenario: &Problem) -> &'static str {
+    if scenario.closed_loop().observer().is_some() {
         "output"
     } else {
         "state"
@@ -114,15 +114,15 @@ pub(crate) struct Solver {
 
 impl Summary {
     /// The summary of `result` for `scenario` against the reference `eq`.
-    pub fn new(scenario: &Scenario, eq: &Equilibrium, result: &SimResult) -> Summary {
+    pub fn new(scenario: &Problem, eq: &Equilibrium, result: &SimResult) -> Summary {
         let last = result.times.len() - 1;
         let rel = result.relative_distance();
         let settling_time = metrics::settling_time(&result.times, &rel, SETTLING_TOLERANCE);
-        let law = scenario.closed_loop.law();
+        let law = scenario.closed_loop().law();
         let g = law.gains();
         Summary {
-            scenario: scenario.resolved.scenario.name.clone(),
-            algorithm: if scenario.closed_loop.observer().is_some() {
+            scenario: scenario.spec().scenario.name.clone(),
+            algorithm: if scenario.closed_loop().observer().is_some() {
                 "output"
             } else {
                 "state"
@@ -131,7 +131,7 @@ impl Summary {
             players: result.players,
             dim: result.dim,
             order: law.order(),
-            t_end: scenario.sim.t_end,
+            t_end: scenario.sim().t_end,
             equilibrium: rows(&eq.x, result.dim),
             equilibrium_residual: eq.residual,
             initial_distance: result.initial_distance(),
@@ -154,13 +154,13 @@ impl Summary {
                 alpha3: g.alpha3,
                 eps: g.eps,
                 k: law.polynomial().coefficients().to_vec(),
-                mu: scenario.closed_loop.observer().map(|o| o.mu()),
-                beta: scenario.resolved.algorithm.beta.clone(),
+                mu: scenario.closed_loop().observer().map(|o| o.mu()),
+                beta: scenario.spec().algorithm.beta.clone(),
             },
             solver: Solver {
                 method: result.method.name().into(),
-                rtol: scenario.sim.solver.rtol,
-                atol: scenario.sim.solver.atol[0],
+                rtol: scenario.sim().solver.rtol,
+                atol: scenario.sim().solver.atol[0],
                 steps: result.stats.steps,
                 rejected_steps: result.stats.rejected_steps,
                 rhs_evaluations: result.stats.rhs_evaluations,
@@ -211,7 +211,7 @@ impl Summary {
 /// Writes the three files of the output folder, each atomically.
 pub fn write_all(
     out: &Path,
-    scenario: &Scenario,
+    scenario: &Problem,
     summary: &Summary,
     result: &SimResult,
 ) -> anyhow::Result<()> {
@@ -220,8 +220,8 @@ pub fn write_all(
     write_atomic(&out.join("summary.json"), json.as_bytes())?;
     write_atomic(&out.join("trajectory.csv"), &trajectory_csv(result)?)?;
     write_atomic(
-        &out.join("scenario.resolved.toml"),
-        scenario.resolved_toml().as_bytes(),
+        &out.join("scenario.spec().toml"),
+        scenario.to_toml().as_bytes(),
     )?;
     Ok(())
 }

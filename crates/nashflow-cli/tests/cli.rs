@@ -100,7 +100,7 @@ fn run_writes_the_output_folder_of_the_contract() {
     );
     assert_eq!(lines.count(), 2001);
     // the resolved scenario reruns as is and gives the same answer
-    let resolved = std::fs::read_to_string(out.join("scenario.resolved.toml")).unwrap();
+    let resolved = std::fs::read_to_string(out.join("scenario.spec().toml")).unwrap();
     assert!(
         resolved.contains("k = [1.0, 3.0, 3.0]") && resolved.contains("solver = \"bdf\""),
         "{resolved}"

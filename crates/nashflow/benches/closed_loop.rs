@@ -3,20 +3,20 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nashflow::game::{NewtonOptions, solve_equilibrium};
-use nashflow::scenario::Scenario;
+use nashflow::scenario::Problem;
 use nashflow::sim::simulate;
 use std::hint::black_box;
 use std::path::PathBuf;
 
-fn example2() -> Scenario {
+fn example2() -> Problem {
     let path =
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/paper-example2-state.toml");
-    Scenario::load(&path, &[]).unwrap()
+    Problem::load(&path, &[]).unwrap()
 }
 
 fn bench(c: &mut Criterion) {
     let sc = example2();
-    let cl = &sc.closed_loop;
+    let cl = sc.closed_loop();
     let len = cl.layout().len();
     let state: Vec<f64> = (0..len).map(|k| 100.0 + k as f64).collect();
     let mut out = vec![0.0; len];
@@ -37,12 +37,12 @@ fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("example2");
     group.sample_size(20);
     group.bench_function("run_t1000_bdf", |b| {
-        b.iter(|| simulate(cl, &sc.initial, &eq.x, &sc.sim).unwrap())
+        b.iter(|| simulate(cl, sc.initial(), &eq.x, sc.sim()).unwrap())
     });
-    let mut tsit = sc.sim.clone();
+    let mut tsit = sc.sim().clone();
     tsit.solver.method = nashflow::solve::Method::Tsit45;
     group.bench_function("run_t1000_tsit45", |b| {
-        b.iter(|| simulate(cl, &sc.initial, &eq.x, &tsit).unwrap())
+        b.iter(|| simulate(cl, sc.initial(), &eq.x, &tsit).unwrap())
     });
     group.finish();
 }

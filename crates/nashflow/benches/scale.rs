@@ -13,18 +13,18 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nashflow::game::{NewtonOptions, solve_equilibrium};
-use nashflow::scenario::Scenario;
+use nashflow::scenario::Problem;
 use nashflow::sim::simulate;
 use nashflow::solve::Method;
 use std::hint::black_box;
 use std::path::PathBuf;
 
-fn load(file: &str, sets: &[&str]) -> Scenario {
+fn load(file: &str, sets: &[&str]) -> Problem {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../..")
         .join(file);
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    Scenario::load(&path, &sets).unwrap()
+    Problem::load(&path, &sets).unwrap()
 }
 
 const CASES: [(&str, &str); 11] = [
@@ -46,16 +46,17 @@ fn rhs(c: &mut Criterion) {
     group.sample_size(10);
     for (name, file) in CASES {
         let sc = load(file, &[]);
-        let len = sc.closed_loop.layout().len();
-        let state = sc.initial.clone();
+        let len = sc.closed_loop().layout().len();
+        let state = sc.initial().to_vec();
         let mut out = vec![0.0; len];
-        let cl = &sc.closed_loop;
+        let cl = sc.closed_loop();
         group.bench_function(format!("rhs/{name}"), |b| {
             b.iter(|| cl.rhs_into(0.0, black_box(&state), black_box(&mut out)))
         });
         if len > 1_000_000 {
             let serial = load(file, &[])
-                .closed_loop
+                .closed_loop()
+                .clone()
                 .with_parallel_threshold(usize::MAX);
             group.bench_function(format!("rhs_serial/{name}"), |b| {
                 b.iter(|| serial.rhs_into(0.0, black_box(&state), black_box(&mut out)))
@@ -73,11 +74,12 @@ fn runs(c: &mut Criterion) {
     let mut group = c.benchmark_group("scale");
     group.sample_size(10);
     for (name, file) in CASES.iter().take(8) {
-        let mut sc = load(file, &["simulation.t_end=20"]);
-        sc.sim.solver.method = Method::Dopri5;
-        let eq = solve_equilibrium(sc.closed_loop.game(), &NewtonOptions::default()).unwrap();
+        let sc = load(file, &["simulation.t_end=20"]);
+        let mut sim = sc.sim().clone();
+        sim.solver.method = Method::Dopri5;
+        let eq = solve_equilibrium(sc.closed_loop().game(), &NewtonOptions::default()).unwrap();
         group.bench_function(format!("run_t20_dopri5/{name}"), |b| {
-            b.iter(|| simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).unwrap())
+            b.iter(|| simulate(sc.closed_loop(), sc.initial(), &eq.x, &sim).unwrap())
         });
     }
     group.finish();
@@ -102,11 +104,12 @@ fn compared(c: &mut Criterion) {
             "simulation.atol=1e-9",
             "simulation.samples=2",
         ];
-        let mut sc = load(CASES[case].1, &sets);
-        sc.sim.solver.method = method;
-        let eq = solve_equilibrium(sc.closed_loop.game(), &NewtonOptions::default()).unwrap();
+        let sc = load(CASES[case].1, &sets);
+        let mut sim = sc.sim().clone();
+        sim.solver.method = method;
+        let eq = solve_equilibrium(sc.closed_loop().game(), &NewtonOptions::default()).unwrap();
         group.bench_function(format!("compared_{}/{name}", method.name()), |b| {
-            b.iter(|| simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).unwrap())
+            b.iter(|| simulate(sc.closed_loop(), sc.initial(), &eq.x, &sim).unwrap())
         });
     }
     group.finish();

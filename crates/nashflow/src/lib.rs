@@ -23,14 +23,16 @@
 //! - [`smooth`]: costs and drifts written once, derivatives by dual numbers;
 //! - [`solve`]: our integrator trait over diffsol;
 //! - [`sim`]: the simulation loop, the recorder and the metrics;
-//! - [`scenario`]: the TOML scenario format, from text to a ready-to-run problem;
+//! - [`scenario`]: the TOML scenario format and the [`Problem`] it validates into (also built
+//!   in code);
 //! - [`tune`]: gain suggestion by search over the local rate or the certificates.
 //!
 //! Indices are 0-based inside the library and 1-based (as in the paper) in files and messages;
 //! [`graph::Player`] is the one place that converts.
 
 //!
-//! Start with the [`prelude`]; [`Error`] is the one error type `?` needs.
+//! Start with the [`prelude`]; [`Error`] is the one error type `?` needs; a [`Problem`] is
+//! what every command consumes.
 
 pub mod check;
 pub mod closed_loop;
@@ -47,6 +49,7 @@ pub mod solve;
 pub mod tune;
 
 pub use error::Error;
+pub use scenario::Problem;
 
 /// What a program that builds and runs closed loops needs, in one `use`.
 pub mod prelude {
@@ -60,7 +63,7 @@ pub mod prelude {
         View, solve_equilibrium,
     };
     pub use crate::graph::{Digraph, Player};
-    pub use crate::scenario::Scenario;
+    pub use crate::scenario::{Problem, ProblemBuilder};
     pub use crate::sim::{
         Flow, Sample, SimConfig, SimResult, StopReason, simulate, simulate_observed,
     };

@@ -8,7 +8,7 @@
 //! The search samples the log-scaled box with a Halton sequence, then refines the best point
 //! by a compass (pattern) search whose step halves when no neighbour improves. Candidates are
 //! closed loops built by the caller's `Fn(&TunedGains) -> Result<ClosedLoop, Error>` (for a
-//! scenario, [`crate::scenario::Scenario::tuner`]: its closed loop with the law's gains
+//! scenario, [`crate::Problem::tuner`]: its closed loop with the law's gains
 //! replaced), so nothing outside the algorithm changes and no file is read again.
 
 use crate::Error;

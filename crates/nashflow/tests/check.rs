@@ -9,7 +9,7 @@ use nashflow::control::{Gains, HurwitzPolynomial, StateLaw};
 use nashflow::dynamics::Integrator;
 use nashflow::game::{NewtonOptions, QuadraticGame, solve_equilibrium};
 use nashflow::graph::{Digraph, Edge, Player};
-use nashflow::scenario::Scenario;
+use nashflow::scenario::Problem;
 use nashflow::sim::{metrics, simulate};
 use std::path::PathBuf;
 
@@ -34,8 +34,8 @@ fn example2_omega_theta_and_lyapunov_residuals() {
     let jac = market_jacobian();
     let eig = jac.clone().symmetric_eigenvalues();
     for file in ["paper-example2-state.toml", "paper-example2-output.toml"] {
-        let sc = Scenario::load(&shipped(file), &[]).unwrap();
-        let r = check(&sc.closed_loop, &CheckOptions::default());
+        let sc = Problem::load(&shipped(file), &[]).unwrap();
+        let r = check(sc.closed_loop(), &CheckOptions::default());
         assert!((r.omega.unwrap() - eig.min()).abs() < 1e-12, "{file}: ω");
         assert!((r.theta.unwrap() - eig.max()).abs() < 1e-12, "{file}: θ");
         assert!(!r.monotonicity_estimated);
@@ -59,8 +59,8 @@ fn example2_omega_theta_and_lyapunov_residuals() {
 #[test]
 fn example1_residuals_both_laws() {
     for file in ["paper-example1-state.toml", "paper-example1-output.toml"] {
-        let sc = Scenario::load(&shipped(file), &[]).unwrap();
-        let r = check(&sc.closed_loop, &CheckOptions::default());
+        let sc = Problem::load(&shipped(file), &[]).unwrap();
+        let r = check(sc.closed_loop(), &CheckOptions::default());
         assert!(
             r.p_residual.unwrap() <= 1e-10 && r.q_residual.unwrap() <= 1e-10,
             "{file}"
@@ -108,13 +108,13 @@ fn market_as_quadratic() -> QuadraticGame {
 
 #[test]
 fn spectral_abscissa_matches_the_explicitly_assembled_closed_loop() {
-    let sc = Scenario::load(&shipped("paper-example2-state.toml"), &[]).unwrap();
-    let r = check(&sc.closed_loop, &CheckOptions::default());
+    let sc = Problem::load(&shipped("paper-example2-state.toml"), &[]).unwrap();
+    let r = check(sc.closed_loop(), &CheckOptions::default());
     // the same closed loop assembled in the paper's stacked coordinates and eigen-decomposed
     // unbalanced; that the abscissa is an eigenvalue is confirmed independently by the
     // smallest singular value of A − λI (nalgebra's SVD)
-    let graph = sc.closed_loop.graph().clone();
-    let law = sc.closed_loop.law().clone();
+    let graph = sc.closed_loop().graph().clone();
+    let law = sc.closed_loop().law().clone();
     let (a, _) = common::stacked_matrix(&graph, &market_as_quadratic(), &law);
     let n = a.nrows();
     let fa = faer::Mat::<f64>::from_fn(n, n, |i, j| a[(i, j)]);
@@ -139,11 +139,11 @@ fn spectral_abscissa_matches_the_explicitly_assembled_closed_loop() {
 #[test]
 fn measured_rate_is_within_10_percent_of_the_predicted_one() {
     for file in ["paper-example2-state.toml", "paper-example2-output.toml"] {
-        let sc = Scenario::load(&shipped(file), &[]).unwrap();
-        let r = check(&sc.closed_loop, &CheckOptions::default());
+        let sc = Problem::load(&shipped(file), &[]).unwrap();
+        let r = check(sc.closed_loop(), &CheckOptions::default());
         let predicted = r.predicted_rate.unwrap();
-        let eq = solve_equilibrium(sc.closed_loop.game(), &NewtonOptions::default()).unwrap();
-        let run = simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).unwrap();
+        let eq = solve_equilibrium(sc.closed_loop().game(), &NewtonOptions::default()).unwrap();
+        let run = simulate(sc.closed_loop(), sc.initial(), &eq.x, sc.sim()).unwrap();
         let measured = metrics::convergence_rate(&run.times, &run.distance).unwrap();
         let rel = (measured - predicted).abs() / predicted;
         assert!(
@@ -160,8 +160,8 @@ fn disconnected_graph_fails_naming_the_unreachable_players() {
         .unwrap()
         .replace(r#""6->1", "#, "");
     let spec = nashflow::scenario::parse(&text, &path, &[]).unwrap();
-    let (sc, _) = Scenario::build_unconnected(spec.clone(), &path).unwrap();
-    let r = check(&sc.closed_loop, &CheckOptions::default());
+    let (sc, _) = Problem::build_unconnected(spec.clone(), &path).unwrap();
+    let r = check(sc.closed_loop(), &CheckOptions::default());
     assert!(!r.strongly_connected);
     let item = r.item(CheckId::StronglyConnected).unwrap();
     assert!(item.verdict.fails());
@@ -171,7 +171,7 @@ fn disconnected_graph_fails_naming_the_unreachable_players() {
         "{}",
         item.reason()
     );
-    assert!(Scenario::build(spec, &path).is_err(), "run must refuse it");
+    assert!(Problem::build(spec, &path).is_err(), "run must refuse it");
 }
 
 #[test]
@@ -222,8 +222,7 @@ fn non_monotone_game_fails_with_a_witness() {
 fn tune_finds_faster_gains_and_certified_gains_for_example2() {
     use nashflow::tune::{Bounds, Goal, tune};
     let path = shipped("paper-example2-state.toml");
-    let spec = nashflow::scenario::load(&path, &[]).unwrap();
-    let sc = Scenario::build(spec.clone(), &path).unwrap();
+    let sc = Problem::load(&path, &[]).unwrap();
     let own = sc.gains();
     // the default box: a decade either side
     let fast = tune(sc.tuner(), own, &Bounds::around(&own), Goal::Rate, 200).unwrap();
@@ -234,9 +233,9 @@ fn tune_finds_faster_gains_and_certified_gains_for_example2() {
     assert!(p1 > 10.0 * p0, "tuned predicted rate {p1} vs {p0}");
     // measured: the tuned scenario really converges faster
     let measured = |g: &nashflow::tune::TunedGains| {
-        let sc = Scenario::build(spec.with_gains(g), &path).unwrap();
-        let eq = solve_equilibrium(sc.closed_loop.game(), &NewtonOptions::default()).unwrap();
-        let r = simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).unwrap();
+        let sc = sc.with_gains(g).unwrap();
+        let eq = solve_equilibrium(sc.closed_loop().game(), &NewtonOptions::default()).unwrap();
+        let r = simulate(sc.closed_loop(), sc.initial(), &eq.x, sc.sim()).unwrap();
         metrics::convergence_rate(&r.times, &r.distance).unwrap()
     };
     assert!(measured(&fast.best.gains) > 10.0 * measured(&own));
@@ -252,7 +251,7 @@ fn tune_finds_faster_gains_and_certified_gains_for_example2() {
     assert!(cert.certificate_found);
     assert!(cert.best.certificate_margin.unwrap() > 0.0);
     // and the certified gains really pass the checker
-    let sc = Scenario::build(spec.with_gains(&cert.best.gains), &path).unwrap();
-    let r = check(&sc.closed_loop, &CheckOptions::default());
+    let sc = sc.with_gains(&cert.best.gains).unwrap();
+    let r = check(sc.closed_loop(), &CheckOptions::default());
     assert!(r.item(CheckId::StateCertificate).unwrap().verdict.holds());
 }

@@ -1,7 +1,7 @@
 //! `kind = "expr"` against the built-in kinds and against an independent equilibrium solve.
 
 use nashflow::game::{NewtonOptions, solve_equilibrium};
-use nashflow::scenario::{Scenario, parse};
+use nashflow::scenario::{Problem, parse};
 use nashflow::sim::{SimResult, simulate};
 use std::path::{Path, PathBuf};
 
@@ -19,22 +19,22 @@ fn with_game(text: &str, game: &str) -> String {
     format!("{}{}{}", &text[..start], game, &text[end..])
 }
 
-fn build(text: &str, overrides: &[&str]) -> Scenario {
+fn build(text: &str, overrides: &[&str]) -> Problem {
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     let path = Path::new("test.toml");
-    Scenario::build(parse(text, path, &o).unwrap(), path).unwrap()
+    Problem::build(parse(text, path, &o).unwrap(), path).unwrap()
 }
 
-fn run(sc: &Scenario) -> (Vec<f64>, SimResult) {
-    let eq = solve_equilibrium(sc.closed_loop.game(), &NewtonOptions::default()).unwrap();
-    let r = simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).unwrap();
+fn run(sc: &Problem) -> (Vec<f64>, SimResult) {
+    let eq = solve_equilibrium(sc.closed_loop().game(), &NewtonOptions::default()).unwrap();
+    let r = simulate(sc.closed_loop(), sc.initial(), &eq.x, sc.sim()).unwrap();
     assert!(r.stop.is_finished(), "{}", r.stop);
     (eq.x, r)
 }
 
 /// Built-in and formula versions of the same scenario agree on the NE to 1e-10 and on the
 /// trajectory to the integration tolerance.
-fn agree(builtin: &Scenario, formula: &Scenario, traj_tol: f64) {
+fn agree(builtin: &Problem, formula: &Problem, traj_tol: f64) {
     let (x1, r1) = run(builtin);
     let (x2, r2) = run(formula);
     for (a, b) in x1.iter().zip(&x2) {
@@ -78,7 +78,7 @@ cost = "a + b*x + c*x^2 - (p0 - p1*sum(j, x_j))*x"
 fn formation_game_as_formulas_matches_the_builtin() {
     let text = shipped_text("paper-example1-state.toml");
     let builtin = build(&text, &["simulation.t_end=40", "simulation.samples=81"]);
-    let offsets = match &builtin.resolved.game {
+    let offsets = match &builtin.spec().game {
         nashflow::scenario::spec::GameSpec::Formation { offsets, .. } => offsets.clone(),
         _ => unreachable!(),
     };

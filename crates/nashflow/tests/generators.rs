@@ -2,7 +2,7 @@
 //! everything explicitly and rebuilds the same problem.
 
 use nashflow::graph::Player;
-use nashflow::scenario::{Scenario, parse};
+use nashflow::scenario::{Problem, parse};
 use nashflow::solve::{OdeSystem, Preconditioner};
 use std::path::{Path, PathBuf};
 
@@ -11,35 +11,35 @@ fn ring_text() -> String {
     std::fs::read_to_string(p).unwrap()
 }
 
-fn build(text: &str, file: &Path) -> Result<Scenario, String> {
+fn build(text: &str, file: &Path) -> Result<Problem, String> {
     let spec = parse(text, file, &[]).map_err(|e| e.to_string())?;
-    Scenario::build(spec, file).map_err(|e| e.to_string())
+    Problem::build(spec, file).map_err(|e| e.to_string())
 }
 
 #[test]
 fn resolved_scenario_lists_everything_and_rebuilds_the_same_problem() {
     let file = Path::new("ring.toml");
     let sc = build(&ring_text(), file).unwrap();
-    let resolved = sc.resolved_toml();
+    let resolved = sc.to_toml();
     assert!(
         !resolved.contains("generator") && !resolved.contains("uniform"),
         "{resolved}"
     );
     assert!(resolved.contains("[[graph.edges]]"));
     let again = build(&resolved, file).unwrap();
-    assert_eq!(sc.initial, again.initial);
-    let edges = |s: &Scenario| s.closed_loop.graph().edges().collect::<Vec<_>>();
+    assert_eq!(sc.initial(), again.initial());
+    let edges = |s: &Problem| s.closed_loop().graph().edges().collect::<Vec<_>>();
     assert_eq!(edges(&sc), edges(&again));
     assert_eq!(edges(&sc).len(), 20);
-    assert_eq!(again.resolved_toml(), resolved);
+    assert_eq!(again.to_toml(), resolved);
     // the same equation: one right-hand side at the initial state agrees bit for bit
-    let mut a = vec![0.0; sc.initial.len()];
+    let mut a = vec![0.0; sc.initial().len()];
     let mut b = a.clone();
-    sc.closed_loop.rhs_into(0.0, &sc.initial, &mut a);
-    again.closed_loop.rhs_into(0.0, &again.initial, &mut b);
+    sc.closed_loop().rhs_into(0.0, sc.initial(), &mut a);
+    again.closed_loop().rhs_into(0.0, again.initial(), &mut b);
     assert_eq!(a, b);
     // drawn initial decisions are in range
-    let x: Vec<f64> = (0..10).map(|i| sc.initial[2 * i]).collect();
+    let x: Vec<f64> = (0..10).map(|i| sc.initial()[2 * i]).collect();
     assert!(x.iter().all(|v| (50.0..=250.0).contains(v)), "{x:?}");
 }
 
@@ -50,7 +50,7 @@ fn erdos_renyi_and_csv_generators() {
         r#"generator = { kind = "erdos_renyi", p = 0.3, seed = 4, weight = { uniform = [0.5, 2.0], seed = 5 } }"#,
     );
     let sc = build(&er, Path::new("er.toml")).unwrap();
-    let g = sc.closed_loop.graph();
+    let g = sc.closed_loop().graph();
     assert!(g.check_strongly_connected().is_ok());
     assert!(g.edges().all(|e| (0.5..=2.0).contains(&e.weight)));
 
@@ -66,7 +66,7 @@ fn erdos_renyi_and_csv_generators() {
     );
     let file = dir.join("s.toml");
     let sc = build(&csv, &file).unwrap();
-    let edges: Vec<_> = sc.closed_loop.graph().edges().collect();
+    let edges: Vec<_> = sc.closed_loop().graph().edges().collect();
     assert_eq!(edges.len(), 10);
     assert!(
         edges
@@ -80,13 +80,13 @@ fn erdos_renyi_and_csv_generators() {
     );
 
     std::fs::write(dir.join("edges.csv"), "1,2\n2,x\n").unwrap();
-    let e = build(&csv, &file).err().expect("should fail");
+    let e = build(&csv, &file).expect_err("should fail");
     assert!(
         e.contains("graph.generator.path") && e.contains("line 2") && e.contains("\"x\""),
         "{e}"
     );
     std::fs::write(dir.join("edges.csv"), "1,2\n2,11\n").unwrap();
-    let e = build(&csv, &file).err().expect("should fail");
+    let e = build(&csv, &file).expect_err("should fail");
     assert!(e.contains("line 2"), "{e}");
 }
 
@@ -112,15 +112,11 @@ fn bad_generators_and_draws_name_the_key() {
             r#"generator = { kind = "ring", chords = 10, seed = 1 }"#,
             line,
         );
-        let e = build(&text, Path::new("s.toml"))
-            .err()
-            .expect("should fail");
+        let e = build(&text, Path::new("s.toml")).expect_err("should fail");
         assert!(e.contains(key), "{line}: {e}");
     }
     let text = ring_text().replace("uniform = [5, 60]", "uniform = [60, 5]");
-    let e = build(&text, Path::new("s.toml"))
-        .err()
-        .expect("should fail");
+    let e = build(&text, Path::new("s.toml")).expect_err("should fail");
     assert!(e.contains("game.cost.a.uniform"), "{e}");
 }
 
@@ -143,12 +139,12 @@ fn ring_output_law_jvp_matches_differences_and_krylov_matches_dopri5() {
         .replace("players = 10", "players = 5")
         .replace("chords = 10", "chords = 5")
         .replace(r#"kind = "state""#, "kind = \"output\"\nmu = 0.05");
-    let mut sc = build(&text, Path::new("ring5.toml")).unwrap();
-    let cl = &sc.closed_loop;
+    let sc = build(&text, Path::new("ring5.toml")).unwrap();
+    let cl = sc.closed_loop();
     let len = cl.layout().len();
     assert!(cl.observer().is_some());
     let y: Vec<f64> = (0..len)
-        .map(|k| sc.initial[k] + (k as f64 * 0.37).sin())
+        .map(|k| sc.initial()[k] + (k as f64 * 0.37).sin())
         .collect();
     let v: Vec<f64> = (0..len).map(|k| (k as f64 * 1.3).cos()).collect();
     let mut jv = vec![0.0; len];
@@ -171,11 +167,12 @@ fn ring_output_law_jvp_matches_differences_and_krylov_matches_dopri5() {
         );
     }
     let eq = solve_equilibrium(cl.game(), &NewtonOptions::default()).unwrap();
-    sc.sim.t_end = 5.0;
+    let mut sim = sc.sim().clone();
+    sim.t_end = 5.0;
     let mut finals = Vec::new();
     for method in [Method::Dopri5, Method::TrBdf2Krylov, Method::BdfKrylov] {
-        sc.sim.solver.method = method;
-        let r = simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).unwrap();
+        sim.solver.method = method;
+        let r = simulate(sc.closed_loop(), sc.initial(), &eq.x, &sim).unwrap();
         assert!(r.stop.is_finished(), "{method}: {}", r.stop);
         assert_eq!(
             r.stats.jacobian_evaluations, 0,
@@ -199,7 +196,7 @@ fn preconditioner_is_symmetric_gauss_seidel_of_the_estimator_block() {
     use faer::Mat;
     use faer::linalg::solvers::Solve;
     let sc = build(&ring_text(), Path::new("ring.toml")).unwrap();
-    let cl = &sc.closed_loop;
+    let cl = sc.closed_loop();
     let l = cl.layout();
     let n = l.players();
     let c = 0.7;
@@ -243,10 +240,10 @@ fn preconditioner_is_symmetric_gauss_seidel_of_the_estimator_block() {
 
 /// Checks that `got` (the preconditioned `v`) solves (I − c·J)·u = v on the entries `block`
 /// exactly, J read off the closed loop's full Jacobian-vector products and solved by faer's LU.
-fn assert_block_solved(sc: &Scenario, c: f64, v: &[f64], got: &[f64], block: &[usize], what: &str) {
+fn assert_block_solved(sc: &Problem, c: f64, v: &[f64], got: &[f64], block: &[usize], what: &str) {
     use faer::Mat;
     use faer::linalg::solvers::Solve;
-    let cl = &sc.closed_loop;
+    let cl = sc.closed_loop();
     let len = cl.layout().len();
     let n = block.len();
     let mut unit = vec![0.0; len];
@@ -255,7 +252,7 @@ fn assert_block_solved(sc: &Scenario, c: f64, v: &[f64], got: &[f64], block: &[u
     for (q, &col) in block.iter().enumerate() {
         unit.fill(0.0);
         unit[col] = 1.0;
-        cl.jvp_into(0.0, &sc.initial, &unit, &mut column);
+        cl.jvp_into(0.0, sc.initial(), &unit, &mut column);
         for (r, &row) in block.iter().enumerate() {
             a[(r, q)] = if r == q { 1.0 } else { 0.0 } - c * column[row];
         }
@@ -285,7 +282,7 @@ fn preconditioner_solves_the_player_and_observer_blocks_exactly() {
     ] {
         let p = root.join(file);
         let sc = build(&std::fs::read_to_string(&p).unwrap(), &p).unwrap();
-        let cl = &sc.closed_loop;
+        let cl = sc.closed_loop();
         let l = cl.layout();
         let len = l.len();
         let c = 0.013;
@@ -298,7 +295,7 @@ fn preconditioner_solves_the_player_and_observer_blocks_exactly() {
             v[..l.estimates_offset()],
             "{file}: the player blocks act before any preparation"
         );
-        pre.prepare(cl, 0.0, &sc.initial, true);
+        pre.prepare(cl, 0.0, sc.initial(), true);
         // at c the blocks are solved for c; within a factor 1.5 (1.2·c) the inverses formed
         // for c are kept; beyond it (2·c) they are formed again for the new c
         for (asked, solved_for) in [(c, c), (1.2 * c, c), (2.0 * c, 2.0 * c)] {

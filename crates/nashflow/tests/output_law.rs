@@ -5,17 +5,17 @@
 use nashflow::control::{HurwitzPolynomial, Observer};
 use nashflow::game::{NewtonOptions, solve_equilibrium};
 use nashflow::graph::Player;
-use nashflow::scenario::Scenario;
+use nashflow::scenario::Problem;
 use nashflow::sim::simulate;
 use nashflow::solve::{Method, OdeSystem, SolverConfig, Unpreconditioned, with_integrator};
 use std::path::PathBuf;
 
-fn shipped(name: &str, overrides: &[&str]) -> Scenario {
+fn shipped(name: &str, overrides: &[&str]) -> Problem {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../../scenarios")
         .join(name);
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    Scenario::load(&path, &o).unwrap()
+    Problem::load(&path, &o).unwrap()
 }
 
 fn integrate<S: OdeSystem>(sys: &S, y0: &[f64], t: f64) -> Vec<f64> {
@@ -137,10 +137,10 @@ fn scaled_observer_matches_the_printed_observer_and_its_steady_state() {
 #[test]
 fn closed_loop_jacobian_of_example2_output_equals_finite_differences() {
     let sc = shipped("paper-example2-output.toml", &[]);
-    let cl = &sc.closed_loop;
+    let cl = sc.closed_loop();
     let n = cl.layout().len();
     let state: Vec<f64> = sc
-        .initial
+        .initial()
         .iter()
         .enumerate()
         .map(|(k, v)| v + 0.1 * ((k * 7 % 5) as f64 - 2.0))
@@ -189,8 +189,8 @@ fn small_mu_approaches_the_state_based_trajectory() {
     // the observer starts at the true derivatives (x^(l)(0) = 0, "measured" start)
     let common = ["simulation.t_end=40", "simulation.samples=401"];
     let state = shipped("paper-example2-state.toml", &common);
-    let eq = solve_equilibrium(state.closed_loop.game(), &NewtonOptions::default()).unwrap();
-    let reference = simulate(&state.closed_loop, &state.initial, &eq.x, &state.sim).unwrap();
+    let eq = solve_equilibrium(state.closed_loop().game(), &NewtonOptions::default()).unwrap();
+    let reference = simulate(state.closed_loop(), state.initial(), &eq.x, state.sim()).unwrap();
     let gaps: Vec<f64> = [
         "algorithm.mu=0.01",
         "algorithm.mu=0.001",
@@ -199,7 +199,7 @@ fn small_mu_approaches_the_state_based_trajectory() {
     .iter()
     .map(|mu| {
         let sc = shipped("paper-example2-output.toml", &[common[0], common[1], mu]);
-        let r = simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).unwrap();
+        let r = simulate(sc.closed_loop(), sc.initial(), &eq.x, sc.sim()).unwrap();
         assert!(r.stop.is_finished(), "{mu}: {}", r.stop);
         max_gap(&r, &reference)
     })
@@ -222,11 +222,11 @@ fn zero_observer_start_peaks_and_still_converges() {
             "simulation.samples=3",
         ],
     );
-    let eq = solve_equilibrium(sc.closed_loop.game(), &NewtonOptions::default()).unwrap();
-    let r = simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).unwrap();
+    let eq = solve_equilibrium(sc.closed_loop().game(), &NewtonOptions::default()).unwrap();
+    let r = simulate(sc.closed_loop(), sc.initial(), &eq.x, sc.sim()).unwrap();
     assert!(r.stop.is_finished(), "{}", r.stop);
-    let l = sc.closed_loop.layout();
-    let obs = sc.closed_loop.observer().unwrap();
+    let l = sc.closed_loop().layout();
+    let obs = sc.closed_loop().observer().unwrap();
     let peak = Player::all(l.players())
         .map(|i| {
             let x3 = r.final_state[l.derivative(i, 3).start];
@@ -237,7 +237,7 @@ fn zero_observer_start_peaks_and_still_converges() {
     assert!(peak > 1e9, "z^(3) peaked only to {peak:e}");
     // … and the run to t = 1000 still converges
     let sc = shipped("paper-example2-output.toml", &["initial.observer=zero"]);
-    let r = simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).unwrap();
+    let r = simulate(sc.closed_loop(), sc.initial(), &eq.x, sc.sim()).unwrap();
     assert!(r.stop.is_finished(), "{}", r.stop);
     let rel = *r.relative_distance().last().unwrap();
     assert!(rel <= 1e-5, "relative distance {rel}");
@@ -246,8 +246,8 @@ fn zero_observer_start_peaks_and_still_converges() {
 #[test]
 fn example2_output_converges() {
     let sc = shipped("paper-example2-output.toml", &[]);
-    let eq = solve_equilibrium(sc.closed_loop.game(), &NewtonOptions::default()).unwrap();
-    let r = simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).unwrap();
+    let eq = solve_equilibrium(sc.closed_loop().game(), &NewtonOptions::default()).unwrap();
+    let r = simulate(sc.closed_loop(), sc.initial(), &eq.x, sc.sim()).unwrap();
     assert!(r.stop.is_finished(), "{}", r.stop);
     assert_eq!(r.method, Method::Bdf);
     let rel = *r.relative_distance().last().unwrap();
@@ -283,12 +283,12 @@ fn example1_forms_the_star_with_both_laws_and_both_drag_readings() {
     ] {
         let set = format!("dynamics.drag={drag}");
         let sc = shipped(file, &[&set]);
-        let offsets = match &sc.resolved.game {
+        let offsets = match &sc.spec().game {
             nashflow::scenario::spec::GameSpec::Formation { offsets, .. } => offsets.clone(),
             other => panic!("{file}: not a formation game: {other:?}"),
         };
-        let eq = solve_equilibrium(sc.closed_loop.game(), &NewtonOptions::default()).unwrap();
-        let r = simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).unwrap();
+        let eq = solve_equilibrium(sc.closed_loop().game(), &NewtonOptions::default()).unwrap();
+        let r = simulate(sc.closed_loop(), sc.initial(), &eq.x, sc.sim()).unwrap();
         assert!(r.stop.is_finished(), "{file} ({drag}): {}", r.stop);
         let last = r.times.len() - 1;
         let err = formation_error(r.decisions_at(last), &offsets);
@@ -317,7 +317,7 @@ fn a_non_finite_model_is_named() {
     }
     let sc = shipped("paper-example2-state.toml", &["simulation.t_end=5"]);
     let cl = nashflow::closed_loop::ClosedLoop::new(
-        sc.closed_loop.graph().clone(),
+        sc.closed_loop().graph().clone(),
         nashflow::game::MarketGame::new(
             nashflow::game::MarketCosts {
                 a: vec![0.0; 6],
@@ -329,10 +329,10 @@ fn a_non_finite_model_is_named() {
         )
         .unwrap(),
         Broken,
-        sc.closed_loop.law().clone(),
+        sc.closed_loop().law().clone(),
     )
     .unwrap();
-    let r = simulate(&cl, &sc.initial, &[0.0; 6], &sc.sim).unwrap();
+    let r = simulate(&cl, sc.initial(), &[0.0; 6], sc.sim()).unwrap();
     match &r.stop {
         nashflow::sim::StopReason::NonFinite { t, block } => {
             assert_eq!(*t, 0.0);

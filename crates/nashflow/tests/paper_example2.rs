@@ -3,7 +3,7 @@
 //! other.
 
 use nashflow::game::{NewtonOptions, solve_equilibrium};
-use nashflow::scenario::Scenario;
+use nashflow::scenario::Problem;
 use nashflow::sim::simulate;
 use nashflow::solve::Method;
 use std::path::PathBuf;
@@ -14,9 +14,9 @@ fn shipped(name: &str) -> PathBuf {
         .join(name)
 }
 
-fn load(overrides: &[&str]) -> Scenario {
+fn load(overrides: &[&str]) -> Problem {
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    Scenario::load(&shipped("paper-example2-state.toml"), &o).unwrap()
+    Problem::load(&shipped("paper-example2-state.toml"), &o).unwrap()
 }
 
 /// The market NE in closed form: with d_i = 2c_i + p1, x_i = (p0 − b_i − p1 S)/d_i and
@@ -38,7 +38,7 @@ fn closed_form() -> Vec<f64> {
 #[test]
 fn equilibrium_matches_the_closed_form_of_the_market_game() {
     let sc = load(&[]);
-    let eq = solve_equilibrium(sc.closed_loop.game(), &NewtonOptions::default()).unwrap();
+    let eq = solve_equilibrium(sc.closed_loop().game(), &NewtonOptions::default()).unwrap();
     for (x, e) in eq.x.iter().zip(closed_form()) {
         assert!(((x - e) / e).abs() < 1e-9, "{x} vs {e}");
     }
@@ -49,12 +49,12 @@ fn equilibrium_matches_the_closed_form_of_the_market_game() {
 fn shipped_run_converges_to_the_equilibrium() {
     let sc = load(&[]);
     assert_eq!(
-        sc.sim.solver.method,
+        sc.sim().solver.method,
         Method::Bdf,
         "auto must find Example 2 stiff over 1000 s"
     );
     let x_star = closed_form();
-    let r = simulate(&sc.closed_loop, &sc.initial, &x_star, &sc.sim).unwrap();
+    let r = simulate(sc.closed_loop(), sc.initial(), &x_star, sc.sim()).unwrap();
     assert!(r.stop.is_finished(), "{}", r.stop);
     let rel = *r.relative_distance().last().unwrap();
     assert!(rel <= 1e-6, "final relative distance {rel}");
@@ -75,7 +75,7 @@ fn explicit_and_stiff_methods_agree() {
                 "simulation.rtol=1e-9",
                 "simulation.atol=1e-9",
             ]);
-            let r = simulate(&sc.closed_loop, &sc.initial, &x_star, &sc.sim).unwrap();
+            let r = simulate(sc.closed_loop(), sc.initial(), &x_star, sc.sim()).unwrap();
             assert!(r.stop.is_finished(), "{m}: {}", r.stop);
             (*m, r.decisions_at(2).to_vec())
         })

@@ -3,7 +3,7 @@
 use crate::exit::{Failure, bad_input};
 use crate::output;
 use nashflow::check::{Report, Verdict};
-use nashflow::scenario::Scenario;
+use nashflow::scenario::Problem;
 use nashflow::sim::simulate;
 use std::path::Path;
 
@@ -19,10 +19,9 @@ pub fn check_cmd(
             "--region {region}: must be finite and > 0"
         )));
     }
-    let spec = nashflow::scenario::load(path, overrides).map_err(bad_input)?;
-    let (scenario, connectivity) = Scenario::build_unconnected(spec, path).map_err(bad_input)?;
+    let (scenario, connectivity) = Problem::load_unconnected(path, overrides).map_err(bad_input)?;
     let options = nashflow::check::CheckOptions::default().with_region(region);
-    let mut report = nashflow::check::check(&scenario.closed_loop, &options);
+    let mut report = nashflow::check::check(scenario.closed_loop(), &options);
     let mut note = None;
     if run {
         match (&report.equilibrium, &connectivity) {
@@ -31,14 +30,19 @@ pub fn check_cmd(
             }
             (None, _) => note = Some("--run skipped: no reference equilibrium".to_string()),
             (Some(x), None) => {
-                let r = simulate(&scenario.closed_loop, &scenario.initial, x, &scenario.sim)
-                    .map_err(Failure::run)?;
+                let r = simulate(
+                    scenario.closed_loop(),
+                    scenario.initial(),
+                    x,
+                    scenario.sim(),
+                )
+                .map_err(Failure::run)?;
                 report.measured_rate =
                     nashflow::sim::metrics::convergence_rate(&r.times, &r.distance);
             }
         }
     }
-    let name = &scenario.resolved.scenario.name;
+    let name = &scenario.spec().scenario.name;
     let algorithm = output::algorithm_name(&scenario);
     if json {
         let mut v = serde_json::to_value(&report).expect("report serialises");

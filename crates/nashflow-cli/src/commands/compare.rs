@@ -29,7 +29,7 @@ pub fn compare(
         .map(|(r, rel)| plots::Curve {
             label: format!(
                 "{} ({})",
-                r.scenario.resolved.scenario.name,
+                r.scenario.spec().scenario.name,
                 output::algorithm_name(&r.scenario)
             ),
             times: &r.result.times,
@@ -50,7 +50,7 @@ pub fn compare(
     let failed: Vec<&str> = runs
         .iter()
         .filter(|r| !r.result.stop.is_finished())
-        .map(|r| r.scenario.resolved.scenario.name.as_str())
+        .map(|r| r.scenario.spec().scenario.name.as_str())
         .collect();
     if failed.is_empty() {
         Ok(())

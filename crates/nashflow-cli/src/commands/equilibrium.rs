@@ -8,7 +8,7 @@ use std::path::Path;
 
 pub fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), Failure> {
     let scenario = load(path, overrides)?;
-    let game = scenario.closed_loop.game();
+    let game = scenario.closed_loop().game();
     let eq = solve_equilibrium(game, &NewtonOptions::default()).map_err(|e| {
         bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display())))
     })?;
@@ -16,7 +16,7 @@ pub fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), 
     let mono = nashflow::check::monotonicity(game, Some(&eq.x), &Default::default());
     if json {
         let v = serde_json::json!({
-            "scenario": scenario.resolved.scenario.name,
+            "scenario": scenario.spec().scenario.name,
             "equilibrium": output::rows(&eq.x, m),
             "residual": eq.residual,
             "iterations": eq.iterations,
@@ -28,7 +28,7 @@ pub fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), 
     } else {
         println!(
             "Nash equilibrium of {} ({} game, {} players, m = {m}), ‖F(x*)‖ = {:.3e} after {} Newton iterations:",
-            scenario.resolved.scenario.name,
+            scenario.spec().scenario.name,
             nashflow::game::Game::kind(game),
             eq.x.len() / m,
             eq.residual,

@@ -11,21 +11,21 @@ pub mod tune;
 
 use crate::exit::{Failure, bad_input};
 use nashflow::game::{NewtonOptions, solve_equilibrium};
-use nashflow::scenario::Scenario;
+use nashflow::scenario::Problem;
 use nashflow::sim::simulate_until;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, OnceLock};
 
 /// Loads a scenario; bad input on failure.
-pub fn load(path: &Path, overrides: &[String]) -> Result<Scenario, Failure> {
-    Scenario::load(path, overrides).map_err(bad_input)
+pub fn load(path: &Path, overrides: &[String]) -> Result<Problem, Failure> {
+    Problem::load(path, overrides).map_err(bad_input)
 }
 
 /// A scenario, its reference equilibrium and its simulated run.
 pub struct Executed {
     /// The scenario.
-    pub scenario: Scenario,
+    pub scenario: Problem,
     /// The reference NE.
     pub eq: nashflow::game::Equilibrium,
     /// The run.
@@ -57,16 +57,15 @@ pub fn check_out_dir(out: &Path, force: bool) -> Result<(), Failure> {
     Ok(())
 }
 
-pub fn execute(scenario: Scenario, path: &Path) -> Result<Executed, Failure> {
-    let eq =
-        solve_equilibrium(scenario.closed_loop.game(), &NewtonOptions::default()).map_err(|e| {
-            bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display())))
-        })?;
+pub fn execute(scenario: Problem, path: &Path) -> Result<Executed, Failure> {
+    let eq = solve_equilibrium(scenario.closed_loop().game(), &NewtonOptions::default()).map_err(
+        |e| bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display()))),
+    )?;
     let result = simulate_until(
-        &scenario.closed_loop,
-        &scenario.initial,
+        scenario.closed_loop(),
+        scenario.initial(),
         &eq.x,
-        &scenario.sim,
+        scenario.sim(),
         interrupt_flag(),
     )
     .map_err(Failure::run)?;

@@ -4,7 +4,7 @@ use super::{Executed, check_out_dir, execute, load};
 use crate::exit::{Exit, Failure};
 use crate::{output, plots};
 use anyhow::Context;
-use nashflow::scenario::Scenario;
+use nashflow::scenario::Problem;
 use std::path::{Path, PathBuf};
 
 pub fn run(
@@ -15,7 +15,7 @@ pub fn run(
     force: bool,
 ) -> Result<(), Failure> {
     let scenario = load(path, overrides)?;
-    let out = out.unwrap_or_else(|| Path::new("out").join(&scenario.resolved.scenario.name));
+    let out = out.unwrap_or_else(|| Path::new("out").join(&scenario.spec().scenario.name));
     check_out_dir(&out, force)?;
     let Executed {
         scenario,
@@ -57,11 +57,11 @@ pub fn run(
 
 /// The figure inputs of a run, with the scenario's axis labels.
 pub fn run_series<'a>(
-    scenario: &Scenario,
+    scenario: &Problem,
     eq: &'a nashflow::game::Equilibrium,
     result: &'a nashflow::sim::SimResult,
 ) -> plots::RunSeries<'a> {
-    let meta = &scenario.resolved.scenario;
+    let meta = &scenario.spec().scenario;
     let time_label = match &meta.time_unit {
         Some(u) => format!("time ({u})"),
         None => "time".to_owned(),
@@ -78,7 +78,7 @@ pub fn run_series<'a>(
             .unwrap_or_else(|| "decision x_i".into()),
         decision_unit: meta.decision_unit.clone(),
         outline: matches!(
-            scenario.resolved.game,
+            scenario.spec().game,
             nashflow::scenario::spec::GameSpec::Formation { .. }
         ),
         time_label,

@@ -13,7 +13,7 @@ use super::{check_out_dir, execute, interrupt_flag};
 use crate::exit::{Exit, Failure, bad_input};
 use crate::output;
 use anyhow::{Context, anyhow};
-use nashflow::scenario::Scenario;
+use nashflow::scenario::Problem;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -183,7 +183,7 @@ fn run_point(manifest: &Manifest, index: usize, epoch: Instant) -> Option<Point>
         span: [started, started],
     };
     let outcome = (|| -> anyhow::Result<Option<output::Summary>> {
-        let scenario = Scenario::load(&manifest.scenario, &point_overrides(manifest, &values))?;
+        let scenario = Problem::load(&manifest.scenario, &point_overrides(manifest, &values))?;
         let ran = execute(scenario, &manifest.scenario).map_err(|f| f.error)?;
         if matches!(
             ran.result.stop,
@@ -261,12 +261,12 @@ fn read_points(dir: &Path) -> anyhow::Result<Vec<Point>> {
 /// started with), and the points it already holds.
 fn prepare_folder(args: &Args<'_>, manifest: &Manifest) -> Result<(PathBuf, Vec<Point>), Failure> {
     // the first point's scenario must build: a wrong key or file is bad input for the sweep
-    let first = Scenario::load(
+    let first = Problem::load(
         args.path,
         &point_overrides(manifest, &values_of(&manifest.grid, 0)),
     )
     .map_err(bad_input)?;
-    let mut name = format!("{}-sweep", first.resolved.scenario.name);
+    let mut name = format!("{}-sweep", first.spec().scenario.name);
     if let Some([k, m]) = manifest.shard {
         name.push_str(&format!("-{k}of{m}"));
     }

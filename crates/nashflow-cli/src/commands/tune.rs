@@ -3,7 +3,7 @@
 
 use crate::exit::{Failure, bad_input};
 use nashflow::game::{NewtonOptions, solve_equilibrium};
-use nashflow::scenario::{Scenario, ScenarioFile};
+use nashflow::scenario::Problem;
 use nashflow::sim::{metrics, simulate};
 use nashflow::tune::{Bounds, Candidate, GainAxis, Goal, TunedGains, tune};
 use std::path::{Path, PathBuf};
@@ -42,15 +42,17 @@ fn parse_bounds(args: &[String], gains: &TunedGains) -> Result<Bounds, Failure> 
     Ok(bounds)
 }
 
-/// Measured (settling time, rate) of a scenario's run.
-fn measure(spec: &ScenarioFile, path: &Path) -> Result<(Option<f64>, Option<f64>, usize), Failure> {
-    let sc = Scenario::build(spec.clone(), path).map_err(bad_input)?;
-    let eq = solve_equilibrium(sc.closed_loop.game(), &NewtonOptions::default())
+/// Measured (settling time, rate) of a problem's run.
+fn measure(problem: &Problem) -> Result<(Option<f64>, Option<f64>, usize), Failure> {
+    let eq = solve_equilibrium(problem.closed_loop().game(), &NewtonOptions::default())
         .map_err(|e| bad_input(anyhow::Error::new(e)))?;
-    let r = simulate(&sc.closed_loop, &sc.initial, &eq.x, &sc.sim).map_err(|e| Failure {
-        exit: crate::exit::Exit::RunFailed,
-        error: e.into(),
-    })?;
+    let r = simulate(
+        problem.closed_loop(),
+        problem.initial(),
+        &eq.x,
+        problem.sim(),
+    )
+    .map_err(Failure::run)?;
     let rel = r.relative_distance();
     Ok((
         metrics::settling_time(&r.times, &rel, crate::output::SETTLING_TOLERANCE),
@@ -104,8 +106,7 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
             args.budget
         )));
     }
-    let spec = nashflow::scenario::load(args.path, args.overrides).map_err(bad_input)?;
-    let scenario = Scenario::build(spec.clone(), args.path).map_err(bad_input)?;
+    let scenario = Problem::load(args.path, args.overrides).map_err(bad_input)?;
     let bounds = parse_bounds(args.bounds, &scenario.gains())?;
     let tuned = tune(
         scenario.tuner(),
@@ -115,7 +116,7 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         args.budget,
     )
     .map_err(bad_input)?;
-    let name = spec.scenario.name.clone();
+    let name = scenario.name().to_owned();
     println!(
         "Tuning {name} for {} over {} candidates",
         goal.name(),
@@ -131,14 +132,23 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
             "  no gains within the bounds satisfy the sufficient conditions; the best margin is shown"
         );
     }
-    let mut out_spec = spec.with_gains(&tuned.best.gains);
-    out_spec.scenario.name = format!("{name}-tuned");
-    out_spec.scenario.description = Some(format!(
+    let description = format!(
         "{} — gains tuned by `nashflow tune --goal {}`",
-        spec.scenario.description.clone().unwrap_or_default(),
+        scenario
+            .spec()
+            .scenario
+            .description
+            .clone()
+            .unwrap_or_default(),
         goal.name()
-    ));
-    let resolved = Scenario::build(out_spec, args.path).map_err(bad_input)?;
+    );
+    let resolved = scenario
+        .edit(|spec| {
+            spec.set_gains(&tuned.best.gains);
+            spec.scenario.name = format!("{name}-tuned");
+            spec.scenario.description = Some(description);
+        })
+        .map_err(bad_input)?;
     let out = args
         .out
         .clone()
@@ -149,10 +159,10 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
             error: e.into(),
         })?;
     }
-    crate::output::write_atomic(&out, resolved.resolved_toml().as_bytes()).map_err(Failure::run)?;
+    crate::output::write_atomic(&out, resolved.to_toml().as_bytes()).map_err(Failure::run)?;
     if args.simulate {
-        let (s0, r0, n0) = measure(&spec, args.path)?;
-        let (s1, r1, n1) = measure(&resolved.resolved, args.path)?;
+        let (s0, r0, n0) = measure(&scenario)?;
+        let (s1, r1, n1) = measure(&resolved)?;
         let rate = |v: Option<f64>| v.map_or("?".into(), |v| format!("{v:.5}/s"));
         let settle =
             |v: Option<f64>| v.map_or("never (within t_end)".into(), |v| format!("{v:.4} s"));

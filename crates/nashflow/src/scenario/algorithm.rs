@@ -44,7 +44,7 @@ pub(super) fn build_law(
                     ),
                 ));
             }
-            HurwitzPolynomial::new(k.clone()).map_err(|e| cx.err("algorithm.k", e.to_string()))?
+            HurwitzPolynomial::new(k.clone()).map_err(|e| cx.caused("algorithm.k", e))?
         }
         None => HurwitzPolynomial::binomial(order - 1, 1.0),
     };
@@ -55,7 +55,7 @@ pub(super) fn build_law(
         alpha3: alg.alpha3,
         eps: alg.eps,
     };
-    StateLaw::new(gains, k).map_err(|e| cx.err(format!("algorithm.{}", e.name), e.to_string()))
+    StateLaw::new(gains, k).map_err(|e| cx.caused(format!("algorithm.{}", e.name), e))
 }
 
 /// The observer of the output law (`None` for the state law); records β in `spec`.
@@ -89,7 +89,7 @@ pub(super) fn build_observer(
             }
             // β_l is the coefficient of s^{n−l}: constant term last
             HurwitzPolynomial::new(b.iter().rev().copied().collect())
-                .map_err(|e| cx.err("algorithm.beta", e.to_string()))?
+                .map_err(|e| cx.caused("algorithm.beta", e))?
         }
         None => HurwitzPolynomial::binomial(order, 1.0),
     };

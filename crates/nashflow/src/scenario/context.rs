@@ -1,4 +1,5 @@
-//! The context of validation: the file named in messages, and the checks every section uses.
+//! The context of validation: the file named in messages, the checks every section uses, and
+//! the collector that gathers every error of a scenario so they are reported at once.
 
 use super::ScenarioError;
 use std::path::Path;
@@ -15,6 +16,22 @@ impl Ctx<'_> {
             file: self.file.to_path_buf(),
             key: key.into(),
             message: message.into(),
+            cause: None,
+        }
+    }
+
+    /// An error at `key` caused by a typed error of a lower layer, kept whole as the cause.
+    pub(super) fn caused(
+        &self,
+        key: impl Into<String>,
+        cause: impl Into<crate::Error>,
+    ) -> ScenarioError {
+        let cause = cause.into();
+        ScenarioError::Invalid {
+            file: self.file.to_path_buf(),
+            key: key.into(),
+            message: cause.to_string(),
+            cause: Some(Box::new(cause)),
         }
     }
 
@@ -61,5 +78,60 @@ impl Ctx<'_> {
             }
         }
         Ok(rows.concat())
+    }
+}
+
+/// Every error found while validating, in the order found. Formula diagnostics are merged
+/// into one [`ScenarioError::Formula`] (they share the scenario text they point into).
+#[derive(Default)]
+pub(super) struct Collector {
+    errors: Vec<ScenarioError>,
+}
+
+impl Collector {
+    /// Records `error`.
+    pub(super) fn push(&mut self, error: ScenarioError) {
+        match error {
+            ScenarioError::Several(list) => list.into_iter().for_each(|e| self.push(e)),
+            ScenarioError::Formula {
+                origin,
+                diagnostics,
+            } => {
+                let earlier = self.errors.iter_mut().find_map(|e| match e {
+                    ScenarioError::Formula { diagnostics, .. } => Some(diagnostics),
+                    _ => None,
+                });
+                match earlier {
+                    Some(earlier) => earlier.extend(diagnostics),
+                    None => self.errors.push(ScenarioError::Formula {
+                        origin,
+                        diagnostics,
+                    }),
+                }
+            }
+            other => self.errors.push(other),
+        }
+    }
+
+    /// The value of `result`, or `None` with its error recorded.
+    pub(super) fn take<T>(&mut self, result: Result<T, ScenarioError>) -> Option<T> {
+        result.map_err(|e| self.push(e)).ok()
+    }
+
+    /// The errors recorded as one: the error itself when there is one.
+    pub(super) fn into_error(mut self) -> ScenarioError {
+        match self.errors.len() {
+            1 => self.errors.pop().expect("one error"),
+            _ => ScenarioError::Several(self.errors),
+        }
+    }
+
+    /// `Ok` when nothing was recorded.
+    pub(super) fn finish(self) -> Result<(), ScenarioError> {
+        if self.errors.is_empty() {
+            Ok(())
+        } else {
+            Err(self.into_error())
+        }
     }
 }

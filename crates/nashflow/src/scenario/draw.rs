@@ -17,11 +17,10 @@ pub(super) fn sample(
 ) -> Result<Vec<f64>, ScenarioError> {
     let [lo, hi] = draw.uniform;
     if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-        return Err(ScenarioError::Invalid {
-            file: file.to_path_buf(),
-            key: format!("{key}.uniform"),
-            message: format!("[{lo}, {hi}] must be finite with lo ≤ hi"),
-        });
+        return Err(super::context::Ctx { file }.err(
+            format!("{key}.uniform"),
+            format!("[{lo}, {hi}] must be finite with lo ≤ hi"),
+        ));
     }
     let mut rng = ChaCha8Rng::seed_from_u64(draw.seed);
     Ok((0..count)

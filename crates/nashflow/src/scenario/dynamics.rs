@@ -9,6 +9,16 @@ use crate::dynamics::{self, PlayerDynamics};
 /// The largest order n accepted.
 pub const MAX_ORDER: i64 = 64;
 
+/// The order the section declares, when it is in range: for validating the law when the
+/// dynamics themselves fail to build.
+pub(super) fn declared_order(spec: &DynamicsSpec) -> Option<usize> {
+    let order = match spec {
+        DynamicsSpec::Integrator { order } | DynamicsSpec::Expr { order, .. } => *order,
+        DynamicsSpec::Vehicle { order, .. } => order.unwrap_or(2),
+    };
+    (1..=MAX_ORDER).contains(&order).then_some(order as usize)
+}
+
 /// Builds the dynamics of `n` players with decisions in R^`m`.
 pub(super) fn build_dynamics(
     cx: &Ctx<'_>,
@@ -20,8 +30,8 @@ pub(super) fn build_dynamics(
     match spec {
         DynamicsSpec::Integrator { order } => {
             let order = cx.count("dynamics.order", *order, 1, MAX_ORDER)?;
-            let plant = dynamics::Integrator::new(order)
-                .map_err(|e| cx.err("dynamics.order", e.to_string()))?;
+            let plant =
+                dynamics::Integrator::new(order).map_err(|e| cx.caused("dynamics.order", e))?;
             Ok(Box::new(plant))
         }
         DynamicsSpec::Expr {

@@ -1,100 +1,23 @@
 //! Building `kind = "expr"` games and dynamics: compiling their formulas and mapping every
 //! error to a span of the scenario text (file, line, column), all errors reported together.
 //!
-//! Spans: a second, lenient read of the text with `toml::Spanned` gives where each formula
-//! string and each parameter value is; positions inside a string literal are offset from its
-//! opening quote (escapes inside a formula would shift them; formulas need none).
+//! Spans: the parser records where each formula string and each parameter value is
+//! ([`Spans`]); positions inside a formula are offset from the start of its contents (escapes
+//! inside a formula would shift them; formulas need none).
 
-use super::spec::{FormulaSpec, ParamSpec, Source};
+use super::spec::{FormulaSpec, ParamSpec, Source, Spans};
 use super::{Diagnostic, ScenarioError};
 use crate::dynamics::{ExprDynamics, PlayerDynamics};
 use crate::expr::compile::{Context, compile};
 use crate::expr::{Node, ParamValue};
 use crate::game::{ExprGame, Game};
-use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::ops::Range;
-use toml::Spanned;
 
-#[derive(Deserialize, Default)]
-struct SpanDoc {
-    #[serde(default)]
-    game: SpanSection,
-    #[serde(default)]
-    dynamics: SpanSection,
-}
-
-#[derive(Deserialize, Default)]
-struct SpanSection {
-    cost: Option<Spanned<toml::Value>>,
-    costs: Option<Spanned<toml::Value>>,
-    drift: Option<Spanned<toml::Value>>,
-    params: Option<BTreeMap<String, Spanned<toml::Value>>>,
-    unknown: Option<BTreeMap<String, Spanned<toml::Value>>>,
-}
-
-/// Where things are in the scenario text (empty when there is no text).
-struct Spans<'a> {
-    text: &'a str,
-    doc: SpanDoc,
-}
-
-impl<'a> Spans<'a> {
-    fn new(source: Option<&'a Source>) -> Self {
-        let text = source.map_or("", |s| &s.text);
-        Spans {
-            text,
-            doc: toml::from_str(text).unwrap_or_default(),
-        }
-    }
-
-    /// Byte ranges of the contents of the string literals inside `span` (one for a string, one
-    /// per element for an array of strings).
-    fn literals(&self, span: Range<usize>) -> Vec<Range<usize>> {
-        let bytes = self.text.as_bytes();
-        let mut out = Vec::new();
-        let mut i = span.start;
-        while i < span.end.min(bytes.len()) {
-            let q = bytes[i];
-            if q == b'"' || q == b'\'' {
-                let triple = bytes[i..].starts_with(if q == b'"' { b"\"\"\"" } else { b"'''" });
-                let open = if triple { 3 } else { 1 };
-                let start = i + open;
-                let mut j = start;
-                while j < bytes.len() {
-                    if q == b'"' && bytes[j] == b'\\' {
-                        j += 2;
-                        continue;
-                    }
-                    if bytes[j] == q && (!triple || bytes[j..].starts_with(&[q, q, q])) {
-                        break;
-                    }
-                    j += 1;
-                }
-                out.push(start..j.min(bytes.len()));
-                i = j + open;
-            } else if q == b'#' {
-                while i < bytes.len() && bytes[i] != b'\n' {
-                    i += 1;
-                }
-            } else {
-                i += 1;
-            }
-        }
-        out
-    }
-
-    /// The content spans of the formula strings of `section.field`.
-    fn formulas(&self, section: &SpanSection, field: &str) -> Vec<Range<usize>> {
-        let value = match field {
-            "cost" => &section.cost,
-            "costs" => &section.costs,
-            _ => &section.drift,
-        };
-        value
-            .as_ref()
-            .map_or_else(Vec::new, |v| self.literals(v.span()))
-    }
+/// The spans the parser recorded (none for a scenario without text).
+fn spans_of(source: Option<&Source>) -> &Spans {
+    static NONE: std::sync::OnceLock<Spans> = std::sync::OnceLock::new();
+    source.map_or_else(|| NONE.get_or_init(Spans::default), |s| &s.spans)
 }
 
 /// Collects diagnostics against a source.
@@ -121,31 +44,29 @@ impl Report<'_> {
             origin: self.source.cloned().unwrap_or_else(|| Source {
                 name: self.file.display().to_string(),
                 text: "".into(),
+                spans: Spans::default(),
             }),
             diagnostics: self.diagnostics,
         })
     }
 }
 
-/// A parameter section: its key prefix, where its values are, and the values.
-type ParamSource<'a> = (
-    &'a str,
-    Option<&'a BTreeMap<String, Spanned<toml::Value>>>,
-    Option<&'a BTreeMap<String, ParamSpec>>,
-);
+/// A parameter section: its key prefix and its values.
+type ParamSource<'a> = (&'a str, Option<&'a BTreeMap<String, ParamSpec>>);
 
 /// Builds the parameter table (names sorted) of `params` then `unknown`, checking lengths.
 fn param_table(
     report: &mut Report<'_>,
-    spans: &[ParamSource<'_>],
+    spans: &Spans,
+    sections: &[ParamSource<'_>],
     players: usize,
 ) -> (Vec<String>, Vec<ParamValue>) {
     let mut names = Vec::new();
     let mut values = Vec::new();
-    for (section, located, table) in spans {
+    for (section, table) in sections {
         for (name, spec) in table.iter().flat_map(|t| t.iter()) {
             let key = format!("{section}.{name}");
-            let span = located.and_then(|m| m.get(name)).map_or(0..0, |s| s.span());
+            let span = spans.at(&key);
             if names.contains(name) {
                 report.push(&key, span, format!("`{name}` is defined twice"));
                 continue;
@@ -232,9 +153,9 @@ pub(super) struct Origin<'a> {
 
 impl<'a> Origin<'a> {
     /// The span index of the text and an empty report against it.
-    fn start(&self) -> (Spans<'a>, Report<'a>) {
+    fn start(&self) -> (&'a Spans, Report<'a>) {
         (
-            Spans::new(self.source),
+            spans_of(self.source),
             Report {
                 source: self.source,
                 file: self.file,
@@ -253,11 +174,7 @@ pub(super) fn expr_game(
 ) -> Result<Box<dyn Game>, ScenarioError> {
     let (players, dim) = (origin.players, origin.dim);
     let (spans, mut report) = origin.start();
-    let (names, values) = param_table(
-        &mut report,
-        &[("game.params", spans.doc.game.params.as_ref(), params)],
-        players,
-    );
+    let (names, values) = param_table(&mut report, spans, &[("game.params", params)], players);
     let context = Context::Cost { players, dim };
     let (nodes, owner) = match (cost, costs) {
         (Some(c), None) => {
@@ -265,16 +182,16 @@ pub(super) fn expr_game(
                 &mut report,
                 "game.cost",
                 std::slice::from_ref(c),
-                &spans.formulas(&spans.doc.game, "cost"),
+                &spans.formulas("game.cost"),
                 &context,
                 &names,
             );
             (nodes, vec![0; players])
         }
         (None, Some(list)) => {
-            let located = spans.formulas(&spans.doc.game, "costs");
+            let located = spans.formulas("game.costs");
             if list.len() != players {
-                let at = spans.doc.game.costs.as_ref().map_or(0..0, |s| s.span());
+                let at = spans.at("game.costs");
                 report.push(
                     "game.costs",
                     at,
@@ -316,18 +233,8 @@ pub(super) fn expr_dynamics(
     let (spans, mut report) = origin.start();
     let (names, values) = param_table(
         &mut report,
-        &[
-            (
-                "dynamics.params",
-                spans.doc.dynamics.params.as_ref(),
-                params,
-            ),
-            (
-                "dynamics.unknown",
-                spans.doc.dynamics.unknown.as_ref(),
-                unknown,
-            ),
-        ],
+        spans,
+        &[("dynamics.params", params), ("dynamics.unknown", unknown)],
         players,
     );
     let texts: Vec<String> = match drift {
@@ -335,7 +242,7 @@ pub(super) fn expr_dynamics(
         FormulaSpec::Many(v) => v.clone(),
     };
     if texts.len() != dim {
-        let at = spans.doc.dynamics.drift.as_ref().map_or(0..0, |s| s.span());
+        let at = spans.at("dynamics.drift");
         report.push(
             "dynamics.drift",
             at,
@@ -350,7 +257,7 @@ pub(super) fn expr_dynamics(
         dim,
         order,
     };
-    let located = spans.formulas(&spans.doc.dynamics, "drift");
+    let located = spans.formulas("dynamics.drift");
     let nodes = compile_all(
         &mut report,
         "dynamics.drift",
@@ -384,7 +291,7 @@ pub(super) fn check_initial_values(
         .flat_map(|i| initial[l.decision(i)].to_vec())
         .collect();
     if let Some(key) = game_key {
-        let spans = formula_spans(source, key);
+        let spans = spans_of(source).formulas(key);
         for i in crate::graph::Player::all(n) {
             let view = crate::game::View::of_profile(i, &x0, m);
             let g = cl.game().gradient(&view);
@@ -409,7 +316,7 @@ pub(super) fn check_initial_values(
         }
     }
     if drift {
-        let spans = formula_spans(source, "dynamics.drift");
+        let spans = spans_of(source).formulas("dynamics.drift");
         let mut f = vec![0.0; m];
         'players: for i in crate::graph::Player::all(n) {
             cl.dynamics()
@@ -433,14 +340,4 @@ pub(super) fn check_initial_values(
         }
     }
     report.finish()
-}
-
-/// The spans of the formulas of `key` ("game.cost", "game.costs", "dynamics.drift").
-pub(super) fn formula_spans(source: Option<&Source>, key: &str) -> Vec<Range<usize>> {
-    let spans = Spans::new(source);
-    match key {
-        "game.cost" => spans.formulas(&spans.doc.game, "cost"),
-        "game.costs" => spans.formulas(&spans.doc.game, "costs"),
-        _ => spans.formulas(&spans.doc.dynamics, "drift"),
-    }
 }

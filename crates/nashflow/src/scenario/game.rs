@@ -39,9 +39,9 @@ pub(super) fn build_game(
     }
     let game_err = |e: game::GameError| match &e {
         game::GameError::WrongLength { key, .. } | game::GameError::BadValue { key, .. } => {
-            cx.err(format!("game.{key}"), e.to_string())
+            cx.caused(format!("game.{key}"), e.clone())
         }
-        game::GameError::Empty { .. } => cx.err("game", e.to_string()),
+        game::GameError::Empty { .. } => cx.caused("game", e.clone()),
     };
     Ok(match spec {
         GameSpec::Market {

@@ -46,7 +46,7 @@ pub(super) fn build_graph(
                     format!("has {} rows, expected graph.nodes = {n}", rows.len()),
                 ));
             }
-            Digraph::from_adjacency(rows).map_err(|e| cx.err("graph.adjacency", e.to_string()))
+            Digraph::from_adjacency(rows).map_err(|e| cx.caused("graph.adjacency", e))
         }
         (Some(list), None) => {
             let mut edges = Vec::with_capacity(list.len());
@@ -72,15 +72,14 @@ pub(super) fn build_graph(
                     }
                     EdgeSpec::Weighted(w) => (w.from, w.to, w.weight.unwrap_or(1.0)),
                 };
-                let player =
-                    |p: i64| Player::from_one_based(p, n).map_err(|e| cx.err(&key, e.to_string()));
+                let player = |p: i64| Player::from_one_based(p, n).map_err(|e| cx.caused(&key, e));
                 edges.push(Edge {
                     from: player(from)?,
                     to: player(to)?,
                     weight,
                 });
             }
-            Digraph::from_edges(n, &edges).map_err(|e| cx.err("graph.edges", e.to_string()))
+            Digraph::from_edges(n, &edges).map_err(|e| cx.caused("graph.edges", e))
         }
     }
 }
@@ -113,7 +112,7 @@ fn generate_graph(cx: &Ctx<'_>, spec: &GeneratorSpec, n: usize) -> Result<Digrap
         }
         Ok(weights)
     };
-    let gen_err = |e: generate::GenerateError| cx.err(key, e.to_string());
+    let gen_err = |e: generate::GenerateError| cx.caused(key, e);
     match spec {
         GeneratorSpec::Ring {
             chords,

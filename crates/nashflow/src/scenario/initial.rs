@@ -49,7 +49,7 @@ pub(super) fn build_initial(
             ObserverStart::Zero => closed_loop::ObserverStart::Zero,
         });
     // every length was checked above, with its key
-    let lengths = |e: closed_loop::ClosedLoopError| cx.err("initial", e.to_string());
+    let lengths = |e: closed_loop::ClosedLoopError| cx.caused("initial", e);
     let mut start = start
         .decisions(&x)
         .map_err(lengths)?

@@ -1,19 +1,19 @@
 //! The TOML scenario format (see the README): strict parse → overrides → resolve → validate
-//! and build.
+//! and build, into a [`Problem`].
 //!
 //! 1. [`parse`] reads the text (unknown keys and wrong types are errors with line and column,
 //!    from `toml`), applies `--set KEY=VALUE` overrides, and rejects NaN/inf literals naming
 //!    their key;
 //! 2. [`resolve`] fills in every default that does not depend on other values, in one place;
-//! 3. [`build`](Scenario::build) validates each section in its own module (sizes, ranges,
+//! 3. [`build`](Problem::build) validates each section in its own module (sizes, ranges,
 //!    Hurwitz polynomials, strong connectivity), records the values derived from others (k,
 //!    β, draws, generated edges, the method `auto` picks), and assembles the closed loop, the
-//!    initial state and the simulation settings.
+//!    initial state and the simulation settings. Every error is collected and reported at
+//!    once.
 //!
 //! Errors carry the file and the dotted key (1-based entries, e.g. `initial.x[3]`).
 
 mod algorithm;
-mod build;
 mod context;
 mod draw;
 mod dynamics;
@@ -21,13 +21,14 @@ mod formulas;
 mod game;
 mod graph;
 mod initial;
+mod problem;
 pub mod resolve;
 mod simulation;
 pub mod spec;
 
 pub use crate::closed_loop::DynClosedLoop;
-pub use build::{MAX_PLAYERS, MAX_STATES, Scenario};
 pub use dynamics::MAX_ORDER;
+pub use problem::{MAX_PLAYERS, MAX_STATES, Problem, ProblemBuilder};
 pub use spec::ScenarioFile;
 
 use std::path::{Path, PathBuf};
@@ -61,7 +62,14 @@ pub enum ScenarioError {
         key: String,
         /// What is wrong.
         message: String,
+        /// The typed error of the layer that refused the value (a graph, gains, a
+        /// polynomial…), when one did; `message` is its text. Not a `#[source]`, so that
+        /// printing the error chain does not say the same thing twice.
+        cause: Option<Box<crate::Error>>,
     },
+    /// More than one error, each as it would be alone, in the order found.
+    #[error("{}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("\n"))]
+    Several(Vec<ScenarioError>),
     /// Errors inside formulas (or their parameters), each at a place in the scenario text.
     #[error("{}", render_diagnostics(origin, diagnostics))]
     Formula {
@@ -140,6 +148,7 @@ pub fn parse(text: &str, file: &Path, overrides: &[String]) -> Result<ScenarioFi
         spec.source = Some(spec::Source {
             name,
             text: text.into(),
+            spans: spec::Spans::of(text),
         });
         return Ok(spec);
     }
@@ -155,6 +164,7 @@ pub fn parse(text: &str, file: &Path, overrides: &[String]) -> Result<ScenarioFi
         .map_err(|e| parse_err(e, "\n(in the scenario after applying --set overrides)"))?;
     spec.source = Some(spec::Source {
         name: format!("{name} (after --set overrides)"),
+        spans: spec::Spans::of(&merged),
         text: merged.into(),
     });
     Ok(spec)
@@ -202,6 +212,7 @@ fn reject_non_finite(value: &toml::Value, key: &str, file: &Path) -> Result<(), 
             file: file.to_owned(),
             key: key.to_owned(),
             message: format!("{f} is not allowed: every number must be finite"),
+            cause: None,
         }),
         toml::Value::Array(items) => items
             .iter()
@@ -288,5 +299,94 @@ t_end = 1.0
         let msg = p(MINIMAL, &["algorithm.epz=10"]).unwrap_err().to_string();
         assert!(msg.contains("epz") && msg.contains("--set"), "{msg}");
         assert!(p(MINIMAL, &["noequals"]).is_err());
+    }
+
+    #[test]
+    fn every_independent_error_is_reported_at_once() {
+        let bad = MINIMAL
+            .replace("name = \"t\"", "name = \"a b\"")
+            .replace("alpha1 = 1.0", "alpha1 = -1.0")
+            .replace("t_end = 1.0", "t_end = -1.0")
+            .replace("players = 2", "players = 3");
+        let spec = p(&bad, &[]).unwrap();
+        let e = Problem::build(spec, Path::new("s.toml")).unwrap_err();
+        let ScenarioError::Several(list) = &e else {
+            panic!("expected several errors, got {e}")
+        };
+        let keys: Vec<&str> = list
+            .iter()
+            .map(|e| match e {
+                ScenarioError::Invalid { key, .. } => key.as_str(),
+                other => panic!("unexpected {other}"),
+            })
+            .collect();
+        assert_eq!(
+            keys,
+            [
+                "scenario.name",
+                "simulation.t_end",
+                "game.players",
+                "algorithm.alpha1"
+            ]
+        );
+        // one line per error, each naming the file and its key
+        assert_eq!(e.to_string().lines().count(), 4, "{e}");
+    }
+
+    #[test]
+    fn a_refused_value_keeps_its_typed_cause() {
+        let bad = MINIMAL.replace(
+            "edges = [\"1->2\", \"2->1\"]",
+            "edges = [\"1->2\", \"2->2\"]",
+        );
+        let e = Problem::build(p(&bad, &[]).unwrap(), Path::new("s.toml")).unwrap_err();
+        let ScenarioError::Invalid { key, cause, .. } = &e else {
+            panic!("{e}")
+        };
+        assert_eq!(key, "graph.edges");
+        assert!(
+            matches!(cause.as_deref(), Some(crate::Error::Graph(_))),
+            "{cause:?}"
+        );
+        // a single error is itself, not a list of one
+        let bad = MINIMAL.replace("t_end = 1.0", "t_end = 0.0");
+        let e = Problem::build(p(&bad, &[]).unwrap(), Path::new("s.toml")).unwrap_err();
+        assert!(
+            matches!(e, ScenarioError::Invalid { cause: None, .. }),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_builder_names_every_missing_section() {
+        let e = Problem::builder("b")
+            .graph(spec::GraphSpec::from_arrows(2, &[(1, 2), (2, 1)]))
+            .build()
+            .unwrap_err();
+        let text = e.to_string();
+        for key in ["game", "dynamics", "algorithm", "initial", "simulation"] {
+            assert!(text.contains(&format!("`{key}`: missing")), "{text}");
+        }
+        assert!(!text.contains("`graph`"), "{text}");
+    }
+
+    #[test]
+    fn the_parser_records_formula_spans_inside_their_quotes() {
+        let text = "[game]\ncost = \"x + 1\"\ncosts = ['a', \"\"\"\nb*2\"\"\"]\n\
+                    params = { k = 1.0 }\n[dynamics]\ndrift = [\"-x\", 'x1']\n";
+        let spans = spec::Spans::of(text);
+        let at = |key: &str| &text[spans.at(key)];
+        assert_eq!(at("game.cost"), "x + 1");
+        assert_eq!(at("game.costs[1]"), "a");
+        assert_eq!(at("game.costs[2]"), "b*2");
+        assert_eq!(at("game.params.k"), "1.0");
+        let drift: Vec<&str> = spans
+            .formulas("dynamics.drift")
+            .into_iter()
+            .map(|r| &text[r])
+            .collect();
+        assert_eq!(drift, ["-x", "x1"]);
+        assert_eq!(spans.formulas("game.cost").len(), 1);
+        assert_eq!(spans.at("graph.nodes"), 0..0);
     }
 }

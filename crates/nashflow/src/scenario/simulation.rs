@@ -1,66 +1,98 @@
-//! `[simulation]`: horizon, tolerances, output grid and method (`auto` resolved here).
+//! `[simulation]`: horizon, tolerances, output grid and method (`auto` resolved here, once
+//! the closed loop is built).
 
 use super::ScenarioError;
 use super::context::Ctx;
+use super::resolve;
 use super::spec::*;
 use crate::closed_loop::DynClosedLoop;
 use crate::sim::SimConfig;
 use crate::solve::{self, Method, SolverConfig};
 
-pub(super) fn build_simulation(
+/// The settings that need nothing but the section itself.
+pub(super) struct Settings {
+    rtol: f64,
+    atol: f64,
+    samples: usize,
+    max_steps: usize,
+    /// `None` for `auto`.
+    method: Option<Method>,
+}
+
+/// Checks what the section says on its own (validated before the closed loop is built, so
+/// that its errors are reported with the others).
+pub(super) fn check_settings(
     cx: &Ctx<'_>,
-    spec: &mut SimulationSpec,
-    cl: &DynClosedLoop,
-    initial: &[f64],
-) -> Result<SimConfig, ScenarioError> {
+    spec: &SimulationSpec,
+) -> Result<Settings, ScenarioError> {
     if spec.t_end <= 0.0 {
         return Err(cx.err("simulation.t_end", format!("{} must be > 0", spec.t_end)));
     }
-    let rtol = spec.rtol.unwrap_or(super::resolve::RTOL);
+    let rtol = spec.rtol.unwrap_or(resolve::RTOL);
     if !(rtol > 0.0 && rtol < 1.0) {
         return Err(cx.err("simulation.rtol", format!("{rtol} must be in (0, 1)")));
     }
-    let atol = spec.atol.unwrap_or(super::resolve::ATOL);
+    let atol = spec.atol.unwrap_or(resolve::ATOL);
     if atol <= 0.0 {
         return Err(cx.err("simulation.atol", format!("{atol} must be > 0")));
     }
     let samples = cx.count(
         "simulation.samples",
-        spec.samples.unwrap_or(super::resolve::SAMPLES),
+        spec.samples.unwrap_or(resolve::SAMPLES),
         2,
         10_000_000,
     )?;
     let max_steps = cx.count(
         "simulation.max_steps",
-        spec.max_steps.unwrap_or(super::resolve::MAX_STEPS),
+        spec.max_steps.unwrap_or(resolve::MAX_STEPS),
         1,
         i64::MAX,
     )?;
-    let name = spec.solver.clone().unwrap_or_else(|| "auto".into());
-    let method = if name == "auto" {
-        solve::choose_method(cl, initial, spec.t_end)
-    } else {
-        name.parse::<Method>()
-            .map_err(|e| cx.err("simulation.solver", e))?
+    let method = match spec.solver.as_deref().unwrap_or("auto") {
+        "auto" => None,
+        name => Some(
+            name.parse::<Method>()
+                .map_err(|e| cx.err("simulation.solver", e))?,
+        ),
     };
+    if let Some(bound) = spec.divergence_bound.filter(|b| *b <= 0.0) {
+        return Err(cx.err(
+            "simulation.divergence_bound",
+            format!("{bound} must be > 0"),
+        ));
+    }
+    Ok(Settings {
+        rtol,
+        atol,
+        samples,
+        max_steps,
+        method,
+    })
+}
+
+/// The simulation settings for the built closed loop: the method `auto` picks and the default
+/// divergence bound, both recorded in `spec`.
+pub(super) fn finish(
+    spec: &mut SimulationSpec,
+    settings: Settings,
+    cl: &DynClosedLoop,
+    initial: &[f64],
+) -> SimConfig {
+    let method = settings
+        .method
+        .unwrap_or_else(|| solve::choose_method(cl, initial, spec.t_end));
     spec.solver = Some(method.name().into());
     let scale = initial.iter().fold(1.0f64, |m, v| m.max(v.abs()));
     let divergence_bound = *spec.divergence_bound.get_or_insert(1e10 * scale);
-    if divergence_bound <= 0.0 {
-        return Err(cx.err(
-            "simulation.divergence_bound",
-            format!("{divergence_bound} must be > 0"),
-        ));
-    }
-    Ok(SimConfig {
+    SimConfig {
         t_end: spec.t_end,
-        samples,
+        samples: settings.samples,
         solver: SolverConfig {
             method,
-            rtol,
-            atol: vec![atol],
-            max_steps,
+            rtol: settings.rtol,
+            atol: vec![settings.atol],
+            max_steps: settings.max_steps,
         },
         divergence_bound,
-    })
+    }
 }

@@ -35,6 +35,85 @@ pub struct Source {
     pub name: String,
     /// The text.
     pub text: std::sync::Arc<str>,
+    /// Where the values of the formula sections are in `text`, recorded by the parser.
+    pub spans: Spans,
+}
+
+/// Byte ranges of the values of `[game]` and `[dynamics]` in a scenario's text, by dotted key
+/// with 1-based entries (`game.costs[2]`, `dynamics.params.k`); a string's range is its
+/// contents, without the quotes.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Spans(BTreeMap<String, std::ops::Range<usize>>);
+
+impl Spans {
+    /// The spans `toml`'s parser records for the formula sections of `text` (an empty index
+    /// if it does not parse).
+    pub fn of(text: &str) -> Spans {
+        let mut spans = Spans::default();
+        if let Ok(doc) = toml::de::DeTable::parse(text) {
+            for section in ["game", "dynamics"] {
+                if let Some(value) = doc.get_ref().get(section) {
+                    spans.record(text, section.to_owned(), value);
+                }
+            }
+        }
+        spans
+    }
+
+    fn record(&mut self, text: &str, key: String, value: &toml::Spanned<toml::de::DeValue<'_>>) {
+        let span = value.span();
+        match value.get_ref() {
+            toml::de::DeValue::Table(table) => {
+                for (name, v) in table {
+                    self.record(text, format!("{key}.{}", name.get_ref()), v);
+                }
+            }
+            toml::de::DeValue::Array(items) => {
+                for (i, v) in items.iter().enumerate() {
+                    self.record(text, format!("{key}[{}]", i + 1), v);
+                }
+            }
+            toml::de::DeValue::String(_) => {
+                self.0.insert(key, contents(&text[span.clone()], span));
+                return;
+            }
+            _ => {}
+        }
+        self.0.insert(key, span);
+    }
+
+    /// The range of `key`'s value (`0..0` when unknown).
+    pub fn at(&self, key: &str) -> std::ops::Range<usize> {
+        self.0.get(key).cloned().unwrap_or(0..0)
+    }
+
+    /// The ranges of the formulas of `key`: one for a string, one per entry for a list.
+    pub fn formulas(&self, key: &str) -> Vec<std::ops::Range<usize>> {
+        if self.0.contains_key(&format!("{key}[1]")) {
+            (1..)
+                .map_while(|i| self.0.get(&format!("{key}[{i}]")).cloned())
+                .collect()
+        } else {
+            self.0.get(key).cloned().into_iter().collect()
+        }
+    }
+}
+
+/// The contents of the string `literal` at `span`: inside its delimiters, without the newline
+/// that may follow an opening `"""` or `'''`.
+fn contents(literal: &str, span: std::ops::Range<usize>) -> std::ops::Range<usize> {
+    let (open, close) = match literal.get(..3) {
+        Some("\"\"\"" | "'''") => {
+            let newline = ["\r\n", "\n"]
+                .iter()
+                .find(|nl| literal[3..].starts_with(**nl))
+                .map_or(0, |nl| nl.len());
+            (3 + newline, 3)
+        }
+        _ => (1, 1),
+    };
+    let start = (span.start + open).min(span.end);
+    start..span.end.saturating_sub(close).max(start)
 }
 
 /// A parameter of a formula: one value for every player, or one per player (listed or drawn).
@@ -434,4 +513,186 @@ pub struct SimulationSpec {
     /// 1e10 · max(1, max |initial state entry|).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub divergence_bound: Option<f64>,
+}
+
+/// A count given in code, for a key that TOML holds as an integer (values beyond `i64` are
+/// refused by validation like any out-of-range count).
+fn count(n: usize) -> i64 {
+    i64::try_from(n).unwrap_or(i64::MAX)
+}
+
+impl GraphSpec {
+    /// `nodes` players and the edges `(from, to)` (1-based, `to` receives from `from`, weight 1).
+    pub fn from_arrows(nodes: usize, arrows: &[(usize, usize)]) -> GraphSpec {
+        GraphSpec {
+            nodes: count(nodes),
+            generator: None,
+            edges: Some(
+                arrows
+                    .iter()
+                    .map(|(from, to)| EdgeSpec::Arrow(format!("{from}->{to}")))
+                    .collect(),
+            ),
+            adjacency: None,
+        }
+    }
+
+    /// `nodes` players and the weighted edges `(from, to, a_ij)` (1-based).
+    pub fn from_weighted(nodes: usize, edges: &[(usize, usize, f64)]) -> GraphSpec {
+        GraphSpec {
+            nodes: count(nodes),
+            generator: None,
+            edges: Some(
+                edges
+                    .iter()
+                    .map(|&(from, to, weight)| {
+                        EdgeSpec::Weighted(WeightedEdge {
+                            from: count(from),
+                            to: count(to),
+                            weight: Some(weight),
+                        })
+                    })
+                    .collect(),
+            ),
+            adjacency: None,
+        }
+    }
+
+    /// The directed ring 1→2→…→N→1 plus `chords` random edges drawn from `seed`.
+    pub fn ring(nodes: usize, chords: usize, seed: u64) -> GraphSpec {
+        GraphSpec {
+            nodes: count(nodes),
+            generator: Some(GeneratorSpec::Ring {
+                chords: Some(count(chords)),
+                seed,
+                weight: None,
+            }),
+            edges: None,
+            adjacency: None,
+        }
+    }
+}
+
+impl GameSpec {
+    /// The market game (m = 1) with cost coefficients a, b, c (one per player) and the price
+    /// p(s) = p0 − p1·s.
+    pub fn market(a: Vec<f64>, b: Vec<f64>, c: Vec<f64>, p0: f64, p1: f64) -> GameSpec {
+        GameSpec::Market {
+            players: count(a.len()),
+            dim: None,
+            cost: MarketCostSpec {
+                a: Values::List(a),
+                b: Values::List(b),
+                c: Values::List(c),
+            },
+            price: MarketPriceSpec { p0, p1 },
+        }
+    }
+
+    /// The formation game with offsets d_1..d_N (m is their length).
+    pub fn formation(offsets: Vec<Vec<f64>>) -> GameSpec {
+        GameSpec::Formation {
+            players: count(offsets.len()),
+            dim: None,
+            offsets,
+        }
+    }
+
+    /// The quadratic game J_i = ½ xᵀ Q_i x + q_iᵀ x, one Q_i and q_i per player.
+    pub fn quadratic(dim: usize, q_mat: Vec<Vec<Vec<f64>>>, q: Vec<Vec<f64>>) -> GameSpec {
+        GameSpec::Quadratic {
+            players: count(q.len()),
+            dim: count(dim),
+            q_mat,
+            q,
+        }
+    }
+
+    /// One cost formula for all `players`, decisions in R^`dim`, with named parameters.
+    pub fn formula(
+        players: usize,
+        dim: usize,
+        cost: impl Into<String>,
+        params: BTreeMap<String, ParamSpec>,
+    ) -> GameSpec {
+        GameSpec::Expr {
+            players: count(players),
+            dim: Some(count(dim)),
+            params: (!params.is_empty()).then_some(params),
+            cost: Some(cost.into()),
+            costs: None,
+        }
+    }
+}
+
+impl DynamicsSpec {
+    /// x_i^(n) = u_i.
+    pub fn integrator(order: usize) -> DynamicsSpec {
+        DynamicsSpec::Integrator {
+            order: count(order),
+        }
+    }
+
+    /// x_i^(n) = f(x_i, …, x_i^(n−1), t) + u_i, one drift formula per component.
+    pub fn formula(order: usize, drift: Vec<String>) -> DynamicsSpec {
+        DynamicsSpec::Expr {
+            order: count(order),
+            params: None,
+            unknown: None,
+            drift: FormulaSpec::Many(drift),
+        }
+    }
+}
+
+impl AlgorithmSpec {
+    fn with_gains(kind: AlgorithmKind, g: crate::control::Gains, mu: Option<f64>) -> Self {
+        AlgorithmSpec {
+            kind,
+            alpha1: g.alpha1,
+            alpha2: g.alpha2,
+            alpha3: g.alpha3,
+            eps: g.eps,
+            k: None,
+            mu,
+            beta: None,
+        }
+    }
+
+    /// The state-based law (s.al) with gains `g` (k from (s+1)^{n−1}).
+    pub fn state(g: crate::control::Gains) -> AlgorithmSpec {
+        AlgorithmSpec::with_gains(AlgorithmKind::State, g, None)
+    }
+
+    /// The output-based law (o.al) with gains `g` and observer gain `mu` (β from (s+1)^n).
+    pub fn output(g: crate::control::Gains, mu: f64) -> AlgorithmSpec {
+        AlgorithmSpec::with_gains(AlgorithmKind::Output, g, Some(mu))
+    }
+}
+
+impl InitialSpec {
+    /// x_i(0) = `x[i]`, everything else at its default (zero derivatives, y and estimates).
+    pub fn at(x: Vec<Vec<f64>>) -> InitialSpec {
+        InitialSpec {
+            x: Rows::Table(x),
+            derivatives: None,
+            y: None,
+            estimates: None,
+            observer: None,
+        }
+    }
+}
+
+impl SimulationSpec {
+    /// Simulate to `t_end`, every other setting at its default.
+    pub fn until(t_end: f64) -> SimulationSpec {
+        SimulationSpec {
+            t_end,
+            solver: None,
+            rtol: None,
+            atol: None,
+            samples: None,
+            max_steps: None,
+            divergence_bound: None,
+        }
+    }
 }
