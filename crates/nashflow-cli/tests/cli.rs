@@ -220,6 +220,17 @@ fn bad_input_exits_2_and_says_where() {
     let (o, _d) = run_text(&base, &["--set", "noequals"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("KEY=VALUE"), "{}", stderr(&o));
+    // text after the value was once dropped silently; a 20 000-part key overflowed the stack
+    let deep = format!("{}=1", vec!["a"; 20_000].join("."));
+    for (set, needle) in [
+        ("algorithm.alpha1=5\nalpha2=999", "one line"),
+        ("algorithm.alpha1=5 alpha2 = 9", "alpha1"),
+        (deep.as_str(), "parts"),
+    ] {
+        let (o, _d) = run_text(&base, &["--set", set]);
+        assert_eq!(o.status.code(), Some(2), "{set:.40}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{set:.40}: {}", stderr(&o));
+    }
 }
 
 #[test]
@@ -538,11 +549,24 @@ fn bad_scenario_corpus() {
             .trim()
             .to_string();
         let out = tempfile::tempdir().unwrap();
-        let o = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        let mut child = Command::new(env!("CARGO_BIN_EXE_nashflow"))
             .args(["run", path.to_str().unwrap(), "--no-plots", "--out"])
             .arg(out.path().join("o"))
-            .output()
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
             .unwrap();
+        // a case that hangs fails here instead of stalling the suite (the files are small:
+        // every one finishes or is refused in well under a second)
+        let started = std::time::Instant::now();
+        while child.try_wait().unwrap().is_none() {
+            if started.elapsed() > std::time::Duration::from_secs(60) {
+                child.kill().unwrap();
+                panic!("{}: still running after 60 s (a hang)", path.display());
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        let o = child.wait_with_output().unwrap();
         let err = stderr(&o);
         assert_ne!(
             o.status.code(),

@@ -215,6 +215,15 @@ fn bad_sweep_arguments_exit_2() {
             "--shard",
         ),
         (vec!["--grid", "algorithm.eps=1,2", "--jobs", "0"], "--jobs"),
+        // 100 000 jobs once hung, deaf to SIGINT; a repeated axis gave two identical columns
+        (
+            vec!["--grid", "algorithm.eps=1,2", "--jobs", "100000"],
+            "at most",
+        ),
+        (
+            vec!["--grid", "algorithm.eps=1,2", "--grid", "algorithm.eps=3"],
+            "given twice",
+        ),
     ] {
         let o = Command::new(env!("CARGO_BIN_EXE_nashflow"))
             .arg("sweep")

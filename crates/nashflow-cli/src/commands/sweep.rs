@@ -306,16 +306,34 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         .iter()
         .map(|g| parse_axis(g))
         .collect::<Result<Vec<_>, _>>()?;
+    for (k, axis) in grid.iter().enumerate() {
+        if grid[..k].iter().any(|a| a.key == axis.key) {
+            return Err(bad_input(anyhow!(
+                "--grid {}: the key is given twice; give each axis once, with all its values",
+                axis.key
+            )));
+        }
+    }
+    let points = grid
+        .iter()
+        .try_fold(1usize, |n, a| n.checked_mul(a.values.len()))
+        .filter(|&n| n <= MAX_POINTS)
+        .ok_or_else(|| bad_input(anyhow!("the grid has more than {MAX_POINTS} points")))?;
     let shard = args.shard.map(|s| s.0);
     let jobs = match args.jobs {
         Some(0) => return Err(bad_input(anyhow!("--jobs 0: need at least one job"))),
+        Some(j) if j > MAX_JOBS => {
+            return Err(bad_input(anyhow!(
+                "--jobs {j}: at most {MAX_JOBS} (each job is a thread; more than the cores gives no speed)"
+            )));
+        }
         Some(j) => j,
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
     let manifest = Manifest {
         scenario: args.path.to_path_buf(),
         overrides: args.overrides.to_vec(),
-        points: grid.iter().map(|a| a.values.len()).product(),
+        points,
         grid,
         shard,
     };
@@ -390,6 +408,12 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
     }
     Ok(())
 }
+
+/// The most points a sweep accepts.
+pub const MAX_POINTS: usize = 10_000_000;
+
+/// The most jobs `--jobs` accepts.
+pub const MAX_JOBS: usize = 256;
 
 /// The CSV header: the axes, then the outcome columns.
 fn header(manifest: &Manifest) -> Vec<String> {

@@ -27,6 +27,14 @@ pub enum GenerateError {
         /// N(N − 1) − N.
         room: usize,
     },
+    /// More edges than [`MAX_EDGES`] would be made (expected edges for Erdős–Rényi).
+    #[error("{edges} edges are above the limit of {limit}")]
+    TooManyEdges {
+        /// Edges asked for (or expected).
+        edges: f64,
+        /// [`MAX_EDGES`].
+        limit: usize,
+    },
     /// p is not a probability.
     #[error("p = {0} must be in (0, 1]")]
     BadProbability(f64),
@@ -87,13 +95,30 @@ impl Weights {
     }
 }
 
+/// The most edges a generator makes: refused before anything of that size is allocated.
+pub const MAX_EDGES: usize = 10_000_000;
+
+/// The most candidate pairs [`erdos_renyi_strong`] draws in all its attempts together, so that
+/// a p too small to connect the digraph fails in seconds, not hours.
+pub const MAX_PAIR_DRAWS: usize = 2_000_000_000;
+
 /// The directed ring over `players` plus `chords` random extra edges, seeded.
+///
+/// # Errors
+/// More chords than the complete digraph has room for, more than [`MAX_EDGES`] edges, or
+/// one player (a digraph without edges).
 pub fn ring_with_chords(
     players: usize,
     chords: usize,
     seed: u64,
     weights: Weights,
 ) -> Result<Digraph, GenerateError> {
+    if players.saturating_add(chords) > MAX_EDGES {
+        return Err(GenerateError::TooManyEdges {
+            edges: players as f64 + chords as f64,
+            limit: MAX_EDGES,
+        });
+    }
     let room = players * players.saturating_sub(1) - if players > 1 { players } else { 0 };
     if chords > room {
         return Err(GenerateError::TooManyChords {
@@ -106,12 +131,13 @@ pub fn ring_with_chords(
         .filter(|_| players > 1)
         .map(|j| (j, (j + 1) % players))
         .collect();
+    let ring = pairs.len();
     let mut seen: HashSet<(usize, usize)> = pairs.iter().copied().collect();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     // Rejection sampling is fast while the chords fill less than half the room; beyond that,
     // draw from the list of free pairs instead.
     if 2 * chords <= room {
-        while pairs.len() < players + chords {
+        while pairs.len() < ring + chords {
             let from = rng.random_range(0..players);
             let to = rng.random_range(0..players);
             if from != to && seen.insert((from, to)) {
@@ -136,6 +162,11 @@ pub fn ring_with_chords(
 pub const MAX_ATTEMPTS: usize = 1000;
 
 /// A directed Erdős–Rényi digraph G(N, p) conditioned on strong connectivity, seeded.
+///
+/// # Errors
+/// A p outside (0, 1], more than [`MAX_EDGES`] edges expected, or no strongly connected draw
+/// within [`MAX_ATTEMPTS`] draws (fewer when N(N − 1) is large: [`MAX_PAIR_DRAWS`] in all);
+/// one player (a digraph without edges).
 pub fn erdos_renyi_strong(
     players: usize,
     p: f64,
@@ -145,8 +176,20 @@ pub fn erdos_renyi_strong(
     if !(p > 0.0 && p <= 1.0) {
         return Err(GenerateError::BadProbability(p));
     }
+    let pairs_per_draw = players.saturating_mul(players.saturating_sub(1));
+    let expected = p * pairs_per_draw as f64;
+    if expected > MAX_EDGES as f64 {
+        return Err(GenerateError::TooManyEdges {
+            edges: expected,
+            limit: MAX_EDGES,
+        });
+    }
+    if players <= 1 {
+        return Ok(weights.assign(Vec::new(), players)?);
+    }
+    let attempts = (MAX_PAIR_DRAWS / pairs_per_draw).clamp(1, MAX_ATTEMPTS);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    for _ in 0..MAX_ATTEMPTS {
+    for _ in 0..attempts {
         let pairs: Vec<(usize, usize)> = (0..players)
             .flat_map(|to| (0..players).map(move |from| (from, to)))
             .filter(|&(from, to)| from != to)
@@ -161,7 +204,7 @@ pub fn erdos_renyi_strong(
         }
     }
     Err(GenerateError::NotConnected {
-        attempts: MAX_ATTEMPTS,
+        attempts,
         p,
         players,
     })
@@ -241,6 +284,28 @@ mod tests {
         assert!(matches!(
             erdos_renyi_strong(5, 1.5, 1, Weights::Fixed(1.0)),
             Err(GenerateError::BadProbability(_))
+        ));
+    }
+
+    #[test]
+    fn one_player_terminates_and_huge_sizes_are_refused() {
+        // one player has no edge to make: a digraph refuses that (it once looped forever)
+        let no_edges = |r: Result<Digraph, GenerateError>| {
+            matches!(r, Err(GenerateError::Graph(GraphError::NoEdges)))
+        };
+        assert!(no_edges(ring_with_chords(1, 0, 7, Weights::Fixed(1.0))));
+        assert!(matches!(
+            ring_with_chords(1, 1, 7, Weights::Fixed(1.0)),
+            Err(GenerateError::TooManyChords { room: 0, .. })
+        ));
+        assert!(no_edges(erdos_renyi_strong(1, 0.5, 7, Weights::Fixed(1.0))));
+        assert!(matches!(
+            erdos_renyi_strong(100_000, 1.0, 7, Weights::Fixed(1.0)),
+            Err(GenerateError::TooManyEdges { .. })
+        ));
+        assert!(matches!(
+            ring_with_chords(100_000, usize::MAX, 7, Weights::Fixed(1.0)),
+            Err(GenerateError::TooManyEdges { .. })
         ));
     }
 }

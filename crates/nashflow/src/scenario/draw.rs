@@ -16,10 +16,10 @@ pub(super) fn sample(
     count: usize,
 ) -> Result<Vec<f64>, ScenarioError> {
     let [lo, hi] = draw.uniform;
-    if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+    if !(lo.is_finite() && hi.is_finite() && lo <= hi && (hi - lo).is_finite()) {
         return Err(super::context::Ctx { file }.err(
             format!("{key}.uniform"),
-            format!("[{lo}, {hi}] must be finite with lo ≤ hi"),
+            format!("[{lo:?}, {hi:?}] must be finite with lo ≤ hi, and hi − lo finite"),
         ));
     }
     let mut rng = ChaCha8Rng::seed_from_u64(draw.seed);

@@ -170,6 +170,9 @@ pub fn parse(text: &str, file: &Path, overrides: &[String]) -> Result<ScenarioFi
     Ok(spec)
 }
 
+/// The most dotted parts a `--set` key may have (scenario keys have at most 4).
+const MAX_KEY_DEPTH: usize = 16;
+
 /// Applies one `KEY=VALUE`: VALUE is a TOML value (`10`, `1e-6`, `"bdf"`, `[1, 2]`), or a bare
 /// word taken as a string (`bdf`).
 fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ScenarioError> {
@@ -187,9 +190,20 @@ fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ScenarioErro
             "`{key}` is not a dotted key like simulation.t_end"
         )));
     }
-    let value = match toml::from_str::<toml::Table>(&format!("v = {}", raw.trim())) {
-        Ok(mut t) => t.remove("v").expect("parsed key"),
-        Err(_) => toml::Value::String(raw.trim().to_owned()),
+    if parts.len() > MAX_KEY_DEPTH {
+        return Err(err(format!(
+            "the key has {} parts, more than the {MAX_KEY_DEPTH} any scenario key has",
+            parts.len()
+        )));
+    }
+    let raw = raw.trim();
+    if raw.contains(['\n', '\r']) {
+        return Err(err("the value must be on one line".into()));
+    }
+    let value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
+        Ok(mut t) if t.len() == 1 => t.remove("v").expect("parsed key"),
+        Ok(_) => return Err(err(format!("{raw:?} is more than one value"))),
+        Err(_) => toml::Value::String(raw.to_owned()),
     };
     let (last, sections) = parts.split_last().expect("non-empty");
     let mut node = table;

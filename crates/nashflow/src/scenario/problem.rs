@@ -421,6 +421,7 @@ fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, Scen
     };
     found.finish()?;
     check_size(cx, n, dynamics.order(), game.dim())?;
+    simulation::check_recording(cx, &settings, n * game.dim())?;
     let connectivity = graph.check_strongly_connected().err();
     let mut closed_loop =
         ClosedLoop::new(graph, game, dynamics, law).map_err(|e| cx.caused("game.players", e))?;

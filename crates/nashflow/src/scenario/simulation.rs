@@ -9,6 +9,10 @@ use crate::closed_loop::DynClosedLoop;
 use crate::sim::SimConfig;
 use crate::solve::{self, Method, SolverConfig};
 
+/// The most values a run records (samples × (N·m + 3): the decisions, the time and the two
+/// distances), 800 MB of f64; more is refused before the run starts.
+pub const MAX_RECORDED: u64 = 100_000_000;
+
 /// The settings that need nothing but the section itself.
 pub(super) struct Settings {
     rtol: f64,
@@ -42,6 +46,16 @@ pub(super) fn check_settings(
         2,
         10_000_000,
     )?;
+    // t_k = t_end·k/(samples − 1) must stay finite for every k
+    if !(spec.t_end * (samples - 1) as f64).is_finite() {
+        return Err(cx.err(
+            "simulation.t_end",
+            format!(
+                "{:?} is too large: t_end × (samples − 1) overflows, so the sample times would not be finite",
+                spec.t_end
+            ),
+        ));
+    }
     let max_steps = cx.count(
         "simulation.max_steps",
         spec.max_steps.unwrap_or(resolve::MAX_STEPS),
@@ -68,6 +82,26 @@ pub(super) fn check_settings(
         max_steps,
         method,
     })
+}
+
+/// Refuses a recording of more than [`MAX_RECORDED`] values for `nm` = N·m decisions.
+pub(super) fn check_recording(
+    cx: &Ctx<'_>,
+    settings: &Settings,
+    nm: usize,
+) -> Result<(), ScenarioError> {
+    let values = settings.samples as u64 * (nm as u64 + 3);
+    if values > MAX_RECORDED {
+        return Err(cx.err(
+            "simulation.samples",
+            format!(
+                "{} samples of {nm} decisions would record {values} values ({:.1} GB), above the limit of {MAX_RECORDED}: lower samples",
+                settings.samples,
+                values as f64 * 8e-9
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// The simulation settings for the built closed loop: the method `auto` picks and the default
