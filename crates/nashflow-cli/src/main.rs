@@ -3,11 +3,14 @@
 //! Exit codes ([`exit::Exit`]): 0 success, 1 a run that failed midway (partial results kept),
 //! 2 bad input (checked before computing), 130 interrupted.
 
+use std::io::Write;
+
 mod commands;
 mod exit;
 mod output;
 mod plots;
 mod render;
+mod say;
 
 use clap::{Parser, Subcommand};
 use commands::{check, compare, equilibrium, examples, run, sweep, tune};
@@ -91,7 +94,8 @@ enum Command {
         /// Candidates to evaluate.
         #[arg(long, default_value_t = 400)]
         budget: usize,
-        /// Where to write the tuned scenario (default: out/<name>-tuned.toml).
+        /// Where to write the tuned scenario (default: out/<name>-tuned.toml, replaced by
+        /// each tune).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Override a key of the scenario (repeatable).
@@ -100,6 +104,9 @@ enum Command {
         /// Do not simulate the original and the tuned scenario to compare measured rates.
         #[arg(long)]
         no_run: bool,
+        /// Replace an existing file given with --out (never the input scenario).
+        #[arg(long)]
+        force: bool,
     },
     /// Print the reference Nash equilibrium of a scenario's game.
     Equilibrium {
@@ -179,7 +186,8 @@ fn main() -> ExitCode {
     match dispatch(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure { exit, error }) => {
-            eprintln!("{}", render::render_error(&error));
+            // a closed or full stderr cannot be reported anywhere: the exit code still is
+            let _ = writeln!(std::io::stderr(), "{}", render::render_error(&error));
             exit.into()
         }
     }
@@ -220,6 +228,7 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             out,
             overrides,
             no_run,
+            force,
         } => tune::run(&tune::Args {
             path: &scenario,
             goal: goal.into(),
@@ -228,6 +237,7 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             out,
             overrides: &overrides,
             simulate: !no_run,
+            force,
         }),
         Command::Sweep {
             scenario,
@@ -256,9 +266,6 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             force,
             no_plots,
         } => sweep::merge(&dirs, &out, force, !no_plots),
-        Command::Examples => {
-            examples::print();
-            Ok(())
-        }
+        Command::Examples => examples::print(),
     }
 }

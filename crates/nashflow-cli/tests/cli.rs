@@ -524,8 +524,9 @@ fn formula_diagnostics_point_into_the_file() {
     );
 }
 
-/// The hostile-input corpus: every file exits with its expected code and message and none
-/// panics (exit 101). The expectation is in the file's first two comment lines.
+/// The hostile-input corpus: every file exits with its expected code and message, none
+/// panics (exit 101), hangs (60 s) or needs more than 1 GB of address space. The expectation
+/// is in the file's first two comment lines.
 #[test]
 fn bad_scenario_corpus() {
     let dir = repo().join("tests/bad-scenarios");
@@ -549,7 +550,13 @@ fn bad_scenario_corpus() {
             .trim()
             .to_string();
         let out = tempfile::tempdir().unwrap();
-        let mut child = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        // under a 1 GB address-space limit: a refusal that allocated first would abort
+        let mut child = Command::new("bash")
+            .args(["-c", "ulimit -v 1048576 && exec \"$0\" \"$@\""])
+            .arg(env!("CARGO_BIN_EXE_nashflow"))
+            // so that the limit measures allocations, not per-thread reservations on many cores
+            .env("RAYON_NUM_THREADS", "2")
+            .env("MALLOC_ARENA_MAX", "2")
             .args(["run", path.to_str().unwrap(), "--no-plots", "--out"])
             .arg(out.path().join("o"))
             .stdout(std::process::Stdio::piped())
@@ -589,6 +596,52 @@ fn bad_scenario_corpus() {
         count += 1;
     }
     assert!(count >= 40, "only {count} bad scenarios");
+}
+
+/// Inputs that are not regular files, or too large, are refused before they are read: a
+/// device never ends, a FIFO without a writer blocks.
+#[test]
+fn non_regular_and_oversized_inputs_are_refused_before_reading() {
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("fifo.toml");
+    assert!(
+        Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let big = dir.path().join("big.toml");
+    std::fs::write(&big, vec![b' '; 17 << 20]).unwrap();
+    let csv = dir.path().join("csv.toml");
+    let text = std::fs::read_to_string(repo().join("scenarios/ring-10-state.toml"))
+        .unwrap()
+        .replace(
+            r#"generator = { kind = "ring", chords = 10, seed = 1 }"#,
+            r#"generator = { kind = "csv", path = "/dev/zero" }"#,
+        );
+    std::fs::write(&csv, text).unwrap();
+    for (file, says) in [
+        (Path::new("/dev/zero"), "not a regular file"),
+        (fifo.as_path(), "not a regular file"),
+        (big.as_path(), "above the limit"),
+        (csv.as_path(), "not a regular file"),
+    ] {
+        let o = nashflow(&["run", file.to_str().unwrap(), "--no-plots"], dir.path());
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{}: {}",
+            file.display(),
+            stderr(&o)
+        );
+        assert!(
+            stderr(&o).contains(says),
+            "{}: {}",
+            file.display(),
+            stderr(&o)
+        );
+    }
 }
 
 fn summary_of(dir: &Path) -> serde_json::Value {
@@ -744,4 +797,87 @@ t_end = 1.0
     let s = summary_of(d.path());
     assert_eq!(s["stop_kind"], "non_finite");
     assert_eq!(csv_rows(d.path()), 1, "the initial sample is kept");
+}
+
+/// A reader that goes away ends the output quietly; a full disk is an error, exit 1. Both
+/// once panicked in `println!`.
+#[test]
+fn a_closed_pipe_is_quiet_and_a_full_disk_fails() {
+    let bin = env!("CARGO_BIN_EXE_nashflow");
+    // a pipe whose reader is gone before the first write: every write is EPIPE
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let o = Command::new(bin)
+        .arg("examples")
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stderr(&o).is_empty(), "{}", stderr(&o));
+    if Path::new("/dev/full").exists() {
+        let o = Command::new("bash")
+            .args(["-c", "\"$0\" examples >/dev/full"])
+            .arg(bin)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+        assert!(
+            stderr(&o).contains("cannot write to standard output"),
+            "{}",
+            stderr(&o)
+        );
+    }
+}
+
+/// An output that cannot be used is refused before anything is computed (it once failed
+/// after the whole run, exit 1), and `tune --out` overwrites nothing it was not asked to:
+/// never its input, never a folder, an existing file only with --force.
+#[test]
+fn unusable_outputs_are_refused_before_computing() {
+    let dir = tempfile::tempdir().unwrap();
+    let at = dir.path();
+    std::fs::write(at.join("s.toml"), example2()).unwrap();
+    std::fs::write(at.join("afile"), "").unwrap();
+    std::fs::write(at.join("mine.toml"), "keep").unwrap();
+    let long = "x".repeat(300);
+    let tune = ["tune", "s.toml", "--budget", "5", "--no-run"];
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["run", "s.toml", "--out", "afile"], "cannot be written"),
+        (vec!["run", "s.toml", "--out", &long], "cannot be written"),
+        ([&tune[..], &["--out", "s.toml"]].concat(), "input scenario"),
+        ([&tune[..], &["--out", "."]].concat(), "is a folder"),
+        ([&tune[..], &["--out", "mine.toml"]].concat(), "--force"),
+    ];
+    for (args, says) in cases {
+        // exit 2, not the 1 of a run that computed and then could not write
+        let o = nashflow(&args, at);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(says), "{args:?}: {}", stderr(&o));
+    }
+    assert_eq!(
+        std::fs::read_to_string(at.join("mine.toml")).unwrap(),
+        "keep"
+    );
+    assert_eq!(
+        std::fs::read_to_string(at.join("s.toml")).unwrap(),
+        example2()
+    );
+    let o = nashflow(
+        &[&tune[..], &["--out", "mine.toml", "--force"]].concat(),
+        at,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(
+        std::fs::read_to_string(at.join("mine.toml"))
+            .unwrap()
+            .contains("[algorithm]")
+    );
+    // the default file is nashflow's own: a second tune replaces it
+    for _ in 0..2 {
+        let o = nashflow(&tune, at);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    }
+    // the probe leaves nothing behind
+    assert!(!at.join("out/.nashflow-probe").exists());
 }

@@ -2,6 +2,7 @@
 
 use crate::exit::{Failure, bad_input};
 use crate::output;
+use crate::say::{say, sayln};
 use nashflow::check::{Report, Verdict};
 use nashflow::scenario::Problem;
 use nashflow::sim::simulate;
@@ -48,11 +49,11 @@ pub fn check_cmd(
         let mut v = serde_json::to_value(&report).expect("report serialises");
         v["scenario"] = serde_json::json!(name);
         v["algorithm"] = serde_json::json!(algorithm);
-        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+        sayln!("{}", serde_json::to_string_pretty(&v).expect("json"))?;
     } else {
-        print!("{}", render(name, algorithm, &report));
+        say!("{}", render(name, algorithm, &report))?;
         if let Some(n) = note {
-            println!("  {n}");
+            sayln!("  {n}")?;
         }
     }
     Ok(())

@@ -2,6 +2,7 @@
 
 use super::{check_out_dir, execute, load};
 use crate::exit::Failure;
+use crate::say::{say, sayln};
 use crate::{output, plots};
 use anyhow::Context;
 use std::path::{Path, PathBuf};
@@ -45,8 +46,8 @@ pub fn compare(
     output::write_atomic(&out.join("compare.txt"), table.as_bytes()).map_err(write_failed)?;
     let json = serde_json::to_string_pretty(&summaries).expect("json") + "\n";
     output::write_atomic(&out.join("compare.json"), json.as_bytes()).map_err(write_failed)?;
-    print!("{table}");
-    println!("Output: {}", out.display());
+    say!("{table}")?;
+    sayln!("Output: {}", out.display())?;
     let failed: Vec<&str> = runs
         .iter()
         .filter(|r| !r.result.stop.is_finished())

@@ -3,6 +3,7 @@
 use super::load;
 use crate::exit::{Failure, bad_input};
 use crate::output;
+use crate::say::sayln;
 use nashflow::game::{NewtonOptions, solve_equilibrium};
 use std::path::Path;
 
@@ -24,21 +25,21 @@ pub fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), 
             "theta": mono.theta,
             "estimated": mono.estimated(),
         });
-        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+        sayln!("{}", serde_json::to_string_pretty(&v).expect("json"))?;
     } else {
-        println!(
+        sayln!(
             "Nash equilibrium of {} ({} game, {} players, m = {m}), ‖F(x*)‖ = {:.3e} after {} Newton iterations:",
             scenario.spec().scenario.name,
             nashflow::game::Game::kind(game),
             eq.x.len() / m,
             eq.residual,
             eq.iterations
-        );
+        )?;
         for (i, row) in eq.x.chunks(m).enumerate() {
             let vals: Vec<String> = row.iter().map(|v| format!("{v:.10}")).collect();
-            println!("  x_{} = [{}]", i + 1, vals.join(", "));
+            sayln!("  x_{} = [{}]", i + 1, vals.join(", "))?;
         }
-        println!(
+        sayln!(
             "ω = {:.6e} (strong monotonicity), θ = {:.6e} (Lipschitz){}",
             mono.omega,
             mono.theta,
@@ -47,7 +48,7 @@ pub fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), 
             } else {
                 ", exact"
             }
-        );
+        )?;
     }
     Ok(())
 }

@@ -1,5 +1,8 @@
 //! The shipped scenarios, embedded in the binary so `nashflow examples` works anywhere.
 
+use crate::exit::Failure;
+use crate::say::sayln;
+
 /// (file name, contents) of every shipped scenario.
 pub const EXAMPLES: &[(&str, &str)] = &[
     (
@@ -42,10 +45,10 @@ fn description(text: &str) -> String {
 }
 
 /// Prints one line per shipped scenario.
-pub fn print() {
-    println!("Shipped scenarios (in scenarios/ of the nashflow repository):");
+pub fn print() -> Result<(), Failure> {
+    sayln!("Shipped scenarios (in scenarios/ of the nashflow repository):")?;
     for (file, text) in EXAMPLES {
-        println!("  scenarios/{file:<32} {}", description(text));
+        sayln!("  scenarios/{file:<32} {}", description(text))?;
     }
-    println!("Run one with: nashflow run scenarios/<file>");
+    sayln!("Run one with: nashflow run scenarios/<file>")
 }

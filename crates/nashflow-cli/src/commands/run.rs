@@ -2,6 +2,7 @@
 
 use super::{Executed, check_out_dir, execute, load};
 use crate::exit::{Exit, Failure};
+use crate::say::sayln;
 use crate::{output, plots};
 use anyhow::Context;
 use nashflow::scenario::Problem;
@@ -32,7 +33,7 @@ pub fn run(
             .with_context(|| format!("drawing the figures in {}", out.display()))
             .map_err(write_failed)?;
     }
-    println!("{}", summary.paragraph(&out));
+    sayln!("{}", summary.paragraph(&out))?;
     if result.stop.is_finished() {
         return Ok(());
     }

@@ -12,6 +12,7 @@
 use super::{check_out_dir, execute, interrupt_flag};
 use crate::exit::{Exit, Failure, bad_input};
 use crate::output;
+use crate::say::{say, sayln};
 use anyhow::{Context, anyhow};
 use nashflow::scenario::Problem;
 use rayon::prelude::*;
@@ -235,9 +236,12 @@ fn point_path(out: &Path, index: usize) -> PathBuf {
     out.join("points").join(format!("{index}.json"))
 }
 
+/// The largest sweep manifest or point file read, in bytes.
+const MAX_JSON_BYTES: u64 = 64 << 20;
+
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> anyhow::Result<T> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text = nashflow::scenario::read_text(path, MAX_JSON_BYTES)
+        .map_err(|e| anyhow!("reading {}: {e}", path.display()))?;
     serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
 }
 
@@ -383,18 +387,18 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
     let points = read_points(&out).map_err(Failure::run)?;
     let ran = points.len() - done.len().min(points.len());
     write_table(&out, &manifest, &points, args.plots).map_err(Failure::run)?;
-    print!("{}", terminal_table(&manifest, &points));
+    say!("{}", terminal_table(&manifest, &points))?;
     let busy: f64 = points
         .iter()
         .filter(|p| !done.iter().any(|d| d.index == p.index))
         .map(|p| p.wall_seconds)
         .sum();
-    println!(
+    sayln!(
         "{ran} points run in {wall:.2} s with {jobs} job(s) ({:.2} points/s; busy {:.0} % of {jobs} job(s)); table: {}",
         ran as f64 / wall.max(1e-9),
         100.0 * busy / (wall.max(1e-9) * jobs as f64),
         out.join("sweep.csv").display()
-    );
+    )?;
     if points.len() < mine.len() {
         return Err(Failure {
             exit: Exit::Interrupted,
@@ -565,14 +569,14 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool, plots: bool) -> Result<(
         write_json(&point_path(out, p.index), p).map_err(Failure::run)?;
     }
     write_table(out, &manifest, &points, plots).map_err(Failure::run)?;
-    print!("{}", terminal_table(&manifest, &points));
-    println!(
+    say!("{}", terminal_table(&manifest, &points))?;
+    sayln!(
         "merged {} of {} points from {} folder(s) into {}",
         points.len(),
         manifest.points,
         dirs.len(),
         out.join("sweep.csv").display()
-    );
+    )?;
     if points.len() < manifest.points {
         let missing: Vec<String> = (0..manifest.points)
             .filter(|k| !points.iter().any(|p| p.index == *k))

@@ -2,6 +2,7 @@
 //! runs of both.
 
 use crate::exit::{Failure, bad_input};
+use crate::say::sayln;
 use nashflow::game::{NewtonOptions, solve_equilibrium};
 use nashflow::scenario::Problem;
 use nashflow::sim::{metrics, simulate};
@@ -17,6 +18,35 @@ pub struct Args<'a> {
     pub out: Option<PathBuf>,
     pub overrides: &'a [String],
     pub simulate: bool,
+    pub force: bool,
+}
+
+/// Where the tuned scenario goes, checked before tuning: never the input scenario, never a
+/// folder, an existing file given with `--out` only with `--force` (the default file is
+/// nashflow's own and replaced), and a place that can be written.
+fn out_file(args: &Args<'_>, name: &str) -> Result<PathBuf, Failure> {
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("out").join(format!("{name}-tuned.toml")));
+    let refuse = |why: &str| bad_input(anyhow::anyhow!("--out {}: {why}", out.display()));
+    if out.is_dir() {
+        return Err(refuse("is a folder; give the file to write"));
+    }
+    let same = |a: &Path, b: &Path| matches!((a.canonicalize(), b.canonicalize()), (Ok(a), Ok(b)) if a == b);
+    if same(&out, args.path) {
+        return Err(refuse(
+            "is the input scenario; write the tuned one beside it",
+        ));
+    }
+    if out.exists() && args.out.is_some() && !args.force {
+        return Err(refuse("already exists: pass --force to replace it"));
+    }
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| refuse(&format!("its folder cannot be created: {e}")))?;
+    }
+    Ok(out)
 }
 
 fn parse_bounds(args: &[String], gains: &TunedGains) -> Result<Bounds, Failure> {
@@ -107,6 +137,8 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         )));
     }
     let scenario = Problem::load(args.path, args.overrides).map_err(bad_input)?;
+    let name = scenario.name().to_owned();
+    let out = out_file(args, &name)?;
     let bounds = parse_bounds(args.bounds, &scenario.gains())?;
     let tuned = tune(
         scenario.tuner(),
@@ -116,21 +148,20 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         args.budget,
     )
     .map_err(bad_input)?;
-    let name = scenario.name().to_owned();
-    println!(
+    sayln!(
         "Tuning {name} for {} over {} candidates",
         goal.name(),
         tuned.evaluated
-    );
+    )?;
     for (axis, lo, hi) in &bounds.0 {
-        println!("  {} in [{lo}, {hi}]", axis.name());
+        sayln!("  {} in [{lo}, {hi}]", axis.name())?;
     }
-    println!("  scenario's gains: {}", describe(&tuned.original));
-    println!("  tuned gains:      {}", describe(&tuned.best));
+    sayln!("  scenario's gains: {}", describe(&tuned.original))?;
+    sayln!("  tuned gains:      {}", describe(&tuned.best))?;
     if goal == Goal::Certificate && !tuned.certificate_found {
-        println!(
+        sayln!(
             "  no gains within the bounds satisfy the sufficient conditions; the best margin is shown"
-        );
+        )?;
     }
     let description = format!(
         "{} — gains tuned by `nashflow tune --goal {}`",
@@ -149,16 +180,6 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
             spec.scenario.description = Some(description);
         })
         .map_err(bad_input)?;
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| Path::new("out").join(format!("{name}-tuned.toml")));
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| Failure {
-            exit: crate::exit::Exit::RunFailed,
-            error: e.into(),
-        })?;
-    }
     crate::output::write_atomic(&out, resolved.to_toml().as_bytes()).map_err(Failure::run)?;
     if args.simulate {
         let (s0, r0, n0) = measure(&scenario)?;
@@ -166,17 +187,17 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         let rate = |v: Option<f64>| v.map_or("?".into(), |v| format!("{v:.5}/s"));
         let settle =
             |v: Option<f64>| v.map_or("never (within t_end)".into(), |v| format!("{v:.4} s"));
-        println!(
+        sayln!(
             "  measured: scenario's gains rate {}, settling {} ({n0} steps)",
             rate(r0),
             settle(s0)
-        );
-        println!(
+        )?;
+        sayln!(
             "            tuned gains      rate {}, settling {} ({n1} steps)",
             rate(r1),
             settle(s1)
-        );
+        )?;
     }
-    println!("Tuned scenario: {}", out.display());
+    sayln!("Tuned scenario: {}", out.display())?;
     Ok(())
 }

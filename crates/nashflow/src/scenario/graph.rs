@@ -128,7 +128,7 @@ fn generate_graph(cx: &Ctx<'_>, spec: &GeneratorSpec, n: usize) -> Result<Digrap
         GeneratorSpec::Csv { path } => {
             let full = cx.file.parent().unwrap_or(Path::new("")).join(path);
             let key = format!("{key}.path");
-            let text = std::fs::read_to_string(&full)
+            let text = super::read_text(&full, super::MAX_CSV_BYTES)
                 .map_err(|e| cx.err(&key, format!("cannot read {}: {e}", full.display())))?;
             let edges = edges_from_csv(&text, n)
                 .map_err(|m| cx.err(&key, format!("{}: {m}", full.display())))?;
@@ -173,6 +173,12 @@ fn edges_from_csv(text: &str, n: usize) -> Result<Vec<Edge>, String> {
                 .parse::<f64>()
                 .map_err(|_| format!("line {line}: weight {w:?} is not a number"))?,
         };
+        if edges.len() >= crate::graph::generate::MAX_EDGES {
+            return Err(format!(
+                "line {line}: more than {} edges",
+                crate::graph::generate::MAX_EDGES
+            ));
+        }
         edges.push(Edge {
             from: player(0)?,
             to: player(1)?,

@@ -123,11 +123,49 @@ fn render_diagnostics(source: &spec::Source, diagnostics: &[Diagnostic]) -> Stri
         .join("\n")
 }
 
+/// The largest scenario file read, in bytes.
+pub const MAX_SCENARIO_BYTES: u64 = 16 << 20;
+
+/// The largest edge-list CSV read, in bytes.
+pub const MAX_CSV_BYTES: u64 = 256 << 20;
+
+/// Reads the UTF-8 text of the regular file at `path`, refusing more than `limit` bytes
+/// before reading them (and anything but a regular file before opening it: a FIFO would
+/// block, a device never end).
+///
+/// # Errors
+/// The message says why: not a regular file, too large, unreadable or not UTF-8.
+pub fn read_text(path: &Path, limit: u64) -> Result<String, String> {
+    use std::io::Read;
+    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    if !meta.is_file() {
+        return Err("not a regular file".into());
+    }
+    if meta.len() > limit {
+        return Err(format!(
+            "{} bytes, above the limit of {limit} bytes",
+            meta.len()
+        ));
+    }
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(limit + 1).read_to_end(&mut bytes))
+        .map_err(|e| e.to_string())?;
+    if bytes.len() as u64 > limit {
+        return Err(format!("more than the limit of {limit} bytes")); // it grew since
+    }
+    String::from_utf8(bytes).map_err(|_| "stream did not contain valid UTF-8".into())
+}
+
 /// Reads and parses a scenario file, applying `overrides` (`KEY=VALUE`, dotted keys).
+///
+/// # Errors
+/// A file that cannot be read (or is not a regular file, or is above
+/// [`MAX_SCENARIO_BYTES`]), bad TOML or a bad override.
 pub fn load(path: &Path, overrides: &[String]) -> Result<ScenarioFile, ScenarioError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
+    let text = read_text(path, MAX_SCENARIO_BYTES).map_err(|message| ScenarioError::Io {
         file: path.to_owned(),
-        message: e.to_string(),
+        message,
     })?;
     parse(&text, path, overrides)
 }
@@ -136,7 +174,7 @@ pub fn load(path: &Path, overrides: &[String]) -> Result<ScenarioFile, ScenarioE
 pub fn parse(text: &str, file: &Path, overrides: &[String]) -> Result<ScenarioFile, ScenarioError> {
     let parse_err = |e: toml::de::Error, suffix: &str| ScenarioError::Parse {
         file: file.to_owned(),
-        message: format!("{}{suffix}", e.to_string().trim_end()),
+        message: format!("{}{suffix}", clip_lines(e.to_string().trim_end())),
     };
     // Parse the text as written first, so that errors point into the file.
     let mut table: toml::Table = toml::from_str(text).map_err(|e| parse_err(e, ""))?;
@@ -172,6 +210,21 @@ pub fn parse(text: &str, file: &Path, overrides: &[String]) -> Result<ScenarioFi
 
 /// The most dotted parts a `--set` key may have (scenario keys have at most 4).
 const MAX_KEY_DEPTH: usize = 16;
+
+/// `text` with every line cut to [`MAX_LINE`] characters: toml quotes the offending line,
+/// which in a hostile file can be megabytes long.
+fn clip_lines(text: &str) -> String {
+    text.lines()
+        .map(|line| match line.char_indices().nth(MAX_LINE) {
+            Some((cut, _)) => format!("{} …", &line[..cut]),
+            None => line.to_owned(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// The longest line of a parse error shown, in characters.
+const MAX_LINE: usize = 240;
 
 /// Applies one `KEY=VALUE`: VALUE is a TOML value (`10`, `1e-6`, `"bdf"`, `[1, 2]`), or a bare
 /// word taken as a string (`bdf`).

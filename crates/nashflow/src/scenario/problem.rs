@@ -459,13 +459,22 @@ fn check_name(cx: &Ctx<'_>, name: &str) -> Result<(), ScenarioError> {
     ))
 }
 
-/// Refuses closed loops above [`MAX_STATES`] before anything of their size is allocated.
+/// Refuses closed loops above [`MAX_STATES`] states, or whose pseudo-gradient has a dense
+/// Jacobian above [`MAX_STATES`] entries, before anything of their size is allocated.
 fn check_size(cx: &Ctx<'_>, n: usize, order: usize, m: usize) -> Result<(), ScenarioError> {
     let states = (n as u64) * (n as u64 + order as u64 + 1) * m as u64;
     if states > MAX_STATES {
         return Err(cx.err(
             "graph.nodes",
             format!("the closed loop would have {states} states (N·n·m + N·m + N²·m), above the limit of {MAX_STATES}"),
+        ));
+    }
+    // the equilibrium's Newton iteration and `check` assemble the Jacobian of F densely
+    let jacobian = (n as u64 * m as u64).pow(2);
+    if jacobian > MAX_STATES {
+        return Err(cx.err(
+            "game.dim",
+            format!("N·m = {} decisions: the dense Jacobian of the pseudo-gradient would hold {jacobian} entries, above the limit of {MAX_STATES}", n * m),
         ));
     }
     Ok(())
