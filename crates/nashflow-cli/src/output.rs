@@ -1,5 +1,5 @@
 //! The output folder of `nashflow run` (the output folder of the README): `summary.json`, `trajectory.csv` and
-//! `scenario.spec().toml`. Every file is written to a temporary name in the folder and renamed
+//! `scenario.resolved.toml`. Every file is written to a temporary name in the folder and renamed
 //! into place, so a file is either whole or absent.
 
 use anyhow::Context;
@@ -29,16 +29,28 @@ pub fn algorithm_name(scenario: &Problem) -> &'static str {
 /// The table `nashflow compare` prints and writes to `compare.txt`.
 pub fn comparison_table(summaries: &[Summary]) -> String {
     let mut t = format!(
-        "{:<28} {:<9} {:>12} {:>11} {:>10} {:>8} {:>9} {:>10}\n",
-        "scenario", "law", "rel. dist.", "settling", "rate (1/s)", "method", "steps", "wall (s)"
+        "{:<28} {:<9} {:>12} {:>11} {:>10} {:>8} {:>9} {:>10} {}\n",
+        "scenario",
+        "law",
+        "rel. dist.",
+        "settling",
+        "rate (1/s)",
+        "method",
+        "steps",
+        "wall (s)",
+        "stop"
     );
     for s in summaries {
-        let settle = s
-            .settling_time
-            .map_or("never".into(), |v| format!("{v:.3}"));
+        // a run cut short has not shown that it settles: its prefix proves nothing
+        let finished = s.stop_kind == nashflow::sim::StopKind::Finished;
+        let settle = match s.settling_time {
+            _ if !finished => "-".into(),
+            Some(v) => format!("{v:.3}"),
+            None => "never".into(),
+        };
         let rate = s.convergence_rate.map_or("-".into(), |v| format!("{v:.4}"));
         t.push_str(&format!(
-            "{:<28} {:<9} {:>12.3e} {:>11} {:>10} {:>8} {:>9} {:>10.4}\n",
+            "{:<28} {:<9} {:>12.3e} {:>11} {:>10} {:>8} {:>9} {:>10.4} {}\n",
             s.scenario,
             s.algorithm,
             s.last.relative_distance,
@@ -46,7 +58,8 @@ pub fn comparison_table(summaries: &[Summary]) -> String {
             rate,
             s.solver.method,
             s.solver.steps,
-            s.solver.wall_seconds
+            s.solver.wall_seconds,
+            s.stop_kind
         ));
     }
     t
@@ -220,7 +233,7 @@ pub fn write_all(
     write_atomic(&out.join("summary.json"), json.as_bytes())?;
     write_atomic(&out.join("trajectory.csv"), &trajectory_csv(result)?)?;
     write_atomic(
-        &out.join("scenario.spec().toml"),
+        &out.join("scenario.resolved.toml"),
         scenario.to_toml().as_bytes(),
     )?;
     Ok(())

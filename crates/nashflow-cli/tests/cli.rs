@@ -58,6 +58,24 @@ fn run_writes_the_output_folder_of_the_contract() {
     let o = nashflow(&["run", "scenarios/paper-example2-state.toml"], dir.path());
     assert!(o.status.success(), "{}", stderr(&o));
     let out = dir.path().join("out/paper-example2-state");
+    // the folder holds exactly the files of the contract (names spelled out, not derived)
+    let mut files: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    files.sort();
+    assert_eq!(
+        files,
+        [
+            "convergence.png",
+            "convergence.svg",
+            "decisions.png",
+            "decisions.svg",
+            "scenario.resolved.toml",
+            "summary.json",
+            "trajectory.csv"
+        ],
+    );
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     for key in [
@@ -100,7 +118,7 @@ fn run_writes_the_output_folder_of_the_contract() {
     );
     assert_eq!(lines.count(), 2001);
     // the resolved scenario reruns as is and gives the same answer
-    let resolved = std::fs::read_to_string(out.join("scenario.spec().toml")).unwrap();
+    let resolved = std::fs::read_to_string(out.join("scenario.resolved.toml")).unwrap();
     assert!(
         resolved.contains("k = [1.0, 3.0, 3.0]") && resolved.contains("solver = \"bdf\""),
         "{resolved}"
@@ -533,6 +551,9 @@ fn bad_scenario_corpus() {
     let mut count = 0;
     for entry in std::fs::read_dir(&dir).unwrap() {
         let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue; // a file a case reads, such as an edge list
+        }
         let bytes = std::fs::read(&path).unwrap();
         let head = String::from_utf8_lossy(&bytes);
         let mut lines = head.lines();
@@ -880,4 +901,53 @@ fn unusable_outputs_are_refused_before_computing() {
     }
     // the probe leaves nothing behind
     assert!(!at.join("out/.nashflow-probe").exists());
+}
+
+/// An interrupted `compare` exits 130 (it once exited 1) and its table marks the cut run
+/// instead of showing it as settled.
+#[test]
+fn an_interrupted_compare_exits_130_and_says_which_run_was_cut() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("s.toml"), example2()).unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        .args(["compare", "s.toml", "s.toml", "--out", "out"])
+        .args(["--set", "simulation.solver=tsit45"])
+        .args(["--set", "simulation.t_end=200000"])
+        .args(["--set", "simulation.samples=200001"])
+        .current_dir(dir.path())
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let o = common::interrupt(child);
+    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+    let table = std::fs::read_to_string(dir.path().join("out/compare.txt")).unwrap();
+    let rows: Vec<&str> = table.lines().skip(1).collect();
+    assert_eq!(rows.len(), 2, "{table}");
+    for row in rows {
+        assert!(row.ends_with("interrupted"), "{table}");
+        let settling = row.split_whitespace().nth(3).unwrap();
+        assert_eq!(settling, "-", "{table}");
+    }
+}
+
+/// Our integrators' step floor is relative to the horizon: a run to t = 1e-15 finishes (it
+/// once stopped at once with `step_size_too_small` and a hint about stiffness).
+#[test]
+fn a_tiny_horizon_finishes() {
+    for solver in ["dopri5", "bdf_krylov", "tr_bdf2_krylov"] {
+        let (o, d) = run_text(
+            &example2(),
+            &[
+                "--no-plots",
+                "--set",
+                "simulation.t_end=1e-15",
+                "--set",
+                &format!("simulation.solver={solver}"),
+            ],
+        );
+        assert_eq!(o.status.code(), Some(0), "{solver}: {}", stderr(&o));
+        assert_eq!(summary_of(d.path())["stop_kind"], "finished", "{solver}");
+    }
 }

@@ -1,7 +1,7 @@
 //! `nashflow compare`: several runs, their distance curves overlaid and a table.
 
 use super::{check_out_dir, execute, load};
-use crate::exit::Failure;
+use crate::exit::{Exit, Failure};
 use crate::say::{say, sayln};
 use crate::{output, plots};
 use anyhow::Context;
@@ -51,14 +51,21 @@ pub fn compare(
     let failed: Vec<&str> = runs
         .iter()
         .filter(|r| !r.result.stop.is_finished())
-        .map(|r| r.scenario.spec().scenario.name.as_str())
+        .map(|r| r.scenario.name())
         .collect();
+    let interrupted = runs
+        .iter()
+        .any(|r| matches!(r.result.stop, nashflow::sim::StopReason::Interrupted { .. }));
     if failed.is_empty() {
         Ok(())
     } else {
-        Err(Failure::run(anyhow::anyhow!(
-            "runs stopped early: {}",
-            failed.join(", ")
-        )))
+        Err(Failure {
+            exit: if interrupted {
+                Exit::Interrupted
+            } else {
+                Exit::RunFailed
+            },
+            error: anyhow::anyhow!("runs stopped early: {}", failed.join(", ")),
+        })
     }
 }

@@ -152,6 +152,11 @@ fn edges_from_csv(text: &str, n: usize) -> Result<Vec<Edge>, String> {
         let record = record.map_err(|e| e.to_string())?;
         let line = record.position().map_or(idx + 1, |p| p.line() as usize);
         let field = |k: usize| record.get(k).unwrap_or("");
+        if record.len() == 1 && field(0).contains([';', '\t']) {
+            return Err(format!(
+                "line {line}: the fields are separated by `;` or a tab; the edge list uses `,` (from,to[,weight])"
+            ));
+        }
         if idx == 0 && field(0).parse::<i64>().is_err() {
             continue; // header
         }

@@ -150,10 +150,13 @@ impl Clock {
         }
     }
 
-    /// The next trial step, shortened to the stop time; an error once it underflows.
+    /// The next trial step, shortened to the stop time; an error once it underflows: below
+    /// 10⁻¹⁴ of the time scale, max(|t|, min(1, |stop time|)), so that a horizon below 1 has
+    /// a floor of its own size.
     fn trial(&self) -> Result<f64, SolveError> {
         let h = self.h.min(self.t_stop - self.t);
-        if h.partial_cmp(&(1e-14 * self.t.abs().max(1.0))) != Some(std::cmp::Ordering::Greater) {
+        let scale = self.t.abs().max(self.t_stop.abs().min(1.0));
+        if h.partial_cmp(&(1e-14 * scale)) != Some(std::cmp::Ordering::Greater) {
             return Err(SolveError::StepSizeTooSmall {
                 method: self.method,
                 t: self.t,
