@@ -716,27 +716,28 @@ fn collapsing_step_size_stops_with_its_reason() {
     assert!(csv_rows(d.path()) >= 2);
 }
 
-#[test]
-fn sigint_stops_at_the_next_step_keeps_partial_results_and_exits_130() {
-    let dir = tempfile::tempdir().unwrap();
-    // a long explicit run: Example 2 with tsit45 over a long horizon takes seconds
-    std::fs::write(dir.path().join("s.toml"), example2()).unwrap();
+/// `args` on Example 2 made long (tsit45 to t = 200 000), sent SIGINT after 1.5 s.
+fn interrupted_after_1500_ms(args: &[&str], cwd: &Path) -> Output {
     let child = Command::new(env!("CARGO_BIN_EXE_nashflow"))
-        .args(["run", "s.toml", "--out", "out", "--no-plots"])
-        .args([
-            "--set",
-            "simulation.solver=tsit45",
-            "--set",
-            "simulation.t_end=200000",
-        ])
+        .args(args)
+        .args(["--set", "simulation.solver=tsit45"])
+        .args(["--set", "simulation.t_end=200000"])
         .args(["--set", "simulation.samples=200001"])
-        .current_dir(dir.path())
+        .current_dir(cwd)
         .stderr(std::process::Stdio::piped())
         .stdout(std::process::Stdio::piped())
         .spawn()
         .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(1500));
-    let o = common::interrupt(child);
+    common::interrupt(child)
+}
+
+#[test]
+fn sigint_stops_at_the_next_step_keeps_partial_results_and_exits_130() {
+    let dir = tempfile::tempdir().unwrap();
+    // a long explicit run: Example 2 with tsit45 over a long horizon takes seconds
+    std::fs::write(dir.path().join("s.toml"), example2()).unwrap();
+    let o = interrupted_after_1500_ms(&["run", "s.toml", "--out", "out", "--no-plots"], dir.path());
     let err = stderr(&o);
     assert!(err.contains("interrupted at t ="), "{err}");
     let s = summary_of(dir.path());
@@ -909,18 +910,7 @@ fn unusable_outputs_are_refused_before_computing() {
 fn an_interrupted_compare_exits_130_and_says_which_run_was_cut() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("s.toml"), example2()).unwrap();
-    let child = Command::new(env!("CARGO_BIN_EXE_nashflow"))
-        .args(["compare", "s.toml", "s.toml", "--out", "out"])
-        .args(["--set", "simulation.solver=tsit45"])
-        .args(["--set", "simulation.t_end=200000"])
-        .args(["--set", "simulation.samples=200001"])
-        .current_dir(dir.path())
-        .stderr(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1500));
-    let o = common::interrupt(child);
+    let o = interrupted_after_1500_ms(&["compare", "s.toml", "s.toml", "--out", "out"], dir.path());
     assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
     let table = std::fs::read_to_string(dir.path().join("out/compare.txt")).unwrap();
     let rows: Vec<&str> = table.lines().skip(1).collect();
