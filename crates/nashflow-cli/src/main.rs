@@ -12,8 +12,8 @@ mod plots;
 mod render;
 mod say;
 
-use clap::{Parser, Subcommand};
-use commands::{check, compare, equilibrium, examples, run, sweep, tune};
+use clap::{CommandFactory, Parser, Subcommand};
+use commands::{check, compare, equilibrium, examples, run, shell, sweep, tune};
 use exit::{Exit, Failure};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -168,6 +168,15 @@ enum Command {
     },
     /// List the shipped scenarios.
     Examples,
+    /// Print the shell completion script, e.g. `nashflow completions bash >
+    /// ~/.local/share/bash-completion/completions/nashflow`.
+    Completions {
+        /// The shell.
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
+    /// Print the man page (roff), e.g. `nashflow man > ~/.local/share/man/man1/nashflow.1`.
+    Man,
 }
 
 fn main() -> ExitCode {
@@ -267,5 +276,7 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             no_plots,
         } => sweep::merge(&dirs, &out, force, !no_plots),
         Command::Examples => examples::print(),
+        Command::Completions { shell } => shell::completions(shell, Cli::command()),
+        Command::Man => shell::man(Cli::command()),
     }
 }

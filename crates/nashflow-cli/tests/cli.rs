@@ -941,3 +941,37 @@ fn a_tiny_horizon_finishes() {
         assert_eq!(summary_of(d.path())["stop_kind"], "finished", "{solver}");
     }
 }
+
+/// Completions and the man page come from the command definitions: every verb is in them.
+#[test]
+fn completions_and_man_page_name_every_verb() {
+    let dir = tempfile::tempdir().unwrap();
+    let verbs = [
+        "run",
+        "check",
+        "tune",
+        "sweep",
+        "sweep-merge",
+        "compare",
+        "equilibrium",
+    ];
+    for shell in ["bash", "zsh", "fish"] {
+        let o = nashflow(&["completions", shell], dir.path());
+        assert_eq!(o.status.code(), Some(0), "{shell}: {}", stderr(&o));
+        let script = String::from_utf8_lossy(&o.stdout);
+        for verb in verbs {
+            assert!(script.contains(verb), "{shell} lacks {verb}");
+        }
+        assert!(script.contains("--set"), "{shell} lacks --set");
+    }
+    let o = nashflow(&["man"], dir.path());
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    // roff writes a hyphen as `\-`
+    let page = String::from_utf8_lossy(&o.stdout).replace("\\-", "-");
+    assert!(page.contains(".TH nashflow 1"), "{page:.200}");
+    for verb in verbs {
+        assert!(page.contains(verb), "man page lacks {verb}");
+    }
+    let o = nashflow(&["completions", "tcsh"], dir.path());
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}

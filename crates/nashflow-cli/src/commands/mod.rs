@@ -6,6 +6,7 @@ pub mod compare;
 pub mod equilibrium;
 pub mod examples;
 pub mod run;
+pub mod shell;
 pub mod sweep;
 pub mod tune;
 
