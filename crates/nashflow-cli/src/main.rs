@@ -7,6 +7,7 @@ use std::io::Write;
 
 mod commands;
 mod exit;
+mod folder;
 mod output;
 mod plots;
 mod render;

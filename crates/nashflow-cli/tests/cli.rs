@@ -67,6 +67,7 @@ fn run_writes_the_output_folder_of_the_contract() {
     assert_eq!(
         files,
         [
+            ".nashflow-run",
             "convergence.png",
             "convergence.svg",
             "decisions.png",
@@ -129,6 +130,22 @@ fn run_writes_the_output_folder_of_the_contract() {
         serde_json::from_str(&std::fs::read_to_string(d2.path().join("out/summary.json")).unwrap())
             .unwrap();
     assert_eq!(again["final"]["x"], summary["final"]["x"]);
+    // the README's first command a second time: the folder is nashflow's, so it is replaced
+    let inode = |p: &Path| std::os::unix::fs::MetadataExt::ino(&std::fs::metadata(p).unwrap());
+    let first = inode(&out.join("summary.json"));
+    let o = nashflow(&["run", "scenarios/paper-example2-state.toml"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_ne!(inode(&out.join("summary.json")), first, "not rewritten");
+    let marker: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join(".nashflow-run")).unwrap()).unwrap();
+    assert_eq!(marker["complete"], true);
+    assert_eq!(marker["files"].as_array().unwrap().len(), 7, "{marker}");
+    // nothing of the machinery is left beside the folder
+    let beside: Vec<String> = std::fs::read_dir(dir.path().join("out"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    assert_eq!(beside, ["paper-example2-state"]);
 }
 
 #[test]
@@ -746,10 +763,78 @@ fn sigint_stops_at_the_next_step_keeps_partial_results_and_exits_130() {
     assert!((1..200001).contains(&rows), "{rows} rows");
 }
 
+fn names_in(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    names.sort();
+    names
+}
+
 #[test]
-fn an_existing_output_folder_is_not_overwritten_without_force() {
+fn a_rerun_replaces_nashflows_own_folder_and_keeps_what_is_not_its_own() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("s.toml"), example2()).unwrap();
+    let short = [
+        "run",
+        "s.toml",
+        "--out",
+        "out",
+        "--set",
+        "simulation.t_end=5",
+    ];
+    assert!(nashflow(&short, dir.path()).status.success());
+    let out = dir.path().join("out");
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    // a rerun without figures: the old figures go, the user's note stays
+    let t6 = [&short[..4], &["--set", "simulation.t_end=6", "--no-plots"]].concat();
+    let o = nashflow(&t6, dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        names_in(&out),
+        [
+            ".nashflow-run",
+            "notes.txt",
+            "scenario.resolved.toml",
+            "summary.json",
+            "trajectory.csv"
+        ]
+    );
+    assert_eq!(summary_of(dir.path())["t_end"], 6.0);
+    assert_eq!(
+        std::fs::read_to_string(out.join("notes.txt")).unwrap(),
+        "mine"
+    );
+    // an interrupted rerun leaves those results whole and puts its own beside them
+    let before = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    let o = interrupted_after_1500_ms(&short[..4], dir.path());
+    assert!(stderr(&o).contains("out.partial"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("previous results in out are kept"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("summary.json")).unwrap(),
+        before
+    );
+    let partial: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("out.partial/summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(partial["stop_kind"], "interrupted");
+    assert_eq!(names_in(dir.path()), ["out", "out.partial", "s.toml"]);
+}
+
+#[test]
+fn a_foreign_folder_needs_force_and_force_replaces_only_the_runs_files() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("s.toml"), example2()).unwrap();
+    let out = dir.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join("data.csv"), "keep me").unwrap();
+    std::fs::write(out.join("summary.json"), "old").unwrap();
     let args = [
         "run",
         "s.toml",
@@ -759,25 +844,95 @@ fn an_existing_output_folder_is_not_overwritten_without_force() {
         "--set",
         "simulation.t_end=5",
     ];
-    assert!(nashflow(&args, dir.path()).status.success());
-    let before = std::fs::read_to_string(dir.path().join("out/summary.json")).unwrap();
     let o = nashflow(&args, dir.path());
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
-    assert_eq!(
-        std::fs::read_to_string(dir.path().join("out/summary.json")).unwrap(),
-        before
+    assert!(
+        stderr(&o).contains("not written by nashflow: pass --force"),
+        "{}",
+        stderr(&o)
     );
-    let mut forced = args.to_vec();
-    forced.push("--force");
-    assert!(nashflow(&forced, dir.path()).status.success());
-    // no temporary files are left behind
-    let leftovers: Vec<_> = std::fs::read_dir(dir.path().join("out"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().into_string().unwrap())
-        .filter(|n| n.contains(".tmp"))
-        .collect();
-    assert!(leftovers.is_empty(), "{leftovers:?}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("summary.json")).unwrap(),
+        "old"
+    );
+    assert_eq!(
+        names_in(dir.path()),
+        ["out", "s.toml"],
+        "nothing left beside it"
+    );
+    let o = nashflow(&[&args[..], &["--force"]].concat(), dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(summary_of(dir.path())["t_end"], 5.0);
+    assert_eq!(
+        std::fs::read_to_string(out.join("data.csv")).unwrap(),
+        "keep me"
+    );
+    // the folder is nashflow's now: the next run needs no --force
+    assert!(nashflow(&args, dir.path()).status.success());
+    assert_eq!(
+        std::fs::read_to_string(out.join("data.csv")).unwrap(),
+        "keep me"
+    );
+}
+
+#[test]
+fn a_second_writer_of_one_folder_is_refused_naming_the_first() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("s.toml"), example2()).unwrap();
+    let long = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        .args(["run", "s.toml", "--out", "out", "--no-plots"])
+        .args([
+            "--set",
+            "simulation.solver=tsit45",
+            "--set",
+            "simulation.t_end=200000",
+        ])
+        .current_dir(dir.path())
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = long.id().to_string();
+    // wait until the first run holds the lock
+    let lock = dir.path().join(".out.lock");
+    for _ in 0..100 {
+        if std::fs::read_to_string(&lock).is_ok_and(|s| s == pid) {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    for verb in [
+        &["run", "s.toml"][..],
+        &["compare", "s.toml", "s.toml"],
+        &["sweep", "s.toml", "--grid", "algorithm.eps=2,3"],
+    ] {
+        let o = nashflow(&[verb, &["--out", "out"]].concat(), dir.path());
+        assert_eq!(o.status.code(), Some(2), "{verb:?}: {}", stderr(&o));
+        let err = stderr(&o);
+        assert!(
+            err.contains(&format!(
+                "being written by another nashflow run (process {pid})"
+            )),
+            "{verb:?}: {err}"
+        );
+    }
+    common::interrupt(long);
+    assert_eq!(summary_of(dir.path())["stop_kind"], "interrupted");
+    assert_eq!(names_in(dir.path()), ["out", "s.toml"]);
+    // a writer killed outright leaves its lock and staging folder; the next run clears both
+    let mut killed = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        .args(["run", "s.toml", "--out", "again", "--set", "simulation.t_end=200000"])
+        .args(["--set", "simulation.solver=tsit45"])
+        .current_dir(dir.path())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    killed.kill().unwrap();
+    killed.wait().unwrap();
+    assert!(names_in(dir.path()).iter().any(|n| n.starts_with(".again.staging-")));
+    let o = nashflow(&["run", "s.toml", "--out", "again", "--no-plots"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(names_in(dir.path()), ["again", "out", "s.toml"]);
 }
 
 #[test]

@@ -46,41 +46,6 @@ pub fn interrupt_flag() -> &'static Arc<AtomicBool> {
     })
 }
 
-/// Refuses to write into an existing, non-empty folder unless `force`, and a folder that
-/// cannot be written at all (a file in the way, no permission, a name too long), before
-/// anything is computed.
-pub fn check_out_dir(out: &Path, force: bool) -> Result<(), Failure> {
-    let non_empty = std::fs::read_dir(out).is_ok_and(|mut d| d.next().is_some());
-    if non_empty && !force {
-        return Err(bad_input(anyhow::anyhow!(
-            "output folder {} already exists and is not empty: pass --force to overwrite it, or --out DIR",
-            out.display()
-        )));
-    }
-    probe_writable(out).map_err(|e| {
-        bad_input(anyhow::anyhow!(
-            "output folder {} cannot be written: {e}",
-            out.display()
-        ))
-    })
-}
-
-/// Creates `dir` (and its missing parents), writes and removes a file in it, then removes
-/// what it created: the folder is written for real only once there is something to write.
-fn probe_writable(dir: &Path) -> std::io::Result<()> {
-    let missing: Vec<&Path> = dir
-        .ancestors()
-        .take_while(|a| !a.as_os_str().is_empty() && std::fs::symlink_metadata(a).is_err())
-        .collect();
-    std::fs::create_dir_all(dir)?;
-    let probe = dir.join(".nashflow-probe");
-    let written = std::fs::write(&probe, b"").and_then(|()| std::fs::remove_file(&probe));
-    for created in missing {
-        let _ = std::fs::remove_dir(created); // deepest first; only the empty ones we made
-    }
-    written
-}
-
 pub fn execute(scenario: Problem, path: &Path) -> Result<Executed, Failure> {
     let eq = solve_equilibrium(scenario.closed_loop().game(), &NewtonOptions::default()).map_err(
         |e| bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display()))),

@@ -1,9 +1,9 @@
 //! `nashflow run`: simulate a scenario and write its output folder.
 
-use super::{Executed, check_out_dir, execute, load};
+use super::{Executed, execute, load};
 use crate::exit::{Exit, Failure};
 use crate::say::sayln;
-use crate::{output, plots};
+use crate::{folder, output, plots};
 use anyhow::Context;
 use nashflow::scenario::Problem;
 use std::path::{Path, PathBuf};
@@ -17,23 +17,22 @@ pub fn run(
 ) -> Result<(), Failure> {
     let scenario = load(path, overrides)?;
     let out = out.unwrap_or_else(|| Path::new("out").join(&scenario.spec().scenario.name));
-    check_out_dir(&out, force)?;
+    let staged = folder::stage(&out, force)?;
     let Executed {
         scenario,
         eq,
         result,
     } = execute(scenario, path)?;
     let summary = output::Summary::new(&scenario, &eq, &result);
-    let write_failed = Failure::run;
-    output::write_all(&out, &scenario, &summary, &result)
+    let written = write(staged.dir(), &scenario, &eq, &result, &summary, plots);
+    let committed = staged
+        .commit(written.is_ok() && result.stop.is_finished())
         .with_context(|| format!("writing the output folder {}", out.display()))
-        .map_err(write_failed)?;
-    if plots {
-        plots::render_run(&out, &run_series(&scenario, &eq, &result))
-            .with_context(|| format!("drawing the figures in {}", out.display()))
-            .map_err(write_failed)?;
-    }
-    sayln!("{}", summary.paragraph(&out))?;
+        .map_err(Failure::run)?;
+    written
+        .with_context(|| format!("writing the output folder {}", committed.path.display()))
+        .map_err(Failure::run)?;
+    sayln!("{}", summary.paragraph(&committed.path))?;
     if result.stop.is_finished() {
         return Ok(());
     }
@@ -41,6 +40,11 @@ pub fn run(
         .stop
         .hint(result.method)
         .map_or(String::new(), |h| format!("\nhint: {h}"));
+    let kept = if committed.beside {
+        format!("; the previous results in {} are kept", out.display())
+    } else {
+        String::new()
+    };
     let interrupted = matches!(result.stop, nashflow::sim::StopReason::Interrupted { .. });
     Err(Failure {
         exit: if interrupted {
@@ -49,11 +53,27 @@ pub fn run(
             Exit::RunFailed
         },
         error: anyhow::anyhow!(
-            "the run stopped early: {} (partial results written to {}){hint}",
+            "the run stopped early: {} (partial results written to {}{kept}){hint}",
             result.stop,
-            out.display()
+            committed.path.display()
         ),
     })
+}
+
+/// The files of a run's folder, into `dir`.
+fn write(
+    dir: &Path,
+    scenario: &Problem,
+    eq: &nashflow::game::Equilibrium,
+    result: &nashflow::sim::SimResult,
+    summary: &output::Summary,
+    plots: bool,
+) -> anyhow::Result<()> {
+    output::write_all(dir, scenario, summary, result)?;
+    if plots {
+        plots::render_run(dir, &run_series(scenario, eq, result)).context("drawing the figures")?;
+    }
+    Ok(())
 }
 
 /// The figure inputs of a run, with the scenario's axis labels.

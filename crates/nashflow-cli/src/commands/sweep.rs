@@ -9,8 +9,9 @@
 //! over the axes in the order given (the last axis varies fastest); shard K/M runs the points
 //! with k mod M = K − 1.
 
-use super::{check_out_dir, execute, interrupt_flag};
+use super::{execute, interrupt_flag};
 use crate::exit::{Exit, Failure, bad_input};
+use crate::folder;
 use crate::output;
 use crate::say::{say, sayln};
 use anyhow::{Context, anyhow};
@@ -261,9 +262,12 @@ fn read_points(dir: &Path) -> anyhow::Result<Vec<Point>> {
     Ok(points)
 }
 
-/// The sweep's folder, checked (or, with `--resume`, matched against the manifest it was
-/// started with), and the points it already holds.
-fn prepare_folder(args: &Args<'_>, manifest: &Manifest) -> Result<(PathBuf, Vec<Point>), Failure> {
+/// The sweep's folder, locked for this sweep and checked (or, with `--resume`, matched against
+/// the manifest it was started with), and the points it already holds.
+fn prepare_folder(
+    args: &Args<'_>,
+    manifest: &Manifest,
+) -> Result<(PathBuf, folder::Lock, Vec<Point>), Failure> {
     // the first point's scenario must build: a wrong key or file is bad input for the sweep
     let first = Problem::load(
         args.path,
@@ -279,6 +283,7 @@ fn prepare_folder(args: &Args<'_>, manifest: &Manifest) -> Result<(PathBuf, Vec<
         .out
         .clone()
         .unwrap_or_else(|| Path::new("out").join(name));
+    let lock = folder::Lock::take(&out)?;
     let done = if args.resume {
         let previous: Manifest = read_json(&out.join("sweep.json")).map_err(bad_input)?;
         if previous != *manifest {
@@ -290,13 +295,13 @@ fn prepare_folder(args: &Args<'_>, manifest: &Manifest) -> Result<(PathBuf, Vec<
         }
         read_points(&out).map_err(bad_input)?
     } else {
-        check_out_dir(&out, args.force)?;
+        folder::check_in_place(&out, args.force)?;
         if args.force {
             let _ = std::fs::remove_dir_all(out.join("points"));
         }
         Vec::new()
     };
-    Ok((out, done))
+    Ok((out, lock, done))
 }
 
 /// `nashflow sweep`.
@@ -341,7 +346,7 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         grid,
         shard,
     };
-    let (out, done) = prepare_folder(args, &manifest)?;
+    let (out, _lock, done) = prepare_folder(args, &manifest)?;
     start_folder(&out, &manifest).map_err(Failure::run)?;
 
     let mine: Vec<usize> = (0..manifest.points)
@@ -563,19 +568,22 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool, plots: bool) -> Result<(
         return Err(bad_input(anyhow!("give at least one sweep folder")));
     };
     points.sort_by_key(|p| p.index);
-    check_out_dir(out, force)?;
-    start_folder(out, &manifest).map_err(Failure::run)?;
-    for p in &points {
-        write_json(&point_path(out, p.index), p).map_err(Failure::run)?;
-    }
-    write_table(out, &manifest, &points, plots).map_err(Failure::run)?;
+    let staged = folder::stage(out, force)?;
+    let written = write_merged(staged.dir(), &manifest, &points, plots);
+    let committed = staged
+        .commit(written.is_ok() && points.len() == manifest.points)
+        .with_context(|| format!("writing {}", out.display()))
+        .map_err(Failure::run)?;
+    written
+        .with_context(|| format!("writing {}", committed.path.display()))
+        .map_err(Failure::run)?;
     say!("{}", terminal_table(&manifest, &points))?;
     sayln!(
         "merged {} of {} points from {} folder(s) into {}",
         points.len(),
         manifest.points,
         dirs.len(),
-        out.join("sweep.csv").display()
+        committed.path.join("sweep.csv").display()
     )?;
     if points.len() < manifest.points {
         let missing: Vec<String> = (0..manifest.points)
@@ -592,4 +600,18 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool, plots: bool) -> Result<(
         });
     }
     Ok(())
+}
+
+/// The merged folder's files, into `dir`.
+fn write_merged(
+    dir: &Path,
+    manifest: &Manifest,
+    points: &[Point],
+    plots: bool,
+) -> anyhow::Result<()> {
+    start_folder(dir, manifest)?;
+    for p in points {
+        write_json(&point_path(dir, p.index), p)?;
+    }
+    write_table(dir, manifest, points, plots)
 }
