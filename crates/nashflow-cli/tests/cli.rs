@@ -921,7 +921,14 @@ fn a_second_writer_of_one_folder_is_refused_naming_the_first() {
     assert_eq!(names_in(dir.path()), ["out", "s.toml"]);
     // a writer killed outright leaves its lock and staging folder; the next run clears both
     let mut killed = Command::new(env!("CARGO_BIN_EXE_nashflow"))
-        .args(["run", "s.toml", "--out", "again", "--set", "simulation.t_end=200000"])
+        .args([
+            "run",
+            "s.toml",
+            "--out",
+            "again",
+            "--set",
+            "simulation.t_end=200000",
+        ])
         .args(["--set", "simulation.solver=tsit45"])
         .current_dir(dir.path())
         .spawn()
@@ -929,8 +936,15 @@ fn a_second_writer_of_one_folder_is_refused_naming_the_first() {
     std::thread::sleep(std::time::Duration::from_millis(500));
     killed.kill().unwrap();
     killed.wait().unwrap();
-    assert!(names_in(dir.path()).iter().any(|n| n.starts_with(".again.staging-")));
-    let o = nashflow(&["run", "s.toml", "--out", "again", "--no-plots"], dir.path());
+    assert!(
+        names_in(dir.path())
+            .iter()
+            .any(|n| n.starts_with(".again.staging-"))
+    );
+    let o = nashflow(
+        &["run", "s.toml", "--out", "again", "--no-plots"],
+        dir.path(),
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(names_in(dir.path()), ["again", "out", "s.toml"]);
 }

@@ -238,3 +238,49 @@ fn bad_sweep_arguments_exit_2() {
         assert!(err.contains(says), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn resume_compares_what_the_scenario_resolves_to_not_its_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(scenario()).unwrap();
+    std::fs::write(dir.path().join("x.toml"), &text).unwrap();
+    let run = |path: &str, extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_nashflow"))
+            .args(["sweep", path, "--grid", "algorithm.eps=2,3", "--out", "s"])
+            .args(["--set", "simulation.t_end=5", "--no-plots", "--jobs", "1"])
+            .args(extra)
+            .current_dir(dir.path())
+            .output()
+            .unwrap()
+    };
+    let o = run("x.toml", &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // point files carry the 1-based number of the tables
+    let mut files: Vec<String> = std::fs::read_dir(dir.path().join("s/points"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    files.sort();
+    assert_eq!(files, ["1.json", "2.json"]);
+    let p2: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("s/points/2.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        (p2["point"].as_u64(), p2["index"].as_u64()),
+        (Some(2), Some(1))
+    );
+    // the same file by another spelling resumes (nothing left to run)
+    let o = run("./x.toml", &["--resume"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("0 points run"));
+    // an edited scenario is another sweep
+    std::fs::write(
+        dir.path().join("x.toml"),
+        text.replace("rtol = 1e-8", "rtol = 1e-7"),
+    )
+    .unwrap();
+    let o = run("x.toml", &["--resume"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("resolves differently"), "{err}");
+}

@@ -2,9 +2,11 @@
 //! progress bar, a results table (CSV and terminal) and, for two axes, a heat map; and
 //! `nashflow sweep-merge`, which joins the folders of `--shard K/M` slices.
 //!
-//! The folder holds `sweep.json` (the manifest: scenario, overrides, axes, shard), one
-//! `points/<index>.json` per finished point (each written atomically the moment it finishes,
-//! so an interrupted sweep keeps them and `--resume` runs only the rest), `sweep.csv` (the
+//! The folder holds `sweep.json` (the manifest: scenario, overrides, axes, shard, and a SHA-256
+//! of the first point's resolved scenario, which `--resume` compares), one
+//! `points/<point>.json` per finished point (`point` 1-based, as in the tables; each written
+//! atomically the moment it finishes, so an interrupted sweep keeps them and `--resume` runs
+//! only the rest), `sweep.csv` (the
 //! table in grid order) and `heatmap.png`/`.svg`. Point k of the grid is the row-major index
 //! over the axes in the order given (the last axis varies fastest); shard K/M runs the points
 //! with k mod M = K − 1.
@@ -41,11 +43,22 @@ impl Axis {
     }
 }
 
+/// The version of the sweep folder's layout: 2 since point files are 1-based and the
+/// manifest carries the scenario's hash.
+const FOLDER_FORMAT: u32 = 2;
+
 /// `sweep.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
-    /// The scenario file.
+    /// [`FOLDER_FORMAT`] (absent, read as 1, in folders of earlier versions).
+    #[serde(default = "format_one")]
+    pub format: u32,
+    /// The scenario file, as given (informational: `--resume` compares the hash).
     pub scenario: PathBuf,
+    /// SHA-256 (hex) of the first point's resolved scenario (`scenario.resolved.toml`'s text):
+    /// every default, draw and `--set` applied.
+    #[serde(default)]
+    pub resolved_sha256: String,
     /// `--set` overrides applied to every point.
     pub overrides: Vec<String>,
     /// The axes.
@@ -56,12 +69,34 @@ pub struct Manifest {
     pub shard: Option<[usize; 2]>,
 }
 
-/// `points/<index>.json`: the outcome of one grid point (`index` 0-based; the tables show
-/// the 1-based point number).
+fn format_one() -> u32 {
+    1
+}
+
+impl Manifest {
+    /// Why a folder started with `previous` is not this sweep, or `None` when it is.
+    fn differs_from(&self, previous: &Manifest) -> Option<&'static str> {
+        if previous.format != self.format {
+            Some("it was written by an earlier nashflow (0-based point files, no scenario hash)")
+        } else if previous.resolved_sha256 != self.resolved_sha256 {
+            Some("the scenario (with its --set) resolves differently")
+        } else if previous.grid != self.grid || previous.points != self.points {
+            Some("the --grid differs")
+        } else if previous.shard != self.shard {
+            Some("the --shard differs")
+        } else {
+            None
+        }
+    }
+}
+
+/// `points/<point>.json`: the outcome of one grid point.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Point {
-    /// Row-major index in the grid.
+    /// Row-major index in the grid, 0-based.
     pub index: usize,
+    /// The point number of the tables and the file name: `index + 1`.
+    pub point: usize,
     /// One value per axis.
     pub values: Vec<String>,
     /// finished | diverged | … | invalid (the point's scenario was refused).
@@ -173,6 +208,7 @@ fn run_point(manifest: &Manifest, index: usize, epoch: Instant) -> Option<Point>
     let values = values_of(&manifest.grid, index);
     let mut point = Point {
         index,
+        point: index + 1,
         values: values.clone(),
         stop_kind: "invalid".into(),
         message: String::new(),
@@ -219,6 +255,15 @@ fn run_point(manifest: &Manifest, index: usize, epoch: Instant) -> Option<Point>
     Some(point)
 }
 
+/// Lower-case hex SHA-256 of `bytes`.
+fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
 /// Writes `value` as pretty JSON to `path`, atomically.
 fn write_json(path: &Path, value: &impl Serialize) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(value).expect("sweep records serialise");
@@ -232,9 +277,9 @@ fn start_folder(out: &Path, manifest: &Manifest) -> anyhow::Result<()> {
     write_json(&out.join("sweep.json"), manifest)
 }
 
-/// The file of point `index` in a sweep folder.
+/// The file of the point of 0-based `index` in a sweep folder (named by its 1-based number).
 fn point_path(out: &Path, index: usize) -> PathBuf {
-    out.join("points").join(format!("{index}.json"))
+    out.join("points").join(format!("{}.json", index + 1))
 }
 
 /// The largest sweep manifest or point file read, in bytes.
@@ -266,7 +311,7 @@ fn read_points(dir: &Path) -> anyhow::Result<Vec<Point>> {
 /// the manifest it was started with), and the points it already holds.
 fn prepare_folder(
     args: &Args<'_>,
-    manifest: &Manifest,
+    manifest: &mut Manifest,
 ) -> Result<(PathBuf, folder::Lock, Vec<Point>), Failure> {
     // the first point's scenario must build: a wrong key or file is bad input for the sweep
     let first = Problem::load(
@@ -278,6 +323,7 @@ fn prepare_folder(
     if let Some([k, m]) = manifest.shard {
         name.push_str(&format!("-{k}of{m}"));
     }
+    manifest.resolved_sha256 = sha256_hex(first.to_toml().as_bytes());
     drop(first);
     let out = args
         .out
@@ -286,11 +332,10 @@ fn prepare_folder(
     let lock = folder::Lock::take(&out)?;
     let done = if args.resume {
         let previous: Manifest = read_json(&out.join("sweep.json")).map_err(bad_input)?;
-        if previous != *manifest {
+        if let Some(why) = manifest.differs_from(&previous) {
             return Err(bad_input(anyhow!(
-                "--resume: {} was started with other arguments ({}); rerun with the same scenario, --set, --grid and --shard",
+                "--resume: {} is another sweep: {why}; rerun with the same scenario, --set, --grid and --shard, or without --resume into a new --out",
                 out.display(),
-                serde_json::to_string(&previous).unwrap_or_default()
             )));
         }
         read_points(&out).map_err(bad_input)?
@@ -339,14 +384,16 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         Some(j) => j,
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
-    let manifest = Manifest {
+    let mut manifest = Manifest {
+        format: FOLDER_FORMAT,
         scenario: args.path.to_path_buf(),
+        resolved_sha256: String::new(),
         overrides: args.overrides.to_vec(),
         points,
         grid,
         shard,
     };
-    let (out, _lock, done) = prepare_folder(args, &manifest)?;
+    let (out, _lock, done) = prepare_folder(args, &mut manifest)?;
     start_folder(&out, &manifest).map_err(Failure::run)?;
 
     let mine: Vec<usize> = (0..manifest.points)
@@ -544,25 +591,26 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool, plots: bool) -> Result<(
     let mut points: Vec<Point> = Vec::new();
     for dir in dirs {
         let m: Manifest = read_json(&dir.join("sweep.json")).map_err(bad_input)?;
-        let same = |a: &Manifest| {
-            a.scenario == m.scenario && a.overrides == m.overrides && a.grid == m.grid
+        let m = Manifest { shard: None, ..m };
+        let first = manifest.as_ref().unwrap_or(&m);
+        let why = if m.format == FOLDER_FORMAT {
+            first.differs_from(&m)
+        } else {
+            Some("it was written by an earlier nashflow (0-based point files): rerun its shard")
         };
-        match &manifest {
-            Some(first) if !same(first) => {
-                return Err(bad_input(anyhow!(
-                    "{} belongs to another sweep (scenario, --set or --grid differ from {})",
-                    dir.display(),
-                    dirs[0].display()
-                )));
-            }
-            _ => {}
+        if let Some(why) = why {
+            return Err(bad_input(anyhow!(
+                "{} cannot be merged with {}: {why}",
+                dir.display(),
+                dirs[0].display()
+            )));
         }
         for p in read_points(dir).map_err(bad_input)? {
             if !points.iter().any(|q| q.index == p.index) {
                 points.push(p);
             }
         }
-        manifest.get_or_insert(Manifest { shard: None, ..m });
+        manifest.get_or_insert(m);
     }
     let Some(manifest) = manifest else {
         return Err(bad_input(anyhow!("give at least one sweep folder")));
