@@ -278,11 +278,12 @@ fn a_failed_run_exits_1_and_keeps_its_partial_results() {
         serde_json::from_str(&std::fs::read_to_string(d.path().join("out/summary.json")).unwrap())
             .unwrap();
     assert_eq!(summary["converged"], false);
+    assert_eq!(summary["stop_kind"], "step_limit");
     assert!(
         summary["stop_reason"]
             .as_str()
             .unwrap()
-            .contains("maximum number of timesteps")
+            .contains("cap of 50 steps")
     );
     let csv = std::fs::read_to_string(d.path().join("out/trajectory.csv")).unwrap();
     let rows = csv.lines().count() - 1;

@@ -4,6 +4,9 @@
 //!
 //! Each iteration solves J_F(x) δ = −F(x) (J_F from the game's exact directional derivatives,
 //! LU with partial pivoting) and backtracks δ ← δ/2 until ‖F‖ decreases (Armijo, c = 1e-4).
+//! A zero is accepted only where J_F is nonsingular (rows scaled to 1, no LU pivot below 1e-12),
+//! so that it is an isolated equilibrium: a start that happens to be a zero of a degenerate F
+//! (a cost that ignores its own player's decision) is refused, not reported.
 
 use super::{Game, pseudo_gradient, pseudo_gradient_jacobian};
 
@@ -61,6 +64,14 @@ pub enum EquilibriumError {
         /// The iteration.
         iteration: usize,
     },
+    /// F vanishes at x but J_F(x) is singular: the zero is not an isolated equilibrium.
+    #[error(
+        "the pseudo-gradient vanishes at x = {x:?} but its Jacobian is singular there: the equilibrium is not unique (does each cost depend on its own player's decision, and is the game strongly monotone?)"
+    )]
+    NotIsolated {
+        /// The zero found (first values when long).
+        x: Vec<f64>,
+    },
     /// F is not finite at an iterate.
     #[error("the pseudo-gradient is not finite at iteration {iteration}")]
     NonFinite {
@@ -103,6 +114,10 @@ pub fn solve_equilibrium<G: Game + ?Sized>(
             return Err(EquilibriumError::NonFinite { iteration });
         }
         if r <= target {
+            if !nonsingular(pseudo_gradient_jacobian(game, &x)) {
+                x.truncate(8);
+                return Err(EquilibriumError::NotIsolated { x });
+            }
             return Ok(Equilibrium {
                 x,
                 residual: r,
@@ -140,4 +155,17 @@ pub fn solve_equilibrium<G: Game + ?Sized>(
         residual: r,
         iterations: options.max_iterations,
     })
+}
+
+/// Whether `jac` is nonsingular to working precision: with each row scaled to a largest entry
+/// of 1 (so that a badly scaled but regular game passes), every LU pivot is above 1e-12.
+fn nonsingular(mut jac: nalgebra::DMatrix<f64>) -> bool {
+    for mut row in jac.row_iter_mut() {
+        let largest = row.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+        if !(largest > 0.0 && largest.is_finite()) {
+            return false;
+        }
+        row /= largest;
+    }
+    jac.lu().u().diagonal().iter().all(|p| p.abs() > 1e-12)
 }

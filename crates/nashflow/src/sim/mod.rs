@@ -149,6 +149,13 @@ pub enum StopReason {
         /// Time reached.
         t: f64,
     },
+    /// The integrator took `simulation.max_steps` steps before t_end.
+    StepLimit {
+        /// Time reached.
+        t: f64,
+        /// The cap.
+        steps: usize,
+    },
     /// The run was interrupted (Ctrl-C, SIGTERM) at the next step after the request.
     Interrupted {
         /// Time reached.
@@ -189,6 +196,12 @@ impl std::fmt::Display for StopReason {
             StopReason::StepSizeTooSmall { t, h } => {
                 write!(f, "step size collapsed to h = {h:e} at t = {t}")
             }
+            StopReason::StepLimit { t, steps } => {
+                write!(
+                    f,
+                    "reached the cap of {steps} steps (simulation.max_steps) at t = {t}"
+                )
+            }
             StopReason::Interrupted { t } => write!(f, "interrupted at t = {t}"),
             StopReason::Stopped { t } => write!(f, "stopped by its observer at t = {t}"),
         }
@@ -208,6 +221,8 @@ pub enum StopKind {
     Diverged,
     /// The step size collapsed.
     StepSizeTooSmall,
+    /// The step cap was reached.
+    StepLimit,
     /// Interrupted.
     Interrupted,
     /// Stopped by an observer.
@@ -218,7 +233,7 @@ pub enum StopKind {
 
 impl StopKind {
     /// The name scripts read: `finished`, `solver_failed`, `diverged`,
-    /// `step_size_too_small`, `interrupted`, `non_finite`.
+    /// `step_size_too_small`, `step_limit`, `interrupted`, `stopped`, `non_finite`.
     /// # Examples
     ///
     /// ```
@@ -234,6 +249,7 @@ impl StopKind {
             StopKind::SolverFailed => "solver_failed",
             StopKind::Diverged => "diverged",
             StopKind::StepSizeTooSmall => "step_size_too_small",
+            StopKind::StepLimit => "step_limit",
             StopKind::Interrupted => "interrupted",
             StopKind::Stopped => "stopped",
             StopKind::NonFinite => "non_finite",
@@ -255,6 +271,7 @@ impl StopReason {
             StopReason::SolverFailed { .. } => StopKind::SolverFailed,
             StopReason::Diverged { .. } => StopKind::Diverged,
             StopReason::StepSizeTooSmall { .. } => StopKind::StepSizeTooSmall,
+            StopReason::StepLimit { .. } => StopKind::StepLimit,
             StopReason::Interrupted { .. } => StopKind::Interrupted,
             StopReason::Stopped { .. } => StopKind::Stopped,
             StopReason::NonFinite { .. } => StopKind::NonFinite,
@@ -272,6 +289,15 @@ impl StopReason {
                  (do the sufficient conditions hold? is the spectral abscissa negative?) or `nashflow tune`"
                     .into(),
             ),
+            StopReason::StepLimit { steps, .. } => Some(if method.is_stiff() {
+                format!(
+                    "raise simulation.max_steps (now {steps}) or shorten simulation.t_end; a rate this slow may mean loose gains: see `nashflow check`"
+                )
+            } else {
+                format!(
+                    "raise simulation.max_steps (now {steps}), or, if the steps are tiny, the problem is stiff for an explicit method: try simulation.solver = \"bdf\" (or \"auto\")"
+                )
+            }),
             StopReason::StepSizeTooSmall { .. } | StopReason::SolverFailed { .. } => {
                 Some(if method.is_stiff() {
                     "the solution may blow up: check the gains with `nashflow check`, or loosen rtol/atol".into()
@@ -575,6 +601,7 @@ fn max_abs(v: &[f64]) -> f64 {
 fn failed(e: SolveError) -> StopReason {
     match e {
         SolveError::StepSizeTooSmall { t, h, .. } => StopReason::StepSizeTooSmall { t, h },
+        SolveError::StepLimit { t, steps, .. } => StopReason::StepLimit { t, steps },
         SolveError::Step { t, message, .. } => StopReason::SolverFailed { t, message },
         SolveError::Setup { message, .. } => StopReason::SolverFailed { t: 0.0, message },
     }

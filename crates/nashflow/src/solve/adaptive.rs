@@ -71,9 +71,11 @@ impl<M: OneStep> Integrator for Adaptive<M> {
 
     fn step(&mut self) -> Result<(), SolveError> {
         if self.stats.steps >= self.max_steps {
-            return Err(self
-                .clock
-                .error(format!("reached the cap of {} steps", self.max_steps)));
+            return Err(SolveError::StepLimit {
+                method: self.clock.method,
+                t: self.clock.t,
+                steps: self.max_steps,
+            });
         }
         loop {
             let h = self.clock.trial()?;

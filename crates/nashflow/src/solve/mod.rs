@@ -227,6 +227,16 @@ pub enum SolveError {
         /// The last step size.
         h: f64,
     },
+    /// The step cap (`simulation.max_steps`) was reached before the end.
+    #[error("the {method} solver reached its cap of {steps} steps at t = {t}")]
+    StepLimit {
+        /// The method.
+        method: Method,
+        /// Time reached.
+        t: f64,
+        /// The cap.
+        steps: usize,
+    },
     /// A step failed otherwise.
     #[error("the {method} solver failed at t = {t}: {message}")]
     Step {
@@ -416,6 +426,13 @@ where
                 method: self.method,
                 t: time,
                 h: self.solver.state().h,
+            }),
+            Err(diffsol::DiffsolError::OdeSolverError(
+                diffsol::error::OdeSolverError::TooManyTimesteps { time, num_steps },
+            )) => Err(SolveError::StepLimit {
+                method: self.method,
+                t: time,
+                steps: num_steps,
             }),
             Err(e) => Err(SolveError::Step {
                 method: self.method,
