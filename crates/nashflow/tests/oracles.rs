@@ -251,6 +251,173 @@ fn assembled_rhs_and_jvp_equal_the_stacked_kronecker_form() {
         .unwrap();
 }
 
+/// Our layout (plant, y, x̂, scaled observer errors ẽ) → the raw stacked coordinates of
+/// (csys1): x^(0..n−1), y, x̂, then z^(0..n−1) = x^(l) + (ε/μ)^l ẽ^(l), each stacked over
+/// players. Linear and constant, so it maps states, derivatives and directions alike.
+fn to_raw<G: Game>(cl: &ClosedLoop<G, Integrator>, ratio: f64, state: &[f64]) -> DVector<f64> {
+    let l = cl.layout();
+    let (n, m, order) = (l.players(), l.dim(), l.order());
+    let mut v = to_stacked(cl, state).as_slice().to_vec();
+    for lvl in 0..order {
+        for i in Player::all(n) {
+            let x = &state[l.derivative(i, lvl)];
+            let e = &state[l.observer(i)][lvl * m..(lvl + 1) * m];
+            v.extend(x.iter().zip(e).map(|(x, e)| x + ratio.powi(lvl as i32) * e));
+        }
+    }
+    DVector::from_vec(v)
+}
+
+/// The inverse of [`to_raw`].
+fn from_raw<G: Game>(cl: &ClosedLoop<G, Integrator>, ratio: f64, raw: &DVector<f64>) -> Vec<f64> {
+    let l = cl.layout();
+    let (n, m, order) = (l.players(), l.dim(), l.order());
+    let nm = n * m;
+    let mut state = vec![0.0; l.len()];
+    let mut at = 0;
+    let mut take = |range: std::ops::Range<usize>, state: &mut [f64]| {
+        let len = range.len();
+        state[range].copy_from_slice(&raw.as_slice()[at..at + len]);
+        at += len;
+    };
+    for lvl in 0..order {
+        for i in Player::all(n) {
+            take(l.derivative(i, lvl), &mut state);
+        }
+    }
+    for i in Player::all(n) {
+        take(l.integral(i), &mut state);
+    }
+    for i in Player::all(n) {
+        take(l.estimates(i), &mut state);
+    }
+    let z0 = order * nm + nm + n * nm;
+    for lvl in 0..order {
+        for i in Player::all(n) {
+            for c in 0..m {
+                let z = raw[z0 + lvl * nm + i.index() * m + c];
+                let x = state[l.derivative(i, lvl)][c];
+                state[l.observer(i).start + lvl * m + c] = (z - x) / ratio.powi(lvl as i32);
+            }
+        }
+    }
+    state
+}
+
+/// (csys1) for a quadratic game with integrator players in raw coordinates, assembled from
+/// the paper's equations: the state law's stacked form with its x^(l) (l ≥ 1) feedback moved
+/// to the observer's z^(l), and the printed observer
+/// dz^(l−1)/dt = z^(l) + (ε^l β_l/μ^l)(x − z), dz^(n−1)/dt = (ε^n β_n/μ^n)(x − z).
+fn raw_output_matrix(
+    graph: &Digraph,
+    game: &QuadraticGame,
+    law: &StateLaw,
+    mu: f64,
+    beta: &HurwitzPolynomial,
+) -> (DMatrix<f64>, DVector<f64>) {
+    let (a_state, c_state) = stacked_matrix(graph, game, law);
+    let (n, m, order) = (graph.players(), game.dim(), law.order());
+    let nm = n * m;
+    let s = a_state.nrows();
+    let size = s + order * nm;
+    let mut a = DMatrix::zeros(size, size);
+    a.view_mut((0, 0), (s, s)).copy_from(&a_state);
+    let mut c = DVector::zeros(size);
+    c.rows_mut(0, s).copy_from(&c_state);
+    let (xn, y0, z0) = ((order - 1) * nm, order * nm, s);
+    for row in [xn, y0] {
+        for lvl in 1..order {
+            let block = a.view((row, lvl * nm), (nm, nm)).clone_owned();
+            a.view_mut((row, z0 + lvl * nm), (nm, nm)).copy_from(&block);
+            a.view_mut((row, lvl * nm), (nm, nm)).fill(0.0);
+        }
+    }
+    let eps = law.gains().eps;
+    let eye = DMatrix::<f64>::identity(nm, nm);
+    let b = beta.coefficients(); // β_n..β_1, constant term first
+    for lvl in 1..=order {
+        let gain = (eps / mu).powi(lvl as i32) * b[order - lvl];
+        let row = z0 + (lvl - 1) * nm;
+        if lvl < order {
+            a.view_mut((row, z0 + lvl * nm), (nm, nm)).copy_from(&eye);
+        }
+        a.view_mut((row, 0), (nm, nm)).copy_from(&(&eye * gain));
+        a.view_mut((row, z0), (nm, nm)).copy_from(&(&eye * -gain));
+    }
+    (a, c)
+}
+
+#[test]
+fn output_law_rhs_and_jacobian_equal_the_raw_observer_form() {
+    // non-palindromic k and β, so that a reversed coefficient order shows
+    let polys = |order: usize| match order {
+        2 => (vec![1.5], vec![2.0, 3.0]), // k: s + 1.5; β: (s+1)(s+2)
+        _ => (vec![3.0, 4.0], vec![8.0, 14.0, 7.0]), // k: (s+1)(s+3); β: (s+1)(s+2)(s+4)
+    };
+    let cases = std::cell::Cell::new(0);
+    for order in [2, 3] {
+        for m in [1, 2] {
+            let strategy = (digraph_strategy(3..4), 0.6f64..2.5, 0.05f64..0.5).prop_flat_map(
+                move |(g, eps, mu)| (Just(g), quadratic_strategy(3, m), Just(eps), Just(mu)),
+            );
+            runner(4)
+                .run(&strategy, |(graph, game, eps, mu)| {
+                    let (k, b) = polys(order);
+                    let law = StateLaw::new(
+                        Gains {
+                            alpha1: 1.3,
+                            alpha2: 0.7,
+                            alpha3: 2.1,
+                            eps,
+                        },
+                        HurwitzPolynomial::new(k).unwrap(),
+                    )
+                    .unwrap();
+                    let beta = HurwitzPolynomial::new(b).unwrap();
+                    let (a, c) = raw_output_matrix(&graph, &game, &law, mu, &beta);
+                    let observer = nashflow::control::Observer::new(eps, mu, beta).unwrap();
+                    let cl = ClosedLoop::new(graph, game, Integrator::new(order).unwrap(), law)
+                        .unwrap()
+                        .with_observer(observer)
+                        .unwrap();
+                    let ratio = eps / mu;
+                    let len = cl.layout().len();
+                    prop_assert_eq!(a.nrows(), len);
+                    // a state given in raw coordinates (z near x, as in a run)
+                    let raw = DVector::from_fn(len, |k, _| ((k * 31 % 17) as f64 - 8.0) * 0.21);
+                    let state = from_raw(&cl, ratio, &raw);
+                    let mut out = vec![0.0; len];
+                    cl.rhs_into(0.0, &state, &mut out);
+                    let expected = &a * &raw + &c;
+                    let got = to_raw(&cl, ratio, &out);
+                    let err = (&got - &expected).amax();
+                    prop_assert!(
+                        err < 1e-10 * (1.0 + expected.amax()),
+                        "n = {order}, m = {m}: rhs error {err}"
+                    );
+                    // the Jacobian, column by column through the JVP
+                    let mut unit = DVector::zeros(len);
+                    for col in 0..len {
+                        unit[col] = 1.0;
+                        let dir = from_raw(&cl, ratio, &unit);
+                        unit[col] = 0.0;
+                        cl.jvp_into(0.0, &state, &dir, &mut out);
+                        let got = to_raw(&cl, ratio, &out);
+                        let err = (&got - a.column(col)).amax();
+                        prop_assert!(
+                            err < 1e-10 * (1.0 + a.column(col).amax()),
+                            "n = {order}, m = {m}: Jacobian column {col} error {err}"
+                        );
+                    }
+                    cases.set(cases.get() + 1);
+                    Ok(())
+                })
+                .unwrap();
+        }
+    }
+    assert_eq!(cases.get(), 16);
+}
+
 #[test]
 fn quadratic_games_converge_to_their_closed_form_equilibrium() {
     let cases = std::cell::Cell::new(0);
