@@ -172,12 +172,51 @@ fn equilibrium_and_examples() {
 
 #[test]
 fn every_shipped_scenario_parses_and_runs() {
+    // what each shipped scenario must show: converged, settling time (to two sample steps)
+    // and fitted rate (to 5 %); ring-10 is a benchmark horizon that stops before it settles
+    let expected: [(&str, bool, Option<f64>, f64); 6] = [
+        ("formula-quartic-n3", true, Some(126.5), 0.020329),
+        ("paper-example1-output", true, Some(28.7), 0.22725),
+        ("paper-example1-state", true, Some(29.5), 0.21129),
+        ("paper-example2-output", true, Some(237.0), 0.021278),
+        ("paper-example2-state", true, Some(237.0), 0.021267),
+        ("ring-10-state", false, None, 0.19421),
+    ];
+    let mut seen = Vec::new();
     for entry in std::fs::read_dir(repo().join("scenarios")).unwrap() {
         let path = entry.unwrap().path();
+        let name = path.file_stem().unwrap().to_str().unwrap().to_owned();
         let text = std::fs::read_to_string(&path).unwrap();
-        let (o, _d) = run_text(&text, &[]);
-        assert!(o.status.success(), "{}: {}", path.display(), stderr(&o));
+        let (o, d) = run_text(&text, &["--no-plots"]);
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+        let s = summary_of(d.path());
+        let &(_, converged, settling, rate) = expected
+            .iter()
+            .find(|e| e.0 == name)
+            .unwrap_or_else(|| panic!("{name}: add its expected values here"));
+        let step = s["t_end"].as_f64().unwrap() / (csv_rows(d.path()) - 1) as f64;
+        assert_eq!(s["stop_kind"], "finished", "{name}");
+        assert_eq!(s["converged"], converged, "{name}");
+        let rel = s["final"]["relative_distance"].as_f64().unwrap();
+        assert!(rel < if converged { 1e-6 } else { 1e-1 }, "{name}: {rel}");
+        match (settling, s["settling_time"].as_f64()) {
+            (Some(want), Some(got)) => {
+                assert!(
+                    (got - want).abs() <= 2.0 * step,
+                    "{name}: settled at {got}, not {want}"
+                )
+            }
+            (None, None) => {}
+            (want, got) => panic!("{name}: settling {got:?}, expected {want:?}"),
+        }
+        let got = s["convergence_rate"].as_f64().unwrap();
+        assert!(
+            (got - rate).abs() <= 0.05 * rate,
+            "{name}: rate {got}, expected {rate}"
+        );
+        seen.push(name);
     }
+    assert_eq!(seen.len(), expected.len(), "{seen:?}");
 }
 
 /// Each bad input exits 2 and names the key or the players.
@@ -423,8 +462,6 @@ fn check_json_is_stable() {
     ] {
         assert!(obj.contains_key(key), "check --json lacks {key}");
     }
-    assert_eq!(v["rho"].as_array().unwrap().len(), 4);
-    assert_eq!(v["rho_hat"].as_array().unwrap().len(), 5);
     let sig = |x: &serde_json::Value| {
         x.as_f64()
             .map_or("null".to_string(), |f| format!("{f:.5e}"))

@@ -46,10 +46,28 @@ fn example2_omega_theta_and_lyapunov_residuals() {
             Some(false),
             "the paper's own gains violate the guideline"
         );
-        assert_eq!(r.rho.unwrap().len(), 4);
+        // pinned (to 1e-6 relative): the same law gains, so the same ρ for both files
+        let rho_pins = [
+            -0.01485336685773278,
+            11.090194418270682,
+            0.00625,
+            -0.23604841825268869,
+        ];
+        for (got, pin) in r.rho.unwrap().into_iter().zip(rho_pins) {
+            assert!(close(got, pin, 1e-6), "{file}: ρ {got} vs {pin}");
+        }
         if file.contains("output") {
             assert!(r.r_residual.unwrap() <= 1e-10);
-            assert_eq!(r.rho_hat.unwrap().len(), 5);
+            let pins = [
+                -6.0398533668577326,
+                -1.717325112979317,
+                0.015625,
+                -0.38017568554465747,
+                -1021964.8972490114,
+            ];
+            for (got, pin) in r.rho_hat.unwrap().into_iter().zip(pins) {
+                assert!(close(got, pin, 1e-6), "{file}: ρ̂ {got} vs {pin}");
+            }
         } else {
             assert!(r.rho_hat.is_none() && r.r_residual.is_none());
         }
@@ -75,6 +93,165 @@ fn example1_residuals_both_laws() {
             r.lipschitz_region.is_some(),
             "vehicle drag is only locally Lipschitz"
         );
+    }
+}
+
+/// Re λ of a dense matrix, by faer's eigen-decomposition.
+fn real_parts(a: &DMatrix<f64>) -> Vec<f64> {
+    let n = a.nrows();
+    let fa = faer::Mat::<f64>::from_fn(n, n, |i, j| a[(i, j)]);
+    fa.eigenvalues()
+        .expect("eigenvalues")
+        .iter()
+        .map(|z| z.re)
+        .collect()
+}
+
+/// `got` within `rel` of `want`, relatively.
+fn close(got: f64, want: f64, rel: f64) -> bool {
+    (got - want).abs() <= rel * want.abs()
+}
+
+/// Example 1's numbers, pinned (to 1e-6 relative) and each recomputed here from the paper's
+/// data without the checker: Lemma lem.M's spectrum of L ⊗ I_N + M, the spectral abscissa of
+/// both closed loops linearised at the equilibrium (v = 0: the drag's derivative vanishes, so
+/// the players are double integrators there), and ρ1..ρ4 / ρ̂1..ρ̂5 of the printed formulas
+/// specialised to n = 2 with the inputs in closed form.
+#[test]
+fn example1_numbers_are_pinned_and_recomputed() {
+    // table tab.veh: mass, frontal area, drag coefficient
+    const VEHICLES: [(f64, f64, f64); 10] = [
+        (1800.0, 2.180, 1.526),
+        (1775.0, 2.165, 1.649),
+        (825.0, 1.634, 1.052),
+        (1025.0, 1.746, 1.281),
+        (1200.0, 1.844, 1.359),
+        (1450.0, 1.983, 1.420),
+        (970.0, 1.715, 1.138),
+        (1500.0, 2.011, 1.409),
+        (1320.0, 1.911, 1.389),
+        (1670.0, 2.107, 1.514),
+    ];
+    let state = Problem::load(&shipped("paper-example1-state.toml"), &[]).unwrap();
+    let output = Problem::load(&shipped("paper-example1-output.toml"), &[]).unwrap();
+    let rs = check(state.closed_loop(), &CheckOptions::default());
+    let ro = check(output.closed_loop(), &CheckOptions::default());
+    let pinned = |what: &str, got: f64, recomputed: f64, pin: f64| {
+        assert!(
+            close(got, recomputed, 1e-9),
+            "{what}: {got} vs recomputed {recomputed}"
+        );
+        assert!(close(got, pin, 1e-6), "{what}: {got} vs pinned {pin}");
+    };
+
+    // Lemma lem.M: min Re λ(L ⊗ I_N + M), M = diag over (i, j) of a_ij
+    let graph = state.closed_loop().graph();
+    let (lap, adj) = (graph.laplacian(), graph.adjacency());
+    let n = graph.players();
+    let mut h = lap.kronecker(&DMatrix::identity(n, n));
+    for i in 0..n {
+        for j in 0..n {
+            h[(i * n + j, i * n + j)] += adj[(i, j)];
+        }
+    }
+    let lemma_m = real_parts(&h).into_iter().fold(f64::INFINITY, f64::min);
+    pinned(
+        "lemma M",
+        rs.lemma_m_min_real_eig,
+        lemma_m,
+        4.788909307708837e-2,
+    );
+
+    // spectral abscissae of (csys) and (csys1) linearised at the equilibrium
+    let law = state.closed_loop().law();
+    let game = state.closed_loop().game();
+    let (a, _) = common::stacked_matrix(graph, game, law);
+    let abscissa = |a: &DMatrix<f64>| real_parts(a).into_iter().fold(f64::NEG_INFINITY, f64::max);
+    pinned(
+        "state abscissa",
+        rs.spectral_abscissa.unwrap(),
+        abscissa(&a),
+        -0.21679954242326177,
+    );
+    let (mu, beta) = (0.02, HurwitzPolynomial::binomial(2, 1.0));
+    let (a, _) = common::raw_output_matrix(
+        graph,
+        output.closed_loop().game(),
+        output.closed_loop().law(),
+        mu,
+        &beta,
+    );
+    pinned(
+        "output abscissa",
+        ro.spectral_abscissa.unwrap(),
+        abscissa(&a),
+        -0.2282278575956817,
+    );
+
+    // the certificates for n = 2, k1 = 1 (p(s) = s + 1), in closed form:
+    // P = 1/2 (A = −1), p̄ = (2·P + 2)² = 9; formation game ω = 2/N, θ = (N + 2)/N; l_x = 0;
+    // l_x^(1) = max_i ρ A_i C_d,i · v_max / m_i (the derivative of ρAC_d v|v|/(2m) on |v| ≤ 10)
+    let (nf, big_n, k1, e) = (2.0, 10.0, 1.0, 2.0);
+    let (a1, a2, a3) = (3.0, 2.2, 18.0);
+    let (w, th, lx) = (2.0 / big_n, (big_n + 2.0) / big_n, 0.0);
+    let l1 = VEHICLES
+        .iter()
+        .map(|(m, area, cd)| 1.225 * area * cd * 10.0 / m)
+        .fold(0.0, f64::max);
+    let (pb, s, en1, en) = (9.0, l1 * e, e, e * e);
+    let lmax = l1.max(lx);
+    let rho = [
+        (k1 * w * a1 - k1 * k1 * a2 - lx * (2.0 * k1 + nf) - k1 * s) / (2.0 * en1),
+        (2.0 * en - 2.0 * big_n * en1 - lmax * en1 * (nf + k1) - pb * (lx + s + th * a1 + nf * a2))
+            / (2.0 * en1),
+        (a2 / nf - lx - s) / (2.0 * en1),
+        a3 - e * e - th * a1 / (2.0 * en1) * (nf - 1.0 + k1 * th / w),
+    ];
+    let rho_pins = [
+        -0.4133652041463417,
+        -26.160382449756103,
+        0.26163479585365856,
+        7.6999999999999895,
+    ];
+    for (k, (got, (want, pin))) in rs
+        .rho
+        .unwrap()
+        .iter()
+        .zip(rho.iter().zip(rho_pins))
+        .enumerate()
+    {
+        pinned(&format!("rho{}", k + 1), *got, *want, pin);
+    }
+    // ρ̂ with μ̄ = k1 = 1 (n = 2) and R from RB + BᵀR = −I, B of (ct.sys) for β = (2, 1)
+    // ((s + 1)²): B = [[−β1, 1], [−β2, 0]] gives R = [[1/2, −1/2], [−1/2, 3/2]] and
+    // r̄ = max_i 4 r_i2² + 1 = 4·(3/2)² + 1 = 10
+    let b = DMatrix::from_row_slice(2, 2, &[-2.0, 1.0, -1.0, 0.0]);
+    let r = DMatrix::from_row_slice(2, 2, &[0.5, -0.5, -0.5, 1.5]);
+    assert!((&r * &b + b.transpose() * &r + DMatrix::identity(2, 2)).amax() < 1e-15);
+    let (mb, rb) = (1.0, 10.0);
+    let sum_k2 = 2.0 * nf * en * k1 * k1;
+    let rho_hat = [
+        (k1 * w * a1 - 2.0 * k1 * k1 * a2 - 2.0 * lx * (nf + k1) - k1 * s - nf * k1 * mb * en1)
+            / (2.0 * en1),
+        (en - en1 * (pb / 16.0 + 2.0 * big_n + (k1 + 2.0 * nf) * lmax)
+            - pb * (th * a1 + 2.0 * nf * a2 + lx + s))
+            / (2.0 * en1),
+        ((nf + 1.0) / (2.0 * nf) * a2 - lx - s) / (2.0 * en1),
+        a3 - e * e - th * a1 / (2.0 * en1) * (2.0 * nf - 1.0 + k1 * th / w),
+        e / mu
+            - e * e * mb / 2.0 * (k1 + nf * rb / e + 8.0 * nf * (nf - 1.0) * mb)
+            - rb / (2.0 * en1) * (th * a1 + 2.0 * nf * a2 + sum_k2 + lx + s),
+    ];
+    let rho_hat_pins = [
+        -1.9633652041463416,
+        -37.36836285804878,
+        0.3991347958536586,
+        5.899999999999988,
+        -25.133652041463456,
+    ];
+    let got = ro.rho_hat.unwrap();
+    for (k, (got, (want, pin))) in got.iter().zip(rho_hat.iter().zip(rho_hat_pins)).enumerate() {
+        pinned(&format!("rho_hat{}", k + 1), *got, *want, pin);
     }
 }
 

@@ -304,49 +304,6 @@ fn from_raw<G: Game>(cl: &ClosedLoop<G, Integrator>, ratio: f64, raw: &DVector<f
     state
 }
 
-/// (csys1) for a quadratic game with integrator players in raw coordinates, assembled from
-/// the paper's equations: the state law's stacked form with its x^(l) (l ≥ 1) feedback moved
-/// to the observer's z^(l), and the printed observer
-/// dz^(l−1)/dt = z^(l) + (ε^l β_l/μ^l)(x − z), dz^(n−1)/dt = (ε^n β_n/μ^n)(x − z).
-fn raw_output_matrix(
-    graph: &Digraph,
-    game: &QuadraticGame,
-    law: &StateLaw,
-    mu: f64,
-    beta: &HurwitzPolynomial,
-) -> (DMatrix<f64>, DVector<f64>) {
-    let (a_state, c_state) = stacked_matrix(graph, game, law);
-    let (n, m, order) = (graph.players(), game.dim(), law.order());
-    let nm = n * m;
-    let s = a_state.nrows();
-    let size = s + order * nm;
-    let mut a = DMatrix::zeros(size, size);
-    a.view_mut((0, 0), (s, s)).copy_from(&a_state);
-    let mut c = DVector::zeros(size);
-    c.rows_mut(0, s).copy_from(&c_state);
-    let (xn, y0, z0) = ((order - 1) * nm, order * nm, s);
-    for row in [xn, y0] {
-        for lvl in 1..order {
-            let block = a.view((row, lvl * nm), (nm, nm)).clone_owned();
-            a.view_mut((row, z0 + lvl * nm), (nm, nm)).copy_from(&block);
-            a.view_mut((row, lvl * nm), (nm, nm)).fill(0.0);
-        }
-    }
-    let eps = law.gains().eps;
-    let eye = DMatrix::<f64>::identity(nm, nm);
-    let b = beta.coefficients(); // β_n..β_1, constant term first
-    for lvl in 1..=order {
-        let gain = (eps / mu).powi(lvl as i32) * b[order - lvl];
-        let row = z0 + (lvl - 1) * nm;
-        if lvl < order {
-            a.view_mut((row, z0 + lvl * nm), (nm, nm)).copy_from(&eye);
-        }
-        a.view_mut((row, 0), (nm, nm)).copy_from(&(&eye * gain));
-        a.view_mut((row, z0), (nm, nm)).copy_from(&(&eye * -gain));
-    }
-    (a, c)
-}
-
 #[test]
 fn output_law_rhs_and_jacobian_equal_the_raw_observer_form() {
     // non-palindromic k and β, so that a reversed coefficient order shows
@@ -374,7 +331,7 @@ fn output_law_rhs_and_jacobian_equal_the_raw_observer_form() {
                     )
                     .unwrap();
                     let beta = HurwitzPolynomial::new(b).unwrap();
-                    let (a, c) = raw_output_matrix(&graph, &game, &law, mu, &beta);
+                    let (a, c) = common::raw_output_matrix(&graph, &game, &law, mu, &beta);
                     let observer = nashflow::control::Observer::new(eps, mu, beta).unwrap();
                     let cl = ClosedLoop::new(graph, game, Integrator::new(order).unwrap(), law)
                         .unwrap()

@@ -2,23 +2,23 @@
 #![allow(dead_code)]
 
 use nalgebra::{DMatrix, DVector};
-use nashflow::control::StateLaw;
-use nashflow::game::{Game, QuadraticGame};
+use nashflow::control::{HurwitzPolynomial, StateLaw};
+use nashflow::game::Game;
 use nashflow::graph::Digraph;
 
 /// The Jacobian of F for a quadratic game, G (constant), and g = F(0).
-pub fn affine_pseudo_gradient(game: &QuadraticGame) -> (DMatrix<f64>, DVector<f64>) {
+pub fn affine_pseudo_gradient<G: Game + ?Sized>(game: &G) -> (DMatrix<f64>, DVector<f64>) {
     let nm = game.players() * game.dim();
     let g = nashflow::game::pseudo_gradient_jacobian(game, &vec![0.0; nm]);
     let f0 = nashflow::game::pseudo_gradient(game, &vec![0.0; nm]);
     (g, DVector::from_vec(f0))
 }
 
-/// The closed loop of a quadratic game with integrator players, assembled explicitly in the
+/// The closed loop of an affine game (a quadratic one) with integrator players, assembled explicitly in the
 /// paper's stacked coordinates (x, x^(1), …, x^(n−1), y, x̂) as one matrix: (csys) is linear.
-pub fn stacked_matrix(
+pub fn stacked_matrix<G: Game + ?Sized>(
     graph: &Digraph,
-    game: &QuadraticGame,
+    game: &G,
     law: &StateLaw,
 ) -> (DMatrix<f64>, DVector<f64>) {
     let (n, m, order) = (graph.players(), game.dim(), law.order());
@@ -95,5 +95,48 @@ pub fn stacked_matrix(
         .copy_from(&((&l_big + &m_big) * -gains.alpha3));
     a.view_mut((e0, 0), (n * nm, nm))
         .copy_from(&(&m_big * ones * gains.alpha3));
+    (a, c)
+}
+
+/// (csys1) for an affine game (F with a constant Jacobian) with integrator players in raw coordinates, assembled from
+/// the paper's equations: the state law's stacked form with its x^(l) (l ≥ 1) feedback moved
+/// to the observer's z^(l), and the printed observer
+/// dz^(l−1)/dt = z^(l) + (ε^l β_l/μ^l)(x − z), dz^(n−1)/dt = (ε^n β_n/μ^n)(x − z).
+pub fn raw_output_matrix<G: Game + ?Sized>(
+    graph: &Digraph,
+    game: &G,
+    law: &StateLaw,
+    mu: f64,
+    beta: &HurwitzPolynomial,
+) -> (DMatrix<f64>, DVector<f64>) {
+    let (a_state, c_state) = stacked_matrix(graph, game, law);
+    let (n, m, order) = (graph.players(), game.dim(), law.order());
+    let nm = n * m;
+    let s = a_state.nrows();
+    let size = s + order * nm;
+    let mut a = DMatrix::zeros(size, size);
+    a.view_mut((0, 0), (s, s)).copy_from(&a_state);
+    let mut c = DVector::zeros(size);
+    c.rows_mut(0, s).copy_from(&c_state);
+    let (xn, y0, z0) = ((order - 1) * nm, order * nm, s);
+    for row in [xn, y0] {
+        for lvl in 1..order {
+            let block = a.view((row, lvl * nm), (nm, nm)).clone_owned();
+            a.view_mut((row, z0 + lvl * nm), (nm, nm)).copy_from(&block);
+            a.view_mut((row, lvl * nm), (nm, nm)).fill(0.0);
+        }
+    }
+    let eps = law.gains().eps;
+    let eye = DMatrix::<f64>::identity(nm, nm);
+    let b = beta.coefficients(); // β_n..β_1, constant term first
+    for lvl in 1..=order {
+        let gain = (eps / mu).powi(lvl as i32) * b[order - lvl];
+        let row = z0 + (lvl - 1) * nm;
+        if lvl < order {
+            a.view_mut((row, z0 + lvl * nm), (nm, nm)).copy_from(&eye);
+        }
+        a.view_mut((row, 0), (nm, nm)).copy_from(&(&eye * gain));
+        a.view_mut((row, z0), (nm, nm)).copy_from(&(&eye * -gain));
+    }
     (a, c)
 }
