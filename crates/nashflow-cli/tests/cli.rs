@@ -1182,3 +1182,52 @@ fn completions_and_man_page_name_every_verb() {
     let o = nashflow(&["completions", "tcsh"], dir.path());
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
+
+#[test]
+fn check_run_confronts_assumption_2_with_the_trajectory() {
+    let ex1 = repo().join("scenarios/paper-example1-state.toml");
+    let verdict = |extra: &[&str]| {
+        let mut args = vec!["check", ex1.to_str().unwrap(), "--json"];
+        args.extend_from_slice(extra);
+        let o = nashflow(&args, &repo());
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let item = v["verdicts"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|i| i["item"].as_str().unwrap().starts_with("Assumption 2"))
+            .unwrap()
+            .clone();
+        (v, item)
+    };
+    // without a run: holds, saying the region it assumes
+    let (v, item) = verdict(&[]);
+    assert_eq!(item["verdict"], "holds");
+    assert!(
+        item["reason"].as_str().unwrap().contains("stays within 10"),
+        "{item}"
+    );
+    assert!(v["run_extent"].is_null());
+    // the vehicles reach 48 m/s, outside the default region of 10: unknown, with the speed
+    let (v, item) = verdict(&["--run"]);
+    assert_eq!(item["verdict"], "unknown", "{item}");
+    let reason = item["reason"].as_str().unwrap();
+    assert!(
+        reason.contains("|x^(1)| = 47.9") && reason.contains("--region 48"),
+        "{reason}"
+    );
+    let extent = v["run_extent"].as_array().unwrap();
+    assert_eq!(extent[0], 60.0, "the largest initial position");
+    assert!((47.9..48.0).contains(&extent[1].as_f64().unwrap()));
+    // a region that covers the run: holds again, and says so
+    let (_, item) = verdict(&["--run", "--region", "48"]);
+    assert_eq!(item["verdict"], "holds");
+    assert!(
+        item["reason"]
+            .as_str()
+            .unwrap()
+            .contains("the run stays within"),
+        "{item}"
+    );
+}

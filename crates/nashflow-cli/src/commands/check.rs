@@ -5,7 +5,7 @@ use crate::output;
 use crate::say::{say, sayln};
 use nashflow::check::{Report, Verdict};
 use nashflow::scenario::Problem;
-use nashflow::sim::simulate;
+use nashflow::sim::{Flow, Sample, simulate_observed};
 use std::path::Path;
 
 pub fn check_cmd(
@@ -31,15 +31,24 @@ pub fn check_cmd(
             }
             (None, _) => note = Some("--run skipped: no reference equilibrium".to_string()),
             (Some(x), None) => {
-                let r = simulate(
+                let layout = *scenario.closed_loop().layout();
+                let mut extent = vec![0.0; layout.order()];
+                layout.fold_plant_extent(scenario.initial(), &mut extent);
+                let mut reach = |s: &Sample<'_>| {
+                    layout.fold_plant_extent(s.state, &mut extent);
+                    Flow::Continue
+                };
+                let r = simulate_observed(
                     scenario.closed_loop(),
                     scenario.initial(),
                     x,
                     scenario.sim(),
+                    &mut reach,
                 )
                 .map_err(Failure::run)?;
                 report.measured_rate =
                     nashflow::sim::metrics::convergence_rate(&r.times, &r.distance);
+                report.confront_run(extent);
             }
         }
     }

@@ -25,6 +25,7 @@ mod lemma_m;
 pub mod local;
 pub mod lyapunov;
 mod monotonicity;
+mod trajectory;
 mod verdict;
 mod wording;
 
@@ -130,6 +131,9 @@ pub struct Report {
     pub predicted_rate: Option<f64>,
     /// Filled by callers that simulate (`check --run`).
     pub measured_rate: Option<f64>,
+    /// The largest |x^(l)| component per level l = 0..n−1 a run reached (`check --run`; see
+    /// [`Report::confront_run`]).
+    pub run_extent: Option<Vec<f64>>,
     /// Every item.
     pub verdicts: Vec<Item>,
 }
@@ -231,6 +235,7 @@ pub fn check<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>, options: &CheckO
         spectral_abscissa,
         predicted_rate: spectral_abscissa.map(|s| -s),
         measured_rate: None,
+        run_extent: None,
         verdicts,
     }
 }

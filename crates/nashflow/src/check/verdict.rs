@@ -185,6 +185,14 @@ pub enum Evidence {
     LyapunovSingular(String),
     /// The drift's constants of Assumption 2.
     Lipschitz(LipschitzBound),
+    /// Constants that hold in a region, and the largest |x^(l)| component (l ≥ 1) a run
+    /// reached, inside that region.
+    LipschitzOnRun {
+        /// The constants and their region.
+        bound: LipschitzBound,
+        /// The largest |x^(l)| component, l = 1..n−1, over the run.
+        reached: f64,
+    },
     /// A property of the Jacobian of F (convexity, ω or θ) and how it was obtained.
     Gradient {
         /// The value: min λ of the own-blocks, ω or θ.

@@ -69,10 +69,16 @@ impl Item {
             Evidence::Lipschitz(l) => match l.region {
                 None => format!("global: l_x = {}, l_x^(l) = {:?}", l.l_x, l.l_derivatives),
                 Some(r) => format!(
-                    "within |x^(l)| ≤ {r} per component: l_x = {}, l_x^(l) = {:?}",
+                    "assuming every |x^(l)| component, l = 1..n−1, stays within {r} (check --run tests a run against it): l_x = {}, l_x^(l) = {:?}",
                     l.l_x, l.l_derivatives
                 ),
             },
+            Evidence::LipschitzOnRun { bound, reached } => format!(
+                "the run stays within the region |x^(l)| ≤ {} (l = 1..n−1; it reaches {reached:.4}): l_x = {}, l_x^(l) = {:?}",
+                bound.region.unwrap_or(f64::INFINITY),
+                bound.l_x,
+                bound.l_derivatives
+            ),
             Evidence::Gradient {
                 value,
                 sampling,

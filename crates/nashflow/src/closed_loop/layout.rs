@@ -197,6 +197,16 @@ impl StateLayout {
         self.plant(i).start + self.dim..self.plant(i).end
     }
 
+    /// Raises `extent[l]` to the largest |x_i^(l)| component of `state` over the players,
+    /// l = 0..n−1 (`extent` holds n values): how far a run reaches, level by level.
+    pub fn fold_plant_extent(&self, state: &[f64], extent: &mut [f64]) {
+        let plant = &state[..self.players * self.order * self.dim];
+        for (k, v) in plant.iter().enumerate() {
+            let l = (k / self.dim) % self.order;
+            extent[l] = extent[l].max(v.abs());
+        }
+    }
+
     /// Where the integral states start.
     pub fn integral_offset(&self) -> usize {
         self.players * self.order * self.dim

@@ -49,8 +49,9 @@ pub trait PlayerDynamics: Send + Sync {
     }
 
     /// The constants of Assumption 2 (`ass.non`) for every player at once: exact when the
-    /// drift is globally Lipschitz, else a bound valid where every |x_i^(l)| component is at
-    /// most `region`; `None` when unknown (the default).
+    /// drift is globally Lipschitz, else a bound valid where every component of the
+    /// derivatives x_i^(1), …, x_i^(n−1) is at most `region` in magnitude (l_x must then hold
+    /// for every x_i); `None` when unknown (the default).
     fn lipschitz(&self, region: f64) -> Option<LipschitzBound> {
         let _ = region;
         None
@@ -64,7 +65,8 @@ pub struct LipschitzBound {
     pub l_x: f64,
     /// l_{x^(1)}, …, l_{x^(n−1)}.
     pub l_derivatives: Vec<f64>,
-    /// `None` when global; else the bound on |x^(l)| components the constants hold within.
+    /// `None` when global; else the bound on the |x^(l)| components, l = 1..n−1, the
+    /// constants hold within.
     pub region: Option<f64>,
 }
 
