@@ -1,10 +1,11 @@
-//! The output folder of `nashflow run` (the output folder of the README): `summary.json`, `trajectory.csv` and
-//! `scenario.resolved.toml`. Every file is written to a temporary name in the folder and renamed
-//! into place, so a file is either whole or absent.
+//! The output folder of `nashflow run` (the output folder of the README): `summary.json`,
+//! `scenario.resolved.toml` and the trajectory: `trajectory.csv` (and `estimates.csv`) or, with
+//! `[output] format = "npy"`, one NumPy file per array. Every file is written to a temporary
+//! name in the folder and renamed into place, so a file is either whole or absent.
 
 use anyhow::Context;
 use nashflow::game::Equilibrium;
-use nashflow::scenario::Problem;
+use nashflow::scenario::{OutputFormat, Problem};
 use nashflow::sim::{SimResult, metrics};
 use serde::Serialize;
 use std::path::Path;
@@ -221,7 +222,7 @@ impl Summary {
     }
 }
 
-/// Writes the three files of the output folder, each atomically.
+/// Writes the files of the output folder, each atomically.
 pub fn write_all(
     out: &Path,
     scenario: &Problem,
@@ -231,12 +232,67 @@ pub fn write_all(
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let json = serde_json::to_string_pretty(summary)? + "\n";
     write_atomic(&out.join("summary.json"), json.as_bytes())?;
-    write_atomic(&out.join("trajectory.csv"), &trajectory_csv(result)?)?;
+    match scenario.output_format() {
+        OutputFormat::Npy => write_npy(out, result)?,
+        _ => {
+            write_atomic(&out.join("trajectory.csv"), &trajectory_csv(result)?)?;
+            if let Some(estimates) = &result.estimates {
+                write_atomic(
+                    &out.join("estimates.csv"),
+                    &estimates_csv(result, estimates)?,
+                )?;
+            }
+        }
+    }
     write_atomic(
         &out.join("scenario.resolved.toml"),
         scenario.to_toml().as_bytes(),
     )?;
     Ok(())
+}
+
+/// `t.npy` (T,), `x.npy` (T, N, m), `distance.npy` (T,), `estimate_error.npy` (T,) and, when
+/// recorded, `estimates.npy` (T, N, N, m): little-endian f64, C order.
+fn write_npy(out: &Path, result: &SimResult) -> anyhow::Result<()> {
+    let t = result.times.len() as u64;
+    let (n, m) = (result.players as u64, result.dim as u64);
+    write_array(&out.join("t.npy"), &[t], &result.times)?;
+    write_array(&out.join("x.npy"), &[t, n, m], &result.decisions)?;
+    write_array(&out.join("distance.npy"), &[t], &result.distance)?;
+    write_array(
+        &out.join("estimate_error.npy"),
+        &[t],
+        &result.estimate_error,
+    )?;
+    if let Some(estimates) = &result.estimates {
+        write_array(&out.join("estimates.npy"), &[t, n, n, m], estimates)?;
+    }
+    Ok(())
+}
+
+/// One `.npy` file of `shape` holding `values`, streamed through a buffer and renamed into
+/// place.
+fn write_array(path: &Path, shape: &[u64], values: &[f64]) -> anyhow::Result<()> {
+    use npyz::WriterBuilder;
+    use std::io::Write;
+    let tmp = temporary(path);
+    let file =
+        std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    let mut buffered = std::io::BufWriter::new(file);
+    let mut writer = npyz::WriteOptions::new()
+        .default_dtype()
+        .shape(shape)
+        .writer(&mut buffered)
+        .begin_nd()?;
+    writer.extend(values.iter().copied())?;
+    writer.finish()?;
+    buffered.flush()?;
+    buffered
+        .into_inner()
+        .map_err(|e| e.into_error())?
+        .sync_all()?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
 }
 
 /// `t,x_1_1,…,x_N_m,distance,estimate_error`, one row per sample.
@@ -263,12 +319,29 @@ fn trajectory_csv(result: &SimResult) -> anyhow::Result<Vec<u8>> {
     w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))
 }
 
+/// `t,xhat_1_1_1,…,xhat_N_N_m`: x̂ of holder i about player j, component k (1-based).
+fn estimates_csv(result: &SimResult, estimates: &[f64]) -> anyhow::Result<Vec<u8>> {
+    let (n, m) = (result.players, result.dim);
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let mut header = vec!["t".to_string()];
+    for i in 1..=n {
+        for j in 1..=n {
+            header.extend((1..=m).map(|k| format!("xhat_{i}_{j}_{k}")));
+        }
+    }
+    w.write_record(&header)?;
+    let width = n * n * m;
+    for (s, &t) in result.times.iter().enumerate() {
+        let row = &estimates[s * width..(s + 1) * width];
+        w.write_record(std::iter::once(format!("{t}")).chain(row.iter().map(|v| format!("{v}"))))?;
+    }
+    w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))
+}
+
 /// Writes `bytes` to a temporary file beside `path`, syncs it and renames it over `path`.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     use std::io::Write;
-    let dir = path.parent().unwrap_or(Path::new("."));
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let tmp = temporary(path);
     let mut f =
         std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
     f.write_all(bytes)?;
@@ -277,4 +350,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     std::fs::rename(&tmp, path)
         .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
     Ok(())
+}
+
+/// The temporary name a file is written to before it is renamed to `path`.
+fn temporary(path: &Path) -> std::path::PathBuf {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
+    dir.join(format!(".{name}.tmp-{}", std::process::id()))
 }

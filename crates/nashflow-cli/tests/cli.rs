@@ -1231,3 +1231,101 @@ fn check_run_confronts_assumption_2_with_the_trajectory() {
         "{item}"
     );
 }
+
+/// A `.npy` file's shape and values, read back with npyz.
+fn npy(path: &Path) -> (Vec<u64>, Vec<f64>) {
+    let bytes = std::fs::read(path).unwrap();
+    let file = npyz::NpyFile::new(&bytes[..]).unwrap();
+    assert_eq!(file.order(), npyz::Order::C, "{}", path.display());
+    let shape = file.shape().to_vec();
+    (shape, file.into_vec::<f64>().unwrap())
+}
+
+#[test]
+fn npy_output_has_the_shapes_of_the_contract_and_the_csv_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let ex1 = repo().join("scenarios/paper-example1-state.toml");
+    let base = [
+        "run",
+        ex1.to_str().unwrap(),
+        "--no-plots",
+        "--set",
+        "simulation.t_end=20",
+    ];
+    let run = |out: &str, extra: &[&str]| {
+        let o = nashflow(&[&base[..], &["--out", out], extra].concat(), dir.path());
+        assert!(o.status.success(), "{}", stderr(&o));
+        dir.path().join(out)
+    };
+    let csv = run("csv", &["--set", "output.estimates=true"]);
+    let np = run(
+        "npy",
+        &[
+            "--set",
+            "output.format=npy",
+            "--set",
+            "output.estimates=true",
+        ],
+    );
+    let mut files = names_in(&np);
+    files.retain(|f| f.ends_with(".npy"));
+    assert_eq!(
+        files,
+        [
+            "distance.npy",
+            "estimate_error.npy",
+            "estimates.npy",
+            "t.npy",
+            "x.npy"
+        ]
+    );
+    assert!(!np.join("trajectory.csv").exists());
+    let (shape, t) = npy(&np.join("t.npy"));
+    assert_eq!(shape, [3001], "samples = 3001 in the scenario");
+    let samples = t.len() as u64;
+    let (shape, x) = npy(&np.join("x.npy"));
+    assert_eq!(shape, [samples, 10, 2]);
+    let (shape, est) = npy(&np.join("estimates.npy"));
+    assert_eq!(shape, [samples, 10, 10, 2]);
+    let (_, err) = npy(&np.join("estimate_error.npy"));
+    // the same numbers as the CSV folder, to the digits CSV keeps (shortest round trip: all)
+    let mut r = csv::Reader::from_path(csv.join("trajectory.csv")).unwrap();
+    let rows: Vec<Vec<f64>> = r
+        .records()
+        .map(|rec| rec.unwrap().iter().map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len() as u64, samples);
+    for (s, row) in rows.iter().enumerate() {
+        assert_eq!(row[0], t[s]);
+        assert_eq!(&row[1..21], &x[s * 20..(s + 1) * 20]);
+        assert_eq!(row[22], err[s]);
+    }
+    // estimates: x̂ of holder i about j; their error is the recorded estimate error
+    let mut r = csv::Reader::from_path(csv.join("estimates.csv")).unwrap();
+    let header = r.headers().unwrap().clone();
+    assert_eq!(
+        (&header[1], &header[3], &header[200]),
+        ("xhat_1_1_1", "xhat_1_2_1", "xhat_10_10_2")
+    );
+    let last: Vec<f64> = r
+        .records()
+        .last()
+        .unwrap()
+        .unwrap()
+        .iter()
+        .skip(1)
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let s = samples as usize - 1;
+    assert_eq!(last, est[s * 200..(s + 1) * 200]);
+    let e2: f64 = (0..10)
+        .flat_map(|i| (0..20).map(move |jk| (i, jk)))
+        .map(|(i, jk)| (est[s * 200 + i * 20 + jk] - x[s * 20 + jk]).powi(2))
+        .sum();
+    assert!(
+        (e2.sqrt() - err[s]).abs() <= 1e-12 * err[s].max(1.0),
+        "{} vs {}",
+        e2.sqrt(),
+        err[s]
+    );
+}

@@ -29,6 +29,7 @@ pub mod spec;
 pub use crate::closed_loop::DynClosedLoop;
 pub use dynamics::MAX_ORDER;
 pub use problem::{MAX_PLAYERS, MAX_STATES, Problem, ProblemBuilder};
+pub use simulation::OutputFormat;
 pub use spec::ScenarioFile;
 
 use std::path::{Path, PathBuf};

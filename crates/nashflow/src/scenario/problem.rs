@@ -72,6 +72,12 @@ impl std::fmt::Debug for Problem {
 }
 
 impl Problem {
+    /// How the trajectory is written (`[output] format`, validated).
+    pub fn output_format(&self) -> super::OutputFormat {
+        let name = self.resolved.output.format.as_deref().unwrap_or("csv");
+        super::OutputFormat::parse(name).unwrap_or(super::OutputFormat::Csv)
+    }
+
     /// A builder for a problem written in code, section by section (the sections of a
     /// scenario file, see [`super::spec`]).
     pub fn builder(name: impl Into<String>) -> ProblemBuilder {
@@ -275,6 +281,7 @@ pub struct ProblemBuilder {
     algorithm: Option<AlgorithmSpec>,
     initial: Option<InitialSpec>,
     simulation: Option<SimulationSpec>,
+    output: OutputSpec,
 }
 
 impl ProblemBuilder {
@@ -293,6 +300,7 @@ impl ProblemBuilder {
             algorithm: None,
             initial: None,
             simulation: None,
+            output: OutputSpec::default(),
         }
     }
 
@@ -338,6 +346,12 @@ impl ProblemBuilder {
         self
     }
 
+    /// `[output]` (optional; default: a CSV trajectory without the estimates).
+    pub fn output(mut self, output: OutputSpec) -> Self {
+        self.output = output;
+        self
+    }
+
     /// The scenario the builder holds, as a file would give it.
     ///
     /// # Errors
@@ -368,6 +382,7 @@ impl ProblemBuilder {
             algorithm: self.algorithm.expect(missing),
             initial: self.initial.expect(missing),
             simulation: self.simulation.expect(missing),
+            output: self.output,
             source: None,
         })
     }
@@ -392,7 +407,11 @@ type Assembled = (DynClosedLoop, Vec<f64>, SimConfig, Option<GraphError>);
 fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, ScenarioError> {
     let mut found = Collector::default();
     found.take(check_name(cx, &resolved.scenario.name));
-    let settings = found.take(simulation::check_settings(cx, &resolved.simulation));
+    let settings = found.take(simulation::check_settings(
+        cx,
+        &resolved.simulation,
+        &resolved.output,
+    ));
     let n = found.take(cx.count("graph.nodes", resolved.graph.nodes, 1, MAX_PLAYERS));
     let Some(n) = n else {
         return Err(found.into_error());
@@ -421,7 +440,7 @@ fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, Scen
     };
     found.finish()?;
     check_size(cx, n, dynamics.order(), game.dim())?;
-    simulation::check_recording(cx, &settings, n * game.dim())?;
+    simulation::check_recording(cx, &settings, n, game.dim())?;
     let connectivity = graph.check_strongly_connected().err();
     let mut closed_loop =
         ClosedLoop::new(graph, game, dynamics, law).map_err(|e| cx.caused("game.players", e))?;

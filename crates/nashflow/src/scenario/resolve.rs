@@ -52,4 +52,7 @@ pub(super) fn defaults(spec: &mut ScenarioFile) {
     sim.samples.get_or_insert(SAMPLES);
     sim.max_steps.get_or_insert(MAX_STEPS);
     sim.solver.get_or_insert_with(|| "auto".into());
+    let output = &mut spec.output;
+    output.format.get_or_insert_with(|| "csv".into());
+    output.estimates.get_or_insert(false);
 }

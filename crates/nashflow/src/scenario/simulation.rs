@@ -1,5 +1,5 @@
 //! `[simulation]`: horizon, tolerances, output grid and method (`auto` resolved here, once
-//! the closed loop is built).
+//! the closed loop is built); and `[output]`, what of the run is recorded and in which format.
 
 use super::ScenarioError;
 use super::context::Ctx;
@@ -10,8 +10,31 @@ use crate::sim::SimConfig;
 use crate::solve::{self, Method, SolverConfig};
 
 /// The most values a run records (samples × (N·m + 3): the decisions, the time and the two
-/// distances), 800 MB of f64; more is refused before the run starts.
+/// distances, plus N²·m estimates per sample with `[output] estimates`), 800 MB of f64; more
+/// is refused before the run starts.
 pub const MAX_RECORDED: u64 = 100_000_000;
+
+/// How the trajectory is written (`[output] format`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum OutputFormat {
+    /// `trajectory.csv` (and `estimates.csv`).
+    Csv,
+    /// `t.npy`, `x.npy` (T, N, m), `distance.npy`, `estimate_error.npy` (and `estimates.npy`,
+    /// (T, N, N, m)).
+    Npy,
+}
+
+impl OutputFormat {
+    /// `"csv"` or `"npy"`.
+    pub fn parse(name: &str) -> Option<OutputFormat> {
+        match name {
+            "csv" => Some(OutputFormat::Csv),
+            "npy" => Some(OutputFormat::Npy),
+            _ => None,
+        }
+    }
+}
 
 /// The settings that need nothing but the section itself.
 pub(super) struct Settings {
@@ -21,6 +44,8 @@ pub(super) struct Settings {
     max_steps: usize,
     /// `None` for `auto`.
     method: Option<Method>,
+    /// `[output] estimates`.
+    estimates: bool,
 }
 
 /// Checks what the section says on its own (validated before the closed loop is built, so
@@ -28,7 +53,15 @@ pub(super) struct Settings {
 pub(super) fn check_settings(
     cx: &Ctx<'_>,
     spec: &SimulationSpec,
+    output: &OutputSpec,
 ) -> Result<Settings, ScenarioError> {
+    let format = output.format.as_deref().unwrap_or("csv");
+    if OutputFormat::parse(format).is_none() {
+        return Err(cx.err(
+            "output.format",
+            format!("{format:?} is not a format: use \"csv\" or \"npy\""),
+        ));
+    }
     if spec.t_end <= 0.0 {
         return Err(cx.err("simulation.t_end", format!("{} must be > 0", spec.t_end)));
     }
@@ -81,23 +114,36 @@ pub(super) fn check_settings(
         samples,
         max_steps,
         method,
+        estimates: output.estimates.unwrap_or(false),
     })
 }
 
-/// Refuses a recording of more than [`MAX_RECORDED`] values for `nm` = N·m decisions.
+/// Refuses a recording of more than [`MAX_RECORDED`] values for N = `n` players in R^`m`.
 pub(super) fn check_recording(
     cx: &Ctx<'_>,
     settings: &Settings,
-    nm: usize,
+    n: usize,
+    m: usize,
 ) -> Result<(), ScenarioError> {
-    let values = settings.samples as u64 * (nm as u64 + 3);
+    let nm = n as u64 * m as u64;
+    let estimates = if settings.estimates { n as u64 * nm } else { 0 };
+    let values = settings.samples as u64 * (nm + 3 + estimates);
     if values > MAX_RECORDED {
+        let (key, what) = if settings.estimates {
+            (
+                "output.estimates",
+                format!("{nm} decisions and {estimates} estimates"),
+            )
+        } else {
+            ("simulation.samples", format!("{nm} decisions"))
+        };
         return Err(cx.err(
-            "simulation.samples",
+            key,
             format!(
-                "{} samples of {nm} decisions would record {values} values ({:.1} GB), above the limit of {MAX_RECORDED}: lower samples",
+                "{} samples of {what} would record {values} values ({:.1} GB), above the limit of {MAX_RECORDED}: lower simulation.samples{}",
                 settings.samples,
-                values as f64 * 8e-9
+                values as f64 * 8e-9,
+                if settings.estimates { " or set output.estimates = false" } else { "" }
             ),
         ));
     }
@@ -128,5 +174,6 @@ pub(super) fn finish(
             max_steps: settings.max_steps,
         },
         divergence_bound,
+        record_estimates: settings.estimates,
     }
 }

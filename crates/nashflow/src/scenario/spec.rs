@@ -23,6 +23,9 @@ pub struct ScenarioFile {
     pub initial: InitialSpec,
     /// `[simulation]`.
     pub simulation: SimulationSpec,
+    /// `[output]` (optional: the defaults, a CSV trajectory without the estimates).
+    #[serde(default)]
+    pub output: OutputSpec,
     /// The TOML text this was parsed from (for diagnostics that point into it), and its label.
     #[serde(skip)]
     pub source: Option<Source>,
@@ -513,6 +516,18 @@ pub struct SimulationSpec {
     /// 1e10 · max(1, max |initial state entry|).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub divergence_bound: Option<f64>,
+}
+
+/// `[output]`: how the trajectory is written.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSpec {
+    /// `"csv"` (default: `trajectory.csv`) or `"npy"` (one NumPy file per array).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub format: Option<String>,
+    /// Record every player's estimates x̂ too, (T, N, N, m); default false.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimates: Option<bool>,
 }
 
 /// A count given in code, for a key that TOML holds as an integer (values beyond `i64` are

@@ -27,6 +27,8 @@ pub struct SimConfig {
     pub solver: SolverConfig,
     /// The run stops as diverged when any state entry exceeds this in absolute value.
     pub divergence_bound: f64,
+    /// Record every player's estimates x̂ at each sample ([`SimResult::estimates`]).
+    pub record_estimates: bool,
 }
 
 impl Default for SimConfig {
@@ -37,6 +39,7 @@ impl Default for SimConfig {
             samples: 2001,
             solver: SolverConfig::default(),
             divergence_bound: 1e10,
+            record_estimates: false,
         }
     }
 }
@@ -324,6 +327,9 @@ pub struct SimResult {
     pub distance: Vec<f64>,
     /// ‖x̂ − 1_N ⊗ x‖ at each sample.
     pub estimate_error: Vec<f64>,
+    /// With [`SimConfig::record_estimates`]: x̂ at each sample, samples × (N·N·m), row-major
+    /// by holder i, then the player j estimated, then the component.
+    pub estimates: Option<Vec<f64>>,
     /// The full closed-loop state at the last sample.
     pub final_state: Vec<f64>,
     /// Why the run stopped.
@@ -491,7 +497,7 @@ fn simulate_here<G: Game, D: PlayerDynamics>(
     observer: &mut dyn Observe,
 ) -> Result<SimResult, SolveError> {
     let layout = *closed_loop.layout();
-    let recorder = Recorder::new(layout, x_star, config.samples);
+    let recorder = Recorder::new(layout, x_star, config.samples, config.record_estimates);
     let started = Instant::now();
     let mut recorder = recorder;
     recorder.record(0.0, initial);
@@ -607,8 +613,8 @@ fn failed(e: SolveError) -> StopReason {
     }
 }
 
-/// Keeps decisions and metrics of each sample (not the estimates: N²·m per sample is too much
-/// at scale).
+/// Keeps decisions and metrics of each sample, and the estimates when asked (N²·m per sample:
+/// too much at scale to keep by default).
 struct Recorder<'a> {
     layout: StateLayout,
     x_star: &'a [f64],
@@ -616,10 +622,11 @@ struct Recorder<'a> {
     decisions: Vec<f64>,
     distance: Vec<f64>,
     estimate_error: Vec<f64>,
+    estimates: Option<Vec<f64>>,
 }
 
 impl<'a> Recorder<'a> {
-    fn new(layout: StateLayout, x_star: &'a [f64], samples: usize) -> Self {
+    fn new(layout: StateLayout, x_star: &'a [f64], samples: usize, estimates: bool) -> Self {
         let nm = layout.players() * layout.dim();
         Recorder {
             layout,
@@ -628,6 +635,7 @@ impl<'a> Recorder<'a> {
             decisions: Vec::with_capacity(samples * nm),
             distance: Vec::with_capacity(samples),
             estimate_error: Vec::with_capacity(samples),
+            estimates: estimates.then(|| Vec::with_capacity(samples * layout.players() * nm)),
         }
     }
 
@@ -652,6 +660,11 @@ impl<'a> Recorder<'a> {
         self.times.push(t);
         self.distance.push(dist2.sqrt());
         self.estimate_error.push(est2.sqrt());
+        if let Some(estimates) = &mut self.estimates {
+            let start = l.estimates_offset();
+            let len = l.players() * l.players() * l.dim();
+            estimates.extend_from_slice(&state[start..start + len]);
+        }
     }
 
     fn finish(
@@ -669,6 +682,7 @@ impl<'a> Recorder<'a> {
             decisions: self.decisions,
             distance: self.distance,
             estimate_error: self.estimate_error,
+            estimates: self.estimates,
             final_state,
             stop,
             method,
