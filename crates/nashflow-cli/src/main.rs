@@ -10,6 +10,7 @@ mod exit;
 mod folder;
 mod output;
 mod plots;
+mod progress;
 mod render;
 mod say;
 
@@ -43,9 +44,13 @@ enum Command {
         /// Do not draw the figures.
         #[arg(long)]
         no_plots: bool,
-        /// Overwrite an existing, non-empty output folder.
+        /// Write into a non-empty folder nashflow did not write, replacing only the files of
+        /// the same names (a folder nashflow wrote is replaced without it).
         #[arg(long)]
         force: bool,
+        /// Draw no progress bar (it is drawn on a terminal only, for runs over a second).
+        #[arg(long, short)]
+        quiet: bool,
     },
     /// Run several scenarios and overlay their distance-to-NE curves (compare.png/.svg) with a
     /// table of settling time, rate, steps and wall time.
@@ -56,12 +61,16 @@ enum Command {
         /// Output folder (default: out/compare/).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Overwrite an existing, non-empty output folder.
+        /// Write into a non-empty folder nashflow did not write, replacing only the files of
+        /// the same names (a folder nashflow wrote is replaced without it).
         #[arg(long)]
         force: bool,
         /// Override a key in every scenario (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
+        /// Draw no progress bar (it is drawn on a terminal only, for runs over a second).
+        #[arg(long, short)]
+        quiet: bool,
     },
     /// Report the paper's assumptions, its gain certificates and the local picture.
     Check {
@@ -79,6 +88,9 @@ enum Command {
         /// Bound on |x^(l)| for Lipschitz constants that only hold locally (e.g. vehicle drag).
         #[arg(long, default_value_t = 10.0)]
         region: f64,
+        /// Draw no progress bar (it is drawn on a terminal only, for runs over a second).
+        #[arg(long, short)]
+        quiet: bool,
     },
     /// Suggest gains: maximise the predicted local rate, or satisfy the paper's certificate
     /// with the least gain, within bounds; writes the tuned scenario.
@@ -211,13 +223,15 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             overrides,
             no_plots,
             force,
-        } => run::run(&scenario, out, &overrides, !no_plots, force),
+            quiet,
+        } => run::run(&scenario, out, &overrides, !no_plots, force, quiet),
         Command::Compare {
             scenarios,
             out,
             overrides,
             force,
-        } => compare::compare(&scenarios, out, &overrides, force),
+            quiet,
+        } => compare::compare(&scenarios, out, &overrides, force, quiet),
         Command::Equilibrium {
             scenario,
             overrides,
@@ -229,7 +243,8 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             json,
             run,
             region,
-        } => check::check_cmd(&scenario, &overrides, json, run, region),
+            quiet,
+        } => check::check_cmd(&scenario, &overrides, json, run, region, quiet),
         Command::Tune {
             scenario,
             goal,

@@ -1329,3 +1329,54 @@ fn npy_output_has_the_shapes_of_the_contract_and_the_csv_values() {
         err[s]
     );
 }
+
+/// Example 2 with dopri5 to t = 2500: a run of a few seconds, long enough for the bar.
+const SLOW_RUN: &str =
+    "run s.toml --out out --no-plots --set simulation.solver=dopri5 --set simulation.t_end=2500";
+
+/// `command` (nashflow's arguments) run in a pseudo-terminal by util-linux `script`; what the
+/// terminal showed (stdout and stderr together).
+fn in_terminal(command: &str, cwd: &Path) -> String {
+    let line = format!("{} {command}", env!("CARGO_BIN_EXE_nashflow"));
+    let o = Command::new("script")
+        .args(["-qec", &line, "/dev/null"])
+        .current_dir(cwd)
+        .output()
+        .expect("util-linux script runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+#[test]
+fn a_long_run_shows_progress_on_a_terminal_only() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("s.toml"), example2()).unwrap();
+    let shown = in_terminal(SLOW_RUN, dir.path());
+    assert!(
+        shown.contains("paper-example2-state [")
+            && shown.contains("steps (")
+            && shown.contains("ETA"),
+        "{shown}"
+    );
+    assert!(
+        shown.contains("t = ") && shown.contains("/ 2500"),
+        "{shown}"
+    );
+    let quiet = in_terminal(&format!("{SLOW_RUN} --quiet"), dir.path());
+    assert!(
+        !quiet.contains("ETA") && quiet.contains("Output: out"),
+        "{quiet}"
+    );
+    // not a terminal: nothing drawn
+    let args: Vec<&str> = SLOW_RUN.split(' ').collect();
+    let o = nashflow(&args, dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        !stderr(&o).contains("ETA") && !stderr(&o).contains('\r'),
+        "{}",
+        stderr(&o)
+    );
+    // a short run on a terminal stays silent
+    let short = in_terminal("run s.toml --out out --no-plots", dir.path());
+    assert!(!short.contains("ETA"), "{short}");
+}

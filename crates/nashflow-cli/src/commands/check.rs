@@ -2,10 +2,11 @@
 
 use crate::exit::{Failure, bad_input};
 use crate::output;
+use crate::progress::Progress;
 use crate::say::{say, sayln};
 use nashflow::check::{Report, Verdict};
 use nashflow::scenario::Problem;
-use nashflow::sim::{Flow, Sample, simulate_observed};
+use nashflow::sim::{Flow, Sample, simulate_with};
 use std::path::Path;
 
 pub fn check_cmd(
@@ -14,6 +15,7 @@ pub fn check_cmd(
     json: bool,
     run: bool,
     region: f64,
+    quiet: bool,
 ) -> Result<(), Failure> {
     if !(region.is_finite() && region > 0.0) {
         return Err(bad_input(anyhow::anyhow!(
@@ -34,18 +36,22 @@ pub fn check_cmd(
                 let layout = *scenario.closed_loop().layout();
                 let mut extent = vec![0.0; layout.order()];
                 layout.fold_plant_extent(scenario.initial(), &mut extent);
+                let mut progress = Progress::new(scenario.name(), quiet);
                 let mut reach = |s: &Sample<'_>| {
                     layout.fold_plant_extent(s.state, &mut extent);
+                    progress.update(s);
                     Flow::Continue
                 };
-                let r = simulate_observed(
+                let r = simulate_with(
                     scenario.closed_loop(),
                     scenario.initial(),
                     x,
                     scenario.sim(),
+                    super::interrupt_flag(),
                     &mut reach,
                 )
                 .map_err(Failure::run)?;
+                drop(progress);
                 report.measured_rate =
                     nashflow::sim::metrics::convergence_rate(&r.times, &r.distance);
                 report.confront_run(extent);

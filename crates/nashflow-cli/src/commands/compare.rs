@@ -12,12 +12,13 @@ pub fn compare(
     out: Option<PathBuf>,
     overrides: &[String],
     force: bool,
+    quiet: bool,
 ) -> Result<(), Failure> {
     let out = out.unwrap_or_else(|| Path::new("out").join("compare"));
     let staged = folder::stage(&out, force)?;
     let runs = paths
         .iter()
-        .map(|p| execute(load(p, overrides)?, p))
+        .map(|p| execute(load(p, overrides)?, p, quiet))
         .collect::<Result<Vec<_>, _>>()?;
     let summaries: Vec<output::Summary> = runs
         .iter()

@@ -11,9 +11,10 @@ pub mod sweep;
 pub mod tune;
 
 use crate::exit::{Failure, bad_input};
+use crate::progress::Progress;
 use nashflow::game::{NewtonOptions, solve_equilibrium};
 use nashflow::scenario::Problem;
-use nashflow::sim::simulate_until;
+use nashflow::sim::simulate_with;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, OnceLock};
@@ -46,18 +47,23 @@ pub fn interrupt_flag() -> &'static Arc<AtomicBool> {
     })
 }
 
-pub fn execute(scenario: Problem, path: &Path) -> Result<Executed, Failure> {
+/// Solves the reference NE and simulates `scenario` (loaded from `path`), stopping at
+/// SIGINT/SIGTERM, with a progress bar on a terminal unless `quiet`.
+pub fn execute(scenario: Problem, path: &Path, quiet: bool) -> Result<Executed, Failure> {
     let eq = solve_equilibrium(scenario.closed_loop().game(), &NewtonOptions::default()).map_err(
         |e| bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display()))),
     )?;
-    let result = simulate_until(
+    let mut progress = Progress::new(scenario.name(), quiet);
+    let result = simulate_with(
         scenario.closed_loop(),
         scenario.initial(),
         &eq.x,
         scenario.sim(),
         interrupt_flag(),
+        &mut progress,
     )
     .map_err(Failure::run)?;
+    drop(progress);
     Ok(Executed {
         scenario,
         eq,

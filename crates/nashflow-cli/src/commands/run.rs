@@ -14,6 +14,7 @@ pub fn run(
     overrides: &[String],
     plots: bool,
     force: bool,
+    quiet: bool,
 ) -> Result<(), Failure> {
     let scenario = load(path, overrides)?;
     let out = out.unwrap_or_else(|| Path::new("out").join(&scenario.spec().scenario.name));
@@ -22,7 +23,7 @@ pub fn run(
         scenario,
         eq,
         result,
-    } = execute(scenario, path)?;
+    } = execute(scenario, path, quiet)?;
     let summary = output::Summary::new(&scenario, &eq, &result);
     let written = write(staged.dir(), &scenario, &eq, &result, &summary, plots);
     let committed = staged

@@ -222,7 +222,7 @@ fn run_point(manifest: &Manifest, index: usize, epoch: Instant) -> Option<Point>
     };
     let outcome = (|| -> anyhow::Result<Option<output::Summary>> {
         let scenario = Problem::load(&manifest.scenario, &point_overrides(manifest, &values))?;
-        let ran = execute(scenario, &manifest.scenario).map_err(|f| f.error)?;
+        let ran = execute(scenario, &manifest.scenario, true).map_err(|f| f.error)?;
         if matches!(
             ran.result.stop,
             nashflow::sim::StopReason::Interrupted { .. }

@@ -470,8 +470,12 @@ pub fn simulate_until<G: Game, D: PlayerDynamics>(
     simulate_with(closed_loop, initial, x_star, config, stop, &mut unobserved)
 }
 
-/// [`simulate_until`] with an observer.
-fn simulate_with<G: Game, D: PlayerDynamics>(
+/// The general form: [`simulate_until`] (stopped when `stop` is set) with an `observer` of
+/// every recorded sample, as [`simulate_observed`].
+///
+/// # Errors
+/// As [`simulate`].
+pub fn simulate_with<G: Game, D: PlayerDynamics>(
     closed_loop: &ClosedLoop<G, D>,
     initial: &[f64],
     x_star: &[f64],
