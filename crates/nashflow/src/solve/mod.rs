@@ -9,8 +9,8 @@
 //!   [`OdeSystem::Preconditioner`] (for the closed loop, player and observer blocks solved
 //!   exactly for the c their inverses were last formed for, and a Gauss–Seidel sweep of the
 //!   estimator block): the default for stiff problems of
-//!   [`KRYLOV_STATES`] states or more, where a sparse LU of the Jacobian fills in (every
-//!   player's gradient reads all N of its estimates);
+//!   [`KRYLOV_STATES`] states or more, where a sparse LU of the Jacobian already costs more
+//!   than the Krylov iterations (every player's gradient reads all N of its estimates);
 //! - `tr_bdf2_krylov` (ours, module `krylov`): L-stable TR-BDF2 on the same Newton–GMRES (order 2:
 //!   more steps than `bdf_krylov` on long horizons, one-step so it restarts cheaply);
 //! - diffsol's explicit Tsitouras 5(4) `tsit45`, and its stiff `bdf` (variable-order NDF/BDF),
@@ -295,9 +295,9 @@ pub fn spectral_radius_estimate<S: OdeSystem>(system: &S, y: &[f64]) -> f64 {
 /// (`bench/README.md`).
 pub const STIFF_RHO_T: f64 = 4e3;
 
-/// From this many states on, `auto` gives stiff problems `bdf_krylov` instead of `bdf`,
-/// where diffsol's sparse LU fills in (measured: `bench/README.md`).
-pub const KRYLOV_STATES: usize = 2500;
+/// From this many states on, `auto` gives stiff problems `bdf_krylov` instead of `bdf`
+/// (measured on the shipped scenarios: `bench/README.md`).
+pub const KRYLOV_STATES: usize = 200;
 
 /// `solver = "auto"`: an explicit method needs about ρ·t_end/3.3 steps for stability alone
 /// (ρ the spectral radius of the Jacobian, 3.3 the real stability limit of dopri5); above
