@@ -309,6 +309,8 @@ impl Staged {
     /// the partial results (`complete = false`) of a rerun over earlier ones, in
     /// `<folder>.partial`, leaving the earlier results whole.
     pub fn commit(mut self, complete: bool) -> anyhow::Result<Committed> {
+        // from here on nothing staged is deleted, whatever fails: the error says where it is
+        self.done = true;
         let files = top_level_names(&self.staging)?;
         let marker = Marker {
             written_by: format!("nashflow {}", env!("CARGO_PKG_VERSION")),
@@ -333,7 +335,6 @@ impl Staged {
                 beside: false,
             }
         };
-        self.done = true;
         Ok(committed)
     }
 
@@ -355,7 +356,13 @@ impl Staged {
     /// Swaps the staging folder in for the target, then carries over the old folder's files
     /// that the new one does not replace.
     fn swap_in(&self, new_files: &[String]) -> anyhow::Result<()> {
-        let context = || format!("moving the new results into {}", self.shown.display());
+        let context = || {
+            format!(
+                "moving the new results into {} (they are kept in {})",
+                self.shown.display(),
+                self.staging.display()
+            )
+        };
         if matches!(self.previous, Previous::Nothing) {
             if self.target.exists() {
                 fs::remove_dir(&self.target).with_context(context)?; // empty, checked under the lock
@@ -412,18 +419,48 @@ fn top_level_names(dir: &Path) -> io::Result<Vec<String>> {
 }
 
 /// Exchanges two folders in one step (Linux `renameat2(RENAME_EXCHANGE)`), so the target is
-/// never absent nor mixed.
+/// never absent nor mixed; on filesystems without it (NFS, some FUSE), [`two_renames`].
 #[cfg(target_os = "linux")]
 fn exchange(a: &Path, b: &Path) -> io::Result<()> {
     use rustix::fs::{CWD, RenameFlags, renameat_with};
-    renameat_with(CWD, a, CWD, b, RenameFlags::EXCHANGE).map_err(io::Error::from)
+    use rustix::io::Errno;
+    match renameat_with(CWD, a, CWD, b, RenameFlags::EXCHANGE) {
+        Err(Errno::INVAL | Errno::NOSYS | Errno::OPNOTSUPP) => two_renames(a, b),
+        other => other.map_err(io::Error::from),
+    }
 }
 
-/// Elsewhere: two renames; the target is briefly absent but never mixed.
+/// Elsewhere: [`two_renames`].
 #[cfg(not(target_os = "linux"))]
 fn exchange(a: &Path, b: &Path) -> io::Result<()> {
+    two_renames(a, b)
+}
+
+/// Exchanges two folders by renaming one aside: the target is briefly absent but never mixed.
+fn two_renames(a: &Path, b: &Path) -> io::Result<()> {
     let aside = a.with_extension("old");
     fs::rename(b, &aside)?;
     fs::rename(a, b)?;
     fs::rename(&aside, a)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The fallback swap of filesystems without RENAME_EXCHANGE exchanges the two folders'
+    /// contents and leaves nothing aside.
+    #[test]
+    fn two_renames_exchange_two_folders() {
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+        for (d, f) in [(&a, "new.txt"), (&b, "old.txt")] {
+            fs::create_dir(d).unwrap();
+            fs::write(d.join(f), f).unwrap();
+        }
+        two_renames(&a, &b).unwrap();
+        assert!(b.join("new.txt").is_file() && a.join("old.txt").is_file());
+        assert!(!b.join("old.txt").exists() && !a.join("new.txt").exists());
+        assert_eq!(top_level_names(dir.path()).unwrap(), ["a", "b"]);
+    }
 }
