@@ -31,6 +31,9 @@ pub trait OneStep {
     fn state(&self) -> &[f64];
     /// The dense output at `t` within the last accepted step [t0, t1], into `out`.
     fn interpolate_into(&self, t0: f64, t1: f64, t: f64, out: &mut [f64]);
+    /// Continues from `y` at `t` as from a fresh start (the right-hand side may have changed),
+    /// with `h` the next step the driver will try.
+    fn restart(&mut self, t: f64, y: &[f64], h: f64, stats: &mut SolverStats);
 }
 
 /// A [`OneStep`] method under the adaptive driver.
@@ -108,8 +111,20 @@ impl<M: OneStep> Integrator for Adaptive<M> {
         self.clock.set_stop(t)
     }
 
+    fn restart(&mut self, y: &[f64]) -> Result<(), SolveError> {
+        let c = &mut self.clock;
+        c.t_prev = c.t;
+        self.stepper.restart(c.t, y, c.h, &mut self.stats);
+        self.err_prev = 1e-4;
+        Ok(())
+    }
+
     fn interpolate_into(&self, t: f64, out: &mut [f64]) -> Result<(), SolveError> {
         let c = &self.clock;
+        if t == c.t {
+            out.copy_from_slice(self.stepper.state());
+            return Ok(());
+        }
         if self.stats.steps == 0 || t < c.t_prev || t > c.t {
             return Err(c.error(format!(
                 "cannot interpolate at t = {t} outside the last step [{}, {}]",

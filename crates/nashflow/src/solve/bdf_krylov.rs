@@ -284,6 +284,20 @@ impl<S: OdeSystem + ?Sized> OneStep for BdfKrylov<'_, S> {
         &self.diffs[0]
     }
 
+    fn restart(&mut self, t: f64, y: &[f64], h: f64, stats: &mut SolverStats) {
+        // order 1 from (y, h·f(t, y)), as at the start
+        self.diffs[0].copy_from_slice(y);
+        let (head, tail) = self.diffs.split_at_mut(1);
+        self.system.rhs_into(t, &head[0], &mut tail[0]);
+        tail[0].iter_mut().for_each(|d| *d *= h);
+        tail[1..].iter_mut().for_each(|d| d.fill(0.0));
+        stats.rhs_evaluations += 1;
+        self.order = 1;
+        self.h = h;
+        self.equal_steps = 0;
+        self.work.invalidate();
+    }
+
     fn interpolate_into(&self, _t0: f64, t1: f64, t: f64, out: &mut [f64]) {
         // y(t) = D₀ + Σ_{j=1}^{k} D_j Π_{i<j} (t − (t1 − i·h)) / ((i + 1)·h)
         let k = self.order;

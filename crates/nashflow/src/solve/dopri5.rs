@@ -177,6 +177,12 @@ impl<S: OdeSystem + ?Sized> OneStep for Dopri5<'_, S> {
         &self.y
     }
 
+    fn restart(&mut self, t: f64, y: &[f64], _h: f64, stats: &mut SolverStats) {
+        self.y.copy_from_slice(y);
+        self.system.rhs_into(t, &self.y, &mut self.k[0]);
+        stats.rhs_evaluations += 1;
+    }
+
     fn interpolate_into(&self, t0: f64, t1: f64, t: f64, out: &mut [f64]) {
         // after accept: trial = y(t0), k[6] = f(t0), y = y(t1), k[0] = f(t1)
         hermite_into(t0, t1, &self.trial, &self.k[6], &self.y, &self.k[0], t, out);

@@ -128,6 +128,13 @@ impl<S: OdeSystem + ?Sized> OneStep for TrBdf2Krylov<'_, S> {
         &self.y
     }
 
+    fn restart(&mut self, t: f64, y: &[f64], _h: f64, stats: &mut SolverStats) {
+        self.y.copy_from_slice(y);
+        self.system.rhs_into(t, &self.y, &mut self.f);
+        stats.rhs_evaluations += 1;
+        self.work.invalidate();
+    }
+
     fn interpolate_into(&self, t0: f64, t1: f64, t: f64, out: &mut [f64]) {
         hermite_into(t0, t1, &self.y_prev, &self.f_prev, &self.y, &self.f, t, out);
     }

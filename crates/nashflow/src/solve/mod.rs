@@ -30,8 +30,8 @@ mod newton_krylov;
 pub(crate) mod stage;
 
 use diffsol::{
-    FaerSparseLU, FaerSparseMat, OdeBuilder, OdeEquations, OdeSolverMethod, OdeSolverStopReason,
-    VectorCommon,
+    FaerSparseLU, FaerSparseMat, NonLinearOp, OdeBuilder, OdeEquations, OdeSolverMethod,
+    OdeSolverStopReason, Vector, VectorCommon,
 };
 use std::cell::Cell;
 use std::marker::PhantomData;
@@ -265,6 +265,11 @@ pub trait Integrator {
     fn interpolate_into(&self, t: f64, out: &mut [f64]) -> Result<(), SolveError>;
     /// The counters so far.
     fn stats(&self) -> SolverStats;
+    /// Continues from `y` at the current time, where the state and the system's right-hand
+    /// side may jump (a hybrid system's event): the step history and the dense output are
+    /// discarded (no interpolation across the jump), the proposed step size is kept, and the
+    /// stop time stays set.
+    fn restart(&mut self, y: &[f64]) -> Result<(), SolveError>;
 }
 
 /// Estimates the spectral radius of the Jacobian of `system` at `y` by 40 steps of power
@@ -460,6 +465,17 @@ where
         Ok(())
     }
 
+    fn restart(&mut self, y: &[f64]) -> Result<(), SolveError> {
+        let t = self.t();
+        let rhs = self.solver.problem().eqn.rhs();
+        let state = self.solver.state_mut();
+        state.y.inner_mut().col_as_slice_mut(0).copy_from_slice(y);
+        // dy seeds the first stage (explicit RK's FSAL) and BDF's difference table; marking
+        // the state modified makes the next step reinitialise from (t, y, dy)
+        rhs.call_inplace(state.y, t, state.dy);
+        Ok(())
+    }
+
     fn stats(&self) -> SolverStats {
         let s = self.solver.get_statistics();
         SolverStats {
@@ -526,6 +542,66 @@ mod tests {
             let (y0, y1) = (e * (20.0f64).cos(), -e * (20.0f64).sin());
             let err = ((y[0] - y0).powi(2) + (y[1] - y1).powi(2)).sqrt();
             assert!(err < 1e-5, "{method}: error {err}");
+        }
+    }
+
+    /// y' = −y + c, with c set from outside (a hybrid system's held input).
+    struct Held(Cell<f64>);
+    impl OdeSystem for Held {
+        type Preconditioner = Unpreconditioned;
+        fn preconditioner(&self) -> Unpreconditioned {
+            Unpreconditioned
+        }
+        fn len(&self) -> usize {
+            1
+        }
+        fn rhs_into(&self, _t: f64, y: &[f64], out: &mut [f64]) {
+            out[0] = -y[0] + self.0.get();
+        }
+        fn jvp_into(&self, _t: f64, _y: &[f64], v: &[f64], out: &mut [f64]) {
+            out[0] = -v[0];
+        }
+    }
+
+    /// At t = 1 the input steps from 0 to 1 and the state jumps by 0.5: every method,
+    /// restarted there, matches the closed form after the event.
+    #[test]
+    fn every_method_restarts_at_an_event() {
+        for method in Method::ALL {
+            let config = SolverConfig {
+                method,
+                rtol: 1e-9,
+                atol: vec![1e-12],
+                max_steps: 100_000,
+            };
+            let system = Held(Cell::new(0.0));
+            let y = with_integrator(&system, &[1.0], &config, |integ| {
+                integ.set_stop_time(1.0).unwrap();
+                while integ.t() < 1.0 {
+                    integ.step().unwrap();
+                }
+                let before = integ.state()[0];
+                assert!((before - (-1.0f64).exp()).abs() < 1e-7, "{method}: {before}");
+                system.0.set(1.0);
+                integ.restart(&[before + 0.5]).unwrap();
+                let mut at = [0.0];
+                integ.interpolate_into(1.0, &mut at).unwrap();
+                assert_eq!(at[0], before + 0.5, "{method}");
+                integ.set_stop_time(2.0).unwrap();
+                integ.step().unwrap();
+                // ours refuse to look back across the event (diffsol's BDF would extrapolate
+                // its new history: the simulator never asks)
+                let ours = matches!(method, Method::Dopri5 | Method::BdfKrylov | Method::TrBdf2Krylov);
+                assert!(!ours || integ.interpolate_into(0.999, &mut at).is_err(), "{method}");
+                while integ.t() < 2.0 {
+                    integ.step().unwrap();
+                }
+                integ.state()[0]
+            })
+            .unwrap();
+            let y1 = (-1.0f64).exp() + 0.5;
+            let exact = 1.0 + (y1 - 1.0) * (-1.0f64).exp();
+            assert!((y - exact).abs() < 1e-7, "{method}: {y} vs {exact}");
         }
     }
 

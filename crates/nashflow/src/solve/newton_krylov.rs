@@ -97,6 +97,12 @@ impl<P> Work<P> {
         self.c = c;
     }
 
+    /// Marks the system's preconditioner for a refresh at the next preparation (the system
+    /// changed, e.g. at a hybrid system's event).
+    pub fn invalidate(&mut self) {
+        self.since_refresh = REFRESH_EVERY;
+    }
+
     /// W·v, entry i.
     pub fn scaled(&self, i: usize, v: f64) -> f64 {
         self.weights[i] * v
