@@ -89,6 +89,12 @@ pub struct Summary {
     hint: Option<String>,
     gains: Gains,
     pub(crate) solver: Solver,
+    /// With `[network]` or `[controller]`: what the network carried.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    network: Option<nashflow::sampled::NetworkStats>,
+    /// With `[controller]`: what the digital controller did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    controller: Option<nashflow::sampled::ControllerStats>,
 }
 
 #[derive(Serialize, Debug)]
@@ -182,6 +188,8 @@ impl Summary {
                 jvp_evaluations: result.stats.jvp_evaluations,
                 wall_seconds: result.wall_seconds,
             },
+            network: result.network,
+            controller: result.controller,
         }
     }
 

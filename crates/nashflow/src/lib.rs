@@ -42,6 +42,7 @@ mod error;
 pub mod expr;
 pub mod game;
 pub mod graph;
+pub mod sampled;
 pub mod scenario;
 pub mod sim;
 pub mod smooth;

@@ -419,7 +419,7 @@ fn quadratic_games_converge_to_their_closed_form_equilibrium() {
                             max_steps: 1_000_000,
                         },
                         divergence_bound: 1e12,
-                        record_estimates: false,
+                        ..SimConfig::default()
                     };
                     let r = simulate(&cl, &init, x_star.as_slice(), &config).unwrap();
                     prop_assert!(r.stop.is_finished());

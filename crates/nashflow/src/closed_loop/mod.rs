@@ -234,12 +234,31 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
 
     /// The right-hand side of (csys) at (t, state), written into `out`.
     pub fn rhs_into(&self, t: f64, state: &[f64], out: &mut [f64]) {
-        self.eval(t, state, None, out);
+        self.eval(t, state, None, Inbox::Live, out);
     }
 
     /// The Jacobian of the right-hand side at (t, state) applied to `direction`, into `out`.
     pub fn jvp_into(&self, t: f64, state: &[f64], direction: &[f64], out: &mut [f64]) {
-        self.eval(t, state, Some(direction), out);
+        self.eval(t, state, Some(direction), Inbox::Live, out);
+    }
+
+    /// The right-hand side with the estimator reading its in-neighbours' messages from
+    /// `inbox` (held messages: a networked run between two events).
+    pub fn rhs_inbox_into(&self, t: f64, state: &[f64], inbox: Inbox<'_>, out: &mut [f64]) {
+        self.eval(t, state, None, inbox, out);
+    }
+
+    /// The Jacobian-vector product of [`ClosedLoop::rhs_inbox_into`] (held messages are
+    /// constants: they contribute nothing).
+    pub fn jvp_inbox_into(
+        &self,
+        t: f64,
+        state: &[f64],
+        direction: &[f64],
+        inbox: Inbox<'_>,
+        out: &mut [f64],
+    ) {
+        self.eval(t, state, Some(direction), inbox, out);
     }
 
     /// The equilibrium of (csys) for a Nash equilibrium x* (Theorem `tm.equ1`):
@@ -268,7 +287,14 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     /// The output is split into blocks of consecutive players (their plant, integral,
     /// estimate and observer slices are each contiguous); from [`PARALLEL_ESTIMATES`]
     /// estimate entries on, the blocks run on rayon's threads, below it in this thread.
-    fn eval(&self, t: f64, state: &[f64], direction: Option<&[f64]>, out: &mut [f64]) {
+    fn eval(
+        &self,
+        t: f64,
+        state: &[f64],
+        direction: Option<&[f64]>,
+        inbox: Inbox<'_>,
+        out: &mut [f64],
+    ) {
         let l = &self.layout;
         let (n, m, players) = (l.order(), l.dim(), l.players());
         let (plant_out, rest_out) = out.split_at_mut(l.integral_offset());
@@ -282,7 +308,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
                 estimates: est_out,
                 observer: obs_out,
             };
-            self.eval_block(t, state, direction, 0, outputs);
+            self.eval_block(t, state, direction, inbox, 0, outputs);
             return;
         }
         let block = (PARALLEL_ESTIMATES / 4 / (players * m))
@@ -302,7 +328,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
                     estimates,
                     observer: &mut [],
                 };
-                self.eval_block(t, state, direction, b * block, outputs);
+                self.eval_block(t, state, direction, inbox, b * block, outputs);
             });
         } else {
             chunks.zip(obs_out.par_chunks_mut(bp)).for_each(
@@ -313,7 +339,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
                         estimates,
                         observer,
                     };
-                    self.eval_block(t, state, direction, b * block, outputs);
+                    self.eval_block(t, state, direction, inbox, b * block, outputs);
                 },
             );
         }
@@ -388,6 +414,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         t: f64,
         state: &[f64],
         direction: Option<&[f64]>,
+        inbox: Inbox<'_>,
         first: usize,
         out: Outputs<'_>,
     ) {
@@ -411,20 +438,71 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
                 observer_out,
             );
             // 4. the estimator (s.algc), from in-neighbours' messages only
-            let inbox = self.graph.in_neighbours(i).map(|(k, weight)| Message {
-                from: k,
-                weight,
-                estimates: &src[l.estimates(k)],
-                decision: &src[l.decision(k)],
-            });
+            let messages = self.messages(i, src, inbox, direction.is_some());
             let nm = l.players() * m;
             estimator_rhs_into(
                 self.law.gains().alpha3,
                 &src[l.estimates(i)],
-                inbox,
+                messages,
                 &mut out.estimates[b * nm..(b + 1) * nm],
             );
         }
+    }
+}
+
+/// Where the estimator (s.algc) of each player reads its in-neighbours' messages (x_k, x̂^k).
+#[derive(Clone, Copy, Debug)]
+pub enum Inbox<'a> {
+    /// From their current states: the paper's continuous, instant exchange.
+    Live,
+    /// Held messages, one per edge in [`Digraph::edges`]' order, each (N + 1)·m values: the
+    /// sender's decision x_k, then its estimates x̂^k.
+    Held {
+        /// |E|·(N + 1)·m values.
+        messages: &'a [f64],
+        /// (N + 1)·m zeros: a held message's direction in the Jacobian-vector product.
+        zeros: &'a [f64],
+    },
+}
+
+impl<G, D> ClosedLoop<G, D> {
+    /// The messages player i reads from its in-neighbours: their states `src` (live), or the
+    /// held ones (zeros in a Jacobian-vector product, `jvp`, since held values are constants).
+    #[inline]
+    pub(crate) fn messages<'s>(
+        &'s self,
+        i: Player,
+        src: &'s [f64],
+        inbox: Inbox<'s>,
+        jvp: bool,
+    ) -> impl ExactSizeIterator<Item = Message<'s>> + 's {
+        let l = self.layout;
+        let m = l.dim();
+        let width = (l.players() + 1) * m;
+        self.graph
+            .in_neighbours(i)
+            .zip(self.graph.in_edges(i))
+            .map(move |((k, weight), e)| match inbox {
+                Inbox::Live => Message {
+                    from: k,
+                    weight,
+                    estimates: &src[l.estimates(k)],
+                    decision: &src[l.decision(k)],
+                },
+                Inbox::Held { messages, zeros } => {
+                    let held = if jvp {
+                        zeros
+                    } else {
+                        &messages[e * width..(e + 1) * width]
+                    };
+                    Message {
+                        from: k,
+                        weight,
+                        decision: &held[..m],
+                        estimates: &held[m..],
+                    }
+                }
+            })
     }
 }
 

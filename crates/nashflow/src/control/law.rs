@@ -126,6 +126,24 @@ impl StateLaw {
         self.k.degree() + 1
     }
 
+    /// dy_i/dt of (s.algb) alone, in place of ∇_{x_i}J_i in `grad_then_ydot`, with
+    /// `derivative` as in [`StateLaw::apply`]: what a sampled controller integrates between
+    /// its samples, where u_i is held.
+    #[inline]
+    pub fn integral_rate(
+        &self,
+        derivative: impl Fn(usize, usize) -> f64,
+        grad_then_ydot: &mut [f64],
+    ) {
+        for (c, g) in grad_then_ydot.iter_mut().enumerate() {
+            let mut ydot = self.y_grad * *g;
+            for (l, cy) in self.y_coeff.iter().enumerate() {
+                ydot += cy * derivative(l + 1, c);
+            }
+            *g = ydot;
+        }
+    }
+
     /// Applies the law for one player with decisions in R^m.
     ///
     /// - `derivative(l, c)`: component c of x_i^(l) (state law) or of the observer's z_i^(l)

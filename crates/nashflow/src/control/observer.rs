@@ -80,6 +80,33 @@ impl Observer {
         x_l + self.powers[l] * e_l
     }
 
+    /// r = ε/μ, the observer's rate scale.
+    pub fn ratio(&self) -> f64 {
+        self.ratio
+    }
+
+    /// r^l, the scale of level l: z^(l) = r^l ζ^(l) in scaled observer coordinates.
+    pub fn scale(&self, l: usize) -> f64 {
+        self.powers[l]
+    }
+
+    /// dζ/dt of the observer in scaled coordinates ζ^(l) = z^(l)/r^l, reading the measured
+    /// decision `x` (m values) as a sampled controller holds it:
+    /// dζ^(l−1)/dt = r (ζ^(l) + β_l (x − ζ^(0))), dζ^(n−1)/dt = r β_n (x − ζ^(0)).
+    /// Affine in (ζ, x): with `x` zero it is the JVP in ζ.
+    pub fn scaled_rhs_into(&self, zeta: &[f64], x: &[f64], out: &mut [f64]) {
+        let n = self.order();
+        let m = x.len();
+        let r = self.ratio;
+        for c in 0..m {
+            let gap = x[c] - zeta[c];
+            for l in 1..n {
+                out[(l - 1) * m + c] = r * (zeta[l * m + c] + self.beta[l - 1] * gap);
+            }
+            out[(n - 1) * m + c] = r * self.beta[n - 1] * gap;
+        }
+    }
+
     /// The scaled error ẽ^(l) of an observer value z^(l) given the plant's x^(l).
     pub fn scaled_error(&self, l: usize, z_l: f64, x_l: f64) -> f64 {
         (z_l - x_l) / self.powers[l]

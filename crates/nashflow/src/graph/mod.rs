@@ -320,6 +320,13 @@ impl Digraph {
             .zip(self.in_weight[range].iter().copied())
     }
 
+    /// The positions of `receiver`'s in-edges in [`Digraph::edges`]' order (edge e of the
+    /// graph is the e-th edge listed), in the order of [`Digraph::in_neighbours`].
+    #[inline]
+    pub fn in_edges(&self, receiver: Player) -> std::ops::Range<usize> {
+        self.in_start[receiver.index()]..self.in_start[receiver.index() + 1]
+    }
+
     /// All edges, grouped by receiver.
     pub fn edges(&self) -> impl Iterator<Item = Edge> + '_ {
         Player::all(self.players).flat_map(move |to| {

@@ -23,6 +23,7 @@ mod graph;
 mod initial;
 mod problem;
 pub mod resolve;
+mod sampling;
 mod simulation;
 pub mod spec;
 

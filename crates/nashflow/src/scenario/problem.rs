@@ -10,7 +10,9 @@
 use super::ScenarioError;
 use super::context::{Collector, Ctx};
 use super::spec::*;
-use super::{algorithm, draw, dynamics, formulas, game, graph, initial, resolve, simulation};
+use super::{
+    algorithm, draw, dynamics, formulas, game, graph, initial, resolve, sampling, simulation,
+};
 use crate::closed_loop::{ClosedLoop, DynClosedLoop};
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
@@ -282,6 +284,8 @@ pub struct ProblemBuilder {
     initial: Option<InitialSpec>,
     simulation: Option<SimulationSpec>,
     output: OutputSpec,
+    network: Option<NetworkSpec>,
+    controller: Option<ControllerSpec>,
 }
 
 impl ProblemBuilder {
@@ -301,6 +305,8 @@ impl ProblemBuilder {
             initial: None,
             simulation: None,
             output: OutputSpec::default(),
+            network: None,
+            controller: None,
         }
     }
 
@@ -352,6 +358,18 @@ impl ProblemBuilder {
         self
     }
 
+    /// With `[network]`.
+    pub fn network(mut self, network: NetworkSpec) -> Self {
+        self.network = Some(network);
+        self
+    }
+
+    /// With `[controller]`.
+    pub fn controller(mut self, controller: ControllerSpec) -> Self {
+        self.controller = Some(controller);
+        self
+    }
+
     /// The scenario the builder holds, as a file would give it.
     ///
     /// # Errors
@@ -383,6 +401,8 @@ impl ProblemBuilder {
             initial: self.initial.expect(missing),
             simulation: self.simulation.expect(missing),
             output: self.output,
+            network: self.network,
+            controller: self.controller,
             source: None,
         })
     }
@@ -417,6 +437,7 @@ fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, Scen
         return Err(found.into_error());
     };
     let graph = found.take(graph::build_graph(cx, &mut resolved.graph, n));
+    let sampling = found.take(sampling::build(cx, resolved, n));
     let models = match found.take(resolve_draws(cx, resolved, n)) {
         Some(()) => models(cx, resolved, n, &mut found),
         None => None,
@@ -433,14 +454,22 @@ fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, Scen
             order,
         ))
     });
-    let (Some(graph), Some((game, dynamics)), Some(law), Some(observer), Some(settings)) =
-        (graph, models, law, observer, settings)
+    let (
+        Some(graph),
+        Some((game, dynamics)),
+        Some(law),
+        Some(observer),
+        Some(settings),
+        Some(sampling),
+    ) = (graph, models, law, observer, settings, sampling)
     else {
         return Err(found.into_error());
     };
     found.finish()?;
     check_size(cx, n, dynamics.order(), game.dim())?;
     simulation::check_recording(cx, &settings, n, game.dim())?;
+    let t_end = resolved.simulation.t_end;
+    sampling::check_traffic(cx, &sampling, graph.edge_count(), n, game.dim(), t_end)?;
     let connectivity = graph.check_strongly_connected().err();
     let mut closed_loop =
         ClosedLoop::new(graph, game, dynamics, law).map_err(|e| cx.caused("game.players", e))?;
@@ -458,7 +487,13 @@ fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, Scen
         formula_cost_key(&resolved.game),
         matches!(resolved.dynamics, DynamicsSpec::Expr { .. }),
     )?;
-    let sim = simulation::finish(&mut resolved.simulation, settings, &closed_loop, &initial);
+    let sim = simulation::finish(
+        &mut resolved.simulation,
+        settings,
+        &closed_loop,
+        &initial,
+        sampling,
+    );
     Ok((closed_loop, initial, sim, connectivity))
 }
 

@@ -6,6 +6,7 @@ use super::context::Ctx;
 use super::resolve;
 use super::spec::*;
 use crate::closed_loop::DynClosedLoop;
+use crate::sampled::Sampling;
 use crate::sim::SimConfig;
 use crate::solve::{self, Method, SolverConfig};
 
@@ -157,10 +158,15 @@ pub(super) fn finish(
     settings: Settings,
     cl: &DynClosedLoop,
     initial: &[f64],
+    sampling: Sampling,
 ) -> SimConfig {
-    let method = settings
-        .method
-        .unwrap_or_else(|| solve::choose_method(cl, initial, spec.t_end));
+    let method = settings.method.unwrap_or_else(|| {
+        if sampling.is_continuous() {
+            solve::choose_method(cl, initial, spec.t_end)
+        } else {
+            sampling.choose_method(cl, initial, spec.t_end)
+        }
+    });
     spec.solver = Some(method.name().into());
     let scale = initial.iter().fold(1.0f64, |m, v| m.max(v.abs()));
     let divergence_bound = *spec.divergence_bound.get_or_insert(1e10 * scale);
@@ -175,5 +181,6 @@ pub(super) fn finish(
         },
         divergence_bound,
         record_estimates: settings.estimates,
+        sampling,
     }
 }

@@ -26,6 +26,13 @@ pub struct ScenarioFile {
     /// `[output]` (optional: the defaults, a CSV trajectory without the estimates).
     #[serde(default)]
     pub output: OutputSpec,
+    /// `[network]` (optional: without it, messages are continuous and instant, as in the
+    /// paper).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub network: Option<NetworkSpec>,
+    /// `[controller]` (optional: without it, the controller is continuous, as in the paper).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<ControllerSpec>,
     /// The TOML text this was parsed from (for diagnostics that point into it), and its label.
     #[serde(skip)]
     pub source: Option<Source>,
@@ -528,6 +535,113 @@ pub struct OutputSpec {
     /// Record every player's estimates x̂ too, (T, N, N, m); default false.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub estimates: Option<bool>,
+}
+
+/// `[network]`: how messages travel (module `sampled`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetworkSpec {
+    /// T_s > 0: every player broadcasts every T_s.
+    pub period: f64,
+    /// When in the period each player sends; default `"aligned"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phase: Option<PhaseSpec>,
+    /// Transport delay τ ≥ 0 in seconds, or drawn per message; default 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub delay: Option<DelaySpec>,
+    /// Loss per message and link; default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loss: Option<LossSpec>,
+    /// Gaussian noise on every transmitted value; default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise: Option<NoiseSpec>,
+    /// Transmitted values rounded to the nearest multiple of q > 0; default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quantise: Option<f64>,
+}
+
+/// `network.phase`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(
+    untagged,
+    expecting = "\"aligned\", \"staggered\", one phase per player, or { uniform = [lo, hi], seed }"
+)]
+pub enum PhaseSpec {
+    /// `"aligned"` (every player at j·T_s) or `"staggered"` ((k − 1)·T_s/N).
+    Named(String),
+    /// φ_k per player, in [0, T_s] (what a drawn phase resolves to).
+    List(Vec<f64>),
+    /// Drawn uniformly per player.
+    Drawn(Draw),
+}
+
+/// `network.delay`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(
+    untagged,
+    expecting = "a delay in seconds, or { uniform = [lo, hi], seed }"
+)]
+pub enum DelaySpec {
+    /// τ for every message.
+    Fixed(f64),
+    /// Drawn per message.
+    Drawn(Draw),
+}
+
+/// `network.loss`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(
+    untagged,
+    deny_unknown_fields,
+    expecting = "{ p, seed } or { gilbert = { p_bad, p_good, loss_bad }, seed }"
+)]
+pub enum LossSpec {
+    /// `{ p, seed }`: each transmission lost with probability p.
+    Bernoulli {
+        /// Probability in [0, 1].
+        p: f64,
+        /// Seed of the draws.
+        seed: u64,
+    },
+    /// `{ gilbert = { p_bad, p_good, loss_bad }, seed }`: a two-state chain per link.
+    Gilbert {
+        /// The chain.
+        gilbert: GilbertSpec,
+        /// Seed of the draws.
+        seed: u64,
+    },
+}
+
+/// The Gilbert–Elliott chain of `network.loss`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GilbertSpec {
+    /// P(good → bad) per transmission.
+    pub p_bad: f64,
+    /// P(bad → good) per transmission.
+    pub p_good: f64,
+    /// Loss probability in the bad state.
+    pub loss_bad: f64,
+}
+
+/// `network.noise`: `{ std, seed }`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseSpec {
+    /// Standard deviation ≥ 0.
+    pub std: f64,
+    /// Seed of the draws.
+    pub seed: u64,
+}
+
+/// `[controller]`: a digital controller loop.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// T_c > 0.
+    pub period: f64,
+    /// `"euler"` or `"exact"` (required: they behave very differently at high gains).
+    pub method: String,
 }
 
 /// A count given in code, for a key that TOML holds as an integer (values beyond `i64` are

@@ -6,13 +6,15 @@
 //! the settling time and a fitted exponential rate (see [`metrics`]). The recorder keeps the
 //! decisions, not the estimates.
 
+mod hybrid;
 pub mod metrics;
 
 use crate::closed_loop::{ClosedLoop, StateLayout};
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
 use crate::graph::Player;
-use crate::solve::{Method, SolveError, SolverConfig, SolverStats, with_integrator};
+use crate::sampled::{ControllerStats, NetworkStats, Sampling};
+use crate::solve::{Integrator, Method, SolveError, SolverConfig, SolverStats, with_integrator};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -29,6 +31,8 @@ pub struct SimConfig {
     pub divergence_bound: f64,
     /// Record every player's estimates x̂ at each sample ([`SimResult::estimates`]).
     pub record_estimates: bool,
+    /// Messages and a digital controller (default: neither, the paper's continuous loop).
+    pub sampling: Sampling,
 }
 
 impl Default for SimConfig {
@@ -40,6 +44,7 @@ impl Default for SimConfig {
             solver: SolverConfig::default(),
             divergence_bound: 1e10,
             record_estimates: false,
+            sampling: Sampling::default(),
         }
     }
 }
@@ -340,6 +345,10 @@ pub struct SimResult {
     pub stats: SolverStats,
     /// Wall-clock time of the integration.
     pub wall_seconds: f64,
+    /// What the network carried, for a run with messages or a digital controller.
+    pub network: Option<NetworkStats>,
+    /// What the digital controller did, if there is one.
+    pub controller: Option<ControllerStats>,
 }
 
 impl SimResult {
@@ -500,6 +509,9 @@ fn simulate_here<G: Game, D: PlayerDynamics>(
     stop: &AtomicBool,
     observer: &mut dyn Observe,
 ) -> Result<SimResult, SolveError> {
+    if !config.sampling.is_continuous() {
+        return hybrid::simulate(closed_loop, initial, x_star, config, stop, observer);
+    }
     let layout = *closed_loop.layout();
     let recorder = Recorder::new(layout, x_star, config.samples, config.record_estimates);
     let started = Instant::now();
@@ -533,20 +545,8 @@ fn simulate_here<G: Game, D: PlayerDynamics>(
                     return (failed(e), integ.stats(), last);
                 }
                 let t = integ.t();
-                if stop.load(Ordering::Relaxed) {
-                    return (StopReason::Interrupted { t }, integ.stats(), last);
-                }
-                let norm = max_abs(integ.state());
-                if !norm.is_finite() {
-                    let bad = integ.state().iter().position(|v| !v.is_finite());
-                    let stop = StopReason::NonFinite {
-                        t,
-                        block: layout.block_of(bad.unwrap_or(0)).to_string(),
-                    };
+                if let Some(stop) = step_stop(integ, stop, &layout, config.divergence_bound) {
                     return (stop, integ.stats(), last);
-                }
-                if norm > config.divergence_bound {
-                    return (StopReason::Diverged { t, norm }, integ.stats(), last);
                 }
                 while next < config.samples && grid(next) <= t {
                     let tk = if next == config.samples - 1 {
@@ -559,17 +559,9 @@ fn simulate_here<G: Game, D: PlayerDynamics>(
                     } else if let Err(e) = integ.interpolate_into(tk, &mut last) {
                         return (failed(e), integ.stats(), last);
                     }
-                    recorder.record(tk, &last);
                     next += 1;
-                    let sample = Sample {
-                        t: tk,
-                        t_end: config.t_end,
-                        state: &last,
-                        distance: recorder.distance[recorder.distance.len() - 1],
-                        steps: integ.stats().steps,
-                    };
-                    if observer.observe(&sample) == Flow::Stop {
-                        return (StopReason::Stopped { t: tk }, integ.stats(), last);
+                    if let Some(stop) = record(&mut recorder, observer, tk, &last, config, integ) {
+                        return (stop, integ.stats(), last);
                     }
                 }
             }
@@ -582,6 +574,49 @@ fn simulate_here<G: Game, D: PlayerDynamics>(
         stats,
         started.elapsed().as_secs_f64(),
     ))
+}
+
+/// Records the grid sample at `t` and shows it to the observer; the reason to stop, if any.
+fn record(
+    recorder: &mut Recorder<'_>,
+    observer: &mut dyn Observe,
+    t: f64,
+    state: &[f64],
+    config: &SimConfig,
+    integ: &dyn Integrator,
+) -> Option<StopReason> {
+    recorder.record(t, state);
+    let sample = Sample {
+        t,
+        t_end: config.t_end,
+        state,
+        distance: recorder.distance[recorder.distance.len() - 1],
+        steps: integ.stats().steps,
+    };
+    (observer.observe(&sample) == Flow::Stop).then_some(StopReason::Stopped { t })
+}
+
+/// Why the run must stop after the step just taken, if it must: interrupted, a non-finite
+/// state (named by block), or past the divergence bound.
+fn step_stop(
+    integ: &dyn Integrator,
+    stop: &AtomicBool,
+    layout: &StateLayout,
+    bound: f64,
+) -> Option<StopReason> {
+    let t = integ.t();
+    if stop.load(Ordering::Relaxed) {
+        return Some(StopReason::Interrupted { t });
+    }
+    let norm = max_abs(integ.state());
+    if !norm.is_finite() {
+        let bad = integ.state().iter().position(|v| !v.is_finite());
+        return Some(StopReason::NonFinite {
+            t,
+            block: layout.block_of(bad.unwrap_or(0)).to_string(),
+        });
+    }
+    (norm > bound).then_some(StopReason::Diverged { t, norm })
 }
 
 /// max_i |v_i|, or NaN when an entry is not finite, in one pass with four lanes.
@@ -692,6 +727,8 @@ impl<'a> Recorder<'a> {
             method,
             stats,
             wall_seconds,
+            network: None,
+            controller: None,
         }
     }
 }

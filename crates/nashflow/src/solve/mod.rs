@@ -318,6 +318,27 @@ pub fn choose_method<S: OdeSystem>(system: &S, y0: &[f64], t_end: f64) -> Method
     }
 }
 
+/// ρ·(time between events) up to which `auto` keeps an explicit method for a hybrid run
+/// whatever the horizon: every event restarts the integrator, an implicit method then
+/// climbs back from its first order at every event, and dopri5's ρ·spacing/3.3 steps per
+/// event stay cheaper up to about this many (measured on Example 2: `bench/README.md`).
+pub const EVENT_RHO_SPACING: f64 = 100.0;
+
+/// `auto` for a hybrid run whose events come every `spacing` (at least): dopri5 when
+/// ρ·spacing ≤ [`EVENT_RHO_SPACING`], else as [`choose_method`].
+pub fn choose_method_between_events<S: OdeSystem>(
+    system: &S,
+    y0: &[f64],
+    t_end: f64,
+    spacing: f64,
+) -> Method {
+    if spectral_radius_estimate(system, y0) * spacing.min(t_end) <= EVENT_RHO_SPACING {
+        Method::Dopri5
+    } else {
+        choose_method(system, y0, t_end)
+    }
+}
+
 /// Builds the integrator for `system` from `y0` at t = 0 and hands it to `body`.
 pub fn with_integrator<S: OdeSystem, R>(
     system: &S,
@@ -581,7 +602,10 @@ mod tests {
                     integ.step().unwrap();
                 }
                 let before = integ.state()[0];
-                assert!((before - (-1.0f64).exp()).abs() < 1e-7, "{method}: {before}");
+                assert!(
+                    (before - (-1.0f64).exp()).abs() < 1e-7,
+                    "{method}: {before}"
+                );
                 system.0.set(1.0);
                 integ.restart(&[before + 0.5]).unwrap();
                 let mut at = [0.0];
@@ -591,8 +615,14 @@ mod tests {
                 integ.step().unwrap();
                 // ours refuse to look back across the event (diffsol's BDF would extrapolate
                 // its new history: the simulator never asks)
-                let ours = matches!(method, Method::Dopri5 | Method::BdfKrylov | Method::TrBdf2Krylov);
-                assert!(!ours || integ.interpolate_into(0.999, &mut at).is_err(), "{method}");
+                let ours = matches!(
+                    method,
+                    Method::Dopri5 | Method::BdfKrylov | Method::TrBdf2Krylov
+                );
+                assert!(
+                    !ours || integ.interpolate_into(0.999, &mut at).is_err(),
+                    "{method}"
+                );
                 while integ.t() < 2.0 {
                     integ.step().unwrap();
                 }

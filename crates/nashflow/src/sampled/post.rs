@@ -1,0 +1,389 @@
+//! The message process of `[network]`: send times, delays, losses, noise and quantisation,
+//! the messages in flight (a priority queue by arrival time), and what each receiver holds.
+//!
+//! Every draw comes from its own seeded stream (phases, delays, losses, noise), taken in event
+//! order, so a run is reproducible bit for bit from its seeds. Nothing is allocated per
+//! message once the pool of flights has grown to the number in the air at once.
+
+use super::{Delay, Loss, Network, NetworkStats, Phase};
+use crate::closed_loop::{Inbox, StateLayout};
+use crate::graph::{Digraph, Player};
+use rand::{RngExt, SeedableRng, rngs::ChaCha8Rng};
+use std::cmp::{Ordering, Reverse};
+use std::collections::BinaryHeap;
+
+/// What each receiver holds: one message per in-edge (edge order of [`Digraph::edges`]),
+/// each the sender's decision then its estimates, (N + 1)·m values.
+#[derive(Clone, Debug)]
+pub(crate) struct HeldInbox {
+    width: usize,
+    messages: Vec<f64>,
+    zeros: Vec<f64>,
+    /// The held message's sequence number per edge (0: the initial message).
+    seq: Vec<u64>,
+    /// Its send time.
+    sent_at: Vec<f64>,
+    /// Σ over edges of `sent_at`.
+    sent_sum: f64,
+}
+
+impl HeldInbox {
+    /// Every receiver holding its in-neighbours' initial messages, read from `state`.
+    pub fn new(graph: &Digraph, layout: &StateLayout, state: &[f64]) -> HeldInbox {
+        let m = layout.dim();
+        let width = (layout.players() + 1) * m;
+        let edges = graph.edge_count();
+        let mut messages = vec![0.0; edges * width];
+        for (e, edge) in graph.edges().enumerate() {
+            let held = &mut messages[e * width..(e + 1) * width];
+            held[..m].copy_from_slice(&state[layout.decision(edge.from)]);
+            held[m..].copy_from_slice(&state[layout.estimates(edge.from)]);
+        }
+        HeldInbox {
+            width,
+            messages,
+            zeros: vec![0.0; width],
+            seq: vec![0; edges],
+            sent_at: vec![0.0; edges],
+            sent_sum: 0.0,
+        }
+    }
+
+    /// The inbox the closed loop reads.
+    pub fn inbox(&self) -> Inbox<'_> {
+        Inbox::Held {
+            messages: &self.messages,
+            zeros: &self.zeros,
+        }
+    }
+
+    /// (N + 1)·m zeros.
+    pub fn zeros(&self) -> &[f64] {
+        &self.zeros
+    }
+
+    /// Σ_e (t − send time of the message held on e), and the largest term.
+    fn ages(&self, t: f64) -> (f64, f64) {
+        let max = self.sent_at.iter().fold(0.0f64, |a, s| a.max(t - s));
+        (self.seq.len() as f64 * t - self.sent_sum, max)
+    }
+}
+
+/// A message on its way.
+#[derive(Clone, Debug, Default)]
+struct Flight {
+    sender: usize,
+    seq: u64,
+    sent_at: f64,
+    content: Vec<f64>,
+    /// Per out-link of the sender: lost on the way.
+    lost: Vec<bool>,
+}
+
+/// An arrival or, for a continuous controller, a send.
+#[derive(Clone, Copy, Debug)]
+struct Event {
+    t: f64,
+    /// Order of scheduling, for ties.
+    order: u64,
+    /// The flight (arrivals) or the sender (sends).
+    index: usize,
+}
+
+impl PartialEq for Event {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == Ordering::Equal
+    }
+}
+impl Eq for Event {}
+impl PartialOrd for Event {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Event {
+    fn cmp(&self, other: &Self) -> Ordering {
+        self.t
+            .total_cmp(&other.t)
+            .then(self.order.cmp(&other.order))
+    }
+}
+
+/// The message process of one run.
+pub(crate) struct Post {
+    network: Network,
+    /// Per sender, the edges it sends on.
+    out_links: Vec<Vec<usize>>,
+    /// φ_k.
+    phases: Vec<f64>,
+    /// Per sender, the next round j of its self-scheduled sends.
+    rounds: Vec<u64>,
+    /// Per sender, the last sequence number sent.
+    seq: Vec<u64>,
+    /// Messages on their way, by arrival time.
+    arrivals: BinaryHeap<Reverse<Event>>,
+    /// Self-scheduled sends, by time.
+    sends: BinaryHeap<Reverse<Event>>,
+    scheduled: u64,
+    flights: Vec<Flight>,
+    free: Vec<usize>,
+    delay_rng: Option<ChaCha8Rng>,
+    loss_rng: Option<ChaCha8Rng>,
+    noise_rng: Option<ChaCha8Rng>,
+    /// Gilbert–Elliott state per edge (true: bad).
+    bad: Vec<bool>,
+    stats: NetworkStats,
+    /// ∫ Σ_e age dt so far (continuous controller) or Σ over samples of Σ_e age.
+    age_sum: f64,
+    /// The time the integral has reached.
+    age_t: f64,
+    /// Samples taken of the ages (digital controller).
+    age_samples: u64,
+    /// Sends scheduled here (a continuous controller, whose held messages are in use all the
+    /// time), not at a digital controller's samples.
+    self_scheduled: bool,
+}
+
+impl Post {
+    /// The process for `network` on `graph`; with `self_scheduled` it schedules every
+    /// player's sends itself (a continuous controller), else the controller sends at its
+    /// samples ([`Post::sends_at_sample`]).
+    pub fn new(network: &Network, graph: &Digraph, self_scheduled: bool) -> Post {
+        let n = graph.players();
+        let mut out_links = vec![Vec::new(); n];
+        for (e, edge) in graph.edges().enumerate() {
+            out_links[edge.from.index()].push(e);
+        }
+        let period = network.period;
+        let phases: Vec<f64> = match &network.phase {
+            Phase::Aligned => vec![0.0; n],
+            Phase::Staggered => (0..n).map(|k| k as f64 * period / n as f64).collect(),
+            Phase::Given(phases) => phases.clone(),
+        };
+        let seeded = |seed: u64| Some(ChaCha8Rng::seed_from_u64(seed));
+        let mut post = Post {
+            delay_rng: match network.delay {
+                Delay::Uniform { seed, .. } => seeded(seed),
+                Delay::Constant(_) => None,
+            },
+            loss_rng: match network.loss {
+                Loss::Bernoulli { seed, .. } | Loss::Gilbert { seed, .. } => seeded(seed),
+                Loss::None => None,
+            },
+            noise_rng: network.noise.and_then(|(_, seed)| seeded(seed)),
+            network: network.clone(),
+            out_links,
+            rounds: vec![0; n],
+            seq: vec![0; n],
+            arrivals: BinaryHeap::new(),
+            sends: BinaryHeap::new(),
+            scheduled: 0,
+            flights: Vec::new(),
+            free: Vec::new(),
+            bad: vec![false; graph.edge_count()],
+            stats: NetworkStats::default(),
+            age_sum: 0.0,
+            age_t: 0.0,
+            age_samples: 0,
+            self_scheduled,
+            phases,
+        };
+        if self_scheduled {
+            for k in 0..n {
+                post.schedule_send(k);
+            }
+        }
+        post
+    }
+
+    /// Whether player k sends at controller sample `s` (period T_c): its phase and the
+    /// message period in samples, φ_k rounded down to a sample.
+    pub fn sends_at_sample(&self, k: usize, s: u64, control_period: f64) -> bool {
+        let every = (self.network.period / control_period).round().max(1.0) as u64;
+        let first = (self.phases[k] / control_period + 1e-9).floor() as u64;
+        s >= first && (s - first).is_multiple_of(every)
+    }
+
+    fn schedule_send(&mut self, k: usize) {
+        let t = self.phases[k] + self.rounds[k] as f64 * self.network.period;
+        self.rounds[k] += 1;
+        let event = self.event(t, k);
+        self.sends.push(Reverse(event));
+    }
+
+    fn event(&mut self, t: f64, index: usize) -> Event {
+        self.scheduled += 1;
+        Event {
+            t,
+            order: self.scheduled,
+            index,
+        }
+    }
+
+    /// The time of the next arrival or self-scheduled send (∞ when none).
+    pub fn next_time(&self) -> f64 {
+        let first = |q: &BinaryHeap<Reverse<Event>>| q.peek().map_or(f64::INFINITY, |e| e.0.t);
+        first(&self.arrivals).min(first(&self.sends))
+    }
+
+    /// The next self-scheduled send due at or before `t`, if any (rescheduling its next one).
+    pub fn pop_send(&mut self, t: f64) -> Option<Player> {
+        let top = self.sends.peek()?.0;
+        if top.t > t {
+            return None;
+        }
+        self.sends.pop();
+        self.schedule_send(top.index);
+        Some(Player::new(top.index))
+    }
+
+    /// Broadcasts player k's message `content` ((N + 1)·m values: x_k then x̂^k) at `t`:
+    /// noise and quantisation applied, a delay drawn, each link's loss drawn.
+    pub fn send(&mut self, k: Player, t: f64, content: &[f64]) {
+        let k = k.index();
+        self.seq[k] += 1;
+        let links = self.out_links[k].len() as u64;
+        self.stats.messages_sent += links;
+        let slot = self.free.pop().unwrap_or_else(|| {
+            self.flights.push(Flight::default());
+            self.flights.len() - 1
+        });
+        let mut flight = std::mem::take(&mut self.flights[slot]);
+        flight.sender = k;
+        flight.seq = self.seq[k];
+        flight.sent_at = t;
+        flight.content.clear();
+        flight.content.extend_from_slice(content);
+        if let (Some(rng), Some((std, _))) = (&mut self.noise_rng, self.network.noise) {
+            for v in &mut flight.content {
+                *v += std * rng.sample::<f64, _>(rand_distr::StandardNormal);
+            }
+        }
+        if let Some(q) = self.network.quantise {
+            for v in &mut flight.content {
+                *v = (*v / q).round() * q;
+            }
+        }
+        flight.lost.clear();
+        let mut arriving = 0;
+        for &e in &self.out_links[k] {
+            let lost = match (&self.network.loss, &mut self.loss_rng) {
+                (Loss::Bernoulli { p, .. }, Some(rng)) => rng.random_bool(*p),
+                (
+                    Loss::Gilbert {
+                        p_bad,
+                        p_good,
+                        loss_bad,
+                        ..
+                    },
+                    Some(rng),
+                ) => {
+                    let flip = if self.bad[e] { *p_good } else { *p_bad };
+                    if rng.random_bool(flip) {
+                        self.bad[e] = !self.bad[e];
+                    }
+                    self.bad[e] && rng.random_bool(*loss_bad)
+                }
+                _ => false,
+            };
+            arriving += usize::from(!lost);
+            flight.lost.push(lost);
+        }
+        self.stats.lost += links - arriving as u64;
+        let tau = match (&self.network.delay, &mut self.delay_rng) {
+            (Delay::Uniform { lo, hi, .. }, Some(rng)) if hi > lo => rng.random_range(*lo..=*hi),
+            (Delay::Constant(tau), _) => *tau,
+            (Delay::Uniform { lo, .. }, _) => *lo,
+        };
+        self.flights[slot] = flight;
+        if arriving == 0 {
+            self.free.push(slot);
+        } else {
+            let event = self.event(t + tau, slot);
+            self.arrivals.push(Reverse(event));
+        }
+    }
+
+    /// Delivers every message due at or before `t` into `held`; true when a held message
+    /// changed (the right-hand side jumps there).
+    pub fn deliver(&mut self, t: f64, held: &mut HeldInbox) -> bool {
+        let mut changed = false;
+        while let Some(Reverse(top)) = self.arrivals.peek().copied() {
+            if top.t > t {
+                break;
+            }
+            self.arrivals.pop();
+            let flight = std::mem::take(&mut self.flights[top.index]);
+            for (&e, &lost) in self.out_links[flight.sender].iter().zip(&flight.lost) {
+                if lost {
+                    continue;
+                }
+                self.stats.delivered += 1;
+                if flight.seq <= held.seq[e] {
+                    self.stats.stale += 1;
+                    continue;
+                }
+                if self.self_scheduled {
+                    self.stats.max_age = self.stats.max_age.max(t - held.sent_at[e]);
+                }
+                held.sent_sum += flight.sent_at - held.sent_at[e];
+                held.seq[e] = flight.seq;
+                held.sent_at[e] = flight.sent_at;
+                let w = held.width;
+                held.messages[e * w..(e + 1) * w].copy_from_slice(&flight.content);
+                changed = true;
+            }
+            self.flights[top.index] = flight;
+            self.free.push(top.index);
+        }
+        changed
+    }
+
+    /// Integrates the ages of what `held` holds up to `t` (continuous controller: call before
+    /// every change of `held`).
+    pub fn age_until(&mut self, t: f64, held: &HeldInbox) {
+        let edges = held.seq.len() as f64;
+        let dt = t - self.age_t;
+        self.age_sum += dt * (edges * 0.5 * (t + self.age_t) - held.sent_sum);
+        self.age_t = t;
+    }
+
+    /// Records the ages of what `held` holds as a digital controller reads it at `t`.
+    pub fn age_sample(&mut self, t: f64, held: &HeldInbox) {
+        let (sum, max) = held.ages(t);
+        self.age_sum += sum;
+        self.age_samples += 1;
+        self.stats.max_age = self.stats.max_age.max(max);
+    }
+
+    /// Counts an instant at which the integration stopped.
+    pub fn count_event(&mut self) {
+        self.stats.events += 1;
+    }
+
+    /// The counters at the end of a run at `t`.
+    pub fn finish(mut self, t: f64, held: &HeldInbox) -> NetworkStats {
+        let edges = held.seq.len() as f64;
+        if self.self_scheduled {
+            let (_, max) = held.ages(t);
+            self.stats.max_age = self.stats.max_age.max(max);
+        }
+        self.stats.mean_age = if self.age_samples > 0 {
+            self.age_sum / (self.age_samples as f64 * edges)
+        } else if t > 0.0 && edges > 0.0 {
+            self.age_until(t, held);
+            self.age_sum / (t * edges)
+        } else {
+            0.0
+        };
+        self.stats.in_flight = self
+            .arrivals
+            .iter()
+            .map(|e| {
+                let f = &self.flights[e.0.index];
+                f.lost.iter().filter(|l| !**l).count() as u64
+            })
+            .sum();
+        self.stats
+    }
+}

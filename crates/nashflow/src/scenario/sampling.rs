@@ -1,0 +1,254 @@
+//! `[network]` and `[controller]`: validated into the message model and the digital
+//! controller of module [`crate::sampled`]; drawn phases are resolved into one per player.
+
+use super::ScenarioError;
+use super::context::{Collector, Ctx};
+use super::draw;
+use super::spec::*;
+use crate::sampled::{ControlMethod, Controller, Delay, Loss, Network, Phase, Sampling};
+
+/// The most message values a run may hold at once: what every receiver holds (|E|·(N + 1)·m)
+/// plus what can be in flight (N messages per period of the longest delay, (N + 1)·m each),
+/// 800 MB of f64; more is refused before the run starts.
+pub const MAX_MESSAGE_VALUES: u64 = 100_000_000;
+
+/// Validates both sections (every error at once) for N players; drawn phases are written
+/// back into `spec` as lists.
+pub(super) fn build(
+    cx: &Ctx<'_>,
+    spec: &mut ScenarioFile,
+    n: usize,
+) -> Result<Sampling, ScenarioError> {
+    let mut found = Collector::default();
+    let controller = spec
+        .controller
+        .as_ref()
+        .and_then(|c| found.take(controller(cx, c)));
+    let network = match spec.network.as_mut() {
+        Some(net) => found.take(network(cx, net, n)),
+        None => None,
+    };
+    found.finish()?;
+    if let (Some(net), Some(c)) = (&network, &controller) {
+        let ratio = net.period / c.period;
+        if (ratio - ratio.round()).abs() > 1e-9 * ratio.max(1.0) || ratio.round() < 1.0 {
+            return Err(cx.err(
+                "network.period",
+                format!(
+                    "{} is not a multiple of controller.period = {}: a digital controller sends at its samples",
+                    net.period, c.period
+                ),
+            ));
+        }
+    }
+    Ok(Sampling {
+        network,
+        controller,
+    })
+}
+
+/// Refuses message traffic above [`MAX_MESSAGE_VALUES`] for a graph of `edges` edges, N
+/// players and dimension m, over `t_end`.
+pub(super) fn check_traffic(
+    cx: &Ctx<'_>,
+    sampling: &Sampling,
+    edges: usize,
+    n: usize,
+    m: usize,
+    t_end: f64,
+) -> Result<(), ScenarioError> {
+    if sampling.is_continuous() {
+        return Ok(());
+    }
+    let width = (n as f64 + 1.0) * m as f64;
+    let held = edges as f64 * width;
+    let (period, longest) = match &sampling.network {
+        Some(net) => (net.period, longest_delay(&net.delay)),
+        None => (sampling.controller.map_or(1.0, |c| c.period), 0.0),
+    };
+    let flying = n as f64 * (longest.min(t_end) / period + 1.0).ceil() * width;
+    let total = held + flying;
+    if total > MAX_MESSAGE_VALUES as f64 {
+        let key = if sampling.network.is_some() {
+            "network.delay"
+        } else {
+            "controller.period"
+        };
+        return Err(cx.err(
+            key,
+            format!(
+                "the messages held and in flight would take {total:.3e} values ((N + 1)·m = {width} each), above the limit of {MAX_MESSAGE_VALUES}"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+fn longest_delay(delay: &Delay) -> f64 {
+    match delay {
+        Delay::Constant(tau) => *tau,
+        Delay::Uniform { hi, .. } => *hi,
+    }
+}
+
+fn controller(cx: &Ctx<'_>, spec: &ControllerSpec) -> Result<Controller, ScenarioError> {
+    let mut found = Collector::default();
+    let period = found.take(positive(cx, "controller.period", spec.period));
+    let method = match spec.method.as_str() {
+        "euler" => Some(ControlMethod::Euler),
+        "exact" => Some(ControlMethod::Exact),
+        other => {
+            found.push(cx.err(
+                "controller.method",
+                format!("unknown method {other:?}: expected \"euler\" (one forward-Euler step per period, what an embedded loop runs) or \"exact\" (the controller's ODE integrated over the period)"),
+            ));
+            None
+        }
+    };
+    found.finish()?;
+    Ok(Controller {
+        period: period.expect("checked"),
+        method: method.expect("checked"),
+    })
+}
+
+fn network(cx: &Ctx<'_>, spec: &mut NetworkSpec, n: usize) -> Result<Network, ScenarioError> {
+    let mut found = Collector::default();
+    let period = found.take(positive(cx, "network.period", spec.period));
+    let phase = period.and_then(|ts| found.take(phase(cx, &mut spec.phase, ts, n)));
+    let delay = found.take(delay(cx, spec.delay.as_ref()));
+    let loss = found.take(loss(cx, spec.loss.as_ref()));
+    let noise = match &spec.noise {
+        Some(noise) if noise.std < 0.0 => {
+            found.push(cx.err("network.noise.std", format!("{} must be ≥ 0", noise.std)));
+            None
+        }
+        noise => noise.as_ref().map(|n| (n.std, n.seed)),
+    };
+    if let Some(q) = spec.quantise {
+        found.take(positive(cx, "network.quantise", q));
+    }
+    found.finish()?;
+    Ok(Network {
+        period: period.expect("checked"),
+        phase: phase.expect("checked"),
+        delay: delay.expect("checked"),
+        loss: loss.expect("checked"),
+        noise,
+        quantise: spec.quantise,
+    })
+}
+
+fn phase(
+    cx: &Ctx<'_>,
+    spec: &mut Option<PhaseSpec>,
+    period: f64,
+    n: usize,
+) -> Result<Phase, ScenarioError> {
+    const KEY: &str = "network.phase";
+    let phases = match spec {
+        None => return Ok(Phase::Aligned),
+        Some(PhaseSpec::Named(name)) => {
+            return match name.as_str() {
+                "aligned" => Ok(Phase::Aligned),
+                "staggered" => Ok(Phase::Staggered),
+                other => Err(cx.err(
+                    KEY,
+                    format!("unknown phase {other:?}: expected \"aligned\", \"staggered\", one phase per player, or {{ uniform = [lo, hi], seed }}"),
+                )),
+            };
+        }
+        Some(PhaseSpec::Drawn(d)) => {
+            let [lo, hi] = d.uniform;
+            if !(0.0 <= lo && hi <= period) {
+                return Err(cx.err(
+                    format!("{KEY}.uniform"),
+                    format!("[{lo}, {hi}] must lie within [0, network.period = {period}]"),
+                ));
+            }
+            draw::sample(cx.file, KEY, d, n)?
+        }
+        Some(PhaseSpec::List(list)) => {
+            if list.len() != n {
+                return Err(cx.err(
+                    KEY,
+                    format!("has {} phases, expected {n} (one per player)", list.len()),
+                ));
+            }
+            if let Some(k) = list.iter().position(|p| !(0.0..=period).contains(p)) {
+                return Err(cx.err(
+                    format!("{KEY}[{}]", k + 1),
+                    format!("{} must lie within [0, network.period = {period}]", list[k]),
+                ));
+            }
+            list.clone()
+        }
+    };
+    *spec = Some(PhaseSpec::List(phases.clone()));
+    Ok(Phase::Given(phases))
+}
+
+fn delay(cx: &Ctx<'_>, spec: Option<&DelaySpec>) -> Result<Delay, ScenarioError> {
+    match spec {
+        None => Ok(Delay::Constant(0.0)),
+        Some(DelaySpec::Fixed(tau)) if *tau >= 0.0 => Ok(Delay::Constant(*tau)),
+        Some(DelaySpec::Fixed(tau)) => {
+            Err(cx.err("network.delay", format!("{tau} must be ≥ 0 (seconds)")))
+        }
+        Some(DelaySpec::Drawn(d)) => {
+            let [lo, hi] = d.uniform;
+            if !(0.0 <= lo && lo <= hi) {
+                return Err(cx.err(
+                    "network.delay.uniform",
+                    format!("[{lo}, {hi}] must have 0 ≤ lo ≤ hi"),
+                ));
+            }
+            Ok(Delay::Uniform {
+                lo,
+                hi,
+                seed: d.seed,
+            })
+        }
+    }
+}
+
+fn loss(cx: &Ctx<'_>, spec: Option<&LossSpec>) -> Result<Loss, ScenarioError> {
+    let probability = |key: &str, p: f64| {
+        if (0.0..=1.0).contains(&p) {
+            Ok(p)
+        } else {
+            Err(cx.err(key, format!("{p} is not a probability: must be in [0, 1]")))
+        }
+    };
+    match spec {
+        None => Ok(Loss::None),
+        Some(LossSpec::Bernoulli { p, seed }) => Ok(Loss::Bernoulli {
+            p: probability("network.loss.p", *p)?,
+            seed: *seed,
+        }),
+        Some(LossSpec::Gilbert { gilbert, seed }) => {
+            let mut found = Collector::default();
+            let p_bad = found.take(probability("network.loss.gilbert.p_bad", gilbert.p_bad));
+            let p_good = found.take(probability("network.loss.gilbert.p_good", gilbert.p_good));
+            let loss_bad = found.take(probability(
+                "network.loss.gilbert.loss_bad",
+                gilbert.loss_bad,
+            ));
+            found.finish()?;
+            Ok(Loss::Gilbert {
+                p_bad: p_bad.expect("checked"),
+                p_good: p_good.expect("checked"),
+                loss_bad: loss_bad.expect("checked"),
+                seed: *seed,
+            })
+        }
+    }
+}
+
+fn positive(cx: &Ctx<'_>, key: &str, value: f64) -> Result<f64, ScenarioError> {
+    if value > 0.0 && value.is_finite() {
+        Ok(value)
+    } else {
+        Err(cx.err(key, format!("{value} must be > 0")))
+    }
+}
