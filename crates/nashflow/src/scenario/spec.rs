@@ -564,7 +564,7 @@ pub struct NetworkSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(
     untagged,
-    expecting = "\"aligned\", \"staggered\", one phase per player, or { uniform = [lo, hi], seed }"
+    expecting = "network.phase must be \"aligned\", \"staggered\", one phase per player, or { uniform = [lo, hi], seed }"
 )]
 pub enum PhaseSpec {
     /// `"aligned"` (every player at j·T_s) or `"staggered"` ((k − 1)·T_s/N).
@@ -579,7 +579,7 @@ pub enum PhaseSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(
     untagged,
-    expecting = "a delay in seconds, or { uniform = [lo, hi], seed }"
+    expecting = "network.delay must be a delay in seconds, or { uniform = [lo, hi], seed }"
 )]
 pub enum DelaySpec {
     /// τ for every message.
@@ -593,7 +593,7 @@ pub enum DelaySpec {
 #[serde(
     untagged,
     deny_unknown_fields,
-    expecting = "{ p, seed } or { gilbert = { p_bad, p_good, loss_bad }, seed }"
+    expecting = "network.loss must be { p, seed } or { gilbert = { p_bad, p_good, loss_bad }, seed } (every draw needs its seed)"
 )]
 pub enum LossSpec {
     /// `{ p, seed }`: each transmission lost with probability p.
