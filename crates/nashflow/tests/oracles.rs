@@ -13,7 +13,7 @@ use nashflow::solve::{Method, OdeSystem, SolverConfig, with_integrator};
 use proptest::prelude::*;
 
 mod common;
-use common::{affine_pseudo_gradient, stacked_matrix};
+use common::{affine_pseudo_gradient, stacked_matrix, to_stacked};
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 
 /// A seeded runner: the same cases on every machine.
@@ -187,26 +187,6 @@ fn estimator_with_frozen_decisions_equals_the_matrix_exponential() {
             Ok(())
         })
         .unwrap();
-}
-
-/// Our layout → the paper's stacked coordinates.
-fn to_stacked<G: Game>(cl: &ClosedLoop<G, Integrator>, state: &[f64]) -> DVector<f64> {
-    let l = cl.layout();
-    let (n, m, order) = (l.players(), l.dim(), l.order());
-    let mut v = Vec::with_capacity(l.len());
-    for lvl in 0..order {
-        for i in Player::all(n) {
-            v.extend_from_slice(&state[l.derivative(i, lvl)]);
-        }
-    }
-    for i in Player::all(n) {
-        v.extend_from_slice(&state[l.integral(i)]);
-    }
-    for i in Player::all(n) {
-        v.extend_from_slice(&state[l.estimates(i)]);
-    }
-    let _ = m;
-    DVector::from_vec(v)
 }
 
 #[test]

@@ -57,6 +57,11 @@ impl HeldInbox {
         }
     }
 
+    /// Takes the messages `other` holds (as a controller reads its inbox at a sample).
+    pub fn copy_messages(&mut self, other: &HeldInbox) {
+        self.messages.copy_from_slice(&other.messages);
+    }
+
     /// (N + 1)·m zeros.
     pub fn zeros(&self) -> &[f64] {
         &self.zeros
@@ -385,5 +390,117 @@ impl Post {
             })
             .sum();
         self.stats
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 1 ⇄ 2, N = 2, m = 1: messages of 3 values.
+    fn pair() -> (Digraph, StateLayout, Vec<f64>) {
+        let graph = Digraph::from_arrows(2, &[(1, 2), (2, 1)]).unwrap();
+        let layout = StateLayout::new(2, 1, 1);
+        let state: Vec<f64> = (0..layout.len()).map(|v| v as f64).collect();
+        (graph, layout, state)
+    }
+
+    fn network(delay: Delay, loss: Loss) -> Network {
+        Network {
+            delay,
+            loss,
+            ..Network::every(1.0)
+        }
+    }
+
+    #[test]
+    fn a_late_older_message_never_replaces_a_newer_one() {
+        let (graph, layout, state) = pair();
+        let mut held = HeldInbox::new(&graph, &layout, &state);
+        // the initial message of player 1, as player 2 holds it on edge 1 (edges by receiver)
+        assert_eq!(held.messages[3..6], [state[0], state[4], state[5]]);
+        let delay = Delay::Uniform {
+            lo: 0.0,
+            hi: 5.0,
+            seed: 7,
+        };
+        let mut post = Post::new(&network(delay, Loss::None), &graph, false);
+        // player 1 sends ten messages a second apart; their delays are drawn up to 5 s
+        for j in 0..10 {
+            post.send(Player::new(0), j as f64, &[j as f64, 0.0, 0.0]);
+        }
+        let mut seen = Vec::new();
+        let mut t = 0.0;
+        while post.next_time().is_finite() {
+            t = post.next_time();
+            post.deliver(t, &mut held);
+            seen.push(held.messages[3]);
+        }
+        let stats = post.finish(t, &held);
+        // what is held only ever grows (newest by send time), and ends at the last message
+        assert!(seen.windows(2).all(|w| w[1] >= w[0]), "{seen:?}");
+        assert_eq!(*seen.last().unwrap(), 9.0);
+        assert!(stats.stale > 0, "some arrive after a newer one: {stats:?}");
+        assert_eq!(stats.delivered, 10);
+        assert_eq!(
+            stats.messages_sent,
+            stats.delivered + stats.lost + stats.in_flight
+        );
+    }
+
+    /// The long-run loss rate of a Gilbert–Elliott link is π_bad·loss_bad with
+    /// π_bad = p_bad/(p_bad + p_good) (the chain's stationary law); Bernoulli loses p.
+    #[test]
+    fn loss_rates_match_their_stationary_laws() {
+        let (graph, _, _) = pair();
+        let cases = [
+            (Loss::Bernoulli { p: 0.2, seed: 3 }, 0.2),
+            (
+                Loss::Gilbert {
+                    p_bad: 0.05,
+                    p_good: 0.2,
+                    loss_bad: 0.8,
+                    seed: 5,
+                },
+                0.05 / 0.25 * 0.8,
+            ),
+        ];
+        for (loss, expected) in cases {
+            let mut post = Post::new(&network(Delay::Constant(0.0), loss.clone()), &graph, false);
+            let sends = 200_000;
+            for j in 0..sends {
+                post.send(Player::new(j % 2), j as f64, &[0.0; 3]);
+            }
+            let rate = post.stats.lost as f64 / post.stats.messages_sent as f64;
+            // binomial standard error at 2·10⁵ trials is below 10⁻³ (the chain's correlation
+            // widens it a few times)
+            assert!(
+                (rate - expected).abs() < 5e-3,
+                "{loss:?}: {rate} vs {expected}"
+            );
+        }
+    }
+
+    #[test]
+    fn ages_integrate_the_time_since_each_held_message_was_sent() {
+        let (graph, layout, state) = pair();
+        let mut held = HeldInbox::new(&graph, &layout, &state);
+        let mut post = Post::new(&network(Delay::Constant(0.25), Loss::None), &graph, true);
+        // both send at 0, 1, 2, … and their messages arrive 0.25 later: the age on each link
+        // rises 0 → 0.25 (the initial message), then runs from 0.25 to 1.25 and back (mean
+        // 0.75) for 99 periods, and rises 0.25 → 1 over the last 0.75 s
+        let t_end = 100.0;
+        while post.next_time() <= t_end {
+            let t = post.next_time();
+            post.age_until(t, &held);
+            post.deliver(t, &mut held);
+            while let Some(k) = post.pop_send(t) {
+                post.send(k, t, &[t, 0.0, 0.0]);
+            }
+        }
+        let stats = post.finish(t_end, &held);
+        let expected = (0.25 * 0.125 + 99.0 * 0.75 + 0.75 * (0.25 + 1.0) / 2.0) / t_end;
+        assert!((stats.mean_age - expected).abs() < 1e-9, "{stats:?}");
+        assert!((stats.max_age - 1.25).abs() < 1e-12, "{stats:?}");
     }
 }

@@ -33,6 +33,9 @@ pub(crate) enum Mode {
 pub(crate) struct Held {
     /// The messages each receiver holds.
     pub inbox: HeldInbox,
+    /// The messages as a digital controller read them at its last sample (what arrives
+    /// between samples is read at the next one).
+    pub read: HeldInbox,
     /// u_i as the controllers hold them (N·m; digital controller).
     pub input: Vec<f64>,
     /// The plant block as sampled at the last controller sample (N·n·m): all of it is read
@@ -58,8 +61,10 @@ impl<'a, G: Game, D: PlayerDynamics> SampledLoop<'a, G, D> {
     /// The hybrid loop of `cl` from `state` (every receiver holding the initial messages).
     pub fn new(cl: &'a ClosedLoop<G, D>, mode: Mode, state: &[f64]) -> Self {
         let l = cl.layout();
+        let inbox = HeldInbox::new(cl.graph(), l, state);
         let held = Held {
-            inbox: HeldInbox::new(cl.graph(), l, state),
+            read: inbox.clone(),
+            inbox,
             input: vec![0.0; l.players() * l.dim()],
             measured: state[..l.integral_offset()].to_vec(),
         };
@@ -102,12 +107,13 @@ impl<'a, G: Game, D: PlayerDynamics> SampledLoop<'a, G, D> {
         } else {
             held.measured.copy_from_slice(&state[..plants]);
         }
+        held.read.copy_messages(&held.inbox);
         let (y, est, obs) = split_controller(l, rate);
         let m = l.dim();
         for (i, u) in Player::all(l.players()).zip(held.input.chunks_exact_mut(m)) {
             u.fill(0.0);
             let sampled = Sampled {
-                inbox: &held.inbox,
+                inbox: &held.read,
                 measured: &held.measured,
             };
             self.controller_rates(
@@ -212,7 +218,7 @@ impl<'a, G: Game, D: PlayerDynamics> SampledLoop<'a, G, D> {
         if self.mode == Mode::Digital(ControlMethod::Exact) {
             let (y, est, obs) = split_controller(l, controller_out);
             let sampled = Sampled {
-                inbox: &held.inbox,
+                inbox: &held.read,
                 measured: &held.measured,
             };
             for i in Player::all(l.players()) {

@@ -185,7 +185,8 @@ impl<G: Game, D: PlayerDynamics> Hybrid<'_, '_, G, D> {
     fn events(&mut self, t: f64, state: &mut [f64]) -> bool {
         let l = self.layout;
         let m = l.dim();
-        let mut changed = self.deliver(t);
+        // a digital controller reads what arrived at its next sample: no jump here
+        let mut changed = self.deliver(t) && self.period.is_none();
         match self.period {
             Some((tc, method)) if t == self.samples_taken as f64 * tc => {
                 if method == ControlMethod::Euler && self.samples_taken > 0 {
@@ -217,7 +218,8 @@ impl<G: Game, D: PlayerDynamics> Hybrid<'_, '_, G, D> {
                 }
             }
         }
-        changed | self.deliver(t)
+        let arrived = self.deliver(t);
+        changed || (arrived && self.period.is_none())
     }
 
     /// Arrivals due at `t`; true when a held message changed.

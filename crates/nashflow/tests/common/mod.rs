@@ -2,9 +2,12 @@
 #![allow(dead_code)]
 
 use nalgebra::{DMatrix, DVector};
+use nashflow::closed_loop::ClosedLoop;
 use nashflow::control::{HurwitzPolynomial, StateLaw};
+use nashflow::dynamics::PlayerDynamics;
 use nashflow::game::Game;
 use nashflow::graph::Digraph;
+use nashflow::graph::Player;
 
 /// The Jacobian of F for a quadratic game, G (constant), and g = F(0).
 pub fn affine_pseudo_gradient<G: Game + ?Sized>(game: &G) -> (DMatrix<f64>, DVector<f64>) {
@@ -139,4 +142,26 @@ pub fn raw_output_matrix<G: Game + ?Sized>(
         a.view_mut((row, z0), (nm, nm)).copy_from(&(&eye * -gain));
     }
     (a, c)
+}
+
+/// Our layout → the paper's stacked coordinates.
+pub fn to_stacked<G: Game, D: PlayerDynamics>(
+    cl: &ClosedLoop<G, D>,
+    state: &[f64],
+) -> DVector<f64> {
+    let l = cl.layout();
+    let (n, order) = (l.players(), l.order());
+    let mut v = Vec::with_capacity(l.len());
+    for lvl in 0..order {
+        for i in Player::all(n) {
+            v.extend_from_slice(&state[l.derivative(i, lvl)]);
+        }
+    }
+    for i in Player::all(n) {
+        v.extend_from_slice(&state[l.integral(i)]);
+    }
+    for i in Player::all(n) {
+        v.extend_from_slice(&state[l.estimates(i)]);
+    }
+    DVector::from_vec(v)
 }

@@ -1,0 +1,226 @@
+//! Hybrid runs (`[network]`, `[controller]`) against independent oracles: the matrix
+//! exponential of one message period of a linear closed loop, the continuous run in the limit
+//! of short periods, and the paper's Example 2 under loss.
+
+use nalgebra::{DMatrix, DVector};
+use nashflow::prelude::*;
+use nashflow::sampled::{ControlMethod, Controller, Network, Sampling};
+use nashflow::sim::SimConfig;
+
+mod common;
+use common::{stacked_matrix, to_stacked};
+
+/// Four market players on a ring with a chord (weight-unbalanced), double integrators, gains
+/// mild enough for an Euler controller at the periods tested.
+fn market() -> (ClosedLoop<MarketGame, Integrator>, Vec<f64>, Vec<f64>) {
+    let graph = Digraph::from_weighted_arrows(
+        4,
+        &[
+            (1, 2, 1.0),
+            (2, 3, 0.5),
+            (3, 4, 2.0),
+            (4, 1, 1.0),
+            (1, 3, 0.7),
+        ],
+    )
+    .unwrap();
+    let game = MarketGame::new(
+        MarketCosts {
+            a: vec![0.0; 4],
+            b: vec![1.0, 2.0, 1.5, 0.5],
+            c: vec![1.0, 0.8, 1.2, 0.6],
+        },
+        MarketPrice { p0: 10.0, p1: 0.1 },
+        1,
+    )
+    .unwrap();
+    let law = StateLaw::new(
+        Gains::new(2.0, 1.0, 3.0, 1.5),
+        HurwitzPolynomial::binomial(1, 1.0),
+    )
+    .unwrap();
+    let cl = ClosedLoop::new(graph, game, Integrator::new(2).unwrap(), law).unwrap();
+    let eq = solve_equilibrium(cl.game(), &NewtonOptions::default()).unwrap();
+    let y0 = cl
+        .initial_state()
+        .decisions(&[1.0, 5.0, -2.0, 3.0])
+        .unwrap()
+        .build();
+    (cl, y0, eq.x)
+}
+
+fn config(t_end: f64, samples: usize, sampling: Sampling) -> SimConfig {
+    SimConfig {
+        sampling,
+        ..SimConfig::new(t_end)
+            .samples(samples)
+            .method(Method::Dopri5)
+            .tolerances(1e-11, 1e-13)
+    }
+}
+
+fn messages_every(period: f64) -> Sampling {
+    Sampling {
+        network: Some(Network::every(period)),
+        controller: None,
+    }
+}
+
+/// With aligned, instant, lossless messages every T_s, a linear closed loop ż = A z + c
+/// evolves over each period with the neighbours' part of A read from the messages of the
+/// period's start: z⁺ = Φ z + Γ (A_nb z + c), Φ = e^{A_own T_s}, Γ = ∫₀^{T_s} e^{A_own s} ds
+/// (both from one exponential of an augmented matrix). The hybrid run matches it at every
+/// period to the integration tolerance.
+#[test]
+fn held_messages_follow_the_matrix_exponential_of_each_period() {
+    let (cl, y0, x_star) = market();
+    let (a, c) = stacked_matrix(cl.graph(), cl.game(), cl.law());
+    let l = *cl.layout();
+    let (n, m) = (l.players(), l.dim());
+    let nm = n * m;
+    let len = a.nrows();
+    let est0 = len - n * nm;
+    // what each estimator reads from its in-neighbours: the other holders' estimates and the
+    // decisions (the pinning term)
+    let mut a_nb = DMatrix::zeros(len, len);
+    for holder in 0..n {
+        for row in est0 + holder * nm..est0 + (holder + 1) * nm {
+            for col in 0..len {
+                let own = (est0 + holder * nm..est0 + (holder + 1) * nm).contains(&col);
+                if !own {
+                    a_nb[(row, col)] = a[(row, col)];
+                }
+            }
+        }
+    }
+    let a_own = &a - &a_nb;
+    let ts = 0.25;
+    let mut aug = DMatrix::zeros(2 * len, 2 * len);
+    aug.view_mut((0, 0), (len, len)).copy_from(&(&a_own * ts));
+    aug.view_mut((0, len), (len, len))
+        .copy_from(&(DMatrix::<f64>::identity(len, len) * ts));
+    let e = aug.exp();
+    let phi = e.view((0, 0), (len, len)).into_owned();
+    let gamma = e.view((0, len), (len, len)).into_owned();
+    let periods = 40;
+    let t_end = ts * periods as f64;
+    let run = simulate(
+        &cl,
+        &y0,
+        &x_star,
+        &config(t_end, periods + 1, messages_every(ts)),
+    )
+    .unwrap();
+    assert!(run.stop.is_finished(), "{}", run.stop);
+    let mut z: DVector<f64> = to_stacked(&cl, &y0);
+    let mut worst: f64 = 0.0;
+    for k in 1..=periods {
+        z = &phi * &z + &gamma * (&a_nb * &z + &c);
+        let x = run.decisions_at(k);
+        let err = (0..nm).map(|r| (x[r] - z[r]).abs()).fold(0.0, f64::max);
+        worst = worst.max(err / z.amax());
+    }
+    assert!(worst < 1e-8, "largest relative deviation {worst:e}");
+    let network = run.network.unwrap();
+    assert_eq!(network.messages_sent, (periods as u64 + 1) * 5);
+    assert_eq!(network.lost + network.in_flight, 0);
+    // the continuous run differs (the messages matter): the oracle is not the trivial one
+    let continuous = simulate(
+        &cl,
+        &y0,
+        &x_star,
+        &config(t_end, periods + 1, Sampling::default()),
+    )
+    .unwrap();
+    let gap = (run.decisions_at(4)[0] - continuous.decisions_at(4)[0]).abs();
+    assert!(gap > 1e-4, "held messages change the run: {gap:e}");
+}
+
+/// The largest deviation of the decisions from the continuous run over the grid.
+fn deviation(reference: &SimResult, run: &SimResult) -> f64 {
+    assert!(run.stop.is_finished(), "{}", run.stop);
+    reference
+        .decisions
+        .iter()
+        .zip(&run.decisions)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max)
+}
+
+/// T_s → 0 and T_c → 0 recover the continuous run at order one: halving the period halves the
+/// deviation (observed orders printed; each must lie in [0.8, 1.25]).
+#[test]
+fn short_periods_recover_the_continuous_run_at_order_one() {
+    let (cl, y0, x_star) = market();
+    let t_end = 20.0;
+    let reference = simulate(&cl, &y0, &x_star, &config(t_end, 201, Sampling::default())).unwrap();
+    let controller = |period, method| Sampling {
+        network: None,
+        controller: Some(Controller { period, method }),
+    };
+    let cases: [(&str, &dyn Fn(f64) -> Sampling); 3] = [
+        ("messages", &messages_every),
+        ("controller euler", &|p| controller(p, ControlMethod::Euler)),
+        ("controller exact", &|p| controller(p, ControlMethod::Exact)),
+    ];
+    for (name, sampling) in cases {
+        let errors: Vec<f64> = [0.02, 0.01, 0.005]
+            .iter()
+            .map(|&p| {
+                let run = simulate(&cl, &y0, &x_star, &config(t_end, 201, sampling(p))).unwrap();
+                deviation(&reference, &run)
+            })
+            .collect();
+        let orders: Vec<f64> = errors.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+        println!("{name}: deviations {errors:.3?}, observed orders {orders:.3?}");
+        for order in orders {
+            assert!((0.8..=1.25).contains(&order), "{name}: {errors:?}");
+        }
+    }
+}
+
+/// Example 2 (state law) with messages every 0.05 s, 20 % of them lost: it still reaches the
+/// Nash equilibrium to a relative distance of 1e-6; every transmission is accounted for; the
+/// same seed gives the same run bit for bit, another seed another run.
+#[test]
+fn example2_tolerates_a_fifth_of_its_messages_lost() {
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios/paper-example2-state.toml");
+    let run = |seed: u64, t_end: f64| {
+        let problem = Problem::load(
+            &file,
+            &[
+                "network.period=0.05".into(),
+                format!("network.loss={{ p = 0.2, seed = {seed} }}"),
+                format!("simulation.t_end={t_end}"),
+                "simulation.samples=201".into(),
+            ],
+        )
+        .unwrap();
+        let eq =
+            solve_equilibrium(problem.closed_loop().game(), &NewtonOptions::default()).unwrap();
+        simulate(
+            problem.closed_loop(),
+            problem.initial(),
+            &eq.x,
+            problem.sim(),
+        )
+        .unwrap()
+    };
+    let long = run(1, 800.0);
+    assert!(long.stop.is_finished(), "{}", long.stop);
+    let rel = *long.relative_distance().last().unwrap();
+    assert!(rel < 1e-6, "relative distance {rel:e}");
+    let net = long.network.unwrap();
+    assert_eq!(net.messages_sent, net.delivered + net.lost + net.in_flight);
+    let lost = net.lost as f64 / net.messages_sent as f64;
+    assert!((lost - 0.2).abs() < 0.01, "{net:?}");
+    let (a, b, other) = (run(1, 20.0), run(1, 20.0), run(2, 20.0));
+    assert!(
+        a.decisions
+            .iter()
+            .zip(&b.decisions)
+            .all(|(x, y)| x.to_bits() == y.to_bits())
+    );
+    assert_ne!(a.decisions, other.decisions);
+}
