@@ -91,6 +91,10 @@ enum Command {
         /// Draw no progress bar (it is drawn on a terminal only, for runs over a second).
         #[arg(long, short)]
         quiet: bool,
+        /// With [network] or [controller]: also search the largest stable message period,
+        /// delay and controller period of the linearised sampled loop.
+        #[arg(long)]
+        limits: bool,
     },
     /// Suggest gains: maximise the predicted local rate, or satisfy the paper's certificate
     /// with the least gain, within bounds; writes the tuned scenario.
@@ -244,7 +248,18 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             run,
             region,
             quiet,
-        } => check::check_cmd(&scenario, &overrides, json, run, region, quiet),
+            limits,
+        } => check::check_cmd(
+            &scenario,
+            &overrides,
+            check::Flags {
+                json,
+                run,
+                region,
+                quiet,
+                limits,
+            },
+        ),
         Command::Tune {
             scenario,
             goal,

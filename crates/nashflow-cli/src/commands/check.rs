@@ -9,21 +9,37 @@ use nashflow::scenario::Problem;
 use nashflow::sim::{Flow, Sample, simulate_with};
 use std::path::Path;
 
-pub fn check_cmd(
-    path: &Path,
-    overrides: &[String],
-    json: bool,
-    run: bool,
-    region: f64,
-    quiet: bool,
-) -> Result<(), Failure> {
+/// The flags of `nashflow check`.
+pub struct Flags {
+    /// `--json`.
+    pub json: bool,
+    /// `--run`.
+    pub run: bool,
+    /// `--region`.
+    pub region: f64,
+    /// `--quiet`.
+    pub quiet: bool,
+    /// `--limits`.
+    pub limits: bool,
+}
+
+pub fn check_cmd(path: &Path, overrides: &[String], flags: Flags) -> Result<(), Failure> {
+    let Flags {
+        json,
+        run,
+        region,
+        quiet,
+        limits,
+    } = flags;
     if !(region.is_finite() && region > 0.0) {
         return Err(bad_input(anyhow::anyhow!(
             "--region {region}: must be finite and > 0"
         )));
     }
     let (scenario, connectivity) = Problem::load_unconnected(path, overrides).map_err(bad_input)?;
-    let options = nashflow::check::CheckOptions::default().with_region(region);
+    let options = nashflow::check::CheckOptions::default()
+        .with_region(region)
+        .with_sampling(scenario.sim().sampling.clone(), limits);
     let mut report = nashflow::check::check(scenario.closed_loop(), &options);
     let mut note = None;
     if run {
@@ -109,11 +125,58 @@ pub fn render(name: &str, algorithm: &str, report: &Report) -> String {
             unbalanced.join(", ")
         ));
     }
+    if let Some(s) = &report.sampled {
+        out.push_str(&render_sampled(s, report.spectral_abscissa));
+    }
     if let (Some(p), Some(m)) = (report.predicted_rate, report.measured_rate) {
         out.push_str(&format!(
             "  local rate: predicted {p:.6e}/s, measured in a run {m:.6e}/s ({:+.1} %)\n",
             100.0 * (m - p) / p
         ));
+    }
+    out
+}
+
+/// The text of the sampled theory.
+fn render_sampled(s: &nashflow::check::sampled::SampledReport, abscissa: Option<f64>) -> String {
+    let mut setting = Vec::new();
+    if let Some(ts) = s.message_period {
+        setting.push(format!(
+            "messages every {ts} s, {} s late",
+            s.delay.unwrap_or(0.0)
+        ));
+    }
+    if let (Some(tc), Some(method)) = (s.control_period, s.control_method) {
+        setting.push(format!("controller every {tc} s ({method})"));
+    }
+    let continuous = abscissa.map_or(String::new(), |a| format!(", continuous rate {:.6e}/s", -a));
+    let tag = if s.verdict == "stable" {
+        "holds  "
+    } else {
+        "FAILS  "
+    };
+    let mut out = format!(
+        "  [{tag}] Sampled loop, linearised ({})\n            spectral radius of one period {:.6} ({}): rate {:.6e}/s{continuous}\n",
+        setting.join("; "),
+        s.spectral_radius,
+        s.verdict,
+        s.rate,
+    );
+    let limit = |v: Option<f64>| v.map_or("none found".to_string(), |v| format!("{v:.6e} s"));
+    if s.max_message_period.is_some()
+        || s.max_delay.is_some()
+        || s.max_control_period.is_some()
+        || !s.notes.is_empty()
+    {
+        out.push_str(&format!(
+            "            largest stable: message period {}, delay {}, controller period {}\n",
+            limit(s.max_message_period),
+            limit(s.max_delay),
+            limit(s.max_control_period)
+        ));
+    }
+    for note in &s.notes {
+        out.push_str(&format!("            note: {note}\n"));
     }
     out
 }

@@ -25,6 +25,7 @@ mod lemma_m;
 pub mod local;
 pub mod lyapunov;
 mod monotonicity;
+pub mod sampled;
 mod trajectory;
 mod verdict;
 mod wording;
@@ -55,6 +56,11 @@ pub struct CheckOptions {
     /// Largest closed loop whose Jacobian is assembled densely for the local picture
     /// (default 3000).
     pub max_dense_states: usize,
+    /// Messages and a digital controller, for the sampled theory ([`sampled`]); default
+    /// none (the continuous loop only).
+    pub sampling: crate::sampled::Sampling,
+    /// Search the largest stable periods and delay (`check --limits`).
+    pub limits: bool,
 }
 
 impl Default for CheckOptions {
@@ -64,6 +70,8 @@ impl Default for CheckOptions {
             box_radius: None,
             samples: 64,
             max_dense_states: 3000,
+            sampling: crate::sampled::Sampling::default(),
+            limits: false,
         }
     }
 }
@@ -72,6 +80,14 @@ impl CheckOptions {
     /// The options with the Lipschitz region `region`.
     pub fn with_region(mut self, region: f64) -> Self {
         self.region = region;
+        self
+    }
+
+    /// The options with the hybrid configuration `sampling` (and, with `limits`, the
+    /// searches for the largest stable periods and delay).
+    pub fn with_sampling(mut self, sampling: crate::sampled::Sampling, limits: bool) -> Self {
+        self.sampling = sampling;
+        self.limits = limits;
         self
     }
 }
@@ -134,6 +150,9 @@ pub struct Report {
     /// The largest |x^(l)| component per level l = 0..n−1 a run reached (`check --run`; see
     /// [`Report::confront_run`]).
     pub run_extent: Option<Vec<f64>>,
+    /// The linearised theory of the hybrid run (`[network]`, `[controller]`): null without
+    /// those sections.
+    pub sampled: Option<sampled::SampledReport>,
     /// Every item.
     pub verdicts: Vec<Item>,
 }
@@ -205,6 +224,11 @@ pub fn check<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>, options: &CheckO
         _ => None,
     };
     verdicts.push(local);
+    let dense = layout.len() <= options.max_dense_states;
+    let sampled = match (&x_star, dense) {
+        (Some(x), true) => sampled::sampled(cl, x, &options.sampling, options.limits),
+        _ => None,
+    };
     Report {
         strongly_connected,
         balanced: balance.iter().all(|b| b.is_balanced()),
@@ -236,6 +260,7 @@ pub fn check<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>, options: &CheckO
         predicted_rate: spectral_abscissa.map(|s| -s),
         measured_rate: None,
         run_extent: None,
+        sampled,
         verdicts,
     }
 }
