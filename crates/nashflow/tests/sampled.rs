@@ -224,3 +224,105 @@ fn example2_tolerates_a_fifth_of_its_messages_lost() {
     );
     assert_ne!(a.decisions, other.decisions);
 }
+
+/// Whether a run converges (no divergence, and it ends nearer x* than it started) or not.
+fn converges(
+    cl: &ClosedLoop<MarketGame, Integrator>,
+    y0: &[f64],
+    x_star: &[f64],
+    t_end: f64,
+    sampling: Sampling,
+) -> bool {
+    let mut c = config(t_end, 401, sampling);
+    c.solver.rtol = 1e-8;
+    c.solver.atol = vec![1e-10];
+    c.divergence_bound = 1e6;
+    let run = simulate(cl, y0, x_star, &c).unwrap();
+    run.stop.is_finished() && run.distance.last().unwrap() < &(0.1 * run.distance[0])
+}
+
+/// The sampled theory against simulation: runs at 0.9 × and 1.1 × every finite limit land on
+/// the predicted side, and the rate fitted in a stable run is within 10 % of −ln ρ / period.
+#[test]
+fn theory_predicts_the_limits_and_rates_of_sampled_runs() {
+    use nashflow::check::{CheckOptions, check};
+    let (cl, y0, x_star) = market();
+    let digital = |period, method| Sampling {
+        network: None,
+        controller: Some(Controller { period, method }),
+    };
+    let delayed = |period, tau| Sampling {
+        network: Some(Network {
+            delay: nashflow::sampled::Delay::Constant(tau),
+            ..Network::every(period)
+        }),
+        controller: None,
+    };
+    for method in [ControlMethod::Euler, ControlMethod::Exact] {
+        let at = digital(0.05, method);
+        let report = check(
+            &cl,
+            &CheckOptions::default().with_sampling(at.clone(), true),
+        );
+        let s = report.sampled.expect("a sampled report");
+        println!("{method:?}: {s:?}");
+        // the rate at the configured period
+        let run = simulate(&cl, &y0, &x_star, &config(60.0, 601, at)).unwrap();
+        let fitted = nashflow::sim::metrics::convergence_rate(&run.times, &run.distance).unwrap();
+        assert!(s.spectral_radius < 1.0);
+        assert!(
+            (fitted - s.rate).abs() < 0.1 * s.rate,
+            "{method:?}: fitted {fitted}, predicted {}",
+            s.rate
+        );
+        let limit = s
+            .max_control_period
+            .expect("a finite controller-period limit");
+        assert!(
+            converges(&cl, &y0, &x_star, 80.0, digital(0.9 * limit, method)),
+            "{method:?} at 0.9 × {limit}"
+        );
+        assert!(
+            !converges(&cl, &y0, &x_star, 80.0, digital(1.1 * limit, method)),
+            "{method:?} at 1.1 × {limit}"
+        );
+    }
+    let report = check(
+        &cl,
+        &CheckOptions::default().with_sampling(delayed(0.1, 0.0), true),
+    );
+    let s = report.sampled.expect("a sampled report");
+    println!("messages: {s:?}");
+    if let Some(limit) = s.max_message_period {
+        assert!(converges(
+            &cl,
+            &y0,
+            &x_star,
+            200.0,
+            delayed(0.9 * limit, 0.0)
+        ));
+        assert!(!converges(
+            &cl,
+            &y0,
+            &x_star,
+            200.0,
+            delayed(1.1 * limit, 0.0)
+        ));
+    }
+    if let Some(limit) = s.max_delay {
+        assert!(converges(
+            &cl,
+            &y0,
+            &x_star,
+            200.0,
+            delayed(0.1, 0.9 * limit)
+        ));
+        assert!(!converges(
+            &cl,
+            &y0,
+            &x_star,
+            200.0,
+            delayed(0.1, 1.1 * limit)
+        ));
+    }
+}
