@@ -326,3 +326,41 @@ fn theory_predicts_the_limits_and_rates_of_sampled_runs() {
         ));
     }
 }
+
+/// Example 2 (state law) under an Euler controller: the predicted largest controller period
+/// separates converging runs (0.9 ×) from diverging ones (1.1 ×).
+#[test]
+fn example2_euler_controller_limit_is_where_simulation_says() {
+    use nashflow::check::{CheckOptions, check};
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios/paper-example2-state.toml");
+    let load = |period: f64| {
+        Problem::load(
+            &file,
+            &[
+                format!("controller.period={period}"),
+                "controller.method=euler".into(),
+                "simulation.t_end=150".into(),
+                "simulation.samples=151".into(),
+            ],
+        )
+        .unwrap()
+    };
+    let problem = load(1e-3);
+    let options = CheckOptions::default().with_sampling(problem.sim().sampling.clone(), true);
+    let s = check(problem.closed_loop(), &options).sampled.unwrap();
+    let limit = s.max_control_period.unwrap();
+    let eq = solve_equilibrium(problem.closed_loop().game(), &NewtonOptions::default()).unwrap();
+    let ends = |period: f64| {
+        let p = load(period);
+        let run = simulate(p.closed_loop(), p.initial(), &eq.x, p.sim()).unwrap();
+        (
+            run.stop.is_finished(),
+            *run.distance.last().unwrap() / run.distance[0],
+        )
+    };
+    let (finished, rel) = ends(0.9 * limit);
+    assert!(finished && rel < 0.1, "0.9 × {limit}: {rel}");
+    let (finished, rel) = ends(1.1 * limit);
+    assert!(!finished || rel > 1.0, "1.1 × {limit}: {rel}");
+}

@@ -420,6 +420,12 @@ pub fn sampled<G: Game, D: PlayerDynamics>(
                     notes.push(format!("{name}: none up to {v} s"));
                     None
                 }
+                Search::UnstableFrom(v) => {
+                    notes.push(format!(
+                        "{name}: unstable already at {v} s, the shortest tried"
+                    ));
+                    None
+                }
                 Search::NotEvaluatedBeyond(v) => {
                     notes.push(format!(
                         "{name}: none up to {v} s, not evaluated beyond (the messages in memory would exceed {MAX_AUGMENTED} states)"
@@ -454,6 +460,8 @@ enum Search {
     Found(f64),
     /// Stable up to the bound.
     NoneUpTo(f64),
+    /// Unstable already at the first value tried.
+    UnstableFrom(f64),
     /// Stable up to this value, beyond which the augmented state would exceed
     /// [`MAX_AUGMENTED`] (or the eigenvalues failed).
     NotEvaluatedBeyond(f64),
@@ -465,7 +473,7 @@ fn first_unstable(rho: &dyn Fn(f64) -> Option<f64>) -> Search {
     let unstable = |v: f64| rho(v).map(|r| r.is_nan() || r >= 1.0);
     let mut lo = 1e-6;
     match unstable(lo) {
-        Some(true) => return Search::Found(lo),
+        Some(true) => return Search::UnstableFrom(lo),
         None => return Search::NotEvaluatedBeyond(0.0),
         Some(false) => {}
     }
