@@ -150,10 +150,10 @@ fn render_sampled(s: &nashflow::check::sampled::SampledReport, abscissa: Option<
         setting.push(format!("controller every {tc} s ({method})"));
     }
     let continuous = abscissa.map_or(String::new(), |a| format!(", continuous rate {:.6e}/s", -a));
-    let tag = if s.verdict == "stable" {
-        "holds  "
-    } else {
-        "FAILS  "
+    let tag = match s.verdict {
+        "stable" => "holds  ",
+        "unstable" => "FAILS  ",
+        _ => "unknown",
     };
     let mut out = format!(
         "  [{tag}] Sampled loop, linearised ({})\n            spectral radius of one period {:.6} ({}): rate {:.6e}/s{continuous}\n",
@@ -163,11 +163,11 @@ fn render_sampled(s: &nashflow::check::sampled::SampledReport, abscissa: Option<
         s.rate,
     );
     let limit = |v: Option<f64>| v.map_or("none found".to_string(), |v| format!("{v:.6e} s"));
-    if s.max_message_period.is_some()
+    let searched = s.max_message_period.is_some()
         || s.max_delay.is_some()
         || s.max_control_period.is_some()
-        || !s.notes.is_empty()
-    {
+        || s.notes.iter().any(|n| n.starts_with("max_"));
+    if searched {
         out.push_str(&format!(
             "            largest stable: message period {}, delay {}, controller period {}\n",
             limit(s.max_message_period),

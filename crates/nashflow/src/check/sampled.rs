@@ -44,6 +44,10 @@ pub const LIMIT_BOUND: f64 = 10.0;
 /// longer delays are not evaluated (the search stops there and says so).
 pub const MAX_AUGMENTED: usize = 1500;
 
+/// The largest closed loop (states) the sampled theory evaluates: each evaluation takes matrix
+/// exponentials of twice this size.
+pub const MAX_THEORY_STATES: usize = 600;
+
 /// The sampled theory's answer for a scenario (the `sampled` key of `check --json`).
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct SampledReport {
@@ -65,7 +69,7 @@ pub struct SampledReport {
     pub max_delay: Option<f64>,
     /// The largest stable T_c with messages at every sample (with `--limits`).
     pub max_control_period: Option<f64>,
-    /// `stable` (ρ < 1) or `unstable`.
+    /// `stable` (ρ < 1), `unstable`, or `unknown` (not evaluated: see the notes).
     pub verdict: &'static str,
     /// What the theory leaves out, and limits not found up to their bound.
     pub notes: Vec<String>,
@@ -366,8 +370,14 @@ pub fn sampled<G: Game, D: PlayerDynamics>(
     if sampling.is_continuous() {
         return None;
     }
-    let split = Split::new(cl, x_star);
     let mut notes = Vec::new();
+    let states = cl.layout().len();
+    if states > MAX_THEORY_STATES {
+        notes.push(format!(
+            "{states} states: above the {MAX_THEORY_STATES} the sampled theory evaluates"
+        ));
+    }
+    let split = (states <= MAX_THEORY_STATES).then(|| Split::new(cl, x_star));
     let (ts, tau) = match &sampling.network {
         Some(net) => {
             let tau = match net.delay {
@@ -397,7 +407,8 @@ pub fn sampled<G: Game, D: PlayerDynamics>(
         messages: (ts, tau),
         controller,
     };
-    let rho = split.radius(config).unwrap_or(f64::NAN);
+    let radius = |c: Config| split.as_ref().and_then(|s| s.radius(c));
+    let rho = radius(config).unwrap_or(f64::NAN);
     let mut report = SampledReport {
         message_period: sampling.network.as_ref().map(|n| n.period),
         delay: sampling.network.as_ref().map(|_| tau),
@@ -408,12 +419,18 @@ pub fn sampled<G: Game, D: PlayerDynamics>(
         max_message_period: None,
         max_delay: None,
         max_control_period: None,
-        verdict: if rho < 1.0 { "stable" } else { "unstable" },
+        verdict: if rho < 1.0 {
+            "stable"
+        } else if rho >= 1.0 {
+            "unstable"
+        } else {
+            "unknown"
+        },
         notes,
     };
-    if limits {
+    if limits && split.is_some() {
         let search = |name: &str, notes: &mut Vec<String>, at: &dyn Fn(f64) -> Config| {
-            let limit = first_unstable(&|v| split.radius(at(v)));
+            let limit = first_unstable(&|v| radius(at(v)));
             match limit {
                 Search::Found(v) => Some(v),
                 Search::NoneUpTo(v) => {

@@ -115,7 +115,6 @@ impl<M: OneStep> Integrator for Adaptive<M> {
         let c = &mut self.clock;
         c.t_prev = c.t;
         self.stepper.restart(c.t, y, c.h, &mut self.stats);
-        self.err_prev = 1e-4;
         Ok(())
     }
 
