@@ -3,7 +3,7 @@
 //! any other tool can rebuild the same problem without our generator).
 
 use super::ScenarioError;
-use super::spec::{Draw, ParamSpec, Rows, Values};
+use super::spec::{Draw, NormalDraw, ParamSpec, Rows, Values};
 use rand::{RngExt, SeedableRng, rngs::ChaCha8Rng};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -31,6 +31,27 @@ pub(super) fn sample(
                 lo
             }
         })
+        .collect())
+}
+
+/// `count` normal values of `draw`, or an error naming `key` if the mean or the standard
+/// deviation is not usable.
+pub(super) fn sample_normal(
+    file: &Path,
+    key: &str,
+    draw: &NormalDraw,
+    count: usize,
+) -> Result<Vec<f64>, ScenarioError> {
+    let [mean, std] = draw.normal;
+    if !(std >= 0.0 && (mean.abs() + 8.0 * std).is_finite()) {
+        return Err(super::context::Ctx { file }.err(
+            format!("{key}.normal"),
+            format!("[{mean:?}, {std:?}] must be a finite mean and a standard deviation ≥ 0"),
+        ));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(draw.seed);
+    Ok((0..count)
+        .map(|_| mean + std * rng.sample::<f64, _>(rand_distr::StandardNormal))
         .collect())
 }
 
@@ -73,8 +94,13 @@ pub(super) fn params(
     players: usize,
 ) -> Result<(), ScenarioError> {
     for (name, p) in spec.into_iter().flatten() {
-        if let ParamSpec::Drawn(d) = p {
-            *p = ParamSpec::PerPlayer(sample(file, &format!("{key}.{name}"), d, players)?);
+        let key = format!("{key}.{name}");
+        match p {
+            ParamSpec::Drawn(d) => *p = ParamSpec::PerPlayer(sample(file, &key, d, players)?),
+            ParamSpec::Normal(d) => {
+                *p = ParamSpec::PerPlayer(sample_normal(file, &key, d, players)?);
+            }
+            ParamSpec::Scalar(_) | ParamSpec::PerPlayer(_) => {}
         }
     }
     Ok(())
@@ -83,6 +109,30 @@ pub(super) fn params(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn normal_draws_have_their_moments_and_are_checked() {
+        let f = Path::new("s.toml");
+        let d = NormalDraw {
+            normal: [2.0, 0.5],
+            seed: 4,
+        };
+        let a = sample_normal(f, "k", &d, 20_000).unwrap();
+        assert_eq!(a, sample_normal(f, "k", &d, 20_000).unwrap());
+        let mean = a.iter().sum::<f64>() / a.len() as f64;
+        let var = a.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (a.len() - 1) as f64;
+        // standard errors: 0.5/√20000 ≈ 0.0035 for the mean, ≈ 0.0025 for the std
+        assert!((mean - 2.0).abs() < 0.015, "{mean}");
+        assert!((var.sqrt() - 0.5).abs() < 0.012, "{var}");
+        let bad = NormalDraw {
+            normal: [0.0, -1.0],
+            seed: 1,
+        };
+        let e = sample_normal(f, "dynamics.unknown.w", &bad, 3)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("dynamics.unknown.w.normal"), "{e}");
+    }
 
     #[test]
     fn draws_are_seeded_uniform_and_checked() {

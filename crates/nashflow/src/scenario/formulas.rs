@@ -94,7 +94,9 @@ fn param_table(
                     }
                     ParamValue::PerPlayer(v.clone())
                 }
-                ParamSpec::Drawn(_) => unreachable!("draws are resolved before formulas build"),
+                ParamSpec::Drawn(_) | ParamSpec::Normal(_) => {
+                    unreachable!("draws are resolved before formulas build")
+                }
             };
             names.push(name.clone());
             values.push(value);

@@ -136,6 +136,20 @@ pub enum ParamSpec {
     PerPlayer(Vec<f64>),
     /// One value per player, drawn; the resolved scenario lists the values.
     Drawn(Draw),
+    /// One value per player, drawn from a normal law (a Monte Carlo over the unknown w_i);
+    /// the resolved scenario lists the values.
+    Normal(NormalDraw),
+}
+
+/// `{ normal = [mean, std], seed = s }`: independent normal draws from a ChaCha8 stream
+/// seeded with s (values in player order).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NormalDraw {
+    /// [mean, standard deviation], std ≥ 0.
+    pub normal: [f64; 2],
+    /// The seed.
+    pub seed: u64,
 }
 
 /// `{ uniform = [lo, hi], seed = s }`: independent draws, uniform in [lo, hi], from a ChaCha8
