@@ -189,8 +189,8 @@ impl Split {
         let delta = (tau - d * ts).max(0.0);
         let d = d as usize;
         // memory: h_{j−1} … h_{j−q}; q = d + 1 when δ > 0 (h_{j−d−1} is read), else d
-        let q = d + usize::from(delta > 0.0);
-        let dim = n_z + q * n_h;
+        let q = d.saturating_add(usize::from(delta > 0.0));
+        let dim = q.saturating_mul(n_h).saturating_add(n_z);
         if dim > MAX_AUGMENTED {
             return None;
         }
@@ -235,7 +235,7 @@ impl Split {
         let r = (ts / tc).round().max(1.0) as usize;
         let lag = ((tau / tc - 1e-9).ceil() as usize).max(1);
         let q = lag.div_ceil(r);
-        let dim = n_z + q * n_h;
+        let dim = q.saturating_mul(n_h).saturating_add(n_z);
         if dim > MAX_AUGMENTED || r > MAX_AUGMENTED {
             return None;
         }
@@ -513,4 +513,54 @@ fn first_unstable(rho: &dyn Fn(f64) -> Option<f64>) -> Search {
         }
     }
     Search::Found(hi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::prelude::*;
+    use crate::sampled::{Controller, Network};
+
+    /// Periods and delays of any size give an answer or a note, never an overflow.
+    #[test]
+    fn extreme_periods_and_delays_are_answered_or_declined() {
+        let graph = Digraph::from_arrows(2, &[(1, 2), (2, 1)]).unwrap();
+        let game = MarketGame::new(
+            MarketCosts {
+                a: vec![0.0; 2],
+                b: vec![1.0, 2.0],
+                c: vec![1.0, 1.0],
+            },
+            MarketPrice { p0: 10.0, p1: 0.1 },
+            1,
+        )
+        .unwrap();
+        let law = StateLaw::new(
+            Gains::new(2.0, 1.0, 5.0, 2.0),
+            HurwitzPolynomial::binomial(1, 1.0),
+        )
+        .unwrap();
+        let cl = ClosedLoop::new(graph, game, Integrator::new(2).unwrap(), law).unwrap();
+        let x = solve_equilibrium(cl.game(), &NewtonOptions::default())
+            .unwrap()
+            .x;
+        for (ts, tau, tc) in [
+            (1e-300, 1e300, None),
+            (1e300, 0.0, Some(1e-300)),
+            (0.1, 1e300, Some(0.1)),
+        ] {
+            let sampling = Sampling {
+                network: Some(Network {
+                    delay: Delay::Constant(tau),
+                    ..Network::every(ts)
+                }),
+                controller: tc.map(|period| Controller {
+                    period,
+                    method: ControlMethod::Euler,
+                }),
+            };
+            let report = sampled(&cl, &x, &sampling, false).unwrap();
+            assert_eq!(report.verdict, "unknown", "{report:?}");
+        }
+    }
 }
