@@ -91,10 +91,10 @@ impl<'a, G: Game, D: PlayerDynamics> SampledLoop<'a, G, D> {
         l.integral_offset()..l.len()
     }
 
-    /// A digital controller's sample at t: the plants measured, u_i computed from the
+    /// A digital controller's sample: the plants measured, u_i computed from the
     /// controller's states in `state` and held, and the controller's rates at the sampled
     /// values written into `rate` (the controller part of the state, for `euler`).
-    pub fn sample(&self, t: f64, state: &[f64], rate: &mut [f64]) {
+    pub fn sample(&self, state: &[f64], rate: &mut [f64]) {
         let mut guard = self.held_mut();
         let held = &mut *guard;
         let l = self.cl.layout();
@@ -117,7 +117,6 @@ impl<'a, G: Game, D: PlayerDynamics> SampledLoop<'a, G, D> {
                 measured: &held.measured,
             };
             self.controller_rates(
-                t,
                 i,
                 state,
                 None,
@@ -134,7 +133,6 @@ impl<'a, G: Game, D: PlayerDynamics> SampledLoop<'a, G, D> {
     #[allow(clippy::too_many_arguments)]
     fn controller_rates(
         &self,
-        _t: f64,
         i: Player,
         state: &[f64],
         direction: Option<&[f64]>,
@@ -223,7 +221,7 @@ impl<'a, G: Game, D: PlayerDynamics> SampledLoop<'a, G, D> {
             };
             for i in Player::all(l.players()) {
                 let out = (&mut *y, &mut *est, &mut *obs);
-                self.controller_rates(t, i, state, direction, sampled, out, None);
+                self.controller_rates(i, state, direction, sampled, out, None);
             }
         } else {
             controller_out.fill(0.0);

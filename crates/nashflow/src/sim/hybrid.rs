@@ -195,7 +195,7 @@ impl<G: Game, D: PlayerDynamics> Hybrid<'_, '_, G, D> {
                         *s += tc * r;
                     }
                 }
-                self.system.sample(t, state, &mut self.rate);
+                self.system.sample(state, &mut self.rate);
                 let held = self.system.held();
                 self.post.age_sample(t, &held.inbox);
                 for k in Player::all(l.players()) {
