@@ -1,21 +1,10 @@
 //! The `nashflow` binary end to end: outputs, exit codes and bad-input messages.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 mod common;
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn nashflow(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_nashflow"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("binary runs")
-}
+use common::{nashflow, repo};
 
 fn example2() -> String {
     std::fs::read_to_string(repo().join("scenarios/paper-example2-state.toml")).unwrap()

@@ -1,20 +1,10 @@
 //! `[network]` and `[controller]` through the CLI: the summary's counters, reproducible
 //! trajectories by seed, and the sampled theory in `check`.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
 
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn nashflow(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_nashflow"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("binary runs")
-}
+mod common;
+use common::{nashflow, repo};
 
 /// Example 2 (state law) to t = 30 with messages every 0.05 s, 20 % lost with `seed`, into
 /// `out` under `dir`.

@@ -1,14 +1,11 @@
 //! `nashflow sweep` and `sweep-merge` end to end: a 4×4 grid on paper Example 1 in parallel,
 //! interruption and `--resume`, shards merged to the same table.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output, Stdio};
 
 mod common;
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+use common::repo;
 
 fn scenario() -> String {
     repo()
