@@ -10,6 +10,7 @@
 
 use anyhow::{Context, anyhow};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::Once;
@@ -61,6 +62,48 @@ pub struct RunSeries<'a> {
     pub distance: &'a [f64],
     /// ‖x̂ − 1 ⊗ x‖.
     pub estimate_error: &'a [f64],
+    /// The first [`MAX_MARKS`] instants the topology switches (`network.schedule`), marked
+    /// on the time axis, and how many switches there were in all.
+    pub switches: (Vec<f64>, u64),
+}
+
+/// The most switching instants a figure marks; more would hide the curves (the legend then
+/// says how many there were).
+pub const MAX_MARKS: usize = 200;
+
+/// Marks `switches` as thin grey vertical lines over `lo..hi` on a time axis, with a legend
+/// entry (only the count when there are more than [`MAX_MARKS`]).
+fn mark_switches<'a, DB: DrawingBackend + 'a, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, Y>>,
+    (switches, count): (&[f64], u64),
+    (lo, hi): (Y::ValueType, Y::ValueType),
+) -> anyhow::Result<()>
+where
+    Y: Ranged,
+    Y::ValueType: Clone + 'static,
+{
+    if count == 0 {
+        return Ok(());
+    }
+    let grey = RGBColor(214, 120, 120);
+    let drawn: &[f64] = if count <= MAX_MARKS as u64 {
+        switches
+    } else {
+        &[]
+    };
+    let label = if drawn.is_empty() {
+        format!("topology switches {count} times (too many to mark)")
+    } else {
+        "topology switch".to_string()
+    };
+    chart
+        .draw_series(drawn.iter().map(|&t| {
+            PathElement::new(vec![(t, lo.clone()), (t, hi.clone())], grey.stroke_width(1))
+        }))
+        .map_err(err)?
+        .label(label)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(1)));
+    Ok(())
 }
 
 /// The colour of player i (a qualitative palette that stays readable for 10+ players).
@@ -99,6 +142,8 @@ enum Figure<'r, 'a> {
         time_label: &'r str,
         y_label: &'r str,
         curves: &'r [Curve<'a>],
+        /// Instants marked on the time axis (topology switches) and their count.
+        marks: (&'r [f64], u64),
     },
     /// A sweep's heat map.
     Heatmap(&'r Heatmap<'a>),
@@ -226,7 +271,8 @@ impl Figure<'_, '_> {
                 time_label,
                 y_label,
                 curves,
-            } => log_curves(root, title, time_label, y_label, curves),
+                marks,
+            } => log_curves(root, title, time_label, y_label, curves, *marks),
         }
     }
 }
@@ -347,6 +393,7 @@ fn decisions<DB: DrawingBackend>(
         .map_err(err)?
         .label("Nash equilibrium (dashed)")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(1)));
+    mark_switches(&mut chart, (&run.switches.0, run.switches.1), (lo, hi))?;
     legend(&mut chart)?;
     root.present().map_err(err)?;
     Ok(())
@@ -458,6 +505,7 @@ fn log_curves<DB: DrawingBackend>(
     time_label: &str,
     y_label: &str,
     curves: &[Curve<'_>],
+    marks: (&[f64], u64),
 ) -> anyhow::Result<()> {
     root.fill(&WHITE).map_err(err)?;
     let positive = curves
@@ -508,6 +556,7 @@ fn log_curves<DB: DrawingBackend>(
             .label(curve.label.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
     }
+    mark_switches(&mut chart, (marks.0, marks.1), (lo, hi))?;
     legend(&mut chart)?;
     root.present().map_err(err)?;
     Ok(())
@@ -537,6 +586,7 @@ pub fn render_run(dir: &Path, run: &RunSeries<'_>) -> anyhow::Result<Vec<PathBuf
         time_label: &run.time_label,
         y_label: "distance (log scale)",
         curves: &curves,
+        marks: (&run.switches.0, run.switches.1),
     };
     files.extend(render(dir, "convergence", &figure)?);
     Ok(files)
@@ -549,6 +599,7 @@ pub fn render_compare(dir: &Path, curves: &[Curve<'_>]) -> anyhow::Result<Vec<Pa
         time_label: "time",
         y_label: "‖x − x*‖ / ‖x(0) − x*‖ (log scale)",
         curves,
+        marks: (&[], 0),
     };
     render(dir, "compare", &figure)
 }

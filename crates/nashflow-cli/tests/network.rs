@@ -95,3 +95,68 @@ fn check_reports_the_sampled_theory_and_its_limits() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(v["sampled"].is_null());
 }
+
+/// A switching schedule whose second graph is generated: the resolved scenario lists its
+/// edges (and reruns to the same bytes), the figures are drawn with the switches marked, and
+/// `check --json` reports each graph of the schedule.
+#[test]
+fn a_schedule_resolves_to_its_edges_and_check_reports_each_graph() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = repo().join("scenarios/paper-example2-state.toml");
+    let sets = [
+        r#"graph.edges=["1->2", "3->4", "5->6", "1->5"]"#,
+        "network.period=0.05",
+        "network.schedule_period=1.0",
+        r#"network.schedule=[{ at = 0.5, generator = { kind = "ring", chords = 2, seed = 3 } }]"#,
+        "simulation.t_end=5",
+    ];
+    let mut args = vec!["run", scenario.to_str().unwrap(), "--out", "a"];
+    for s in &sets {
+        args.extend(["--set", s]);
+    }
+    let o = nashflow(&args, dir.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let resolved = std::fs::read_to_string(dir.path().join("a/scenario.resolved.toml")).unwrap();
+    let table: toml::Table = resolved.parse().unwrap();
+    let entry = &table["network"]["schedule"][0];
+    assert!(entry.get("generator").is_none(), "{resolved}");
+    assert_eq!(
+        entry["edges"].as_array().unwrap().len(),
+        6 + 2,
+        "{resolved}"
+    );
+    assert!(dir.path().join("a/convergence.svg").exists());
+    let svg = std::fs::read_to_string(dir.path().join("a/convergence.svg")).unwrap();
+    assert!(
+        svg.contains("topology switch"),
+        "the switches are in the legend"
+    );
+    let rerun = nashflow(
+        &[
+            "run",
+            "a/scenario.resolved.toml",
+            "--out",
+            "b",
+            "--no-plots",
+        ],
+        dir.path(),
+    );
+    assert!(
+        rerun.status.success(),
+        "{}",
+        String::from_utf8_lossy(&rerun.stderr)
+    );
+    let bytes = |name: &str| std::fs::read(dir.path().join(name).join("trajectory.csv")).unwrap();
+    assert_eq!(bytes("a"), bytes("b"));
+    let mut args = vec!["check", scenario.to_str().unwrap(), "--json"];
+    for s in &sets {
+        args.extend(["--set", s]);
+    }
+    let o = nashflow(&args, dir.path());
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let frozen = report["sampled"]["schedule"].as_array().unwrap();
+    assert_eq!(frozen.len(), 2);
+    assert_eq!(frozen[0]["strongly_connected"], false);
+    assert_eq!(frozen[1]["strongly_connected"], true, "a ring is");
+    assert_eq!(report["strongly_connected"], true, "the union is");
+}

@@ -7,6 +7,7 @@ use crate::dynamics::DynamicsError;
 use crate::game::{EquilibriumError, GameError};
 use crate::graph::GraphError;
 use crate::graph::generate::GenerateError;
+use crate::sampled::ScheduleError;
 use crate::scenario::ScenarioError;
 use crate::solve::SolveError;
 
@@ -41,6 +42,9 @@ pub enum Error {
     /// An integrator that cannot be set up.
     #[error(transparent)]
     Solve(#[from] SolveError),
+    /// A switching topology that cannot be built.
+    #[error(transparent)]
+    Schedule(#[from] ScheduleError),
     /// A scenario that cannot be used.
     #[error(transparent)]
     Scenario(#[from] ScenarioError),

@@ -364,3 +364,78 @@ fn example2_euler_controller_limit_is_where_simulation_says() {
     let (finished, rel) = ends(1.1 * limit);
     assert!(!finished || rel > 1.0, "1.1 × {limit}: {rel}");
 }
+
+/// Example 2's graph split into two halves, neither strongly connected, switched every half
+/// schedule period P (messages every 0.01 s): only the union satisfies Assumption 1. `check`
+/// says so per graph (each alone: ρ = 1, a mode that never decays), and its schedule map
+/// predicts what the runs do: switching every 0.01 s converges at the predicted rate (within
+/// 10 %); switching every 0.5 s leaves a mode with ρ = 1 and the run does not converge.
+#[test]
+fn a_schedule_connected_only_in_its_union_is_predicted_by_its_period_map() {
+    use nashflow::check::{CheckOptions, check};
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios/paper-example2-state.toml");
+    let load = |period: f64, t_end: f64| {
+        Problem::load(
+            &file,
+            &[
+                r#"graph.edges=["1->2", "3->4", "5->6", "1->5"]"#.into(),
+                "network.period=0.01".into(),
+                format!("network.schedule_period={period}"),
+                format!(
+                    r#"network.schedule=[{{ at = {}, edges = ["2->3", "4->5", "6->1", "4->2"] }}]"#,
+                    period / 2.0
+                ),
+                format!("simulation.t_end={t_end}"),
+                "simulation.samples=301".into(),
+            ],
+        )
+        .unwrap()
+    };
+    let eq = solve_equilibrium(
+        load(0.02, 1.0).closed_loop().game(),
+        &NewtonOptions::default(),
+    )
+    .unwrap();
+    for (period, converging) in [(0.02, true), (1.0, false)] {
+        let problem = load(period, 800.0);
+        let options = CheckOptions::default().with_sampling(problem.sim().sampling.clone(), false);
+        let report = check(problem.closed_loop(), &options);
+        assert!(report.strongly_connected, "the union is");
+        let s = report.sampled.unwrap();
+        println!("P = {period}: {s:?}");
+        let frozen = s.schedule.as_ref().unwrap();
+        assert_eq!(frozen.len(), 2);
+        for g in frozen {
+            assert!(!g.strongly_connected);
+            assert!((g.spectral_radius - 1.0).abs() < 1e-9, "{g:?}");
+        }
+        let run = simulate(
+            problem.closed_loop(),
+            problem.initial(),
+            &eq.x,
+            problem.sim(),
+        )
+        .unwrap();
+        assert!(run.stop.is_finished(), "{}", run.stop);
+        let rel = *run.relative_distance().last().unwrap();
+        let net = run.network.unwrap();
+        assert_eq!(net.messages_sent, net.delivered + net.lost + net.in_flight);
+        if converging {
+            assert!(s.spectral_radius < 1.0 - 1e-6, "{s:?}");
+            let fitted =
+                nashflow::sim::metrics::convergence_rate(&run.times, &run.distance).unwrap();
+            assert!(
+                (fitted - s.rate).abs() < 0.1 * s.rate,
+                "fitted {fitted}, predicted {}",
+                s.rate
+            );
+            assert!(rel < 1e-2, "relative distance {rel:e}");
+            // half the links are off at any time: half of Example 2's 8 edges carry messages
+            assert_eq!(net.messages_sent, 4 * 80_000 + 4);
+        } else {
+            assert!((s.spectral_radius - 1.0).abs() < 1e-9, "{s:?}");
+            assert!(rel > 0.5, "relative distance {rel:e}");
+        }
+    }
+}

@@ -175,6 +175,21 @@ fn render_sampled(s: &nashflow::check::sampled::SampledReport, abscissa: Option<
             limit(s.max_control_period)
         ));
     }
+    for (j, g) in s.schedule.iter().flatten().enumerate() {
+        let name = if j == 0 {
+            "[graph]".to_string()
+        } else {
+            format!("network.schedule[{j}]")
+        };
+        out.push_str(&format!(
+            "            {name} (from t = {}, {} edges) alone: {}strongly connected, spectral radius {:.6} ({})\n",
+            g.at,
+            g.edges,
+            if g.strongly_connected { "" } else { "not " },
+            g.spectral_radius,
+            g.verdict
+        ));
+    }
     for note in &s.notes {
         out.push_str(&format!("            note: {note}\n"));
     }

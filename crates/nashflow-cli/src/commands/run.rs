@@ -111,5 +111,15 @@ pub fn run_series<'a>(
         equilibrium: &eq.x,
         distance: &result.distance,
         estimate_error: &result.estimate_error,
+        switches: scenario
+            .sim()
+            .sampling
+            .network
+            .as_ref()
+            .and_then(|n| n.schedule.as_ref())
+            .map_or((Vec::new(), 0), |s| {
+                let t_end = result.times.last().copied().unwrap_or(0.0);
+                (s.instants(t_end, plots::MAX_MARKS), s.count_until(t_end))
+            }),
     }
 }

@@ -34,7 +34,7 @@ use crate::closed_loop::{Block, ClosedLoop, StateLayout};
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
 use crate::graph::Player;
-use crate::sampled::{ControlMethod, Delay, Sampling};
+use crate::sampled::{ControlMethod, Delay, Sampling, Schedule};
 use nalgebra::DMatrix;
 
 /// The largest period or delay the limit searches go to, in seconds.
@@ -73,6 +73,24 @@ pub struct SampledReport {
     pub verdict: &'static str,
     /// What the theory leaves out, and limits not found up to their bound.
     pub notes: Vec<String>,
+    /// With a switching topology: each graph of the schedule, frozen (`[graph]` first).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub schedule: Option<Vec<FrozenGraph>>,
+}
+
+/// One graph of a switching topology as if it stayed on for good.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct FrozenGraph {
+    /// When it is first switched on (0 for `[graph]`).
+    pub at: f64,
+    /// Edges.
+    pub edges: usize,
+    /// Assumption 1 for this graph alone.
+    pub strongly_connected: bool,
+    /// ρ of the period map with this graph frozen (NaN when not evaluated).
+    pub spectral_radius: f64,
+    /// `stable`, `unstable` or `unknown`.
+    pub verdict: &'static str,
 }
 
 /// The hybrid configuration one evaluation of the map uses.
@@ -174,11 +192,15 @@ impl Split {
     /// ρ of the period map of `config`, or `None` when the augmented state would exceed
     /// [`MAX_AUGMENTED`] or the eigenvalue iteration fails.
     fn radius(&self, config: Config) -> Option<f64> {
-        let map = match config.controller {
-            None => self.message_map(config.messages)?,
-            Some(controller) => self.digital_map(config.messages, controller)?,
-        };
-        eigenvalues(&map).map(|ev| ev.iter().map(|z| z.norm()).fold(0.0, f64::max))
+        spectral_radius(&self.map(config)?)
+    }
+
+    /// The period map of `config` (`None` as for [`Split::radius`]).
+    fn map(&self, config: Config) -> Option<DMatrix<f64>> {
+        match config.controller {
+            None => self.message_map(config.messages),
+            Some(controller) => self.digital_map(config.messages, controller),
+        }
     }
 
     /// The period map with a continuous controller and messages every `ts`, `tau` late.
@@ -359,6 +381,22 @@ fn flow(a: &DMatrix<f64>, t: f64) -> (DMatrix<f64>, DMatrix<f64>) {
     )
 }
 
+/// max |λ| of `map`, `None` when the eigenvalue iteration fails.
+fn spectral_radius(map: &DMatrix<f64>) -> Option<f64> {
+    eigenvalues(map).map(|ev| ev.iter().map(|z| z.norm()).fold(0.0, f64::max))
+}
+
+/// "stable" (ρ < 1), "unstable" (ρ ≥ 1) or "unknown" (NaN).
+fn verdict_of(rho: f64) -> &'static str {
+    if rho < 1.0 {
+        "stable"
+    } else if rho >= 1.0 {
+        "unstable"
+    } else {
+        "unknown"
+    }
+}
+
 /// The theory for `sampling` (None when the run is continuous); with `limits`, the three
 /// searches.
 pub fn sampled<G: Game, D: PlayerDynamics>(
@@ -419,15 +457,20 @@ pub fn sampled<G: Game, D: PlayerDynamics>(
         max_message_period: None,
         max_delay: None,
         max_control_period: None,
-        verdict: if rho < 1.0 {
-            "stable"
-        } else if rho >= 1.0 {
-            "unstable"
-        } else {
-            "unknown"
-        },
+        verdict: verdict_of(rho),
         notes,
+        schedule: None,
     };
+    let schedule = sampling.network.as_ref().and_then(|n| n.schedule.as_ref());
+    if let Some(schedule) = schedule {
+        switching(cl, x_star, schedule, config, &mut report);
+        if limits {
+            report
+                .notes
+                .push("limits are not searched for a switching topology".into());
+        }
+        return Some(report);
+    }
     if limits && split.is_some() {
         let search = |name: &str, notes: &mut Vec<String>, at: &dyn Fn(f64) -> Config| {
             let limit = first_unstable(&|v| radius(at(v)));
@@ -469,6 +512,110 @@ pub fn sampled<G: Game, D: PlayerDynamics>(
         report.notes = notes;
     }
     Some(report)
+}
+
+/// The theory of a switching topology into `report`: each graph frozen, and the loop's own
+/// period map. Repeating every P with every switch on the message grid, one schedule period
+/// is the product of the frozen graphs' maps over its message periods (powers by squaring),
+/// ρ is that product's and the rate −ln ρ / P; without repeat the last graph stays, and
+/// decides. The product is exact for a continuous controller with τ = 0; otherwise a message
+/// held across a stretch off the graph is taken as fresh.
+fn switching<G: Game, D: PlayerDynamics>(
+    cl: &ClosedLoop<G, D>,
+    x_star: &[f64],
+    schedule: &Schedule,
+    config: Config,
+    report: &mut SampledReport,
+) {
+    let evaluate = cl.layout().len() <= MAX_THEORY_STATES;
+    let mut maps = Vec::with_capacity(schedule.graphs().len());
+    let mut frozen = Vec::with_capacity(schedule.graphs().len());
+    for (j, graph) in schedule.graphs().iter().enumerate() {
+        let map = evaluate
+            .then(|| cl.on_graph(graph.clone()).ok())
+            .flatten()
+            .and_then(|g| Split::new(&g, x_star).map(config));
+        let rho = map.as_ref().and_then(spectral_radius).unwrap_or(f64::NAN);
+        frozen.push(FrozenGraph {
+            at: if j == 0 { 0.0 } else { schedule.times()[j - 1] },
+            edges: graph.edge_count(),
+            strongly_connected: graph.check_strongly_connected().is_ok(),
+            spectral_radius: rho,
+            verdict: verdict_of(rho),
+        });
+        maps.push(map);
+    }
+    report.schedule = Some(frozen);
+    let ts = config.period();
+    let on_grid = |t: f64| ((t / ts).round() - t / ts).abs() <= 1e-9 * (t / ts).max(1.0);
+    let (rho, period) = match schedule.repeat() {
+        None => {
+            report
+                .notes
+                .push("the schedule does not repeat: its last graph stays and decides".into());
+            let last = maps.last().and_then(|m| m.as_ref());
+            (last.and_then(spectral_radius), ts)
+        }
+        Some(p) if on_grid(p) && schedule.times().iter().all(|&t| on_grid(t)) => {
+            if config.controller.is_some() || config.messages.1 > 0.0 {
+                report.notes.push(
+                    "a message held across a stretch off the graph is taken as fresh (exact for a continuous controller with no delay)"
+                        .into(),
+                );
+            }
+            let mut bounds: Vec<usize> = schedule
+                .times()
+                .iter()
+                .map(|t| (t / ts).round() as usize)
+                .collect();
+            bounds.insert(0, 0);
+            bounds.push((p / ts).round() as usize);
+            let mut product: Option<DMatrix<f64>> = None;
+            for (j, run) in bounds.windows(2).enumerate() {
+                let Some(map) = &maps[j] else {
+                    product = None;
+                    break;
+                };
+                let power = power(map, run[1] - run[0]);
+                product = Some(match product {
+                    None => power,
+                    Some(before) => power * before,
+                });
+            }
+            (product.as_ref().and_then(spectral_radius), p)
+        }
+        Some(_) => {
+            report.notes.push(format!(
+                "the switching times are not on the message grid (multiples of T_s = {ts}): the schedule's map is not evaluated"
+            ));
+            (None, ts)
+        }
+    };
+    let rho = rho.unwrap_or(f64::NAN);
+    report.spectral_radius = rho;
+    report.rate = -rho.ln() / period;
+    report.verdict = verdict_of(rho);
+    if schedule.repeat().is_some() && rho.is_finite() {
+        report
+            .notes
+            .push(format!("the period map is one schedule period, {period} s"));
+    }
+}
+
+/// `map`^k by squaring (k ≥ 0).
+fn power(map: &DMatrix<f64>, mut k: usize) -> DMatrix<f64> {
+    let mut result = DMatrix::identity(map.nrows(), map.ncols());
+    let mut base = map.clone();
+    while k > 0 {
+        if k & 1 == 1 {
+            result = &base * &result;
+        }
+        k >>= 1;
+        if k > 0 {
+            base = &base * &base;
+        }
+    }
+    result
 }
 
 /// The outcome of a limit search.

@@ -195,6 +195,19 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         Ok(self)
     }
 
+    /// This closed loop on another graph of the same players, borrowing the game and the
+    /// dynamics (a switching topology's graphs, each frozen).
+    ///
+    /// # Errors
+    /// [`ClosedLoopError::PlayerCount`] for a graph of another size.
+    pub fn on_graph(&self, graph: Digraph) -> Result<ClosedLoop<&G, &D>, ClosedLoopError> {
+        let mut cl = ClosedLoop::new(graph, &self.game, &self.dynamics, self.law.clone())?;
+        if let Some(observer) = &self.observer {
+            cl = cl.with_observer(observer.clone())?;
+        }
+        Ok(cl.with_parallel_threshold(self.parallel_from))
+    }
+
     /// Evaluations split across threads from `estimates` estimate entries (N²·m) on
     /// (default 2¹⁵; `usize::MAX` keeps them in one thread).
     pub fn with_parallel_threshold(mut self, estimates: usize) -> Self {
@@ -462,6 +475,9 @@ pub enum Inbox<'a> {
         messages: &'a [f64],
         /// (N + 1)·m zeros: a held message's direction in the Jacobian-vector product.
         zeros: &'a [f64],
+        /// The weight of each edge now, in place of the graph's (a switching topology: 0
+        /// for an edge outside the active graph).
+        weights: Option<&'a [f64]>,
     },
 }
 
@@ -489,7 +505,11 @@ impl<G, D> ClosedLoop<G, D> {
                     estimates: &src[l.estimates(k)],
                     decision: &src[l.decision(k)],
                 },
-                Inbox::Held { messages, zeros } => {
+                Inbox::Held {
+                    messages,
+                    zeros,
+                    weights,
+                } => {
                     let held = if jvp {
                         zeros
                     } else {
@@ -497,7 +517,7 @@ impl<G, D> ClosedLoop<G, D> {
                     };
                     Message {
                         from: k,
-                        weight,
+                        weight: weights.map_or(weight, |w| w[e]),
                         decision: &held[..m],
                         estimates: &held[m..],
                     }

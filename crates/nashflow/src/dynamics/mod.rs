@@ -70,10 +70,10 @@ pub struct LipschitzBound {
     pub region: Option<f64>,
 }
 
-/// `PlayerDynamics` for smart pointers (`Box<dyn …>`, `Arc<dyn …>`), forwarding every method.
+/// `PlayerDynamics` for references and smart pointers (`&D`, `Box<dyn …>`, `Arc<dyn …>`), forwarding every method.
 macro_rules! forward_dynamics {
-    ($($pointer:ident)::+) => {
-        impl<D: PlayerDynamics + ?Sized> PlayerDynamics for $($pointer)::+<D> {
+    ($pointer:ty) => {
+        impl<D: PlayerDynamics + ?Sized> PlayerDynamics for $pointer {
             fn order(&self) -> usize {
                 (**self).order()
             }
@@ -100,5 +100,6 @@ macro_rules! forward_dynamics {
     };
 }
 
-forward_dynamics!(Box);
-forward_dynamics!(std::sync::Arc);
+forward_dynamics!(Box<D>);
+forward_dynamics!(std::sync::Arc<D>);
+forward_dynamics!(&D);

@@ -148,11 +148,11 @@ pub trait Game: Send + Sync {
     }
 }
 
-/// `Game` for smart pointers to games (`Box<dyn Game>`, `Arc<dyn Game>`), forwarding every
+/// `Game` for references and smart pointers to games (`&G`, `Box<dyn Game>`, `Arc<dyn Game>`), forwarding every
 /// method.
 macro_rules! forward_game {
-    ($($pointer:ident)::+) => {
-        impl<G: Game + ?Sized> Game for $($pointer)::+<G> {
+    ($pointer:ty) => {
+        impl<G: Game + ?Sized> Game for $pointer {
             fn players(&self) -> usize {
                 (**self).players()
             }
@@ -178,8 +178,9 @@ macro_rules! forward_game {
     };
 }
 
-forward_game!(Box);
-forward_game!(std::sync::Arc);
+forward_game!(Box<G>);
+forward_game!(std::sync::Arc<G>);
+forward_game!(&G);
 
 /// The pseudo-gradient F(x), eq. (F(x)), written into `out` (N·m values).
 pub fn pseudo_gradient_into<G: Game + ?Sized>(game: &G, x: &[f64], out: &mut [f64]) {

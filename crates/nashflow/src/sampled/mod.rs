@@ -19,12 +19,19 @@
 //! samples: every sample without `[network]` (no delay, no loss: used from the next sample
 //! on), every T_s/T_c-th one with it.
 //!
+//! **A switching topology** (`network.schedule`, module [`Schedule`]): the estimator weighs
+//! each held message by its edge's weight in the graph active at the instant (0 off it), and
+//! nothing is sent on an edge outside it.
+//!
 //! Without either section the loop is the paper's continuous one (csys)/(csys1). See
 //! `docs/maths.md` for the coordinates (the sampled observer is integrated in
 //! ζ^(l) = z^(l)/(ε/μ)^l).
 
 mod post;
+mod schedule;
 mod system;
+
+pub use schedule::{Schedule, ScheduleError};
 
 pub(crate) use post::Post;
 pub(crate) use system::{Mode, SampledLoop};
@@ -98,6 +105,8 @@ pub struct Network {
     pub noise: Option<(f64, u64)>,
     /// Transmitted values rounded to the nearest multiple of q.
     pub quantise: Option<f64>,
+    /// A switching topology; the closed loop then runs on its union graph.
+    pub schedule: Option<Schedule>,
 }
 
 impl Network {
@@ -110,6 +119,7 @@ impl Network {
             loss: Loss::None,
             noise: None,
             quantise: None,
+            schedule: None,
         }
     }
 }
@@ -155,6 +165,15 @@ impl Sampling {
     /// True when neither section is given: the continuous loop.
     pub fn is_continuous(&self) -> bool {
         self.network.is_none() && self.controller.is_none()
+    }
+
+    /// The union graph of a switching topology, if the network has one.
+    pub fn union(&self) -> Option<&crate::graph::Digraph> {
+        self.network
+            .as_ref()?
+            .schedule
+            .as_ref()
+            .map(Schedule::union)
     }
 }
 

@@ -23,8 +23,12 @@ pub(crate) struct HeldInbox {
     seq: Vec<u64>,
     /// Its send time.
     sent_at: Vec<f64>,
-    /// Σ over edges of `sent_at`.
+    /// Σ over active edges of `sent_at`.
     sent_sum: f64,
+    /// The active graph's weight per edge, with a switching schedule (0: edge not in it).
+    weights: Option<Vec<f64>>,
+    /// Edges in the active graph.
+    active: usize,
 }
 
 impl HeldInbox {
@@ -46,6 +50,8 @@ impl HeldInbox {
             seq: vec![0; edges],
             sent_at: vec![0.0; edges],
             sent_sum: 0.0,
+            weights: None,
+            active: edges,
         }
     }
 
@@ -54,12 +60,35 @@ impl HeldInbox {
         Inbox::Held {
             messages: &self.messages,
             zeros: &self.zeros,
+            weights: self.weights.as_deref(),
         }
     }
 
-    /// Takes the messages `other` holds (as a controller reads its inbox at a sample).
+    /// Takes the messages and the topology `other` holds (as a controller reads its inbox at
+    /// a sample).
     pub fn copy_messages(&mut self, other: &HeldInbox) {
         self.messages.copy_from_slice(&other.messages);
+        if let (Some(mine), Some(theirs)) = (&mut self.weights, &other.weights) {
+            mine.copy_from_slice(theirs);
+        } else {
+            self.weights.clone_from(&other.weights);
+        }
+    }
+
+    /// Whether edge e is in the active graph.
+    fn is_active(&self, e: usize) -> bool {
+        self.weights.as_ref().is_none_or(|w| w[e] > 0.0)
+    }
+
+    /// Switches to the graph with `weights` on the edges (0: not in it).
+    fn set_weights(&mut self, weights: &[f64]) {
+        match &mut self.weights {
+            Some(w) => w.copy_from_slice(weights),
+            None => self.weights = Some(weights.to_vec()),
+        }
+        let active = (0..self.seq.len()).filter(|&e| self.is_active(e));
+        (self.active, self.sent_sum) =
+            active.fold((0, 0.0), |(n, s), e| (n + 1, s + self.sent_at[e]));
     }
 
     /// (N + 1)·m zeros.
@@ -67,10 +96,13 @@ impl HeldInbox {
         &self.zeros
     }
 
-    /// Σ_e (t − send time of the message held on e), and the largest term.
+    /// Σ_e (t − send time of the message held on e) over the active edges, and the largest
+    /// term.
     fn ages(&self, t: f64) -> (f64, f64) {
-        let max = self.sent_at.iter().fold(0.0f64, |a, s| a.max(t - s));
-        (self.seq.len() as f64 * t - self.sent_sum, max)
+        let max = (0..self.seq.len())
+            .filter(|&e| self.is_active(e))
+            .fold(0.0f64, |a, e| a.max(t - self.sent_at[e]));
+        (self.active as f64 * t - self.sent_sum, max)
     }
 }
 
@@ -138,12 +170,17 @@ pub(crate) struct Post {
     /// Gilbert–Elliott state per edge (true: bad).
     bad: Vec<bool>,
     stats: NetworkStats,
-    /// ∫ Σ_e age dt so far (continuous controller) or Σ over samples of Σ_e age.
+    /// ∫ Σ_e age dt so far (continuous controller) or Σ over samples of Σ_e age, over the
+    /// active edges.
     age_sum: f64,
+    /// ∫ (active edges) dt, or Σ over samples of the active edges: what `age_sum` is over.
+    age_weight: f64,
     /// The time the integral has reached.
     age_t: f64,
-    /// Samples taken of the ages (digital controller).
-    age_samples: u64,
+    /// Switches of the schedule applied so far.
+    switches: u64,
+    /// The active graph of the schedule.
+    graph: usize,
     /// Sends scheduled here (a continuous controller, whose held messages are in use all the
     /// time), not at a digital controller's samples.
     self_scheduled: bool,
@@ -188,8 +225,10 @@ impl Post {
             bad: vec![false; graph.edge_count()],
             stats: NetworkStats::default(),
             age_sum: 0.0,
+            age_weight: 0.0,
             age_t: 0.0,
-            age_samples: 0,
+            switches: 0,
+            graph: 0,
             self_scheduled,
             phases,
         };
@@ -225,10 +264,45 @@ impl Post {
         }
     }
 
-    /// The time of the next arrival or self-scheduled send (∞ when none).
+    /// The time of the next arrival, self-scheduled send or switch of the topology (∞ when
+    /// none).
     pub fn next_time(&self) -> f64 {
         let first = |q: &BinaryHeap<Reverse<Event>>| q.peek().map_or(f64::INFINITY, |e| e.0.t);
-        first(&self.arrivals).min(first(&self.sends))
+        let switch = self
+            .network
+            .schedule
+            .as_ref()
+            .and_then(|s| s.switch(self.switches))
+            .map_or(f64::INFINITY, |(t, _)| t);
+        first(&self.arrivals).min(first(&self.sends)).min(switch)
+    }
+
+    /// Gives `held` the schedule's first graph (a no-op without a schedule).
+    pub fn start(&self, held: &mut HeldInbox) {
+        if let Some(schedule) = &self.network.schedule {
+            held.set_weights(schedule.weights(0));
+        }
+    }
+
+    /// Applies every switch of the topology due at or before `t` to `held`; true when the
+    /// graph changed (the right-hand side jumps there).
+    pub fn switch(&mut self, t: f64, held: &mut HeldInbox) -> bool {
+        let Some(schedule) = &self.network.schedule else {
+            return false;
+        };
+        let mut changed = false;
+        while let Some((at, graph)) = schedule.switch(self.switches) {
+            if at > t {
+                break;
+            }
+            self.switches += 1;
+            changed |= graph != self.graph;
+            self.graph = graph;
+        }
+        if changed {
+            held.set_weights(schedule.weights(self.graph));
+        }
+        changed
     }
 
     /// The next self-scheduled send due at or before `t`, if any (rescheduling its next one).
@@ -247,8 +321,6 @@ impl Post {
     pub fn send(&mut self, k: Player, t: f64, content: &[f64]) {
         let k = k.index();
         self.seq[k] += 1;
-        let links = self.out_links[k].len() as u64;
-        self.stats.messages_sent += links;
         let slot = self.free.pop().unwrap_or_else(|| {
             self.flights.push(Flight::default());
             self.flights.len() - 1
@@ -270,8 +342,16 @@ impl Post {
             }
         }
         flight.lost.clear();
-        let mut arriving = 0;
+        let (mut links, mut arriving) = (0, 0);
         for &e in &self.out_links[k] {
+            let on =
+                (self.network.schedule.as_ref()).is_none_or(|s| s.weights(self.graph)[e] > 0.0);
+            if !on {
+                // not in the active graph: nothing is sent on it
+                flight.lost.push(true);
+                continue;
+            }
+            links += 1;
             let lost = match (&self.network.loss, &mut self.loss_rng) {
                 (Loss::Bernoulli { p, .. }, Some(rng)) => rng.random_bool(*p),
                 (
@@ -291,10 +371,11 @@ impl Post {
                 }
                 _ => false,
             };
-            arriving += usize::from(!lost);
+            arriving += u64::from(!lost);
             flight.lost.push(lost);
         }
-        self.stats.lost += links - arriving as u64;
+        self.stats.messages_sent += links;
+        self.stats.lost += links - arriving;
         let tau = match (&self.network.delay, &mut self.delay_rng) {
             (Delay::Uniform { lo, hi, .. }, Some(rng)) if hi > lo => rng.random_range(*lo..=*hi),
             (Delay::Constant(tau), _) => *tau,
@@ -328,10 +409,12 @@ impl Post {
                     self.stats.stale += 1;
                     continue;
                 }
-                if self.self_scheduled {
-                    self.stats.max_age = self.stats.max_age.max(t - held.sent_at[e]);
+                if held.is_active(e) {
+                    if self.self_scheduled {
+                        self.stats.max_age = self.stats.max_age.max(t - held.sent_at[e]);
+                    }
+                    held.sent_sum += flight.sent_at - held.sent_at[e];
                 }
-                held.sent_sum += flight.sent_at - held.sent_at[e];
                 held.seq[e] = flight.seq;
                 held.sent_at[e] = flight.sent_at;
                 let w = held.width;
@@ -347,9 +430,10 @@ impl Post {
     /// Integrates the ages of what `held` holds up to `t` (continuous controller: call before
     /// every change of `held`).
     pub fn age_until(&mut self, t: f64, held: &HeldInbox) {
-        let edges = held.seq.len() as f64;
+        let edges = held.active as f64;
         let dt = t - self.age_t;
         self.age_sum += dt * (edges * 0.5 * (t + self.age_t) - held.sent_sum);
+        self.age_weight += dt * edges;
         self.age_t = t;
     }
 
@@ -357,7 +441,7 @@ impl Post {
     pub fn age_sample(&mut self, t: f64, held: &HeldInbox) {
         let (sum, max) = held.ages(t);
         self.age_sum += sum;
-        self.age_samples += 1;
+        self.age_weight += held.active as f64;
         self.stats.max_age = self.stats.max_age.max(max);
     }
 
@@ -368,16 +452,13 @@ impl Post {
 
     /// The counters at the end of a run at `t`.
     pub fn finish(mut self, t: f64, held: &HeldInbox) -> NetworkStats {
-        let edges = held.seq.len() as f64;
         if self.self_scheduled {
             let (_, max) = held.ages(t);
             self.stats.max_age = self.stats.max_age.max(max);
-        }
-        self.stats.mean_age = if self.age_samples > 0 {
-            self.age_sum / (self.age_samples as f64 * edges)
-        } else if t > 0.0 && edges > 0.0 {
             self.age_until(t, held);
-            self.age_sum / (t * edges)
+        }
+        self.stats.mean_age = if self.age_weight > 0.0 {
+            self.age_sum / self.age_weight
         } else {
             0.0
         };

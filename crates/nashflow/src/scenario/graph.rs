@@ -7,21 +7,22 @@ use super::spec::*;
 use crate::graph::{Digraph, Edge, Player};
 use std::path::Path;
 
-/// Builds the digraph; a generator is run and replaced by the edges it made, so the resolved
-/// scenario lists them.
+/// Builds the digraph of `[graph]` (`key` = "graph") or of a schedule entry (its key); a
+/// generator is run and replaced by the edges it made, so the resolved scenario lists them.
 pub(super) fn build_graph(
     cx: &Ctx<'_>,
+    key: &str,
     spec: &mut GraphSpec,
     n: usize,
 ) -> Result<Digraph, ScenarioError> {
     if let Some(generator) = spec.generator.take() {
         if spec.edges.is_some() || spec.adjacency.is_some() {
             return Err(cx.err(
-                "graph.generator",
+                format!("{key}.generator"),
                 "give one of `edges`, `adjacency` and `generator`",
             ));
         }
-        let graph = generate_graph(cx, &generator, n)?;
+        let graph = generate_graph(cx, &format!("{key}.generator"), &generator, n)?;
         spec.edges = Some(
             graph
                 .edges()
@@ -37,21 +38,22 @@ pub(super) fn build_graph(
         return Ok(graph);
     }
     match (&spec.edges, &spec.adjacency) {
-        (Some(_), Some(_)) => Err(cx.err("graph", "give either `edges` or `adjacency`, not both")),
-        (None, None) => Err(cx.err("graph", "missing `edges` (or `adjacency`, or `generator`)")),
+        (Some(_), Some(_)) => Err(cx.err(key, "give either `edges` or `adjacency`, not both")),
+        (None, None) => Err(cx.err(key, "missing `edges` (or `adjacency`, or `generator`)")),
         (None, Some(rows)) => {
+            let key = format!("{key}.adjacency");
             if rows.len() != n {
                 return Err(cx.err(
-                    "graph.adjacency",
+                    key,
                     format!("has {} rows, expected graph.nodes = {n}", rows.len()),
                 ));
             }
-            Digraph::from_adjacency(rows).map_err(|e| cx.caused("graph.adjacency", e))
+            Digraph::from_adjacency(rows).map_err(|e| cx.caused(key, e))
         }
         (Some(list), None) => {
             let mut edges = Vec::with_capacity(list.len());
             for (idx, e) in list.iter().enumerate() {
-                let key = format!("graph.edges[{}]", idx + 1);
+                let key = format!("{key}.edges[{}]", idx + 1);
                 let (from, to, weight) = match e {
                     EdgeSpec::Arrow(s) => {
                         let (a, b) = s.split_once("->").ok_or_else(|| {
@@ -79,14 +81,18 @@ pub(super) fn build_graph(
                     weight,
                 });
             }
-            Digraph::from_edges(n, &edges).map_err(|e| cx.caused("graph.edges", e))
+            Digraph::from_edges(n, &edges).map_err(|e| cx.caused(format!("{key}.edges"), e))
         }
     }
 }
 
-fn generate_graph(cx: &Ctx<'_>, spec: &GeneratorSpec, n: usize) -> Result<Digraph, ScenarioError> {
+fn generate_graph(
+    cx: &Ctx<'_>,
+    key: &str,
+    spec: &GeneratorSpec,
+    n: usize,
+) -> Result<Digraph, ScenarioError> {
     use crate::graph::generate::{self, Weights};
-    let key = "graph.generator";
     let weights = |w: &Option<WeightSpec>| -> Result<Weights, ScenarioError> {
         let weights = match w {
             None => Weights::Fixed(1.0),

@@ -122,8 +122,13 @@ impl Problem {
     /// Every invalid value, each naming its key; every formula error.
     pub fn build(spec: ScenarioFile, file: &Path) -> Result<Problem, ScenarioError> {
         let (problem, connectivity) = Problem::build_unconnected(spec, file)?;
+        let cx = Ctx { file };
         match connectivity {
-            Some(e) => Err(Ctx { file }.caused("graph", e)),
+            Some(e) if problem.sim.sampling.union().is_some() => Err(cx.err(
+                "network.schedule",
+                format!("the union of [graph] and the schedule's graphs must be strongly connected (Assumption 1, asked of the union for a switching topology): {e}"),
+            )),
+            Some(e) => Err(cx.caused("graph", e)),
             None => Ok(problem),
         }
     }
@@ -436,8 +441,8 @@ fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, Scen
     let Some(n) = n else {
         return Err(found.into_error());
     };
-    let graph = found.take(graph::build_graph(cx, &mut resolved.graph, n));
-    let sampling = found.take(sampling::build(cx, resolved, n));
+    let graph = found.take(graph::build_graph(cx, "graph", &mut resolved.graph, n));
+    let sampling = found.take(sampling::build(cx, resolved, n, graph.as_ref()));
     let models = match found.take(resolve_draws(cx, resolved, n)) {
         Some(()) => models(cx, resolved, n, &mut found),
         None => None,
@@ -469,6 +474,8 @@ fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, Scen
     check_size(cx, n, dynamics.order(), game.dim())?;
     simulation::check_recording(cx, &settings, n, game.dim())?;
     let t_end = resolved.simulation.t_end;
+    // with a switching topology the loop runs on the union, which Assumption 1 is asked of
+    let graph = sampling.union().cloned().unwrap_or(graph);
     sampling::check_traffic(cx, &sampling, graph.edge_count(), n, game.dim(), t_end)?;
     let connectivity = graph.check_strongly_connected().err();
     let mut closed_loop =

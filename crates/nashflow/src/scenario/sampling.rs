@@ -5,19 +5,24 @@ use super::ScenarioError;
 use super::context::{Collector, Ctx};
 use super::draw;
 use super::spec::*;
-use crate::sampled::{ControlMethod, Controller, Delay, Loss, Network, Phase, Sampling};
+use crate::graph::Digraph;
+use crate::sampled::{
+    ControlMethod, Controller, Delay, Loss, Network, Phase, Sampling, Schedule, ScheduleError,
+};
 
 /// The most message values a run may hold at once: what every receiver holds (|E|·(N + 1)·m)
 /// plus what can be in flight (N messages per period of the longest delay, (N + 1)·m each),
 /// 800 MB of f64; more is refused before the run starts.
 pub const MAX_MESSAGE_VALUES: u64 = 100_000_000;
 
-/// Validates both sections (every error at once) for N players; drawn phases are written
-/// back into `spec` as lists.
+/// Validates both sections (every error at once) for N players on `graph` (`[graph]`, when it
+/// could be built); drawn phases and the schedule's generators are written back into `spec`
+/// as lists.
 pub(super) fn build(
     cx: &Ctx<'_>,
     spec: &mut ScenarioFile,
     n: usize,
+    graph: Option<&Digraph>,
 ) -> Result<Sampling, ScenarioError> {
     let mut found = Collector::default();
     let controller = spec
@@ -25,7 +30,7 @@ pub(super) fn build(
         .as_ref()
         .and_then(|c| found.take(controller(cx, c)));
     let network = match spec.network.as_mut() {
-        Some(net) => found.take(network(cx, net, n)),
+        Some(net) => found.take(network(cx, net, n, graph)),
         None => None,
     };
     found.finish()?;
@@ -112,8 +117,14 @@ fn controller(cx: &Ctx<'_>, spec: &ControllerSpec) -> Result<Controller, Scenari
     })
 }
 
-fn network(cx: &Ctx<'_>, spec: &mut NetworkSpec, n: usize) -> Result<Network, ScenarioError> {
+fn network(
+    cx: &Ctx<'_>,
+    spec: &mut NetworkSpec,
+    n: usize,
+    graph: Option<&Digraph>,
+) -> Result<Network, ScenarioError> {
     let mut found = Collector::default();
+    let schedule = found.take(schedule(cx, spec, n, graph)).flatten();
     let period = found.take(positive(cx, "network.period", spec.period));
     let phase = period.and_then(|ts| found.take(phase(cx, &mut spec.phase, ts, n)));
     let delay = found.take(delay(cx, spec.delay.as_ref()));
@@ -136,8 +147,71 @@ fn network(cx: &Ctx<'_>, spec: &mut NetworkSpec, n: usize) -> Result<Network, Sc
         loss: loss.expect("checked"),
         noise,
         quantise: spec.quantise,
+        schedule,
     })
 }
+
+/// `network.schedule` and `network.schedule_period` on `[graph]` (`None` without a schedule,
+/// or when `[graph]` was refused: its error is reported already).
+fn schedule(
+    cx: &Ctx<'_>,
+    spec: &mut NetworkSpec,
+    n: usize,
+    first: Option<&Digraph>,
+) -> Result<Option<Schedule>, ScenarioError> {
+    const KEY: &str = "network.schedule";
+    let Some(entries) = spec.schedule.as_mut() else {
+        return match spec.schedule_period {
+            Some(_) => Err(cx.err(
+                "network.schedule_period",
+                "is given without network.schedule: there is nothing to repeat",
+            )),
+            None => Ok(None),
+        };
+    };
+    if entries.len() > MAX_SWITCHES {
+        return Err(cx.err(
+            KEY,
+            format!(
+                "has {} entries, above the limit of {MAX_SWITCHES}",
+                entries.len()
+            ),
+        ));
+    }
+    let mut found = Collector::default();
+    let mut switches = Vec::with_capacity(entries.len());
+    for (j, entry) in entries.iter_mut().enumerate() {
+        let key = format!("{KEY}[{}]", j + 1);
+        let mut graph = GraphSpec {
+            nodes: n as i64,
+            generator: entry.generator.take(),
+            edges: entry.edges.take(),
+            adjacency: entry.adjacency.take(),
+        };
+        let built = found.take(super::graph::build_graph(cx, &key, &mut graph, n));
+        (entry.edges, entry.adjacency) = (graph.edges, graph.adjacency);
+        if let Some(g) = built {
+            switches.push((entry.at, g));
+        }
+    }
+    found.finish()?;
+    let Some(first) = first else {
+        return Ok(None);
+    };
+    Schedule::new(first.clone(), switches, spec.schedule_period)
+        .map(Some)
+        .map_err(|e| {
+            let key = match &e {
+                ScheduleError::Time { index, .. } => format!("{KEY}[{index}].at"),
+                ScheduleError::Repeat(_) => "network.schedule_period".to_string(),
+                _ => KEY.to_string(),
+            };
+            cx.caused(key, e)
+        })
+}
+
+/// The most entries `network.schedule` may have.
+pub const MAX_SWITCHES: usize = 10_000;
 
 fn phase(
     cx: &Ctx<'_>,

@@ -572,6 +572,32 @@ pub struct NetworkSpec {
     /// Transmitted values rounded to the nearest multiple of q > 0; default none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub quantise: Option<f64>,
+    /// A switching topology: `[graph]` from t = 0, then each entry's graph from its `at`
+    /// (generators resolve to their edges); default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schedule: Option<Vec<ScheduleEntrySpec>>,
+    /// With a schedule: it starts again every `schedule_period` seconds (every `at` below
+    /// it); default: the last graph stays.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schedule_period: Option<f64>,
+}
+
+/// One entry of `network.schedule`: from `at` on, the graph given as in `[graph]` (without
+/// `nodes`: N is the scenario's).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduleEntrySpec {
+    /// The switching time, > 0 and after the previous entry's.
+    pub at: f64,
+    /// A seeded generator; the resolved scenario replaces it by the edges it made.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub generator: Option<GeneratorSpec>,
+    /// Edges, `"j->i"` or `{ from, to, weight }`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub edges: Option<Vec<EdgeSpec>>,
+    /// Row i = receiver: a_ij.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adjacency: Option<Vec<Vec<f64>>>,
 }
 
 /// `network.phase`.

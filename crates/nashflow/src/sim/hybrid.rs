@@ -5,7 +5,7 @@
 //! change a held message, samples), so no step and no interpolation crosses a jump. Sends
 //! alone only stop the integration: the state does not jump there.
 //!
-//! At one instant, in this order: arrivals of messages sent earlier; the controller's sample
+//! At one instant, in this order: a switch of the topology; arrivals of messages sent earlier; the controller's sample
 //! (its Euler step to this instant, its measurement, u_i, and its sends); a continuous
 //! controller's sends; arrivals with no delay (used from this instant on by a continuous
 //! controller, from the next sample on by a digital one).
@@ -43,6 +43,7 @@ pub(super) fn simulate<G: Game, D: PlayerDynamics>(
         observer_coordinates(cl, &mut y0, Direction::ToSampled);
     }
     let system = SampledLoop::new(cl, mode, &y0);
+    post.start(&mut system.held_mut().inbox);
     let mut recorder = Recorder::new(layout, x_star, config.samples, config.record_estimates);
     let started = Instant::now();
     recorder.record(0.0, initial);
@@ -181,14 +182,18 @@ impl<G: Game, D: PlayerDynamics> Hybrid<'_, '_, G, D> {
     }
 
     /// Everything due at `t`, applied to `state`; true when the state or the right-hand side
-    /// jumped (the integrator must restart).
+    /// jumped (the integrator must restart). Events within rounding of `t` (a few ulps, as
+    /// k·P + t_j and j·T_s may differ) count as due: stopping between them would ask the
+    /// integrator for a step of 1e-17 s.
     fn events(&mut self, t: f64, state: &mut [f64]) -> bool {
         let l = self.layout;
         let m = l.dim();
-        // a digital controller reads what arrived at its next sample: no jump here
-        let mut changed = self.deliver(t) && self.period.is_none();
+        let due = t + 64.0 * f64::EPSILON * t.abs().max(1.0);
+        // a digital controller reads the topology and what arrived at its next sample: no
+        // jump here
+        let mut changed = self.deliver(t, due) && self.period.is_none();
         match self.period {
-            Some((tc, method)) if t == self.samples_taken as f64 * tc => {
+            Some((tc, method)) if self.samples_taken as f64 * tc <= due => {
                 if method == ControlMethod::Euler && self.samples_taken > 0 {
                     let range = self.system.controller_range();
                     for (s, r) in state[range].iter_mut().zip(&self.rate) {
@@ -211,24 +216,26 @@ impl<G: Game, D: PlayerDynamics> Hybrid<'_, '_, G, D> {
             }
             Some(_) => {}
             None => {
-                while let Some(k) = self.post.pop_send(t) {
+                while let Some(k) = self.post.pop_send(due) {
                     self.content[..m].copy_from_slice(&state[l.decision(k)]);
                     self.content[m..].copy_from_slice(&state[l.estimates(k)]);
                     self.post.send(k, t, &self.content);
                 }
             }
         }
-        let arrived = self.deliver(t);
+        let arrived = self.deliver(t, due);
         changed || (arrived && self.period.is_none())
     }
 
-    /// Arrivals due at `t`; true when a held message changed.
-    fn deliver(&mut self, t: f64) -> bool {
+    /// Switches and arrivals due by `due`, at `t`; true when the topology or a held message
+    /// changed.
+    fn deliver(&mut self, t: f64, due: f64) -> bool {
         let mut held = self.system.held_mut();
         if self.period.is_none() {
             self.post.age_until(t, &held.inbox);
         }
-        self.post.deliver(t, &mut held.inbox)
+        let switched = self.post.switch(due, &mut held.inbox);
+        self.post.deliver(due, &mut held.inbox) || switched
     }
 }
 
