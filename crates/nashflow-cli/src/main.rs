@@ -164,6 +164,11 @@ enum Command {
         /// Override a key in every point (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
+        /// Repeat every point over K seeds (repetition r adds r to every `seed` of the
+        /// scenario); writes seeds.csv (median and 5–95 % of settling time and final distance
+        /// per point), bands.csv and band.png.
+        #[arg(long, value_name = "K")]
+        seeds: Option<usize>,
         /// Do not draw the heat map.
         #[arg(long)]
         no_plots: bool,
@@ -288,6 +293,7 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             force,
             shard,
             overrides,
+            seeds,
             no_plots,
         } => sweep::run(&sweep::Args {
             path: &scenario,
@@ -299,6 +305,7 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             force,
             shard,
             plots: !no_plots,
+            seeds,
         }),
         Command::SweepMerge {
             dirs,

@@ -497,6 +497,8 @@ pub struct Curve<'a> {
     pub times: &'a [f64],
     /// y values (> 0 are drawn).
     pub values: &'a [f64],
+    /// An envelope (lower, upper) per time, shaded in the curve's colour.
+    pub band: Option<(&'a [f64], &'a [f64])>,
 }
 
 fn log_curves<DB: DrawingBackend>(
@@ -510,7 +512,10 @@ fn log_curves<DB: DrawingBackend>(
     root.fill(&WHITE).map_err(err)?;
     let positive = curves
         .iter()
-        .flat_map(|c| c.values.iter().copied())
+        .flat_map(|c| {
+            let (lo, hi) = c.band.unwrap_or((&[], &[]));
+            c.values.iter().chain(lo).chain(hi).copied()
+        })
         .filter(|v| *v > 0.0 && v.is_finite());
     let (lo, hi) = positive.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
         (a.min(v), b.max(v))
@@ -541,6 +546,30 @@ fn log_curves<DB: DrawingBackend>(
         .draw()
         .map_err(err)?;
     for (c, curve) in curves.iter().enumerate() {
+        if let Some((below, above)) = curve.band {
+            // the envelope, clipped to the axis (a diverged run's +∞ is the top)
+            let clip = |v: f64| if v.is_nan() { lo } else { v.clamp(lo, hi) };
+            let mut outline: Vec<(f64, f64)> = curve
+                .times
+                .iter()
+                .zip(below)
+                .map(|(t, v)| (*t, clip(*v)))
+                .collect();
+            outline.extend(
+                curve
+                    .times
+                    .iter()
+                    .zip(above)
+                    .rev()
+                    .map(|(t, v)| (*t, clip(*v))),
+            );
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    outline,
+                    colour(c).mix(0.25).filled(),
+                )))
+                .map_err(err)?;
+        }
         let style = ShapeStyle::from(colour(c)).stroke_width(2);
         chart
             .draw_series(LineSeries::new(
@@ -573,11 +602,13 @@ pub fn render_run(dir: &Path, run: &RunSeries<'_>) -> anyhow::Result<Vec<PathBuf
             label: "distance to the NE ‖x − x*‖".into(),
             times: run.times,
             values: run.distance,
+            band: None,
         },
         Curve {
             label: "estimate error (all N² estimates against the true x)".into(),
             times: run.times,
             values: run.estimate_error,
+            band: None,
         },
     ];
     let title = format!("{} — convergence", run.title);
@@ -590,6 +621,19 @@ pub fn render_run(dir: &Path, run: &RunSeries<'_>) -> anyhow::Result<Vec<PathBuf
     };
     files.extend(render(dir, "convergence", &figure)?);
     Ok(files)
+}
+
+/// Writes `band.png`/`band.svg`: per sweep point, the median relative distance over its seeds
+/// with the 5–95 % envelope shaded.
+pub fn render_band(dir: &Path, title: &str, curves: &[Curve<'_>]) -> anyhow::Result<Vec<PathBuf>> {
+    let figure = Figure::Log {
+        title,
+        time_label: "time",
+        y_label: "‖x − x*‖ / ‖x(0) − x*‖: median, 5–95 % shaded (log scale)",
+        curves,
+        marks: (&[], 0),
+    };
+    render(dir, "band", &figure)
 }
 
 /// Writes `compare.png`/`compare.svg`: the relative distances of several runs.

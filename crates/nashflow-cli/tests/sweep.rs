@@ -281,3 +281,136 @@ fn resume_compares_what_the_scenario_resolves_to_not_its_path() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("resolves differently"), "{err}");
 }
+
+/// `--seeds K` on Example 2 with drawn delays: K runs per point, each with every seed offset
+/// by its repetition (repetition 0 is the scenario as given: the same as `nashflow run`);
+/// `seeds.csv` holds the median and 5–95 % of each point's runs (recomputed here from
+/// `sweep.csv`), `bands.csv` their relative distance at every sample; shards merge to the
+/// same tables; a scenario without any seed is refused.
+#[test]
+fn seeds_repeat_every_point_and_summarise_its_spread() {
+    let dir = tempfile::tempdir().unwrap();
+    let example2 = repo().join("scenarios/paper-example2-state.toml");
+    let sets = [
+        "--set",
+        "network.delay={ uniform = [0.0, 0.2], seed = 5 }",
+        "--set",
+        "simulation.t_end=10",
+        "--set",
+        "simulation.samples=11",
+    ];
+    let run_sweep = |out: &str, extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_nashflow"))
+            .arg("sweep")
+            .arg(&example2)
+            .args(sets)
+            .args([
+                "--grid",
+                "network.period=0.1,0.4",
+                "--seeds",
+                "5",
+                "--no-plots",
+            ])
+            .arg("--out")
+            .arg(dir.path().join(out))
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let o = run_sweep("all", &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let all = dir.path().join("all");
+    let rows = table(&all);
+    assert_eq!(rows.len(), 10, "2 points × 5 seeds");
+    // columns: point, seed_offset, network.period, stop_kind, converged, settling_time,
+    // convergence_rate, final_relative_distance, …
+    let finals = |point: &str| -> Vec<f64> {
+        rows.iter()
+            .filter(|r| r[0] == point)
+            .map(|r| r[7].parse().unwrap())
+            .collect()
+    };
+    for point in ["1", "2"] {
+        let mut f = finals(point);
+        assert_eq!(f.len(), 5);
+        f.sort_by(f64::total_cmp);
+        assert!(f[0] < f[4], "the seeds draw different delays: {f:?}");
+        let mut r = csv::Reader::from_path(all.join("seeds.csv")).unwrap();
+        let row = r
+            .records()
+            .map(|r| r.unwrap())
+            .find(|r| &r[0] == point)
+            .unwrap();
+        let (median, p05, p95): (f64, f64, f64) = (
+            row[7].parse().unwrap(),
+            row[8].parse().unwrap(),
+            row[9].parse().unwrap(),
+        );
+        // five runs: the median is the third, 5 % and 95 % interpolate at 0.2 and 3.8
+        assert_eq!(median, f[2]);
+        assert!((p05 - (f[0] + 0.2 * (f[1] - f[0]))).abs() <= 1e-12 * f[0]);
+        assert!((p95 - (f[3] + 0.8 * (f[4] - f[3]))).abs() <= 1e-12 * f[4]);
+        assert_eq!(&row[2], "5");
+    }
+    let bands = std::fs::read_to_string(all.join("bands.csv")).unwrap();
+    assert_eq!(bands.lines().count(), 1 + 2 * 11);
+    // repetition 0 is the scenario itself
+    let o = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        .arg("run")
+        .arg(&example2)
+        .args(sets)
+        .args(["--set", "network.period=0.1", "--no-plots", "--out"])
+        .arg(dir.path().join("plain"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("plain/summary.json")).unwrap(),
+    )
+    .unwrap();
+    let first = rows.iter().find(|r| r[0] == "1" && r[1] == "0").unwrap();
+    assert_eq!(
+        first[7].parse::<f64>().unwrap(),
+        summary["final"]["relative_distance"].as_f64().unwrap()
+    );
+    // two shards of the runs merge into the same tables
+    for k in ["1/2", "2/2"] {
+        let o = run_sweep(&format!("shard{}", &k[..1]), &["--shard", k]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let merged = dir.path().join("merged");
+    let o = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        .arg("sweep-merge")
+        .args([dir.path().join("shard1"), dir.path().join("shard2")])
+        .arg("--out")
+        .arg(&merged)
+        .arg("--no-plots")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(table(&merged), rows);
+    assert_eq!(
+        std::fs::read(merged.join("seeds.csv")).unwrap(),
+        std::fs::read(all.join("seeds.csv")).unwrap()
+    );
+    // no seed to offset, or no repetition: bad input
+    for (scenario, k) in [
+        (repo().join("scenarios/paper-example1-state.toml"), "3"),
+        (example2, "0"),
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+            .arg("sweep")
+            .arg(&scenario)
+            .args(["--grid", "algorithm.eps=2,3", "--seeds", k, "--out"])
+            .arg(dir.path().join("refused"))
+            .output()
+            .unwrap();
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(String::from_utf8_lossy(&o.stderr).contains("--seeds"));
+    }
+}

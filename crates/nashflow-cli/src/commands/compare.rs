@@ -80,6 +80,7 @@ fn write(
             ),
             times: &r.result.times,
             values: rel,
+            band: None,
         })
         .collect();
     plots::render_compare(dir, &curves)?;

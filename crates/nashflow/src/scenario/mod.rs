@@ -334,6 +334,36 @@ t_end = 1.0
         parse(text, Path::new("s.toml"), &o)
     }
 
+    /// Every `seed` of the scenario, nested at any depth, moves by the offset (and the draws
+    /// are made anew); a scenario without seeds has nothing to re-seed.
+    #[test]
+    fn reseeding_offsets_every_seed_and_redraws() {
+        let text = MINIMAL.replace(
+            "t_end = 1.0",
+            "t_end = 1.0\n[network]\nperiod = 0.1\nloss = { p = 0.2, seed = 1 }\nphase = { uniform = [0.0, 0.1], seed = 7 }",
+        );
+        let problem = Problem::build(
+            parse(&text, Path::new("s.toml"), &[]).unwrap(),
+            Path::new("s.toml"),
+        )
+        .unwrap();
+        let again = problem.reseeded(3).unwrap().unwrap();
+        let net = |p: &Problem| p.sim().sampling.network.clone().unwrap();
+        assert!(matches!(
+            net(&again).loss,
+            crate::sampled::Loss::Bernoulli { seed: 4, .. }
+        ));
+        assert_ne!(
+            net(&again).phase,
+            net(&problem).phase,
+            "the phases are drawn anew"
+        );
+        let same = problem.reseeded(0).unwrap().unwrap();
+        assert_eq!(net(&same), net(&problem));
+        let plain = Problem::from_toml(MINIMAL).unwrap();
+        assert!(plain.reseeded(1).is_none());
+    }
+
     #[test]
     fn unknown_keys_are_rejected_with_their_name() {
         let bad = MINIMAL.replace("eps = 1.0", "eps = 1.0\nepsilon = 2.0");

@@ -182,6 +182,30 @@ impl Problem {
         Problem::build(spec, &self.file)
     }
 
+    /// This problem with every seeded draw re-drawn from its `seed` + `offset` (mod 2⁶³):
+    /// repetition `offset` of a Monte Carlo over the scenario's draws (graph generators and
+    /// weights, drawn parameters and initial values, phases, delays, losses and noise). The
+    /// scenario as given is edited, so the draws are made anew; `None` when it has no seed.
+    ///
+    /// # Errors
+    /// As [`Problem::build`].
+    pub fn reseeded(&self, offset: u64) -> Option<Result<Problem, ScenarioError>> {
+        let Ok(mut value) = toml::Value::try_from(&self.given) else {
+            // TOML integers are i64: only a seed set in code can be above
+            let cx = Ctx { file: &self.file };
+            return Some(Err(cx.err("seed", "a seed above 2⁶³ − 1 cannot be written")));
+        };
+        if !offset_seeds(&mut value, offset) {
+            return None;
+        }
+        let mut spec: ScenarioFile = match value.try_into() {
+            Ok(spec) => spec,
+            Err(e) => return Some(Err(Ctx { file: &self.file }.err("seed", e.to_string()))),
+        };
+        spec.source = None;
+        Some(Problem::build(spec, &self.file))
+    }
+
     /// This problem with the gains `g` (μ only where the law has an observer).
     ///
     /// # Errors
@@ -423,6 +447,29 @@ impl ProblemBuilder {
 
 /// The file named in messages for a problem built in code.
 const CODE: &str = "<code>";
+
+/// Adds `offset` (mod 2⁶³) to every integer keyed `seed` in `value`; false when there is none.
+fn offset_seeds(value: &mut toml::Value, offset: u64) -> bool {
+    match value {
+        toml::Value::Table(table) => {
+            let mut found = false;
+            for (key, v) in table.iter_mut() {
+                match v {
+                    toml::Value::Integer(seed) if key == "seed" => {
+                        *seed = ((*seed as u64).wrapping_add(offset) & i64::MAX as u64) as i64;
+                        found = true;
+                    }
+                    v => found |= offset_seeds(v, offset),
+                }
+            }
+            found
+        }
+        toml::Value::Array(items) => items
+            .iter_mut()
+            .fold(false, |found, v| offset_seeds(v, offset) | found),
+        _ => false,
+    }
+}
 
 /// What a scenario builds into.
 type Assembled = (DynClosedLoop, Vec<f64>, SimConfig, Option<GraphError>);

@@ -10,6 +10,13 @@
 //! table in grid order) and `heatmap.png`/`.svg`. Point k of the grid is the row-major index
 //! over the axes in the order given (the last axis varies fastest); shard K/M runs the points
 //! with k mod M = K − 1.
+//!
+//! With `--seeds K` each point runs K times (module [`seeds`]): run k of the sweep is point
+//! ⌊k/K⌋ with seed offset k mod K, its file `points/<point>-<r>.json` (r = offset + 1);
+//! `sweep.csv` gains a `seed_offset` column, and `seeds.csv`, `bands.csv` and `band.png`
+//! summarise each point over its seeds. Shards slice the runs.
+
+mod seeds;
 
 use super::{execute, interrupt_flag};
 use crate::exit::{Exit, Failure, bad_input};
@@ -67,6 +74,9 @@ pub struct Manifest {
     pub points: usize,
     /// `[K, M]` when this folder holds one slice.
     pub shard: Option<[usize; 2]>,
+    /// `--seeds K`: repetitions per point (absent: one run per point, seeds as given).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seeds: Option<usize>,
 }
 
 fn format_one() -> u32 {
@@ -84,6 +94,8 @@ impl Manifest {
             Some("the --grid differs")
         } else if previous.shard != self.shard {
             Some("the --shard differs")
+        } else if previous.seeds != self.seeds {
+            Some("the --seeds differs")
         } else {
             None
         }
@@ -117,6 +129,34 @@ pub struct Point {
     pub wall_seconds: f64,
     /// Start and end of the point, seconds after the sweep (or the resumed sweep) started.
     pub span: [f64; 2],
+    /// With `--seeds`: the offset added to every seed of the scenario.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed_offset: Option<u64>,
+    /// With `--seeds`: the sample times of the run.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub times: Vec<f64>,
+    /// With `--seeds`: ‖x − x*‖/‖x(0) − x*‖ at each sample (for `bands.csv`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub relative_distance: Vec<f64>,
+}
+
+impl Point {
+    /// The run number of this point in its sweep (0-based; see [`Manifest::runs`]).
+    fn run(&self, manifest: &Manifest) -> usize {
+        self.index * manifest.repetitions() + self.seed_offset.unwrap_or(0) as usize
+    }
+}
+
+impl Manifest {
+    /// Runs per point: K with `--seeds K`, else 1.
+    fn repetitions(&self) -> usize {
+        self.seeds.unwrap_or(1)
+    }
+
+    /// Runs in the whole sweep: points × repetitions.
+    fn runs(&self) -> usize {
+        self.points * self.repetitions()
+    }
 }
 
 /// What `nashflow sweep` was asked.
@@ -139,6 +179,8 @@ pub struct Args<'a> {
     pub shard: Option<Shard>,
     /// Draw the heat map.
     pub plots: bool,
+    /// `--seeds K`.
+    pub seeds: Option<usize>,
 }
 
 fn parse_axis(text: &str) -> Result<Axis, Failure> {
@@ -202,9 +244,27 @@ fn point_overrides(manifest: &Manifest, values: &[String]) -> Vec<String> {
     all
 }
 
-/// Runs one point; `None` when interrupted (nothing is recorded, `--resume` reruns it).
-fn run_point(manifest: &Manifest, index: usize, epoch: Instant) -> Option<Point> {
+/// The scenario of run `run`: its point's, re-seeded by the run's offset with `--seeds`.
+fn run_scenario(manifest: &Manifest, run: usize) -> anyhow::Result<Problem> {
+    let index = run / manifest.repetitions();
+    let values = values_of(&manifest.grid, index);
+    let scenario = Problem::load(&manifest.scenario, &point_overrides(manifest, &values))?;
+    match manifest.seeds {
+        None => Ok(scenario),
+        Some(k) => match scenario.reseeded((run % k) as u64) {
+            Some(reseeded) => Ok(reseeded?),
+            None => Err(anyhow!(
+                "--seeds: the scenario has no seeded draw (no `seed` key): every repetition would be the same run"
+            )),
+        },
+    }
+}
+
+/// Runs run `run` (point `run / K`); `None` when interrupted (nothing is recorded,
+/// `--resume` reruns it).
+fn run_point(manifest: &Manifest, run: usize, epoch: Instant) -> Option<Point> {
     let started = epoch.elapsed().as_secs_f64();
+    let index = run / manifest.repetitions();
     let values = values_of(&manifest.grid, index);
     let mut point = Point {
         index,
@@ -219,15 +279,22 @@ fn run_point(manifest: &Manifest, index: usize, epoch: Instant) -> Option<Point>
         steps: None,
         wall_seconds: 0.0,
         span: [started, started],
+        seed_offset: manifest.seeds.map(|k| (run % k) as u64),
+        times: Vec::new(),
+        relative_distance: Vec::new(),
     };
     let outcome = (|| -> anyhow::Result<Option<output::Summary>> {
-        let scenario = Problem::load(&manifest.scenario, &point_overrides(manifest, &values))?;
+        let scenario = run_scenario(manifest, run)?;
         let ran = execute(scenario, &manifest.scenario, true).map_err(|f| f.error)?;
         if matches!(
             ran.result.stop,
             nashflow::sim::StopReason::Interrupted { .. }
         ) {
             return Ok(None);
+        }
+        if manifest.seeds.is_some() {
+            point.times.clone_from(&ran.result.times);
+            point.relative_distance = ran.result.relative_distance();
         }
         Ok(Some(output::Summary::new(
             &ran.scenario,
@@ -277,9 +344,14 @@ fn start_folder(out: &Path, manifest: &Manifest) -> anyhow::Result<()> {
     write_json(&out.join("sweep.json"), manifest)
 }
 
-/// The file of the point of 0-based `index` in a sweep folder (named by its 1-based number).
-fn point_path(out: &Path, index: usize) -> PathBuf {
-    out.join("points").join(format!("{}.json", index + 1))
+/// The file of run `run` in a sweep folder: `<point>.json`, or `<point>-<r>.json` with
+/// `--seeds` (both 1-based).
+fn point_path(out: &Path, manifest: &Manifest, run: usize) -> PathBuf {
+    let name = match manifest.seeds {
+        None => format!("{}.json", run + 1),
+        Some(k) => format!("{}-{}.json", run / k + 1, run % k + 1),
+    };
+    out.join("points").join(name)
 }
 
 /// The largest sweep manifest or point file read, in bytes.
@@ -303,7 +375,7 @@ fn read_points(dir: &Path) -> anyhow::Result<Vec<Point>> {
             }
         }
     }
-    points.sort_by_key(|p| p.index);
+    points.sort_by_key(|p| (p.index, p.seed_offset));
     Ok(points)
 }
 
@@ -314,11 +386,16 @@ fn prepare_folder(
     manifest: &mut Manifest,
 ) -> Result<(PathBuf, folder::Lock, Vec<Point>), Failure> {
     // the first point's scenario must build: a wrong key or file is bad input for the sweep
-    let first = Problem::load(
-        args.path,
-        &point_overrides(manifest, &values_of(&manifest.grid, 0)),
-    )
-    .map_err(bad_input)?;
+    let first = run_scenario(manifest, 0).map_err(bad_input)?;
+    if let Some(k) = manifest.seeds {
+        let samples = first.sim().samples as u64;
+        let values = (manifest.runs() as u64).saturating_mul(samples);
+        if values > MAX_BAND_VALUES {
+            return Err(bad_input(anyhow!(
+                "--seeds {k}: the runs' curves would hold {values} values (runs × simulation.samples = {samples}), above the limit of {MAX_BAND_VALUES}; lower simulation.samples, the grid or --seeds"
+            )));
+        }
+    }
     let mut name = format!("{}-sweep", first.spec().scenario.name);
     if let Some([k, m]) = manifest.shard {
         name.push_str(&format!("-{k}of{m}"));
@@ -392,24 +469,42 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         points,
         grid,
         shard,
+        seeds: args.seeds,
     };
+    match args.seeds {
+        Some(0) => {
+            return Err(bad_input(anyhow!(
+                "--seeds 0: need at least one repetition"
+            )));
+        }
+        Some(k) if points.saturating_mul(k) > MAX_POINTS => {
+            return Err(bad_input(anyhow!(
+                "--seeds {k}: {points} points × {k} seeds is more than the {MAX_POINTS} runs a sweep accepts"
+            )));
+        }
+        _ => {}
+    }
     let (out, _lock, done) = prepare_folder(args, &mut manifest)?;
     start_folder(&out, &manifest).map_err(Failure::run)?;
 
-    let mine: Vec<usize> = (0..manifest.points)
+    let mine: Vec<usize> = (0..manifest.runs())
         .filter(|k| shard.is_none_or(|[s, m]| k % m == s - 1))
         .collect();
+    let finished: std::collections::HashSet<usize> =
+        done.iter().map(|p| p.run(&manifest)).collect();
     let todo: Vec<usize> = mine
         .iter()
         .copied()
-        .filter(|k| !done.iter().any(|p| p.index == *k))
+        .filter(|k| !finished.contains(k))
         .collect();
     let bar = indicatif::ProgressBar::new(mine.len() as u64)
         .with_position((mine.len() - todo.len()) as u64);
     bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} points, ETA {eta}",
-        )
+        indicatif::ProgressStyle::with_template(if manifest.seeds.is_some() {
+            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} runs, ETA {eta}"
+        } else {
+            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} points, ETA {eta}"
+        })
         .expect("valid template"),
     );
     let pool = rayon::ThreadPoolBuilder::new()
@@ -425,7 +520,7 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
                     return None;
                 }
                 let point = run_point(&manifest, k, epoch)?;
-                let r = write_json(&point_path(&out, k), &point);
+                let r = write_json(&point_path(&out, &manifest, k), &point);
                 bar.inc(1);
                 Some(r)
             })
@@ -442,11 +537,11 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
     say!("{}", terminal_table(&manifest, &points))?;
     let busy: f64 = points
         .iter()
-        .filter(|p| !done.iter().any(|d| d.index == p.index))
+        .filter(|p| !finished.contains(&p.run(&manifest)))
         .map(|p| p.wall_seconds)
         .sum();
     sayln!(
-        "{ran} points run in {wall:.2} s with {jobs} job(s) ({:.2} points/s; busy {:.0} % of {jobs} job(s)); table: {}",
+        "{ran} runs in {wall:.2} s with {jobs} job(s) ({:.2} runs/s; busy {:.0} % of {jobs} job(s)); table: {}",
         ran as f64 / wall.max(1e-9),
         100.0 * busy / (wall.max(1e-9) * jobs as f64),
         out.join("sweep.csv").display()
@@ -465,8 +560,11 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
     Ok(())
 }
 
-/// The most points a sweep accepts.
+/// The most points (runs, with `--seeds`) a sweep accepts.
 pub const MAX_POINTS: usize = 10_000_000;
+
+/// The most curve values (runs × samples) a `--seeds` sweep keeps for its bands.
+pub const MAX_BAND_VALUES: u64 = 50_000_000;
 
 /// The most jobs `--jobs` accepts.
 pub const MAX_JOBS: usize = 256;
@@ -474,6 +572,9 @@ pub const MAX_JOBS: usize = 256;
 /// The CSV header: the axes, then the outcome columns.
 fn header(manifest: &Manifest) -> Vec<String> {
     let mut h = vec!["point".to_owned()];
+    if manifest.seeds.is_some() {
+        h.push("seed_offset".into());
+    }
     h.extend(manifest.grid.iter().map(|a| a.key.clone()));
     h.extend(
         [
@@ -506,6 +607,7 @@ fn write_table(
     w.write_record(header(manifest))?;
     for p in points {
         let mut row = vec![(p.index + 1).to_string()];
+        row.extend(p.seed_offset.map(|r| r.to_string()));
         row.extend(p.values.iter().cloned());
         row.extend([
             p.stop_kind.clone(),
@@ -521,8 +623,12 @@ fn write_table(
     }
     let bytes = w.into_inner().map_err(|e| anyhow!("{e}"))?;
     output::write_atomic(&out.join("sweep.csv"), &bytes)?;
-    if plots && manifest.grid.len() == 2 && points.len() == manifest.points {
+    let complete = points.len() == manifest.runs();
+    if plots && manifest.grid.len() == 2 && complete {
         crate::plots::render_heatmap(out, &heatmap(manifest, points))?;
+    }
+    if manifest.seeds.is_some() && !points.is_empty() {
+        seeds::write(out, manifest, points, plots)?;
     }
     Ok(())
 }
@@ -539,15 +645,28 @@ fn heatmap<'a>(manifest: &'a Manifest, points: &[Point]) -> crate::plots::Heatma
         ),
         x: manifest.grid[1].heat_axis(),
         y: manifest.grid[0].heat_axis(),
-        cells: points
-            .iter()
-            .map(|p| (p.final_relative_distance, p.settling_time))
-            .collect(),
+        cells: match manifest.seeds {
+            None => points
+                .iter()
+                .map(|p| (p.final_relative_distance, p.settling_time))
+                .collect(),
+            // over seeds: the medians (+∞: most runs never settled)
+            Some(_) => seeds::summarise(points)
+                .iter()
+                .map(|s| {
+                    let finite = |v: f64| Some(v).filter(|v| v.is_finite());
+                    (finite(s.distance.median), finite(s.settling.median))
+                })
+                .collect(),
+        },
     }
 }
 
-/// The table for the terminal.
+/// The table for the terminal (per point over its seeds with `--seeds`).
 fn terminal_table(manifest: &Manifest, points: &[Point]) -> String {
+    if manifest.seeds.is_some() {
+        return seeds::terminal(manifest, points);
+    }
     let mut s = String::new();
     let keys: Vec<&str> = manifest.grid.iter().map(|a| a.key.as_str()).collect();
     s.push_str(&format!(
@@ -606,7 +725,10 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool, plots: bool) -> Result<(
             )));
         }
         for p in read_points(dir).map_err(bad_input)? {
-            if !points.iter().any(|q| q.index == p.index) {
+            if !points
+                .iter()
+                .any(|q| (q.index, q.seed_offset) == (p.index, p.seed_offset))
+            {
                 points.push(p);
             }
         }
@@ -615,11 +737,11 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool, plots: bool) -> Result<(
     let Some(manifest) = manifest else {
         return Err(bad_input(anyhow!("give at least one sweep folder")));
     };
-    points.sort_by_key(|p| p.index);
+    points.sort_by_key(|p| (p.index, p.seed_offset));
     let staged = folder::stage(out, force)?;
     let written = write_merged(staged.dir(), &manifest, &points, plots);
     let committed = staged
-        .commit(written.is_ok() && points.len() == manifest.points)
+        .commit(written.is_ok() && points.len() == manifest.runs())
         .with_context(|| format!("writing {}", out.display()))
         .map_err(Failure::run)?;
     written
@@ -629,15 +751,20 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool, plots: bool) -> Result<(
     sayln!(
         "merged {} of {} points from {} folder(s) into {}",
         points.len(),
-        manifest.points,
+        manifest.runs(),
         dirs.len(),
         committed.path.join("sweep.csv").display()
     )?;
-    if points.len() < manifest.points {
-        let missing: Vec<String> = (0..manifest.points)
-            .filter(|k| !points.iter().any(|p| p.index == *k))
+    if points.len() < manifest.runs() {
+        let have: std::collections::HashSet<usize> =
+            points.iter().map(|p| p.run(&manifest)).collect();
+        let missing: Vec<String> = (0..manifest.runs())
+            .filter(|k| !have.contains(k))
             .take(10)
-            .map(|k| (k + 1).to_string())
+            .map(|k| match manifest.seeds {
+                None => (k + 1).to_string(),
+                Some(r) => format!("{}-{}", k / r + 1, k % r + 1),
+            })
             .collect();
         return Err(Failure {
             exit: Exit::RunFailed,
@@ -659,7 +786,7 @@ fn write_merged(
 ) -> anyhow::Result<()> {
     start_folder(dir, manifest)?;
     for p in points {
-        write_json(&point_path(dir, p.index), p)?;
+        write_json(&point_path(dir, manifest, p.run(manifest)), p)?;
     }
     write_table(dir, manifest, points, plots)
 }
