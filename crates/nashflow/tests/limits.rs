@@ -1,0 +1,260 @@
+//! The sampled theory of `check --limits` against simulation, for both laws on both paper
+//! examples and for Example 2 with fast tuned gains: runs at 0.9 × each finite limit converge
+//! and at 1.1 × diverge; where a limit is "none up to" its bound, a run at the bound converges;
+//! and where the period map's radius is below 1, the rate fitted in the run is within 10 % of
+//! −ln ρ / period.
+
+use nashflow::check::sampled::SampledReport;
+use nashflow::check::{CheckOptions, check};
+use nashflow::prelude::*;
+use nashflow::scenario::Problem;
+use nashflow::sim::SimResult;
+
+fn scenario(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../scenarios/{name}.toml"))
+}
+
+/// Example 2 (state law) with the gains `nashflow tune --goal rate` finds (rounded): a local
+/// rate of 1.57/s against the paper's 0.02/s.
+const TUNED: [&str; 4] = [
+    "algorithm.eps=11.45",
+    "algorithm.alpha1=5000",
+    "algorithm.alpha2=3180",
+    "algorithm.alpha3=2549",
+];
+
+/// A scenario with `sets` applied (and its own `extra` ones first).
+fn load(name: &str, extra: &[&str], sets: &[String]) -> Problem {
+    let mut all: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+    all.extend_from_slice(sets);
+    Problem::load(&scenario(name), &all).unwrap()
+}
+
+/// The sampled theory of `problem` (with `limits`).
+fn theory(problem: &Problem, limits: bool) -> SampledReport {
+    let options = CheckOptions::default().with_sampling(problem.sim().sampling.clone(), limits);
+    check(problem.closed_loop(), &options).sampled.unwrap()
+}
+
+fn simulate_problem(problem: &Problem) -> SimResult {
+    let eq = solve_equilibrium(problem.closed_loop().game(), &NewtonOptions::default()).unwrap();
+    simulate(
+        problem.closed_loop(),
+        problem.initial(),
+        &eq.x,
+        problem.sim(),
+    )
+    .unwrap()
+}
+
+/// Whether the run ends (finished) below a tenth of its initial distance; and its rate,
+/// fitted to the upper envelope of the distance (its running maximum from the end) where that
+/// lies between 10⁻⁹ and 10⁻⁵ of the start, after the distance first fell below a tenth. Near
+/// a controller-period limit the slowest mode is a lightly damped oscillation, whose dips bias
+/// a fit to the distance itself (the summary's `convergence_rate`) by 10–15 %.
+fn outcome(run: &SimResult) -> (bool, Option<f64>) {
+    let rel = run.relative_distance();
+    let converged = run.stop.is_finished() && *rel.last().unwrap() < 0.1;
+    let mut envelope = rel.clone();
+    for k in (0..envelope.len().saturating_sub(1)).rev() {
+        envelope[k] = envelope[k].max(envelope[k + 1]);
+    }
+    let start = rel.iter().position(|r| *r <= 0.1).unwrap_or(rel.len());
+    let points: Vec<(f64, f64)> = (start..rel.len())
+        .filter(|&k| (1e-9..=1e-5).contains(&envelope[k]))
+        .map(|k| (run.times[k], envelope[k].ln()))
+        .collect();
+    if points.len() < 10 {
+        return (converged, None);
+    }
+    let n = points.len() as f64;
+    let (mt, ml) = points
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (t, l)| (a + t / n, b + l / n));
+    let (sxy, sxx) = points.iter().fold((0.0, 0.0), |(a, b), (t, l)| {
+        (a + (t - mt) * (l - ml), b + (t - mt) * (t - mt))
+    });
+    (converged, Some(-sxy / sxx))
+}
+
+/// `sets` with a horizon of 20 time constants of the predicted rate `rate` (Example 2's two
+/// slowest modes, 0.020/s and 0.027/s, cross over only after 9; a growing mode that starts at
+/// rounding level needs 2 s even when it grows a thousandfold per second), tolerances tight
+/// enough that the integration error stays below the fit's window, and 801 samples.
+fn with_horizon(sets: &[String], rate: f64) -> Vec<String> {
+    let mut all = sets.to_vec();
+    all.push(format!(
+        "simulation.t_end={}",
+        (20.0 / rate.abs()).clamp(2.0, 8000.0)
+    ));
+    all.push("simulation.samples=801".into());
+    all.push("simulation.rtol=1e-11".into());
+    all.push("simulation.atol=1e-13".into());
+    all
+}
+
+/// A run at `sets` converges, and its fitted rate is within 10 % of the theory's there.
+fn converges_at_predicted_rate(name: &str, extra: &[&str], sets: &[String], what: &str) {
+    let s = theory(&load(name, extra, sets), false);
+    assert!(s.spectral_radius < 1.0, "{what}: predicted unstable: {s:?}");
+    let run = simulate_problem(&load(name, extra, &with_horizon(sets, s.rate)));
+    let (converged, rate) = outcome(&run);
+    let rel = run.relative_distance().last().copied();
+    assert!(
+        converged,
+        "{what}: did not converge ({}, relative {rel:?})",
+        run.stop
+    );
+    let rate = rate.unwrap_or_else(|| panic!("{what}: too few samples to fit a rate"));
+    println!("{what}: fitted {rate:.5}/s, predicted {:.5}/s", s.rate);
+    assert!(
+        (rate - s.rate).abs() < 0.1 * s.rate,
+        "{what}: fitted {rate}, predicted {}",
+        s.rate
+    );
+}
+
+/// A run at `sets` diverges: it stops as diverged, ends farther than it started, or ends 100
+/// times farther than the nearest it came (a growing mode that started small).
+fn diverges(name: &str, extra: &[&str], sets: &[String], what: &str) {
+    let s = theory(&load(name, extra, sets), false);
+    assert!(s.spectral_radius > 1.0, "{what}: predicted stable: {s:?}");
+    let run = simulate_problem(&load(name, extra, &with_horizon(sets, s.rate)));
+    let relative = run.relative_distance();
+    let (rel, nearest) = (
+        *relative.last().unwrap(),
+        relative.iter().fold(f64::INFINITY, |a, r| a.min(*r)),
+    );
+    assert!(
+        !run.stop.is_finished() || rel > 1.0 || rel > 100.0 * nearest,
+        "{what}: {} with relative distance {rel} (nearest {nearest})",
+        run.stop
+    );
+}
+
+/// Every limit of one scenario: the controller period for both methods (0.9 × converges at
+/// the predicted rate, 1.1 × diverges), and the message period and delay (a continuous
+/// controller), at 0.9 × / 1.1 × when finite, at the bound searched otherwise. Each run lasts
+/// 16 time constants of its predicted rate.
+fn every_limit(name: &str, extra: &[&str]) {
+    let messages = |period: f64, delay: f64| {
+        vec![
+            format!("network.period={period}"),
+            format!("network.delay={delay}"),
+        ]
+    };
+    // one search per method; the message-period and delay searches (a continuous controller
+    // at T_s = 0.05 s) do not depend on it, and are taken from the first
+    let mut searched = None;
+    for method in ["euler", "exact"] {
+        let digital = |period: f64| {
+            vec![
+                format!("controller.period={period}"),
+                format!("controller.method={method}"),
+            ]
+        };
+        let mut at = digital(1e-4);
+        if searched.is_none() {
+            at.extend(messages(0.05, 0.0));
+        }
+        let s = theory(&load(name, extra, &at), true);
+        let limit = s
+            .max_control_period
+            .unwrap_or_else(|| panic!("{name} {method}: no controller-period limit: {s:?}"));
+        println!("{name} {method}: largest stable controller period {limit}");
+        let what = format!("{name} {method} at 0.9 × {limit}");
+        converges_at_predicted_rate(name, extra, &digital(0.9 * limit), &what);
+        let what = format!("{name} {method} at 1.1 × {limit}");
+        diverges(name, extra, &digital(1.1 * limit), &what);
+        searched.get_or_insert(s);
+    }
+    let s = searched.expect("searched");
+    println!("{name} messages: {s:?}");
+    match s.max_message_period {
+        Some(limit) => {
+            let what = format!("{name} messages at 0.9 × {limit}");
+            converges_at_predicted_rate(name, extra, &messages(0.9 * limit, 0.0), &what);
+            let what = format!("{name} messages at 1.1 × {limit}");
+            diverges(name, extra, &messages(1.1 * limit, 0.0), &what);
+        }
+        None => {
+            let bound = nashflow::check::sampled::LIMIT_BOUND;
+            assert!(
+                s.notes
+                    .iter()
+                    .any(|n| n.contains(&format!("max_message_period: none up to {bound} s")))
+            );
+            let what = format!("{name} messages every {bound} s");
+            converges_at_predicted_rate(name, extra, &messages(bound, 0.0), &what);
+        }
+    }
+    match s.max_delay {
+        Some(limit) => {
+            let what = format!("{name} delay 0.9 × {limit}");
+            converges_at_predicted_rate(name, extra, &messages(0.05, 0.9 * limit), &what);
+            let what = format!("{name} delay 1.1 × {limit}");
+            diverges(name, extra, &messages(0.05, 1.1 * limit), &what);
+        }
+        None => {
+            // "none up to τ": where the search stopped (its bound, or the memory cap)
+            let note = s.notes.iter().find(|n| n.starts_with("max_delay")).unwrap();
+            let tau: f64 = note
+                .split("none up to ")
+                .nth(1)
+                .and_then(|r| r.split(' ').next())
+                .and_then(|v| v.parse().ok())
+                .unwrap_or_else(|| panic!("{note}"));
+            let what = format!("{name} delay {tau} (none up to it)");
+            converges_at_predicted_rate(name, extra, &messages(0.05, tau), &what);
+        }
+    }
+}
+
+#[test]
+fn example1_state_law() {
+    every_limit("paper-example1-state", &[]);
+}
+
+#[test]
+fn example1_output_law() {
+    every_limit("paper-example1-output", &[]);
+}
+
+#[test]
+fn example2_state_law() {
+    every_limit("paper-example2-state", &[]);
+}
+
+#[test]
+fn example2_tuned_fast_gains() {
+    every_limit("paper-example2-state", &TUNED);
+}
+
+/// Example 2's output law: the theory finds its digital loop unstable already at 10⁻⁶ s (the
+/// observer's ε/μ = 2000 against the law's high gains); a run at 10⁻⁴ s diverges.
+#[test]
+fn example2_output_law_digital_loop_is_unstable() {
+    let sets = [
+        "controller.period=1e-6".to_string(),
+        "controller.method=exact".into(),
+        "simulation.t_end=1".into(),
+    ];
+    let s = theory(&load("paper-example2-output", &[], &sets), true);
+    assert!(s.max_control_period.is_none());
+    assert!(
+        s.notes
+            .iter()
+            .any(|n| n.contains("max_control_period: unstable already")),
+        "{s:?}"
+    );
+    let sets = [
+        "controller.period=1e-4".to_string(),
+        "controller.method=exact".into(),
+    ];
+    diverges(
+        "paper-example2-output",
+        &[],
+        &sets,
+        "Example 2 output law at 1e-4 s",
+    );
+}
