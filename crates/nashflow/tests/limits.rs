@@ -6,9 +6,11 @@
 
 use nashflow::check::sampled::SampledReport;
 use nashflow::check::{CheckOptions, check};
-use nashflow::prelude::*;
 use nashflow::scenario::Problem;
 use nashflow::sim::SimResult;
+
+mod common;
+use common::simulate_problem;
 
 fn scenario(name: &str) -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../scenarios/{name}.toml"))
@@ -34,17 +36,6 @@ fn load(name: &str, extra: &[&str], sets: &[String]) -> Problem {
 fn theory(problem: &Problem, limits: bool) -> SampledReport {
     let options = CheckOptions::default().with_sampling(problem.sim().sampling.clone(), limits);
     check(problem.closed_loop(), &options).sampled.unwrap()
-}
-
-fn simulate_problem(problem: &Problem) -> SimResult {
-    let eq = solve_equilibrium(problem.closed_loop().game(), &NewtonOptions::default()).unwrap();
-    simulate(
-        problem.closed_loop(),
-        problem.initial(),
-        &eq.x,
-        problem.sim(),
-    )
-    .unwrap()
 }
 
 /// Whether the run ends (finished) below a tenth of its initial distance; and its rate,

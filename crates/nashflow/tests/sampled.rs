@@ -8,7 +8,7 @@ use nashflow::sampled::{ControlMethod, Controller, Network, Sampling};
 use nashflow::sim::SimConfig;
 
 mod common;
-use common::{stacked_matrix, to_stacked};
+use common::{simulate_problem, stacked_matrix, to_stacked};
 
 /// Four market players on a ring with a chord (weight-unbalanced), double integrators, gains
 /// mild enough for an Euler controller at the periods tested.
@@ -197,15 +197,7 @@ fn example2_tolerates_a_fifth_of_its_messages_lost() {
             ],
         )
         .unwrap();
-        let eq =
-            solve_equilibrium(problem.closed_loop().game(), &NewtonOptions::default()).unwrap();
-        simulate(
-            problem.closed_loop(),
-            problem.initial(),
-            &eq.x,
-            problem.sim(),
-        )
-        .unwrap()
+        simulate_problem(&problem)
     };
     let long = run(1, 800.0);
     assert!(long.stop.is_finished(), "{}", long.stop);

@@ -165,3 +165,16 @@ pub fn to_stacked<G: Game, D: PlayerDynamics>(
     }
     DVector::from_vec(v)
 }
+
+/// A scenario's run, from its reference Nash equilibrium.
+pub fn simulate_problem(problem: &nashflow::scenario::Problem) -> nashflow::sim::SimResult {
+    use nashflow::game::{NewtonOptions, solve_equilibrium};
+    let eq = solve_equilibrium(problem.closed_loop().game(), &NewtonOptions::default()).unwrap();
+    nashflow::sim::simulate(
+        problem.closed_loop(),
+        problem.initial(),
+        &eq.x,
+        problem.sim(),
+    )
+    .unwrap()
+}
