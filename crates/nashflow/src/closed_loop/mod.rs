@@ -451,14 +451,9 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
                 observer_out,
             );
             // 4. the estimator (s.algc), from in-neighbours' messages only
-            let messages = self.messages(i, src, inbox, direction.is_some());
             let nm = l.players() * m;
-            estimator_rhs_into(
-                self.law.gains().alpha3,
-                &src[l.estimates(i)],
-                messages,
-                &mut out.estimates[b * nm..(b + 1) * nm],
-            );
+            let jvp = direction.is_some();
+            self.estimator_into(i, src, inbox, jvp, &mut out.estimates[b * nm..(b + 1) * nm]);
         }
     }
 }
@@ -468,61 +463,58 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
 pub enum Inbox<'a> {
     /// From their current states: the paper's continuous, instant exchange.
     Live,
-    /// Held messages, one per edge in [`Digraph::edges`]' order, each (N + 1)·m values: the
-    /// sender's decision x_k, then its estimates x̂^k.
+    /// Held messages, constant between events, folded per receiver into the affine form of
+    /// (s.algc): dx̂^i/dt = b^i − c^i ⊙ x̂^i, with c^i = α3 (d_in^i 1 + the pinning weights
+    /// a_ik on block k) and b^i = α3 (Σ_k a_ik x̂^k + a_ik x_k on block k), from the held
+    /// x̂^k and x_k. One multiply-add per estimate, whatever the in-degree.
     Held {
-        /// |E|·(N + 1)·m values.
-        messages: &'a [f64],
-        /// (N + 1)·m zeros: a held message's direction in the Jacobian-vector product.
-        zeros: &'a [f64],
-        /// The weight of each edge now, in place of the graph's (a switching topology: 0
-        /// for an edge outside the active graph).
-        weights: Option<&'a [f64]>,
+        /// b^i for every player i (N·N·m).
+        offset: &'a [f64],
+        /// c^i for every player i (N·N·m).
+        decay: &'a [f64],
     },
 }
 
 impl<G, D> ClosedLoop<G, D> {
-    /// The messages player i reads from its in-neighbours: their states `src` (live), or the
-    /// held ones (zeros in a Jacobian-vector product, `jvp`, since held values are constants).
+    /// The estimator (s.algc) of player i into `out` (N·m): from its in-neighbours' states
+    /// `src` (live) or the held messages of `inbox`, whose values are constants (they carry no
+    /// direction in a Jacobian-vector product, `jvp`).
     #[inline]
-    pub(crate) fn messages<'s>(
-        &'s self,
+    pub(crate) fn estimator_into(
+        &self,
         i: Player,
-        src: &'s [f64],
-        inbox: Inbox<'s>,
+        src: &[f64],
+        inbox: Inbox<'_>,
         jvp: bool,
-    ) -> impl ExactSizeIterator<Item = Message<'s>> + 's {
+        out: &mut [f64],
+    ) {
         let l = self.layout;
-        let m = l.dim();
-        let width = (l.players() + 1) * m;
-        self.graph
-            .in_neighbours(i)
-            .zip(self.graph.in_edges(i))
-            .map(move |((k, weight), e)| match inbox {
-                Inbox::Live => Message {
+        let own = &src[l.estimates(i)];
+        match inbox {
+            Inbox::Live => {
+                let messages = self.graph.in_neighbours(i).map(|(k, weight)| Message {
                     from: k,
                     weight,
                     estimates: &src[l.estimates(k)],
                     decision: &src[l.decision(k)],
-                },
-                Inbox::Held {
-                    messages,
-                    zeros,
-                    weights,
-                } => {
-                    let held = if jvp {
-                        zeros
-                    } else {
-                        &messages[e * width..(e + 1) * width]
-                    };
-                    Message {
-                        from: k,
-                        weight: weights.map_or(weight, |w| w[e]),
-                        decision: &held[..m],
-                        estimates: &held[m..],
+                });
+                estimator_rhs_into(self.law.gains().alpha3, own, messages, out);
+            }
+            Inbox::Held { offset, decay } => {
+                let rows = l.estimates(i).start - l.estimates_offset();
+                let rows = rows..rows + own.len();
+                let (b, c) = (&offset[rows.clone()], &decay[rows]);
+                if jvp {
+                    for ((o, x), c) in out.iter_mut().zip(own).zip(c) {
+                        *o = -c * x;
+                    }
+                } else {
+                    for (((o, x), c), b) in out.iter_mut().zip(own).zip(c).zip(b) {
+                        *o = b - c * x;
                     }
                 }
-            })
+            }
+        }
     }
 }
 

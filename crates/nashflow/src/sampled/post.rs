@@ -13,7 +13,9 @@ use std::cmp::{Ordering, Reverse};
 use std::collections::BinaryHeap;
 
 /// What each receiver holds: one message per in-edge (edge order of [`Digraph::edges`]),
-/// each the sender's decision then its estimates, (N + 1)·m values.
+/// each the sender's decision then its estimates, (N + 1)·m values; and the same folded per
+/// receiver into the affine form the estimator reads ([`Inbox::Held`]), refreshed for the
+/// receivers whose messages or weights changed.
 #[derive(Clone, Debug)]
 pub(crate) struct HeldInbox {
     width: usize,
@@ -29,13 +31,35 @@ pub(crate) struct HeldInbox {
     weights: Option<Vec<f64>>,
     /// Edges in the active graph.
     active: usize,
+    /// α3 of (s.algc).
+    alpha3: f64,
+    /// a_ik per edge, from the graph.
+    graph_weights: Vec<f64>,
+    /// Sender and receiver per edge.
+    ends: Vec<(usize, usize)>,
+    /// Each receiver's in-edges (CSR).
+    in_start: Vec<usize>,
+    /// b^i and c^i of [`Inbox::Held`], N·N·m each.
+    offset: Vec<f64>,
+    decay: Vec<f64>,
+    /// Receivers whose b^i, c^i are out of date.
+    dirty: Vec<bool>,
+    /// Where the estimates start in the loop's state.
+    estimates_at: usize,
+    /// The receivers whose b^i, c^i changed since [`HeldInbox::begin_instant`], with their
+    /// values before (in `prev_offset`, `prev_decay`, at their rows).
+    changed: Vec<usize>,
+    was_changed: Vec<bool>,
+    prev_offset: Vec<f64>,
+    prev_decay: Vec<f64>,
 }
 
 impl HeldInbox {
-    /// Every receiver holding its in-neighbours' initial messages, read from `state`.
-    pub fn new(graph: &Digraph, layout: &StateLayout, state: &[f64]) -> HeldInbox {
-        let m = layout.dim();
-        let width = (layout.players() + 1) * m;
+    /// Every receiver holding its in-neighbours' initial messages, read from `state`, for the
+    /// estimator gain `alpha3`.
+    pub fn new(graph: &Digraph, layout: &StateLayout, state: &[f64], alpha3: f64) -> HeldInbox {
+        let (n, m) = (layout.players(), layout.dim());
+        let width = (n + 1) * m;
         let edges = graph.edge_count();
         let mut messages = vec![0.0; edges * width];
         for (e, edge) in graph.edges().enumerate() {
@@ -43,7 +67,9 @@ impl HeldInbox {
             held[..m].copy_from_slice(&state[layout.decision(edge.from)]);
             held[m..].copy_from_slice(&state[layout.estimates(edge.from)]);
         }
-        HeldInbox {
+        let mut in_start = vec![0];
+        in_start.extend(Player::all(n).map(|i| graph.in_edges(i).end));
+        let mut held = HeldInbox {
             width,
             messages,
             zeros: vec![0.0; width],
@@ -52,15 +78,32 @@ impl HeldInbox {
             sent_sum: 0.0,
             weights: None,
             active: edges,
-        }
+            alpha3,
+            graph_weights: graph.edges().map(|e| e.weight).collect(),
+            ends: graph
+                .edges()
+                .map(|e| (e.from.index(), e.to.index()))
+                .collect(),
+            in_start,
+            offset: vec![0.0; n * n * m],
+            decay: vec![0.0; n * n * m],
+            dirty: vec![true; n],
+            estimates_at: layout.estimates_offset(),
+            changed: Vec::with_capacity(n),
+            was_changed: vec![false; n],
+            prev_offset: vec![0.0; n * n * m],
+            prev_decay: vec![0.0; n * n * m],
+        };
+        held.refresh();
+        held
     }
 
     /// The inbox the closed loop reads.
     pub fn inbox(&self) -> Inbox<'_> {
+        debug_assert!(!self.dirty.contains(&true), "refreshed after every change");
         Inbox::Held {
-            messages: &self.messages,
-            zeros: &self.zeros,
-            weights: self.weights.as_deref(),
+            offset: &self.offset,
+            decay: &self.decay,
         }
     }
 
@@ -68,6 +111,9 @@ impl HeldInbox {
     /// a sample).
     pub fn copy_messages(&mut self, other: &HeldInbox) {
         self.messages.copy_from_slice(&other.messages);
+        self.offset.copy_from_slice(&other.offset);
+        self.decay.copy_from_slice(&other.decay);
+        self.dirty.copy_from_slice(&other.dirty);
         if let (Some(mine), Some(theirs)) = (&mut self.weights, &other.weights) {
             mine.copy_from_slice(theirs);
         } else {
@@ -75,9 +121,21 @@ impl HeldInbox {
         }
     }
 
+    /// (N + 1)·m zeros.
+    pub fn zeros(&self) -> &[f64] {
+        &self.zeros
+    }
+
+    /// a_ik of edge e now.
+    fn weight(&self, e: usize) -> f64 {
+        self.weights
+            .as_ref()
+            .map_or(self.graph_weights[e], |w| w[e])
+    }
+
     /// Whether edge e is in the active graph.
     fn is_active(&self, e: usize) -> bool {
-        self.weights.as_ref().is_none_or(|w| w[e] > 0.0)
+        self.weight(e) > 0.0
     }
 
     /// Switches to the graph with `weights` on the edges (0: not in it).
@@ -89,11 +147,73 @@ impl HeldInbox {
         let active = (0..self.seq.len()).filter(|&e| self.is_active(e));
         (self.active, self.sent_sum) =
             active.fold((0, 0.0), |(n, s), e| (n + 1, s + self.sent_at[e]));
+        self.dirty.fill(true);
+        self.refresh();
     }
 
-    /// (N + 1)·m zeros.
-    pub fn zeros(&self) -> &[f64] {
-        &self.zeros
+    /// Recomputes b^i and c^i of every receiver marked dirty: O(in-degree · N·m) each.
+    fn refresh(&mut self) {
+        let m = self.width / (self.dirty.len() + 1);
+        let nm = self.width - m;
+        for i in 0..self.dirty.len() {
+            if !std::mem::take(&mut self.dirty[i]) {
+                continue;
+            }
+            let rows = i * nm..(i + 1) * nm;
+            if !std::mem::replace(&mut self.was_changed[i], true) {
+                self.changed.push(i);
+                self.prev_offset[rows.clone()].copy_from_slice(&self.offset[rows.clone()]);
+                self.prev_decay[rows.clone()].copy_from_slice(&self.decay[rows.clone()]);
+            }
+            self.offset[rows.clone()].fill(0.0);
+            self.decay[rows.clone()].fill(0.0);
+            for e in self.in_start[i]..self.in_start[i + 1] {
+                let w = self.alpha3 * self.weight(e);
+                if w == 0.0 {
+                    continue;
+                }
+                let held = &self.messages[e * self.width..(e + 1) * self.width];
+                let (b, c) = (
+                    &mut self.offset[rows.clone()],
+                    &mut self.decay[rows.clone()],
+                );
+                for ((b, c), x) in b.iter_mut().zip(c.iter_mut()).zip(&held[m..]) {
+                    *b += w * x;
+                    *c += w;
+                }
+                let k = self.ends[e].0;
+                for (slot, x) in (k * m..(k + 1) * m).zip(&held[..m]) {
+                    b[slot] += w * x;
+                    c[slot] += w;
+                }
+            }
+        }
+    }
+
+    /// Starts tracking which receivers' b^i, c^i change (at one event instant).
+    pub fn begin_instant(&mut self) {
+        for &i in &self.changed {
+            self.was_changed[i] = false;
+        }
+        self.changed.clear();
+    }
+
+    /// Adds to `rate` (a loop state's time derivative at `state`) how the estimator part
+    /// changed since [`HeldInbox::begin_instant`]: (b' − b) − (c' − c) ⊙ x̂^i on the rows of
+    /// each receiver whose messages or weights changed. O(N·m) per such receiver.
+    pub fn add_rate_change(&self, state: &[f64], rate: &mut [f64]) {
+        let nm = self.width - self.width / (self.dirty.len() + 1);
+        for &i in &self.changed {
+            let rows = i * nm..(i + 1) * nm;
+            let at = self.estimates_at + i * nm;
+            let x = &state[at..at + nm];
+            let r = &mut rate[at..at + nm];
+            let (b, b0) = (&self.offset[rows.clone()], &self.prev_offset[rows.clone()]);
+            let (c, c0) = (&self.decay[rows.clone()], &self.prev_decay[rows]);
+            for k in 0..nm {
+                r[k] += (b[k] - b0[k]) - (c[k] - c0[k]) * x[k];
+            }
+        }
     }
 
     /// Σ_e (t − send time of the message held on e) over the active edges, and the largest
@@ -419,11 +539,13 @@ impl Post {
                 held.sent_at[e] = flight.sent_at;
                 let w = held.width;
                 held.messages[e * w..(e + 1) * w].copy_from_slice(&flight.content);
+                held.dirty[held.ends[e].1] = true;
                 changed = true;
             }
             self.flights[top.index] = flight;
             self.free.push(top.index);
         }
+        held.refresh();
         changed
     }
 
@@ -497,7 +619,7 @@ mod tests {
     #[test]
     fn a_late_older_message_never_replaces_a_newer_one() {
         let (graph, layout, state) = pair();
-        let mut held = HeldInbox::new(&graph, &layout, &state);
+        let mut held = HeldInbox::new(&graph, &layout, &state, 1.0);
         // the initial message of player 1, as player 2 holds it on edge 1 (edges by receiver)
         assert_eq!(held.messages[3..6], [state[0], state[4], state[5]]);
         let delay = Delay::Uniform {
@@ -565,7 +687,7 @@ mod tests {
     #[test]
     fn ages_integrate_the_time_since_each_held_message_was_sent() {
         let (graph, layout, state) = pair();
-        let mut held = HeldInbox::new(&graph, &layout, &state);
+        let mut held = HeldInbox::new(&graph, &layout, &state, 1.0);
         let mut post = Post::new(&network(Delay::Constant(0.25), Loss::None), &graph, true);
         // both send at 0, 1, 2, … and their messages arrive 0.25 later: the age on each link
         // rises 0 → 0.25 (the initial message), then runs from 0.25 to 1.25 and back (mean

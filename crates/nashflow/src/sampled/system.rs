@@ -12,7 +12,6 @@
 use super::ControlMethod;
 use super::post::HeldInbox;
 use crate::closed_loop::{BlockPreconditioner, ClosedLoop, StateLayout};
-use crate::control::estimator_rhs_into;
 use crate::dynamics::PlayerDynamics;
 use crate::game::{Game, View};
 use crate::graph::Player;
@@ -61,7 +60,7 @@ impl<'a, G: Game, D: PlayerDynamics> SampledLoop<'a, G, D> {
     /// The hybrid loop of `cl` from `state` (every receiver holding the initial messages).
     pub fn new(cl: &'a ClosedLoop<G, D>, mode: Mode, state: &[f64]) -> Self {
         let l = cl.layout();
-        let inbox = HeldInbox::new(cl.graph(), l, state);
+        let inbox = HeldInbox::new(cl.graph(), l, state, cl.law().gains().alpha3);
         let held = Held {
             read: inbox.clone(),
             inbox,
@@ -169,11 +168,11 @@ impl<'a, G: Game, D: PlayerDynamics> SampledLoop<'a, G, D> {
             None => cl.law().integral_rate(sampled, ydot),
         }
         let nm = players * m;
-        let messages = cl.messages(i, src, held.inbox.inbox(), direction.is_some());
-        estimator_rhs_into(
-            cl.law().gains().alpha3,
-            &src[l.estimates(i)],
-            messages,
+        cl.estimator_into(
+            i,
+            src,
+            held.inbox.inbox(),
+            direction.is_some(),
             &mut est_out[i.index() * nm..(i.index() + 1) * nm],
         );
         if let Some(o) = observer {

@@ -70,9 +70,18 @@ pub(super) fn simulate<G: Game, D: PlayerDynamics>(
             let mut next = 1;
             let mut t = 0.0;
             loop {
-                if run.events(t, &mut cur)
-                    && let Err(e) = integ.restart(&cur)
-                {
+                let jumped = run.events(t, &mut cur);
+                let restarted = match (jumped, run.period) {
+                    (false, _) => Ok(()),
+                    (true, Some(_)) => integ.restart(&cur),
+                    // messages only: the state is continuous, the held messages enter the
+                    // right-hand side affinely, and its change is known row by row
+                    (true, None) => {
+                        let held = system.held();
+                        integ.restart_rhs(&cur, &mut |y, rate| held.inbox.add_rate_change(y, rate))
+                    }
+                };
+                if let Err(e) = restarted {
                     return (failed(e), integ.stats(), last);
                 }
                 if t == 0.0
@@ -189,6 +198,7 @@ impl<G: Game, D: PlayerDynamics> Hybrid<'_, '_, G, D> {
         let l = self.layout;
         let m = l.dim();
         let due = t + 64.0 * f64::EPSILON * t.abs().max(1.0);
+        self.system.held_mut().inbox.begin_instant();
         // a digital controller reads the topology and what arrived at its next sample: no
         // jump here
         let mut changed = self.deliver(t, due) && self.period.is_none();
