@@ -8,17 +8,10 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nashflow::game::{NewtonOptions, solve_equilibrium};
-use nashflow::scenario::Problem;
 use nashflow::sim::simulate;
-use std::path::PathBuf;
 
-fn load(file: &str, sets: &[&str]) -> Problem {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
-        .join(file);
-    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    Problem::load(&path, &sets).unwrap()
-}
+mod common;
+use common::load;
 
 const CASES: [(&str, &str, &[&str]); 4] = [
     (

@@ -56,13 +56,7 @@ pub(super) fn simulate<G: Game, D: PlayerDynamics>(
         rate: vec![0.0; system.controller_range().len()],
         content: vec![0.0; (layout.players() + 1) * layout.dim()],
     };
-    let grid = |k: usize| {
-        if k == config.samples - 1 {
-            config.t_end
-        } else {
-            config.t_end * k as f64 / (config.samples - 1) as f64
-        }
-    };
+    let grid = |k: usize| config.sample_time(k);
     let (stop_reason, stats, mut final_state) =
         with_integrator(&system, &y0, &config.solver, |integ| {
             let mut cur = y0.clone();

@@ -50,6 +50,16 @@ impl Default for SimConfig {
 }
 
 impl SimConfig {
+    /// The time of output sample k of `samples` on the uniform grid over [0, t_end] (the last
+    /// one exactly t_end).
+    pub fn sample_time(&self, k: usize) -> f64 {
+        if k + 1 >= self.samples {
+            self.t_end
+        } else {
+            self.t_end * k as f64 / (self.samples - 1) as f64
+        }
+    }
+
     /// The defaults with final time `t_end`.
     /// # Examples
     ///
@@ -517,7 +527,7 @@ fn simulate_here<G: Game, D: PlayerDynamics>(
     let started = Instant::now();
     let mut recorder = recorder;
     recorder.record(0.0, initial);
-    let grid = |k: usize| config.t_end * k as f64 / (config.samples - 1) as f64;
+    let grid = |k: usize| config.sample_time(k);
     // A right-hand side that is already non-finite at t = 0 (a model's NaN) would only show up
     // as a collapsing step size later: name its block now.
     let mut rate = vec![0.0; layout.len()];
