@@ -38,10 +38,24 @@ pub enum ScheduleError {
     /// A repeat period that is not finite and positive.
     #[error("repeat period {0}: must be finite and > 0")]
     Repeat(f64),
+    /// More graph-by-edge weights than [`MAX_SCHEDULE_WEIGHTS`].
+    #[error(
+        "{graphs} graphs on a union of {edges} edges would take {} weights, above the limit of {MAX_SCHEDULE_WEIGHTS}",
+        *graphs as u64 * *edges as u64
+    )]
+    TooLarge {
+        /// Graphs in the schedule.
+        graphs: usize,
+        /// Edges of their union.
+        edges: usize,
+    },
     /// The union of the graphs.
     #[error(transparent)]
     Union(#[from] GraphError),
 }
+
+/// The most weights a schedule keeps (graphs × edges of the union: 160 MB of f64).
+pub const MAX_SCHEDULE_WEIGHTS: u64 = 20_000_000;
 
 /// A switching topology: which graph is active when.
 #[derive(Clone, Debug, PartialEq)]
@@ -110,6 +124,12 @@ impl Schedule {
         });
         all.dedup_by(|later, kept| (later.to, later.from) == (kept.to, kept.from));
         let union = Digraph::from_edges(n, &all)?;
+        if graphs.len() as u64 * union.edge_count() as u64 > MAX_SCHEDULE_WEIGHTS {
+            return Err(ScheduleError::TooLarge {
+                graphs: graphs.len(),
+                edges: union.edge_count(),
+            });
+        }
         let weights = graphs
             .iter()
             .map(|g| {

@@ -180,8 +180,20 @@ fn schedule(
     }
     let mut found = Collector::default();
     let mut switches = Vec::with_capacity(entries.len());
+    let mut edges = first.map_or(0, Digraph::edge_count);
     for (j, entry) in entries.iter_mut().enumerate() {
         let key = format!("{KEY}[{}]", j + 1);
+        // generators make up to MAX_EDGES each: bound what the schedule holds in all
+        if edges > crate::graph::generate::MAX_EDGES {
+            found.push(cx.err(
+                &key,
+                format!(
+                    "the schedule's graphs so far have {edges} edges in all, above the limit of {}",
+                    crate::graph::generate::MAX_EDGES
+                ),
+            ));
+            break;
+        }
         let mut graph = GraphSpec {
             nodes: n as i64,
             generator: entry.generator.take(),
@@ -191,6 +203,7 @@ fn schedule(
         let built = found.take(super::graph::build_graph(cx, &key, &mut graph, n));
         (entry.edges, entry.adjacency) = (graph.edges, graph.adjacency);
         if let Some(g) = built {
+            edges += g.edge_count();
             switches.push((entry.at, g));
         }
     }

@@ -540,8 +540,14 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         .filter(|p| !finished.contains(&p.run(&manifest)))
         .map(|p| p.wall_seconds)
         .sum();
+    // with --seeds a run is one seed of a point
+    let unit = if manifest.seeds.is_some() {
+        "runs"
+    } else {
+        "points"
+    };
     sayln!(
-        "{ran} runs in {wall:.2} s with {jobs} job(s) ({:.2} runs/s; busy {:.0} % of {jobs} job(s)); table: {}",
+        "{ran} {unit} run in {wall:.2} s with {jobs} job(s) ({:.2} {unit}/s; busy {:.0} % of {jobs} job(s)); table: {}",
         ran as f64 / wall.max(1e-9),
         100.0 * busy / (wall.max(1e-9) * jobs as f64),
         out.join("sweep.csv").display()
