@@ -415,7 +415,9 @@ pub fn sampled<G: Game, D: PlayerDynamics>(
             "{states} states: above the {MAX_THEORY_STATES} the sampled theory evaluates"
         ));
     }
-    let split = (states <= MAX_THEORY_STATES).then(|| Split::new(cl, x_star));
+    let schedule = sampling.network.as_ref().and_then(|n| n.schedule.as_ref());
+    // a switching topology's maps are its frozen graphs' ([`switching`]), not the union's
+    let split = (states <= MAX_THEORY_STATES && schedule.is_none()).then(|| Split::new(cl, x_star));
     let (ts, tau) = match &sampling.network {
         Some(net) => {
             let tau = match net.delay {
@@ -461,7 +463,6 @@ pub fn sampled<G: Game, D: PlayerDynamics>(
         notes,
         schedule: None,
     };
-    let schedule = sampling.network.as_ref().and_then(|n| n.schedule.as_ref());
     if let Some(schedule) = schedule {
         switching(cl, x_star, schedule, config, &mut report);
         if limits {
