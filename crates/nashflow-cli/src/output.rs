@@ -4,28 +4,11 @@
 //! name in the folder and renamed into place, so a file is either whole or absent.
 
 use anyhow::Context;
-use nashflow::game::Equilibrium;
 use nashflow::scenario::{OutputFormat, Problem};
-use nashflow::sim::{SimResult, metrics};
-use serde::Serialize;
+use nashflow::sim::SimResult;
 use std::path::Path;
 
-/// Relative distance below which, from some time on, a run counts as converged.
-pub const SETTLING_TOLERANCE: f64 = 1e-3;
-
-/// Splits a flat N·m vector into N rows of m values.
-pub fn rows(flat: &[f64], m: usize) -> Vec<Vec<f64>> {
-    flat.chunks(m).map(<[f64]>::to_vec).collect()
-}
-
-/// `"state"` or `"output"`: the law the scenario runs.
-pub fn algorithm_name(scenario: &Problem) -> &'static str {
-    if scenario.closed_loop().observer().is_some() {
-        "output"
-    } else {
-        "state"
-    }
-}
+pub use nashflow::report::{SETTLING_TOLERANCE, Summary, algorithm_name, rows};
 
 /// The table `nashflow compare` prints and writes to `compare.txt`.
 pub fn comparison_table(summaries: &[Summary]) -> String {
@@ -66,168 +49,40 @@ pub fn comparison_table(summaries: &[Summary]) -> String {
     t
 }
 
-/// `summary.json`.
-#[derive(Serialize, Debug)]
-pub struct Summary {
-    scenario: String,
-    algorithm: String,
-    players: usize,
-    dim: usize,
-    order: usize,
-    t_end: f64,
-    equilibrium: Vec<Vec<f64>>,
-    equilibrium_residual: f64,
-    initial_distance: f64,
-    #[serde(rename = "final")]
-    pub(crate) last: Final,
-    pub(crate) converged: bool,
-    pub(crate) settling_time: Option<f64>,
-    pub(crate) convergence_rate: Option<f64>,
-    pub(crate) stop_reason: String,
-    pub(crate) stop_kind: nashflow::sim::StopKind,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    hint: Option<String>,
-    gains: Gains,
-    pub(crate) solver: Solver,
-    /// With `[network]` or `[controller]`: what the network carried.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    network: Option<nashflow::sampled::NetworkStats>,
-    /// With `[controller]`: what the digital controller did.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    controller: Option<nashflow::sampled::ControllerStats>,
-}
-
-#[derive(Serialize, Debug)]
-pub(crate) struct Final {
-    t: f64,
-    x: Vec<Vec<f64>>,
-    distance: f64,
-    pub(crate) relative_distance: f64,
-    estimate_error: f64,
-}
-
-#[derive(Serialize, Debug)]
-struct Gains {
-    alpha1: f64,
-    alpha2: f64,
-    alpha3: f64,
-    eps: f64,
-    k: Vec<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    mu: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    beta: Option<Vec<f64>>,
-}
-
-#[derive(Serialize, Debug)]
-pub(crate) struct Solver {
-    method: String,
-    rtol: f64,
-    atol: f64,
-    pub(crate) steps: usize,
-    rejected_steps: usize,
-    rhs_evaluations: usize,
-    jacobian_evaluations: usize,
-    jvp_evaluations: usize,
-    wall_seconds: f64,
-}
-
-impl Summary {
-    /// The summary of `result` for `scenario` against the reference `eq`.
-    pub fn new(scenario: &Problem, eq: &Equilibrium, result: &SimResult) -> Summary {
-        let last = result.times.len() - 1;
-        let rel = result.relative_distance();
-        let settling_time = metrics::settling_time(&result.times, &rel, SETTLING_TOLERANCE);
-        let law = scenario.closed_loop().law();
-        let g = law.gains();
-        Summary {
-            scenario: scenario.spec().scenario.name.clone(),
-            algorithm: if scenario.closed_loop().observer().is_some() {
-                "output"
-            } else {
-                "state"
-            }
-            .into(),
-            players: result.players,
-            dim: result.dim,
-            order: law.order(),
-            t_end: scenario.sim().t_end,
-            equilibrium: rows(&eq.x, result.dim),
-            equilibrium_residual: eq.residual,
-            initial_distance: result.initial_distance(),
-            last: Final {
-                t: result.times[last],
-                x: rows(result.decisions_at(last), result.dim),
-                distance: result.distance[last],
-                relative_distance: rel[last],
-                estimate_error: result.estimate_error[last],
-            },
-            converged: result.stop.is_finished() && settling_time.is_some(),
-            settling_time,
-            convergence_rate: metrics::convergence_rate(&result.times, &result.distance),
-            stop_reason: result.stop.to_string(),
-            stop_kind: result.stop.kind(),
-            hint: result.stop.hint(result.method),
-            gains: Gains {
-                alpha1: g.alpha1,
-                alpha2: g.alpha2,
-                alpha3: g.alpha3,
-                eps: g.eps,
-                k: law.polynomial().coefficients().to_vec(),
-                mu: scenario.closed_loop().observer().map(|o| o.mu()),
-                beta: scenario.spec().algorithm.beta.clone(),
-            },
-            solver: Solver {
-                method: result.method.name().into(),
-                rtol: scenario.sim().solver.rtol,
-                atol: scenario.sim().solver.atol[0],
-                steps: result.stats.steps,
-                rejected_steps: result.stats.rejected_steps,
-                rhs_evaluations: result.stats.rhs_evaluations,
-                jacobian_evaluations: result.stats.jacobian_evaluations,
-                jvp_evaluations: result.stats.jvp_evaluations,
-                wall_seconds: result.wall_seconds,
-            },
-            network: result.network,
-            controller: result.controller,
+/// The one-paragraph human summary printed after a run whose folder is `out`.
+pub fn paragraph(summary: &Summary, out: &Path) -> String {
+    let settle = match summary.settling_time {
+        Some(t) => {
+            format!("settled (relative distance ≤ {SETTLING_TOLERANCE:e} for good) at t = {t:.4}")
         }
-    }
-
-    /// The one-paragraph human summary printed after a run.
-    pub fn paragraph(&self, out: &Path) -> String {
-        let settle = match self.settling_time {
-            Some(t) => format!(
-                "settled (relative distance ≤ {SETTLING_TOLERANCE:e} for good) at t = {t:.4}"
-            ),
-            None => format!("did not settle to a relative distance of {SETTLING_TOLERANCE:e}"),
-        };
-        let rate = self
-            .convergence_rate
-            .map_or("no rate fitted".into(), |r| format!("fitted rate {r:.4}/s"));
-        format!(
-            "{name}: {n} players (m = {m}, order {order}) under the {alg}-based law, t = 0 → {t:.4} ({stop}).\n\
-             Final relative distance to the Nash equilibrium {rel:.3e} (distance {d:.3e}, estimate error {e:.3e}); {settle}; {rate}.\n\
-             Solver {method}: {steps} steps ({rej} rejected), {rhs} right-hand-side and {jac} Jacobian evaluations, {wall:.3} s wall.\n\
-             Output: {out}",
-            name = self.scenario,
-            n = self.players,
-            m = self.dim,
-            order = self.order,
-            alg = self.algorithm,
-            t = self.last.t,
-            stop = self.stop_reason,
-            rel = self.last.relative_distance,
-            d = self.last.distance,
-            e = self.last.estimate_error,
-            method = self.solver.method,
-            steps = self.solver.steps,
-            rej = self.solver.rejected_steps,
-            rhs = self.solver.rhs_evaluations,
-            jac = self.solver.jacobian_evaluations,
-            wall = self.solver.wall_seconds,
-            out = out.display(),
-        )
-    }
+        None => format!("did not settle to a relative distance of {SETTLING_TOLERANCE:e}"),
+    };
+    let rate = summary
+        .convergence_rate
+        .map_or("no rate fitted".into(), |r| format!("fitted rate {r:.4}/s"));
+    format!(
+        "{name}: {n} players (m = {m}, order {order}) under the {alg}-based law, t = 0 → {t:.4} ({stop}).\n\
+         Final relative distance to the Nash equilibrium {rel:.3e} (distance {d:.3e}, estimate error {e:.3e}); {settle}; {rate}.\n\
+         Solver {method}: {steps} steps ({rej} rejected), {rhs} right-hand-side and {jac} Jacobian evaluations, {wall:.3} s wall.\n\
+         Output: {out}",
+        name = summary.scenario,
+        n = summary.players,
+        m = summary.dim,
+        order = summary.order,
+        alg = summary.algorithm,
+        t = summary.last.t,
+        stop = summary.stop_reason,
+        rel = summary.last.relative_distance,
+        d = summary.last.distance,
+        e = summary.last.estimate_error,
+        method = summary.solver.method,
+        steps = summary.solver.steps,
+        rej = summary.solver.rejected_steps,
+        rhs = summary.solver.rhs_evaluations,
+        jac = summary.solver.jacobian_evaluations,
+        wall = summary.solver.wall_seconds,
+        out = out.display(),
+    )
 }
 
 /// Writes the files of the output folder, each atomically.
@@ -238,8 +93,7 @@ pub fn write_all(
     result: &SimResult,
 ) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let json = serde_json::to_string_pretty(summary)? + "\n";
-    write_atomic(&out.join("summary.json"), json.as_bytes())?;
+    write_atomic(&out.join("summary.json"), summary.to_json().as_bytes())?;
     match scenario.output_format() {
         OutputFormat::Npy => write_npy(out, result)?,
         _ => {

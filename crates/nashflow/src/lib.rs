@@ -25,6 +25,8 @@
 //! - [`sim`]: the simulation loop, the recorder and the metrics;
 //! - [`scenario`]: the TOML scenario format and the [`Problem`] it validates into (also built
 //!   in code);
+//! - [`report`]: what a run and a check report (`summary.json`, `check --json`), shared by
+//!   the front ends;
 //! - [`tune`]: gain suggestion by search over the local rate or the certificates.
 //!
 //! Indices are 0-based inside the library and 1-based (as in the paper) in files and messages;
@@ -42,6 +44,7 @@ mod error;
 pub mod expr;
 pub mod game;
 pub mod graph;
+pub mod report;
 pub mod sampled;
 pub mod scenario;
 pub mod sim;

@@ -6,7 +6,6 @@ use crate::progress::Progress;
 use crate::say::{say, sayln};
 use nashflow::check::{Report, Verdict};
 use nashflow::scenario::Problem;
-use nashflow::sim::{Flow, Sample, simulate_with};
 use std::path::Path;
 
 /// The flags of `nashflow check`.
@@ -40,50 +39,24 @@ pub fn check_cmd(path: &Path, overrides: &[String], flags: Flags) -> Result<(), 
     let options = nashflow::check::CheckOptions::default()
         .with_region(region)
         .with_sampling(scenario.sim().sampling.clone(), limits);
-    let mut report = nashflow::check::check(scenario.closed_loop(), &options);
-    let mut note = None;
-    if run {
-        match (&report.equilibrium, &connectivity) {
-            (_, Some(_)) => {
-                note = Some("--run skipped: the graph is not strongly connected".to_string())
-            }
-            (None, _) => note = Some("--run skipped: no reference equilibrium".to_string()),
-            (Some(x), None) => {
-                let layout = *scenario.closed_loop().layout();
-                let mut extent = vec![0.0; layout.order()];
-                layout.fold_plant_extent(scenario.initial(), &mut extent);
-                let mut progress = Progress::new(scenario.name(), quiet);
-                let mut reach = |s: &Sample<'_>| {
-                    layout.fold_plant_extent(s.state, &mut extent);
-                    progress.update(s);
-                    Flow::Continue
-                };
-                let r = simulate_with(
-                    scenario.closed_loop(),
-                    scenario.initial(),
-                    x,
-                    scenario.sim(),
-                    super::interrupt_flag(),
-                    &mut reach,
-                )
-                .map_err(Failure::run)?;
-                drop(progress);
-                report.measured_rate =
-                    nashflow::sim::metrics::convergence_rate(&r.times, &r.distance);
-                report.confront_run(extent);
-            }
-        }
-    }
+    let mut progress = Progress::new(scenario.name(), quiet);
+    let checked = nashflow::report::check_problem(
+        &scenario,
+        connectivity.as_ref(),
+        &options,
+        run,
+        super::interrupt_flag(),
+        &mut progress,
+    );
+    drop(progress);
+    let checked = checked.map_err(Failure::run)?;
     let name = &scenario.spec().scenario.name;
     let algorithm = output::algorithm_name(&scenario);
     if json {
-        let mut v = serde_json::to_value(&report).expect("report serialises");
-        v["scenario"] = serde_json::json!(name);
-        v["algorithm"] = serde_json::json!(algorithm);
-        sayln!("{}", serde_json::to_string_pretty(&v).expect("json"))?;
+        sayln!("{}", checked.to_json(&scenario))?;
     } else {
-        say!("{}", render(name, algorithm, &report))?;
-        if let Some(n) = note {
+        say!("{}", render(name, algorithm, &checked.report))?;
+        if let Some(n) = &checked.note {
             sayln!("  {n}")?;
         }
     }

@@ -18,7 +18,7 @@ pub fn compare(
     let staged = folder::stage(&out, force)?;
     let runs = paths
         .iter()
-        .map(|p| execute(load(p, overrides)?, p, quiet))
+        .map(|p| execute(load(p, overrides)?, quiet))
         .collect::<Result<Vec<_>, _>>()?;
     let summaries: Vec<output::Summary> = runs
         .iter()

@@ -12,9 +12,7 @@ pub mod tune;
 
 use crate::exit::{Failure, bad_input};
 use crate::progress::Progress;
-use nashflow::game::{NewtonOptions, solve_equilibrium};
 use nashflow::scenario::Problem;
-use nashflow::sim::simulate_with;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, OnceLock};
@@ -47,26 +45,19 @@ pub fn interrupt_flag() -> &'static Arc<AtomicBool> {
     })
 }
 
-/// Solves the reference NE and simulates `scenario` (loaded from `path`), stopping at
+/// Solves the reference NE and simulates `scenario`, stopping at
 /// SIGINT/SIGTERM, with a progress bar on a terminal unless `quiet`.
-pub fn execute(scenario: Problem, path: &Path, quiet: bool) -> Result<Executed, Failure> {
-    let eq = solve_equilibrium(scenario.closed_loop().game(), &NewtonOptions::default()).map_err(
-        |e| bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display()))),
-    )?;
+pub fn execute(scenario: Problem, quiet: bool) -> Result<Executed, Failure> {
     let mut progress = Progress::new(scenario.name(), quiet);
-    let result = simulate_with(
-        scenario.closed_loop(),
-        scenario.initial(),
-        &eq.x,
-        scenario.sim(),
-        interrupt_flag(),
-        &mut progress,
-    )
-    .map_err(Failure::run)?;
+    let ran = nashflow::report::run(&scenario, interrupt_flag(), &mut progress);
     drop(progress);
+    let ran = ran.map_err(|e| match e {
+        nashflow::report::RunError::Equilibrium(e) => bad_input(e),
+        e => Failure::run(e),
+    })?;
     Ok(Executed {
         scenario,
-        eq,
-        result,
+        eq: ran.equilibrium,
+        result: ran.result,
     })
 }

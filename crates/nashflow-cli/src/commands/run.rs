@@ -23,7 +23,7 @@ pub fn run(
         scenario,
         eq,
         result,
-    } = execute(scenario, path, quiet)?;
+    } = execute(scenario, quiet)?;
     let summary = output::Summary::new(&scenario, &eq, &result);
     let written = write(staged.dir(), &scenario, &eq, &result, &summary, plots);
     let committed = staged
@@ -33,7 +33,7 @@ pub fn run(
     written
         .with_context(|| format!("writing the output folder {}", committed.path.display()))
         .map_err(Failure::run)?;
-    sayln!("{}", summary.paragraph(&committed.path))?;
+    sayln!("{}", output::paragraph(&summary, &committed.path))?;
     if result.stop.is_finished() {
         return Ok(());
     }

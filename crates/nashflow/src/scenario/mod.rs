@@ -21,6 +21,7 @@ mod formulas;
 mod game;
 mod graph;
 mod initial;
+mod locate;
 mod problem;
 pub mod resolve;
 mod sampling;
@@ -29,6 +30,7 @@ pub mod spec;
 
 pub use crate::closed_loop::DynClosedLoop;
 pub use dynamics::MAX_ORDER;
+pub use locate::{Location, key_at, key_line};
 pub use problem::{MAX_PLAYERS, MAX_STATES, Problem, ProblemBuilder};
 pub use simulation::OutputFormat;
 pub use spec::ScenarioFile;

@@ -285,7 +285,7 @@ fn run_point(manifest: &Manifest, run: usize, epoch: Instant) -> Option<Point> {
     };
     let outcome = (|| -> anyhow::Result<Option<output::Summary>> {
         let scenario = run_scenario(manifest, run)?;
-        let ran = execute(scenario, &manifest.scenario, true).map_err(|f| f.error)?;
+        let ran = execute(scenario, true).map_err(|f| f.error)?;
         if matches!(
             ran.result.stop,
             nashflow::sim::StopReason::Interrupted { .. }

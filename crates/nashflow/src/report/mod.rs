@@ -1,0 +1,36 @@
+//! What the front ends (the `nashflow` tool and the Python bindings) report about a
+//! [`Problem`], built once here so that both say exactly the same:
+//! - [`run`]: the reference equilibrium F(x*) = 0 (eq. (F(x))) solved centrally, then the
+//!   closed loop (csys) simulated from the scenario's initial state;
+//! - [`Summary`]: `summary.json`, what a run came to (distance to x*, settling, the fitted
+//!   rate, the gains, the solver, the network);
+//! - [`check_problem`]: `check --json`, the assumption and gain report of [`crate::check`],
+//!   optionally confronted with a run.
+
+mod check;
+mod execute;
+mod summary;
+
+pub use check::{Checked, check_problem};
+pub use execute::{Ran, RunError, run};
+pub use summary::{Final, Gains, Solver, Summary};
+
+use crate::scenario::Problem;
+
+/// Relative distance ‖x − x*‖/‖x(0) − x*‖ below which, from some time on, a run counts as
+/// converged (`summary.json`'s `converged` and `settling_time`).
+pub const SETTLING_TOLERANCE: f64 = 1e-3;
+
+/// Splits a flat N·m vector into N rows of m values.
+pub fn rows(flat: &[f64], m: usize) -> Vec<Vec<f64>> {
+    flat.chunks(m.max(1)).map(<[f64]>::to_vec).collect()
+}
+
+/// `"state"` for (s.al), `"output"` for (o.al): the law `problem` runs.
+pub fn algorithm_name(problem: &Problem) -> &'static str {
+    if problem.closed_loop().observer().is_some() {
+        "output"
+    } else {
+        "state"
+    }
+}
