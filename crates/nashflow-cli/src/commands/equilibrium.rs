@@ -4,15 +4,12 @@ use super::load;
 use crate::exit::{Failure, bad_input};
 use crate::output;
 use crate::say::sayln;
-use nashflow::game::{NewtonOptions, solve_equilibrium};
 use std::path::Path;
 
 pub fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), Failure> {
     let scenario = load(path, overrides)?;
     let game = scenario.closed_loop().game();
-    let eq = solve_equilibrium(game, &NewtonOptions::default()).map_err(|e| {
-        bad_input(anyhow::Error::new(e).context(format!("{}: `game`", path.display())))
-    })?;
+    let eq = nashflow::report::equilibrium(&scenario).map_err(bad_input)?;
     let m = nashflow::game::Game::dim(game);
     let mono = nashflow::check::monotonicity(game, Some(&eq.x), &Default::default());
     if json {

@@ -49,6 +49,14 @@ pub enum ClosedLoopError {
         /// N of the graph.
         graph: usize,
     },
+    /// A replacement game of another decision dimension.
+    #[error("the game has decisions in R^{game} but the closed loop in R^{closed_loop}")]
+    Dim {
+        /// m of the game.
+        game: usize,
+        /// m of the closed loop.
+        closed_loop: usize,
+    },
     /// The observer's polynomial does not fit the dynamics' order.
     #[error(
         "the dynamics have order {dynamics} but the observer polynomial has degree {observer} (needs the order)"
@@ -193,6 +201,35 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             );
         }
         Ok(self)
+    }
+
+    /// This closed loop with `game` in place of its game (same N and m), everything else kept.
+    ///
+    /// # Errors
+    /// [`ClosedLoopError::PlayerCount`] or [`ClosedLoopError::Dim`] when `game` does not fit.
+    pub fn with_game<H: Game>(self, game: H) -> Result<ClosedLoop<H, D>, ClosedLoopError> {
+        if game.players() != self.layout.players() {
+            return Err(ClosedLoopError::PlayerCount {
+                game: game.players(),
+                graph: self.layout.players(),
+            });
+        }
+        if game.dim() != self.layout.dim() {
+            return Err(ClosedLoopError::Dim {
+                game: game.dim(),
+                closed_loop: self.layout.dim(),
+            });
+        }
+        Ok(ClosedLoop {
+            layout: self.layout,
+            graph: self.graph,
+            game,
+            dynamics: self.dynamics,
+            law: self.law,
+            observer: self.observer,
+            in_degree: self.in_degree,
+            parallel_from: self.parallel_from,
+        })
     }
 
     /// This closed loop on another graph of the same players, borrowing the game and the

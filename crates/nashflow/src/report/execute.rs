@@ -27,6 +27,21 @@ pub enum RunError {
     Solve(#[from] SolveError),
 }
 
+/// The reference Nash equilibrium of `problem`'s game, F(x*) = 0, by damped Newton.
+///
+/// # Errors
+/// Newton found none: an error of the scenario at key `game`.
+pub fn equilibrium(problem: &Problem) -> Result<Equilibrium, ScenarioError> {
+    solve_equilibrium(problem.closed_loop().game(), &NewtonOptions::default()).map_err(|e| {
+        ScenarioError::Invalid {
+            file: problem.file().to_owned(),
+            key: "game".into(),
+            message: e.to_string(),
+            cause: Some(Box::new(e.into())),
+        }
+    })
+}
+
 /// Solves `problem`'s reference equilibrium and simulates it, stopping at its next step once
 /// `stop` is set, reporting every sample to `observer`.
 ///
@@ -38,15 +53,7 @@ pub fn run(
     stop: &AtomicBool,
     observer: &mut dyn Observe,
 ) -> Result<Ran, RunError> {
-    let equilibrium = solve_equilibrium(problem.closed_loop().game(), &NewtonOptions::default())
-        .map_err(|e| {
-            RunError::Equilibrium(ScenarioError::Invalid {
-                file: problem.file().to_owned(),
-                key: "game".into(),
-                message: e.to_string(),
-                cause: Some(Box::new(e.into())),
-            })
-        })?;
+    let equilibrium = equilibrium(problem).map_err(RunError::Equilibrium)?;
     let result = simulate_with(
         problem.closed_loop(),
         problem.initial(),

@@ -12,7 +12,7 @@ mod execute;
 mod summary;
 
 pub use check::{Checked, check_problem};
-pub use execute::{Ran, RunError, run};
+pub use execute::{Ran, RunError, equilibrium, run};
 pub use summary::{Final, Gains, Solver, Summary};
 
 use crate::scenario::Problem;

@@ -289,6 +289,30 @@ impl Problem {
         }
     }
 
+    /// This problem with `game` in place of the scenario's game (a model that exists only in
+    /// code, such as a Python callable): the graph, dynamics, law, initial state and settings
+    /// are kept. The scenario (`spec`, `to_toml`) still describes the file's `[game]`, which
+    /// then only gives N and m.
+    ///
+    /// # Errors
+    /// `game` has another N or m than the scenario (key `game`).
+    pub fn with_game(&self, game: Arc<dyn Game>) -> Result<Problem, ScenarioError> {
+        let closed_loop =
+            self.closed_loop
+                .clone()
+                .with_game(game)
+                .map_err(|e| ScenarioError::Invalid {
+                    file: self.file.clone(),
+                    key: "game".into(),
+                    message: e.to_string(),
+                    cause: Some(Box::new(e.into())),
+                })?;
+        Ok(Problem {
+            closed_loop,
+            ..self.clone()
+        })
+    }
+
     /// The problem's gains.
     pub fn gains(&self) -> crate::tune::TunedGains {
         crate::tune::TunedGains::of_closed_loop(&self.closed_loop)

@@ -1,0 +1,265 @@
+//! `nashflow._nashflow._Scenario`: a validated scenario ([`Problem`]), shared and immutable;
+//! every change makes a new one.
+
+use crate::errors::{run_error, scenario_error};
+use crate::game::{Callables, PythonGame};
+use crate::interrupt::{Progress, Shared, interruptible};
+use nashflow::report::{self, RunError, Summary};
+use nashflow::scenario::{MAX_SCENARIO_BYTES, Problem};
+use nashflow::sim::{Flow, Sample, SimResult};
+use numpy::{PyArray1, PyArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// A validated scenario.
+#[pyclass(name = "_Scenario", module = "nashflow._nashflow", frozen)]
+pub struct NativeScenario {
+    problem: Arc<Problem>,
+    /// The Python game in place of the scenario's, kept across `set`.
+    game: Option<Arc<Callables>>,
+}
+
+impl NativeScenario {
+    /// The problem.
+    pub fn problem(&self) -> &Arc<Problem> {
+        &self.problem
+    }
+
+    fn wrap(problem: Problem) -> Self {
+        NativeScenario {
+            problem: Arc::new(problem),
+            game: None,
+        }
+    }
+
+    /// `problem` with this scenario's Python game, if it has one.
+    fn rewrap(&self, py: Python<'_>, problem: Problem) -> PyResult<Self> {
+        let Some(game) = &self.game else {
+            return Ok(Self::wrap(problem));
+        };
+        let model: Arc<dyn nashflow::game::Game> = game.clone();
+        let problem = problem
+            .with_game(model)
+            .map_err(|e| scenario_error(py, &e, None))?;
+        Ok(NativeScenario {
+            problem: Arc::new(problem),
+            game: Some(Arc::clone(game)),
+        })
+    }
+
+    /// The exception the Python game raised during the last computation, if any.
+    pub fn game_failure(&self) -> Option<PyErr> {
+        self.game.as_ref().and_then(|g| g.take_failure())
+    }
+}
+
+/// Reports every sample's time to `shared` and stops the run once it is asked to.
+pub fn watcher(shared: &Shared) -> impl FnMut(&Sample<'_>) -> Flow + Send + '_ {
+    |s: &Sample<'_>| {
+        shared.reached(s.t);
+        Flow::Continue
+    }
+}
+
+#[pymethods]
+impl NativeScenario {
+    /// Reads and validates the scenario file at `path`.
+    #[staticmethod]
+    fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+        let built = py.detach(|| Problem::load(&path, &[]));
+        built.map(Self::wrap).map_err(|e| {
+            let text = nashflow::scenario::read_text(&path, MAX_SCENARIO_BYTES).ok();
+            scenario_error(py, &e, text.as_deref())
+        })
+    }
+
+    /// Validates scenario text.
+    #[staticmethod]
+    fn from_toml(py: Python<'_>, text: &str) -> PyResult<Self> {
+        let built = py.detach(|| Problem::from_toml(text));
+        built
+            .map(Self::wrap)
+            .map_err(|e| scenario_error(py, &e, Some(text)))
+    }
+
+    /// Validates a scenario given as a dict of sections (the TOML file's structure).
+    #[staticmethod]
+    fn from_dict(py: Python<'_>, sections: &Bound<'_, PyDict>) -> PyResult<Self> {
+        let table = crate::value::to_table(sections, "")?;
+        let text = toml::to_string(&table)
+            .map_err(|e| PyValueError::new_err(format!("the dict is not a scenario: {e}")))?;
+        Self::from_toml(py, &text)
+    }
+
+    /// The resolved scenario (every default, draw and generated edge written out).
+    fn to_toml(&self) -> String {
+        self.problem.to_toml()
+    }
+
+    /// This scenario with `key` set to `value` (a dotted key, as for `--set`).
+    fn set(&self, py: Python<'_>, key: &str, value: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let value = crate::value::to_toml(value, key)?;
+        let argument = format!("{key}={value}");
+        let problem = Arc::clone(&self.problem);
+        let built = py.detach(move || problem.set(&[argument]));
+        let problem = built.map_err(|e| scenario_error(py, &e, None))?;
+        self.rewrap(py, problem)
+    }
+
+    /// This scenario with `game` in place of its `[game]` (same N and m).
+    fn with_game(&self, py: Python<'_>, game: PyRef<'_, PythonGame>) -> PyResult<Self> {
+        let model = game.model();
+        let with = NativeScenario {
+            problem: Arc::clone(&self.problem),
+            game: Some(model),
+        };
+        with.rewrap(py, (*self.problem).clone())
+    }
+
+    /// `[scenario] name`.
+    #[getter]
+    fn name(&self) -> String {
+        self.problem.name().to_owned()
+    }
+
+    /// N.
+    #[getter]
+    fn players(&self) -> usize {
+        self.problem.closed_loop().layout().players()
+    }
+
+    /// m.
+    #[getter]
+    fn dim(&self) -> usize {
+        self.problem.closed_loop().layout().dim()
+    }
+
+    /// n.
+    #[getter]
+    fn order(&self) -> usize {
+        self.problem.closed_loop().layout().order()
+    }
+
+    /// `"state"` or `"output"`.
+    #[getter]
+    fn algorithm(&self) -> &'static str {
+        report::algorithm_name(&self.problem)
+    }
+
+    /// `simulation.t_end`.
+    #[getter]
+    fn t_end(&self) -> f64 {
+        self.problem.sim().t_end
+    }
+
+    /// The reference Nash equilibrium, flat (N·m values).
+    fn equilibrium<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let problem = Arc::clone(&self.problem);
+        let eq = py.detach(move || report::equilibrium(&problem));
+        if let Some(e) = self.game_failure() {
+            return Err(e);
+        }
+        eq.map(|eq| PyArray1::from_vec(py, eq.x))
+            .map_err(|e| scenario_error(py, &e, None))
+    }
+
+    /// Runs the scenario: a dict of flat arrays and shapes, and the `summary.json` text.
+    fn run<'py>(&self, py: Python<'py>, progress: bool) -> PyResult<Bound<'py, PyDict>> {
+        let problem = Arc::clone(&self.problem);
+        let line = progress.then(|| Progress {
+            label: problem.name().to_owned(),
+            t_end: problem.sim().t_end,
+        });
+        let ran = interruptible(py, line.as_ref(), |shared| {
+            report::run(&problem, &shared.stop, &mut watcher(shared)).map(|ran| {
+                let summary = Summary::new(&problem, &ran.equilibrium, &ran.result).to_json();
+                (ran, summary)
+            })
+        })?;
+        if let Some(e) = self.game_failure() {
+            return Err(e);
+        }
+        let (ran, summary) = ran.map_err(|e| match e {
+            RunError::Equilibrium(e) => scenario_error(py, &e, None),
+            e => run_error(e),
+        })?;
+        arrays(py, ran.result, ran.equilibrium.x, summary)
+    }
+
+    /// `check --json`'s text, after a confirming run with `run`.
+    fn check(&self, py: Python<'_>, run: bool, region: f64, limits: bool) -> PyResult<String> {
+        if !(region.is_finite() && region > 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "region {region}: must be finite and > 0"
+            )));
+        }
+        let problem = Arc::clone(&self.problem);
+        let options = nashflow::check::CheckOptions::default()
+            .with_region(region)
+            .with_sampling(problem.sim().sampling.clone(), limits);
+        let checked = interruptible(py, None, |shared| {
+            report::check_problem(
+                &problem,
+                None,
+                &options,
+                run,
+                &shared.stop,
+                &mut watcher(shared),
+            )
+        })?;
+        if let Some(e) = self.game_failure() {
+            return Err(e);
+        }
+        checked.map(|c| c.to_json(&problem)).map_err(run_error)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Scenario({:?}: {} players, m = {}, order {}, {}-based law)",
+            self.problem.name(),
+            self.players(),
+            self.dim(),
+            self.order(),
+            self.algorithm()
+        )
+    }
+}
+
+/// The arrays of a run, moved (not copied) into numpy: `t` (T,), `x` (T, N, m), `distance`,
+/// `relative_distance`, `estimate_error` (T,), `x_star` (N, m), `estimates` (T, N, N, m) when
+/// recorded, and `summary` (the text of `summary.json`).
+fn arrays<'py>(
+    py: Python<'py>,
+    result: SimResult,
+    x_star: Vec<f64>,
+    summary: String,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (t, n, m) = (result.times.len(), result.players, result.dim);
+    let out = PyDict::new(py);
+    out.set_item(
+        "relative_distance",
+        PyArray1::from_vec(py, result.relative_distance()),
+    )?;
+    out.set_item("t", PyArray1::from_vec(py, result.times))?;
+    out.set_item(
+        "x",
+        PyArray1::from_vec(py, result.decisions).reshape([t, n, m])?,
+    )?;
+    out.set_item("distance", PyArray1::from_vec(py, result.distance))?;
+    out.set_item(
+        "estimate_error",
+        PyArray1::from_vec(py, result.estimate_error),
+    )?;
+    out.set_item("x_star", PyArray1::from_vec(py, x_star).reshape([n, m])?)?;
+    if let Some(estimates) = result.estimates {
+        out.set_item(
+            "estimates",
+            PyArray1::from_vec(py, estimates).reshape([t, n, n, m])?,
+        )?;
+    }
+    out.set_item("summary", summary)?;
+    Ok(out)
+}
