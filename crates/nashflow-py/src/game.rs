@@ -193,6 +193,12 @@ impl Game for Callables {
         // central difference: error O(h²) relative to the curvature, h scaled to x and d
         let x = self.profile(view);
         let d = self.profile(direction);
+        // diffsol finds the Jacobian's sparsity by JVPs along NaN directions: the entries a
+        // NaN reaches depend on it. Python's gradient is opaque, so every entry does.
+        if d.iter().any(|v| !v.is_finite()) {
+            out.fill(f64::NAN);
+            return;
+        }
         let scale = |v: &[f64]| v.iter().fold(0.0f64, |a, b| a.max(b.abs()));
         let (xs, ds) = (scale(&x).max(1.0), scale(&d));
         if ds == 0.0 {

@@ -14,6 +14,9 @@ use pyo3::types::PyDict;
 use std::path::PathBuf;
 use std::sync::Arc;
 
+/// The most keys one `set` changes.
+const MAX_CHANGES: usize = 10_000;
+
 /// A validated scenario.
 #[pyclass(name = "_Scenario", module = "nashflow._nashflow", frozen)]
 pub struct NativeScenario {
@@ -99,12 +102,21 @@ impl NativeScenario {
         self.problem.to_toml()
     }
 
-    /// This scenario with `key` set to `value` (a dotted key, as for `--set`).
-    fn set(&self, py: Python<'_>, key: &str, value: &Bound<'_, PyAny>) -> PyResult<Self> {
-        let value = crate::value::to_toml(value, key)?;
-        let argument = format!("{key}={value}");
+    /// This scenario with each `(key, value)` of `changes` set at once (dotted keys, as for
+    /// `--set`).
+    fn set(&self, py: Python<'_>, changes: Vec<(String, Bound<'_, PyAny>)>) -> PyResult<Self> {
+        if changes.len() > MAX_CHANGES {
+            return Err(PyValueError::new_err(format!(
+                "{} keys set at once, above the limit of {MAX_CHANGES}",
+                changes.len()
+            )));
+        }
+        let arguments = changes
+            .iter()
+            .map(|(key, value)| Ok(format!("{key}={}", crate::value::to_toml(value, key)?)))
+            .collect::<PyResult<Vec<String>>>()?;
         let problem = Arc::clone(&self.problem);
-        let built = py.detach(move || problem.set(&[argument]));
+        let built = py.detach(move || problem.set(&arguments));
         let problem = built.map_err(|e| scenario_error(py, &e, None))?;
         self.rewrap(py, problem)
     }

@@ -23,7 +23,7 @@ import itertools
 import json
 import math
 import os
-from typing import TYPE_CHECKING, Any, Callable, Dict, List, Mapping, Optional, Sequence, Union
+from typing import TYPE_CHECKING, Any, Callable, Dict, List, Mapping, Optional, Sequence, Union, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -49,6 +49,10 @@ Array = npt.NDArray[np.float64]
 
 #: A path to a scenario file.
 PathLike = Union[str, "os.PathLike[str]"]
+
+
+#: "No value given" for :meth:`Scenario.set`.
+_UNSET: Any = object()
 
 
 class Game:
@@ -126,10 +130,26 @@ class Scenario:
         run."""
         return str(self._native.to_toml())
 
-    def set(self, key: str, value: Any) -> "Scenario":
+    @overload
+    def set(self, key: str, value: Any) -> "Scenario": ...
+
+    @overload
+    def set(self, key: Mapping[str, Any]) -> "Scenario": ...
+
+    def set(self, key: Union[str, Mapping[str, Any]], value: Any = _UNSET) -> "Scenario":
         """A new scenario with ``key`` (a dotted key, as for ``nashflow run --set``) set to
-        ``value`` (bool, int, float, str, or lists and dicts of them)."""
-        return Scenario(self._native.set(key, value))
+        ``value`` (bool, int, float, str, or lists and dicts of them); or, given a mapping
+        of keys to values, with all of them set at once (for changes that only fit
+        together, such as ``graph.nodes`` with ``game.players``)."""
+        if isinstance(key, str):
+            if value is _UNSET:
+                raise TypeError("Scenario.set(key, value): the value is missing")
+            changes = [(key, value)]
+        else:
+            if value is not _UNSET:
+                raise TypeError("Scenario.set(mapping) takes no value")
+            changes = list(key.items())
+        return Scenario(self._native.set(changes))
 
     def with_game(self, game: Game) -> "Scenario":
         """A new scenario with ``game`` in place of the file's ``[game]`` (which must have
@@ -362,9 +382,7 @@ def sweep(
         row: Dict[str, Any] = {"point": index + 1}
         row.update(zip(keys, values))
         try:
-            s = scenario
-            for k, v in zip(keys, values):
-                s = s.set(k, v)
+            s = scenario.set(dict(zip(keys, values)))
         except ScenarioError as e:
             if index == 0:
                 raise
