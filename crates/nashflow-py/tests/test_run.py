@@ -26,7 +26,7 @@ def long_run() -> nf.Scenario:
 
 
 def test_a_run_that_fails_midway_returns_its_result() -> None:
-    r = nf.Scenario.load(EX2).set("simulation.max_steps", 200).run()
+    r = nf.Scenario.load(EX2).set("simulation.max_steps", 1000).run()
     assert r.summary["stop_kind"] == "step_limit"
     assert not r.ok
     assert len(r.t) >= 2 and r.t[-1] < 1000.0
