@@ -178,7 +178,8 @@ impl NativeScenario {
             .map_err(|e| scenario_error(py, &e, None))
     }
 
-    /// Runs the scenario: a dict of flat arrays and shapes, and the `summary.json` text.
+    /// Runs the scenario: a dict of the arrays, the `summary.json` text and `rust_seconds`,
+    /// the wall time of the run's Rust part.
     fn run<'py>(&self, py: Python<'py>, progress: bool) -> PyResult<Bound<'py, PyDict>> {
         let problem = Arc::clone(&self.problem);
         let line = progress.then(|| Progress {
@@ -186,19 +187,23 @@ impl NativeScenario {
             t_end: problem.sim().t_end,
         });
         let ran = interruptible(py, line.as_ref(), |shared| {
+            let started = std::time::Instant::now();
             report::run(&problem, &shared.stop, &mut watcher(shared)).map(|ran| {
                 let summary = Summary::new(&problem, &ran.equilibrium, &ran.result).to_json();
-                (ran, summary)
+                (ran, summary, started.elapsed().as_secs_f64())
             })
         })?;
         if let Some(e) = self.game_failure() {
             return Err(e);
         }
-        let (ran, summary) = ran.map_err(|e| match e {
+        let (ran, summary, seconds) = ran.map_err(|e| match e {
             RunError::Equilibrium(e) => scenario_error(py, &e, None),
             e => run_error(e),
         })?;
-        arrays(py, ran.result, ran.equilibrium.x, summary)
+        let out = arrays(py, ran.result, ran.equilibrium.x, summary)?;
+        // what the run cost in Rust (equilibrium, simulation, summary), for the overhead bench
+        out.set_item("rust_seconds", seconds)?;
+        Ok(out)
     }
 
     /// `check --json`'s text, after a confirming run with `run`.
