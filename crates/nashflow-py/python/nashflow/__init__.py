@@ -23,7 +23,19 @@ import itertools
 import json
 import math
 import os
-from typing import TYPE_CHECKING, Any, Callable, Dict, List, Mapping, Optional, Sequence, Union, overload
+from typing import (
+    TYPE_CHECKING,
+    Any,
+    Callable,
+    Dict,
+    List,
+    Literal,
+    Mapping,
+    Optional,
+    Sequence,
+    Union,
+    overload,
+)
 
 import numpy as np
 import numpy.typing as npt
@@ -351,6 +363,25 @@ SWEEP_COLUMNS = (
 )
 
 
+@overload
+def sweep(
+    scenario: Scenario,
+    grid: Mapping[str, Sequence[Any]],
+    jobs: Optional[int] = None,
+    as_frame: Literal[False] = False,
+) -> List[Dict[str, Any]]: ...
+
+
+@overload
+def sweep(
+    scenario: Scenario,
+    grid: Mapping[str, Sequence[Any]],
+    jobs: Optional[int] = None,
+    *,
+    as_frame: Literal[True],
+) -> "pandas.DataFrame": ...
+
+
 def sweep(
     scenario: Scenario,
     grid: Mapping[str, Sequence[Any]],
@@ -359,7 +390,8 @@ def sweep(
 ) -> Any:
     """Runs ``scenario`` at every combination of the ``grid`` values (keys as for
     :meth:`Scenario.set`; the last key varies fastest), on ``jobs`` threads (default: every
-    core), and returns one dict per point with the columns of ``nashflow sweep``'s
+    core, at most ``MAX_JOBS``), and returns one dict per point with the columns of
+    ``nashflow sweep``'s
     ``sweep.csv``: ``point`` (1-based), each grid key with its value, then
     ``stop_kind``, ``converged``, ``settling_time``, ``convergence_rate``,
     ``final_relative_distance``, ``steps``, ``wall_seconds`` and ``message``. A point
@@ -396,7 +428,7 @@ def sweep(
             slots.append(index)
         rows.append(row)
     if jobs is None:
-        jobs = os.cpu_count() or 1
+        jobs = min(os.cpu_count() or 1, MAX_JOBS)
     for index, (summary, error, wall) in zip(slots, _run_many(runnable, jobs)):
         row = rows[index]
         if summary is None:
@@ -429,3 +461,6 @@ def sweep(
 
 #: The most points one sweep runs (as ``nashflow sweep``).
 MAX_POINTS = 10_000_000
+
+#: The most threads a sweep runs on (as ``nashflow sweep --jobs``).
+MAX_JOBS = 256
