@@ -26,5 +26,6 @@ fn _nashflow(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ScenarioError", py.get_type::<errors::ScenarioError>())?;
     m.add("RunError", py.get_type::<errors::RunError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("_SWEEP_COLUMNS", nashflow::report::SWEEP_COLUMNS.to_vec())?;
     Ok(())
 }

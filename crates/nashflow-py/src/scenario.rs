@@ -38,18 +38,20 @@ impl NativeScenario {
         }
     }
 
-    /// `problem` with this scenario's Python game, if it has one.
-    fn rewrap(&self, py: Python<'_>, problem: Problem) -> PyResult<Self> {
-        let Some(game) = &self.game else {
-            return Ok(Self::wrap(problem));
+    /// `problem` with the Python game `game` in place of its own, when there is one.
+    fn attach(py: Python<'_>, problem: Problem, game: Option<Arc<Callables>>) -> PyResult<Self> {
+        let problem = match &game {
+            None => problem,
+            Some(game) => {
+                let model: Arc<dyn nashflow::game::Game> = game.clone();
+                problem
+                    .with_game(model)
+                    .map_err(|e| scenario_error(py, &e, None))?
+            }
         };
-        let model: Arc<dyn nashflow::game::Game> = game.clone();
-        let problem = problem
-            .with_game(model)
-            .map_err(|e| scenario_error(py, &e, None))?;
         Ok(NativeScenario {
             problem: Arc::new(problem),
-            game: Some(Arc::clone(game)),
+            game,
         })
     }
 
@@ -118,17 +120,12 @@ impl NativeScenario {
         let problem = Arc::clone(&self.problem);
         let built = py.detach(move || problem.set(&arguments));
         let problem = built.map_err(|e| scenario_error(py, &e, None))?;
-        self.rewrap(py, problem)
+        Self::attach(py, problem, self.game.clone())
     }
 
     /// This scenario with `game` in place of its `[game]` (same N and m).
     fn with_game(&self, py: Python<'_>, game: PyRef<'_, PythonGame>) -> PyResult<Self> {
-        let model = game.model();
-        let with = NativeScenario {
-            problem: Arc::clone(&self.problem),
-            game: Some(model),
-        };
-        with.rewrap(py, (*self.problem).clone())
+        Self::attach(py, (*self.problem).clone(), Some(game.model()))
     }
 
     /// `[scenario] name`.

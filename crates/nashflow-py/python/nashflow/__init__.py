@@ -41,7 +41,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ._nashflow import RunError, ScenarioError, __version__
-from ._nashflow import _PythonGame, _run_many, _Scenario
+from ._nashflow import _SWEEP_COLUMNS, _PythonGame, _run_many, _Scenario
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas
@@ -351,16 +351,13 @@ class Result:
 
 #: The columns of a sweep row after the point number and the grid keys (those of
 #: ``nashflow sweep``'s ``sweep.csv``).
-SWEEP_COLUMNS = (
-    "stop_kind",
-    "converged",
-    "settling_time",
-    "convergence_rate",
-    "final_relative_distance",
-    "steps",
-    "wall_seconds",
-    "message",
-)
+SWEEP_COLUMNS = tuple(_SWEEP_COLUMNS)
+
+
+def _refused(row: Dict[str, Any], message: str, wall: float) -> None:
+    """Fills the outcome of a point that did not run."""
+    row.update(dict.fromkeys(SWEEP_COLUMNS))
+    row.update(stop_kind="invalid", converged=False, wall_seconds=wall, message=message)
 
 
 @overload
@@ -418,11 +415,7 @@ def sweep(
         except ScenarioError as e:
             if index == 0:
                 raise
-            row.update(
-                stop_kind="invalid", converged=False, settling_time=None,
-                convergence_rate=None, final_relative_distance=None, steps=None,
-                wall_seconds=0.0, message=str(e),
-            )
+            _refused(row, str(e), 0.0)
         else:
             runnable.append(s._native)
             slots.append(index)
@@ -432,11 +425,7 @@ def sweep(
     for index, (summary, error, wall) in zip(slots, _run_many(runnable, jobs)):
         row = rows[index]
         if summary is None:
-            row.update(
-                stop_kind="invalid", converged=False, settling_time=None,
-                convergence_rate=None, final_relative_distance=None, steps=None,
-                wall_seconds=wall, message=error,
-            )
+            _refused(row, error or "", wall)
             continue
         s = json.loads(summary)
         rel = s["final"]["relative_distance"]

@@ -6,6 +6,7 @@ import numpy as np
 import numpy.typing as npt
 
 __version__: str
+_SWEEP_COLUMNS: List[str]
 
 class ScenarioError(ValueError):
     """A scenario that cannot be used."""

@@ -21,6 +21,19 @@ use crate::scenario::Problem;
 /// converged (`summary.json`'s `converged` and `settling_time`).
 pub const SETTLING_TOLERANCE: f64 = 1e-3;
 
+/// The columns of a sweep's row after the point number and the grid keys (`sweep.csv` of
+/// `nashflow sweep`, the rows of the Python `nashflow.sweep`).
+pub const SWEEP_COLUMNS: [&str; 8] = [
+    "stop_kind",
+    "converged",
+    "settling_time",
+    "convergence_rate",
+    "final_relative_distance",
+    "steps",
+    "wall_seconds",
+    "message",
+];
+
 /// Splits a flat N·m vector into N rows of m values.
 pub fn rows(flat: &[f64], m: usize) -> Vec<Vec<f64>> {
     flat.chunks(m.max(1)).map(<[f64]>::to_vec).collect()

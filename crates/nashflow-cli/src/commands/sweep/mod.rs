@@ -582,19 +582,7 @@ fn header(manifest: &Manifest) -> Vec<String> {
         h.push("seed_offset".into());
     }
     h.extend(manifest.grid.iter().map(|a| a.key.clone()));
-    h.extend(
-        [
-            "stop_kind",
-            "converged",
-            "settling_time",
-            "convergence_rate",
-            "final_relative_distance",
-            "steps",
-            "wall_seconds",
-            "message",
-        ]
-        .map(String::from),
-    );
+    h.extend(nashflow::report::SWEEP_COLUMNS.map(String::from));
     h
 }
 
