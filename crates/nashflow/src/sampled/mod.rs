@@ -31,10 +31,11 @@ mod post;
 mod schedule;
 mod system;
 
+pub use post::HeldInbox;
 pub use schedule::{Schedule, ScheduleError};
 
 pub(crate) use post::Post;
-pub(crate) use system::{Mode, SampledLoop};
+pub(crate) use system::SampledLoop;
 
 /// When each player sends within the message period.
 #[derive(Clone, Debug, PartialEq)]
@@ -191,23 +192,6 @@ impl Sampling {
             });
         let samples = self.controller.map_or(f64::INFINITY, |c| c.period);
         messages.min(samples)
-    }
-
-    /// `auto`'s method for the hybrid loop of `cl` from `initial` over `t_end`
-    /// ([`crate::solve::choose_method_between_events`]).
-    pub fn choose_method<G: crate::game::Game, D: crate::dynamics::PlayerDynamics>(
-        &self,
-        cl: &crate::closed_loop::ClosedLoop<G, D>,
-        initial: &[f64],
-        t_end: f64,
-    ) -> crate::solve::Method {
-        let mode = match self.controller {
-            Some(c) => Mode::Digital(c.method),
-            None => Mode::Messages,
-        };
-        let system = SampledLoop::new(cl, mode, initial);
-        let spacing = self.event_spacing(cl.layout().players());
-        crate::solve::choose_method_between_events(&system, initial, t_end, spacing)
     }
 }
 

@@ -6,7 +6,9 @@
 //! message once the pool of flights has grown to the number in the air at once.
 
 use super::{Delay, Loss, Network, NetworkStats, Phase};
-use crate::closed_loop::{Inbox, StateLayout};
+use crate::closed_loop::{ClosedLoop, Inbox, StateLayout};
+use crate::dynamics::PlayerDynamics;
+use crate::game::Game;
 use crate::graph::{Digraph, Player};
 use rand::{RngExt, SeedableRng, rngs::ChaCha8Rng};
 use std::cmp::{Ordering, Reverse};
@@ -16,11 +18,13 @@ use std::collections::BinaryHeap;
 /// each the sender's decision then its estimates, (N + 1)·m values; and the same folded per
 /// receiver into the affine form the estimator reads ([`Inbox::Held`]), refreshed for the
 /// receivers whose messages or weights changed.
+///
+/// A networked agent holds one too, for the whole network, and fills only its own row
+/// ([`HeldInbox::receive`]).
 #[derive(Clone, Debug)]
-pub(crate) struct HeldInbox {
+pub struct HeldInbox {
     width: usize,
     messages: Vec<f64>,
-    zeros: Vec<f64>,
     /// The held message's sequence number per edge (0: the initial message).
     seq: Vec<u64>,
     /// Its send time.
@@ -55,9 +59,19 @@ pub(crate) struct HeldInbox {
 }
 
 impl HeldInbox {
-    /// Every receiver holding its in-neighbours' initial messages, read from `state`, for the
-    /// estimator gain `alpha3`.
-    pub fn new(graph: &Digraph, layout: &StateLayout, state: &[f64], alpha3: f64) -> HeldInbox {
+    /// Every receiver of `cl` holding its in-neighbours' initial messages, read from the
+    /// closed-loop state `state`.
+    pub fn new<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>, state: &[f64]) -> HeldInbox {
+        HeldInbox::on(cl.graph(), cl.layout(), state, cl.law().gains().alpha3)
+    }
+
+    /// [`HeldInbox::new`] for `graph`, `layout` and the estimator gain `alpha3`.
+    pub(crate) fn on(
+        graph: &Digraph,
+        layout: &StateLayout,
+        state: &[f64],
+        alpha3: f64,
+    ) -> HeldInbox {
         let (n, m) = (layout.players(), layout.dim());
         let width = (n + 1) * m;
         let edges = graph.edge_count();
@@ -72,7 +86,6 @@ impl HeldInbox {
         let mut held = HeldInbox {
             width,
             messages,
-            zeros: vec![0.0; width],
             seq: vec![0; edges],
             sent_at: vec![0.0; edges],
             sent_sum: 0.0,
@@ -98,32 +111,59 @@ impl HeldInbox {
         held
     }
 
+    /// Receiver i's b^i and c^i of [`Inbox::Held`] (N·m each).
+    pub fn rows(&self, i: Player) -> (&[f64], &[f64]) {
+        let nm = self.width - self.width / (self.dirty.len() + 1);
+        let rows = i.index() * nm..(i.index() + 1) * nm;
+        (&self.offset[rows.clone()], &self.decay[rows])
+    }
+
+    /// Holds message `content` ((N + 1)·m values: x_k, then x̂^k) that `from` sent `to` at
+    /// `sent_at` with sequence number `seq`, unless it holds a newer one; false when it was
+    /// older (stale) or `from` is not an in-neighbour of `to`.
+    pub fn receive(
+        &mut self,
+        from: Player,
+        to: Player,
+        seq: u64,
+        sent_at: f64,
+        content: &[f64],
+    ) -> bool {
+        let edges = self.in_start[to.index()]..self.in_start[to.index() + 1];
+        let Some(e) = edges.clone().find(|&e| self.ends[e].0 == from.index()) else {
+            return false;
+        };
+        if content.len() != self.width || !self.hold(e, seq, sent_at, content) {
+            return false;
+        }
+        self.refresh();
+        true
+    }
+
+    /// Holds `content` on edge e unless the message held there is as new; true when held
+    /// (b^i, c^i of its receiver marked for [`HeldInbox::refresh`]).
+    fn hold(&mut self, e: usize, seq: u64, sent_at: f64, content: &[f64]) -> bool {
+        if seq <= self.seq[e] {
+            return false;
+        }
+        if self.is_active(e) {
+            self.sent_sum += sent_at - self.sent_at[e];
+        }
+        self.seq[e] = seq;
+        self.sent_at[e] = sent_at;
+        let w = self.width;
+        self.messages[e * w..(e + 1) * w].copy_from_slice(content);
+        self.dirty[self.ends[e].1] = true;
+        true
+    }
+
     /// The inbox the closed loop reads.
-    pub fn inbox(&self) -> Inbox<'_> {
+    pub(crate) fn inbox(&self) -> Inbox<'_> {
         debug_assert!(!self.dirty.contains(&true), "refreshed after every change");
         Inbox::Held {
             offset: &self.offset,
             decay: &self.decay,
         }
-    }
-
-    /// Takes the messages and the topology `other` holds (as a controller reads its inbox at
-    /// a sample).
-    pub fn copy_messages(&mut self, other: &HeldInbox) {
-        self.messages.copy_from_slice(&other.messages);
-        self.offset.copy_from_slice(&other.offset);
-        self.decay.copy_from_slice(&other.decay);
-        self.dirty.copy_from_slice(&other.dirty);
-        if let (Some(mine), Some(theirs)) = (&mut self.weights, &other.weights) {
-            mine.copy_from_slice(theirs);
-        } else {
-            self.weights.clone_from(&other.weights);
-        }
-    }
-
-    /// (N + 1)·m zeros.
-    pub fn zeros(&self) -> &[f64] {
-        &self.zeros
     }
 
     /// a_ik of edge e now.
@@ -191,7 +231,7 @@ impl HeldInbox {
     }
 
     /// Starts tracking which receivers' b^i, c^i change (at one event instant).
-    pub fn begin_instant(&mut self) {
+    pub(crate) fn begin_instant(&mut self) {
         for &i in &self.changed {
             self.was_changed[i] = false;
         }
@@ -201,7 +241,7 @@ impl HeldInbox {
     /// Adds to `rate` (a loop state's time derivative at `state`) how the estimator part
     /// changed since [`HeldInbox::begin_instant`]: (b' − b) − (c' − c) ⊙ x̂^i on the rows of
     /// each receiver whose messages or weights changed. O(N·m) per such receiver.
-    pub fn add_rate_change(&self, state: &[f64], rate: &mut [f64]) {
+    pub(crate) fn add_rate_change(&self, state: &[f64], rate: &mut [f64]) {
         let nm = self.width - self.width / (self.dirty.len() + 1);
         for &i in &self.changed {
             let rows = i * nm..(i + 1) * nm;
@@ -214,6 +254,18 @@ impl HeldInbox {
                 r[k] += (b[k] - b0[k]) - (c[k] - c0[k]) * x[k];
             }
         }
+    }
+
+    /// Over receiver i's active in-edges: Σ (t − send time of the held message), the number
+    /// of edges, and the largest term.
+    pub fn ages_of(&self, i: Player, t: f64) -> (f64, usize, f64) {
+        let edges = self.in_start[i.index()]..self.in_start[i.index() + 1];
+        edges
+            .filter(|&e| self.is_active(e))
+            .fold((0.0, 0, 0.0f64), |(sum, n, max), e| {
+                let age = t - self.sent_at[e];
+                (sum + age, n + 1, max.max(age))
+            })
     }
 
     /// Σ_e (t − send time of the message held on e) over the active edges, and the largest
@@ -525,21 +577,14 @@ impl Post {
                     continue;
                 }
                 self.stats.delivered += 1;
-                if flight.seq <= held.seq[e] {
+                let age = t - held.sent_at[e];
+                if !held.hold(e, flight.seq, flight.sent_at, &flight.content) {
                     self.stats.stale += 1;
                     continue;
                 }
-                if held.is_active(e) {
-                    if self.self_scheduled {
-                        self.stats.max_age = self.stats.max_age.max(t - held.sent_at[e]);
-                    }
-                    held.sent_sum += flight.sent_at - held.sent_at[e];
+                if self.self_scheduled && held.is_active(e) {
+                    self.stats.max_age = self.stats.max_age.max(age);
                 }
-                held.seq[e] = flight.seq;
-                held.sent_at[e] = flight.sent_at;
-                let w = held.width;
-                held.messages[e * w..(e + 1) * w].copy_from_slice(&flight.content);
-                held.dirty[held.ends[e].1] = true;
                 changed = true;
             }
             self.flights[top.index] = flight;
@@ -619,7 +664,7 @@ mod tests {
     #[test]
     fn a_late_older_message_never_replaces_a_newer_one() {
         let (graph, layout, state) = pair();
-        let mut held = HeldInbox::new(&graph, &layout, &state, 1.0);
+        let mut held = HeldInbox::on(&graph, &layout, &state, 1.0);
         // the initial message of player 1, as player 2 holds it on edge 1 (edges by receiver)
         assert_eq!(held.messages[3..6], [state[0], state[4], state[5]]);
         let delay = Delay::Uniform {
@@ -687,7 +732,7 @@ mod tests {
     #[test]
     fn ages_integrate_the_time_since_each_held_message_was_sent() {
         let (graph, layout, state) = pair();
-        let mut held = HeldInbox::new(&graph, &layout, &state, 1.0);
+        let mut held = HeldInbox::on(&graph, &layout, &state, 1.0);
         let mut post = Post::new(&network(Delay::Constant(0.25), Loss::None), &graph, true);
         // both send at 0, 1, 2, … and their messages arrive 0.25 later: the age on each link
         // rises 0 → 0.25 (the initial message), then runs from 0.25 to 1.25 and back (mean

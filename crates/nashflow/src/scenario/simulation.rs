@@ -164,7 +164,7 @@ pub(super) fn finish(
         if sampling.is_continuous() {
             solve::choose_method(cl, initial, spec.t_end)
         } else {
-            sampling.choose_method(cl, initial, spec.t_end)
+            crate::sim::choose_hybrid_method(&sampling, cl, initial, spec.t_end)
         }
     });
     spec.solver = Some(method.name().into());

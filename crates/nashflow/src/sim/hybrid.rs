@@ -9,14 +9,25 @@
 //! (its Euler step to this instant, its measurement, u_i, and its sends); a continuous
 //! controller's sends; arrivals with no delay (used from this instant on by a continuous
 //! controller, from the next sample on by a digital one).
+//!
+//! With a digital controller nothing couples the players between samples: each player's
+//! period is integrated on its own ([`DigitalPlayer`]), arrivals between samples are only
+//! held (they are read at the next sample), and the output grid is assembled from the
+//! players' dense outputs.
 
+use super::digital::{DigitalPlayer, SampleClock, due_by};
 use super::{Observe, Recorder, SimConfig, SimResult, StopReason, failed, record, step_stop};
 use crate::closed_loop::{ClosedLoop, StateLayout};
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
 use crate::graph::Player;
-use crate::sampled::{ControlMethod, ControllerStats, Mode, Network, Post, SampledLoop};
-use crate::solve::{OdeSystem, SolveError, with_integrator};
+use crate::sampled::{
+    Controller, ControllerStats, HeldInbox, Network, Post, SampledLoop, Sampling,
+};
+use crate::solve::{
+    EVENT_RHO_SPACING, Method, OdeSystem, SolveError, SolverStats, choose_method_between_events,
+    method_for, with_integrator,
+};
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
@@ -29,21 +40,60 @@ pub(super) fn simulate<G: Game, D: PlayerDynamics>(
     stop: &AtomicBool,
     observer: &mut dyn Observe,
 ) -> Result<SimResult, SolveError> {
-    let layout = *cl.layout();
-    let controller = config.sampling.controller;
-    let mode = controller.map_or(Mode::Messages, |c| Mode::Digital(c.method));
-    let network = match (&config.sampling.network, controller) {
-        (Some(network), _) => network.clone(),
-        (None, Some(c)) => Network::every(c.period),
+    match (&config.sampling.network, config.sampling.controller) {
+        (_, Some(c)) => Ok(digital(cl, initial, x_star, config, c, stop, observer)),
+        (Some(network), None) => messages(cl, initial, x_star, config, network, stop, observer),
         (None, None) => unreachable!("a hybrid run has messages or a controller"),
-    };
-    let mut post = Post::new(&network, cl.graph(), controller.is_none());
-    let mut y0 = initial.to_vec();
-    if controller.is_some() {
-        observer_coordinates(cl, &mut y0, Direction::ToSampled);
     }
-    let system = SampledLoop::new(cl, mode, &y0);
-    post.start(&mut system.held_mut().inbox);
+}
+
+/// `auto`'s method for the hybrid loop of `cl` from `initial` over `t_end`
+/// ([`choose_method_between_events`]; for a digital controller, on the stiffest player's
+/// flow).
+pub fn choose_hybrid_method<G: Game, D: PlayerDynamics>(
+    sampling: &Sampling,
+    cl: &ClosedLoop<G, D>,
+    initial: &[f64],
+    t_end: f64,
+) -> Method {
+    let spacing = sampling.event_spacing(cl.layout().players());
+    let Some(controller) = sampling.controller else {
+        let system = SampledLoop::new(cl, initial);
+        return choose_method_between_events(&system, initial, t_end, spacing);
+    };
+    let solver = crate::solve::SolverConfig::default();
+    let mut stiffest = None;
+    let mut rho = f64::NEG_INFINITY;
+    for i in Player::all(cl.layout().players()) {
+        let p = DigitalPlayer::new(cl, i, controller, &solver, initial);
+        let r = p.spectral_radius();
+        if r > rho {
+            (rho, stiffest) = (r, Some(p));
+        }
+    }
+    match stiffest {
+        Some(p) if rho * spacing.min(t_end) > EVENT_RHO_SPACING => {
+            method_for(rho, p.state().len(), t_end)
+        }
+        _ => Method::Dopri5,
+    }
+}
+
+/// A hybrid run with a continuous controller reading held messages.
+fn messages<G: Game, D: PlayerDynamics>(
+    cl: &ClosedLoop<G, D>,
+    initial: &[f64],
+    x_star: &[f64],
+    config: &SimConfig,
+    network: &Network,
+    stop: &AtomicBool,
+    observer: &mut dyn Observe,
+) -> Result<SimResult, SolveError> {
+    let layout = *cl.layout();
+    let mut post = Post::new(network, cl.graph(), true);
+    let y0 = initial.to_vec();
+    let system = SampledLoop::new(cl, &y0);
+    post.start(&mut system.held_mut());
     let mut recorder = Recorder::new(layout, x_star, config.samples, config.record_estimates);
     let started = Instant::now();
     recorder.record(0.0, initial);
@@ -51,29 +101,23 @@ pub(super) fn simulate<G: Game, D: PlayerDynamics>(
         system: &system,
         layout,
         post: &mut post,
-        period: controller.map(|c| (c.period, c.method)),
-        samples_taken: 0,
-        rate: vec![0.0; system.controller_range().len()],
         content: vec![0.0; (layout.players() + 1) * layout.dim()],
     };
     let grid = |k: usize| config.sample_time(k);
-    let (stop_reason, stats, mut final_state) =
+    let (stop_reason, stats, final_state) =
         with_integrator(&system, &y0, &config.solver, |integ| {
             let mut cur = y0.clone();
             let mut last = y0.clone();
             let mut next = 1;
             let mut t = 0.0;
             loop {
-                let jumped = run.events(t, &mut cur);
-                let restarted = match (jumped, run.period) {
-                    (false, _) => Ok(()),
-                    (true, Some(_)) => integ.restart(&cur),
-                    // messages only: the state is continuous, the held messages enter the
-                    // right-hand side affinely, and its change is known row by row
-                    (true, None) => {
-                        let held = system.held();
-                        integ.restart_rhs(&cur, &mut |y, rate| held.inbox.add_rate_change(y, rate))
-                    }
+                // the state is continuous, the held messages enter the right-hand side
+                // affinely, and its change is known row by row
+                let restarted = if run.events(t, &cur) {
+                    let held = system.held();
+                    integ.restart_rhs(&cur, &mut |y, rate| held.add_rate_change(y, rate))
+                } else {
+                    Ok(())
                 };
                 if let Err(e) = restarted {
                     return (failed(e), integ.stats(), last);
@@ -85,8 +129,9 @@ pub(super) fn simulate<G: Game, D: PlayerDynamics>(
                 }
                 while next < config.samples && grid(next) <= t {
                     last.copy_from_slice(&cur);
+                    let steps = integ.stats().steps;
                     if let Some(stop) =
-                        record(&mut recorder, observer, grid(next), &last, config, integ)
+                        record(&mut recorder, observer, grid(next), &last, config, steps)
                     {
                         return (stop, integ.stats(), last);
                     }
@@ -95,7 +140,7 @@ pub(super) fn simulate<G: Game, D: PlayerDynamics>(
                 if t >= config.t_end {
                     return (StopReason::Finished, integ.stats(), last);
                 }
-                let t_next = run.next_event().min(config.t_end);
+                let t_next = run.post.next_time().min(config.t_end);
                 if let Err(e) = integ.set_stop_time(t_next) {
                     return (failed(e), integ.stats(), last);
                 }
@@ -111,8 +156,9 @@ pub(super) fn simulate<G: Game, D: PlayerDynamics>(
                         if let Err(e) = integ.interpolate_into(tk, &mut last) {
                             return (failed(e), integ.stats(), last);
                         }
+                        let steps = integ.stats().steps;
                         if let Some(stop) =
-                            record(&mut recorder, observer, tk, &last, config, integ)
+                            record(&mut recorder, observer, tk, &last, config, steps)
                         {
                             return (stop, integ.stats(), last);
                         }
@@ -124,12 +170,8 @@ pub(super) fn simulate<G: Game, D: PlayerDynamics>(
                 run.post.count_event();
             }
         })?;
-    if controller.is_some() {
-        observer_coordinates(cl, &mut final_state, Direction::ToContinuous);
-    }
     let t_final = recorder.times.last().copied().unwrap_or(0.0);
-    let samples_taken = run.samples_taken;
-    let network = post.finish(t_final, &system.held().inbox);
+    let network = post.finish(t_final, &system.held());
     let mut result = recorder.finish(
         final_state,
         stop_reason,
@@ -138,12 +180,148 @@ pub(super) fn simulate<G: Game, D: PlayerDynamics>(
         started.elapsed().as_secs_f64(),
     );
     result.network = Some(network);
-    result.controller = controller.map(|c| ControllerStats {
-        period: c.period,
-        method: c.method.name(),
-        samples: samples_taken,
-    });
     Ok(result)
+}
+
+/// A hybrid run with a digital controller: the players' periods integrated one by one
+/// between the samples, the messages between them held for the next sample.
+fn digital<G: Game, D: PlayerDynamics>(
+    cl: &ClosedLoop<G, D>,
+    initial: &[f64],
+    x_star: &[f64],
+    config: &SimConfig,
+    controller: Controller,
+    stop: &AtomicBool,
+    observer: &mut dyn Observe,
+) -> SimResult {
+    let layout = *cl.layout();
+    let network =
+        (config.sampling.network.clone()).unwrap_or_else(|| Network::every(controller.period));
+    let mut post = Post::new(&network, cl.graph(), false);
+    let mut held = HeldInbox::new(cl, initial);
+    post.start(&mut held);
+    let mut players: Vec<_> = Player::all(layout.players())
+        .map(|i| DigitalPlayer::new(cl, i, controller, &config.solver, initial))
+        .collect();
+    let mut recorder = Recorder::new(layout, x_star, config.samples, config.record_estimates);
+    let started = Instant::now();
+    recorder.record(0.0, initial);
+    let mut last = initial.to_vec();
+    let mut rows: Vec<Vec<f64>> = Vec::new();
+    let mut times: Vec<f64> = Vec::new();
+    let mut content = vec![0.0; (layout.players() + 1) * layout.dim()];
+    let grid = |k: usize| config.sample_time(k);
+    let tc = controller.period;
+    let clock = SampleClock {
+        period: tc,
+        t_end: config.t_end,
+    };
+    let (mut next, mut samples) = (1, 0u64);
+    let steps = |players: &[DigitalPlayer<'_, G, D>]| players.iter().map(|p| p.stats().steps).sum();
+    let reason = 'run: {
+        if let Some(block) = players.iter().find_map(DigitalPlayer::non_finite_rate) {
+            break 'run StopReason::NonFinite { t: 0.0, block };
+        }
+        loop {
+            let t = clock.instant(samples);
+            let due = due_by(t);
+            // arrivals and switches before this instant: held for the next sample
+            while due_by(post.next_time()) < t {
+                let ta = post.next_time();
+                post.switch(due_by(ta), &mut held);
+                post.deliver(due_by(ta), &mut held);
+                post.count_event();
+            }
+            post.switch(due, &mut held);
+            post.deliver(due, &mut held);
+            if clock.samples_at(samples) {
+                for p in &mut players {
+                    p.sample(&held);
+                }
+                post.age_sample(t, &held);
+                for p in &players {
+                    let k = p.player();
+                    if post.sends_at_sample(k.index(), samples, tc) {
+                        p.message_into(&mut content);
+                        post.send(k, t, &content);
+                    }
+                }
+                post.deliver(due, &mut held);
+                samples += 1;
+            }
+            post.count_event();
+            for p in &players {
+                p.scatter().write(p.state(), &mut last);
+            }
+            while next < config.samples && grid(next) <= t {
+                if let Some(stop) = record(
+                    &mut recorder,
+                    observer,
+                    grid(next),
+                    &last,
+                    config,
+                    steps(&players),
+                ) {
+                    break 'run stop;
+                }
+                next += 1;
+            }
+            if t >= config.t_end {
+                break 'run StopReason::Finished;
+            }
+            let t_next = clock.instant(samples);
+            times.clear();
+            times.extend((next..config.samples).map(grid).take_while(|&g| g < t_next));
+            if rows.len() < times.len() {
+                rows.resize(times.len(), last.clone());
+            }
+            for p in &mut players {
+                let scatter = p.scatter();
+                let advanced = p.advance(
+                    t,
+                    t_next,
+                    &times,
+                    stop,
+                    config.divergence_bound,
+                    |j, own| {
+                        scatter.write(own, &mut rows[j]);
+                    },
+                );
+                if let Err(reason) = advanced {
+                    break 'run reason;
+                }
+            }
+            for (j, &tk) in times.iter().enumerate() {
+                last.copy_from_slice(&rows[j]);
+                if let Some(stop) =
+                    record(&mut recorder, observer, tk, &last, config, steps(&players))
+                {
+                    break 'run stop;
+                }
+                next += 1;
+            }
+        }
+    };
+    let stats = players.iter().fold(SolverStats::default(), |mut s, p| {
+        super::digital::add_stats(&mut s, p.stats());
+        s
+    });
+    let t_final = recorder.times.last().copied().unwrap_or(0.0);
+    let network = post.finish(t_final, &held);
+    let mut result = recorder.finish(
+        last,
+        reason,
+        config.solver.method,
+        stats,
+        started.elapsed().as_secs_f64(),
+    );
+    result.network = Some(network);
+    result.controller = Some(ControllerStats {
+        period: tc,
+        method: controller.method.name(),
+        samples,
+    });
+    result
 }
 
 /// A right-hand side already non-finite at the start (a model's NaN), named by block.
@@ -161,121 +339,39 @@ fn non_finite_at_start<S: OdeSystem>(
     })
 }
 
-/// The discrete side of a hybrid run.
+/// The discrete side of a hybrid run with a continuous controller.
 struct Hybrid<'r, 's, G, D> {
     system: &'s SampledLoop<'s, G, D>,
     layout: StateLayout,
     post: &'r mut Post,
-    /// T_c and the method, for a digital controller.
-    period: Option<(f64, ControlMethod)>,
-    samples_taken: u64,
-    /// The controller's rates at the last sample (its Euler step).
-    rate: Vec<f64>,
     /// A message being sent.
     content: Vec<f64>,
 }
 
 impl<G: Game, D: PlayerDynamics> Hybrid<'_, '_, G, D> {
-    /// The time of the next event.
-    fn next_event(&self) -> f64 {
-        let sample = self
-            .period
-            .map_or(f64::INFINITY, |(tc, _)| self.samples_taken as f64 * tc);
-        self.post.next_time().min(sample)
-    }
-
-    /// Everything due at `t`, applied to `state`; true when the state or the right-hand side
-    /// jumped (the integrator must restart). Events within rounding of `t` (a few ulps, as
-    /// k·P + t_j and j·T_s may differ) count as due: stopping between them would ask the
-    /// integrator for a step of 1e-17 s.
-    fn events(&mut self, t: f64, state: &mut [f64]) -> bool {
+    /// Everything due at `t` for the loop at `state`; true when the right-hand side jumped
+    /// (the integrator must restart).
+    fn events(&mut self, t: f64, state: &[f64]) -> bool {
         let l = self.layout;
         let m = l.dim();
-        let due = t + 64.0 * f64::EPSILON * t.abs().max(1.0);
-        self.system.held_mut().inbox.begin_instant();
-        // a digital controller reads the topology and what arrived at its next sample: no
-        // jump here
-        let mut changed = self.deliver(t, due) && self.period.is_none();
-        match self.period {
-            Some((tc, method)) if self.samples_taken as f64 * tc <= due => {
-                if method == ControlMethod::Euler && self.samples_taken > 0 {
-                    let range = self.system.controller_range();
-                    for (s, r) in state[range].iter_mut().zip(&self.rate) {
-                        *s += tc * r;
-                    }
-                }
-                self.system.sample(state, &mut self.rate);
-                let held = self.system.held();
-                self.post.age_sample(t, &held.inbox);
-                for k in Player::all(l.players()) {
-                    if self.post.sends_at_sample(k.index(), self.samples_taken, tc) {
-                        self.content[..m].copy_from_slice(&held.measured[l.decision(k)]);
-                        self.content[m..].copy_from_slice(&state[l.estimates(k)]);
-                        self.post.send(k, t, &self.content);
-                    }
-                }
-                drop(held);
-                self.samples_taken += 1;
-                changed = true;
-            }
-            Some(_) => {}
-            None => {
-                while let Some(k) = self.post.pop_send(due) {
-                    self.content[..m].copy_from_slice(&state[l.decision(k)]);
-                    self.content[m..].copy_from_slice(&state[l.estimates(k)]);
-                    self.post.send(k, t, &self.content);
-                }
-            }
+        let due = due_by(t);
+        self.system.held_mut().begin_instant();
+        let changed = self.deliver(t, due);
+        while let Some(k) = self.post.pop_send(due) {
+            self.content[..m].copy_from_slice(&state[l.decision(k)]);
+            self.content[m..].copy_from_slice(&state[l.estimates(k)]);
+            self.post.send(k, t, &self.content);
         }
         let arrived = self.deliver(t, due);
-        changed || (arrived && self.period.is_none())
+        changed || arrived
     }
 
     /// Switches and arrivals due by `due`, at `t`; true when the topology or a held message
     /// changed.
     fn deliver(&mut self, t: f64, due: f64) -> bool {
         let mut held = self.system.held_mut();
-        if self.period.is_none() {
-            self.post.age_until(t, &held.inbox);
-        }
-        let switched = self.post.switch(due, &mut held.inbox);
-        self.post.deliver(due, &mut held.inbox) || switched
-    }
-}
-
-/// Which way [`observer_coordinates`] converts.
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum Direction {
-    /// ẽ^(l) = (z^(l) − x^(l))/r^l to ζ^(l) = z^(l)/r^l.
-    ToSampled,
-    /// Back.
-    ToContinuous,
-}
-
-/// Converts the observer block of `state` between the continuous loop's scaled errors and a
-/// digital controller's scaled observer states: ζ^(l) = ẽ^(l) + x^(l)/r^l (a no-op without
-/// an observer).
-fn observer_coordinates<G: Game, D: PlayerDynamics>(
-    cl: &ClosedLoop<G, D>,
-    state: &mut [f64],
-    direction: Direction,
-) {
-    let Some(observer) = cl.observer() else {
-        return;
-    };
-    let l = cl.layout();
-    let m = l.dim();
-    for i in Player::all(l.players()) {
-        let (plant, obs) = (l.plant(i), l.observer(i));
-        for lvl in 0..l.order() {
-            for c in 0..m {
-                let x = state[plant.start + lvl * m + c] / observer.scale(lvl);
-                let e = &mut state[obs.start + lvl * m + c];
-                match direction {
-                    Direction::ToSampled => *e += x,
-                    Direction::ToContinuous => *e -= x,
-                }
-            }
-        }
+        self.post.age_until(t, &held);
+        let switched = self.post.switch(due, &mut held);
+        self.post.deliver(due, &mut held) || switched
     }
 }

@@ -6,8 +6,12 @@
 //! the settling time and a fitted exponential rate (see [`metrics`]). The recorder keeps the
 //! decisions, not the estimates.
 
+mod digital;
 mod hybrid;
 pub mod metrics;
+
+pub use digital::{DigitalPlayer, SampleClock, Scatter};
+pub use hybrid::choose_hybrid_method;
 
 use crate::closed_loop::{ClosedLoop, StateLayout};
 use crate::dynamics::PlayerDynamics;
@@ -570,7 +574,8 @@ fn simulate_here<G: Game, D: PlayerDynamics>(
                         return (failed(e), integ.stats(), last);
                     }
                     next += 1;
-                    if let Some(stop) = record(&mut recorder, observer, tk, &last, config, integ) {
+                    let steps = integ.stats().steps;
+                    if let Some(stop) = record(&mut recorder, observer, tk, &last, config, steps) {
                         return (stop, integ.stats(), last);
                     }
                 }
@@ -593,7 +598,7 @@ fn record(
     t: f64,
     state: &[f64],
     config: &SimConfig,
-    integ: &dyn Integrator,
+    steps: usize,
 ) -> Option<StopReason> {
     recorder.record(t, state);
     let sample = Sample {
@@ -601,7 +606,7 @@ fn record(
         t_end: config.t_end,
         state,
         distance: recorder.distance[recorder.distance.len() - 1],
-        steps: integ.stats().steps,
+        steps,
     };
     (observer.observe(&sample) == Flow::Stop).then_some(StopReason::Stopped { t })
 }
@@ -663,8 +668,9 @@ fn failed(e: SolveError) -> StopReason {
 }
 
 /// Keeps decisions and metrics of each sample, and the estimates when asked (N²·m per sample:
-/// too much at scale to keep by default).
-struct Recorder<'a> {
+/// too much at scale to keep by default): what a run records on its output grid, also for a
+/// run assembled from separate processes' traces.
+pub struct Recorder<'a> {
     layout: StateLayout,
     x_star: &'a [f64],
     times: Vec<f64>,
@@ -675,7 +681,9 @@ struct Recorder<'a> {
 }
 
 impl<'a> Recorder<'a> {
-    fn new(layout: StateLayout, x_star: &'a [f64], samples: usize, estimates: bool) -> Self {
+    /// A recorder for states of `layout` measured against `x_star`, with room for `samples`
+    /// samples, keeping the estimates if `estimates`.
+    pub fn new(layout: StateLayout, x_star: &'a [f64], samples: usize, estimates: bool) -> Self {
         let nm = layout.players() * layout.dim();
         Recorder {
             layout,
@@ -688,7 +696,8 @@ impl<'a> Recorder<'a> {
         }
     }
 
-    fn record(&mut self, t: f64, state: &[f64]) {
+    /// Records the closed-loop state `state` at `t`.
+    pub fn record(&mut self, t: f64, state: &[f64]) {
         let l = &self.layout;
         let mut dist2 = 0.0;
         let mut est2 = 0.0;
@@ -716,7 +725,8 @@ impl<'a> Recorder<'a> {
         }
     }
 
-    fn finish(
+    /// The recorded run, ending at `final_state` for `stop`.
+    pub fn finish(
         self,
         final_state: Vec<f64>,
         stop: StopReason,

@@ -124,6 +124,10 @@ impl<M: OneStep> Integrator for Adaptive<M> {
         self.clock.set_stop(t)
     }
 
+    fn proposed_step(&self) -> f64 {
+        self.clock.h
+    }
+
     fn restart(&mut self, y: &[f64]) -> Result<(), SolveError> {
         let c = &mut self.clock;
         c.t_prev = c.t;

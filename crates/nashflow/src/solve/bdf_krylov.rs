@@ -88,18 +88,23 @@ pub struct BdfKrylov<'s, S: OdeSystem + ?Sized> {
 }
 
 impl<'s, S: OdeSystem + ?Sized> BdfKrylov<'s, S> {
-    /// The integrator from `y0` at t = 0.
-    pub fn start(system: &'s S, y0: &[f64], config: &SolverConfig) -> Adaptive<Self> {
+    /// The integrator from `y0` at t = 0, with first step `h0` (estimated if none).
+    pub fn start(
+        system: &'s S,
+        y0: &[f64],
+        config: &SolverConfig,
+        h0: Option<f64>,
+    ) -> Adaptive<Self> {
         let n = y0.len();
         let mut f0 = vec![0.0; n];
         system.rhs_into(0.0, y0, &mut f0);
         let d0 = wrms(y0, y0, config.rtol, &config.atol);
         let d1 = wrms(&f0, y0, config.rtol, &config.atol);
-        let h0 = if d0 < 1e-5 || d1 < 1e-5 {
+        let h0 = h0.unwrap_or(if d0 < 1e-5 || d1 < 1e-5 {
             1e-6
         } else {
             (0.01 * d0 / d1).min(1.0)
-        };
+        });
         let mut diffs = vec![vec![0.0; n]; MAX_ORDER + 3];
         diffs[0].copy_from_slice(y0);
         for (d, f) in diffs[1].iter_mut().zip(&f0) {

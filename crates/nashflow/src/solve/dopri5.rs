@@ -60,8 +60,13 @@ pub struct Dopri5<'s, S: OdeSystem + ?Sized> {
 }
 
 impl<'s, S: OdeSystem + ?Sized> Dopri5<'s, S> {
-    /// The integrator from `y0` at t = 0.
-    pub fn start(system: &'s S, y0: &[f64], config: &SolverConfig) -> Adaptive<Self> {
+    /// The integrator from `y0` at t = 0, with first step `h0` (Hairer's estimate if none).
+    pub fn start(
+        system: &'s S,
+        y0: &[f64],
+        config: &SolverConfig,
+        h0: Option<f64>,
+    ) -> Adaptive<Self> {
         let n = y0.len();
         let mut k: [Vec<f64>; 7] = std::array::from_fn(|_| vec![0.0; n]);
         system.rhs_into(0.0, y0, &mut k[0]);
@@ -73,9 +78,12 @@ impl<'s, S: OdeSystem + ?Sized> Dopri5<'s, S> {
             trial: vec![0.0; n],
             k,
         };
-        let h0 = me.initial_step();
+        let (h0, rhs_evaluations) = match h0 {
+            Some(h) => (h, 1),
+            None => (me.initial_step(), 2),
+        };
         let stats = SolverStats {
-            rhs_evaluations: 2,
+            rhs_evaluations,
             ..SolverStats::default()
         };
         Adaptive::new(me, h0, stats, config.max_steps)

@@ -41,8 +41,13 @@ pub struct TrBdf2Krylov<'s, S: OdeSystem + ?Sized> {
 }
 
 impl<'s, S: OdeSystem + ?Sized> TrBdf2Krylov<'s, S> {
-    /// The integrator from `y0` at t = 0.
-    pub fn start(system: &'s S, y0: &[f64], config: &SolverConfig) -> Adaptive<Self> {
+    /// The integrator from `y0` at t = 0, with first step `h0` (estimated if none).
+    pub fn start(
+        system: &'s S,
+        y0: &[f64],
+        config: &SolverConfig,
+        h0: Option<f64>,
+    ) -> Adaptive<Self> {
         let n = y0.len();
         let v = || vec![0.0; n];
         let mut f = v();
@@ -63,11 +68,11 @@ impl<'s, S: OdeSystem + ?Sized> TrBdf2Krylov<'s, S> {
         };
         let d0 = wrms(&me.y, &me.y, me.rtol, &me.atol);
         let d1 = wrms(&me.f, &me.y, me.rtol, &me.atol);
-        let h0 = if d0 < 1e-5 || d1 < 1e-5 {
+        let h0 = h0.unwrap_or(if d0 < 1e-5 || d1 < 1e-5 {
             1e-6
         } else {
             (0.01 * d0 / d1).min(1.0)
-        };
+        });
         let stats = SolverStats {
             rhs_evaluations: 1,
             ..SolverStats::default()

@@ -265,6 +265,8 @@ pub trait Integrator {
     fn interpolate_into(&self, t: f64, out: &mut [f64]) -> Result<(), SolveError>;
     /// The counters so far.
     fn stats(&self) -> SolverStats;
+    /// The step size the method would try next.
+    fn proposed_step(&self) -> f64;
     /// Continues from `y` at the current time, where the state and the system's right-hand
     /// side may jump (a hybrid system's event): the step history and the dense output are
     /// discarded (no interpolation across the jump), the proposed step size is kept, and the
@@ -321,9 +323,15 @@ pub const KRYLOV_STATES: usize = 200;
 /// [`STIFF_RHO_T`]/3.3 ≈ 1200 such steps the problem counts as stiff and gets BDF (or
 /// `bdf_krylov` from [`KRYLOV_STATES`] states on), else dopri5.
 pub fn choose_method<S: OdeSystem>(system: &S, y0: &[f64], t_end: f64) -> Method {
-    if spectral_radius_estimate(system, y0) * t_end <= STIFF_RHO_T {
+    method_for(spectral_radius_estimate(system, y0), system.len(), t_end)
+}
+
+/// [`choose_method`] for a system of `states` states whose Jacobian has spectral radius
+/// `rho`.
+pub fn method_for(rho: f64, states: usize, t_end: f64) -> Method {
+    if rho * t_end <= STIFF_RHO_T {
         Method::Dopri5
-    } else if system.len() >= KRYLOV_STATES {
+    } else if states >= KRYLOV_STATES {
         Method::BdfKrylov
     } else {
         Method::Bdf
@@ -358,13 +366,30 @@ pub fn with_integrator<S: OdeSystem, R>(
     config: &SolverConfig,
     body: impl FnOnce(&mut dyn Integrator) -> R,
 ) -> Result<R, SolveError> {
+    with_integrator_from(system, y0, config, None, body)
+}
+
+/// [`with_integrator`] with a first step `h0` (the method's own estimate if none): a run
+/// that starts an integrator afresh at every event continues with the step size the last one
+/// proposed ([`Integrator::proposed_step`]).
+pub fn with_integrator_from<S: OdeSystem, R>(
+    system: &S,
+    y0: &[f64],
+    config: &SolverConfig,
+    h0: Option<f64>,
+    body: impl FnOnce(&mut dyn Integrator) -> R,
+) -> Result<R, SolveError> {
     match config.method {
-        Method::Dopri5 => return Ok(body(&mut dopri5::Dopri5::start(system, y0, config))),
+        Method::Dopri5 => return Ok(body(&mut dopri5::Dopri5::start(system, y0, config, h0))),
         Method::TrBdf2Krylov => {
-            return Ok(body(&mut krylov::TrBdf2Krylov::start(system, y0, config)));
+            return Ok(body(&mut krylov::TrBdf2Krylov::start(
+                system, y0, config, h0,
+            )));
         }
         Method::BdfKrylov => {
-            return Ok(body(&mut bdf_krylov::BdfKrylov::start(system, y0, config)));
+            return Ok(body(&mut bdf_krylov::BdfKrylov::start(
+                system, y0, config, h0,
+            )));
         }
         _ => {}
     }
@@ -375,8 +400,12 @@ pub fn with_integrator<S: OdeSystem, R>(
         method: config.method,
         message: e.to_string(),
     };
-    let mut problem = OdeBuilder::<FaerSparseMat<f64>>::new()
-        .t0(0.0)
+    let builder = OdeBuilder::<FaerSparseMat<f64>>::new().t0(0.0);
+    let builder = match h0 {
+        Some(h) => builder.h0(h),
+        None => builder,
+    };
+    let mut problem = builder
         .rtol(config.rtol)
         .atol(config.atol.iter().copied())
         .rhs_implicit(
@@ -507,6 +536,10 @@ where
         // the state modified makes the next step reinitialise from (t, y, dy)
         rhs.call_inplace(state.y, t, state.dy);
         Ok(())
+    }
+
+    fn proposed_step(&self) -> f64 {
+        self.solver.state().h
     }
 
     fn stats(&self) -> SolverStats {

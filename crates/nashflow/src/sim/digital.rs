@@ -1,0 +1,561 @@
+//! One player's digital controller and the plant it drives, between and at its samples: the
+//! unit a hybrid run with `[controller]` is made of, in process (module [`super::hybrid`])
+//! and in a networked agent (crate `nashflow-agent`), so that both compute the same numbers.
+//!
+//! Player i owns [x_i, …, x_i^(n−1) | y_i | x̂^i | ζ_i] (the plant, the integral state of
+//! (s.algb), the estimates of (s.algc) and, for (o.al), the observer in ζ^(l) = z^(l)/(ε/μ)^l).
+//! At the sample t_k it measures (x_i, …, x_i^(n−1) for (s.al); x_i alone for (o.al)), reads
+//! the messages it holds, computes u_i of (s.alga) from its states at t_k and holds it over
+//! [t_k, t_{k+1}). Over the period the plant flows under the held input,
+//! x_i^(n) = f_i(x_i, …, x_i^(n−1), w_i) + u_i; the controller's states are constant and jump
+//! by one forward-Euler step at the next sample (`euler`), or follow their ODE with the
+//! sampled inputs held (`exact`): dy_i/dt of (s.algb) at the sampled x_i^(l) (or the
+//! observer's z_i^(l)), (s.algc) on the held messages, dx̂^i/dt = b^i − c^i ⊙ x̂^i, and the
+//! observer on the sampled x_i.
+//!
+//! Between samples nothing couples the players, so each one's period is integrated on its
+//! own: a fresh integrator per period (the input jumps at every sample, so nothing of the
+//! last step's history carries over) started with the step size the last one proposed.
+
+use super::{StopReason, failed, max_abs};
+use crate::closed_loop::{ClosedLoop, StateLayout};
+use crate::control::Observer;
+use crate::dynamics::PlayerDynamics;
+use crate::game::{Game, View};
+use crate::graph::Player;
+use crate::sampled::{ControlMethod, Controller, HeldInbox};
+use crate::solve::{
+    OdeSystem, SolverConfig, SolverStats, Unpreconditioned, spectral_radius_estimate,
+    with_integrator_from,
+};
+use std::ops::Range;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Where player i's parts sit in its own state: plant, y_i, x̂^i, then the observer.
+#[derive(Clone, Copy, Debug)]
+struct Own {
+    /// n·m.
+    plant: usize,
+    /// m.
+    dim: usize,
+    /// N·m.
+    estimates: usize,
+    /// n·m with an observer, else 0.
+    observer: usize,
+}
+
+impl Own {
+    fn new(l: &StateLayout) -> Own {
+        let plant = l.order() * l.dim();
+        Own {
+            plant,
+            dim: l.dim(),
+            estimates: l.players() * l.dim(),
+            observer: if l.has_observer() { plant } else { 0 },
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.plant + self.dim + self.estimates + self.observer
+    }
+
+    fn integral(&self) -> Range<usize> {
+        self.plant..self.plant + self.dim
+    }
+
+    fn estimates(&self) -> Range<usize> {
+        let s = self.integral().end;
+        s..s + self.estimates
+    }
+
+    fn observer(&self) -> Range<usize> {
+        let s = self.estimates().end;
+        s..s + self.observer
+    }
+
+    /// The controller's part: y_i, x̂^i and the observer.
+    fn controller(&self) -> Range<usize> {
+        self.plant..self.len()
+    }
+}
+
+/// Moves player i's part of a closed-loop state (observer block as the scaled errors
+/// ẽ^(l) = (z^(l) − x^(l))/r^l) to and from its own state (observer as ζ^(l) = ẽ^(l) + x^(l)/r^l).
+#[derive(Clone, Copy)]
+pub struct Scatter<'a> {
+    layout: StateLayout,
+    own: Own,
+    player: Player,
+    observer: Option<&'a Observer>,
+}
+
+impl Scatter<'_> {
+    /// Writes the player's own state `own` into its parts of the closed-loop state `state`.
+    pub fn write(&self, own: &[f64], state: &mut [f64]) {
+        let (l, i, o) = (&self.layout, self.player, &self.own);
+        state[l.plant(i)].copy_from_slice(&own[..o.plant]);
+        state[l.integral(i)].copy_from_slice(&own[o.integral()]);
+        state[l.estimates(i)].copy_from_slice(&own[o.estimates()]);
+        if let Some(obs) = self.observer {
+            let (at, m) = (l.observer(i).start, l.dim());
+            for (k, z) in own[o.observer()].iter().enumerate() {
+                state[at + k] = z - own[k] / obs.scale(k / m);
+            }
+        }
+    }
+
+    /// Reads the player's own state from the closed-loop state `state` into `own`.
+    fn read(&self, state: &[f64], own: &mut [f64]) {
+        let (l, i, o) = (&self.layout, self.player, &self.own);
+        own[..o.plant].copy_from_slice(&state[l.plant(i)]);
+        own[o.integral()].copy_from_slice(&state[l.integral(i)]);
+        own[o.estimates()].copy_from_slice(&state[l.estimates(i)]);
+        if let Some(obs) = self.observer {
+            let (at, m) = (l.observer(i).start, l.dim());
+            let range = o.observer();
+            for (k, z) in own[range].iter_mut().enumerate() {
+                *z = state[at + k] + state[l.plant(i).start + k] / obs.scale(k / m);
+            }
+        }
+    }
+
+    /// The closed-loop index of entry k of the player's own state.
+    fn loop_index(&self, k: usize) -> usize {
+        let (l, i, o) = (&self.layout, self.player, &self.own);
+        if k < o.plant {
+            l.plant(i).start + k
+        } else if k < o.estimates().start {
+            l.integral(i).start + k - o.plant
+        } else if k < o.observer().start {
+            l.estimates(i).start + k - o.estimates().start
+        } else {
+            l.observer(i).start + k - o.observer().start
+        }
+    }
+}
+
+/// What the controller read and computed at its last sample, held over the period.
+#[derive(Clone, Debug)]
+struct Sampled {
+    /// u_i (m).
+    input: Vec<f64>,
+    /// The plant as measured: x_i, …, x_i^(n−1) for (s.al), x_i (then zeros) for (o.al).
+    measured: Vec<f64>,
+    /// b^i and c^i of the held messages (N·m each).
+    offset: Vec<f64>,
+    decay: Vec<f64>,
+    /// m zeros.
+    zeros: Vec<f64>,
+}
+
+/// Player i's rates over one period: the ODE its integrator steps.
+struct Flow<'p, G, D> {
+    cl: &'p ClosedLoop<G, D>,
+    player: Player,
+    own: Own,
+    exact: bool,
+    /// The period's start: the flow's time 0.
+    t0: f64,
+    sampled: &'p Sampled,
+}
+
+impl<G: Game, D: PlayerDynamics> Flow<'_, G, D> {
+    /// The controller's rates at `state` (or their JVP along `direction`) into `out` (the
+    /// controller's part); with `input`, u_i from the states at `state` too.
+    fn controller(
+        &self,
+        state: &[f64],
+        direction: Option<&[f64]>,
+        out: &mut [f64],
+        input: Option<&mut [f64]>,
+    ) {
+        let (cl, o, s) = (self.cl, self.own, self.sampled);
+        let m = o.dim;
+        let src = direction.unwrap_or(state);
+        let (ydot, rest) = out.split_at_mut(m);
+        let (est_out, obs_out) = rest.split_at_mut(o.estimates);
+        let decision = &s.measured[..m];
+        let view = View::new(self.player, decision, &state[o.estimates()]);
+        match direction {
+            None => cl.game().gradient_into(&view, ydot),
+            Some(d) => {
+                let dview = View::new(self.player, &s.zeros, &d[o.estimates()]);
+                cl.game().gradient_jvp_into(&view, &dview, ydot);
+            }
+        }
+        let observer = cl.observer();
+        let obs_at = o.observer().start;
+        let sampled = |lvl: usize, c: usize| match (observer, direction) {
+            (Some(ob), _) => ob.scale(lvl) * src[obs_at + lvl * m + c],
+            (None, None) => s.measured[lvl * m + c],
+            (None, Some(_)) => 0.0,
+        };
+        match input {
+            Some(u) => {
+                u.fill(0.0);
+                cl.law().apply(sampled, &src[o.integral()], ydot, u);
+            }
+            None => cl.law().integral_rate(sampled, ydot),
+        }
+        let est = &src[o.estimates()];
+        if direction.is_some() {
+            for ((r, x), c) in est_out.iter_mut().zip(est).zip(&s.decay) {
+                *r = -c * x;
+            }
+        } else {
+            for (((r, x), c), b) in est_out.iter_mut().zip(est).zip(&s.decay).zip(&s.offset) {
+                *r = b - c * x;
+            }
+        }
+        if let Some(ob) = observer {
+            let x = if direction.is_some() {
+                &s.zeros
+            } else {
+                decision
+            };
+            ob.scaled_rhs_into(&src[o.observer()], x, obs_out);
+        }
+    }
+
+    /// The flow (or its JVP along `direction`) at flow time `t`.
+    fn flow(&self, t: f64, state: &[f64], direction: Option<&[f64]>, out: &mut [f64]) {
+        let (o, m) = (self.own, self.own.dim);
+        let src = direction.unwrap_or(state);
+        let (plant_out, controller_out) = out.split_at_mut(o.plant);
+        let chain_end = o.plant - m;
+        plant_out[..chain_end].copy_from_slice(&src[m..o.plant]);
+        let accel = &mut plant_out[chain_end..];
+        let dynamics = self.cl.dynamics();
+        let (i, t) = (self.player, self.t0 + t);
+        match direction {
+            None => {
+                dynamics.drift_into(i, t, &state[..o.plant], accel);
+                accel
+                    .iter_mut()
+                    .zip(&self.sampled.input)
+                    .for_each(|(a, u)| *a += u);
+            }
+            Some(d) => dynamics.drift_jvp_into(i, t, &state[..o.plant], &d[..o.plant], accel),
+        }
+        if self.exact {
+            self.controller(state, direction, controller_out, None);
+        } else {
+            controller_out.fill(0.0);
+        }
+    }
+}
+
+impl<G: Game, D: PlayerDynamics> OdeSystem for Flow<'_, G, D> {
+    type Preconditioner = Unpreconditioned;
+
+    fn len(&self) -> usize {
+        self.own.len()
+    }
+
+    fn rhs_into(&self, t: f64, y: &[f64], out: &mut [f64]) {
+        self.flow(t, y, None, out);
+    }
+
+    fn jvp_into(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]) {
+        self.flow(t, y, Some(v), out);
+    }
+
+    fn preconditioner(&self) -> Unpreconditioned {
+        Unpreconditioned
+    }
+}
+
+/// One player's digital controller and its plant.
+///
+/// # Examples
+///
+/// ```
+/// use nashflow::prelude::*;
+/// use nashflow::sampled::{ControlMethod, Controller, HeldInbox};
+/// use nashflow::sim::DigitalPlayer;
+/// use nashflow::solve::SolverConfig;
+///
+/// let graph = Digraph::from_arrows(2, &[(1, 2), (2, 1)])?;
+/// let game = MarketGame::new(
+///     MarketCosts { a: vec![0.0; 2], b: vec![1.0, 2.0], c: vec![1.0, 1.0] },
+///     MarketPrice { p0: 10.0, p1: 0.1 },
+///     1,
+/// )?;
+/// let law = StateLaw::new(Gains::new(2.0, 1.0, 5.0, 2.0), HurwitzPolynomial::binomial(1, 1.0))?;
+/// let cl = ClosedLoop::new(graph, game, nashflow::dynamics::Integrator::new(2)?, law)?;
+/// let y0 = cl.initial_state().decisions(&[0.0, 0.0])?.build();
+/// let controller = Controller { period: 0.01, method: ControlMethod::Exact };
+/// let solver = SolverConfig::default();
+/// let mut p = DigitalPlayer::new(&cl, Player::new(0), controller, &solver, &y0);
+/// let held = HeldInbox::new(&cl, &y0);
+/// p.sample(&held);
+/// p.advance(0.0, 0.01, &[], &std::sync::atomic::AtomicBool::new(false), 1e10, |_, _| {})
+///     .map_err(|stop| stop.to_string())?;
+/// assert_eq!(p.samples(), 1);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub struct DigitalPlayer<'a, G, D> {
+    cl: &'a ClosedLoop<G, D>,
+    player: Player,
+    own: Own,
+    controller: Controller,
+    solver: SolverConfig,
+    state: Vec<f64>,
+    sampled: Sampled,
+    /// The controller's rates at the last sample (its Euler step).
+    rate: Vec<f64>,
+    /// The step size the last period's integrator proposed.
+    step: Option<f64>,
+    samples: u64,
+    stats: SolverStats,
+    scratch: Vec<f64>,
+}
+
+impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
+    /// Player `player` of `cl` under `controller`, integrated with `solver` (a per-state
+    /// `atol` is taken at the player's entries), from its part of the closed-loop state
+    /// `initial`.
+    pub fn new(
+        cl: &'a ClosedLoop<G, D>,
+        player: Player,
+        controller: Controller,
+        solver: &SolverConfig,
+        initial: &[f64],
+    ) -> Self {
+        let l = cl.layout();
+        let own = Own::new(l);
+        let mut me = DigitalPlayer {
+            cl,
+            player,
+            own,
+            controller,
+            solver: solver.clone(),
+            state: vec![0.0; own.len()],
+            sampled: Sampled {
+                input: vec![0.0; own.dim],
+                measured: initial[l.plant(player)].to_vec(),
+                offset: vec![0.0; own.estimates],
+                decay: vec![0.0; own.estimates],
+                zeros: vec![0.0; own.dim],
+            },
+            rate: vec![0.0; own.len() - own.plant],
+            step: None,
+            samples: 0,
+            stats: SolverStats::default(),
+            scratch: vec![0.0; own.len()],
+        };
+        let scatter = me.scatter();
+        scatter.read(initial, &mut me.state);
+        if solver.atol.len() > 1 {
+            me.solver.atol = (0..own.len())
+                .map(|k| solver.atol[scatter.loop_index(k)])
+                .collect();
+        }
+        me
+    }
+
+    /// The player.
+    pub fn player(&self) -> Player {
+        self.player
+    }
+
+    /// Samples taken.
+    pub fn samples(&self) -> u64 {
+        self.samples
+    }
+
+    /// The counters of every period's integration so far.
+    pub fn stats(&self) -> SolverStats {
+        self.stats
+    }
+
+    /// The player's own state: plant, y_i, x̂^i, and the observer as ζ.
+    pub fn state(&self) -> &[f64] {
+        &self.state
+    }
+
+    /// How the player's own states map into the closed-loop state.
+    pub fn scatter(&self) -> Scatter<'a> {
+        Scatter {
+            layout: *self.cl.layout(),
+            own: self.own,
+            player: self.player,
+            observer: self.cl.observer(),
+        }
+    }
+
+    /// u_i as held since the last sample.
+    pub fn input(&self) -> &[f64] {
+        &self.sampled.input
+    }
+
+    fn flow(&self) -> Flow<'_, G, D> {
+        flow(self.cl, self.player, self.controller, &self.sampled, 0.0)
+    }
+
+    /// The spectral radius of the Jacobian of the player's flow at its state (for `auto`).
+    pub fn spectral_radius(&self) -> f64 {
+        spectral_radius_estimate(&self.flow(), &self.state)
+    }
+
+    /// The first non-finite entry of the flow at t = 0, named by its closed-loop block.
+    pub fn non_finite_rate(&self) -> Option<String> {
+        let mut rate = vec![0.0; self.own.len()];
+        self.flow().rhs_into(0.0, &self.state, &mut rate);
+        let bad = rate.iter().position(|v| !v.is_finite())?;
+        let block = self.cl.layout().block_of(self.scatter().loop_index(bad));
+        Some(format!("the time derivative of the {block}"))
+    }
+
+    /// The sample at `t`: the controller's Euler step from the last sample (`euler`), the
+    /// plant measured, the messages player i holds in `held` read, and u_i computed and held.
+    pub fn sample(&mut self, held: &HeldInbox) {
+        let o = self.own;
+        if self.controller.method == ControlMethod::Euler && self.samples > 0 {
+            let tc = self.controller.period;
+            for (s, r) in self.state[o.controller()].iter_mut().zip(&self.rate) {
+                *s += tc * r;
+            }
+        }
+        let m = o.dim;
+        if self.cl.observer().is_some() {
+            self.sampled.measured[..m].copy_from_slice(&self.state[..m]);
+        } else {
+            self.sampled
+                .measured
+                .copy_from_slice(&self.state[..o.plant]);
+        }
+        let (b, c) = held.rows(self.player);
+        self.sampled.offset.copy_from_slice(b);
+        self.sampled.decay.copy_from_slice(c);
+        let mut input = std::mem::take(&mut self.sampled.input);
+        let mut rate = std::mem::take(&mut self.rate);
+        self.flow()
+            .controller(&self.state, None, &mut rate, Some(&mut input));
+        self.sampled.input = input;
+        self.rate = rate;
+        self.samples += 1;
+    }
+
+    /// The message the player sends after its sample ((N + 1)·m values into `out`): its
+    /// measured decision, then its estimates.
+    pub fn message_into(&self, out: &mut [f64]) {
+        let m = self.own.dim;
+        out[..m].copy_from_slice(&self.sampled.measured[..m]);
+        out[m..].copy_from_slice(&self.state[self.own.estimates()]);
+    }
+
+    /// Integrates the period from `t0` to `t1` under the held input, showing the state at
+    /// each time of `grid` (within (t0, t1)) to `on_grid` with its index. Stops when `stop`
+    /// is set, on a non-finite state, or beyond `bound`; the state is then the last one shown.
+    ///
+    /// # Errors
+    /// Why the period could not be completed.
+    pub fn advance(
+        &mut self,
+        t0: f64,
+        t1: f64,
+        grid: &[f64],
+        stop: &AtomicBool,
+        bound: f64,
+        mut on_grid: impl FnMut(usize, &[f64]),
+    ) -> Result<(), StopReason> {
+        let flow = flow(self.cl, self.player, self.controller, &self.sampled, t0);
+        let scatter = self.scatter();
+        let block = |k: usize| self.cl.layout().block_of(scatter.loop_index(k)).to_string();
+        let scratch = &mut self.scratch;
+        let outcome = with_integrator_from(&flow, &self.state, &self.solver, self.step, |integ| {
+            let done = (|| {
+                integ.set_stop_time(t1 - t0).map_err(failed)?;
+                let mut next = 0;
+                while integ.t() < t1 - t0 {
+                    integ.step().map_err(failed)?;
+                    let t = t0 + integ.t();
+                    if stop.load(Ordering::Relaxed) {
+                        return Err(StopReason::Interrupted { t });
+                    }
+                    let norm = max_abs(integ.state());
+                    if !norm.is_finite() {
+                        let bad = integ.state().iter().position(|v| !v.is_finite());
+                        let block = block(bad.unwrap_or(0));
+                        return Err(StopReason::NonFinite { t, block });
+                    }
+                    if norm > bound {
+                        return Err(StopReason::Diverged { t, norm });
+                    }
+                    while next < grid.len() && grid[next] - t0 <= integ.t() {
+                        integ
+                            .interpolate_into(grid[next] - t0, scratch)
+                            .map_err(failed)?;
+                        on_grid(next, scratch);
+                        next += 1;
+                    }
+                }
+                scratch.copy_from_slice(integ.state());
+                Ok(())
+            })();
+            (done, integ.stats(), integ.proposed_step())
+        });
+        let (done, stats, step) = outcome.map_err(failed)?;
+        add_stats(&mut self.stats, stats);
+        done?;
+        self.step = Some(step);
+        std::mem::swap(&mut self.state, &mut self.scratch);
+        Ok(())
+    }
+}
+
+/// Player i's flow over the period from `t0`, under what it sampled.
+fn flow<'p, G: Game, D: PlayerDynamics>(
+    cl: &'p ClosedLoop<G, D>,
+    player: Player,
+    controller: Controller,
+    sampled: &'p Sampled,
+    t0: f64,
+) -> Flow<'p, G, D> {
+    Flow {
+        cl,
+        player,
+        own: Own::new(cl.layout()),
+        exact: controller.method == ControlMethod::Exact,
+        t0,
+        sampled,
+    }
+}
+
+/// When a digital controller samples: step s of a run is the instant s·T_c (or t_end, where
+/// the run ends between two samples), and samples there unless it is t_end short of s·T_c.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SampleClock {
+    /// T_c.
+    pub period: f64,
+    /// The run's end.
+    pub t_end: f64,
+}
+
+impl SampleClock {
+    /// The instant of step s.
+    pub fn instant(&self, s: u64) -> f64 {
+        (s as f64 * self.period).min(self.t_end)
+    }
+
+    /// Whether the controller samples at step s (within rounding of its instant).
+    pub fn samples_at(&self, s: u64) -> bool {
+        s as f64 * self.period <= due_by(self.instant(s))
+    }
+}
+
+/// Events within rounding of `t` (a few ulps, as k·P + t_j and j·T_s may differ) count as
+/// due at `t`: stopping between them would ask the integrator for a step of 1e-17 s.
+pub(super) fn due_by(t: f64) -> f64 {
+    t + 64.0 * f64::EPSILON * t.abs().max(1.0)
+}
+
+/// `total` += `more`, counter by counter.
+pub(super) fn add_stats(total: &mut SolverStats, more: SolverStats) {
+    total.steps += more.steps;
+    total.rejected_steps += more.rejected_steps;
+    total.rhs_evaluations += more.rhs_evaluations;
+    total.jacobian_evaluations += more.jacobian_evaluations;
+    total.jvp_evaluations += more.jvp_evaluations;
+}
