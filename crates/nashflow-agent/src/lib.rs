@@ -8,6 +8,15 @@
 //! they are sent, delivered, lost and held. This crate holds what separate processes need
 //! to exchange them:
 //! - [`wire`]: the binary message format (CBOR) and the receiver's validation, which drops
-//!   and counts anything malformed, foreign, non-finite, mis-sized or stale.
+//!   and counts anything malformed, foreign, non-finite, mis-sized or stale;
+//! - [`net`]: the zenoh session (peer mode on explicit loopback endpoints, no scouting,
+//!   user/password authentication with a per-run secret) and the run's keys;
+//! - [`agent`]: one player's process, the digital controller of the library in lockstep;
+//! - [`trace`]: what an agent leaves for its launcher;
+//! - [`launch`]: the N agents as child processes, and the run assembled from their traces.
 
+pub mod agent;
+pub mod launch;
+pub mod net;
+pub mod trace;
 pub mod wire;

@@ -15,7 +15,7 @@ mod render;
 mod say;
 
 use clap::{CommandFactory, Parser, Subcommand};
-use commands::{check, compare, equilibrium, examples, run, shell, sweep, tune};
+use commands::{agents, check, compare, equilibrium, examples, run, shell, sweep, tune};
 use exit::{Exit, Failure};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -51,6 +51,54 @@ enum Command {
         /// Draw no progress bar (it is drawn on a terminal only, for runs over a second).
         #[arg(long, short)]
         quiet: bool,
+    },
+    /// Run one player as its own process: the digital controller of `[controller]`, its
+    /// plant simulated from the scenario, its messages over zenoh (started by `launch`).
+    Agent {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// Override a key of the scenario (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+        /// The player this agent runs (1-based).
+        #[arg(long)]
+        player: usize,
+        /// The run's id (its zenoh keys are nashflow/<run>/…).
+        #[arg(long)]
+        run: String,
+        /// A zenoh endpoint to listen on (default tcp/127.0.0.1:0).
+        #[arg(long, value_name = "EP")]
+        listen: Vec<String>,
+        /// A zenoh endpoint to connect to (repeatable).
+        #[arg(long, value_name = "EP")]
+        connect: Vec<String>,
+        /// The run's secret file (one line `nashflow:<secret>`).
+        #[arg(long, value_name = "FILE")]
+        secret: PathBuf,
+        /// Where to write the agent's trace (CBOR).
+        #[arg(long, value_name = "FILE")]
+        trace: PathBuf,
+    },
+    /// Run every player as its own agent process over zenoh on loopback, and write the run's
+    /// folder as `run` does.
+    Launch {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// How time advances: lockstep (reproducible, equals `run`).
+        #[arg(long, value_enum, default_value = "lockstep")]
+        clock: agents::Clock,
+        /// Output folder (default: out/<scenario name>-agents/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a key of the scenario, e.g. --set controller.period=0.01 (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+        /// Do not draw the figures.
+        #[arg(long)]
+        no_plots: bool,
+        /// Write into a non-empty folder nashflow did not write.
+        #[arg(long)]
+        force: bool,
     },
     /// Run several scenarios and overlay their distance-to-NE curves (compare.png/.svg) with a
     /// table of settling time, rate, steps and wall time.
@@ -234,6 +282,39 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             force,
             quiet,
         } => run::run(&scenario, out, &overrides, !no_plots, force, quiet),
+        Command::Agent {
+            scenario,
+            overrides,
+            player,
+            run,
+            listen,
+            connect,
+            secret,
+            trace,
+        } => {
+            let listen = if listen.is_empty() {
+                vec!["tcp/127.0.0.1:0".to_owned()]
+            } else {
+                listen
+            };
+            let args = nashflow_agent::agent::AgentArgs {
+                player,
+                run,
+                listen,
+                connect,
+                secret,
+                trace,
+            };
+            agents::agent(&scenario, &overrides, &args)
+        }
+        Command::Launch {
+            scenario,
+            clock,
+            out,
+            overrides,
+            no_plots,
+            force,
+        } => agents::launch(&scenario, out, &overrides, clock, !no_plots, force),
         Command::Compare {
             scenarios,
             out,

@@ -19,11 +19,23 @@ pub fn run(
     let scenario = load(path, overrides)?;
     let out = out.unwrap_or_else(|| Path::new("out").join(&scenario.spec().scenario.name));
     let staged = folder::stage(&out, force)?;
+    let executed = execute(scenario, quiet)?;
+    finish(&out, staged, executed, plots)
+}
+
+/// Writes a run's folder into `staged` (committed to `out`), says what it found, and exits
+/// as the run ended: `run` and `launch` alike.
+pub fn finish(
+    out: &Path,
+    staged: folder::Staged,
+    executed: Executed,
+    plots: bool,
+) -> Result<(), Failure> {
     let Executed {
         scenario,
         eq,
         result,
-    } = execute(scenario, quiet)?;
+    } = executed;
     let summary = output::Summary::new(&scenario, &eq, &result);
     let written = write(staged.dir(), &scenario, &eq, &result, &summary, plots);
     let committed = staged

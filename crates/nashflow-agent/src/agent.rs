@@ -1,0 +1,384 @@
+//! One player as its own process: the digital controller of `[controller]`
+//! ([`nashflow::sim::DigitalPlayer`], the same code the in-process run uses), its plant
+//! simulated from the scenario, and its messages over zenoh.
+//!
+//! **Lockstep.** Logical time advances sample by sample. Before sample s the agent waits
+//! until it holds, from each in-neighbour, every message sent at a sample before s (a message
+//! with no delay is read from the next sample on, as in process); messages that run ahead
+//! are queued and held only when their sample comes. The result equals the in-process
+//! sampled run bit for bit.
+
+use crate::net::{self, NetError};
+use crate::trace::{Trace, resident_kb};
+use crate::wire::{Dropped, FORMAT_VERSION, Message, Receiver};
+use nashflow::graph::Player;
+use nashflow::sampled::{Delay, HeldInbox, Loss, Network, Phase};
+use nashflow::scenario::Problem;
+use nashflow::sim::{DigitalPlayer, SampleClock};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+/// How long an agent waits for a message or a peer before it gives up.
+pub const PATIENCE: Duration = Duration::from_secs(60);
+
+/// Messages from one sender queued ahead of their sample, at most.
+pub const MAX_QUEUED: usize = 4096;
+
+/// What an agent is told to do.
+#[derive(Clone, Debug)]
+pub struct AgentArgs {
+    /// Its player (1-based).
+    pub player: usize,
+    /// The run id.
+    pub run: String,
+    /// Endpoints it listens on.
+    pub listen: Vec<String>,
+    /// Endpoints it connects to.
+    pub connect: Vec<String>,
+    /// The run's secret (`nashflow:<secret>`).
+    pub secret: PathBuf,
+    /// Where it writes its trace.
+    pub trace: PathBuf,
+}
+
+/// Why an agent could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    /// The scenario does not suit agents (named key, what is wrong).
+    #[error("{key}: {why}")]
+    Scenario {
+        /// The key.
+        key: &'static str,
+        /// What is wrong.
+        why: String,
+    },
+    /// `--player` out of range.
+    #[error("--player {0}: the scenario has players 1 to {1}")]
+    Player(usize, usize),
+    /// The session.
+    #[error(transparent)]
+    Net(#[from] NetError),
+    /// No word from a peer in time.
+    #[error("player {player}: {what} within {secs} s", secs = PATIENCE.as_secs())]
+    Silent {
+        /// This agent's player.
+        player: usize,
+        /// What did not come.
+        what: String,
+    },
+    /// The trace could not be written.
+    #[error("writing the trace {path}: {why}")]
+    Trace {
+        /// The file.
+        path: String,
+        /// Why.
+        why: String,
+    },
+}
+
+/// The scenario's message model, if lockstep agents can run it: aligned sends, no delay, no
+/// loss, noise, quantisation or switching (what the network gives in lockstep is exact).
+///
+/// # Errors
+/// The first key agents in lockstep cannot honour.
+pub fn lockstep_network(problem: &Problem) -> Result<Network, AgentError> {
+    let sampling = &problem.sim().sampling;
+    let Some(controller) = sampling.controller else {
+        return Err(AgentError::Scenario {
+            key: "controller",
+            why: "agents run a digital controller: give [controller] period and method".into(),
+        });
+    };
+    let network = sampling
+        .network
+        .clone()
+        .unwrap_or_else(|| Network::every(controller.period));
+    let refuse = |key: &'static str, what: &str| {
+        Err(AgentError::Scenario {
+            key,
+            why: format!("{what} is not supported by --clock lockstep yet"),
+        })
+    };
+    if network.phase != Phase::Aligned {
+        return refuse("network.phase", "a phase other than \"aligned\"");
+    }
+    if network.delay != Delay::Constant(0.0) {
+        return refuse("network.delay", "a delay");
+    }
+    if network.loss != Loss::None {
+        return refuse("network.loss", "injected loss");
+    }
+    if network.noise.is_some() {
+        return refuse("network.noise", "noise");
+    }
+    if network.quantise.is_some() {
+        return refuse("network.quantise", "quantisation");
+    }
+    if network.schedule.is_some() {
+        return refuse("network.schedule", "a switching schedule");
+    }
+    Ok(network)
+}
+
+/// Runs player `args.player` of `problem` in lockstep to the end and writes its trace.
+///
+/// # Errors
+/// A scenario agents cannot run, a session that cannot open, a peer silent for
+/// [`PATIENCE`], or a trace that cannot be written.
+pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Trace, AgentError> {
+    let network = lockstep_network(problem)?;
+    let cl = problem.closed_loop();
+    let config = problem.sim();
+    let layout = *cl.layout();
+    let (players, m) = (layout.players(), layout.dim());
+    if args.player == 0 || args.player > players {
+        return Err(AgentError::Player(args.player, players));
+    }
+    let me = Player::new(args.player - 1);
+    let controller = config
+        .sampling
+        .controller
+        .expect("checked by lockstep_network");
+    let tc = controller.period;
+    let every = ((network.period / tc).round() as u64).max(1);
+    let initial = problem.initial();
+    let mut player = DigitalPlayer::new(cl, me, controller, &config.solver, initial);
+    let mut held = HeldInbox::new(cl, initial);
+    let graph = cl.graph();
+    let senders: Vec<Player> = graph.in_neighbours(me).map(|(k, _)| k).collect();
+    let receivers: Vec<Player> = graph
+        .edges()
+        .filter(|e| e.from == me)
+        .map(|e| e.to)
+        .collect();
+
+    let session = net::open(net::config(&args.listen, &args.connect, &args.secret)?)?;
+    let zerr = |e: zenoh::Error| AgentError::Net(NetError::Zenoh(e.to_string()));
+    let (tx, rx) = mpsc::channel::<(usize, Vec<u8>)>();
+    let mut subscribers = Vec::new();
+    for &k in &senders {
+        let tx = tx.clone();
+        let key = net::message_key(&args.run, k.index() + 1);
+        let sub = session
+            .declare_subscriber(&key)
+            .callback(move |sample| {
+                let _ = tx.send((k.index(), sample.payload().to_bytes().into_owned()));
+            })
+            .wait()
+            .map_err(zerr)?;
+        subscribers.push(sub);
+    }
+    let publisher = session
+        .declare_publisher(net::message_key(&args.run, args.player))
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .wait()
+        .map_err(zerr)?;
+    let _token = session
+        .liveliness()
+        .declare_token(net::ready_key(&args.run, args.player))
+        .wait()
+        .map_err(zerr)?;
+    wait_for_receivers(&session, args, &receivers)?;
+
+    let clock = SampleClock {
+        period: tc,
+        t_end: config.t_end,
+    };
+    let mut receiver = Receiver::new(args.run.clone(), players, m);
+    let mut queues: Vec<BTreeMap<u64, Message>> = vec![BTreeMap::new(); players];
+    let mut newest = vec![0u64; players];
+    let mut content = vec![0.0; (players + 1) * m];
+    let mut trace = Trace {
+        player: args.player as u32,
+        ..Trace::default()
+    };
+    let grid = |k: usize| config.sample_time(k);
+    let mut times = Vec::new();
+    let started = Instant::now();
+    let (mut next, mut s) = (1usize, 0u64);
+    trace.times.push(0.0);
+    trace.rows.extend_from_slice(player.state());
+    let stopped = 'run: loop {
+        let t = clock.instant(s);
+        if clock.samples_at(s) {
+            // every message sent at samples 0..s−1: ⌈s/every⌉ of them
+            let needed = s.div_ceil(every);
+            for &k in &senders {
+                while newest[k.index()] < needed {
+                    let Some(msg) = queues[k.index()].remove(&(newest[k.index()] + 1)) else {
+                        let got = rx.recv_timeout(PATIENCE).map_err(|_| AgentError::Silent {
+                            player: args.player,
+                            what: format!(
+                                "no message {} from player {}",
+                                newest[k.index()] + 1,
+                                k.index() + 1
+                            ),
+                        })?;
+                        take(&mut receiver, &mut queues, got)?;
+                        continue;
+                    };
+                    newest[k.index()] = msg.seq;
+                    let mut values = msg.x.clone();
+                    values.extend_from_slice(&msg.xhat);
+                    if held.receive(k, me, msg.seq, msg.t, &values) {
+                        trace.received += 1;
+                    } else {
+                        trace.stale += 1;
+                    }
+                }
+            }
+            player.sample(&held);
+            let (sum, count, max) = held.ages_of(me, t);
+            trace.age_sum += sum;
+            trace.age_count += count as u64;
+            trace.max_age = trace.max_age.max(max);
+            if s.is_multiple_of(every) {
+                player.message_into(&mut content);
+                trace.sent += 1;
+                let msg = Message {
+                    version: FORMAT_VERSION,
+                    run: args.run.clone(),
+                    from: args.player as u32,
+                    seq: trace.sent,
+                    t,
+                    x: content[..m].to_vec(),
+                    xhat: content[m..].to_vec(),
+                };
+                publisher.put(msg.encode()).wait().map_err(zerr)?;
+                trace.rounds += 1;
+            }
+            s += 1;
+        }
+        while next < config.samples && grid(next) <= t {
+            trace.times.push(grid(next));
+            trace.rows.extend_from_slice(player.state());
+            next += 1;
+        }
+        if t >= config.t_end {
+            break 'run None;
+        }
+        let t_next = clock.instant(s);
+        times.clear();
+        times.extend((next..config.samples).map(grid).take_while(|&g| g < t_next));
+        let rows = &mut trace.rows;
+        let advanced = player.advance(
+            t,
+            t_next,
+            &times,
+            stop,
+            config.divergence_bound,
+            |_, own| {
+                rows.extend_from_slice(own);
+            },
+        );
+        trace.times.extend_from_slice(&times);
+        next += times.len();
+        if let Err(reason) = advanced {
+            let shown = trace.rows.len() / player.state().len();
+            trace.times.truncate(shown);
+            break 'run Some(reason.to_string());
+        }
+    };
+    trace.stopped = stopped;
+    trace.samples = player.samples();
+    let st = player.stats();
+    trace.solver = [
+        st.steps as u64,
+        st.rejected_steps as u64,
+        st.rhs_evaluations as u64,
+        st.jacobian_evaluations as u64,
+        st.jvp_evaluations as u64,
+    ];
+    let dropped = receiver.dropped();
+    trace.dropped = Dropped::ALL
+        .iter()
+        .map(|&r| (r.name().to_owned(), dropped.get(r)))
+        .filter(|(_, n)| *n > 0)
+        .collect();
+    trace.wall_seconds = started.elapsed().as_secs_f64();
+    trace.rss_kb = resident_kb();
+    // the last round's messages: wait for them (their senders are finishing too) so that
+    // every message sent is accounted for at a receiver
+    if trace.stopped.is_none() {
+        let last = s.div_ceil(every);
+        for &k in &senders {
+            while newest[k.index()] < last {
+                if let Some(msg) = queues[k.index()].remove(&(newest[k.index()] + 1)) {
+                    newest[k.index()] = msg.seq;
+                    trace.received += 1;
+                    continue;
+                }
+                let Ok(got) = rx.recv_timeout(PATIENCE) else {
+                    break;
+                };
+                take(&mut receiver, &mut queues, got)?;
+            }
+        }
+    }
+    drop(subscribers);
+    trace.write(&args.trace).map_err(|e| AgentError::Trace {
+        path: args.trace.display().to_string(),
+        why: e.to_string(),
+    })?;
+    let _ = session.close().wait();
+    Ok(trace)
+}
+
+/// Checks a message received from sender `k` and queues it by sequence number.
+fn take(
+    receiver: &mut Receiver,
+    queues: &mut [BTreeMap<u64, Message>],
+    (k, bytes): (usize, Vec<u8>),
+) -> Result<(), AgentError> {
+    let Ok(msg) = receiver.accept(k as u32 + 1, &bytes) else {
+        return Ok(()); // dropped and counted by the receiver
+    };
+    if queues[k].len() >= MAX_QUEUED {
+        return Err(AgentError::Silent {
+            player: 0,
+            what: format!("player {} ran more than {MAX_QUEUED} messages ahead", k + 1),
+        });
+    }
+    queues[k].insert(msg.seq, msg);
+    Ok(())
+}
+
+/// Waits until every out-neighbour has declared its subscribers (its liveliness token).
+fn wait_for_receivers(
+    session: &zenoh::Session,
+    args: &AgentArgs,
+    receivers: &[Player],
+) -> Result<(), AgentError> {
+    let deadline = Instant::now() + PATIENCE;
+    let mut missing: Vec<usize> = receivers.iter().map(|p| p.index() + 1).collect();
+    while !missing.is_empty() {
+        let replies = session
+            .liveliness()
+            .get(net::ready_keys(&args.run))
+            .timeout(Duration::from_millis(500))
+            .wait()
+            .map_err(|e| AgentError::Net(NetError::Zenoh(e.to_string())))?;
+        while let Ok(reply) = replies.recv() {
+            if let Ok(sample) = reply.result() {
+                let key = sample.key_expr().as_str();
+                if let Some(k) = key.rsplit('/').next().and_then(|k| k.parse::<usize>().ok()) {
+                    missing.retain(|&p| p != k);
+                }
+            }
+        }
+        if Instant::now() > deadline {
+            return Err(AgentError::Silent {
+                player: args.player,
+                what: format!("players {missing:?} did not come up"),
+            });
+        }
+        if !missing.is_empty() {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+    Ok(())
+}

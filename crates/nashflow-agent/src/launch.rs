@@ -1,0 +1,330 @@
+//! `nashflow launch`: the N agents of a scenario as child processes on loopback, and the run
+//! assembled from their traces.
+//!
+//! The launcher writes the resolved scenario and a fresh secret (`nashflow:<64 hex digits>`,
+//! mode 0600) into a private temporary folder, gives agent i a TCP endpoint on 127.0.0.1 and
+//! the endpoints of its lower-numbered neighbours on the graph (so every pair that exchanges
+//! messages has one session), waits for them, and rebuilds the closed-loop state on the
+//! output grid from their own states ([`nashflow::sim::Scatter`]), measured by the same
+//! recorder as an in-process run.
+
+use crate::agent::{AgentError, lockstep_network};
+use crate::trace::Trace;
+use nashflow::graph::Player;
+use nashflow::sampled::{ControllerStats, NetworkStats};
+use nashflow::scenario::Problem;
+use nashflow::sim::{DigitalPlayer, Recorder, SimResult, StopReason};
+use nashflow::solve::SolverStats;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// The most agents one launch starts.
+pub const MAX_AGENTS: usize = 256;
+
+/// Why a launch failed.
+#[derive(Debug, thiserror::Error)]
+pub enum LaunchError {
+    /// The scenario does not suit agents.
+    #[error(transparent)]
+    Scenario(#[from] AgentError),
+    /// More players than [`MAX_AGENTS`].
+    #[error("game.players: {0} agents are more than a launch starts ({MAX_AGENTS})")]
+    TooMany(usize),
+    /// The run's folder, ports or processes.
+    #[error("{0}")]
+    Io(String),
+    /// An agent exited with an error.
+    #[error("agent {player} failed ({status}){log}")]
+    Agent {
+        /// Its player (1-based).
+        player: usize,
+        /// Its exit status.
+        status: String,
+        /// The end of what it wrote to stderr.
+        log: String,
+    },
+    /// Ctrl-C.
+    #[error("interrupted")]
+    Interrupted,
+}
+
+/// A finished launch.
+#[derive(Debug)]
+pub struct Launched {
+    /// The run, as [`nashflow::sim::simulate`] reports one.
+    pub result: SimResult,
+    /// Every agent's trace, by player.
+    pub traces: Vec<Trace>,
+}
+
+fn io(what: &str) -> impl Fn(std::io::Error) -> LaunchError + '_ {
+    move |e| LaunchError::Io(format!("{what}: {e}"))
+}
+
+/// Runs `problem` as one agent process per player (`exe agent …`), in lockstep, and
+/// assembles the run, measured against `x_star`. Stops every agent when `stop` is set.
+///
+/// # Errors
+/// A scenario agents cannot run, a folder, port or process that cannot be had, an agent
+/// that fails (named, with the end of its log), or an interruption.
+pub fn launch(
+    problem: &Problem,
+    x_star: &[f64],
+    exe: &Path,
+    stop: &AtomicBool,
+) -> Result<Launched, LaunchError> {
+    lockstep_network(problem)?;
+    let cl = problem.closed_loop();
+    let players = cl.layout().players();
+    if players > MAX_AGENTS {
+        return Err(LaunchError::TooMany(players));
+    }
+    let dir = tempfile::Builder::new()
+        .prefix("nashflow-launch-")
+        .tempdir()
+        .map_err(io("creating the run's folder"))?;
+    let scenario = dir.path().join("scenario.toml");
+    std::fs::write(&scenario, problem.to_toml()).map_err(io("writing the scenario"))?;
+    let secret = dir.path().join("secret");
+    write_secret(&secret)?;
+    let run = format!("r{}", std::process::id());
+    let ports = free_ports(players)?;
+    let endpoint = |k: usize| format!("tcp/127.0.0.1:{}", ports[k]);
+    let mut peers = vec![Vec::new(); players];
+    for e in cl.graph().edges() {
+        let (a, b) = (
+            e.from.index().max(e.to.index()),
+            e.from.index().min(e.to.index()),
+        );
+        if !peers[a].contains(&b) {
+            peers[a].push(b);
+        }
+    }
+    let mut children: Vec<Child> = Vec::with_capacity(players);
+    let trace_path = |k: usize| dir.path().join(format!("trace-{}.cbor", k + 1));
+    let log_path = |k: usize| dir.path().join(format!("agent-{}.log", k + 1));
+    for (k, peers) in peers.iter().enumerate() {
+        let log = std::fs::File::create(log_path(k)).map_err(io("creating an agent's log"))?;
+        let mut cmd = Command::new(exe);
+        cmd.arg("agent")
+            .arg(&scenario)
+            .args(["--player", &(k + 1).to_string(), "--run", &run])
+            .args(["--listen", &endpoint(k)])
+            .arg("--secret")
+            .arg(&secret)
+            .arg("--trace")
+            .arg(trace_path(k))
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(log);
+        for &p in peers {
+            cmd.args(["--connect", &endpoint(p)]);
+        }
+        match cmd.spawn() {
+            Ok(child) => children.push(child),
+            Err(e) => {
+                stop_all(&mut children);
+                return Err(LaunchError::Io(format!("starting agent {}: {e}", k + 1)));
+            }
+        }
+    }
+    let mut done = vec![false; players];
+    while done.contains(&false) {
+        if stop.load(Ordering::Relaxed) {
+            stop_all(&mut children);
+            return Err(LaunchError::Interrupted);
+        }
+        for (k, child) in children.iter_mut().enumerate() {
+            if done[k] {
+                continue;
+            }
+            match child.try_wait() {
+                Ok(Some(status)) if status.success() => done[k] = true,
+                Ok(Some(status)) => {
+                    stop_all(&mut children);
+                    return Err(LaunchError::Agent {
+                        player: k + 1,
+                        status: status.to_string(),
+                        log: tail(&log_path(k)),
+                    });
+                }
+                Ok(None) => {}
+                Err(e) => {
+                    stop_all(&mut children);
+                    return Err(LaunchError::Io(format!("waiting for agent {}: {e}", k + 1)));
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let traces = (0..players)
+        .map(|k| Trace::read(&trace_path(k)).map_err(io("reading an agent's trace")))
+        .collect::<Result<Vec<_>, _>>()?;
+    let result = assemble(problem, x_star, &traces);
+    Ok(Launched { result, traces })
+}
+
+/// The run from the agents' traces: the closed-loop state at each grid time every agent
+/// reached, measured as in process.
+pub fn assemble(problem: &Problem, x_star: &[f64], traces: &[Trace]) -> SimResult {
+    let started = Instant::now();
+    let cl = problem.closed_loop();
+    let config = problem.sim();
+    let layout = *cl.layout();
+    let controller = config.sampling.controller.expect("agents run a controller");
+    let initial = problem.initial();
+    let scatters: Vec<_> = Player::all(layout.players())
+        .map(|i| DigitalPlayer::new(cl, i, controller, &config.solver, initial))
+        .collect();
+    let mut recorder = Recorder::new(layout, x_star, config.samples, config.record_estimates);
+    let rows = traces.iter().map(|t| t.times.len()).min().unwrap_or(0);
+    let mut state = initial.to_vec();
+    for j in 0..rows {
+        for (p, trace) in scatters.iter().zip(traces) {
+            let len = p.state().len();
+            p.scatter()
+                .write(&trace.rows[j * len..(j + 1) * len], &mut state);
+        }
+        recorder.record(traces[0].times[j], &state);
+    }
+    let t = if rows > 0 {
+        traces[0].times[rows - 1]
+    } else {
+        0.0
+    };
+    let stop = match traces
+        .iter()
+        .find_map(|tr| tr.stopped.as_ref().map(|s| (tr.player, s)))
+    {
+        Some((player, why)) => StopReason::SolverFailed {
+            t,
+            message: format!("agent {player} stopped: {why}"),
+        },
+        None => StopReason::Finished,
+    };
+    let mut stats = SolverStats::default();
+    for tr in traces {
+        stats.steps += tr.solver[0] as usize;
+        stats.rejected_steps += tr.solver[1] as usize;
+        stats.rhs_evaluations += tr.solver[2] as usize;
+        stats.jacobian_evaluations += tr.solver[3] as usize;
+        stats.jvp_evaluations += tr.solver[4] as usize;
+    }
+    let graph = cl.graph();
+    let sent: u64 = traces
+        .iter()
+        .map(|tr| {
+            let out = graph
+                .edges()
+                .filter(|e| e.from.index() + 1 == tr.player as usize);
+            tr.sent * out.count() as u64
+        })
+        .sum();
+    let delivered: u64 = traces.iter().map(|tr| tr.received + tr.stale).sum();
+    let (age_sum, age_count) = traces
+        .iter()
+        .fold((0.0, 0u64), |(s, n), tr| (s + tr.age_sum, n + tr.age_count));
+    let mut result = recorder.finish(
+        state,
+        stop,
+        config.solver.method,
+        stats,
+        traces
+            .iter()
+            .map(|t| t.wall_seconds)
+            .fold(0.0, f64::max)
+            .max(started.elapsed().as_secs_f64()),
+    );
+    result.network = Some(NetworkStats {
+        messages_sent: sent,
+        delivered,
+        lost: 0,
+        in_flight: sent.saturating_sub(delivered),
+        stale: traces.iter().map(|tr| tr.stale).sum(),
+        mean_age: if age_count > 0 {
+            age_sum / age_count as f64
+        } else {
+            0.0
+        },
+        max_age: traces.iter().map(|tr| tr.max_age).fold(0.0, f64::max),
+        events: traces.iter().map(|tr| tr.samples).max().unwrap_or(0),
+    });
+    result.controller = Some(ControllerStats {
+        period: controller.period,
+        method: controller.method.name(),
+        samples: traces.iter().map(|tr| tr.samples).max().unwrap_or(0),
+    });
+    result
+}
+
+/// Writes `nashflow:<64 hex digits from the OS's random source>` to `path`, readable by its
+/// owner only.
+fn write_secret(path: &Path) -> Result<(), LaunchError> {
+    let mut bytes = [0u8; 32];
+    std::fs::File::open("/dev/urandom")
+        .and_then(|mut f| f.read_exact(&mut bytes))
+        .map_err(io("drawing the run's secret"))?;
+    let hex: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true).create_new(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        options.mode(0o600);
+    }
+    let mut file = options.open(path).map_err(io("writing the run's secret"))?;
+    std::io::Write::write_all(
+        &mut file,
+        format!("{}:{hex}\n", crate::net::USER).as_bytes(),
+    )
+    .map_err(io("writing the run's secret"))
+}
+
+/// `n` TCP ports free on 127.0.0.1 now (bound, read, released).
+fn free_ports(n: usize) -> Result<Vec<u16>, LaunchError> {
+    let listeners = (0..n)
+        .map(|_| std::net::TcpListener::bind("127.0.0.1:0"))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(io("finding free ports on 127.0.0.1"))?;
+    listeners
+        .iter()
+        .map(|l| l.local_addr().map(|a| a.port()))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(io("finding free ports on 127.0.0.1"))
+}
+
+/// Stops every child still running (SIGTERM, then SIGKILL after a second) and reaps it.
+fn stop_all(children: &mut [Child]) {
+    for child in children.iter_mut() {
+        if let Ok(None) = child.try_wait()
+            && let Some(pid) = rustix::process::Pid::from_raw(child.id() as i32)
+        {
+            let _ = rustix::process::kill_process(pid, rustix::process::Signal::TERM);
+        }
+    }
+    let deadline = Instant::now() + Duration::from_secs(1);
+    for child in children.iter_mut() {
+        while matches!(child.try_wait(), Ok(None)) && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        if matches!(child.try_wait(), Ok(None)) {
+            let _ = child.kill();
+        }
+        let _ = child.wait();
+    }
+}
+
+/// The last lines of an agent's log, for an error message.
+fn tail(path: &PathBuf) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().collect();
+    let from = lines.len().saturating_sub(8);
+    if lines.is_empty() {
+        String::new()
+    } else {
+        format!(": {}", lines[from..].join("\n  "))
+    }
+}

@@ -1,0 +1,99 @@
+//! The zenoh side of an agent: its session (peer mode, explicit endpoints, no scouting,
+//! user/password authentication with the run's secret) and the key expressions of a run.
+//!
+//! Keys, for run `R` and player k (1-based):
+//! - `nashflow/R/msg/k`: k's messages ([`crate::wire`]), one put per send;
+//! - `nashflow/R/ready/k`: a liveliness token k declares once its subscribers are in place,
+//!   and holds while it runs (its disappearance is k falling silent).
+
+use std::path::Path;
+
+/// The key k publishes its messages on.
+pub fn message_key(run: &str, k: usize) -> String {
+    format!("nashflow/{run}/msg/{k}")
+}
+
+/// The liveliness token of player k.
+pub fn ready_key(run: &str, k: usize) -> String {
+    format!("nashflow/{run}/ready/{k}")
+}
+
+/// Every player's liveliness token.
+pub fn ready_keys(run: &str) -> String {
+    format!("nashflow/{run}/ready/*")
+}
+
+/// The user name of a run's credentials (the secret is the password).
+pub const USER: &str = "nashflow";
+
+/// Why a session could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum NetError {
+    /// The secret file could not be read or is not `user:password`.
+    #[error("the secret file {path}: {why}")]
+    Secret {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        why: String,
+    },
+    /// zenoh refused the configuration or could not open the session.
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+}
+
+/// The session configuration: peer mode, listening on `listen`, connecting to `connect`, no
+/// multicast scouting and no gossip (so a session meets only the endpoints it is given), and
+/// user/password authentication from `secret_file` (one line `nashflow:<secret>`, which is
+/// also the dictionary every peer is checked against).
+///
+/// # Errors
+/// A secret file that is unreadable or malformed, or a configuration zenoh refuses.
+pub fn config(
+    listen: &[String],
+    connect: &[String],
+    secret_file: &Path,
+) -> Result<zenoh::Config, NetError> {
+    let secret = |why: String| NetError::Secret {
+        path: secret_file.display().to_string(),
+        why,
+    };
+    let text = std::fs::read_to_string(secret_file).map_err(|e| secret(e.to_string()))?;
+    let password = text
+        .trim_end()
+        .strip_prefix(&format!("{USER}:"))
+        .filter(|p| !p.is_empty() && !p.contains(['\n', '"', '\\']))
+        .ok_or_else(|| secret(format!("expected one line `{USER}:<secret>`")))?;
+    let json = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".into());
+    let mut c = zenoh::Config::default();
+    let set = |c: &mut zenoh::Config, key: &str, value: String| {
+        c.insert_json5(key, &value)
+            .map_err(|e| NetError::Zenoh(format!("{key}: {e}")))
+    };
+    set(&mut c, "mode", "\"peer\"".into())?;
+    set(&mut c, "listen/endpoints", json(listen))?;
+    set(&mut c, "connect/endpoints", json(connect))?;
+    set(&mut c, "scouting/multicast/enabled", "false".into())?;
+    set(&mut c, "scouting/gossip/enabled", "false".into())?;
+    set(&mut c, "transport/auth/usrpwd/user", format!("\"{USER}\""))?;
+    set(
+        &mut c,
+        "transport/auth/usrpwd/password",
+        format!("\"{password}\""),
+    )?;
+    let dictionary = serde_json::to_string(&secret_file.display().to_string())
+        .map_err(|e| secret(e.to_string()))?;
+    set(&mut c, "transport/auth/usrpwd/dictionary_file", dictionary)?;
+    Ok(c)
+}
+
+/// Opens a session with `config`.
+///
+/// # Errors
+/// zenoh's, as text.
+pub fn open(config: zenoh::Config) -> Result<zenoh::Session, NetError> {
+    use zenoh::Wait;
+    zenoh::open(config)
+        .wait()
+        .map_err(|e| NetError::Zenoh(e.to_string()))
+}

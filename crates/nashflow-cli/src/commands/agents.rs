@@ -1,0 +1,74 @@
+//! `nashflow agent` (one player as its own process over zenoh) and `nashflow launch` (all
+//! of a scenario's players as agents on loopback, written as a run's folder).
+
+use super::{Executed, interrupt_flag, load};
+use crate::exit::{Exit, Failure, bad_input};
+use crate::folder;
+use nashflow_agent::agent::{self, AgentArgs, AgentError};
+use nashflow_agent::launch::{self, LaunchError};
+use std::path::{Path, PathBuf};
+
+/// How `launch` keeps time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Clock {
+    /// Logical time in rounds of the message period: reproducible, equal to `run`.
+    Lockstep,
+    /// Real time scaled by --speed (not implemented yet).
+    Wall,
+}
+
+/// `nashflow agent`.
+pub fn agent(path: &Path, overrides: &[String], args: &AgentArgs) -> Result<(), Failure> {
+    let problem = load(path, overrides)?;
+    match agent::run(&problem, args, interrupt_flag()) {
+        Ok(trace) => match trace.stopped {
+            None => Ok(()),
+            Some(why) => Err(Failure::run(anyhow::anyhow!(
+                "player {}: the run stopped early: {why}",
+                args.player
+            ))),
+        },
+        Err(e @ (AgentError::Scenario { .. } | AgentError::Player(..))) => Err(bad_input(e)),
+        Err(e) => Err(Failure::run(e)),
+    }
+}
+
+/// `nashflow launch`.
+pub fn launch(
+    path: &Path,
+    out: Option<PathBuf>,
+    overrides: &[String],
+    clock: Clock,
+    plots: bool,
+    force: bool,
+) -> Result<(), Failure> {
+    let scenario = load(path, overrides)?;
+    if clock == Clock::Wall {
+        return Err(bad_input(anyhow::anyhow!(
+            "--clock wall: not implemented yet; use --clock lockstep"
+        )));
+    }
+    agent::lockstep_network(&scenario).map_err(bad_input)?;
+    let out = out.unwrap_or_else(|| {
+        Path::new("out").join(format!("{}-agents", scenario.spec().scenario.name))
+    });
+    let staged = folder::stage(&out, force)?;
+    let eq = nashflow::report::equilibrium(&scenario).map_err(bad_input)?;
+    let exe = std::env::current_exe()
+        .map_err(|e| Failure::run(anyhow::anyhow!("finding the nashflow binary: {e}")))?;
+    let launched =
+        launch::launch(&scenario, &eq.x, &exe, interrupt_flag()).map_err(|e| match e {
+            LaunchError::Scenario(_) | LaunchError::TooMany(_) => bad_input(e),
+            LaunchError::Interrupted => Failure {
+                exit: Exit::Interrupted,
+                error: e.into(),
+            },
+            e => Failure::run(e),
+        })?;
+    let executed = Executed {
+        scenario,
+        eq,
+        result: launched.result,
+    };
+    super::run::finish(&out, staged, executed, plots)
+}
