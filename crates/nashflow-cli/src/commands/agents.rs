@@ -28,7 +28,9 @@ pub fn agent(path: &Path, overrides: &[String], args: &AgentArgs) -> Result<(), 
                 args.player
             ))),
         },
-        Err(e @ (AgentError::Scenario { .. } | AgentError::Player(..))) => Err(bad_input(e)),
+        Err(e @ (AgentError::Scenario { .. } | AgentError::Player(..))) => {
+            Err(bad_input(anyhow::anyhow!("{}: {e}", path.display())))
+        }
         Err(e) => Err(Failure::run(e)),
     }
 }
@@ -48,7 +50,8 @@ pub fn launch(
             "--clock wall: not implemented yet; use --clock lockstep"
         )));
     }
-    agent::lockstep_network(&scenario).map_err(bad_input)?;
+    agent::lockstep_network(&scenario)
+        .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))?;
     let out = out.unwrap_or_else(|| {
         Path::new("out").join(format!("{}-agents", scenario.spec().scenario.name))
     });
@@ -65,10 +68,35 @@ pub fn launch(
             },
             e => Failure::run(e),
         })?;
+    let agents = launched.traces.iter().map(agent_json).collect();
     let executed = Executed {
         scenario,
         eq,
         result: launched.result,
     };
-    super::run::finish(&out, staged, executed, plots)
+    super::run::finish(&out, staged, executed, plots, Some(agents))
+}
+
+/// One agent's counters in `summary.json`'s `agents`.
+fn agent_json(t: &nashflow_agent::trace::Trace) -> serde_json::Value {
+    let dropped: serde_json::Map<String, serde_json::Value> = t
+        .dropped
+        .iter()
+        .map(|(k, n)| (k.clone(), (*n).into()))
+        .collect();
+    serde_json::json!({
+        "player": t.player,
+        "samples": t.samples,
+        "rounds": t.rounds,
+        "sent": t.sent,
+        "received": t.received,
+        "stale": t.stale,
+        "dropped": dropped,
+        "mean_age": if t.age_count > 0 { t.age_sum / t.age_count as f64 } else { 0.0 },
+        "max_age": t.max_age,
+        "wall_seconds": t.wall_seconds,
+        "rounds_per_second": if t.wall_seconds > 0.0 { t.rounds as f64 / t.wall_seconds } else { 0.0 },
+        "rss_kb": t.rss_kb,
+        "stopped": t.stopped,
+    })
 }

@@ -20,7 +20,7 @@ pub fn run(
     let out = out.unwrap_or_else(|| Path::new("out").join(&scenario.spec().scenario.name));
     let staged = folder::stage(&out, force)?;
     let executed = execute(scenario, quiet)?;
-    finish(&out, staged, executed, plots)
+    finish(&out, staged, executed, plots, None)
 }
 
 /// Writes a run's folder into `staged` (committed to `out`), says what it found, and exits
@@ -30,13 +30,15 @@ pub fn finish(
     staged: folder::Staged,
     executed: Executed,
     plots: bool,
+    agents: Option<serde_json::Value>,
 ) -> Result<(), Failure> {
     let Executed {
         scenario,
         eq,
         result,
     } = executed;
-    let summary = output::Summary::new(&scenario, &eq, &result);
+    let mut summary = output::Summary::new(&scenario, &eq, &result);
+    summary.agents = agents;
     let written = write(staged.dir(), &scenario, &eq, &result, &summary, plots);
     let committed = staged
         .commit(written.is_ok() && result.stop.is_finished())

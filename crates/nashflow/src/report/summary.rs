@@ -55,6 +55,9 @@ pub struct Summary {
     /// With `[controller]`: what the digital controller did.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub controller: Option<crate::sampled::ControllerStats>,
+    /// A run of separate agent processes (`nashflow launch`): each agent's own counters.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub agents: Option<serde_json::Value>,
 }
 
 /// `summary.json`'s `final`: the last sample.
@@ -169,6 +172,7 @@ impl Summary {
             },
             network: result.network,
             controller: result.controller,
+            agents: None,
         }
     }
 

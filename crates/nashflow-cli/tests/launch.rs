@@ -1,0 +1,239 @@
+//! `nashflow launch`: every player its own `nashflow agent` process over zenoh. In lockstep
+//! the run equals `nashflow run` with the same sections; the agents open sockets on
+//! 127.0.0.1 only; scenarios agents cannot run are refused with exit 2.
+
+use std::collections::HashSet;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+mod common;
+use common::{nashflow, repo};
+
+/// The sections of issue 15's first acceptance case, to t = `t_end`.
+fn sections(t_end: f64) -> Vec<String> {
+    [
+        "controller.period=0.01".to_owned(),
+        "controller.method=\"exact\"".to_owned(),
+        "network.period=0.05".to_owned(),
+        format!("simulation.t_end={t_end}"),
+    ]
+    .into_iter()
+    .flat_map(|s| ["--set".to_owned(), s])
+    .collect()
+}
+
+/// `verb scenario --set … --no-plots --out out` in `dir`, which must succeed.
+fn ran(verb: &str, scenario: &str, sets: &[String], dir: &Path, out: &str) {
+    let scenario = repo().join(scenario);
+    let mut args = vec![verb, scenario.to_str().unwrap()];
+    args.extend(sets.iter().map(String::as_str));
+    args.extend(["--no-plots", "--out", out]);
+    let o = nashflow(&args, dir);
+    assert!(
+        o.status.success(),
+        "{verb}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn json(dir: &Path, out: &str) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join(out).join("summary.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+#[test]
+fn lockstep_agents_equal_the_in_process_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let sets = sections(100.0);
+    let scenario = "scenarios/paper-example2-state.toml";
+    ran("launch", scenario, &sets, dir.path(), "agents");
+    ran("run", scenario, &sets, dir.path(), "run");
+    let bytes = |out: &str| std::fs::read(dir.path().join(out).join("trajectory.csv")).unwrap();
+    let (a, r) = (bytes("agents"), bytes("run"));
+    assert_eq!(a.len(), r.len());
+    // every sample of every column, to 1e-9 (in fact the same bytes: the same arithmetic)
+    let rows = |b: &[u8]| -> Vec<Vec<f64>> {
+        String::from_utf8_lossy(b)
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect()
+    };
+    let (ra, rr) = (rows(&a), rows(&r));
+    assert_eq!(ra.len(), 2001);
+    for (x, y) in ra.iter().zip(&rr) {
+        for (u, v) in x.iter().zip(y) {
+            assert!((u - v).abs() <= 1e-9, "{u} vs {v}");
+        }
+    }
+    assert_eq!(a, r, "the same bytes");
+    let (ja, jr) = (json(dir.path(), "agents"), json(dir.path(), "run"));
+    assert_eq!(ja["final"], jr["final"]);
+    let net = &ja["network"];
+    assert_eq!(net["messages_sent"], jr["network"]["messages_sent"]);
+    assert_eq!(net["delivered"], jr["network"]["delivered"]);
+    assert_eq!(ja["controller"], jr["controller"]);
+    let agents = ja["agents"].as_array().expect("per-agent counters");
+    assert_eq!(agents.len(), 6);
+    assert!(agents.iter().all(|a| a["rounds"] == 2001), "{agents:?}");
+}
+
+#[test]
+fn the_output_law_through_agents_equals_the_in_process_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let sets: Vec<String> = [
+        "controller.period=0.005",
+        "controller.method=\"euler\"",
+        "simulation.t_end=2",
+    ]
+    .into_iter()
+    .flat_map(|s| ["--set".to_owned(), s.to_owned()])
+    .collect();
+    let scenario = "scenarios/paper-example1-output.toml";
+    ran("launch", scenario, &sets, dir.path(), "agents");
+    ran("run", scenario, &sets, dir.path(), "run");
+    let bytes = |out: &str| std::fs::read(dir.path().join(out).join("trajectory.csv")).unwrap();
+    assert_eq!(bytes("agents"), bytes("run"));
+}
+
+#[test]
+fn scenarios_agents_cannot_run_are_refused_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = repo().join("scenarios/paper-example2-state.toml");
+    let s = scenario.to_str().unwrap();
+    let cases: [(&[&str], &str); 3] = [
+        (&[], "controller"),
+        (
+            &[
+                "--set",
+                "controller.period=0.01",
+                "--set",
+                "controller.method=\"exact\"",
+                "--set",
+                "network.period=0.05",
+                "--set",
+                "network.delay=0.01",
+            ],
+            "network.delay",
+        ),
+        (
+            &[
+                "--set",
+                "controller.period=0.01",
+                "--set",
+                "controller.method=\"exact\"",
+                "--clock",
+                "wall",
+            ],
+            "--clock wall",
+        ),
+    ];
+    for (extra, fragment) in cases {
+        let mut args = vec!["launch", s];
+        args.extend_from_slice(extra);
+        let o = nashflow(&args, dir.path());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {err}");
+        assert!(err.contains(fragment), "{extra:?}: {err}");
+    }
+}
+
+/// The pids of `parent`'s children.
+fn children(parent: u32) -> Vec<u32> {
+    let tasks = std::fs::read_dir(format!("/proc/{parent}/task"))
+        .into_iter()
+        .flatten();
+    tasks
+        .flatten()
+        .filter_map(|t| std::fs::read_to_string(t.path().join("children")).ok())
+        .flat_map(|s| {
+            s.split_whitespace()
+                .filter_map(|p| p.parse().ok())
+                .collect::<Vec<u32>>()
+        })
+        .collect()
+}
+
+/// The socket inodes `pid` has open.
+fn socket_inodes(pid: u32) -> HashSet<u64> {
+    let fds = std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .into_iter()
+        .flatten();
+    fds.flatten()
+        .filter_map(|fd| std::fs::read_link(fd.path()).ok())
+        .filter_map(|l| {
+            let l = l.to_string_lossy().into_owned();
+            l.strip_prefix("socket:[")?.strip_suffix(']')?.parse().ok()
+        })
+        .collect()
+}
+
+/// (local address, remote address) in hex of every TCP socket of `pid`'s network namespace
+/// whose inode is in `inodes`, IPv4 and IPv6.
+fn tcp_sockets(pid: u32, inodes: &HashSet<u64>) -> Vec<(String, String)> {
+    let mut found = Vec::new();
+    for table in ["tcp", "tcp6", "udp", "udp6"] {
+        let Ok(text) = std::fs::read_to_string(format!("/proc/{pid}/net/{table}")) else {
+            continue;
+        };
+        for line in text.lines().skip(1) {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            if f.len() > 9 && f[9].parse().is_ok_and(|i: u64| inodes.contains(&i)) {
+                let addr = |s: &str| s.split(':').next().unwrap_or("").to_owned();
+                found.push((format!("{table} {}", addr(f[1])), addr(f[2])));
+            }
+        }
+    }
+    found
+}
+
+/// IPv4 127.0.0.1 as /proc/net/tcp writes it, and the same mapped into IPv6.
+fn is_loopback(hex: &str) -> bool {
+    let hex = hex.rsplit(' ').next().unwrap_or(hex);
+    hex == "0100007F" || hex == "0000000000000000FFFF00000100007F"
+}
+
+#[test]
+fn agents_open_sockets_on_127_0_0_1_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = repo().join("scenarios/paper-example2-state.toml");
+    let mut args: Vec<String> = vec!["launch".into(), scenario.to_str().unwrap().into()];
+    args.extend(sections(100.0));
+    args.extend(["--no-plots".into(), "--out".into(), "agents".into()]);
+    let mut launch: Child = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        .args(&args)
+        .current_dir(dir.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut seen = Vec::new();
+    let mut agents_seen = HashSet::new();
+    while launch.try_wait().unwrap().is_none() && Instant::now() < deadline {
+        for pid in children(launch.id()) {
+            let inodes = socket_inodes(pid);
+            let sockets = tcp_sockets(pid, &inodes);
+            if !sockets.is_empty() {
+                agents_seen.insert(pid);
+            }
+            seen.extend(sockets);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let status = launch.wait().unwrap();
+    assert!(status.success());
+    assert!(agents_seen.len() >= 2, "sockets of several agents read");
+    assert!(!seen.is_empty());
+    for (local, remote) in &seen {
+        assert!(
+            is_loopback(local),
+            "a socket bound beyond loopback: {local}"
+        );
+        assert!(
+            is_loopback(remote) || remote.trim_start_matches('0').is_empty(),
+            "a socket to beyond loopback: {remote}"
+        );
+    }
+}
