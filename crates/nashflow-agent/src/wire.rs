@@ -6,7 +6,7 @@
 //! | `"v"` | unsigned | format version, [`FORMAT_VERSION`] |
 //! | `"run"` | text | the run's id (at most [`MAX_RUN_ID`] bytes) |
 //! | `"from"` | unsigned | the sender k, 1-based as in scenario files |
-//! | `"seq"` | unsigned | the sender's sequence number, strictly increasing from 0 |
+//! | `"seq"` | unsigned | the sender's sequence number, strictly increasing; agents start at 1 (0 stands for the initial message every receiver holds before the first) |
 //! | `"t"` | float | the send time (the run's clock, seconds) |
 //! | `"x"` | array of m floats | x_k: the decision, or the measured output for (o.al) |
 //! | `"xhat"` | array of N·m floats | x̂^k: the sender's estimates of every player, by player |
