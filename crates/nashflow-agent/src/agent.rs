@@ -7,6 +7,13 @@
 //! with no delay is read from the next sample on, as in process); messages that run ahead
 //! are queued and held only when their sample comes. The result equals the in-process
 //! sampled run bit for bit.
+//!
+//! **Wall clock.** Sample s happens at the launch's start instant plus s·T_c/R in real time
+//! (R the speed-up); nothing waits for a message: each sample reads the newest message held.
+//! A message received at real time w is usable from logical time (w − start)·R + τ, τ the
+//! delay `[network]` injects at the receiver, unless the injected loss drops it (both drawn per
+//! message from the network's seeds offset by the receiver). Ages are measured at the
+//! receiver: sample time minus the held message's send time.
 
 use crate::net::{self, NetError};
 use crate::trace::{Trace, resident_kb};
@@ -15,6 +22,7 @@ use nashflow::graph::Player;
 use nashflow::sampled::{Delay, HeldInbox, Loss, Network, Phase};
 use nashflow::scenario::Problem;
 use nashflow::sim::{DigitalPlayer, SampleClock};
+use rand::{RngExt, SeedableRng, rngs::ChaCha8Rng};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
@@ -28,9 +36,25 @@ pub const PATIENCE: Duration = Duration::from_secs(60);
 /// Messages from one sender queued ahead of their sample, at most.
 pub const MAX_QUEUED: usize = 4096;
 
+/// How an agent keeps time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Clock {
+    /// Sample by sample, waiting for every message due.
+    Lockstep,
+    /// Real time: sample s at `start` + s·T_c/`speed`.
+    Wall {
+        /// The run's start, in milliseconds since the Unix epoch.
+        start_ms: u64,
+        /// Logical seconds per real second.
+        speed: f64,
+    },
+}
+
 /// What an agent is told to do.
 #[derive(Clone, Debug)]
 pub struct AgentArgs {
+    /// Its clock.
+    pub clock: Clock,
     /// Its player (1-based).
     pub player: usize,
     /// The run id.
@@ -80,12 +104,14 @@ pub enum AgentError {
     },
 }
 
-/// The scenario's message model, if lockstep agents can run it: aligned sends, no delay, no
-/// loss, noise, quantisation or switching (what the network gives in lockstep is exact).
+/// The scenario's message model, if agents on `clock` can run it: aligned sends, no noise,
+/// quantisation or switching; in lockstep also no delay and no loss (what the network gives
+/// in lockstep is exact); on the wall clock a delay and a Bernoulli loss are injected at the
+/// receiver.
 ///
 /// # Errors
-/// The first key agents in lockstep cannot honour.
-pub fn lockstep_network(problem: &Problem) -> Result<Network, AgentError> {
+/// The first key agents on this clock cannot honour.
+pub fn network_for(problem: &Problem, clock: Clock) -> Result<Network, AgentError> {
     let sampling = &problem.sim().sampling;
     let Some(controller) = sampling.controller else {
         return Err(AgentError::Scenario {
@@ -97,20 +123,28 @@ pub fn lockstep_network(problem: &Problem) -> Result<Network, AgentError> {
         .network
         .clone()
         .unwrap_or_else(|| Network::every(controller.period));
+    let name = match clock {
+        Clock::Lockstep => "lockstep",
+        Clock::Wall { .. } => "wall",
+    };
     let refuse = |key: &'static str, what: &str| {
         Err(AgentError::Scenario {
             key,
-            why: format!("{what} is not supported by --clock lockstep yet"),
+            why: format!("{what} is not supported by --clock {name} yet"),
         })
     };
     if network.phase != Phase::Aligned {
         return refuse("network.phase", "a phase other than \"aligned\"");
     }
-    if network.delay != Delay::Constant(0.0) {
+    let wall = matches!(clock, Clock::Wall { .. });
+    if !wall && network.delay != Delay::Constant(0.0) {
         return refuse("network.delay", "a delay");
     }
-    if network.loss != Loss::None {
-        return refuse("network.loss", "injected loss");
+    match network.loss {
+        Loss::None => {}
+        Loss::Bernoulli { .. } if wall => {}
+        Loss::Bernoulli { .. } => return refuse("network.loss", "injected loss"),
+        Loss::Gilbert { .. } => return refuse("network.loss", "Gilbert–Elliott loss"),
     }
     if network.noise.is_some() {
         return refuse("network.noise", "noise");
@@ -130,7 +164,7 @@ pub fn lockstep_network(problem: &Problem) -> Result<Network, AgentError> {
 /// A scenario agents cannot run, a session that cannot open, a peer silent for
 /// [`PATIENCE`], or a trace that cannot be written.
 pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Trace, AgentError> {
-    let network = lockstep_network(problem)?;
+    let network = network_for(problem, args.clock)?;
     let cl = problem.closed_loop();
     let config = problem.sim();
     let layout = *cl.layout();
@@ -158,7 +192,7 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
 
     let session = net::open(net::config(&args.listen, &args.connect, &args.secret)?)?;
     let zerr = |e: zenoh::Error| AgentError::Net(NetError::Zenoh(e.to_string()));
-    let (tx, rx) = mpsc::channel::<(usize, Vec<u8>)>();
+    let (tx, rx) = mpsc::channel::<(usize, Vec<u8>, Instant)>();
     let mut subscribers = Vec::new();
     for &k in &senders {
         let tx = tx.clone();
@@ -166,7 +200,8 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
         let sub = session
             .declare_subscriber(&key)
             .callback(move |sample| {
-                let _ = tx.send((k.index(), sample.payload().to_bytes().into_owned()));
+                let bytes = sample.payload().to_bytes().into_owned();
+                let _ = tx.send((k.index(), bytes, Instant::now()));
             })
             .wait()
             .map_err(zerr)?;
@@ -198,6 +233,17 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
     };
     let grid = |k: usize| config.sample_time(k);
     let mut times = Vec::new();
+    let mut injected = Injected::new(&network, args.player);
+    let mut pending: Vec<(f64, Message)> = Vec::new();
+    let start = match args.clock {
+        Clock::Lockstep => Instant::now(),
+        Clock::Wall { start_ms, .. } => {
+            let now_ms = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_millis() as u64);
+            Instant::now() + Duration::from_millis(start_ms.saturating_sub(now_ms))
+        }
+    };
     let started = Instant::now();
     let (mut next, mut s) = (1usize, 0u64);
     trace.times.push(0.0);
@@ -205,30 +251,61 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
     let stopped = 'run: loop {
         let t = clock.instant(s);
         if clock.samples_at(s) {
-            // every message sent at samples 0..s−1: ⌈s/every⌉ of them
-            let needed = s.div_ceil(every);
-            for &k in &senders {
-                while newest[k.index()] < needed {
-                    let Some(msg) = queues[k.index()].remove(&(newest[k.index()] + 1)) else {
-                        let got = rx.recv_timeout(PATIENCE).map_err(|_| AgentError::Silent {
-                            player: args.player,
-                            what: format!(
-                                "no message {} from player {}",
-                                newest[k.index()] + 1,
-                                k.index() + 1
-                            ),
-                        })?;
-                        take(&mut receiver, &mut queues, got)?;
-                        continue;
-                    };
-                    newest[k.index()] = msg.seq;
-                    let mut values = msg.x.clone();
-                    values.extend_from_slice(&msg.xhat);
-                    if held.receive(k, me, msg.seq, msg.t, &values) {
-                        trace.received += 1;
-                    } else {
-                        trace.stale += 1;
+            match args.clock {
+                Clock::Lockstep => {
+                    // every message sent at samples 0..s−1: ⌈s/every⌉ of them
+                    let needed = s.div_ceil(every);
+                    for &k in &senders {
+                        while newest[k.index()] < needed {
+                            let Some(msg) = queues[k.index()].remove(&(newest[k.index()] + 1))
+                            else {
+                                let got =
+                                    rx.recv_timeout(PATIENCE).map_err(|_| AgentError::Silent {
+                                        player: args.player,
+                                        what: format!(
+                                            "no message {} from player {}",
+                                            newest[k.index()] + 1,
+                                            k.index() + 1
+                                        ),
+                                    })?;
+                                take(&mut receiver, &mut queues, (got.0, got.1))?;
+                                continue;
+                            };
+                            newest[k.index()] = msg.seq;
+                            hold(&mut held, k, me, &msg, &mut trace);
+                        }
                     }
+                }
+                Clock::Wall { speed, .. } => {
+                    let at = start + Duration::from_secs_f64(t / speed);
+                    if let Some(wait) = at.checked_duration_since(Instant::now()) {
+                        std::thread::sleep(wait);
+                    } else if Instant::now() - at > Duration::from_secs_f64(tc / speed) {
+                        trace.overruns += 1;
+                    }
+                    while let Ok((k, bytes, when)) = rx.try_recv() {
+                        let Ok(msg) = receiver.accept(k as u32 + 1, &bytes) else {
+                            continue;
+                        };
+                        trace.arrived += 1;
+                        if injected.lost() {
+                            trace.lost += 1;
+                            continue;
+                        }
+                        let logical = when.saturating_duration_since(start).as_secs_f64() * speed;
+                        pending.push((logical + injected.delay(), msg));
+                    }
+                    let due = t + 64.0 * f64::EPSILON * t.abs().max(1.0);
+                    let mut kept = Vec::with_capacity(pending.len());
+                    for (usable, msg) in pending.drain(..) {
+                        if usable <= due {
+                            let k = Player::new(msg.from as usize - 1);
+                            hold(&mut held, k, me, &msg, &mut trace);
+                        } else {
+                            kept.push((usable, msg));
+                        }
+                    }
+                    pending = kept;
                 }
             }
             player.sample(&held);
@@ -303,7 +380,7 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
     trace.rss_kb = resident_kb();
     // the last round's messages: wait for them (their senders are finishing too) so that
     // every message sent is accounted for at a receiver
-    if trace.stopped.is_none() {
+    if trace.stopped.is_none() && args.clock == Clock::Lockstep {
         let last = s.div_ceil(every);
         for &k in &senders {
             while newest[k.index()] < last {
@@ -315,7 +392,7 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
                 let Ok(got) = rx.recv_timeout(PATIENCE) else {
                     break;
                 };
-                take(&mut receiver, &mut queues, got)?;
+                take(&mut receiver, &mut queues, (got.0, got.1))?;
             }
         }
     }
@@ -326,6 +403,55 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
     })?;
     let _ = session.close().wait();
     Ok(trace)
+}
+
+/// Holds `msg` from `k` in `me`'s row of `held`, counted as received or stale.
+fn hold(held: &mut HeldInbox, k: Player, me: Player, msg: &Message, trace: &mut Trace) {
+    let mut values = Vec::with_capacity(msg.x.len() + msg.xhat.len());
+    values.extend_from_slice(&msg.x);
+    values.extend_from_slice(&msg.xhat);
+    if held.receive(k, me, msg.seq, msg.t, &values) {
+        trace.received += 1;
+    } else {
+        trace.stale += 1;
+    }
+}
+
+/// The loss and delay `[network]` injects at a receiver (wall clock), drawn per message from
+/// the network's seeds offset by the receiver (1-based).
+struct Injected {
+    loss: Option<(f64, ChaCha8Rng)>,
+    delay: (f64, f64, Option<ChaCha8Rng>),
+}
+
+impl Injected {
+    fn new(network: &Network, player: usize) -> Self {
+        let rng = |seed: u64| ChaCha8Rng::seed_from_u64(seed.wrapping_add(player as u64));
+        Injected {
+            loss: match network.loss {
+                Loss::Bernoulli { p, seed } => Some((p, rng(seed))),
+                _ => None,
+            },
+            delay: match network.delay {
+                Delay::Constant(tau) => (tau, tau, None),
+                Delay::Uniform { lo, hi, seed } => (lo, hi, Some(rng(seed))),
+            },
+        }
+    }
+
+    fn lost(&mut self) -> bool {
+        self.loss
+            .as_mut()
+            .is_some_and(|(p, rng)| rng.random_bool(*p))
+    }
+
+    fn delay(&mut self) -> f64 {
+        let (lo, hi) = (self.delay.0, self.delay.1);
+        match &mut self.delay.2 {
+            Some(rng) if hi > lo => rng.random_range(lo..=hi),
+            _ => lo,
+        }
+    }
 }
 
 /// Checks a message received from sender `k` and queues it by sequence number.

@@ -8,7 +8,7 @@
 //! output grid from their own states ([`nashflow::sim::Scatter`]), measured by the same
 //! recorder as an in-process run.
 
-use crate::agent::{AgentError, lockstep_network};
+use crate::agent::{AgentError, Clock, network_for};
 use crate::trace::Trace;
 use nashflow::graph::Player;
 use nashflow::sampled::{ControllerStats, NetworkStats};
@@ -64,8 +64,9 @@ fn io(what: &str) -> impl Fn(std::io::Error) -> LaunchError + '_ {
     move |e| LaunchError::Io(format!("{what}: {e}"))
 }
 
-/// Runs `problem` as one agent process per player (`exe agent …`), in lockstep, and
-/// assembles the run, measured against `x_star`. Stops every agent when `stop` is set.
+/// Runs `problem` as one agent process per player (`exe agent …`) on `clock` (`speed` logical
+/// seconds per real second on the wall clock), and assembles the run, measured against
+/// `x_star`. Stops every agent when `stop` is set.
 ///
 /// # Errors
 /// A scenario agents cannot run, a folder, port or process that cannot be had, an agent
@@ -74,9 +75,14 @@ pub fn launch(
     problem: &Problem,
     x_star: &[f64],
     exe: &Path,
+    wall_speed: Option<f64>,
     stop: &AtomicBool,
 ) -> Result<Launched, LaunchError> {
-    lockstep_network(problem)?;
+    let probe = match wall_speed {
+        None => Clock::Lockstep,
+        Some(speed) => Clock::Wall { start_ms: 0, speed },
+    };
+    network_for(problem, probe)?;
     let cl = problem.closed_loop();
     let players = cl.layout().players();
     if players > MAX_AGENTS {
@@ -103,6 +109,12 @@ pub fn launch(
             peers[a].push(b);
         }
     }
+    // the wall clock starts for everyone at once, once every agent has had time to come up
+    let start_ms = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
+        + 1500
+        + 40 * players as u64;
     let mut children: Vec<Child> = Vec::with_capacity(players);
     let trace_path = |k: usize| dir.path().join(format!("trace-{}.cbor", k + 1));
     let log_path = |k: usize| dir.path().join(format!("agent-{}.log", k + 1));
@@ -122,6 +134,10 @@ pub fn launch(
             .stderr(log);
         for &p in peers {
             cmd.args(["--connect", &endpoint(p)]);
+        }
+        if let Some(speed) = wall_speed {
+            cmd.args(["--clock", "wall", "--speed", &speed.to_string()])
+                .args(["--start-at-ms", &start_ms.to_string()]);
         }
         match cmd.spawn() {
             Ok(child) => children.push(child),
@@ -224,6 +240,7 @@ pub fn assemble(problem: &Problem, x_star: &[f64], traces: &[Trace]) -> SimResul
         })
         .sum();
     let delivered: u64 = traces.iter().map(|tr| tr.received + tr.stale).sum();
+    let lost: u64 = traces.iter().map(|tr| tr.lost).sum();
     let (age_sum, age_count) = traces
         .iter()
         .fold((0.0, 0u64), |(s, n), tr| (s + tr.age_sum, n + tr.age_count));
@@ -241,8 +258,8 @@ pub fn assemble(problem: &Problem, x_star: &[f64], traces: &[Trace]) -> SimResul
     result.network = Some(NetworkStats {
         messages_sent: sent,
         delivered,
-        lost: 0,
-        in_flight: sent.saturating_sub(delivered),
+        lost,
+        in_flight: sent.saturating_sub(delivered + lost),
         stale: traces.iter().map(|tr| tr.stale).sum(),
         mean_age: if age_count > 0 {
             age_sum / age_count as f64

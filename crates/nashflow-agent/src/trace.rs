@@ -23,6 +23,12 @@ pub struct Trace {
     pub received: u64,
     /// Messages accepted but older than the one held.
     pub stale: u64,
+    /// Messages that arrived and passed the wire checks (wall clock).
+    pub arrived: u64,
+    /// Of those, dropped by the injected loss (wall clock).
+    pub lost: u64,
+    /// Samples that started more than a period late (wall clock: the agent fell behind).
+    pub overruns: u64,
     /// Messages dropped by the wire checks, by reason (name, count).
     pub dropped: Vec<(String, u64)>,
     /// Σ over samples and active in-edges of the age of the held message, and the count.

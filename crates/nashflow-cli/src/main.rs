@@ -78,15 +78,27 @@ enum Command {
         /// Where to write the agent's trace (CBOR).
         #[arg(long, value_name = "FILE")]
         trace: PathBuf,
+        /// lockstep, or wall (real time, with --speed and --start-at-ms).
+        #[arg(long, value_enum, default_value = "lockstep")]
+        clock: agents::Clock,
+        /// Wall clock: logical seconds per real second.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Wall clock: the run's start, milliseconds since the Unix epoch (default: now).
+        #[arg(long, value_name = "MS")]
+        start_at_ms: Option<u64>,
     },
     /// Run every player as its own agent process over zenoh on loopback, and write the run's
     /// folder as `run` does.
     Launch {
         /// The scenario file (TOML).
         scenario: PathBuf,
-        /// How time advances: lockstep (reproducible, equals `run`).
+        /// How time advances: lockstep (reproducible, equals `run`) or wall (real time).
         #[arg(long, value_enum, default_value = "lockstep")]
         clock: agents::Clock,
+        /// Wall clock: logical seconds per real second.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
         /// Output folder (default: out/<scenario name>-agents/).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -291,13 +303,28 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             connect,
             secret,
             trace,
+            clock,
+            speed,
+            start_at_ms,
         } => {
             let listen = if listen.is_empty() {
                 vec!["tcp/127.0.0.1:0".to_owned()]
             } else {
                 listen
             };
+            let clock = match clock {
+                agents::Clock::Lockstep => nashflow_agent::agent::Clock::Lockstep,
+                agents::Clock::Wall => nashflow_agent::agent::Clock::Wall {
+                    start_ms: start_at_ms.unwrap_or_else(|| {
+                        std::time::SystemTime::now()
+                            .duration_since(std::time::UNIX_EPOCH)
+                            .map_or(0, |d| d.as_millis() as u64)
+                    }),
+                    speed,
+                },
+            };
             let args = nashflow_agent::agent::AgentArgs {
+                clock,
                 player,
                 run,
                 listen,
@@ -310,11 +337,12 @@ fn dispatch(command: Command) -> Result<(), Failure> {
         Command::Launch {
             scenario,
             clock,
+            speed,
             out,
             overrides,
             no_plots,
             force,
-        } => agents::launch(&scenario, out, &overrides, clock, !no_plots, force),
+        } => agents::launch(&scenario, out, &overrides, clock, speed, !no_plots, force),
         Command::Compare {
             scenarios,
             out,

@@ -237,3 +237,54 @@ fn agents_open_sockets_on_127_0_0_1_only() {
         );
     }
 }
+
+#[test]
+fn wall_clock_agents_reach_the_star_through_injected_loss_and_delay() {
+    let dir = tempfile::tempdir().unwrap();
+    let sets: Vec<String> = [
+        "controller.period=0.005",
+        "controller.method=\"exact\"",
+        "network.period=0.005",
+        "network.loss={ p = 0.2, seed = 1 }",
+        "network.delay=0.05",
+        "simulation.t_end=80",
+        "simulation.samples=801",
+    ]
+    .into_iter()
+    .flat_map(|s| ["--set".to_owned(), s.to_owned()])
+    .chain(["--clock", "wall", "--speed", "10"].map(String::from))
+    .collect();
+    ran(
+        "launch",
+        "scenarios/paper-example1-output.toml",
+        &sets,
+        dir.path(),
+        "wall",
+    );
+    let j = json(dir.path(), "wall");
+    let distance = j["final"]["distance"].as_f64().unwrap();
+    assert!(distance <= 1e-3, "the star to 1e-3 m: {distance}");
+    let net = &j["network"];
+    let count = |k: &str| net[k].as_u64().unwrap();
+    assert_eq!(
+        count("messages_sent"),
+        count("delivered") + count("lost") + count("in_flight")
+    );
+    let agents = j["agents"].as_array().unwrap();
+    let (lost, arrived) = agents.iter().fold((0, 0), |(l, a), x| {
+        (
+            l + x["lost"].as_u64().unwrap(),
+            a + x["arrived"].as_u64().unwrap(),
+        )
+    });
+    let rate = lost as f64 / arrived as f64;
+    assert!(
+        (rate - 0.2).abs() < 0.02,
+        "injected loss measured at the receivers: {rate}"
+    );
+    // ages measured at the receivers: at least the injected 50 ms
+    for a in agents {
+        let age = a["mean_age"].as_f64().unwrap();
+        assert!(age >= 0.05 && a["max_age"].as_f64().unwrap() >= age, "{a}");
+    }
+}

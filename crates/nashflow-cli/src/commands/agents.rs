@@ -13,9 +13,13 @@ use std::path::{Path, PathBuf};
 pub enum Clock {
     /// Logical time in rounds of the message period: reproducible, equal to `run`.
     Lockstep,
-    /// Real time scaled by --speed (not implemented yet).
+    /// Real time scaled by --speed: each agent uses the newest message it holds.
     Wall,
 }
+
+/// The largest `--speed`: beyond it a sample period of real time is below what a process
+/// can be scheduled to.
+pub const MAX_SPEED: f64 = 1e4;
 
 /// `nashflow agent`.
 pub fn agent(path: &Path, overrides: &[String], args: &AgentArgs) -> Result<(), Failure> {
@@ -41,16 +45,22 @@ pub fn launch(
     out: Option<PathBuf>,
     overrides: &[String],
     clock: Clock,
+    speed: f64,
     plots: bool,
     force: bool,
 ) -> Result<(), Failure> {
     let scenario = load(path, overrides)?;
-    if clock == Clock::Wall {
+    if !(speed.is_finite() && speed > 0.0 && speed <= MAX_SPEED) {
         return Err(bad_input(anyhow::anyhow!(
-            "--clock wall: not implemented yet; use --clock lockstep"
+            "--speed {speed}: must be positive and at most {MAX_SPEED}"
         )));
     }
-    agent::lockstep_network(&scenario)
+    let wall_speed = (clock == Clock::Wall).then_some(speed);
+    let probe = match wall_speed {
+        None => agent::Clock::Lockstep,
+        Some(speed) => agent::Clock::Wall { start_ms: 0, speed },
+    };
+    agent::network_for(&scenario, probe)
         .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))?;
     let out = out.unwrap_or_else(|| {
         Path::new("out").join(format!("{}-agents", scenario.spec().scenario.name))
@@ -59,15 +69,16 @@ pub fn launch(
     let eq = nashflow::report::equilibrium(&scenario).map_err(bad_input)?;
     let exe = std::env::current_exe()
         .map_err(|e| Failure::run(anyhow::anyhow!("finding the nashflow binary: {e}")))?;
-    let launched =
-        launch::launch(&scenario, &eq.x, &exe, interrupt_flag()).map_err(|e| match e {
+    let launched = launch::launch(&scenario, &eq.x, &exe, wall_speed, interrupt_flag()).map_err(
+        |e| match e {
             LaunchError::Scenario(_) | LaunchError::TooMany(_) => bad_input(e),
             LaunchError::Interrupted => Failure {
                 exit: Exit::Interrupted,
                 error: e.into(),
             },
             e => Failure::run(e),
-        })?;
+        },
+    )?;
     let agents = launched.traces.iter().map(agent_json).collect();
     let executed = Executed {
         scenario,
@@ -91,6 +102,9 @@ fn agent_json(t: &nashflow_agent::trace::Trace) -> serde_json::Value {
         "sent": t.sent,
         "received": t.received,
         "stale": t.stale,
+        "arrived": t.arrived,
+        "lost": t.lost,
+        "overruns": t.overruns,
         "dropped": dropped,
         "mean_age": if t.age_count > 0 { t.age_sum / t.age_count as f64 } else { 0.0 },
         "max_age": t.max_age,
