@@ -165,6 +165,9 @@ pub fn network_for(problem: &Problem, clock: Clock) -> Result<Network, AgentErro
 /// [`PATIENCE`], or a trace that cannot be written.
 pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Trace, AgentError> {
     let network = network_for(problem, args.clock)?;
+    // an agent outlives no launcher: SIGTERM when the parent dies (it then stops at its next
+    // step and writes what it has)
+    let _ = rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::TERM));
     let cl = problem.closed_loop();
     let config = problem.sim();
     let layout = *cl.layout();

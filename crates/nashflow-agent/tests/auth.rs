@@ -46,7 +46,8 @@ fn a_session_without_the_secret_gets_nothing_through() {
     let right = secret(dir.path(), "right", "0123456789abcdef");
     let wrong = secret(dir.path(), "wrong", "fedcba9876543210");
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let listener = net::open(net::config(&[endpoint.clone()], &[], &right).unwrap()).unwrap();
+    let listener =
+        net::open(net::config(std::slice::from_ref(&endpoint), &[], &right).unwrap()).unwrap();
     let (tx, rx) = mpsc::channel();
     let _sub = listener
         .declare_subscriber(net::message_key("auth-test", 1))

@@ -102,7 +102,7 @@ fn scenarios_agents_cannot_run_are_refused_naming_the_key() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = repo().join("scenarios/paper-example2-state.toml");
     let s = scenario.to_str().unwrap();
-    let cases: [(&[&str], &str); 3] = [
+    let cases: [(&[&str], &str); 4] = [
         (&[], "controller"),
         (
             &[
@@ -123,10 +123,27 @@ fn scenarios_agents_cannot_run_are_refused_naming_the_key() {
                 "controller.period=0.01",
                 "--set",
                 "controller.method=\"exact\"",
+                "--set",
+                "network.period=0.05",
+                "--set",
+                "network.loss={ gilbert = { p_bad = 0.1, p_good = 0.5, loss_bad = 0.5 }, seed = 1 }",
                 "--clock",
                 "wall",
             ],
-            "--clock wall",
+            "network.loss",
+        ),
+        (
+            &[
+                "--set",
+                "controller.period=0.01",
+                "--set",
+                "controller.method=\"exact\"",
+                "--clock",
+                "wall",
+                "--speed",
+                "0",
+            ],
+            "--speed",
         ),
     ];
     for (extra, fragment) in cases {
