@@ -10,17 +10,22 @@ use std::time::{Duration, Instant};
 mod common;
 use common::{nashflow, repo};
 
+/// `--set` before each of `keys`.
+fn set(keys: &[&str]) -> Vec<String> {
+    keys.iter()
+        .flat_map(|s| ["--set".to_owned(), (*s).to_owned()])
+        .collect()
+}
+
 /// The sections of issue 15's first acceptance case, to t = `t_end`.
 fn sections(t_end: f64) -> Vec<String> {
-    [
-        "controller.period=0.01".to_owned(),
-        "controller.method=\"exact\"".to_owned(),
-        "network.period=0.05".to_owned(),
-        format!("simulation.t_end={t_end}"),
-    ]
-    .into_iter()
-    .flat_map(|s| ["--set".to_owned(), s])
-    .collect()
+    let end = format!("simulation.t_end={t_end}");
+    set(&[
+        "controller.period=0.01",
+        "controller.method=\"exact\"",
+        "network.period=0.05",
+        &end,
+    ])
 }
 
 /// `verb scenario --set … --no-plots --out out` in `dir`, which must succeed.
@@ -82,14 +87,11 @@ fn lockstep_agents_equal_the_in_process_run() {
 #[test]
 fn the_output_law_through_agents_equals_the_in_process_run() {
     let dir = tempfile::tempdir().unwrap();
-    let sets: Vec<String> = [
+    let sets = set(&[
         "controller.period=0.005",
         "controller.method=\"euler\"",
         "simulation.t_end=2",
-    ]
-    .into_iter()
-    .flat_map(|s| ["--set".to_owned(), s.to_owned()])
-    .collect();
+    ]);
     let scenario = "scenarios/paper-example1-output.toml";
     ran("launch", scenario, &sets, dir.path(), "agents");
     ran("run", scenario, &sets, dir.path(), "run");
@@ -258,7 +260,7 @@ fn agents_open_sockets_on_127_0_0_1_only() {
 #[test]
 fn wall_clock_agents_reach_the_star_through_injected_loss_and_delay() {
     let dir = tempfile::tempdir().unwrap();
-    let sets: Vec<String> = [
+    let mut sets = set(&[
         "controller.period=0.005",
         "controller.method=\"exact\"",
         "network.period=0.005",
@@ -266,11 +268,8 @@ fn wall_clock_agents_reach_the_star_through_injected_loss_and_delay() {
         "network.delay=0.05",
         "simulation.t_end=80",
         "simulation.samples=801",
-    ]
-    .into_iter()
-    .flat_map(|s| ["--set".to_owned(), s.to_owned()])
-    .chain(["--clock", "wall", "--speed", "10"].map(String::from))
-    .collect();
+    ]);
+    sets.extend(["--clock", "wall", "--speed", "10"].map(String::from));
     ran(
         "launch",
         "scenarios/paper-example1-output.toml",

@@ -170,17 +170,26 @@ fn messages<G: Game, D: PlayerDynamics>(
                 run.post.count_event();
             }
         })?;
+    let held = system.held();
+    let ended = (final_state, stop_reason, stats, started);
+    Ok(finish(recorder, post, &held, ended, config))
+}
+
+/// The recorded hybrid run: its final state, stop reason and counters, the network's
+/// counters at its last sample.
+fn finish(
+    recorder: Recorder<'_>,
+    post: Post,
+    held: &HeldInbox,
+    (final_state, stop, stats, started): (Vec<f64>, StopReason, SolverStats, Instant),
+    config: &SimConfig,
+) -> SimResult {
     let t_final = recorder.times.last().copied().unwrap_or(0.0);
-    let network = post.finish(t_final, &system.held());
-    let mut result = recorder.finish(
-        final_state,
-        stop_reason,
-        config.solver.method,
-        stats,
-        started.elapsed().as_secs_f64(),
-    );
+    let network = post.finish(t_final, held);
+    let wall = started.elapsed().as_secs_f64();
+    let mut result = recorder.finish(final_state, stop, config.solver.method, stats, wall);
     result.network = Some(network);
-    Ok(result)
+    result
 }
 
 /// A hybrid run with a digital controller: the players' periods integrated one by one
@@ -306,16 +315,13 @@ fn digital<G: Game, D: PlayerDynamics>(
         super::digital::add_stats(&mut s, p.stats());
         s
     });
-    let t_final = recorder.times.last().copied().unwrap_or(0.0);
-    let network = post.finish(t_final, &held);
-    let mut result = recorder.finish(
-        last,
-        reason,
-        config.solver.method,
-        stats,
-        started.elapsed().as_secs_f64(),
+    let mut result = finish(
+        recorder,
+        post,
+        &held,
+        (last, reason, stats, started),
+        config,
     );
-    result.network = Some(network);
     result.controller = Some(ControllerStats {
         period: tc,
         method: controller.method.name(),
