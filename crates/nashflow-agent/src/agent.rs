@@ -15,6 +15,7 @@
 //! message from the network's seeds offset by the receiver). Ages are measured at the
 //! receiver: sample time minus the held message's send time.
 
+use crate::mailbox::{Injected, Mailbox};
 use crate::net::{self, NetError};
 use crate::trace::{Trace, resident_kb};
 use crate::wire::{Dropped, FORMAT_VERSION, Message, Receiver};
@@ -22,8 +23,6 @@ use nashflow::graph::Player;
 use nashflow::sampled::{Delay, HeldInbox, Loss, Network, Phase};
 use nashflow::scenario::Problem;
 use nashflow::sim::{DigitalPlayer, SampleClock};
-use rand::{RngExt, SeedableRng, rngs::ChaCha8Rng};
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc;
@@ -226,9 +225,8 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
         period: tc,
         t_end: config.t_end,
     };
-    let mut receiver = Receiver::new(args.run.clone(), players, m);
-    let mut queues: Vec<BTreeMap<u64, Message>> = vec![BTreeMap::new(); players];
-    let mut newest = vec![0u64; players];
+    let receiver = Receiver::new(args.run.clone(), players, m);
+    let mut mail = Mailbox::new(rx, receiver, Injected::new(&network, args.player), me);
     let mut content = vec![0.0; (players + 1) * m];
     let mut trace = Trace {
         player: args.player as u32,
@@ -236,8 +234,6 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
     };
     let grid = |k: usize| config.sample_time(k);
     let mut times = Vec::new();
-    let mut injected = Injected::new(&network, args.player);
-    let mut pending: Vec<(f64, Message)> = Vec::new();
     let start = match args.clock {
         Clock::Lockstep => Instant::now(),
         Clock::Wall { start_ms, .. } => {
@@ -255,29 +251,9 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
         let t = clock.instant(s);
         if clock.samples_at(s) {
             match args.clock {
+                // every message sent at samples 0..s−1: ⌈s/every⌉ of them
                 Clock::Lockstep => {
-                    // every message sent at samples 0..s−1: ⌈s/every⌉ of them
-                    let needed = s.div_ceil(every);
-                    for &k in &senders {
-                        while newest[k.index()] < needed {
-                            let Some(msg) = queues[k.index()].remove(&(newest[k.index()] + 1))
-                            else {
-                                let got =
-                                    rx.recv_timeout(PATIENCE).map_err(|_| AgentError::Silent {
-                                        player: args.player,
-                                        what: format!(
-                                            "no message {} from player {}",
-                                            newest[k.index()] + 1,
-                                            k.index() + 1
-                                        ),
-                                    })?;
-                                take(&mut receiver, &mut queues, (got.0, got.1))?;
-                                continue;
-                            };
-                            newest[k.index()] = msg.seq;
-                            hold(&mut held, k, me, &msg, &mut trace);
-                        }
-                    }
+                    mail.lockstep(s.div_ceil(every), &senders, &mut held, &mut trace)?
                 }
                 Clock::Wall { speed, .. } => {
                     let at = start + Duration::from_secs_f64(t / speed);
@@ -286,29 +262,7 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
                     } else if Instant::now() - at > Duration::from_secs_f64(tc / speed) {
                         trace.overruns += 1;
                     }
-                    while let Ok((k, bytes, when)) = rx.try_recv() {
-                        let Ok(msg) = receiver.accept(k as u32 + 1, &bytes) else {
-                            continue;
-                        };
-                        trace.arrived += 1;
-                        if injected.lost() {
-                            trace.lost += 1;
-                            continue;
-                        }
-                        let logical = when.saturating_duration_since(start).as_secs_f64() * speed;
-                        pending.push((logical + injected.delay(), msg));
-                    }
-                    let due = t + 64.0 * f64::EPSILON * t.abs().max(1.0);
-                    let mut kept = Vec::with_capacity(pending.len());
-                    for (usable, msg) in pending.drain(..) {
-                        if usable <= due {
-                            let k = Player::new(msg.from as usize - 1);
-                            hold(&mut held, k, me, &msg, &mut trace);
-                        } else {
-                            kept.push((usable, msg));
-                        }
-                    }
-                    pending = kept;
+                    mail.wall(t, start, speed, &mut held, &mut trace);
                 }
             }
             player.sample(&held);
@@ -373,7 +327,7 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
         st.jacobian_evaluations as u64,
         st.jvp_evaluations as u64,
     ];
-    let dropped = receiver.dropped();
+    let dropped = mail.dropped();
     trace.dropped = Dropped::ALL
         .iter()
         .map(|&r| (r.name().to_owned(), dropped.get(r)))
@@ -384,20 +338,7 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
     // the last round's messages: wait for them (their senders are finishing too) so that
     // every message sent is accounted for at a receiver
     if trace.stopped.is_none() && args.clock == Clock::Lockstep {
-        let last = s.div_ceil(every);
-        for &k in &senders {
-            while newest[k.index()] < last {
-                if let Some(msg) = queues[k.index()].remove(&(newest[k.index()] + 1)) {
-                    newest[k.index()] = msg.seq;
-                    trace.received += 1;
-                    continue;
-                }
-                let Ok(got) = rx.recv_timeout(PATIENCE) else {
-                    break;
-                };
-                take(&mut receiver, &mut queues, (got.0, got.1))?;
-            }
-        }
+        mail.drain(s.div_ceil(every), &senders, &mut trace);
     }
     drop(subscribers);
     trace.write(&args.trace).map_err(|e| AgentError::Trace {
@@ -406,74 +347,6 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
     })?;
     let _ = session.close().wait();
     Ok(trace)
-}
-
-/// Holds `msg` from `k` in `me`'s row of `held`, counted as received or stale.
-fn hold(held: &mut HeldInbox, k: Player, me: Player, msg: &Message, trace: &mut Trace) {
-    let mut values = Vec::with_capacity(msg.x.len() + msg.xhat.len());
-    values.extend_from_slice(&msg.x);
-    values.extend_from_slice(&msg.xhat);
-    if held.receive(k, me, msg.seq, msg.t, &values) {
-        trace.received += 1;
-    } else {
-        trace.stale += 1;
-    }
-}
-
-/// The loss and delay `[network]` injects at a receiver (wall clock), drawn per message from
-/// the network's seeds offset by the receiver (1-based).
-struct Injected {
-    loss: Option<(f64, ChaCha8Rng)>,
-    delay: (f64, f64, Option<ChaCha8Rng>),
-}
-
-impl Injected {
-    fn new(network: &Network, player: usize) -> Self {
-        let rng = |seed: u64| ChaCha8Rng::seed_from_u64(seed.wrapping_add(player as u64));
-        Injected {
-            loss: match network.loss {
-                Loss::Bernoulli { p, seed } => Some((p, rng(seed))),
-                _ => None,
-            },
-            delay: match network.delay {
-                Delay::Constant(tau) => (tau, tau, None),
-                Delay::Uniform { lo, hi, seed } => (lo, hi, Some(rng(seed))),
-            },
-        }
-    }
-
-    fn lost(&mut self) -> bool {
-        self.loss
-            .as_mut()
-            .is_some_and(|(p, rng)| rng.random_bool(*p))
-    }
-
-    fn delay(&mut self) -> f64 {
-        let (lo, hi) = (self.delay.0, self.delay.1);
-        match &mut self.delay.2 {
-            Some(rng) if hi > lo => rng.random_range(lo..=hi),
-            _ => lo,
-        }
-    }
-}
-
-/// Checks a message received from sender `k` and queues it by sequence number.
-fn take(
-    receiver: &mut Receiver,
-    queues: &mut [BTreeMap<u64, Message>],
-    (k, bytes): (usize, Vec<u8>),
-) -> Result<(), AgentError> {
-    let Ok(msg) = receiver.accept(k as u32 + 1, &bytes) else {
-        return Ok(()); // dropped and counted by the receiver
-    };
-    if queues[k].len() >= MAX_QUEUED {
-        return Err(AgentError::Silent {
-            player: 0,
-            what: format!("player {} ran more than {MAX_QUEUED} messages ahead", k + 1),
-        });
-    }
-    queues[k].insert(msg.seq, msg);
-    Ok(())
 }
 
 /// Waits until every out-neighbour has declared its subscribers (its liveliness token).

@@ -17,6 +17,7 @@
 
 pub mod agent;
 pub mod launch;
+mod mailbox;
 pub mod net;
 pub mod trace;
 pub mod wire;

@@ -170,6 +170,11 @@ impl Receiver {
         }
     }
 
+    /// N, the players the run has.
+    pub fn players(&self) -> usize {
+        self.players
+    }
+
     /// The largest message of this run, in bytes.
     pub fn max_bytes(&self) -> usize {
         let floats = self.players.saturating_add(1).saturating_mul(self.dim);

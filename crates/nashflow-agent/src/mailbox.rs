@@ -1,0 +1,210 @@
+//! What an agent receives: messages checked on the wire ([`crate::wire::Receiver`]), then
+//! held in its row of the network's [`HeldInbox`] when their time comes: in lockstep, in
+//! order of sequence number up to what the next sample needs (those that run ahead wait in
+//! a queue); on the wall clock, once their injected delay has passed, unless the injected
+//! loss drops them.
+
+use crate::agent::{AgentError, MAX_QUEUED, PATIENCE};
+use crate::trace::Trace;
+use crate::wire::{DropCounts, Message, Receiver};
+use nashflow::graph::Player;
+use nashflow::sampled::{Delay, HeldInbox, Loss, Network};
+use rand::{RngExt, SeedableRng, rngs::ChaCha8Rng};
+use std::collections::BTreeMap;
+use std::sync::mpsc;
+use std::time::Instant;
+
+/// A message's bytes as a subscriber got them: sender (0-based), bytes, arrival.
+pub(crate) type Arrival = (usize, Vec<u8>, Instant);
+
+/// One agent's incoming messages.
+pub(crate) struct Mailbox {
+    rx: mpsc::Receiver<Arrival>,
+    receiver: Receiver,
+    /// Lockstep: per sender, messages ahead of the next sample's need, by sequence number.
+    queues: Vec<BTreeMap<u64, Message>>,
+    /// Lockstep: per sender, the last sequence number held.
+    newest: Vec<u64>,
+    /// Wall clock: messages waiting out their injected delay, with the logical time they
+    /// become usable.
+    pending: Vec<(f64, Message)>,
+    injected: Injected,
+    me: Player,
+}
+
+impl Mailbox {
+    pub fn new(
+        rx: mpsc::Receiver<Arrival>,
+        receiver: Receiver,
+        injected: Injected,
+        me: Player,
+    ) -> Self {
+        let players = receiver.players();
+        Mailbox {
+            rx,
+            receiver,
+            queues: vec![BTreeMap::new(); players],
+            newest: vec![0; players],
+            pending: Vec::new(),
+            injected,
+            me,
+        }
+    }
+
+    /// What the wire checks dropped.
+    pub fn dropped(&self) -> DropCounts {
+        self.receiver.dropped()
+    }
+
+    /// Lockstep: holds, from each of `senders`, every message up to number `needed`, waiting
+    /// for them at most [`PATIENCE`] each.
+    pub fn lockstep(
+        &mut self,
+        needed: u64,
+        senders: &[Player],
+        held: &mut HeldInbox,
+        trace: &mut Trace,
+    ) -> Result<(), AgentError> {
+        for &k in senders {
+            let i = k.index();
+            while self.newest[i] < needed {
+                let Some(msg) = self.queues[i].remove(&(self.newest[i] + 1)) else {
+                    let got = self
+                        .rx
+                        .recv_timeout(PATIENCE)
+                        .map_err(|_| AgentError::Silent {
+                            player: self.me.index() + 1,
+                            what: format!(
+                                "no message {} from player {}",
+                                self.newest[i] + 1,
+                                i + 1
+                            ),
+                        })?;
+                    self.queue(got)?;
+                    continue;
+                };
+                self.newest[i] = msg.seq;
+                hold(held, k, self.me, &msg, trace);
+            }
+        }
+        Ok(())
+    }
+
+    /// Lockstep, after the last sample: counts the last messages of `senders` (up to number
+    /// `last`) as they come, so that every message sent is accounted for at a receiver.
+    pub fn drain(&mut self, last: u64, senders: &[Player], trace: &mut Trace) {
+        for &k in senders {
+            let i = k.index();
+            while self.newest[i] < last {
+                if let Some(msg) = self.queues[i].remove(&(self.newest[i] + 1)) {
+                    self.newest[i] = msg.seq;
+                    trace.received += 1;
+                    continue;
+                }
+                let Ok(got) = self.rx.recv_timeout(PATIENCE) else {
+                    return;
+                };
+                if self.queue(got).is_err() {
+                    return;
+                }
+            }
+        }
+    }
+
+    /// Wall clock, at logical time `t` of a run that started at `start` at `speed`: takes
+    /// what arrived (dropping the injected losses, delaying the rest) and holds what is due.
+    pub fn wall(
+        &mut self,
+        t: f64,
+        start: Instant,
+        speed: f64,
+        held: &mut HeldInbox,
+        trace: &mut Trace,
+    ) {
+        while let Ok((k, bytes, when)) = self.rx.try_recv() {
+            let Ok(msg) = self.receiver.accept(k as u32 + 1, &bytes) else {
+                continue; // dropped and counted by the receiver
+            };
+            trace.arrived += 1;
+            if self.injected.lost() {
+                trace.lost += 1;
+                continue;
+            }
+            let logical = when.saturating_duration_since(start).as_secs_f64() * speed;
+            self.pending.push((logical + self.injected.delay(), msg));
+        }
+        let due = t + 64.0 * f64::EPSILON * t.abs().max(1.0);
+        let me = self.me;
+        self.pending.retain(|(usable, msg)| {
+            if *usable > due {
+                return true;
+            }
+            hold(held, Player::new(msg.from as usize - 1), me, msg, trace);
+            false
+        });
+    }
+
+    /// Checks a message and queues it by sequence number (lockstep).
+    fn queue(&mut self, (k, bytes, _): Arrival) -> Result<(), AgentError> {
+        let Ok(msg) = self.receiver.accept(k as u32 + 1, &bytes) else {
+            return Ok(()); // dropped and counted by the receiver
+        };
+        if self.queues[k].len() >= MAX_QUEUED {
+            return Err(AgentError::Silent {
+                player: self.me.index() + 1,
+                what: format!("player {} ran more than {MAX_QUEUED} messages ahead", k + 1),
+            });
+        }
+        self.queues[k].insert(msg.seq, msg);
+        Ok(())
+    }
+}
+
+/// Holds `msg` from `k` in `me`'s row of `held`, counted as received or stale.
+fn hold(held: &mut HeldInbox, k: Player, me: Player, msg: &Message, trace: &mut Trace) {
+    let mut values = Vec::with_capacity(msg.x.len() + msg.xhat.len());
+    values.extend_from_slice(&msg.x);
+    values.extend_from_slice(&msg.xhat);
+    if held.receive(k, me, msg.seq, msg.t, &values) {
+        trace.received += 1;
+    } else {
+        trace.stale += 1;
+    }
+}
+
+/// The loss and delay `[network]` injects at a receiver (wall clock), drawn per message from
+/// the network's seeds offset by the receiver (1-based).
+pub(crate) struct Injected {
+    loss: Option<(f64, ChaCha8Rng)>,
+    delay: (f64, f64, Option<ChaCha8Rng>),
+}
+
+impl Injected {
+    pub fn new(network: &Network, player: usize) -> Self {
+        let rng = |seed: u64| ChaCha8Rng::seed_from_u64(seed.wrapping_add(player as u64));
+        Injected {
+            loss: match network.loss {
+                Loss::Bernoulli { p, seed } => Some((p, rng(seed))),
+                _ => None,
+            },
+            delay: match network.delay {
+                Delay::Constant(tau) => (tau, tau, None),
+                Delay::Uniform { lo, hi, seed } => (lo, hi, Some(rng(seed))),
+            },
+        }
+    }
+
+    fn lost(&mut self) -> bool {
+        self.loss
+            .as_mut()
+            .is_some_and(|(p, rng)| rng.random_bool(*p))
+    }
+
+    fn delay(&mut self) -> f64 {
+        let (lo, hi) = (self.delay.0, self.delay.1);
+        match &mut self.delay.2 {
+            Some(rng) if hi > lo => rng.random_range(lo..=hi),
+            _ => lo,
+        }
+    }
+}
