@@ -17,8 +17,10 @@
 
 use crate::mailbox::{Injected, Mailbox};
 use crate::net::{self, NetError};
-use crate::trace::{Trace, resident_kb};
+use crate::trace::{Checkpoint, CheckpointFile, RowLog, Silence, Trace, resident_kb};
 use crate::wire::{Dropped, FORMAT_VERSION, Message, Receiver};
+use nashflow::dynamics::PlayerDynamics;
+use nashflow::game::Game;
 use nashflow::graph::Player;
 use nashflow::sampled::{Delay, HeldInbox, Loss, Network, Phase};
 use nashflow::scenario::Problem;
@@ -64,8 +66,11 @@ pub struct AgentArgs {
     pub connect: Vec<String>,
     /// The run's secret (`nashflow:<secret>`).
     pub secret: PathBuf,
-    /// Where it writes its trace.
+    /// Where it writes its trace (beside it, on the wall clock: `.ckpt`, its checkpoint after
+    /// every sample, and `.rows`, its grid rows as they come).
     pub trace: PathBuf,
+    /// Resume from the checkpoint after a kill (wall clock).
+    pub resume: bool,
 }
 
 /// Why an agent could not run.
@@ -219,7 +224,22 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
         .declare_token(net::ready_key(&args.run, args.player))
         .wait()
         .map_err(zerr)?;
-    wait_for_receivers(&session, args, &receivers)?;
+    let (live_tx, live_rx) = mpsc::channel::<(usize, bool, Instant)>();
+    let _liveliness = session
+        .liveliness()
+        .declare_subscriber(net::ready_keys(&args.run))
+        .callback(move |sample| {
+            let key = sample.key_expr().as_str();
+            if let Some(k) = key.rsplit('/').next().and_then(|k| k.parse::<usize>().ok()) {
+                let gone = sample.kind() == zenoh::sample::SampleKind::Delete;
+                let _ = live_tx.send((k, gone, Instant::now()));
+            }
+        })
+        .wait()
+        .map_err(zerr)?;
+    if !args.resume {
+        wait_for_receivers(&session, args, &receivers)?;
+    }
 
     let clock = SampleClock {
         period: tc,
@@ -236,17 +256,84 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
     let mut times = Vec::new();
     let start = match args.clock {
         Clock::Lockstep => Instant::now(),
-        Clock::Wall { start_ms, .. } => {
-            let now_ms = std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_millis() as u64);
-            Instant::now() + Duration::from_millis(start_ms.saturating_sub(now_ms))
-        }
+        Clock::Wall { start_ms, .. } => instant_of(start_ms),
     };
     let started = Instant::now();
     let (mut next, mut s) = (1usize, 0u64);
-    trace.times.push(0.0);
-    trace.rows.extend_from_slice(player.state());
+    let wall = match args.clock {
+        Clock::Wall { speed, .. } => Some(speed),
+        Clock::Lockstep => None,
+    };
+    let checkpoint = args.trace.with_extension("ckpt");
+    let row_path = args.trace.with_extension("rows");
+    let trace_err = |path: &std::path::Path| {
+        let path = path.display().to_string();
+        move |e: std::io::Error| AgentError::Trace {
+            path: path.clone(),
+            why: e.to_string(),
+        }
+    };
+    let mut log = None;
+    match (wall, args.resume) {
+        (Some(speed), true) => {
+            let ck = CheckpointFile::read(&checkpoint).map_err(trace_err(&checkpoint))?;
+            let len = player.state().len();
+            let (resumed, times_so_far, rows_so_far) =
+                RowLog::resume(&row_path, len, ck.t).map_err(trace_err(&row_path))?;
+            log = Some(resumed);
+            trace = ck.trace;
+            trace.times = times_so_far;
+            trace.rows = rows_so_far;
+            player.restart(ck.samples, &ck.plant, &ck.input);
+            held = HeldInbox::new(cl, &vec![0.0; layout.len()]);
+            next = trace.times.len();
+            // the plant flowed on under the held input while the agent was away
+            let now = start.elapsed().as_secs_f64() * speed;
+            s = ck.samples;
+            while clock.instant(s) < now && clock.instant(s) < config.t_end {
+                s += 1;
+            }
+            let t_back = clock.instant(s);
+            let grid = Grid {
+                config,
+                next: &mut next,
+                times: &mut times,
+            };
+            let caught_up = advance_recorded(
+                &mut player,
+                (ck.t, t_back),
+                grid,
+                stop,
+                &mut trace,
+                log.as_mut(),
+            )
+            .map_err(trace_err(&row_path))?;
+            caught_up.map_err(|reason| AgentError::Silent {
+                player: args.player,
+                what: format!("its plant could not be carried over the gap: {reason}"),
+            })?;
+            trace.restarts.push(t_back);
+        }
+        (Some(_), false) => {
+            let _ = std::fs::remove_file(&checkpoint);
+            let mut fresh = RowLog::create(&row_path).map_err(trace_err(&row_path))?;
+            fresh
+                .push(0.0, player.state())
+                .map_err(trace_err(&row_path))?;
+            log = Some(fresh);
+            trace.times.push(0.0);
+            trace.rows.extend_from_slice(player.state());
+        }
+        (None, _) => {
+            trace.times.push(0.0);
+            trace.rows.extend_from_slice(player.state());
+        }
+    }
+    // opened after a resume has read it, and after a fresh start has removed any old one
+    let mut ckfile = match wall {
+        Some(_) => Some(CheckpointFile::open(&checkpoint).map_err(trace_err(&checkpoint))?),
+        None => None,
+    };
     let stopped = 'run: loop {
         let t = clock.instant(s);
         if clock.samples_at(s) {
@@ -263,6 +350,13 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
                         trace.overruns += 1;
                     }
                     mail.wall(t, start, speed, &mut held, &mut trace);
+                    while let Ok((k, gone, _)) = live_rx.try_recv() {
+                        // a sender whose last message was its final one finished, not failed
+                        let finished = mail.last_sent(k) >= config.t_end - network.period;
+                        if !(gone && finished) {
+                            note_liveliness(&mut trace, &senders, k, gone, t);
+                        }
+                    }
                 }
             }
             player.sample(&held);
@@ -290,27 +384,35 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
         while next < config.samples && grid(next) <= t {
             trace.times.push(grid(next));
             trace.rows.extend_from_slice(player.state());
+            if let Some(l) = log.as_mut() {
+                l.push(grid(next), player.state())
+                    .map_err(trace_err(&row_path))?;
+            }
             next += 1;
+        }
+        if let Some(file) = ckfile.as_mut() {
+            let plant = &player.state()[..layout.order() * m];
+            write_checkpoint(file, t, player.samples(), plant, player.input(), &mut trace)
+                .map_err(trace_err(&checkpoint))?;
         }
         if t >= config.t_end {
             break 'run None;
         }
         let t_next = clock.instant(s);
-        times.clear();
-        times.extend((next..config.samples).map(grid).take_while(|&g| g < t_next));
-        let rows = &mut trace.rows;
-        let advanced = player.advance(
-            t,
-            t_next,
-            &times,
+        let output = Grid {
+            config,
+            next: &mut next,
+            times: &mut times,
+        };
+        let advanced = advance_recorded(
+            &mut player,
+            (t, t_next),
+            output,
             stop,
-            config.divergence_bound,
-            |_, own| {
-                rows.extend_from_slice(own);
-            },
-        );
-        trace.times.extend_from_slice(&times);
-        next += times.len();
+            &mut trace,
+            log.as_mut(),
+        )
+        .map_err(trace_err(&row_path))?;
         if let Err(reason) = advanced {
             let shown = trace.rows.len() / player.state().len();
             trace.times.truncate(shown);
@@ -347,6 +449,114 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
     })?;
     let _ = session.close().wait();
     Ok(trace)
+}
+
+/// The instant of `ms` milliseconds since the Unix epoch (in the past or the future).
+pub fn instant_of(ms: u64) -> Instant {
+    let now_ms = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64);
+    let now = Instant::now();
+    if ms >= now_ms {
+        now + Duration::from_millis(ms - now_ms)
+    } else {
+        now.checked_sub(Duration::from_millis(now_ms - ms))
+            .unwrap_or(now)
+    }
+}
+
+/// The output grid's points still to record: the run's configuration, the next point's index,
+/// and a buffer for the points within a span.
+struct Grid<'g> {
+    config: &'g nashflow::sim::SimConfig,
+    next: &'g mut usize,
+    times: &'g mut Vec<f64>,
+}
+
+/// [`DigitalPlayer::advance`] over (t0, t1), its rows at the grid points inside it appended
+/// to `trace` and to the row log; the outer error is the log's, the inner the run's.
+fn advance_recorded<G: Game, D: PlayerDynamics>(
+    player: &mut DigitalPlayer<'_, G, D>,
+    (t0, t1): (f64, f64),
+    grid: Grid<'_>,
+    stop: &AtomicBool,
+    trace: &mut Trace,
+    mut log: Option<&mut RowLog>,
+) -> std::io::Result<Result<(), nashflow::sim::StopReason>> {
+    let Grid {
+        config,
+        next,
+        times,
+    } = grid;
+    times.clear();
+    let points = (*next..config.samples).map(|k| config.sample_time(k));
+    times.extend(points.take_while(|&g| g < t1));
+    *next += times.len();
+    let (times, bound) = (&*times, config.divergence_bound);
+    let mut failed = None;
+    let rows = &mut trace.rows;
+    let advanced = player.advance(t0, t1, times, stop, bound, |j, own| {
+        rows.extend_from_slice(own);
+        if let Some(l) = log.as_deref_mut()
+            && failed.is_none()
+            && let Err(e) = l.push(times[j], own)
+        {
+            failed = Some(e);
+        }
+    });
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    trace.times.extend_from_slice(times);
+    Ok(advanced)
+}
+
+/// Records that in-neighbour `k` (1-based) went (`gone`) or came back at logical time `at`.
+fn note_liveliness(trace: &mut Trace, senders: &[Player], k: usize, gone: bool, at: f64) {
+    if !senders.iter().any(|p| p.index() + 1 == k) {
+        return;
+    }
+    let open = trace
+        .silences
+        .iter_mut()
+        .rev()
+        .find(|s| s.player as usize == k && s.to.is_none());
+    match (gone, open) {
+        (true, None) => trace.silences.push(Silence {
+            player: k as u32,
+            from: at,
+            to: None,
+        }),
+        (false, Some(silence)) => silence.to = Some(at),
+        _ => {}
+    }
+}
+
+/// Writes the checkpoint of the sample at `t` (the counters of `trace` without its rows,
+/// which the row log keeps).
+fn write_checkpoint(
+    file: &mut CheckpointFile,
+    t: f64,
+    samples: u64,
+    plant: &[f64],
+    input: &[f64],
+    trace: &mut Trace,
+) -> std::io::Result<()> {
+    let (times, rows) = (
+        std::mem::take(&mut trace.times),
+        std::mem::take(&mut trace.rows),
+    );
+    let mut ck = Checkpoint {
+        t,
+        samples,
+        plant: plant.to_vec(),
+        input: input.to_vec(),
+        trace: std::mem::take(trace),
+    };
+    let written = file.write(&ck);
+    *trace = std::mem::take(&mut ck.trace);
+    (trace.times, trace.rows) = (times, rows);
+    written
 }
 
 /// Waits until every out-neighbour has declared its subscribers (its liveliness token).

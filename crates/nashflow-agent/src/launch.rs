@@ -9,7 +9,7 @@
 //! recorder as an in-process run.
 
 use crate::agent::{AgentError, Clock, network_for};
-use crate::trace::Trace;
+use crate::trace::{CheckpointFile, RowLog, Trace};
 use nashflow::graph::Player;
 use nashflow::sampled::{ControllerStats, NetworkStats};
 use nashflow::scenario::Problem;
@@ -49,6 +49,54 @@ pub enum LaunchError {
     /// Ctrl-C.
     #[error("interrupted")]
     Interrupted,
+    /// A `--kill` that cannot be carried out.
+    #[error("{0}")]
+    Kill(String),
+}
+
+/// `--kill I@T[+D]`: agent I killed at logical time T (SIGKILL: a crash), and started again
+/// D later from its checkpoint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Kill {
+    /// The player (1-based).
+    pub player: usize,
+    /// T.
+    pub at: f64,
+    /// D, if it comes back.
+    pub back: Option<f64>,
+}
+
+impl std::str::FromStr for Kill {
+    type Err = String;
+
+    /// `I@T` or `I@T+D`, e.g. `3@20+5`.
+    fn from_str(s: &str) -> Result<Kill, String> {
+        let bad = || format!("`{s}`: expected I@T or I@T+D, e.g. 3@20+5");
+        let (player, rest) = s.split_once('@').ok_or_else(bad)?;
+        let (at, back) = match rest.split_once('+') {
+            Some((at, back)) => (at, Some(back)),
+            None => (rest, None),
+        };
+        let number = |v: &str| {
+            v.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite() && *x > 0.0)
+        };
+        Ok(Kill {
+            player: player
+                .trim()
+                .parse()
+                .ok()
+                .filter(|&p| p > 0)
+                .ok_or_else(bad)?,
+            at: number(at).ok_or_else(bad)?,
+            back: match back {
+                Some(b) => Some(number(b).ok_or_else(bad)?),
+                None => None,
+            },
+        })
+    }
 }
 
 /// A finished launch.
@@ -76,6 +124,7 @@ pub fn launch(
     x_star: &[f64],
     exe: &Path,
     wall_speed: Option<f64>,
+    kills: &[Kill],
     stop: &AtomicBool,
 ) -> Result<Launched, LaunchError> {
     let probe = match wall_speed {
@@ -87,6 +136,26 @@ pub fn launch(
     let players = cl.layout().players();
     if players > MAX_AGENTS {
         return Err(LaunchError::TooMany(players));
+    }
+    for kill in kills {
+        let why = if wall_speed.is_none() {
+            Some("needs --clock wall (a lockstep run would wait for the dead agent)".to_owned())
+        } else if kill.player > players {
+            Some(format!("the scenario has players 1 to {players}"))
+        } else if kill.at >= problem.sim().t_end {
+            Some(format!(
+                "T must lie before simulation.t_end = {}",
+                problem.sim().t_end
+            ))
+        } else {
+            None
+        };
+        if let Some(why) = why {
+            return Err(LaunchError::Kill(format!(
+                "--kill {}@{}: {why}",
+                kill.player, kill.at
+            )));
+        }
     }
     let dir = tempfile::Builder::new()
         .prefix("nashflow-launch-")
@@ -115,11 +184,14 @@ pub fn launch(
         .map_or(0, |d| d.as_millis() as u64)
         + 1500
         + 40 * players as u64;
-    let mut children: Vec<Child> = Vec::with_capacity(players);
     let trace_path = |k: usize| dir.path().join(format!("trace-{}.cbor", k + 1));
     let log_path = |k: usize| dir.path().join(format!("agent-{}.log", k + 1));
-    for (k, peers) in peers.iter().enumerate() {
-        let log = std::fs::File::create(log_path(k)).map_err(io("creating an agent's log"))?;
+    let spawn = |k: usize, resume: bool| -> Result<Child, LaunchError> {
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(log_path(k))
+            .map_err(io("creating an agent's log"))?;
         let mut cmd = Command::new(exe);
         cmd.arg("agent")
             .arg(&scenario)
@@ -132,29 +204,79 @@ pub fn launch(
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(log);
-        for &p in peers {
+        for &p in &peers[k] {
             cmd.args(["--connect", &endpoint(p)]);
         }
         if let Some(speed) = wall_speed {
             cmd.args(["--clock", "wall", "--speed", &speed.to_string()])
                 .args(["--start-at-ms", &start_ms.to_string()]);
         }
-        match cmd.spawn() {
+        if resume {
+            cmd.arg("--resume");
+        }
+        cmd.spawn()
+            .map_err(|e| LaunchError::Io(format!("starting agent {}: {e}", k + 1)))
+    };
+    let mut children: Vec<Child> = Vec::with_capacity(players);
+    for k in 0..players {
+        match spawn(k, false) {
             Ok(child) => children.push(child),
             Err(e) => {
                 stop_all(&mut children);
-                return Err(LaunchError::Io(format!("starting agent {}: {e}", k + 1)));
+                return Err(e);
             }
         }
     }
+    // kills and restarts, by real time from the start
+    let start = Instant::now()
+        + Duration::from_millis(
+            start_ms.saturating_sub(
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0, |d| d.as_millis() as u64),
+            ),
+        );
+    let speed = wall_speed.unwrap_or(1.0);
+    let at = |t: f64| start + Duration::from_secs_f64(t / speed);
+    let mut plan: Vec<(Instant, usize, bool)> = Vec::new();
+    for kill in kills {
+        plan.push((at(kill.at), kill.player - 1, false));
+        if let Some(back) = kill.back {
+            plan.push((at(kill.at + back), kill.player - 1, true));
+        }
+    }
+    plan.sort_by_key(|p| p.0);
+    let mut plan = plan.into_iter().peekable();
+    let mut away = vec![false; players];
     let mut done = vec![false; players];
     while done.contains(&false) {
         if stop.load(Ordering::Relaxed) {
             stop_all(&mut children);
             return Err(LaunchError::Interrupted);
         }
+        while let Some(&(when, k, restart)) = plan.peek() {
+            if when > Instant::now() {
+                break;
+            }
+            plan.next();
+            if restart {
+                match spawn(k, true) {
+                    Ok(child) => children[k] = child,
+                    Err(e) => {
+                        stop_all(&mut children);
+                        return Err(e);
+                    }
+                }
+                away[k] = false;
+            } else if !done[k] {
+                // a crash, not a shutdown: nothing is written on the way out
+                let _ = children[k].kill();
+                let _ = children[k].wait();
+                away[k] = true;
+            }
+        }
         for (k, child) in children.iter_mut().enumerate() {
-            if done[k] {
+            if done[k] || away[k] {
                 continue;
             }
             match child.try_wait() {
@@ -174,10 +296,35 @@ pub fn launch(
                 }
             }
         }
-        std::thread::sleep(Duration::from_millis(10));
+        if away.iter().zip(&done).any(|(a, d)| *a && !*d) && plan.peek().is_none() {
+            // killed for good: its trace ends where its row log does
+            for k in (0..players).filter(|&k| away[k]) {
+                done[k] = true;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
     }
+    let len = |k: usize| {
+        let controller = problem
+            .sim()
+            .sampling
+            .controller
+            .expect("agents run a controller");
+        let p = DigitalPlayer::new(
+            cl,
+            Player::new(k),
+            controller,
+            &problem.sim().solver,
+            problem.initial(),
+        );
+        p.state().len()
+    };
     let traces = (0..players)
-        .map(|k| Trace::read(&trace_path(k)).map_err(io("reading an agent's trace")))
+        .map(|k| match away[k] {
+            false => Trace::read(&trace_path(k)).map_err(io("reading an agent's trace")),
+            true => dead_trace(&trace_path(k), len(k))
+                .map_err(io("reading a killed agent's checkpoint")),
+        })
         .collect::<Result<Vec<_>, _>>()?;
     let result = assemble(problem, x_star, &traces);
     Ok(Launched { result, traces })
@@ -275,6 +422,17 @@ pub fn assemble(problem: &Problem, x_star: &[f64], traces: &[Trace]) -> SimResul
         samples: traces.iter().map(|tr| tr.samples).max().unwrap_or(0),
     });
     result
+}
+
+/// The trace of an agent killed for good: its last checkpoint's counters and its row log up
+/// to that checkpoint, marked stopped.
+fn dead_trace(trace: &Path, len: usize) -> std::io::Result<Trace> {
+    let ck = CheckpointFile::read(&trace.with_extension("ckpt"))?;
+    let (_, times, rows) = RowLog::resume(&trace.with_extension("rows"), len, ck.t)?;
+    let mut dead = ck.trace;
+    (dead.times, dead.rows) = (times, rows);
+    dead.stopped = Some(format!("killed after its sample at t = {}", ck.t));
+    Ok(dead)
 }
 
 /// Writes `nashflow:<64 hex digits from the OS's random source>` to `path`, readable by its

@@ -30,6 +30,8 @@ pub(crate) struct Mailbox {
     pending: Vec<(f64, Message)>,
     injected: Injected,
     me: Player,
+    /// Per sender, the latest send time seen (wall clock).
+    last_sent: Vec<f64>,
 }
 
 impl Mailbox {
@@ -48,7 +50,16 @@ impl Mailbox {
             pending: Vec::new(),
             injected,
             me,
+            last_sent: vec![f64::NEG_INFINITY; players],
         }
+    }
+
+    /// The latest send time seen from sender `k` (1-based), −∞ before any.
+    pub fn last_sent(&self, k: usize) -> f64 {
+        self.last_sent
+            .get(k.wrapping_sub(1))
+            .copied()
+            .unwrap_or(f64::NEG_INFINITY)
     }
 
     /// What the wire checks dropped.
@@ -126,6 +137,7 @@ impl Mailbox {
                 continue; // dropped and counted by the receiver
             };
             trace.arrived += 1;
+            self.last_sent[k] = self.last_sent[k].max(msg.t);
             if self.injected.lost() {
                 trace.lost += 1;
                 continue;

@@ -87,6 +87,9 @@ enum Command {
         /// Wall clock: the run's start, milliseconds since the Unix epoch (default: now).
         #[arg(long, value_name = "MS")]
         start_at_ms: Option<u64>,
+        /// Resume from the checkpoint beside --trace (after a kill; wall clock).
+        #[arg(long)]
+        resume: bool,
     },
     /// Run every player as its own agent process over zenoh on loopback, and write the run's
     /// folder as `run` does.
@@ -99,6 +102,10 @@ enum Command {
         /// Wall clock: logical seconds per real second.
         #[arg(long, default_value_t = 1.0)]
         speed: f64,
+        /// Kill agent I at logical time T (a crash) and start it again D later from its
+        /// checkpoint, e.g. 3@20+5 (repeatable; wall clock).
+        #[arg(long = "kill", value_name = "I@T[+D]")]
+        kills: Vec<nashflow_agent::launch::Kill>,
         /// Output folder (default: out/<scenario name>-agents/).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -306,6 +313,7 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             clock,
             speed,
             start_at_ms,
+            resume,
         } => {
             let listen = if listen.is_empty() {
                 vec!["tcp/127.0.0.1:0".to_owned()]
@@ -331,6 +339,7 @@ fn dispatch(command: Command) -> Result<(), Failure> {
                 connect,
                 secret,
                 trace,
+                resume,
             };
             agents::agent(&scenario, &overrides, &args)
         }
@@ -338,11 +347,19 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             scenario,
             clock,
             speed,
+            kills,
             out,
             overrides,
             no_plots,
             force,
-        } => agents::launch(&scenario, out, &overrides, clock, speed, !no_plots, force),
+        } => {
+            let timing = agents::Timing {
+                clock,
+                speed,
+                kills,
+            };
+            agents::launch(&scenario, out, &overrides, &timing, !no_plots, force)
+        }
         Command::Compare {
             scenarios,
             out,

@@ -304,3 +304,67 @@ fn wall_clock_agents_reach_the_star_through_injected_loss_and_delay() {
         assert!(age >= 0.05 && a["max_age"].as_f64().unwrap() >= age, "{a}");
     }
 }
+
+#[test]
+fn a_killed_agent_resumes_from_its_checkpoint_and_its_silence_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut sets = set(&[
+        "controller.period=0.005",
+        "controller.method=\"exact\"",
+        "network.period=0.005",
+        "simulation.t_end=120",
+        "simulation.samples=1201",
+    ]);
+    sets.extend(["--clock", "wall", "--speed", "10", "--kill", "3@20+5"].map(String::from));
+    ran(
+        "launch",
+        "scenarios/paper-example1-output.toml",
+        &sets,
+        dir.path(),
+        "killed",
+    );
+    let j = json(dir.path(), "killed");
+    let distance = j["final"]["distance"].as_f64().unwrap();
+    assert!(
+        distance <= 1e-3,
+        "the formation to 1e-3 m at the end: {distance}"
+    );
+    let agents = j["agents"].as_array().unwrap();
+    let restarts = agents[2]["restarts"].as_array().unwrap();
+    assert_eq!(restarts.len(), 1, "{}", agents[2]);
+    let back = restarts[0].as_f64().unwrap();
+    assert!(
+        (25.0..27.0).contains(&back),
+        "restarted about 5 s after the kill: {back}"
+    );
+    // every out-neighbour of player 3 names its silence, from the kill to its return
+    let silences: Vec<&serde_json::Value> = agents
+        .iter()
+        .flat_map(|a| a["silences"].as_array().unwrap())
+        .collect();
+    assert!(!silences.is_empty(), "someone noticed");
+    for s in silences {
+        assert_eq!(s["player"], 3, "{s}");
+        let from = s["from"].as_f64().unwrap();
+        assert!((20.0..23.0).contains(&from), "noticed at the kill: {s}");
+        let to = s["to"].as_f64().expect("back before the end");
+        assert!(to >= back, "{s}");
+    }
+    // a lockstep run cannot lose an agent
+    let scenario = repo().join("scenarios/paper-example1-output.toml");
+    let o = nashflow(
+        &[
+            "launch",
+            scenario.to_str().unwrap(),
+            "--set",
+            "controller.period=0.005",
+            "--set",
+            "controller.method=\"exact\"",
+            "--kill",
+            "3@20+5",
+        ],
+        dir.path(),
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--kill 3@20: needs --clock wall"));
+}

@@ -17,6 +17,16 @@ pub enum Clock {
     Wall,
 }
 
+/// How a launch keeps time: `--clock`, `--speed` and `--kill`.
+pub struct Timing {
+    /// `--clock`.
+    pub clock: Clock,
+    /// `--speed`.
+    pub speed: f64,
+    /// `--kill`.
+    pub kills: Vec<launch::Kill>,
+}
+
 /// The largest `--speed`: beyond it a sample period of real time is below what a process
 /// can be scheduled to.
 pub const MAX_SPEED: f64 = 1e4;
@@ -44,11 +54,15 @@ pub fn launch(
     path: &Path,
     out: Option<PathBuf>,
     overrides: &[String],
-    clock: Clock,
-    speed: f64,
+    timing: &Timing,
     plots: bool,
     force: bool,
 ) -> Result<(), Failure> {
+    let Timing {
+        clock,
+        speed,
+        ref kills,
+    } = *timing;
     let scenario = load(path, overrides)?;
     if !(speed.is_finite() && speed > 0.0 && speed <= MAX_SPEED) {
         return Err(bad_input(anyhow::anyhow!(
@@ -69,16 +83,17 @@ pub fn launch(
     let eq = nashflow::report::equilibrium(&scenario).map_err(bad_input)?;
     let exe = std::env::current_exe()
         .map_err(|e| Failure::run(anyhow::anyhow!("finding the nashflow binary: {e}")))?;
-    let launched = launch::launch(&scenario, &eq.x, &exe, wall_speed, interrupt_flag()).map_err(
-        |e| match e {
-            LaunchError::Scenario(_) | LaunchError::TooMany(_) => bad_input(e),
+    let launched = launch::launch(&scenario, &eq.x, &exe, wall_speed, kills, interrupt_flag())
+        .map_err(|e| match e {
+            LaunchError::Scenario(_) | LaunchError::TooMany(_) | LaunchError::Kill(_) => {
+                bad_input(e)
+            }
             LaunchError::Interrupted => Failure {
                 exit: Exit::Interrupted,
                 error: e.into(),
             },
             e => Failure::run(e),
-        },
-    )?;
+        })?;
     let agents = launched.traces.iter().map(agent_json).collect();
     let executed = Executed {
         scenario,
@@ -112,5 +127,7 @@ fn agent_json(t: &nashflow_agent::trace::Trace) -> serde_json::Value {
         "rounds_per_second": if t.wall_seconds > 0.0 { t.rounds as f64 / t.wall_seconds } else { 0.0 },
         "rss_kb": t.rss_kb,
         "stopped": t.stopped,
+        "silences": t.silences.iter().map(|s| serde_json::json!({"player": s.player, "from": s.from, "to": s.to})).collect::<Vec<_>>(),
+        "restarts": t.restarts,
     })
 }

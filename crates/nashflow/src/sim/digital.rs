@@ -309,6 +309,8 @@ pub struct DigitalPlayer<'a, G, D> {
     samples: u64,
     stats: SolverStats,
     scratch: Vec<f64>,
+    /// Restarted and not sampled since ([`DigitalPlayer::restart`]).
+    off: bool,
 }
 
 impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
@@ -343,6 +345,7 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
             samples: 0,
             stats: SolverStats::default(),
             scratch: vec![0.0; own.len()],
+            off: false,
         };
         let scatter = me.scatter();
         scatter.read(initial, &mut me.state);
@@ -389,8 +392,33 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
         &self.sampled.input
     }
 
+    /// A controller restarted after `samples` samples, from nothing: its plant at `plant`
+    /// (x_i, …, x_i^(n−1): the machine did not vanish) with the input `input` its actuator
+    /// still holds, its own states (y_i, x̂^i, the observer's derivatives) and what it read
+    /// zero; the observer's z_i^(0) starts at the measured x_i. Until its next sample the
+    /// controller is off: its states stay as set and the plant flows under `input`.
+    pub fn restart(&mut self, samples: u64, plant: &[f64], input: &[f64]) {
+        let o = self.own;
+        self.state.fill(0.0);
+        self.state[..o.plant].copy_from_slice(plant);
+        if o.observer > 0 {
+            let at = o.observer().start;
+            self.state[at..at + o.dim].copy_from_slice(&plant[..o.dim]);
+        }
+        self.sampled.input.copy_from_slice(input);
+        self.sampled.measured.copy_from_slice(plant);
+        self.sampled.offset.fill(0.0);
+        self.sampled.decay.fill(0.0);
+        self.rate.fill(0.0);
+        self.samples = samples;
+        self.off = true;
+        self.step = None;
+    }
+
     fn flow(&self) -> Flow<'_, G, D> {
-        flow(self.cl, self.player, self.controller, &self.sampled, 0.0)
+        let mut flow = flow(self.cl, self.player, self.controller, &self.sampled, 0.0);
+        flow.exact &= !self.off;
+        flow
     }
 
     /// The spectral radius of the Jacobian of the player's flow at its state (for `auto`).
@@ -411,7 +439,7 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
     /// plant measured, the messages player i holds in `held` read, and u_i computed and held.
     pub fn sample(&mut self, held: &HeldInbox) {
         let o = self.own;
-        if self.controller.method == ControlMethod::Euler && self.samples > 0 {
+        if self.controller.method == ControlMethod::Euler && self.samples > 0 && !self.off {
             let tc = self.controller.period;
             for (s, r) in self.state[o.controller()].iter_mut().zip(&self.rate) {
                 *s += tc * r;
@@ -435,6 +463,7 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
         self.sampled.input = input;
         self.rate = rate;
         self.samples += 1;
+        self.off = false;
     }
 
     /// The message the player sends after its sample ((N + 1)·m values into `out`): its
@@ -460,7 +489,8 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
         bound: f64,
         mut on_grid: impl FnMut(usize, &[f64]),
     ) -> Result<(), StopReason> {
-        let flow = flow(self.cl, self.player, self.controller, &self.sampled, t0);
+        let mut flow = flow(self.cl, self.player, self.controller, &self.sampled, t0);
+        flow.exact &= !self.off;
         let scatter = self.scatter();
         let block = |k: usize| self.cl.layout().block_of(scatter.loop_index(k)).to_string();
         let scratch = &mut self.scratch;
