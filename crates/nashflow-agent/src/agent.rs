@@ -15,6 +15,7 @@
 //! message from the network's seeds offset by the receiver). Ages are measured at the
 //! receiver: sample time minus the held message's send time.
 
+pub use crate::error::{AgentError, MAX_QUEUED, PATIENCE};
 use crate::mailbox::{Injected, Mailbox};
 use crate::net::{self, NetError};
 use crate::trace::{Checkpoint, CheckpointFile, RowLog, Silence, Trace, resident_kb};
@@ -30,12 +31,6 @@ use std::sync::atomic::AtomicBool;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
-
-/// How long an agent waits for a message or a peer before it gives up.
-pub const PATIENCE: Duration = Duration::from_secs(60);
-
-/// Messages from one sender queued ahead of their sample, at most.
-pub const MAX_QUEUED: usize = 4096;
 
 /// How an agent keeps time.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -71,41 +66,6 @@ pub struct AgentArgs {
     pub trace: PathBuf,
     /// Resume from the checkpoint after a kill (wall clock).
     pub resume: bool,
-}
-
-/// Why an agent could not run.
-#[derive(Debug, thiserror::Error)]
-pub enum AgentError {
-    /// The scenario does not suit agents (named key, what is wrong).
-    #[error("{key}: {why}")]
-    Scenario {
-        /// The key.
-        key: &'static str,
-        /// What is wrong.
-        why: String,
-    },
-    /// `--player` out of range.
-    #[error("--player {0}: the scenario has players 1 to {1}")]
-    Player(usize, usize),
-    /// The session.
-    #[error(transparent)]
-    Net(#[from] NetError),
-    /// No word from a peer in time.
-    #[error("player {player}: {what} within {secs} s", secs = PATIENCE.as_secs())]
-    Silent {
-        /// This agent's player.
-        player: usize,
-        /// What did not come.
-        what: String,
-    },
-    /// The trace could not be written.
-    #[error("writing the trace {path}: {why}")]
-    Trace {
-        /// The file.
-        path: String,
-        /// Why.
-        why: String,
-    },
 }
 
 /// The scenario's message model, if agents on `clock` can run it: aligned sends, no noise,

@@ -16,6 +16,7 @@
 //! - [`launch`]: the N agents as child processes, and the run assembled from their traces.
 
 pub mod agent;
+mod error;
 pub mod launch;
 mod mailbox;
 pub mod net;

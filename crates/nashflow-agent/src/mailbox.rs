@@ -4,7 +4,7 @@
 //! a queue); on the wall clock, once their injected delay has passed, unless the injected
 //! loss drops them.
 
-use crate::agent::{AgentError, MAX_QUEUED, PATIENCE};
+use crate::error::{AgentError, MAX_QUEUED, PATIENCE};
 use crate::trace::Trace;
 use crate::wire::{DropCounts, Message, Receiver};
 use nashflow::graph::Player;
