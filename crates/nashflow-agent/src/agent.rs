@@ -18,6 +18,7 @@
 pub use crate::error::{AgentError, MAX_QUEUED, PATIENCE};
 use crate::mailbox::{Injected, Mailbox};
 use crate::net::{self, NetError};
+use crate::plant::ExternalPlant;
 use crate::trace::{Checkpoint, CheckpointFile, RowLog, Silence, Trace, resident_kb};
 use crate::wire::{Dropped, FORMAT_VERSION, Message, Receiver};
 use nashflow::dynamics::PlayerDynamics;
@@ -66,6 +67,41 @@ pub struct AgentArgs {
     pub trace: PathBuf,
     /// Resume from the checkpoint after a kill (wall clock).
     pub resume: bool,
+    /// The plant is another process's ([`crate::plant`]; lockstep), not simulated here.
+    pub external_plant: bool,
+}
+
+/// Whether an external plant can drive `problem` on `clock`: in lockstep only, with every
+/// point of the output grid at a controller sample (the agent knows its plant only there).
+///
+/// # Errors
+/// The key (or flag) that stands in the way.
+pub fn external_plant_for(problem: &Problem, clock: Clock) -> Result<(), AgentError> {
+    if clock != Clock::Lockstep {
+        return Err(AgentError::Scenario {
+            key: "--plant",
+            why: "an external plant runs in lockstep only (--clock lockstep)".into(),
+        });
+    }
+    let config = problem.sim();
+    let Some(controller) = config.sampling.controller else {
+        return Ok(()); // network_for names the missing [controller]
+    };
+    let on_samples = |t: f64| {
+        let k = (t / controller.period).round();
+        (t - k * controller.period).abs() <= 1e-9 * controller.period.max(t)
+    };
+    let dt = config.sample_time(1);
+    if !(on_samples(dt) && on_samples(config.t_end)) {
+        return Err(AgentError::Scenario {
+            key: "simulation.samples",
+            why: format!(
+                "with an external plant every output time must be a controller sample: the grid step {dt} and simulation.t_end = {} must be multiples of controller.period = {}",
+                config.t_end, controller.period
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// The scenario's message model, if agents on `clock` can run it: aligned sends, no noise,
@@ -129,6 +165,9 @@ pub fn network_for(problem: &Problem, clock: Clock) -> Result<Network, AgentErro
 /// [`PATIENCE`], or a trace that cannot be written.
 pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Trace, AgentError> {
     let network = network_for(problem, args.clock)?;
+    if args.external_plant {
+        external_plant_for(problem, args.clock)?;
+    }
     // an agent outlives no launcher: SIGTERM when the parent dies (it then stops at its next
     // step and writes what it has)
     let _ = rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::TERM));
@@ -197,6 +236,20 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
         })
         .wait()
         .map_err(zerr)?;
+    let mut plant = match args.external_plant {
+        true => {
+            player.plant_elsewhere();
+            let len = player.measurement_len();
+            Some(ExternalPlant::open(
+                &session,
+                &args.run,
+                args.player,
+                len,
+                m,
+            )?)
+        }
+        false => None,
+    };
     if !args.resume {
         wait_for_receivers(&session, args, &receivers)?;
     }
@@ -258,6 +311,7 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
                 config,
                 next: &mut next,
                 times: &mut times,
+                margin: 0.0,
             };
             let caught_up = advance_recorded(
                 &mut player,
@@ -319,7 +373,13 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
                     }
                 }
             }
-            player.sample(&held);
+            match plant.as_mut() {
+                Some(plant) => {
+                    let measured = plant.measure(s, t, &player)?;
+                    player.sample_measured(measured, &held);
+                }
+                None => player.sample(&held),
+            }
             let (sum, count, max) = held.ages_of(me, t);
             trace.age_sum += sum;
             trace.age_count += count as u64;
@@ -341,7 +401,13 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
             }
             s += 1;
         }
-        while next < config.samples && grid(next) <= t {
+        // an external plant is known at samples only, where its grid points lie
+        let recorded_by = if plant.is_some() {
+            t + 1e-9 * tc.max(t)
+        } else {
+            t
+        };
+        while next < config.samples && grid(next) <= recorded_by {
             trace.times.push(grid(next));
             trace.rows.extend_from_slice(player.state());
             if let Some(l) = log.as_mut() {
@@ -355,14 +421,19 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
             write_checkpoint(file, t, player.samples(), plant, player.input(), &mut trace)
                 .map_err(trace_err(&checkpoint))?;
         }
+        let t_next = clock.instant(s);
+        if let Some(plant) = plant.as_ref() {
+            let end = t >= config.t_end;
+            plant.actuate(s - 1, (t, t_next), player.input(), end)?;
+        }
         if t >= config.t_end {
             break 'run None;
         }
-        let t_next = clock.instant(s);
         let output = Grid {
             config,
             next: &mut next,
             times: &mut times,
+            margin: recorded_by - t,
         };
         let advanced = advance_recorded(
             &mut player,
@@ -426,11 +497,13 @@ pub fn instant_of(ms: u64) -> Instant {
 }
 
 /// The output grid's points still to record: the run's configuration, the next point's index,
-/// and a buffer for the points within a span.
+/// a buffer for the points within a span, and how far before a span's end a point is left to
+/// the next sample (an external plant is known at samples only).
 struct Grid<'g> {
     config: &'g nashflow::sim::SimConfig,
     next: &'g mut usize,
     times: &'g mut Vec<f64>,
+    margin: f64,
 }
 
 /// [`DigitalPlayer::advance`] over (t0, t1), its rows at the grid points inside it appended
@@ -447,10 +520,11 @@ fn advance_recorded<G: Game, D: PlayerDynamics>(
         config,
         next,
         times,
+        margin,
     } = grid;
     times.clear();
     let points = (*next..config.samples).map(|k| config.sample_time(k));
-    times.extend(points.take_while(|&g| g < t1));
+    times.extend(points.take_while(|&g| g < t1 - margin));
     *next += times.len();
     let (times, bound) = (&*times, config.divergence_bound);
     let mut failed = None;
@@ -525,32 +599,18 @@ fn wait_for_receivers(
     args: &AgentArgs,
     receivers: &[Player],
 ) -> Result<(), AgentError> {
-    let deadline = Instant::now() + PATIENCE;
-    let mut missing: Vec<usize> = receivers.iter().map(|p| p.index() + 1).collect();
-    while !missing.is_empty() {
-        let replies = session
-            .liveliness()
-            .get(net::ready_keys(&args.run))
-            .timeout(Duration::from_millis(500))
-            .wait()
-            .map_err(|e| AgentError::Net(NetError::Zenoh(e.to_string())))?;
-        while let Ok(reply) = replies.recv() {
-            if let Ok(sample) = reply.result() {
-                let key = sample.key_expr().as_str();
-                if let Some(k) = key.rsplit('/').next().and_then(|k| k.parse::<usize>().ok()) {
-                    missing.retain(|&p| p != k);
-                }
-            }
+    let keys = receivers
+        .iter()
+        .map(|p| net::ready_key(&args.run, p.index() + 1))
+        .collect();
+    net::wait_for_tokens(session, &net::ready_keys(&args.run), keys).map_err(|missing| {
+        let missing: Vec<&str> = missing
+            .iter()
+            .filter_map(|k| k.rsplit('/').next())
+            .collect();
+        AgentError::Silent {
+            player: args.player,
+            what: format!("players {missing:?} did not come up"),
         }
-        if Instant::now() > deadline {
-            return Err(AgentError::Silent {
-                player: args.player,
-                what: format!("players {missing:?} did not come up"),
-            });
-        }
-        if !missing.is_empty() {
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-    Ok(())
+    })
 }

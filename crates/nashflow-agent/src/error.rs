@@ -34,6 +34,14 @@ pub enum AgentError {
         /// What did not come.
         what: String,
     },
+    /// The plant (external, or a plant process's own) failed.
+    #[error("player {player}: {why}")]
+    Plant {
+        /// The player.
+        player: usize,
+        /// What went wrong.
+        why: String,
+    },
     /// The trace could not be written.
     #[error("writing the trace {path}: {why}")]
     Trace {

@@ -8,7 +8,7 @@
 //! output grid from their own states ([`nashflow::sim::Scatter`]), measured by the same
 //! recorder as an in-process run.
 
-use crate::agent::{AgentError, Clock, network_for};
+use crate::agent::{AgentError, Clock, external_plant_for, network_for};
 use crate::trace::{CheckpointFile, RowLog, Trace};
 use nashflow::graph::Player;
 use nashflow::sampled::{ControllerStats, NetworkStats};
@@ -39,6 +39,16 @@ pub enum LaunchError {
     /// An agent exited with an error.
     #[error("agent {player} failed ({status}){log}")]
     Agent {
+        /// Its player (1-based).
+        player: usize,
+        /// Its exit status.
+        status: String,
+        /// The end of what it wrote to stderr.
+        log: String,
+    },
+    /// A plant process exited with an error.
+    #[error("the plant of player {player} failed ({status}){log}")]
+    Plant {
         /// Its player (1-based).
         player: usize,
         /// Its exit status.
@@ -99,6 +109,69 @@ impl std::str::FromStr for Kill {
     }
 }
 
+/// `--external-plant I`: player I, or `all`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Players {
+    /// Every player.
+    All,
+    /// One player (1-based).
+    One(usize),
+}
+
+impl std::str::FromStr for Players {
+    type Err = String;
+
+    /// `all` or a player number.
+    fn from_str(s: &str) -> Result<Players, String> {
+        if s.trim() == "all" {
+            return Ok(Players::All);
+        }
+        s.trim()
+            .parse()
+            .ok()
+            .filter(|&p| p > 0)
+            .map(Players::One)
+            .ok_or_else(|| format!("`{s}`: expected a player number (1-based) or `all`"))
+    }
+}
+
+impl Players {
+    /// The players (0-based, sorted, each once) `choices` name among `players`.
+    ///
+    /// # Errors
+    /// A player beyond `players`.
+    pub fn resolve(choices: &[Players], players: usize) -> Result<Vec<usize>, String> {
+        let mut out = Vec::new();
+        for c in choices {
+            match *c {
+                Players::All => out.extend(0..players),
+                Players::One(p) if p <= players => out.push(p - 1),
+                Players::One(p) => {
+                    return Err(format!(
+                        "--external-plant {p}: the scenario has players 1 to {players}"
+                    ));
+                }
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+        Ok(out)
+    }
+}
+
+/// How a launch runs its agents, beyond the scenario.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Options<'a> {
+    /// The wall clock's speed-up (none: lockstep).
+    pub wall_speed: Option<f64>,
+    /// Agents killed and restarted.
+    pub kills: &'a [Kill],
+    /// Players (0-based) whose plant is its own process.
+    pub external: &'a [usize],
+    /// The program each external plant runs (none: `exe plant`).
+    pub plant_program: Option<&'a Path>,
+}
+
 /// A finished launch.
 #[derive(Debug)]
 pub struct Launched {
@@ -112,30 +185,44 @@ fn io(what: &str) -> impl Fn(std::io::Error) -> LaunchError + '_ {
     move |e| LaunchError::Io(format!("{what}: {e}"))
 }
 
-/// Runs `problem` as one agent process per player (`exe agent …`) on `clock` (`speed` logical
-/// seconds per real second on the wall clock), and assembles the run, measured against
-/// `x_star`. Stops every agent when `stop` is set.
+/// Runs `problem` as one agent process per player (`exe agent …`) as `options` say (on the
+/// wall clock, `wall_speed` logical seconds per real second; otherwise in lockstep), and
+/// assembles the run, measured against `x_star`. Stops every agent when `stop` is set.
 ///
 /// # Errors
 /// A scenario agents cannot run, a folder, port or process that cannot be had, an agent
-/// that fails (named, with the end of its log), or an interruption.
+/// or plant process that fails (named, with the end of its log), or an interruption.
 pub fn launch(
     problem: &Problem,
     x_star: &[f64],
     exe: &Path,
-    wall_speed: Option<f64>,
-    kills: &[Kill],
+    options: &Options<'_>,
     stop: &AtomicBool,
 ) -> Result<Launched, LaunchError> {
+    let Options {
+        wall_speed,
+        kills,
+        external,
+        plant_program,
+    } = *options;
     let probe = match wall_speed {
         None => Clock::Lockstep,
         Some(speed) => Clock::Wall { start_ms: 0, speed },
     };
     network_for(problem, probe)?;
+    if !external.is_empty() {
+        external_plant_for(problem, probe)?;
+    }
     let cl = problem.closed_loop();
     let players = cl.layout().players();
     if players > MAX_AGENTS {
         return Err(LaunchError::TooMany(players));
+    }
+    if let Some(&k) = external.iter().find(|&&k| k >= players) {
+        return Err(LaunchError::Io(format!(
+            "external plant {}: the scenario has players 1 to {players}",
+            k + 1
+        )));
     }
     for kill in kills {
         let why = if wall_speed.is_none() {
@@ -214,12 +301,48 @@ pub fn launch(
         if resume {
             cmd.arg("--resume");
         }
+        if external.contains(&k) {
+            cmd.args(["--plant", "external"]);
+        }
         cmd.spawn()
             .map_err(|e| LaunchError::Io(format!("starting agent {}: {e}", k + 1)))
+    };
+    let plant_log = |k: usize| dir.path().join(format!("plant-{}.log", k + 1));
+    let spawn_plant = |k: usize| -> Result<Child, LaunchError> {
+        let log = std::fs::File::create(plant_log(k)).map_err(io("creating a plant's log"))?;
+        let mut cmd = match plant_program {
+            Some(program) => Command::new(program),
+            None => {
+                let mut cmd = Command::new(exe);
+                cmd.arg("plant");
+                cmd
+            }
+        };
+        cmd.arg(&scenario)
+            .args(["--player", &(k + 1).to_string(), "--run", &run])
+            .arg("--secret")
+            .arg(&secret)
+            .args(["--connect", &endpoint(k)])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(log);
+        cmd.spawn()
+            .map_err(|e| LaunchError::Io(format!("starting the plant of player {}: {e}", k + 1)))
     };
     let mut children: Vec<Child> = Vec::with_capacity(players);
     for k in 0..players {
         match spawn(k, false) {
+            Ok(child) => children.push(child),
+            Err(e) => {
+                stop_all(&mut children);
+                return Err(e);
+            }
+        }
+    }
+    // the plant processes follow the agents in `children`: child players + j is the plant
+    // of player external[j]
+    for &k in external {
+        match spawn_plant(k) {
             Ok(child) => children.push(child),
             Err(e) => {
                 stop_all(&mut children);
@@ -247,8 +370,8 @@ pub fn launch(
     }
     plan.sort_by_key(|p| p.0);
     let mut plan = plan.into_iter().peekable();
-    let mut away = vec![false; players];
-    let mut done = vec![false; players];
+    let mut away = vec![false; children.len()];
+    let mut done = vec![false; children.len()];
     while done.contains(&false) {
         if stop.load(Ordering::Relaxed) {
             stop_all(&mut children);
@@ -283,10 +406,18 @@ pub fn launch(
                 Ok(Some(status)) if status.success() => done[k] = true,
                 Ok(Some(status)) => {
                     stop_all(&mut children);
-                    return Err(LaunchError::Agent {
-                        player: k + 1,
-                        status: status.to_string(),
-                        log: tail(&log_path(k)),
+                    let status = status.to_string();
+                    return Err(match k.checked_sub(players) {
+                        None => LaunchError::Agent {
+                            player: k + 1,
+                            status,
+                            log: tail(&log_path(k)),
+                        },
+                        Some(j) => LaunchError::Plant {
+                            player: external[j] + 1,
+                            status,
+                            log: tail(&plant_log(external[j])),
+                        },
                     });
                 }
                 Ok(None) => {}

@@ -11,7 +11,9 @@
 //!   and counts anything malformed, foreign, non-finite, mis-sized or stale;
 //! - [`net`]: the zenoh session (peer mode on explicit loopback endpoints, no scouting,
 //!   user/password authentication with a per-run secret) and the run's keys;
-//! - [`agent`]: one player's process, the digital controller of the library in lockstep;
+//! - [`agent`]: one player's process, the digital controller of the library, in lockstep or on the wall clock;
+//! - [`plant`]: a plant in another process: the keys and messages it exchanges with its agent,
+//!   and `nashflow plant`, a simulated one;
 //! - [`trace`]: what an agent leaves for its launcher;
 //! - [`launch`]: the N agents as child processes, and the run assembled from their traces.
 
@@ -20,5 +22,6 @@ mod error;
 pub mod launch;
 mod mailbox;
 pub mod net;
+pub mod plant;
 pub mod trace;
 pub mod wire;

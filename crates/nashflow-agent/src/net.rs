@@ -4,7 +4,8 @@
 //! Keys, for run `R` and player k (1-based):
 //! - `nashflow/R/msg/k`: k's messages ([`crate::wire`]), one put per send;
 //! - `nashflow/R/ready/k`: a liveliness token k declares once its subscribers are in place,
-//!   and holds while it runs (its disappearance is k falling silent).
+//!   and holds while it runs (its disappearance is k falling silent);
+//! - `nashflow/R/plant/k/…`: k's plant when it is another process's ([`crate::plant`]).
 
 use std::path::Path;
 
@@ -96,4 +97,42 @@ pub fn open(config: zenoh::Config) -> Result<zenoh::Session, NetError> {
     zenoh::open(config)
         .wait()
         .map_err(|e| NetError::Zenoh(e.to_string()))
+}
+
+/// Waits until the liveliness tokens `keys` (all matched by `query`) are declared, for at
+/// most [`crate::error::PATIENCE`].
+///
+/// # Errors
+/// The keys still missing then (a failed query counts as nothing found).
+pub fn wait_for_tokens(
+    session: &zenoh::Session,
+    query: &str,
+    mut keys: Vec<String>,
+) -> Result<(), Vec<String>> {
+    use std::time::{Duration, Instant};
+    use zenoh::Wait;
+    let deadline = Instant::now() + crate::error::PATIENCE;
+    while !keys.is_empty() {
+        let replies = session
+            .liveliness()
+            .get(query)
+            .timeout(Duration::from_millis(500))
+            .wait();
+        if let Ok(replies) = replies {
+            while let Ok(reply) = replies.recv() {
+                if let Ok(sample) = reply.result() {
+                    let key = sample.key_expr().as_str();
+                    keys.retain(|k| k != key);
+                }
+            }
+        }
+        if keys.is_empty() {
+            break;
+        }
+        if Instant::now() > deadline {
+            return Err(keys);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok(())
 }

@@ -147,6 +147,15 @@ impl DropCounts {
     }
 }
 
+/// Decodes one of this crate's CBOR maps (size checked by the caller).
+///
+/// # Errors
+/// [`Dropped::Malformed`] for anything but a map of the type's keys and types.
+pub(crate) fn decode<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, Dropped> {
+    // nesting is bounded by the formats (maps of arrays): 4 levels are plenty
+    ciborium::de::from_reader_with_recursion_limit(bytes, 4).map_err(|_| Dropped::Malformed)
+}
+
 /// A receiver: what it expects of every message, the newest sequence number accepted from
 /// each sender, and what it dropped.
 #[derive(Clone, Debug)]
@@ -206,9 +215,7 @@ impl Receiver {
         if bytes.len() > self.max_bytes() {
             return Err(Dropped::TooLarge);
         }
-        // nesting is bounded by the format (a map of arrays): 4 levels are plenty
-        let message: Message = ciborium::de::from_reader_with_recursion_limit(bytes, 4)
-            .map_err(|_| Dropped::Malformed)?;
+        let message: Message = decode(bytes)?;
         if message.version != FORMAT_VERSION {
             return Err(Dropped::Version);
         }

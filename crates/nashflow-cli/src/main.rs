@@ -55,26 +55,8 @@ enum Command {
     /// Run one player as its own process: the digital controller of `[controller]`, its
     /// plant simulated from the scenario, its messages over zenoh (started by `launch`).
     Agent {
-        /// The scenario file (TOML).
-        scenario: PathBuf,
-        /// Override a key of the scenario (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<String>,
-        /// The player this agent runs (1-based).
-        #[arg(long)]
-        player: usize,
-        /// The run's id (its zenoh keys are nashflow/<run>/…).
-        #[arg(long)]
-        run: String,
-        /// A zenoh endpoint to listen on (default tcp/127.0.0.1:0).
-        #[arg(long, value_name = "EP")]
-        listen: Vec<String>,
-        /// A zenoh endpoint to connect to (repeatable).
-        #[arg(long, value_name = "EP")]
-        connect: Vec<String>,
-        /// The run's secret file (one line `nashflow:<secret>`).
-        #[arg(long, value_name = "FILE")]
-        secret: PathBuf,
+        #[command(flatten)]
+        peer: agents::Peer,
         /// Where to write the agent's trace (CBOR).
         #[arg(long, value_name = "FILE")]
         trace: PathBuf,
@@ -90,6 +72,16 @@ enum Command {
         /// Resume from the checkpoint beside --trace (after a kill; wall clock).
         #[arg(long)]
         resume: bool,
+        /// simulated (from the scenario, here), or external: another process owns the plant
+        /// and exchanges u_i and the measurement over zenoh (docs/agents.md; lockstep).
+        #[arg(long, value_enum, default_value = "simulated")]
+        plant: agents::PlantSide,
+    },
+    /// Run one player's plant as its own process, simulated from the scenario, for an agent
+    /// started with --plant external (the template for a real plant: docs/agents.md).
+    Plant {
+        #[command(flatten)]
+        peer: agents::Peer,
     },
     /// Run every player as its own agent process over zenoh on loopback, and write the run's
     /// folder as `run` does.
@@ -106,6 +98,14 @@ enum Command {
         /// checkpoint, e.g. 3@20+5 (repeatable; wall clock).
         #[arg(long = "kill", value_name = "I@T[+D]")]
         kills: Vec<nashflow_agent::launch::Kill>,
+        /// Give player I's plant to its own process (`nashflow plant`, or --plant-program),
+        /// its agent started with --plant external; I may be `all` (repeatable; lockstep).
+        #[arg(long = "external-plant", value_name = "I")]
+        external: Vec<nashflow_agent::launch::Players>,
+        /// The program run for each external plant, as `PROGRAM SCENARIO --player I --run ID
+        /// --secret FILE --connect EP` (default: this nashflow's `plant`).
+        #[arg(long, value_name = "PROGRAM")]
+        plant_program: Option<PathBuf>,
         /// Output folder (default: out/<scenario name>-agents/).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -302,24 +302,14 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             quiet,
         } => run::run(&scenario, out, &overrides, !no_plots, force, quiet),
         Command::Agent {
-            scenario,
-            overrides,
-            player,
-            run,
-            listen,
-            connect,
-            secret,
+            peer,
             trace,
             clock,
             speed,
             start_at_ms,
             resume,
+            plant,
         } => {
-            let listen = if listen.is_empty() {
-                vec!["tcp/127.0.0.1:0".to_owned()]
-            } else {
-                listen
-            };
             let clock = match clock {
                 agents::Clock::Lockstep => nashflow_agent::agent::Clock::Lockstep,
                 agents::Clock::Wall => nashflow_agent::agent::Clock::Wall {
@@ -331,23 +321,31 @@ fn dispatch(command: Command) -> Result<(), Failure> {
                     speed,
                 },
             };
+            let (scenario, overrides, link) = peer.split();
             let args = nashflow_agent::agent::AgentArgs {
                 clock,
-                player,
-                run,
-                listen,
-                connect,
-                secret,
+                player: link.player,
+                run: link.run,
+                listen: link.listen,
+                connect: link.connect,
+                secret: link.secret,
                 trace,
                 resume,
+                external_plant: plant == agents::PlantSide::External,
             };
             agents::agent(&scenario, &overrides, &args)
+        }
+        Command::Plant { peer } => {
+            let (scenario, overrides, link) = peer.split();
+            agents::plant(&scenario, &overrides, &link)
         }
         Command::Launch {
             scenario,
             clock,
             speed,
             kills,
+            external,
+            plant_program,
             out,
             overrides,
             no_plots,
@@ -357,6 +355,8 @@ fn dispatch(command: Command) -> Result<(), Failure> {
                 clock,
                 speed,
                 kills,
+                external,
+                plant_program,
             };
             agents::launch(&scenario, out, &overrides, &timing, !no_plots, force)
         }

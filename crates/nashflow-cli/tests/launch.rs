@@ -3,19 +3,11 @@
 //! 127.0.0.1 only; scenarios agents cannot run are refused with exit 2.
 
 use std::collections::HashSet;
-use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{nashflow, repo};
-
-/// `--set` before each of `keys`.
-fn set(keys: &[&str]) -> Vec<String> {
-    keys.iter()
-        .flat_map(|s| ["--set".to_owned(), (*s).to_owned()])
-        .collect()
-}
+use common::{json, nashflow, ran, repo, set, trajectory};
 
 /// The sections of issue 15's first acceptance case, to t = `t_end`.
 fn sections(t_end: f64) -> Vec<String> {
@@ -26,25 +18,6 @@ fn sections(t_end: f64) -> Vec<String> {
         "network.period=0.05",
         &end,
     ])
-}
-
-/// `verb scenario --set … --no-plots --out out` in `dir`, which must succeed.
-fn ran(verb: &str, scenario: &str, sets: &[String], dir: &Path, out: &str) {
-    let scenario = repo().join(scenario);
-    let mut args = vec![verb, scenario.to_str().unwrap()];
-    args.extend(sets.iter().map(String::as_str));
-    args.extend(["--no-plots", "--out", out]);
-    let o = nashflow(&args, dir);
-    assert!(
-        o.status.success(),
-        "{verb}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
-
-fn json(dir: &Path, out: &str) -> serde_json::Value {
-    let text = std::fs::read_to_string(dir.join(out).join("summary.json")).unwrap();
-    serde_json::from_str(&text).unwrap()
 }
 
 #[test]
@@ -58,14 +31,10 @@ fn lockstep_agents_equal_the_in_process_run() {
     let (a, r) = (bytes("agents"), bytes("run"));
     assert_eq!(a.len(), r.len());
     // every sample of every column, to 1e-9 (in fact the same bytes: the same arithmetic)
-    let rows = |b: &[u8]| -> Vec<Vec<f64>> {
-        String::from_utf8_lossy(b)
-            .lines()
-            .skip(1)
-            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-            .collect()
-    };
-    let (ra, rr) = (rows(&a), rows(&r));
+    let (ra, rr) = (
+        trajectory(dir.path(), "agents"),
+        trajectory(dir.path(), "run"),
+    );
     assert_eq!(ra.len(), 2001);
     for (x, y) in ra.iter().zip(&rr) {
         for (u, v) in x.iter().zip(y) {
@@ -104,53 +73,39 @@ fn scenarios_agents_cannot_run_are_refused_naming_the_key() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = repo().join("scenarios/paper-example2-state.toml");
     let s = scenario.to_str().unwrap();
-    let cases: [(&[&str], &str); 4] = [
-        (&[], "controller"),
+    // a digital controller with messages at 0.05, then what each case adds
+    let case = |sets: &[&str], flags: &[&str]| {
+        let base = [
+            "controller.period=0.01",
+            "controller.method=\"exact\"",
+            "network.period=0.05",
+        ];
+        let mut args = set(&base);
+        args.extend(set(sets));
+        args.extend(flags.iter().map(|f| (*f).to_owned()));
+        args
+    };
+    let gilbert =
+        "network.loss={ gilbert = { p_bad = 0.1, p_good = 0.5, loss_bad = 0.5 }, seed = 1 }";
+    let cases = [
+        (Vec::new(), "controller"),
+        (case(&["network.delay=0.01"], &[]), "network.delay"),
+        (case(&[gilbert], &["--clock", "wall"]), "network.loss"),
+        (case(&[], &["--clock", "wall", "--speed", "0"]), "--speed"),
+        // an external plant: lockstep only, grid points at samples only, players that exist
         (
-            &[
-                "--set",
-                "controller.period=0.01",
-                "--set",
-                "controller.method=\"exact\"",
-                "--set",
-                "network.period=0.05",
-                "--set",
-                "network.delay=0.01",
-            ],
-            "network.delay",
+            case(&[], &["--clock", "wall", "--external-plant", "1"]),
+            "--plant",
         ),
         (
-            &[
-                "--set",
-                "controller.period=0.01",
-                "--set",
-                "controller.method=\"exact\"",
-                "--set",
-                "network.period=0.05",
-                "--set",
-                "network.loss={ gilbert = { p_bad = 0.1, p_good = 0.5, loss_bad = 0.5 }, seed = 1 }",
-                "--clock",
-                "wall",
-            ],
-            "network.loss",
+            case(&["simulation.samples=3001"], &["--external-plant", "2"]),
+            "simulation.samples",
         ),
-        (
-            &[
-                "--set",
-                "controller.period=0.01",
-                "--set",
-                "controller.method=\"exact\"",
-                "--clock",
-                "wall",
-                "--speed",
-                "0",
-            ],
-            "--speed",
-        ),
+        (case(&[], &["--external-plant", "7"]), "players 1 to 6"),
     ];
     for (extra, fragment) in cases {
         let mut args = vec!["launch", s];
-        args.extend_from_slice(extra);
+        args.extend(extra.iter().map(String::as_str));
         let o = nashflow(&args, dir.path());
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{extra:?}: {err}");

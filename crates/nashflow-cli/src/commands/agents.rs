@@ -6,6 +6,7 @@ use crate::exit::{Exit, Failure, bad_input};
 use crate::folder;
 use nashflow_agent::agent::{self, AgentArgs, AgentError};
 use nashflow_agent::launch::{self, LaunchError};
+use nashflow_agent::plant::{self, PlantArgs};
 use std::path::{Path, PathBuf};
 
 /// How `launch` keeps time.
@@ -17,7 +18,62 @@ pub enum Clock {
     Wall,
 }
 
-/// How a launch keeps time: `--clock`, `--speed` and `--kill`.
+/// What each process of a run (an agent, a plant) is started with.
+#[derive(Clone, Debug, clap::Args)]
+pub struct Peer {
+    /// The scenario file (TOML).
+    scenario: PathBuf,
+    /// Override a key of the scenario (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
+    /// The player (1-based).
+    #[arg(long)]
+    player: usize,
+    /// The run's id (its zenoh keys are nashflow/<run>/…).
+    #[arg(long)]
+    run: String,
+    /// A zenoh endpoint to listen on (default tcp/127.0.0.1:0).
+    #[arg(long, value_name = "EP")]
+    listen: Vec<String>,
+    /// A zenoh endpoint to connect to (repeatable).
+    #[arg(long, value_name = "EP")]
+    connect: Vec<String>,
+    /// The run's secret file (one line `nashflow:<secret>`).
+    #[arg(long, value_name = "FILE")]
+    secret: PathBuf,
+}
+
+impl Peer {
+    /// The scenario, its overrides, and the process's place in the run (listening on
+    /// tcp/127.0.0.1:0 unless told otherwise).
+    pub fn split(self) -> (PathBuf, Vec<String>, PlantArgs) {
+        let listen = if self.listen.is_empty() {
+            vec!["tcp/127.0.0.1:0".to_owned()]
+        } else {
+            self.listen
+        };
+        let link = PlantArgs {
+            player: self.player,
+            run: self.run,
+            listen,
+            connect: self.connect,
+            secret: self.secret,
+        };
+        (self.scenario, self.overrides, link)
+    }
+}
+
+/// Where an agent's plant is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlantSide {
+    /// Simulated by the agent from the scenario.
+    Simulated,
+    /// Another process's, over zenoh.
+    External,
+}
+
+/// How a launch keeps time and what it does to its agents: `--clock`, `--speed`, `--kill`,
+/// `--external-plant` and `--plant-program`.
 pub struct Timing {
     /// `--clock`.
     pub clock: Clock,
@@ -25,6 +81,10 @@ pub struct Timing {
     pub speed: f64,
     /// `--kill`.
     pub kills: Vec<launch::Kill>,
+    /// `--external-plant`.
+    pub external: Vec<launch::Players>,
+    /// `--plant-program`.
+    pub plant_program: Option<PathBuf>,
 }
 
 /// The largest `--speed`: beyond it a sample period of real time is below what a process
@@ -49,6 +109,18 @@ pub fn agent(path: &Path, overrides: &[String], args: &AgentArgs) -> Result<(), 
     }
 }
 
+/// `nashflow plant`.
+pub fn plant(path: &Path, overrides: &[String], args: &PlantArgs) -> Result<(), Failure> {
+    let problem = load(path, overrides)?;
+    match plant::serve(&problem, args, interrupt_flag()) {
+        Ok(_) => Ok(()),
+        Err(e @ AgentError::Player(..)) => {
+            Err(bad_input(anyhow::anyhow!("{}: {e}", path.display())))
+        }
+        Err(e) => Err(Failure::run(e)),
+    }
+}
+
 /// `nashflow launch`.
 pub fn launch(
     path: &Path,
@@ -62,6 +134,8 @@ pub fn launch(
         clock,
         speed,
         ref kills,
+        ref external,
+        ref plant_program,
     } = *timing;
     let scenario = load(path, overrides)?;
     if !(speed.is_finite() && speed > 0.0 && speed <= MAX_SPEED) {
@@ -74,7 +148,13 @@ pub fn launch(
         None => agent::Clock::Lockstep,
         Some(speed) => agent::Clock::Wall { start_ms: 0, speed },
     };
+    let external = launch::Players::resolve(external, scenario.closed_loop().layout().players())
+        .map_err(|e| bad_input(anyhow::anyhow!("{e}")))?;
     agent::network_for(&scenario, probe)
+        .and_then(|_| match external.is_empty() {
+            true => Ok(()),
+            false => agent::external_plant_for(&scenario, probe),
+        })
         .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))?;
     let out = out.unwrap_or_else(|| {
         Path::new("out").join(format!("{}-agents", scenario.spec().scenario.name))
@@ -83,8 +163,14 @@ pub fn launch(
     let eq = nashflow::report::equilibrium(&scenario).map_err(bad_input)?;
     let exe = std::env::current_exe()
         .map_err(|e| Failure::run(anyhow::anyhow!("finding the nashflow binary: {e}")))?;
-    let launched = launch::launch(&scenario, &eq.x, &exe, wall_speed, kills, interrupt_flag())
-        .map_err(|e| match e {
+    let options = launch::Options {
+        wall_speed,
+        kills,
+        external: &external,
+        plant_program: plant_program.as_deref(),
+    };
+    let launched = launch::launch(&scenario, &eq.x, &exe, &options, interrupt_flag()).map_err(
+        |e| match e {
             LaunchError::Scenario(_) | LaunchError::TooMany(_) | LaunchError::Kill(_) => {
                 bad_input(e)
             }
@@ -93,7 +179,8 @@ pub fn launch(
                 error: e.into(),
             },
             e => Failure::run(e),
-        })?;
+        },
+    )?;
     let agents = launched.traces.iter().map(agent_json).collect();
     let executed = Executed {
         scenario,

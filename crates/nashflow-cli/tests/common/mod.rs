@@ -35,3 +35,39 @@ pub fn interrupt(child: Child) -> Output {
     );
     o
 }
+
+/// `--set` before each of `keys`.
+pub fn set(keys: &[&str]) -> Vec<String> {
+    keys.iter()
+        .flat_map(|s| ["--set".to_owned(), (*s).to_owned()])
+        .collect()
+}
+
+/// `verb scenario --set … --no-plots --out out` in `dir`, which must succeed.
+pub fn ran(verb: &str, scenario: &str, sets: &[String], dir: &Path, out: &str) {
+    let scenario = repo().join(scenario);
+    let mut args = vec![verb, scenario.to_str().unwrap()];
+    args.extend(sets.iter().map(String::as_str));
+    args.extend(["--no-plots", "--out", out]);
+    let o = nashflow(&args, dir);
+    assert!(
+        o.status.success(),
+        "{verb}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+pub fn json(dir: &Path, out: &str) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join(out).join("summary.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+/// The rows of `trajectory.csv` in `dir/out`, header skipped.
+pub fn trajectory(dir: &Path, out: &str) -> Vec<Vec<f64>> {
+    std::fs::read_to_string(dir.join(out).join("trajectory.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect()
+}

@@ -148,12 +148,42 @@ struct Sampled {
     zeros: Vec<f64>,
 }
 
+/// The plant chain of player i under a held input: d/dt (x_i, …, x_i^(n−1)) =
+/// (x_i', …, x_i^(n−1), f_i(x_i, …, x_i^(n−1), w_i) + u_i), or its JVP (u_i held, so it
+/// drops out).
+pub(super) struct PlantRates<'p, D> {
+    pub(super) dynamics: &'p D,
+    pub(super) player: Player,
+    /// m.
+    pub(super) dim: usize,
+    /// u_i.
+    pub(super) input: &'p [f64],
+}
+
+impl<D: PlayerDynamics> PlantRates<'_, D> {
+    /// The rates at time `t` and plant state `x` (or the JVP along `direction`) into `out`.
+    pub(super) fn rates(&self, t: f64, x: &[f64], direction: Option<&[f64]>, out: &mut [f64]) {
+        let chain_end = x.len() - self.dim;
+        out[..chain_end].copy_from_slice(&direction.unwrap_or(x)[self.dim..]);
+        let accel = &mut out[chain_end..];
+        match direction {
+            None => {
+                self.dynamics.drift_into(self.player, t, x, accel);
+                accel.iter_mut().zip(self.input).for_each(|(a, u)| *a += u);
+            }
+            Some(d) => self.dynamics.drift_jvp_into(self.player, t, x, d, accel),
+        }
+    }
+}
+
 /// Player i's rates over one period: the ODE its integrator steps.
 struct Flow<'p, G, D> {
     cl: &'p ClosedLoop<G, D>,
     player: Player,
     own: Own,
     exact: bool,
+    /// The plant flows here (else another process owns it, [`DigitalPlayer::plant_elsewhere`]).
+    plant_here: bool,
     /// The period's start: the flow's time 0.
     t0: f64,
     sampled: &'p Sampled,
@@ -219,23 +249,20 @@ impl<G: Game, D: PlayerDynamics> Flow<'_, G, D> {
 
     /// The flow (or its JVP along `direction`) at flow time `t`.
     fn flow(&self, t: f64, state: &[f64], direction: Option<&[f64]>, out: &mut [f64]) {
-        let (o, m) = (self.own, self.own.dim);
-        let src = direction.unwrap_or(state);
+        let o = self.own;
         let (plant_out, controller_out) = out.split_at_mut(o.plant);
-        let chain_end = o.plant - m;
-        plant_out[..chain_end].copy_from_slice(&src[m..o.plant]);
-        let accel = &mut plant_out[chain_end..];
-        let dynamics = self.cl.dynamics();
-        let (i, t) = (self.player, self.t0 + t);
-        match direction {
-            None => {
-                dynamics.drift_into(i, t, &state[..o.plant], accel);
-                accel
-                    .iter_mut()
-                    .zip(&self.sampled.input)
-                    .for_each(|(a, u)| *a += u);
-            }
-            Some(d) => dynamics.drift_jvp_into(i, t, &state[..o.plant], &d[..o.plant], accel),
+        if self.plant_here {
+            let plant = PlantRates {
+                dynamics: self.cl.dynamics(),
+                player: self.player,
+                dim: o.dim,
+                input: &self.sampled.input,
+            };
+            let d = direction.map(|d| &d[..o.plant]);
+            plant.rates(self.t0 + t, &state[..o.plant], d, plant_out);
+        } else {
+            // another process owns the plant: its part holds the last measurement
+            plant_out.fill(0.0);
         }
         if self.exact {
             self.controller(state, direction, controller_out, None);
@@ -299,18 +326,48 @@ pub struct DigitalPlayer<'a, G, D> {
     player: Player,
     own: Own,
     controller: Controller,
-    solver: SolverConfig,
-    state: Vec<f64>,
+    /// The player's own state and its integration.
+    carried: Carried,
     sampled: Sampled,
     /// The controller's rates at the last sample (its Euler step).
     rate: Vec<f64>,
-    /// The step size the last period's integrator proposed.
-    step: Option<f64>,
     samples: u64,
-    stats: SolverStats,
-    scratch: Vec<f64>,
     /// Restarted and not sampled since ([`DigitalPlayer::restart`]).
     off: bool,
+    /// The plant is another process's ([`DigitalPlayer::plant_elsewhere`]).
+    elsewhere: bool,
+}
+
+/// What a digital controller reads of its plant at a sample, and all it reads: x_i, …,
+/// x_i^(n−1) under the state law (s.al); x_i alone (m values) under the output law (o.al),
+/// whose observer estimates the derivatives. Made by [`Measurement::new`], which checks it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Measurement<'a>(&'a [f64]);
+
+impl<'a> Measurement<'a> {
+    /// `values` as the measurement of `player`, if it has the player's
+    /// [`DigitalPlayer::measurement_len`] values, all finite.
+    ///
+    /// # Errors
+    /// What is wrong with `values`.
+    pub fn new<G: Game, D: PlayerDynamics>(
+        player: &DigitalPlayer<'_, G, D>,
+        values: &'a [f64],
+    ) -> Result<Self, String> {
+        let len = player.measurement_len();
+        if values.len() != len {
+            return Err(format!("{} values where {len} are measured", values.len()));
+        }
+        if let Some(k) = values.iter().position(|v| !v.is_finite()) {
+            return Err(format!("value {} is not finite", k + 1));
+        }
+        Ok(Measurement(values))
+    }
+
+    /// The values.
+    pub fn values(&self) -> &'a [f64] {
+        self.0
+    }
 }
 
 impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
@@ -331,8 +388,7 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
             player,
             own,
             controller,
-            solver: solver.clone(),
-            state: vec![0.0; own.len()],
+            carried: Carried::new(vec![0.0; own.len()], solver.clone()),
             sampled: Sampled {
                 input: vec![0.0; own.dim],
                 measured: initial[l.plant(player)].to_vec(),
@@ -341,16 +397,14 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
                 zeros: vec![0.0; own.dim],
             },
             rate: vec![0.0; own.len() - own.plant],
-            step: None,
             samples: 0,
-            stats: SolverStats::default(),
-            scratch: vec![0.0; own.len()],
             off: false,
+            elsewhere: false,
         };
         let scatter = me.scatter();
-        scatter.read(initial, &mut me.state);
+        scatter.read(initial, &mut me.carried.state);
         if solver.atol.len() > 1 {
-            me.solver.atol = (0..own.len())
+            me.carried.solver.atol = (0..own.len())
                 .map(|k| solver.atol[scatter.loop_index(k)])
                 .collect();
         }
@@ -369,12 +423,12 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
 
     /// The counters of every period's integration so far.
     pub fn stats(&self) -> SolverStats {
-        self.stats
+        self.carried.stats
     }
 
     /// The player's own state: plant, y_i, x̂^i, and the observer as ζ.
     pub fn state(&self) -> &[f64] {
-        &self.state
+        &self.carried.state
     }
 
     /// How the player's own states map into the closed-loop state.
@@ -399,11 +453,11 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
     /// controller is off: its states stay as set and the plant flows under `input`.
     pub fn restart(&mut self, samples: u64, plant: &[f64], input: &[f64]) {
         let o = self.own;
-        self.state.fill(0.0);
-        self.state[..o.plant].copy_from_slice(plant);
+        self.carried.state.fill(0.0);
+        self.carried.state[..o.plant].copy_from_slice(plant);
         if o.observer > 0 {
             let at = o.observer().start;
-            self.state[at..at + o.dim].copy_from_slice(&plant[..o.dim]);
+            self.carried.state[at..at + o.dim].copy_from_slice(&plant[..o.dim]);
         }
         self.sampled.input.copy_from_slice(input);
         self.sampled.measured.copy_from_slice(plant);
@@ -412,24 +466,47 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
         self.rate.fill(0.0);
         self.samples = samples;
         self.off = true;
-        self.step = None;
+        self.carried.step = None;
     }
 
-    fn flow(&self) -> Flow<'_, G, D> {
-        let mut flow = flow(self.cl, self.player, self.controller, &self.sampled, 0.0);
-        flow.exact &= !self.off;
-        flow
+    fn flow(&self, t0: f64) -> Flow<'_, G, D> {
+        let status = (self.off, self.elsewhere);
+        flow(
+            self.cl,
+            self.player,
+            self.controller,
+            &self.sampled,
+            t0,
+            status,
+        )
+    }
+
+    /// Hands the plant to another process: from now on the player's plant part holds what
+    /// [`DigitalPlayer::sample_measured`] was given (under (o.al) x_i alone, the derivatives
+    /// zero: nothing reads them) and does not flow here.
+    pub fn plant_elsewhere(&mut self) {
+        self.elsewhere = true;
+    }
+
+    /// How many values a measurement has: n·m (x_i, …, x_i^(n−1)) under (s.al), m (x_i)
+    /// under (o.al).
+    pub fn measurement_len(&self) -> usize {
+        if self.cl.observer().is_some() {
+            self.own.dim
+        } else {
+            self.own.plant
+        }
     }
 
     /// The spectral radius of the Jacobian of the player's flow at its state (for `auto`).
     pub fn spectral_radius(&self) -> f64 {
-        spectral_radius_estimate(&self.flow(), &self.state)
+        spectral_radius_estimate(&self.flow(0.0), &self.carried.state)
     }
 
     /// The first non-finite entry of the flow at t = 0, named by its closed-loop block.
     pub fn non_finite_rate(&self) -> Option<String> {
         let mut rate = vec![0.0; self.own.len()];
-        self.flow().rhs_into(0.0, &self.state, &mut rate);
+        self.flow(0.0).rhs_into(0.0, &self.carried.state, &mut rate);
         let bad = rate.iter().position(|v| !v.is_finite())?;
         let block = self.cl.layout().block_of(self.scatter().loop_index(bad));
         Some(format!("the time derivative of the {block}"))
@@ -438,28 +515,43 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
     /// The sample at `t`: the controller's Euler step from the last sample (`euler`), the
     /// plant measured, the messages player i holds in `held` read, and u_i computed and held.
     pub fn sample(&mut self, held: &HeldInbox) {
+        let len = self.measurement_len();
+        self.sampled.measured[..len].copy_from_slice(&self.carried.state[..len]);
+        self.sample_from(held);
+    }
+
+    /// [`DigitalPlayer::sample`] with the plant measured elsewhere
+    /// ([`DigitalPlayer::plant_elsewhere`]): `measured` is all the controller learns of it.
+    ///
+    /// # Panics
+    /// On a plant that is here (its measurement is its own).
+    pub fn sample_measured(&mut self, measured: Measurement<'_>, held: &HeldInbox) {
+        assert!(self.elsewhere, "sample_measured needs plant_elsewhere");
+        let v = measured.0;
+        self.carried.state[..v.len()].copy_from_slice(v);
+        self.sampled.measured[..v.len()].copy_from_slice(v);
+        self.sample_from(held);
+    }
+
+    /// The sample, `sampled.measured` filled.
+    fn sample_from(&mut self, held: &HeldInbox) {
         let o = self.own;
         if self.controller.method == ControlMethod::Euler && self.samples > 0 && !self.off {
             let tc = self.controller.period;
-            for (s, r) in self.state[o.controller()].iter_mut().zip(&self.rate) {
+            for (s, r) in self.carried.state[o.controller()]
+                .iter_mut()
+                .zip(&self.rate)
+            {
                 *s += tc * r;
             }
-        }
-        let m = o.dim;
-        if self.cl.observer().is_some() {
-            self.sampled.measured[..m].copy_from_slice(&self.state[..m]);
-        } else {
-            self.sampled
-                .measured
-                .copy_from_slice(&self.state[..o.plant]);
         }
         let (b, c) = held.rows(self.player);
         self.sampled.offset.copy_from_slice(b);
         self.sampled.decay.copy_from_slice(c);
         let mut input = std::mem::take(&mut self.sampled.input);
         let mut rate = std::mem::take(&mut self.rate);
-        self.flow()
-            .controller(&self.state, None, &mut rate, Some(&mut input));
+        self.flow(0.0)
+            .controller(&self.carried.state, None, &mut rate, Some(&mut input));
         self.sampled.input = input;
         self.rate = rate;
         self.samples += 1;
@@ -471,7 +563,7 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
     pub fn message_into(&self, out: &mut [f64]) {
         let m = self.own.dim;
         out[..m].copy_from_slice(&self.sampled.measured[..m]);
-        out[m..].copy_from_slice(&self.state[self.own.estimates()]);
+        out[m..].copy_from_slice(&self.carried.state[self.own.estimates()]);
     }
 
     /// Integrates the period from `t0` to `t1` under the held input, showing the state at
@@ -487,14 +579,81 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
         grid: &[f64],
         stop: &AtomicBool,
         bound: f64,
+        on_grid: impl FnMut(usize, &[f64]),
+    ) -> Result<(), StopReason> {
+        let status = (self.off, self.elsewhere);
+        let flow = flow(
+            self.cl,
+            self.player,
+            self.controller,
+            &self.sampled,
+            t0,
+            status,
+        );
+        let (scatter, cl) = (self.scatter(), self.cl);
+        let block = |k: usize| cl.layout().block_of(scatter.loop_index(k)).to_string();
+        let span = Span {
+            t0,
+            t1,
+            grid,
+            stop,
+            bound,
+        };
+        self.carried.integrate(&flow, span, block, on_grid)
+    }
+}
+
+/// The span one integrator covers: from `t0` to `t1`, showing the state at the times of
+/// `grid` inside it; stopped by `stop`, a non-finite state or a norm beyond `bound`.
+pub(super) struct Span<'g> {
+    pub(super) t0: f64,
+    pub(super) t1: f64,
+    pub(super) grid: &'g [f64],
+    pub(super) stop: &'g AtomicBool,
+    pub(super) bound: f64,
+}
+
+/// What carries from one period's integration to the next: the state (swapped with
+/// `scratch` when a period completes), the solver, the step size the last integrator
+/// proposed, and the counters.
+pub(super) struct Carried {
+    pub(super) state: Vec<f64>,
+    pub(super) scratch: Vec<f64>,
+    pub(super) solver: SolverConfig,
+    pub(super) step: Option<f64>,
+    pub(super) stats: SolverStats,
+}
+
+impl Carried {
+    /// Starts from `state`, integrated with `solver`.
+    pub(super) fn new(state: Vec<f64>, solver: SolverConfig) -> Self {
+        Carried {
+            scratch: vec![0.0; state.len()],
+            state,
+            solver,
+            step: None,
+            stats: SolverStats::default(),
+        }
+    }
+
+    /// Integrates `system` (time 0 at `span.t0`) over the span with a fresh integrator,
+    /// started with the step the last one proposed; `block` names the part of entry k.
+    pub(super) fn integrate<S: OdeSystem>(
+        &mut self,
+        system: &S,
+        span: Span<'_>,
+        block: impl Fn(usize) -> String,
         mut on_grid: impl FnMut(usize, &[f64]),
     ) -> Result<(), StopReason> {
-        let mut flow = flow(self.cl, self.player, self.controller, &self.sampled, t0);
-        flow.exact &= !self.off;
-        let scatter = self.scatter();
-        let block = |k: usize| self.cl.layout().block_of(scatter.loop_index(k)).to_string();
+        let Span {
+            t0,
+            t1,
+            grid,
+            stop,
+            bound,
+        } = span;
         let scratch = &mut self.scratch;
-        let outcome = with_integrator_from(&flow, &self.state, &self.solver, self.step, |integ| {
+        let outcome = with_integrator_from(system, &self.state, &self.solver, self.step, |integ| {
             let done = (|| {
                 integ.set_stop_time(t1 - t0).map_err(failed)?;
                 let mut next = 0;
@@ -535,19 +694,22 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
     }
 }
 
-/// Player i's flow over the period from `t0`, under what it sampled.
+/// Player i's flow over the period from `t0`, under what it sampled; `(off, elsewhere)`: its
+/// controller restarted and not yet sampled, its plant another process's.
 fn flow<'p, G: Game, D: PlayerDynamics>(
     cl: &'p ClosedLoop<G, D>,
     player: Player,
     controller: Controller,
     sampled: &'p Sampled,
     t0: f64,
+    (off, elsewhere): (bool, bool),
 ) -> Flow<'p, G, D> {
     Flow {
         cl,
         player,
         own: Own::new(cl.layout()),
-        exact: controller.method == ControlMethod::Exact,
+        exact: controller.method == ControlMethod::Exact && !off,
+        plant_here: !elsewhere,
         t0,
         sampled,
     }

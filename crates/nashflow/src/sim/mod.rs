@@ -9,9 +9,11 @@
 mod digital;
 mod hybrid;
 pub mod metrics;
+mod plant;
 
-pub use digital::{DigitalPlayer, SampleClock, Scatter};
+pub use digital::{DigitalPlayer, Measurement, SampleClock, Scatter};
 pub use hybrid::choose_hybrid_method;
+pub use plant::PlantSim;
 
 use crate::closed_loop::{ClosedLoop, StateLayout};
 use crate::dynamics::PlayerDynamics;

@@ -1,0 +1,81 @@
+//! `nashflow launch --external-plant`: an agent whose plant is another process, which sees
+//! only the actuations and sends only the measurement (x_i alone under the output law).
+//! Driven by a plant of nashflow's own (`nashflow plant`) or by one written apart from
+//! nashflow's simulator (the example `integrator_plant`, which flows its chain of
+//! integrators in closed form), the run equals the one with simulated plants to the
+//! integrators' tolerance.
+
+use std::path::{Path, PathBuf};
+
+mod common;
+use common::{ran, set, trajectory};
+
+/// The example plant program, built beside the binary by `cargo test`.
+fn integrator_plant() -> PathBuf {
+    let exe = Path::new(env!("CARGO_BIN_EXE_nashflow"));
+    let path = exe.parent().unwrap().join("examples/integrator_plant");
+    assert!(
+        path.exists(),
+        "{} is built by `cargo test` (or `cargo build --examples -p nashflow-cli`)",
+        path.display()
+    );
+    path
+}
+
+/// The largest difference between two runs' trajectories, entry by entry.
+fn largest_difference(dir: &Path, a: &str, b: &str) -> f64 {
+    let (ra, rb) = (trajectory(dir, a), trajectory(dir, b));
+    assert_eq!(ra.len(), rb.len());
+    ra.iter()
+        .zip(&rb)
+        .flat_map(|(x, y)| x.iter().zip(y).map(|(u, v)| (u - v).abs()))
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn a_plant_program_of_its_own_drives_agent_1_of_example_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let sets = set(&[
+        "controller.period=0.01",
+        "controller.method=\"exact\"",
+        "network.period=0.05",
+        "simulation.t_end=20",
+        "simulation.samples=401",
+    ]);
+    let scenario = "scenarios/paper-example2-state.toml";
+    let program = integrator_plant();
+    let mut external = sets.clone();
+    external.extend([
+        "--external-plant".into(),
+        "1".into(),
+        "--plant-program".into(),
+    ]);
+    external.push(program.to_str().unwrap().to_owned());
+    ran("launch", scenario, &external, dir.path(), "external");
+    ran("run", scenario, &sets, dir.path(), "run");
+    // powers of 90 to 230 MW: the closed-form plant against dopri5 at rtol 1e-8
+    let d = largest_difference(dir.path(), "external", "run");
+    assert!(d <= 1e-6, "largest difference {d}");
+    assert!(
+        d > 0.0,
+        "a plant integrated apart is not the same arithmetic"
+    );
+}
+
+#[test]
+fn example_1_through_plants_that_publish_only_positions_equals_the_simulated_plants() {
+    let dir = tempfile::tempdir().unwrap();
+    let sets = set(&[
+        "controller.period=0.005",
+        "controller.method=\"exact\"",
+        "simulation.t_end=4",
+        "simulation.samples=801",
+    ]);
+    let scenario = "scenarios/paper-example1-output.toml";
+    let mut external = sets.clone();
+    external.extend(["--external-plant".into(), "all".into()]);
+    ran("launch", scenario, &external, dir.path(), "external");
+    ran("run", scenario, &sets, dir.path(), "run");
+    let d = largest_difference(dir.path(), "external", "run");
+    assert!(d <= 1e-6, "largest difference {d}");
+}
