@@ -196,46 +196,16 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
         .map(|e| e.to)
         .collect();
 
-    let session = net::open(net::config(&args.listen, &args.connect, &args.secret)?)?;
+    let Links {
+        session,
+        subscribers,
+        messages: rx,
+        publisher,
+        token: _token,
+        liveliness: _liveliness,
+        live: live_rx,
+    } = Links::open(args, &senders)?;
     let zerr = |e: zenoh::Error| AgentError::Net(NetError::Zenoh(e.to_string()));
-    let (tx, rx) = mpsc::channel::<(usize, Vec<u8>, Instant)>();
-    let mut subscribers = Vec::new();
-    for &k in &senders {
-        let tx = tx.clone();
-        let key = net::message_key(&args.run, k.index() + 1);
-        let sub = session
-            .declare_subscriber(&key)
-            .callback(move |sample| {
-                let bytes = sample.payload().to_bytes().into_owned();
-                let _ = tx.send((k.index(), bytes, Instant::now()));
-            })
-            .wait()
-            .map_err(zerr)?;
-        subscribers.push(sub);
-    }
-    let publisher = session
-        .declare_publisher(net::message_key(&args.run, args.player))
-        .congestion_control(zenoh::qos::CongestionControl::Block)
-        .wait()
-        .map_err(zerr)?;
-    let _token = session
-        .liveliness()
-        .declare_token(net::ready_key(&args.run, args.player))
-        .wait()
-        .map_err(zerr)?;
-    let (live_tx, live_rx) = mpsc::channel::<(usize, bool, Instant)>();
-    let _liveliness = session
-        .liveliness()
-        .declare_subscriber(net::ready_keys(&args.run))
-        .callback(move |sample| {
-            let key = sample.key_expr().as_str();
-            if let Some(k) = key.rsplit('/').next().and_then(|k| k.parse::<usize>().ok()) {
-                let gone = sample.kind() == zenoh::sample::SampleKind::Delete;
-                let _ = live_tx.send((k, gone, Instant::now()));
-            }
-        })
-        .wait()
-        .map_err(zerr)?;
     let mut plant = match args.external_plant {
         true => {
             player.plant_elsewhere();
@@ -480,6 +450,76 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
     })?;
     let _ = session.close().wait();
     Ok(trace)
+}
+
+/// An agent's zenoh side: its session, its subscribers to its in-neighbours' messages (which
+/// arrive on `messages` as (sender index, bytes, arrival)), its publisher, its liveliness
+/// token, and the liveliness of the run's players (on `live` as (player, gone, when)).
+struct Links {
+    session: zenoh::Session,
+    subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    messages: mpsc::Receiver<(usize, Vec<u8>, Instant)>,
+    publisher: zenoh::pubsub::Publisher<'static>,
+    token: zenoh::liveliness::LivelinessToken,
+    liveliness: zenoh::pubsub::Subscriber<()>,
+    live: mpsc::Receiver<(usize, bool, Instant)>,
+}
+
+impl Links {
+    /// Opens the session `args` give, subscribes to the messages of `senders`, and declares
+    /// the agent's publisher and token (after its subscribers, so that a sender that sees
+    /// the token knows it is heard).
+    fn open(args: &AgentArgs, senders: &[Player]) -> Result<Links, AgentError> {
+        let session = net::open(net::config(&args.listen, &args.connect, &args.secret)?)?;
+        let zerr = |e: zenoh::Error| AgentError::Net(NetError::Zenoh(e.to_string()));
+        let (tx, messages) = mpsc::channel();
+        let mut subscribers = Vec::new();
+        for &k in senders {
+            let tx = tx.clone();
+            let key = net::message_key(&args.run, k.index() + 1);
+            let sub = session
+                .declare_subscriber(&key)
+                .callback(move |sample| {
+                    let bytes = sample.payload().to_bytes().into_owned();
+                    let _ = tx.send((k.index(), bytes, Instant::now()));
+                })
+                .wait()
+                .map_err(zerr)?;
+            subscribers.push(sub);
+        }
+        let publisher = session
+            .declare_publisher(net::message_key(&args.run, args.player))
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .wait()
+            .map_err(zerr)?;
+        let token = session
+            .liveliness()
+            .declare_token(net::ready_key(&args.run, args.player))
+            .wait()
+            .map_err(zerr)?;
+        let (live_tx, live) = mpsc::channel();
+        let liveliness = session
+            .liveliness()
+            .declare_subscriber(net::ready_keys(&args.run))
+            .callback(move |sample| {
+                let key = sample.key_expr().as_str();
+                if let Some(k) = key.rsplit('/').next().and_then(|k| k.parse::<usize>().ok()) {
+                    let gone = sample.kind() == zenoh::sample::SampleKind::Delete;
+                    let _ = live_tx.send((k, gone, Instant::now()));
+                }
+            })
+            .wait()
+            .map_err(zerr)?;
+        Ok(Links {
+            session,
+            subscribers,
+            messages,
+            publisher,
+            token,
+            liveliness,
+            live,
+        })
+    }
 }
 
 /// The instant of `ms` milliseconds since the Unix epoch (in the past or the future).
