@@ -249,33 +249,24 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
     };
     let checkpoint = args.trace.with_extension("ckpt");
     let row_path = args.trace.with_extension("rows");
-    let trace_err = |path: &std::path::Path| {
-        let path = path.display().to_string();
-        move |e: std::io::Error| AgentError::Trace {
-            path: path.clone(),
-            why: e.to_string(),
-        }
-    };
+    let trace_err = trace_error;
     let mut log = None;
     match (wall, args.resume) {
         (Some(speed), true) => {
-            let ck = CheckpointFile::read(&checkpoint).map_err(trace_err(&checkpoint))?;
-            let len = player.state().len();
-            let (resumed, times_so_far, rows_so_far) =
-                RowLog::resume(&row_path, len, ck.t).map_err(trace_err(&row_path))?;
-            log = Some(resumed);
-            trace = ck.trace;
-            trace.times = times_so_far;
-            trace.rows = rows_so_far;
-            player.restart(ck.samples, &ck.plant, &ck.input);
+            let resumed = Resumed::read(&mut player, (&checkpoint, &row_path), |from| {
+                // the plant flowed on under the held input while the agent was away: back at
+                // the first sample after now
+                let (mut s, now) = (from, start.elapsed().as_secs_f64() * speed);
+                while clock.instant(s) < now && clock.instant(s) < config.t_end {
+                    s += 1;
+                }
+                s
+            })?;
             held = HeldInbox::new(cl, &vec![0.0; layout.len()]);
-            next = trace.times.len();
-            // the plant flowed on under the held input while the agent was away
-            let now = start.elapsed().as_secs_f64() * speed;
-            s = ck.samples;
-            while clock.instant(s) < now && clock.instant(s) < config.t_end {
-                s += 1;
-            }
+            trace = resumed.trace;
+            log = Some(resumed.log);
+            (next, s) = (trace.times.len(), resumed.samples);
+            // the gap: from the checkpoint to the sample it resumes at
             let t_back = clock.instant(s);
             let grid = Grid {
                 config,
@@ -285,16 +276,16 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
             };
             let caught_up = advance_recorded(
                 &mut player,
-                (ck.t, t_back),
+                (resumed.t, t_back),
                 grid,
                 stop,
                 &mut trace,
                 log.as_mut(),
             )
             .map_err(trace_err(&row_path))?;
-            caught_up.map_err(|reason| AgentError::Silent {
+            caught_up.map_err(|reason| AgentError::Plant {
                 player: args.player,
-                what: format!("its plant could not be carried over the gap: {reason}"),
+                why: format!("its plant could not be carried over the gap: {reason}"),
             })?;
             trace.restarts.push(t_back);
         }
@@ -421,23 +412,9 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
         }
     };
     trace.stopped = stopped;
-    trace.samples = player.samples();
-    let st = player.stats();
-    trace.solver = [
-        st.steps as u64,
-        st.rejected_steps as u64,
-        st.rhs_evaluations as u64,
-        st.jacobian_evaluations as u64,
-        st.jvp_evaluations as u64,
-    ];
-    let dropped = mail.dropped();
-    trace.dropped = Dropped::ALL
-        .iter()
-        .map(|&r| (r.name().to_owned(), dropped.get(r)))
-        .filter(|(_, n)| *n > 0)
-        .collect();
+    let plant_dropped = plant.as_ref().map_or(0, |p| p.dropped);
+    count_up(&mut trace, &player, mail.dropped(), plant_dropped);
     trace.wall_seconds = started.elapsed().as_secs_f64();
-    trace.rss_kb = resident_kb();
     // the last round's messages: wait for them (their senders are finishing too) so that
     // every message sent is accounted for at a receiver
     if trace.stopped.is_none() && args.clock == Clock::Lockstep {
@@ -450,6 +427,33 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
     })?;
     let _ = session.close().wait();
     Ok(trace)
+}
+
+/// The counters a finished agent reports: samples, the integrator's, what the wire checks
+/// dropped by reason (and, as `plant`, what an external plant's checks dropped), and its
+/// resident memory.
+fn count_up<G: Game, D: PlayerDynamics>(
+    trace: &mut Trace,
+    player: &DigitalPlayer<'_, G, D>,
+    dropped: crate::wire::DropCounts,
+    plant_dropped: u64,
+) {
+    trace.samples = player.samples();
+    let st = player.stats();
+    trace.solver = [
+        st.steps as u64,
+        st.rejected_steps as u64,
+        st.rhs_evaluations as u64,
+        st.jacobian_evaluations as u64,
+        st.jvp_evaluations as u64,
+    ];
+    trace.dropped = Dropped::ALL
+        .iter()
+        .map(|&r| (r.name().to_owned(), dropped.get(r)))
+        .chain(std::iter::once(("plant".to_owned(), plant_dropped)))
+        .filter(|(_, n)| *n > 0)
+        .collect();
+    trace.rss_kb = resident_kb();
 }
 
 /// An agent's zenoh side: its session, its subscribers to its in-neighbours' messages (which
@@ -519,6 +523,49 @@ impl Links {
             liveliness,
             live,
         })
+    }
+}
+
+/// What a killed agent comes back with: its trace so far (counters from the checkpoint, rows
+/// from the row log cut back to it), the row log to append to, the checkpoint's time and the
+/// sample it resumes at.
+struct Resumed {
+    trace: Trace,
+    log: RowLog,
+    t: f64,
+    samples: u64,
+}
+
+impl Resumed {
+    /// Reads the checkpoint and the row log and restarts `player`'s controller from them;
+    /// `resume_at` gives the sample to resume at from the checkpoint's.
+    fn read<G: Game, D: PlayerDynamics>(
+        player: &mut DigitalPlayer<'_, G, D>,
+        (checkpoint, rows): (&std::path::Path, &std::path::Path),
+        resume_at: impl FnOnce(u64) -> u64,
+    ) -> Result<Resumed, AgentError> {
+        let err = trace_error;
+        let ck = CheckpointFile::read(checkpoint).map_err(err(checkpoint))?;
+        let (log, times, rows_so_far) =
+            RowLog::resume(rows, player.state().len(), ck.t).map_err(err(rows))?;
+        let mut trace = ck.trace;
+        (trace.times, trace.rows) = (times, rows_so_far);
+        player.restart(ck.samples, &ck.plant, &ck.input);
+        Ok(Resumed {
+            trace,
+            log,
+            t: ck.t,
+            samples: resume_at(ck.samples),
+        })
+    }
+}
+
+/// The error of an agent's file at `path` (trace, checkpoint or row log).
+fn trace_error(path: &std::path::Path) -> impl Fn(std::io::Error) -> AgentError + use<> {
+    let path = path.display().to_string();
+    move |e| AgentError::Trace {
+        path: path.clone(),
+        why: e.to_string(),
     }
 }
 
