@@ -690,7 +690,7 @@ fn wait_for_receivers(
         .iter()
         .map(|p| net::ready_key(&args.run, p.index() + 1))
         .collect();
-    net::wait_for_tokens(session, &net::ready_keys(&args.run), keys).map_err(|missing| {
+    net::wait_for_tokens(session, &net::ready_keys(&args.run), keys, PATIENCE).map_err(|missing| {
         let missing: Vec<&str> = missing
             .iter()
             .filter_map(|k| k.rsplit('/').next())

@@ -100,7 +100,7 @@ pub fn open(config: zenoh::Config) -> Result<zenoh::Session, NetError> {
 }
 
 /// Waits until the liveliness tokens `keys` (all matched by `query`) are declared, for at
-/// most [`crate::error::PATIENCE`].
+/// most `patience`.
 ///
 /// # Errors
 /// The keys still missing then (a failed query counts as nothing found).
@@ -108,10 +108,11 @@ pub fn wait_for_tokens(
     session: &zenoh::Session,
     query: &str,
     mut keys: Vec<String>,
+    patience: std::time::Duration,
 ) -> Result<(), Vec<String>> {
     use std::time::{Duration, Instant};
     use zenoh::Wait;
-    let deadline = Instant::now() + crate::error::PATIENCE;
+    let deadline = Instant::now() + patience;
     while !keys.is_empty() {
         let replies = session
             .liveliness()

@@ -381,7 +381,7 @@ impl PlantLink {
             .wait()
             .map_err(zerr)?;
         let token = agent_token(&args.run, args.player);
-        net::wait_for_tokens(&session, &token, vec![token.clone()]).map_err(|_| {
+        net::wait_for_tokens(&session, &token, vec![token.clone()], PATIENCE).map_err(|_| {
             AgentError::Silent {
                 player: args.player,
                 what: "its agent did not come up".into(),
