@@ -25,8 +25,8 @@ use crate::game::{Game, View};
 use crate::graph::Player;
 use crate::sampled::{ControlMethod, Controller, HeldInbox};
 use crate::solve::{
-    OdeSystem, SolverConfig, SolverStats, Unpreconditioned, spectral_radius_estimate,
-    with_integrator_from,
+    OdeSystem, SolverConfig, SolverStats, Unpreconditioned, Workspace, spectral_radius_estimate,
+    with_integrator_in,
 };
 use std::ops::Range;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -622,6 +622,8 @@ pub(super) struct Carried {
     pub(super) solver: SolverConfig,
     pub(super) step: Option<f64>,
     pub(super) stats: SolverStats,
+    /// The integrator's storage, reused period after period.
+    pub(super) workspace: Workspace,
 }
 
 impl Carried {
@@ -633,6 +635,7 @@ impl Carried {
             solver,
             step: None,
             stats: SolverStats::default(),
+            workspace: Workspace::default(),
         }
     }
 
@@ -653,7 +656,8 @@ impl Carried {
             bound,
         } = span;
         let scratch = &mut self.scratch;
-        let outcome = with_integrator_from(system, &self.state, &self.solver, self.step, |integ| {
+        let (state, solver, workspace) = (&self.state, &self.solver, &mut self.workspace);
+        let outcome = with_integrator_in(system, state, solver, self.step, workspace, |integ| {
             let done = (|| {
                 integ.set_stop_time(t1 - t0).map_err(failed)?;
                 let mut next = 0;

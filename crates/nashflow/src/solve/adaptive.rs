@@ -72,6 +72,13 @@ impl<M: OneStep> Adaptive<M> {
     }
 }
 
+impl<M> Adaptive<M> {
+    /// The stepper, the run over.
+    pub fn into_stepper(self) -> M {
+        self.stepper
+    }
+}
+
 impl<M: OneStep> Integrator for Adaptive<M> {
     fn method(&self) -> Method {
         M::METHOD

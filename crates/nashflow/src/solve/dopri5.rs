@@ -59,6 +59,23 @@ pub struct Dopri5<'s, S: OdeSystem + ?Sized> {
     k: [Vec<f64>; 7],
 }
 
+/// The storage of a `dopri5` run, kept from one run to the next by a caller that restarts
+/// the integrator at every event (a digital controller's period), so that a restart
+/// allocates nothing.
+#[derive(Clone, Debug, Default)]
+pub struct Buffers {
+    atol: Vec<f64>,
+    y: Vec<f64>,
+    trial: Vec<f64>,
+    k: [Vec<f64>; 7],
+}
+
+/// `v` resized to `n` entries (reusing its allocation) and filled with `value`.
+fn reset(v: &mut Vec<f64>, n: usize, value: f64) {
+    v.clear();
+    v.resize(n, value);
+}
+
 impl<'s, S: OdeSystem + ?Sized> Dopri5<'s, S> {
     /// The integrator from `y0` at t = 0, with first step `h0` (Hairer's estimate if none).
     pub fn start(
@@ -67,15 +84,39 @@ impl<'s, S: OdeSystem + ?Sized> Dopri5<'s, S> {
         config: &SolverConfig,
         h0: Option<f64>,
     ) -> Adaptive<Self> {
+        Self::start_in(system, y0, config, h0, Buffers::default())
+    }
+
+    /// [`Dopri5::start`] in the storage `buffers` (from [`Dopri5::into_buffers`]).
+    pub fn start_in(
+        system: &'s S,
+        y0: &[f64],
+        config: &SolverConfig,
+        h0: Option<f64>,
+        buffers: Buffers,
+    ) -> Adaptive<Self> {
         let n = y0.len();
-        let mut k: [Vec<f64>; 7] = std::array::from_fn(|_| vec![0.0; n]);
+        let Buffers {
+            mut atol,
+            mut y,
+            mut trial,
+            mut k,
+        } = buffers;
+        atol.clear();
+        atol.extend_from_slice(&config.atol);
+        y.clear();
+        y.extend_from_slice(y0);
+        reset(&mut trial, n, 0.0);
+        for stage in &mut k {
+            reset(stage, n, 0.0);
+        }
         system.rhs_into(0.0, y0, &mut k[0]);
         let mut me = Dopri5 {
             system,
             rtol: config.rtol,
-            atol: config.atol.clone(),
-            y: y0.to_vec(),
-            trial: vec![0.0; n],
+            atol,
+            y,
+            trial,
             k,
         };
         let (h0, rhs_evaluations) = match h0 {
@@ -87,6 +128,16 @@ impl<'s, S: OdeSystem + ?Sized> Dopri5<'s, S> {
             ..SolverStats::default()
         };
         Adaptive::new(me, h0, stats, config.max_steps)
+    }
+
+    /// The run's storage, for the next [`Dopri5::start_in`].
+    pub fn into_buffers(self) -> Buffers {
+        Buffers {
+            atol: self.atol,
+            y: self.y,
+            trial: self.trial,
+            k: self.k,
+        }
     }
 
     /// Hairer's starting step: h0 = 0.01·‖y0‖/‖f0‖, refined by one Euler probe so that

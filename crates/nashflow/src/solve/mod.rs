@@ -369,6 +369,36 @@ pub fn with_integrator<S: OdeSystem, R>(
     with_integrator_from(system, y0, config, None, body)
 }
 
+/// What an integrator keeps from one start to the next for a caller that restarts it at every
+/// event ([`with_integrator_in`]): `dopri5`'s vectors (the other methods start afresh).
+#[derive(Clone, Debug, Default)]
+pub struct Workspace {
+    dopri5: dopri5::Buffers,
+}
+
+/// [`with_integrator_from`] in `workspace`: a `dopri5` run takes its storage from it and gives
+/// it back when `body` returns, so that restarting at every event allocates nothing.
+///
+/// # Errors
+/// As [`with_integrator_from`].
+pub fn with_integrator_in<S: OdeSystem, R>(
+    system: &S,
+    y0: &[f64],
+    config: &SolverConfig,
+    h0: Option<f64>,
+    workspace: &mut Workspace,
+    body: impl FnOnce(&mut dyn Integrator) -> R,
+) -> Result<R, SolveError> {
+    if config.method != Method::Dopri5 {
+        return with_integrator_from(system, y0, config, h0, body);
+    }
+    let buffers = std::mem::take(&mut workspace.dopri5);
+    let mut integ = dopri5::Dopri5::start_in(system, y0, config, h0, buffers);
+    let out = body(&mut integ);
+    workspace.dopri5 = integ.into_stepper().into_buffers();
+    Ok(out)
+}
+
 /// [`with_integrator`] with a first step `h0` (the method's own estimate if none): a run
 /// that starts an integrator afresh at every event continues with the step size the last one
 /// proposed ([`Integrator::proposed_step`]).
@@ -576,6 +606,35 @@ mod tests {
         fn jvp_into(&self, t: f64, _y: &[f64], v: &[f64], out: &mut [f64]) {
             self.rhs_into(t, v, out);
         }
+    }
+
+    #[test]
+    fn a_reused_workspace_gives_the_same_run_as_a_fresh_start() {
+        let config = SolverConfig {
+            method: Method::Dopri5,
+            ..SolverConfig::default()
+        };
+        let run = |y0: &[f64], workspace: Option<&mut Workspace>| {
+            let body = |integ: &mut dyn Integrator| {
+                integ.set_stop_time(0.5).unwrap();
+                while integ.t() < 0.5 {
+                    integ.step().unwrap();
+                }
+                (integ.state().to_vec(), integ.stats().steps)
+            };
+            match workspace {
+                Some(w) => with_integrator_in(&Linear, y0, &config, Some(1e-3), w, body),
+                None => with_integrator_from(&Linear, y0, &config, Some(1e-3), body),
+            }
+            .unwrap()
+        };
+        let mut workspace = Workspace::default();
+        let first = run(&[1.0, 0.0, 0.5], Some(&mut workspace));
+        // the second run starts in the first one's vectors, from another state
+        let second = run(&[-2.0, 3.0, 0.0], Some(&mut workspace));
+        assert_eq!(first, run(&[1.0, 0.0, 0.5], None));
+        assert_eq!(second, run(&[-2.0, 3.0, 0.0], None));
+        assert_ne!(first.0, second.0);
     }
 
     #[test]
