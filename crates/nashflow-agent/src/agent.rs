@@ -315,7 +315,11 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
             match args.clock {
                 // every message sent at samples 0..s−1: ⌈s/every⌉ of them
                 Clock::Lockstep => {
-                    mail.lockstep(s.div_ceil(every), &senders, &mut held, &mut trace)?
+                    let needed = s.div_ceil(every);
+                    match mail.lockstep(needed, &senders, &mut held, &mut trace, stop) {
+                        Err(AgentError::Interrupted) => break 'run Some(interrupted(t)),
+                        waited => waited?,
+                    }
                 }
                 Clock::Wall { speed, .. } => {
                     let at = start + Duration::from_secs_f64(t / speed);
@@ -335,10 +339,10 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
                 }
             }
             match plant.as_mut() {
-                Some(plant) => {
-                    let measured = plant.measure(s, t, &player)?;
-                    player.sample_measured(measured, &held);
-                }
+                Some(plant) => match plant.measure((s, t), &player, stop) {
+                    Err(AgentError::Interrupted) => break 'run Some(interrupted(t)),
+                    measured => player.sample_measured(measured?, &held),
+                },
                 None => player.sample(&held),
             }
             let (sum, count, max) = held.ages_of(me, t);
@@ -411,6 +415,7 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
             break 'run Some(reason.to_string());
         }
     };
+    trace.interrupted = stop.load(std::sync::atomic::Ordering::Relaxed);
     trace.stopped = stopped;
     let plant_dropped = plant.as_ref().map_or(0, |p| p.dropped);
     count_up(&mut trace, &player, mail.dropped(), plant_dropped);
@@ -567,6 +572,11 @@ fn trace_error(path: &std::path::Path) -> impl Fn(std::io::Error) -> AgentError 
         path: path.clone(),
         why: e.to_string(),
     }
+}
+
+/// Why an agent told to stop while waiting at its sample at `t` stopped.
+fn interrupted(t: f64) -> String {
+    nashflow::sim::StopReason::Interrupted { t }.to_string()
 }
 
 /// The instant of `ms` milliseconds since the Unix epoch (in the past or the future).

@@ -372,10 +372,13 @@ pub fn launch(
     let mut plan = plan.into_iter().peekable();
     let mut away = vec![false; children.len()];
     let mut done = vec![false; children.len()];
+    let mut interrupted = false;
     while done.contains(&false) {
         if stop.load(Ordering::Relaxed) {
+            // SIGTERM: each agent stops at its next step and writes the trace it has
             stop_all(&mut children);
-            return Err(LaunchError::Interrupted);
+            interrupted = true;
+            break;
         }
         while let Some(&(when, k, restart)) = plan.peek() {
             if when > Instant::now() {
@@ -452,12 +455,22 @@ pub fn launch(
     };
     let traces = (0..players)
         .map(|k| match away[k] {
+            // an interrupted agent that had not written its trace yet left nothing
+            false if interrupted && !trace_path(k).exists() => Ok(Trace::default()),
             false => Trace::read(&trace_path(k)).map_err(io("reading an agent's trace")),
             true => dead_trace(&trace_path(k), len(k))
                 .map_err(io("reading a killed agent's checkpoint")),
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let result = assemble(problem, x_star, &traces);
+    if interrupted && traces.iter().any(|t| t.times.is_empty()) {
+        return Err(LaunchError::Interrupted);
+    }
+    let mut result = assemble(problem, x_star, &traces);
+    if interrupted {
+        result.stop = StopReason::Interrupted {
+            t: result.times.last().copied().unwrap_or(0.0),
+        };
+    }
     Ok(Launched { result, traces })
 }
 
@@ -611,7 +624,8 @@ fn stop_all(children: &mut [Child]) {
             let _ = rustix::process::kill_process(pid, rustix::process::Signal::TERM);
         }
     }
-    let deadline = Instant::now() + Duration::from_secs(1);
+    // time for an agent to finish its step and write its trace
+    let deadline = Instant::now() + Duration::from_secs(3);
     for child in children.iter_mut() {
         while matches!(child.try_wait(), Ok(None)) && Instant::now() < deadline {
             std::thread::sleep(Duration::from_millis(10));

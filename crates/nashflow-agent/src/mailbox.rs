@@ -4,13 +4,14 @@
 //! a queue); on the wall clock, once their injected delay has passed, unless the injected
 //! loss drops them.
 
-use crate::error::{AgentError, MAX_QUEUED, PATIENCE};
+use crate::error::{AgentError, MAX_QUEUED, PATIENCE, next_or_stop};
 use crate::trace::Trace;
 use crate::wire::{DropCounts, Message, Receiver};
 use nashflow::graph::Player;
 use nashflow::sampled::{Delay, HeldInbox, Loss, Network};
 use rand::{RngExt, SeedableRng, rngs::ChaCha8Rng};
 use std::collections::BTreeMap;
+use std::sync::atomic::AtomicBool;
 use std::sync::mpsc;
 use std::time::Instant;
 
@@ -68,29 +69,23 @@ impl Mailbox {
     }
 
     /// Lockstep: holds, from each of `senders`, every message up to number `needed`, waiting
-    /// for them at most [`PATIENCE`] each.
+    /// for them at most [`PATIENCE`] each, or until `stop` is set.
     pub fn lockstep(
         &mut self,
         needed: u64,
         senders: &[Player],
         held: &mut HeldInbox,
         trace: &mut Trace,
+        stop: &AtomicBool,
     ) -> Result<(), AgentError> {
         for &k in senders {
             let i = k.index();
             while self.newest[i] < needed {
                 let Some(msg) = self.queues[i].remove(&(self.newest[i] + 1)) else {
-                    let got = self
-                        .rx
-                        .recv_timeout(PATIENCE)
-                        .map_err(|_| AgentError::Silent {
-                            player: self.me.index() + 1,
-                            what: format!(
-                                "no message {} from player {}",
-                                self.newest[i] + 1,
-                                i + 1
-                            ),
-                        })?;
+                    let got = next_or_stop(&self.rx, stop)?.ok_or_else(|| AgentError::Silent {
+                        player: self.me.index() + 1,
+                        what: format!("no message {} from player {}", self.newest[i] + 1, i + 1),
+                    })?;
                     self.queue(got)?;
                     continue;
                 };

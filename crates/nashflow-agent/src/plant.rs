@@ -33,7 +33,7 @@
 //! [`Measurement::new`], which refuses any other length, so under (o.al) no derivative of
 //! x_i can reach the controller.
 
-use crate::error::{AgentError, PATIENCE};
+use crate::error::{AgentError, PATIENCE, next_or_stop};
 use crate::net::{self, NetError};
 use crate::wire::{Dropped, FORMAT_VERSION, decode};
 use nashflow::dynamics::PlayerDynamics;
@@ -44,7 +44,7 @@ use nashflow::sim::{DigitalPlayer, Measurement, PlantSim};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 use zenoh::Wait;
 
 /// The agent's actuation of sample `seq`: u_i held from `t` to `until`.
@@ -192,18 +192,17 @@ fn accept<T: PlantMessage>(bytes: &[u8], run: &str, seq: u64, len: usize) -> Res
 }
 
 /// Waits on `rx` for the message `accept` takes, dropping (and counting in `dropped`) what
-/// it refuses, for at most [`PATIENCE`]; `what` names it if it never comes.
+/// it refuses, for at most [`PATIENCE`] or until `stop` is set; `what` names it if it never
+/// comes.
 fn await_message<T>(
     rx: &mpsc::Receiver<Vec<u8>>,
-    player: usize,
-    what: &str,
+    (player, what): (usize, &str),
+    stop: &AtomicBool,
     dropped: &mut u64,
     mut accept: impl FnMut(&[u8]) -> Result<T, Dropped>,
 ) -> Result<T, AgentError> {
-    let deadline = Instant::now() + PATIENCE;
     loop {
-        let left = deadline.saturating_duration_since(Instant::now());
-        let bytes = rx.recv_timeout(left).map_err(|_| AgentError::Silent {
+        let bytes = next_or_stop(rx, stop)?.ok_or_else(|| AgentError::Silent {
             player,
             what: what.to_owned(),
         })?;
@@ -275,20 +274,21 @@ impl ExternalPlant {
     }
 
     /// The measurement of sample `seq` at `t`, checked as `player`'s
-    /// ([`Measurement::new`]); waits for it at most [`PATIENCE`].
+    /// ([`Measurement::new`]); waits for it at most [`PATIENCE`], or until `stop` is set.
     ///
     /// # Errors
     /// No such measurement in time.
     pub fn measure<'m, G: Game, D: PlayerDynamics>(
         &'m mut self,
-        seq: u64,
-        t: f64,
+        (seq, t): (u64, f64),
         player: &DigitalPlayer<'_, G, D>,
+        stop: &AtomicBool,
     ) -> Result<Measurement<'m>, AgentError> {
         let (run, len) = (&self.run, self.len);
         let what = format!("no measurement of sample {seq} (t = {t}) from its plant");
         let accepted = |bytes: &[u8]| Measured::accept(bytes, run, seq, len);
-        let y = await_message(&self.rx, self.player, &what, &mut self.dropped, accepted)?.y;
+        let who = (self.player, what.as_str());
+        let y = await_message(&self.rx, who, stop, &mut self.dropped, accepted)?.y;
         self.last = y;
         Measurement::new(player, &self.last).map_err(|why| AgentError::Plant {
             player: self.player,
@@ -414,22 +414,17 @@ impl PlantLink {
         self.publisher.put(encode(&measured)).wait().map_err(zerr)
     }
 
-    /// The actuation of sample `seq`, waited for at most [`PATIENCE`]; what does not check
-    /// is dropped and counted.
+    /// The actuation of sample `seq`, waited for at most [`PATIENCE`] (or until `stop` is
+    /// set); what does not check is dropped and counted.
     ///
     /// # Errors
     /// None in time.
-    pub fn actuation(&mut self, seq: u64) -> Result<Actuation, AgentError> {
+    pub fn actuation(&mut self, seq: u64, stop: &AtomicBool) -> Result<Actuation, AgentError> {
         let (run, m) = (&self.run, self.dim);
         let what = format!("no actuation of sample {seq} from its agent");
         let accepted = |bytes: &[u8]| Actuation::accept(bytes, run, seq, m);
-        let a = await_message(
-            &self.rx,
-            self.player,
-            &what,
-            &mut self.served.dropped,
-            accepted,
-        )?;
+        let who = (self.player, what.as_str());
+        let a = await_message(&self.rx, who, stop, &mut self.served.dropped, accepted)?;
         if !a.end {
             self.served.actuations += 1;
         }
@@ -465,7 +460,7 @@ pub fn serve(problem: &Problem, args: &PlantArgs, stop: &AtomicBool) -> Result<S
     let (mut seq, mut t) = (0u64, 0.0);
     loop {
         link.publish(seq, t, plant.measurement())?;
-        let a = link.actuation(seq)?;
+        let a = link.actuation(seq, stop)?;
         if a.end || stop.load(Ordering::Relaxed) {
             break;
         }

@@ -50,6 +50,9 @@ pub struct Trace {
     pub silences: Vec<Silence>,
     /// Logical times at which this agent resumed after being killed.
     pub restarts: Vec<f64>,
+    /// It stopped because it was told to (SIGINT or SIGTERM).
+    #[serde(default)]
+    pub interrupted: bool,
 }
 
 /// An in-neighbour's silence, as a receiver saw it.

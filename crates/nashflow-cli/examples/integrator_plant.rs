@@ -13,6 +13,7 @@
 use clap::Parser;
 use nashflow_agent::plant::{PlantArgs, PlantLink};
 use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
 
 /// The arguments every plant program is started with.
 #[derive(Parser)]
@@ -122,7 +123,9 @@ fn serve(args: &Args) -> Result<(), String> {
     loop {
         link.publish(seq, t, &chain.x[..measured])
             .map_err(|e| e.to_string())?;
-        let a = link.actuation(seq).map_err(|e| e.to_string())?;
+        let a = link
+            .actuation(seq, &AtomicBool::new(false))
+            .map_err(|e| e.to_string())?;
         if a.end {
             break;
         }

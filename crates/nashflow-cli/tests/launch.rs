@@ -289,8 +289,8 @@ fn a_killed_agent_resumes_from_its_checkpoint_and_its_silence_is_named() {
     assert_eq!(restarts.len(), 1, "{}", agents[2]);
     let back = restarts[0].as_f64().unwrap();
     assert!(
-        (25.0..27.0).contains(&back),
-        "restarted about 5 s after the kill: {back}"
+        (25.0..35.0).contains(&back),
+        "restarted 5 s after the kill plus its start-up (x10 on this clock): {back}"
     );
     // every out-neighbour of player 3 names its silence, from the kill to its return
     let silences: Vec<&serde_json::Value> = agents
@@ -322,4 +322,33 @@ fn a_killed_agent_resumes_from_its_checkpoint_and_its_silence_is_named() {
     );
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--kill 3@20: needs --clock wall"));
+}
+
+#[test]
+fn an_interrupted_launch_keeps_what_its_agents_recorded_and_exits_130() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = repo().join("scenarios/paper-example2-state.toml");
+    // lockstep to t = 100 000: minutes of rounds, cut after 3 s (agents start in about 1 s)
+    let mut args = vec!["launch".to_owned(), scenario.to_str().unwrap().to_owned()];
+    args.extend(sections(100_000.0));
+    args.extend(set(&["simulation.samples=100001"]));
+    args.extend(["--no-plots", "--out", "cut"].map(String::from));
+    let child = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        .args(&args)
+        .current_dir(dir.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(3));
+    let o = common::interrupt(child);
+    let err = String::from_utf8_lossy(&o.stderr);
+    let j = json(dir.path(), "cut");
+    let t = j["final"]["t"].as_f64().unwrap();
+    assert!(t > 0.0 && t < 100_000.0, "cut midway: t = {t}; {err}");
+    let rows = trajectory(dir.path(), "cut");
+    assert!(rows.len() > 1, "the rows every agent reached");
+    assert_eq!(rows.last().unwrap()[0], t);
+    assert_eq!(j["stop_kind"], "interrupted", "{err}");
+    assert_eq!(j["agents"].as_array().unwrap().len(), 6);
 }
