@@ -9,6 +9,7 @@
 //! recorder as an in-process run.
 
 use crate::agent::{AgentError, Clock, external_plant_for, network_for};
+use crate::ports::Ports;
 use crate::trace::{CheckpointFile, RowLog, Trace};
 use nashflow::graph::Player;
 use nashflow::sampled::{ControllerStats, NetworkStats};
@@ -253,8 +254,8 @@ pub fn launch(
     let secret = dir.path().join("secret");
     write_secret(&secret)?;
     let run = format!("r{}", std::process::id());
-    let ports = free_ports(players)?;
-    let endpoint = |k: usize| format!("tcp/127.0.0.1:{}", ports[k]);
+    let ports = Ports::reserve(players).map_err(io("finding free ports on 127.0.0.1"))?;
+    let endpoint = |k: usize| ports.endpoint(k);
     let mut peers = vec![Vec::new(); players];
     for e in cl.graph().edges() {
         let (a, b) = (
@@ -304,6 +305,7 @@ pub fn launch(
         if external.contains(&k) {
             cmd.args(["--plant", "external"]);
         }
+        ports.release(k);
         cmd.spawn()
             .map_err(|e| LaunchError::Io(format!("starting agent {}: {e}", k + 1)))
     };
@@ -600,19 +602,6 @@ fn write_secret(path: &Path) -> Result<(), LaunchError> {
         format!("{}:{hex}\n", crate::net::USER).as_bytes(),
     )
     .map_err(io("writing the run's secret"))
-}
-
-/// `n` TCP ports free on 127.0.0.1 now (bound, read, released).
-fn free_ports(n: usize) -> Result<Vec<u16>, LaunchError> {
-    let listeners = (0..n)
-        .map(|_| std::net::TcpListener::bind("127.0.0.1:0"))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(io("finding free ports on 127.0.0.1"))?;
-    listeners
-        .iter()
-        .map(|l| l.local_addr().map(|a| a.port()))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(io("finding free ports on 127.0.0.1"))
 }
 
 /// Stops every child still running (SIGTERM, then SIGKILL after a second) and reaps it.

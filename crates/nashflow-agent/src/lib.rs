@@ -14,6 +14,7 @@
 //! - [`agent`]: one player's process, the digital controller of the library, in lockstep or on the wall clock;
 //! - [`plant`]: a plant in another process: the keys and messages it exchanges with its agent,
 //!   and `nashflow plant`, a simulated one;
+//! - [`ports`]: the loopback ports of a run's processes, held until each binds its own;
 //! - [`trace`]: what an agent leaves for its launcher;
 //! - [`launch`]: the N agents as child processes, and the run assembled from their traces.
 
@@ -23,5 +24,6 @@ pub mod launch;
 mod mailbox;
 pub mod net;
 pub mod plant;
+pub mod ports;
 pub mod trace;
 pub mod wire;

@@ -14,11 +14,6 @@ fn secret(dir: &Path, name: &str, secret: &str) -> std::path::PathBuf {
     path
 }
 
-fn free_port() -> u16 {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    l.local_addr().unwrap().port()
-}
-
 /// Puts on `key` from a session connecting to `endpoint` with `secret_file` for `for_`,
 /// and whether the listener's channel got one.
 fn delivered(
@@ -45,7 +40,9 @@ fn a_session_without_the_secret_gets_nothing_through() {
     let dir = tempfile::tempdir().unwrap();
     let right = secret(dir.path(), "right", "0123456789abcdef");
     let wrong = secret(dir.path(), "wrong", "fedcba9876543210");
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let ports = nashflow_agent::ports::Ports::reserve(1).unwrap();
+    let endpoint = ports.endpoint(0);
+    ports.release(0);
     let listener =
         net::open(net::config(std::slice::from_ref(&endpoint), &[], &right).unwrap()).unwrap();
     let (tx, rx) = mpsc::channel();
