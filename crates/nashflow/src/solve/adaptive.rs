@@ -8,7 +8,10 @@
 //! h_new = h·clamp(0.9·err^(−α)·err_prev^β, 0.2, fac_max), β = 0.2/(p+1), α = 1/(p+1) − 0.75β,
 //! with p the order of the estimate's lower-order solution. The β term damps the step-size
 //! oscillation of explicit methods at their stability limit, where a pure I controller
-//! rejects every third step or so. After a rejection, h·clamp(0.9·err^(−1/(p+1)), 0.2, 1). A method supplies only [`OneStep`]: one trial step, its acceptance and its
+//! rejects every third step or so. After a rejection, h·clamp(0.9·err^(−1/(p+1)), 0.2, 1).
+//! A step shortened to meet the stop time (an event) changes neither the proposal nor
+//! err_prev: it is not one of the controller's own steps, and its small error would damp the
+//! next full step. A method supplies only [`OneStep`]: one trial step, its acceptance and its
 //! dense output.
 
 use super::{Integrator, Method, SolveError, SolverStats};
@@ -109,7 +112,11 @@ impl<M: OneStep> Integrator for Adaptive<M> {
                         .stepper
                         .accept(self.clock.after(h), err, &mut self.stats);
                     let pi = pi_factor(err, self.err_prev, order, M::FAC_MAX);
-                    self.err_prev = err.max(1e-4);
+                    if h == self.clock.h {
+                        // a step shortened to the stop time is no step of the controller's
+                        // own sequence: its small error would damp the next full step
+                        self.err_prev = err.max(1e-4);
+                    }
                     self.clock.accept(h, own.unwrap_or(pi));
                     self.stats.steps += 1;
                     return Ok(());
@@ -279,5 +286,34 @@ fn pi_factor(err: f64, err_prev: f64, order: u32, max: f64) -> f64 {
         max
     } else {
         (0.9 * err.powf(-alpha) * err_prev.powf(beta)).clamp(0.2, max)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::dopri5::Dopri5;
+    use super::super::tests::Linear;
+    use super::super::{Integrator, SolverConfig};
+
+    #[test]
+    fn a_step_cut_short_by_the_stop_time_leaves_the_controller_as_it_was() {
+        let mut integ = Dopri5::start(
+            &Linear,
+            &[1.0, 0.0, 0.0],
+            &SolverConfig::default(),
+            Some(1e-3),
+        );
+        integ.step().unwrap();
+        // a memory no step here leaves exactly
+        integ.err_prev = 0.5;
+        let (h, err_prev) = (integ.clock.h, integ.err_prev);
+        integ.set_stop_time(integ.t() + 0.1 * h).unwrap();
+        integ.step().unwrap();
+        assert_eq!((integ.clock.h, integ.err_prev), (h, err_prev));
+        // a step of the proposed size moves both on
+        integ.set_stop_time(f64::INFINITY).unwrap();
+        integ.step().unwrap();
+        assert_ne!(integ.err_prev, err_prev);
+        assert_ne!(integ.clock.h, h);
     }
 }

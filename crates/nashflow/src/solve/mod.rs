@@ -589,7 +589,7 @@ mod tests {
     use super::*;
 
     /// y' = A y with A = [[-1, 10], [-10, -1]] (decaying oscillation) plus a stiff mode -1000.
-    struct Linear;
+    pub(super) struct Linear;
     impl OdeSystem for Linear {
         type Preconditioner = Unpreconditioned;
         fn preconditioner(&self) -> Unpreconditioned {
