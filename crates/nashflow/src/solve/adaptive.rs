@@ -112,9 +112,7 @@ impl<M: OneStep> Integrator for Adaptive<M> {
                         .stepper
                         .accept(self.clock.after(h), err, &mut self.stats);
                     let pi = pi_factor(err, self.err_prev, order, M::FAC_MAX);
-                    if h == self.clock.h {
-                        // a step shortened to the stop time is no step of the controller's
-                        // own sequence: its small error would damp the next full step
+                    if !self.clock.shortened(h) {
                         self.err_prev = err.max(1e-4);
                     }
                     self.clock.accept(h, own.unwrap_or(pi));
@@ -225,8 +223,6 @@ impl Clock {
         Ok(h)
     }
 
-    /// Accepts a step of size h and proposes h·`factor` next (a step shortened to meet the
-    /// stop time keeps the earlier proposal).
     /// The time after a step of size h (the stop time exactly when h reaches it).
     fn after(&self, h: f64) -> f64 {
         if h == self.t_stop - self.t {
@@ -236,10 +232,20 @@ impl Clock {
         }
     }
 
+    /// Whether a step of size h was shortened to meet the stop time (not one of the
+    /// controller's own steps: it keeps the proposal and the error memory).
+    fn shortened(&self, h: f64) -> bool {
+        h < self.h
+    }
+
+    /// Accepts a step of size h and proposes h·`factor` next (a step shortened to meet the
+    /// stop time keeps the earlier proposal).
     fn accept(&mut self, h: f64, factor: f64) {
         self.t_prev = self.t;
         self.t = self.after(h);
-        self.h = if h < self.h { self.h } else { h * factor };
+        if !self.shortened(h) {
+            self.h = h * factor;
+        }
     }
 
     /// Rejects a step of size h and proposes h·`factor` instead.
