@@ -160,6 +160,16 @@ impl StateLayout {
         self.estimates_offset() + self.players * self.players * self.dim
     }
 
+    /// Player i's parts of `state` (a closed-loop state or a direction).
+    pub(crate) fn parts<'a>(&self, i: Player, state: &'a [f64]) -> PlayerParts<'a> {
+        PlayerParts {
+            plant: &state[self.plant(i)],
+            integral: &state[self.integral(i)],
+            estimates: &state[self.estimates(i)],
+            observer: &state[self.observer(i)],
+        }
+    }
+
     /// Player i's observer states ẽ_i^(0..n−1) (empty without an observer).
     pub fn observer(&self, i: Player) -> Range<usize> {
         if !self.observer {
@@ -302,4 +312,18 @@ mod tests {
             "derivative x_2^(3) (component 1)"
         );
     }
+}
+
+/// Player i's parts of a closed-loop state, or of a direction: x_i, …, x_i^(n−1); y_i; x̂^i;
+/// the observer's scaled errors (empty without an observer).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PlayerParts<'a> {
+    /// x_i, …, x_i^(n−1).
+    pub(crate) plant: &'a [f64],
+    /// y_i.
+    pub(crate) integral: &'a [f64],
+    /// x̂^i.
+    pub(crate) estimates: &'a [f64],
+    /// ẽ_i^(0..n−1).
+    pub(crate) observer: &'a [f64],
 }

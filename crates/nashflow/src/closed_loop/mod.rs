@@ -27,6 +27,7 @@ mod preconditioner;
 mod shifted_inverse;
 
 pub use initial::{EstimatesStart, InitialState, ObserverStart};
+pub(crate) use layout::PlayerParts;
 pub use layout::{Block, StateLayout};
 pub use preconditioner::BlockPreconditioner;
 
@@ -396,14 +397,15 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     }
 
     /// Steps 1–3 of the right-hand side (or of its JVP) for player i: the derivative chain,
-    /// drift and gradient, the law, and with the output-based law the observer, into the
-    /// player's `plant_out` (n·m), `ydot` (m) and `observer_out` (n·m, empty without observer).
+    /// drift and gradient, the law, and with the output-based law the observer, from the
+    /// player's parts of the state (and of the direction) into the player's `plant_out` (n·m),
+    /// `ydot` (m) and `observer_out` (n·m, empty without observer).
     #[allow(clippy::too_many_arguments)]
     fn eval_player(
         &self,
         t: f64,
-        state: &[f64],
-        direction: Option<&[f64]>,
+        state: PlayerParts<'_>,
+        direction: Option<PlayerParts<'_>>,
         i: Player,
         plant_out: &mut [f64],
         ydot: &mut [f64],
@@ -412,50 +414,63 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         let l = &self.layout;
         let (n, m) = (l.order(), l.dim());
         let src = direction.unwrap_or(state);
-        let plant = l.plant(i);
-        let base = plant.start;
         let (chain, accel) = plant_out.split_at_mut((n - 1) * m);
         // 1. the derivative chain
-        chain.copy_from_slice(&src[base + m..plant.end]);
+        chain.copy_from_slice(&src.plant[m..]);
         // 2. drift and gradient on i's own view
-        let view = View::new(i, &state[l.decision(i)], &state[l.estimates(i)]);
+        let view = View::new(i, &state.plant[..m], state.estimates);
         match direction {
             None => {
-                self.dynamics.drift_into(i, t, &state[plant.clone()], accel);
+                self.dynamics.drift_into(i, t, state.plant, accel);
                 self.game.gradient_into(&view, ydot);
             }
             Some(d) => {
                 self.dynamics
-                    .drift_jvp_into(i, t, &state[plant.clone()], &d[plant.clone()], accel);
-                let dview = View::new(i, &d[l.decision(i)], &d[l.estimates(i)]);
+                    .drift_jvp_into(i, t, state.plant, d.plant, accel);
+                let dview = View::new(i, &d.plant[..m], d.estimates);
                 self.game.gradient_jvp_into(&view, &dview, ydot);
             }
         }
         // 3. the law (s.alga)-(s.algb), on x^(l) or on the observer's z^(l)
-        let obs = l.observer(i);
         match &self.observer {
-            None => self.law.apply(
-                |lvl, c| src[base + lvl * m + c],
-                &src[l.integral(i)],
-                ydot,
-                accel,
-            ),
+            None => self
+                .law
+                .apply(|lvl, c| src.plant[lvl * m + c], src.integral, ydot, accel),
             Some(observer) => {
                 self.law.apply(
                     |lvl, c| {
-                        observer.estimate(
-                            lvl,
-                            src[base + lvl * m + c],
-                            src[obs.start + lvl * m + c],
-                        )
+                        observer.estimate(lvl, src.plant[lvl * m + c], src.observer[lvl * m + c])
                     },
-                    &src[l.integral(i)],
+                    src.integral,
                     ydot,
                     accel,
                 );
-                observer.rhs_into(&src[obs.clone()], accel, observer_out);
+                observer.rhs_into(src.observer, accel, observer_out);
             }
         }
+    }
+
+    /// Player i's part of the right-hand side (or of its JVP along `direction`) with its
+    /// estimator reading the held messages folded into `held` = (b^i, c^i) of
+    /// [`Inbox::Held`], from and into the player's parts laid out one after the other
+    /// (x_i, …, x_i^(n−1) | y_i | x̂^i | the observer): between two events of a networked run
+    /// nothing else enters it, so a player can be integrated on its own.
+    pub(crate) fn player_rhs_into(
+        &self,
+        t: f64,
+        i: Player,
+        (state, direction): (PlayerParts<'_>, Option<PlayerParts<'_>>),
+        (b, c): (&[f64], &[f64]),
+        out: &mut [f64],
+    ) {
+        let l = &self.layout;
+        let (n, m) = (l.order(), l.dim());
+        let (plant_out, rest) = out.split_at_mut(n * m);
+        let (ydot, rest) = rest.split_at_mut(m);
+        let (est_out, observer_out) = rest.split_at_mut(l.players() * m);
+        self.eval_player(t, state, direction, i, plant_out, ydot, observer_out);
+        let jvp = direction.is_some();
+        held_estimator_into(direction.unwrap_or(state).estimates, b, c, jvp, est_out);
     }
 
     /// [`ClosedLoop::eval`] for the consecutive players from `first` whose outputs are given.
@@ -480,8 +495,8 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             };
             self.eval_player(
                 t,
-                state,
-                direction,
+                l.parts(i, state),
+                direction.map(|d| l.parts(i, d)),
                 i,
                 &mut out.plant[b * n * m..(b + 1) * n * m],
                 &mut out.ydot[b * m..(b + 1) * m],
@@ -540,17 +555,24 @@ impl<G, D> ClosedLoop<G, D> {
             Inbox::Held { offset, decay } => {
                 let rows = l.estimates(i).start - l.estimates_offset();
                 let rows = rows..rows + own.len();
-                let (b, c) = (&offset[rows.clone()], &decay[rows]);
-                if jvp {
-                    for ((o, x), c) in out.iter_mut().zip(own).zip(c) {
-                        *o = -c * x;
-                    }
-                } else {
-                    for (((o, x), c), b) in out.iter_mut().zip(own).zip(c).zip(b) {
-                        *o = b - c * x;
-                    }
-                }
+                held_estimator_into(own, &offset[rows.clone()], &decay[rows], jvp, out);
             }
+        }
+    }
+}
+
+/// The estimator (s.algc) of one player on held messages, in the affine form of
+/// [`Inbox::Held`]: b − c ⊙ x̂ into `out` from its estimates `own` (for a Jacobian-vector
+/// product, `jvp`, −c ⊙ the direction: b is constant).
+#[inline]
+fn held_estimator_into(own: &[f64], b: &[f64], c: &[f64], jvp: bool, out: &mut [f64]) {
+    if jvp {
+        for ((o, x), c) in out.iter_mut().zip(own).zip(c) {
+            *o = -c * x;
+        }
+    } else {
+        for (((o, x), c), b) in out.iter_mut().zip(own).zip(c).zip(b) {
+            *o = b - c * x;
         }
     }
 }

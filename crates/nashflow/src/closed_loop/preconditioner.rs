@@ -54,8 +54,8 @@ impl<G: Game, D: PlayerDynamics> Preconditioner<ClosedLoop<G, D>> for BlockPreco
                 direction[entry] = 1.0;
                 cl.eval_player(
                     t,
-                    state,
-                    Some(&direction),
+                    l.parts(i, state),
+                    Some(l.parts(i, &direction)),
                     i,
                     &mut plant,
                     &mut ydot,

@@ -111,6 +111,17 @@ pub struct Network {
 }
 
 impl Network {
+    /// Whether every player sends at the same instants and every message takes the same
+    /// time: then the network's events fall on one instant per period for all players.
+    pub fn is_synchronous(&self) -> bool {
+        let aligned = match &self.phase {
+            Phase::Aligned => true,
+            Phase::Staggered => false,
+            Phase::Given(phases) => phases.windows(2).all(|w| w[0] == w[1]),
+        };
+        aligned && matches!(self.delay, Delay::Constant(_))
+    }
+
     /// Messages every `period`, aligned, instant, never lost, exact.
     pub fn every(period: f64) -> Network {
         Network {

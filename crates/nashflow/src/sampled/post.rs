@@ -238,6 +238,11 @@ impl HeldInbox {
         self.changed.clear();
     }
 
+    /// The receivers whose b^i, c^i changed since [`HeldInbox::begin_instant`].
+    pub(crate) fn changed(&self) -> &[usize] {
+        &self.changed
+    }
+
     /// Adds to `rate` (a loop state's time derivative at `state`) how the estimator part
     /// changed since [`HeldInbox::begin_instant`]: (b' − b) − (c' − c) ⊙ x̂^i on the rows of
     /// each receiver whose messages or weights changed. O(N·m) per such receiver.

@@ -18,7 +18,7 @@
 //! last step's history carries over) started with the step size the last one proposed.
 
 use super::{StopReason, failed, max_abs};
-use crate::closed_loop::{ClosedLoop, StateLayout};
+use crate::closed_loop::{ClosedLoop, PlayerParts, StateLayout};
 use crate::control::Observer;
 use crate::dynamics::PlayerDynamics;
 use crate::game::{Game, View};
@@ -33,7 +33,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Where player i's parts sit in its own state: plant, y_i, x̂^i, then the observer.
 #[derive(Clone, Copy, Debug)]
-struct Own {
+pub(super) struct Own {
     /// n·m.
     plant: usize,
     /// m.
@@ -45,7 +45,7 @@ struct Own {
 }
 
 impl Own {
-    fn new(l: &StateLayout) -> Own {
+    pub(super) fn new(l: &StateLayout) -> Own {
         let plant = l.order() * l.dim();
         Own {
             plant,
@@ -55,15 +55,30 @@ impl Own {
         }
     }
 
-    fn len(&self) -> usize {
+    pub(super) fn len(&self) -> usize {
         self.plant + self.dim + self.estimates + self.observer
+    }
+
+    /// m.
+    pub(super) fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// The parts of an own state `y` (or of a direction), as the closed loop reads them.
+    pub(super) fn parts<'a>(&self, y: &'a [f64]) -> PlayerParts<'a> {
+        PlayerParts {
+            plant: &y[..self.plant],
+            integral: &y[self.integral()],
+            estimates: &y[self.estimates()],
+            observer: &y[self.observer()],
+        }
     }
 
     fn integral(&self) -> Range<usize> {
         self.plant..self.plant + self.dim
     }
 
-    fn estimates(&self) -> Range<usize> {
+    pub(super) fn estimates(&self) -> Range<usize> {
         let s = self.integral().end;
         s..s + self.estimates
     }
@@ -80,7 +95,8 @@ impl Own {
 }
 
 /// Moves player i's part of a closed-loop state (observer block as the scaled errors
-/// ẽ^(l) = (z^(l) − x^(l))/r^l) to and from its own state (observer as ζ^(l) = ẽ^(l) + x^(l)/r^l).
+/// ẽ^(l) = (z^(l) − x^(l))/r^l) to and from its own state (observer as ζ^(l) = ẽ^(l) + x^(l)/r^l
+/// for a digital controller, as ẽ^(l) for [`Scatter::plain`]).
 #[derive(Clone, Copy)]
 pub struct Scatter<'a> {
     layout: StateLayout,
@@ -90,17 +106,48 @@ pub struct Scatter<'a> {
 }
 
 impl Scatter<'_> {
+    /// Player i's parts copied as they are (the observer as the closed loop's scaled errors).
+    pub(super) fn plain(layout: StateLayout, player: Player) -> Scatter<'static> {
+        Scatter {
+            layout,
+            own: Own::new(&layout),
+            player,
+            observer: None,
+        }
+    }
+
+    /// The solver `solver` for the own state, a per-state `atol` taken at the player's
+    /// entries, and the own state read from the closed-loop state `initial`.
+    pub(super) fn carried(&self, solver: &SolverConfig, initial: &[f64]) -> Carried {
+        let mut carried = Carried::new(vec![0.0; self.own.len()], solver.clone());
+        self.read(initial, &mut carried.state);
+        if solver.atol.len() > 1 {
+            carried.solver.atol = (0..self.own.len())
+                .map(|k| solver.atol[self.loop_index(k)])
+                .collect();
+        }
+        carried
+    }
+
+    /// The closed-loop block of entry k of the own state, named.
+    pub(super) fn block(&self, k: usize) -> String {
+        self.layout.block_of(self.loop_index(k)).to_string()
+    }
+
     /// Writes the player's own state `own` into its parts of the closed-loop state `state`.
     pub fn write(&self, own: &[f64], state: &mut [f64]) {
         let (l, i, o) = (&self.layout, self.player, &self.own);
         state[l.plant(i)].copy_from_slice(&own[..o.plant]);
         state[l.integral(i)].copy_from_slice(&own[o.integral()]);
         state[l.estimates(i)].copy_from_slice(&own[o.estimates()]);
-        if let Some(obs) = self.observer {
-            let (at, m) = (l.observer(i).start, l.dim());
-            for (k, z) in own[o.observer()].iter().enumerate() {
-                state[at + k] = z - own[k] / obs.scale(k / m);
+        let (at, m) = (l.observer(i), l.dim());
+        match self.observer {
+            Some(obs) => {
+                for (k, z) in own[o.observer()].iter().enumerate() {
+                    state[at.start + k] = z - own[k] / obs.scale(k / m);
+                }
             }
+            None => state[at].copy_from_slice(&own[o.observer()]),
         }
     }
 
@@ -110,12 +157,14 @@ impl Scatter<'_> {
         own[..o.plant].copy_from_slice(&state[l.plant(i)]);
         own[o.integral()].copy_from_slice(&state[l.integral(i)]);
         own[o.estimates()].copy_from_slice(&state[l.estimates(i)]);
-        if let Some(obs) = self.observer {
-            let (at, m) = (l.observer(i).start, l.dim());
-            let range = o.observer();
-            for (k, z) in own[range].iter_mut().enumerate() {
-                *z = state[at + k] + state[l.plant(i).start + k] / obs.scale(k / m);
+        let (at, m) = (l.observer(i), l.dim());
+        match self.observer {
+            Some(obs) => {
+                for (k, z) in own[o.observer()].iter_mut().enumerate() {
+                    *z = state[at.start + k] + state[l.plant(i).start + k] / obs.scale(k / m);
+                }
             }
+            None => own[o.observer()].copy_from_slice(&state[at]),
         }
     }
 
@@ -383,12 +432,18 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
     ) -> Self {
         let l = cl.layout();
         let own = Own::new(l);
-        let mut me = DigitalPlayer {
+        let scatter = Scatter {
+            layout: *l,
+            own,
+            player,
+            observer: cl.observer(),
+        };
+        DigitalPlayer {
             cl,
             player,
             own,
             controller,
-            carried: Carried::new(vec![0.0; own.len()], solver.clone()),
+            carried: scatter.carried(solver, initial),
             sampled: Sampled {
                 input: vec![0.0; own.dim],
                 measured: initial[l.plant(player)].to_vec(),
@@ -400,15 +455,7 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
             samples: 0,
             off: false,
             elsewhere: false,
-        };
-        let scatter = me.scatter();
-        scatter.read(initial, &mut me.carried.state);
-        if solver.atol.len() > 1 {
-            me.carried.solver.atol = (0..own.len())
-                .map(|k| solver.atol[scatter.loop_index(k)])
-                .collect();
         }
-        me
     }
 
     /// The player.
@@ -508,8 +555,10 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
         let mut rate = vec![0.0; self.own.len()];
         self.flow(0.0).rhs_into(0.0, &self.carried.state, &mut rate);
         let bad = rate.iter().position(|v| !v.is_finite())?;
-        let block = self.cl.layout().block_of(self.scatter().loop_index(bad));
-        Some(format!("the time derivative of the {block}"))
+        Some(format!(
+            "the time derivative of the {}",
+            self.scatter().block(bad)
+        ))
     }
 
     /// The sample at `t`: the controller's Euler step from the last sample (`euler`), the
@@ -590,8 +639,8 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
             t0,
             status,
         );
-        let (scatter, cl) = (self.scatter(), self.cl);
-        let block = |k: usize| cl.layout().block_of(scatter.loop_index(k)).to_string();
+        let scatter = self.scatter();
+        let block = |k: usize| scatter.block(k);
         let span = Span {
             t0,
             t1,

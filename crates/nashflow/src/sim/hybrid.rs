@@ -10,12 +10,16 @@
 //! controller's sends; arrivals with no delay (used from this instant on by a continuous
 //! controller, from the next sample on by a digital one).
 //!
+//! With a continuous controller, a synchronous network ([`Network::is_synchronous`]: its
+//! events fall on the same instants for every player) is integrated as one system here;
+//! otherwise player by player between their own events (module [`super::messages`]).
 //! With a digital controller nothing couples the players between samples: each player's
 //! period is integrated on its own ([`DigitalPlayer`]), arrivals between samples are only
 //! held (they are read at the next sample), and the output grid is assembled from the
 //! players' dense outputs.
 
 use super::digital::{DigitalPlayer, SampleClock, due_by};
+use super::messages::HeldPlayer;
 use super::{Observe, Recorder, SimConfig, SimResult, StopReason, failed, record, step_stop};
 use crate::closed_loop::{ClosedLoop, StateLayout};
 use crate::dynamics::PlayerDynamics;
@@ -42,14 +46,23 @@ pub(super) fn simulate<G: Game, D: PlayerDynamics>(
 ) -> Result<SimResult, SolveError> {
     match (&config.sampling.network, config.sampling.controller) {
         (_, Some(c)) => Ok(digital(cl, initial, x_star, config, c, stop, observer)),
-        (Some(network), None) => messages(cl, initial, x_star, config, network, stop, observer),
+        (Some(network), None) if network.is_synchronous() => {
+            messages(cl, initial, x_star, config, network, stop, observer)
+        }
+        (Some(network), None) => {
+            let run = (config, network, stop);
+            let rows = super::messages::GRID_BYTES;
+            Ok(super::messages::simulate(
+                cl, initial, x_star, run, rows, observer,
+            ))
+        }
         (None, None) => unreachable!("a hybrid run has messages or a controller"),
     }
 }
 
 /// `auto`'s method for the hybrid loop of `cl` from `initial` over `t_end`
-/// ([`choose_method_between_events`]; for a digital controller, on the stiffest player's
-/// flow).
+/// ([`choose_method_between_events`]; on the stiffest player's flow where the players are
+/// integrated one by one: a digital controller, or messages that are not synchronous).
 pub fn choose_hybrid_method<G: Game, D: PlayerDynamics>(
     sampling: &Sampling,
     cl: &ClosedLoop<G, D>,
@@ -57,30 +70,44 @@ pub fn choose_hybrid_method<G: Game, D: PlayerDynamics>(
     t_end: f64,
 ) -> Method {
     let spacing = sampling.event_spacing(cl.layout().players());
-    let Some(controller) = sampling.controller else {
-        let system = SampledLoop::new(cl, initial);
-        return choose_method_between_events(&system, initial, t_end, spacing);
-    };
     let solver = crate::solve::SolverConfig::default();
-    let mut stiffest = None;
-    let mut rho = f64::NEG_INFINITY;
-    for i in Player::all(cl.layout().players()) {
-        let p = DigitalPlayer::new(cl, i, controller, &solver, initial);
-        let r = p.spectral_radius();
-        if r > rho {
-            (rho, stiffest) = (r, Some(p));
+    let players = Player::all(cl.layout().players());
+    let (rho, states) = match (sampling.controller, &sampling.network) {
+        (Some(controller), _) => players
+            .map(|i| {
+                let p = DigitalPlayer::new(cl, i, controller, &solver, initial);
+                (p.spectral_radius(), p.state().len())
+            })
+            .fold((f64::NEG_INFINITY, 0), stiffer),
+        (None, Some(network)) if !network.is_synchronous() => {
+            let held = HeldInbox::new(cl, initial);
+            players
+                .map(|i| {
+                    let p = HeldPlayer::new(cl, i, &solver, initial, &held);
+                    (p.spectral_radius(), p.len())
+                })
+                .fold((f64::NEG_INFINITY, 0), stiffer)
         }
-    }
-    match stiffest {
-        Some(p) if rho * spacing.min(t_end) > EVENT_RHO_SPACING => {
-            method_for(rho, p.state().len(), t_end)
+        (None, _) => {
+            let system = SampledLoop::new(cl, initial);
+            return choose_method_between_events(&system, initial, t_end, spacing);
         }
-        _ => Method::Dopri5,
+    };
+    if rho * spacing.min(t_end) > EVENT_RHO_SPACING {
+        method_for(rho, states, t_end)
+    } else {
+        Method::Dopri5
     }
 }
 
-/// A hybrid run with a continuous controller reading held messages.
-fn messages<G: Game, D: PlayerDynamics>(
+/// The stiffer of two (spectral radius, states) pairs.
+fn stiffer(a: (f64, usize), b: (f64, usize)) -> (f64, usize) {
+    if b.0 > a.0 { b } else { a }
+}
+
+/// A hybrid run with a continuous controller reading held messages, the whole loop
+/// integrated as one system (a synchronous network).
+pub(super) fn messages<G: Game, D: PlayerDynamics>(
     cl: &ClosedLoop<G, D>,
     initial: &[f64],
     x_star: &[f64],
@@ -177,7 +204,7 @@ fn messages<G: Game, D: PlayerDynamics>(
 
 /// The recorded hybrid run: its final state, stop reason and counters, the network's
 /// counters at its last sample.
-fn finish(
+pub(super) fn finish(
     recorder: Recorder<'_>,
     post: Post,
     held: &HeldInbox,

@@ -8,6 +8,7 @@
 
 mod digital;
 mod hybrid;
+mod messages;
 pub mod metrics;
 mod plant;
 

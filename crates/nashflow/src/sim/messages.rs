@@ -1,0 +1,491 @@
+//! A hybrid run with a continuous controller reading held messages (`[network]` without
+//! `[controller]`), integrated player by player.
+//!
+//! Between two events everything player i reads of another player is held: its estimator
+//! (s.algc) reads the held messages in the affine form dx̂^i/dt = b^i − c^i ⊙ x̂^i, and its
+//! plant, law (s.alga)–(s.algb) and observer read only its own states. So the players are
+//! uncoupled between events, and each one is integrated on its own, stopping only at its own
+//! events: its sends (its state is read there) and the instants its b^i, c^i change (an
+//! arrival from an in-neighbour, a switch of the topology). With drawn phases a player stops
+//! at about (1 + in-degree)·t_end/T_s instants instead of every one of the network's
+//! N·t_end/T_s. At each of its events a player restarts afresh from its state there (no
+//! step and no interpolation crosses a jump), with the step size its last integrator
+//! proposed.
+//!
+//! The instants are processed in time order: at one instant, a switch of the topology and
+//! the arrivals of messages sent earlier; then the sends, each sender advanced to the
+//! instant first; then the arrivals with no delay; then every receiver whose b^i, c^i
+//! changed is advanced to the instant under what it held before, and takes the new ones.
+//! The players therefore run at different times; the output grid is filled from their dense
+//! outputs, and a grid point is recorded once every player has passed it. The rows kept
+//! for grid points not yet recorded are bounded ([`GRID_BYTES`]): when more would be needed,
+//! every player is advanced to the last one that fits.
+
+use super::digital::{Carried, Own, Scatter, Span, due_by};
+use super::hybrid::finish;
+use super::{Observe, Recorder, SimConfig, SimResult, StopReason, record};
+use crate::closed_loop::ClosedLoop;
+use crate::dynamics::PlayerDynamics;
+use crate::game::Game;
+use crate::graph::Player;
+use crate::sampled::{HeldInbox, Network, Post};
+use crate::solve::{
+    OdeSystem, SolverConfig, SolverStats, Unpreconditioned, Workspace, spectral_radius_estimate,
+};
+use std::collections::VecDeque;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+/// At most this many bytes of closed-loop states are kept for grid points some players have
+/// passed and others not yet (at least one row).
+pub(super) const GRID_BYTES: usize = 64 << 20;
+
+/// One player of a run with messages: what it holds, its own state (plant, y_i, x̂^i, the
+/// observer as the closed loop's scaled errors) and the time that state is at.
+pub(super) struct HeldPlayer<'a, G, D> {
+    holds: Holds<'a, G, D>,
+    carried: Carried,
+    /// The time its state is at.
+    t: f64,
+    /// The first grid point it has not passed.
+    next_grid: usize,
+}
+
+/// Player i with the b^i, c^i it has held since its last event (N·m each).
+struct Holds<'a, G, D> {
+    cl: &'a ClosedLoop<G, D>,
+    player: Player,
+    own: Own,
+    offset: Vec<f64>,
+    decay: Vec<f64>,
+}
+
+impl<G, D> Holds<'_, G, D> {
+    /// Its flow from `t0` (the flow's time 0).
+    fn flow(&self, t0: f64) -> HeldFlow<'_, G, D> {
+        HeldFlow {
+            cl: self.cl,
+            player: self.player,
+            own: self.own,
+            t0,
+            offset: &self.offset,
+            decay: &self.decay,
+        }
+    }
+}
+
+/// Player i's rates between two of its events: its part of (csys)/(csys1) on the b^i, c^i it
+/// holds.
+struct HeldFlow<'p, G, D> {
+    cl: &'p ClosedLoop<G, D>,
+    player: Player,
+    own: Own,
+    /// The span's start: the flow's time 0.
+    t0: f64,
+    offset: &'p [f64],
+    decay: &'p [f64],
+}
+
+impl<G: Game, D: PlayerDynamics> OdeSystem for HeldFlow<'_, G, D> {
+    type Preconditioner = Unpreconditioned;
+
+    fn len(&self) -> usize {
+        self.own.len()
+    }
+
+    fn rhs_into(&self, t: f64, y: &[f64], out: &mut [f64]) {
+        let state = (self.own.parts(y), None);
+        let held = (self.offset, self.decay);
+        (self.cl).player_rhs_into(self.t0 + t, self.player, state, held, out);
+    }
+
+    fn jvp_into(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]) {
+        let state = (self.own.parts(y), Some(self.own.parts(v)));
+        let held = (self.offset, self.decay);
+        (self.cl).player_rhs_into(self.t0 + t, self.player, state, held, out);
+    }
+
+    fn preconditioner(&self) -> Unpreconditioned {
+        Unpreconditioned
+    }
+}
+
+impl<'a, G: Game, D: PlayerDynamics> HeldPlayer<'a, G, D> {
+    /// Player `player` of `cl` from its part of the closed-loop state `initial`, holding what
+    /// `held` holds for it, integrated with `solver`.
+    pub(super) fn new(
+        cl: &'a ClosedLoop<G, D>,
+        player: Player,
+        solver: &SolverConfig,
+        initial: &[f64],
+        held: &HeldInbox,
+    ) -> Self {
+        let (b, c) = held.rows(player);
+        let holds = Holds {
+            cl,
+            player,
+            own: Own::new(cl.layout()),
+            offset: b.to_vec(),
+            decay: c.to_vec(),
+        };
+        HeldPlayer {
+            carried: Scatter::plain(*cl.layout(), player).carried(solver, initial),
+            holds,
+            t: 0.0,
+            next_grid: 1,
+        }
+    }
+
+    fn scatter(&self) -> Scatter<'static> {
+        Scatter::plain(*self.holds.cl.layout(), self.holds.player)
+    }
+
+    /// The spectral radius of the Jacobian of its flow at its state (for `auto`).
+    pub(super) fn spectral_radius(&self) -> f64 {
+        spectral_radius_estimate(&self.holds.flow(self.t), &self.carried.state)
+    }
+
+    /// Its own state's length.
+    pub(super) fn len(&self) -> usize {
+        self.holds.own.len()
+    }
+
+    /// The first non-finite entry of its flow now, named by its closed-loop block.
+    fn non_finite_rate(&self) -> Option<String> {
+        let mut rate = vec![0.0; self.len()];
+        (self.holds.flow(self.t)).rhs_into(0.0, &self.carried.state, &mut rate);
+        let bad = rate.iter().position(|v| !v.is_finite())?;
+        Some(format!(
+            "the time derivative of the {}",
+            self.scatter().block(bad)
+        ))
+    }
+
+    /// Takes the b^i, c^i `held` holds for it now (after an event that changed them).
+    fn hold(&mut self, held: &HeldInbox) {
+        let (b, c) = held.rows(self.holds.player);
+        self.holds.offset.copy_from_slice(b);
+        self.holds.decay.copy_from_slice(c);
+    }
+
+    /// Its message ((N + 1)·m values into `out`): its decision, then its estimates.
+    fn message_into(&self, out: &mut [f64]) {
+        let own = self.holds.own;
+        out[..own.dim()].copy_from_slice(&self.carried.state[..own.dim()]);
+        out[own.dim()..].copy_from_slice(&self.carried.state[own.estimates()]);
+    }
+
+    /// Integrates it to `t1` (nothing when it is there already), writing its part of the
+    /// state at each grid time it passes into `rows`.
+    fn advance(&mut self, t1: f64, run: &mut Run<'_>) -> Result<(), StopReason> {
+        if self.t >= t1 {
+            return Ok(());
+        }
+        let times = &run.times[self.next_grid..];
+        let shown = times.partition_point(|&g| g <= t1);
+        let span = Span {
+            t0: self.t,
+            t1,
+            grid: &times[..shown],
+            stop: run.stop,
+            bound: run.bound,
+        };
+        let (first, scatter) = (self.next_grid, self.scatter());
+        let rows = &mut run.rows;
+        let flow = self.holds.flow(self.t);
+        let block = |k: usize| scatter.block(k);
+        // one player is integrated at a time: they share one integrator's storage
+        std::mem::swap(&mut self.carried.workspace, &mut run.workspace);
+        let done = self.carried.integrate(&flow, span, block, |j, own| {
+            scatter.write(own, rows.row(first + j));
+        });
+        std::mem::swap(&mut self.carried.workspace, &mut run.workspace);
+        done?;
+        self.t = t1;
+        self.next_grid += shown;
+        Ok(())
+    }
+}
+
+/// Closed-loop states at the grid points not yet recorded, from `first` on.
+struct Rows {
+    first: usize,
+    rows: VecDeque<Vec<f64>>,
+    spare: Vec<Vec<f64>>,
+    len: usize,
+}
+
+impl Rows {
+    /// The row of grid point k (made when first asked for).
+    fn row(&mut self, k: usize) -> &mut [f64] {
+        let at = k - self.first;
+        while self.rows.len() <= at {
+            let row = self.spare.pop().unwrap_or_else(|| vec![0.0; self.len]);
+            self.rows.push_back(row);
+        }
+        &mut self.rows[at]
+    }
+
+    /// Moves the first row into `last` (its old contents kept for reuse).
+    fn pop_into(&mut self, last: &mut Vec<f64>) {
+        if let Some(mut row) = self.rows.pop_front() {
+            std::mem::swap(last, &mut row);
+            self.spare.push(row);
+        }
+        self.first += 1;
+    }
+}
+
+/// What every player's advance shares: the grid, its rows, the integrator's storage, and
+/// when to stop.
+struct Run<'r> {
+    times: &'r [f64],
+    rows: Rows,
+    workspace: Workspace,
+    stop: &'r AtomicBool,
+    bound: f64,
+}
+
+/// [`super::simulate_with`] for messages without a digital controller, keeping at most
+/// `grid_bytes` of grid rows ([`GRID_BYTES`]).
+pub(super) fn simulate<G: Game, D: PlayerDynamics>(
+    cl: &ClosedLoop<G, D>,
+    initial: &[f64],
+    x_star: &[f64],
+    (config, network, stop): (&SimConfig, &Network, &AtomicBool),
+    grid_bytes: usize,
+    observer: &mut dyn Observe,
+) -> SimResult {
+    let layout = *cl.layout();
+    let mut post = Post::new(network, cl.graph(), true);
+    let mut held = HeldInbox::new(cl, initial);
+    post.start(&mut held);
+    let mut players: Vec<_> = Player::all(layout.players())
+        .map(|i| HeldPlayer::new(cl, i, &config.solver, initial, &held))
+        .collect();
+    let mut recorder = Recorder::new(layout, x_star, config.samples, config.record_estimates);
+    let started = Instant::now();
+    recorder.record(0.0, initial);
+    let times: Vec<f64> = (0..config.samples).map(|k| config.sample_time(k)).collect();
+    let capacity = (grid_bytes / (8 * layout.len())).max(1);
+    let mut run = Run {
+        times: &times,
+        rows: Rows {
+            first: 1,
+            rows: VecDeque::new(),
+            spare: Vec::new(),
+            len: layout.len(),
+        },
+        workspace: Workspace::default(),
+        stop,
+        bound: config.divergence_bound,
+    };
+    let mut last = initial.to_vec();
+    let mut content = vec![0.0; (layout.players() + 1) * layout.dim()];
+    // records the grid points every player has passed; the reason to stop, if any
+    let mut record_passed = |players: &[HeldPlayer<'_, G, D>], run: &mut Run<'_>| {
+        let passed = players
+            .iter()
+            .map(|p| p.next_grid)
+            .min()
+            .unwrap_or(times.len());
+        while run.rows.first < passed {
+            let k = run.rows.first;
+            run.rows.pop_into(&mut last);
+            let steps = players.iter().map(|p| p.carried.stats.steps).sum();
+            if let Some(stop) = record(&mut recorder, observer, times[k], &last, config, steps) {
+                return Some(stop);
+            }
+        }
+        None
+    };
+    let reason = 'run: {
+        if let Some(block) = players.iter().find_map(HeldPlayer::non_finite_rate) {
+            break 'run StopReason::NonFinite { t: 0.0, block };
+        }
+        let mut t = 0.0;
+        loop {
+            let due = due_by(t);
+            held.begin_instant();
+            post.age_until(t, &held);
+            post.switch(due, &mut held);
+            post.deliver(due, &mut held);
+            while let Some(k) = post.pop_send(due) {
+                let p = &mut players[k.index()];
+                if let Err(reason) = p.advance(t, &mut run) {
+                    break 'run reason;
+                }
+                p.message_into(&mut content);
+                post.send(k, t, &content);
+            }
+            post.deliver(due, &mut held);
+            for &i in held.changed() {
+                let p = &mut players[i];
+                if let Err(reason) = p.advance(t, &mut run) {
+                    break 'run reason;
+                }
+                p.hold(&held);
+            }
+            if t >= config.t_end {
+                for p in &mut players {
+                    if let Err(reason) = p.advance(t, &mut run) {
+                        break 'run reason;
+                    }
+                }
+            }
+            if let Some(stop) = record_passed(&players, &mut run) {
+                break 'run stop;
+            }
+            if t >= config.t_end {
+                break 'run StopReason::Finished;
+            }
+            let t_next = post.next_time().min(config.t_end);
+            // the grid points up to t_next must fit in the rows kept: else every player
+            // goes to the last one that fits
+            loop {
+                let pending = times[run.rows.first..].partition_point(|&g| g <= t_next);
+                if pending <= capacity {
+                    break;
+                }
+                let fits = times[run.rows.first + capacity - 1];
+                for p in &mut players {
+                    if let Err(reason) = p.advance(fits, &mut run) {
+                        break 'run reason;
+                    }
+                }
+                if let Some(stop) = record_passed(&players, &mut run) {
+                    break 'run stop;
+                }
+            }
+            t = t_next;
+            post.count_event();
+        }
+    };
+    let stats = players.iter().fold(SolverStats::default(), |mut s, p| {
+        super::digital::add_stats(&mut s, p.carried.stats);
+        s
+    });
+    finish(
+        recorder,
+        post,
+        &held,
+        (last, reason, stats, started),
+        config,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::{Gains, HurwitzPolynomial, Observer, StateLaw};
+    use crate::dynamics::Integrator;
+    use crate::game::{MarketCosts, MarketGame, MarketPrice, NewtonOptions, solve_equilibrium};
+    use crate::graph::Digraph;
+    use crate::sampled::{Delay, Loss, Phase, Sampling};
+    use crate::solve::Method;
+
+    /// Five market players on a weight-unbalanced ring with chords, double integrators.
+    fn market(observer: bool) -> (ClosedLoop<MarketGame, Integrator>, Vec<f64>, Vec<f64>) {
+        let arrows = [
+            (1, 2, 1.0),
+            (2, 3, 0.5),
+            (3, 4, 2.0),
+            (4, 5, 1.0),
+            (5, 1, 0.8),
+            (1, 3, 0.7),
+            (4, 2, 1.3),
+        ];
+        let graph = Digraph::from_weighted_arrows(5, &arrows).unwrap();
+        let costs = MarketCosts {
+            a: vec![0.0; 5],
+            b: vec![1.0, 2.0, 1.5, 0.5, 1.2],
+            c: vec![1.0, 0.8, 1.2, 0.6, 0.9],
+        };
+        let price = MarketPrice { p0: 10.0, p1: 0.1 };
+        let game = MarketGame::new(costs, price, 1).unwrap();
+        let poly = HurwitzPolynomial::binomial(1, 1.0);
+        let law = StateLaw::new(Gains::new(2.0, 1.0, 3.0, 1.5), poly).unwrap();
+        let mut cl = ClosedLoop::new(graph, game, Integrator::new(2).unwrap(), law).unwrap();
+        if observer {
+            let beta = HurwitzPolynomial::binomial(2, 1.0);
+            cl = cl
+                .with_observer(Observer::new(1.0, 0.2, beta).unwrap())
+                .unwrap();
+        }
+        let eq = solve_equilibrium(cl.game(), &NewtonOptions::default()).unwrap();
+        let decisions = [1.0, 5.0, -2.0, 3.0, 0.5];
+        let y0 = cl.initial_state().decisions(&decisions).unwrap().build();
+        (cl, y0, eq.x)
+    }
+
+    /// Drawn phases, drawn delays and lost messages: nothing falls on a common instant.
+    fn network() -> Network {
+        Network {
+            phase: Phase::Given(vec![0.0, 0.13, 0.41, 0.29, 0.07]),
+            delay: Delay::Uniform {
+                lo: 0.01,
+                hi: 0.2,
+                seed: 3,
+            },
+            loss: Loss::Bernoulli { p: 0.2, seed: 4 },
+            ..Network::every(0.5)
+        }
+    }
+
+    /// Player by player (with room for every grid row, and for two only) against the whole
+    /// loop integrated as one system through the same events: the same run to within the
+    /// integration tolerance, estimates included, with the same network counters.
+    #[test]
+    fn players_integrated_one_by_one_follow_the_whole_loop() {
+        for observer in [false, true] {
+            let (cl, y0, x_star) = market(observer);
+            let net = network();
+            let config = SimConfig {
+                record_estimates: true,
+                sampling: Sampling {
+                    network: Some(net.clone()),
+                    controller: None,
+                },
+                ..SimConfig::new(12.0)
+                    .samples(241)
+                    .method(Method::Dopri5)
+                    .tolerances(1e-11, 1e-13)
+            };
+            let stop = AtomicBool::new(false);
+            let mut none = |_: &super::super::Sample<'_>| super::super::Flow::Continue;
+            let whole =
+                super::super::hybrid::messages(&cl, &y0, &x_star, &config, &net, &stop, &mut none)
+                    .unwrap();
+            let two_rows = 2 * 8 * cl.layout().len();
+            for bytes in [GRID_BYTES, two_rows] {
+                let run = (&config, &net, &stop);
+                let apart = simulate(&cl, &y0, &x_star, run, bytes, &mut none);
+                assert!(apart.stop.is_finished(), "{}", apart.stop);
+                assert_eq!(apart.times, whole.times);
+                let gap = |a: &[f64], b: &[f64]| {
+                    a.iter()
+                        .zip(b)
+                        .map(|(x, y)| (x - y).abs())
+                        .fold(0.0, f64::max)
+                };
+                let decisions = gap(&apart.decisions, &whole.decisions);
+                let estimates = gap(
+                    apart.estimates.as_deref().unwrap(),
+                    whole.estimates.as_deref().unwrap(),
+                );
+                let last = gap(&apart.final_state, &whole.final_state);
+                println!(
+                    "observer {observer}, {bytes} bytes: {decisions:e} {estimates:e} {last:e}"
+                );
+                assert!(decisions < 1e-8 && estimates < 1e-8 && last < 1e-8);
+                let (a, w) = (apart.network.unwrap(), whole.network.unwrap());
+                assert!(a.messages_sent > 100 && a.lost > 10, "{a:?}");
+                assert_eq!(
+                    (a.messages_sent, a.delivered, a.lost, a.in_flight, a.events),
+                    (w.messages_sent, w.delivered, w.lost, w.in_flight, w.events)
+                );
+                assert!((a.mean_age - w.mean_age).abs() < 1e-12 * w.mean_age);
+            }
+        }
+    }
+}
