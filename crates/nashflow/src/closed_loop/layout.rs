@@ -161,6 +161,7 @@ impl StateLayout {
     }
 
     /// Player i's parts of `state` (a closed-loop state or a direction).
+    #[inline]
     pub(crate) fn parts<'a>(&self, i: Player, state: &'a [f64]) -> PlayerParts<'a> {
         PlayerParts {
             plant: &state[self.plant(i)],
