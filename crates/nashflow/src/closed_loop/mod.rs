@@ -28,6 +28,7 @@ mod shifted_inverse;
 
 pub use initial::{EstimatesStart, InitialState, ObserverStart};
 pub(crate) use layout::PlayerParts;
+
 pub use layout::{Block, StateLayout};
 pub use preconditioner::BlockPreconditioner;
 
@@ -493,17 +494,31 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             } else {
                 &mut []
             };
-            self.eval_player(
-                t,
-                l.parts(i, state),
-                direction.map(|d| l.parts(i, d)),
-                i,
+            let (plant_out, ydot) = (
                 &mut out.plant[b * n * m..(b + 1) * n * m],
                 &mut out.ydot[b * m..(b + 1) * m],
-                observer_out,
             );
-            // 4. the estimator (s.algc), from in-neighbours' messages only
+            let (parts, dparts) = (l.parts(i, state), direction.map(|d| l.parts(i, d)));
             let nm = l.players() * m;
+            match inbox {
+                Inbox::Settling { rest, decay, since } => SETTLED.with_borrow_mut(|(x, dx)| {
+                    let rows = l.estimates(i).start - l.estimates_offset();
+                    let rows = rows..rows + nm;
+                    let (rest, decay) = (&rest[rows.clone()], &decay[rows]);
+                    settle_into(parts.estimates, Some(rest), decay, t - since, x);
+                    if let Some(d) = dparts {
+                        settle_into(d.estimates, None, decay, t - since, dx);
+                    }
+                    let parts = PlayerParts {
+                        estimates: x,
+                        ..parts
+                    };
+                    let dparts = dparts.map(|d| PlayerParts { estimates: dx, ..d });
+                    self.eval_player(t, parts, dparts, i, plant_out, ydot, observer_out);
+                }),
+                _ => self.eval_player(t, parts, dparts, i, plant_out, ydot, observer_out),
+            }
+            // 4. the estimator (s.algc), from in-neighbours' messages only
             let jvp = direction.is_some();
             self.estimator_into(i, src, inbox, jvp, &mut out.estimates[b * nm..(b + 1) * nm]);
         }
@@ -524,6 +539,20 @@ pub enum Inbox<'a> {
         offset: &'a [f64],
         /// c^i for every player i (N·N·m).
         decay: &'a [f64],
+    },
+    /// The held messages of [`Inbox::Held`] with the estimates in the coordinates where the
+    /// estimator is at rest between two events: the state's estimate entries hold
+    /// w = x̂(t0) − β with β = b^i/c^i (0 where c^i = 0, as b^i is then), so that
+    /// x̂(t) = β + w ⊙ e^{−c^i (t − t0)} exactly and the estimate rates are 0; the rest of the
+    /// loop reads x̂(t). The estimator's stiffness (rates up to α3·(in-degree + 1)) is then
+    /// no integrator's concern.
+    Settling {
+        /// β for every player i (N·N·m).
+        rest: &'a [f64],
+        /// c^i for every player i (N·N·m).
+        decay: &'a [f64],
+        /// t0, the last event.
+        since: f64,
     },
 }
 
@@ -557,6 +586,50 @@ impl<G, D> ClosedLoop<G, D> {
                 let rows = rows..rows + own.len();
                 held_estimator_into(own, &offset[rows.clone()], &decay[rows], jvp, out);
             }
+            // at rest in these coordinates
+            Inbox::Settling { .. } => out.fill(0.0),
+        }
+    }
+}
+
+thread_local! {
+    /// x̂^i(t) and its direction under [`Inbox::Settling`], reused from one evaluation to the
+    /// next (each of rayon's threads has its own).
+    static SETTLED: std::cell::RefCell<(Vec<f64>, Vec<f64>)> =
+        const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
+}
+
+/// x̂(t) = β + w ⊙ e^{−c·τ} into `out` from the settling coordinates `w` (`rest` = β; none
+/// for a direction, whose β part is 0), the decay rates c and τ = t − t0. The entries of one
+/// receiver share few distinct c (α3 times its in-degree, plus a_ik on each in-neighbour's
+/// block), so the last two e^{−c·τ} are kept and an exponential is taken only for a c
+/// unlike both.
+#[inline]
+pub(crate) fn settle_into(
+    w: &[f64],
+    rest: Option<&[f64]>,
+    decay: &[f64],
+    tau: f64,
+    out: &mut Vec<f64>,
+) {
+    out.resize(w.len(), 0.0);
+    let (mut recent, mut older) = ((f64::NAN, 1.0), (f64::NAN, 1.0));
+    for ((o, &w), &c) in out.iter_mut().zip(w).zip(decay) {
+        let e = if c == recent.0 {
+            recent.1
+        } else if c == older.0 {
+            std::mem::swap(&mut recent, &mut older);
+            recent.1
+        } else {
+            older = recent;
+            recent = (c, (-c * tau).exp());
+            recent.1
+        };
+        *o = w * e;
+    }
+    if let Some(rest) = rest {
+        for (o, r) in out.iter_mut().zip(rest) {
+            *o += r;
         }
     }
 }

@@ -82,14 +82,7 @@ impl<G: Game, D: PlayerDynamics> Preconditioner<ClosedLoop<G, D>> for BlockPreco
     /// Krylov iteration. Costs about two estimator evaluations.
     fn apply(&mut self, cl: &ClosedLoop<G, D>, c: f64, v: &mut [f64]) {
         let l = &cl.layout;
-        let (plants, rest) = v.split_at_mut(l.integral_offset());
-        let integrals = &mut rest[..l.estimates_offset() - l.integral_offset()];
-        self.player_blocks
-            .solve_in_place(c, l.order() * l.dim(), plants, integrals);
-        if let Some(block) = &mut self.observer_block {
-            let start = l.observer_offset();
-            block.solve_in_place(c, l.dim(), &mut v[start..]);
-        }
+        self.apply_own(cl, c, v);
         let players = l.players();
         // forward: w_i = (v_i + c·α3·Σ_{k<i} a_ik·w_k) / D_i
         for i in Player::all(players) {
@@ -98,6 +91,27 @@ impl<G: Game, D: PlayerDynamics> Preconditioner<ClosedLoop<G, D>> for BlockPreco
         // backward: u_i = w_i + c·α3·Σ_{k>i} a_ik·u_k / D_i
         for i in (0..players).rev().map(Player::new) {
             cl.sweep_holder(c, v, i, |k| k > i, false);
+        }
+    }
+}
+
+impl BlockPreconditioner {
+    /// The exact solves for each player's own states (plant and integral) and observer of
+    /// [`Preconditioner::apply`], the estimate entries left as they are (the identity's).
+    pub(crate) fn apply_own<G: Game, D: PlayerDynamics>(
+        &mut self,
+        cl: &ClosedLoop<G, D>,
+        c: f64,
+        v: &mut [f64],
+    ) {
+        let l = &cl.layout;
+        let (plants, rest) = v.split_at_mut(l.integral_offset());
+        let integrals = &mut rest[..l.estimates_offset() - l.integral_offset()];
+        self.player_blocks
+            .solve_in_place(c, l.order() * l.dim(), plants, integrals);
+        if let Some(block) = &mut self.observer_block {
+            let start = l.observer_offset();
+            block.solve_in_place(c, l.dim(), &mut v[start..]);
         }
     }
 }

@@ -6,7 +6,7 @@
 //! message once the pool of flights has grown to the number in the air at once.
 
 use super::{Delay, Loss, Network, NetworkStats, Phase};
-use crate::closed_loop::{ClosedLoop, Inbox, StateLayout};
+use crate::closed_loop::{ClosedLoop, StateLayout};
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
 use crate::graph::{Digraph, Player};
@@ -16,7 +16,7 @@ use std::collections::BinaryHeap;
 
 /// What each receiver holds: one message per in-edge (edge order of [`Digraph::edges`]),
 /// each the sender's decision then its estimates, (N + 1)·m values; and the same folded per
-/// receiver into the affine form the estimator reads ([`Inbox::Held`]), refreshed for the
+/// receiver into the affine form the estimator reads ([`Inbox::Held`](crate::closed_loop::Inbox::Held)), refreshed for the
 /// receivers whose messages or weights changed.
 ///
 /// A networked agent holds one too, for the whole network, and fills only its own row
@@ -43,19 +43,14 @@ pub struct HeldInbox {
     ends: Vec<(usize, usize)>,
     /// Each receiver's in-edges (CSR).
     in_start: Vec<usize>,
-    /// b^i and c^i of [`Inbox::Held`], N·N·m each.
+    /// b^i and c^i of [`Inbox::Held`](crate::closed_loop::Inbox::Held), N·N·m each.
     offset: Vec<f64>,
     decay: Vec<f64>,
     /// Receivers whose b^i, c^i are out of date.
     dirty: Vec<bool>,
-    /// Where the estimates start in the loop's state.
-    estimates_at: usize,
-    /// The receivers whose b^i, c^i changed since [`HeldInbox::begin_instant`], with their
-    /// values before (in `prev_offset`, `prev_decay`, at their rows).
+    /// The receivers whose b^i, c^i changed since [`HeldInbox::begin_instant`].
     changed: Vec<usize>,
     was_changed: Vec<bool>,
-    prev_offset: Vec<f64>,
-    prev_decay: Vec<f64>,
 }
 
 impl HeldInbox {
@@ -101,17 +96,14 @@ impl HeldInbox {
             offset: vec![0.0; n * n * m],
             decay: vec![0.0; n * n * m],
             dirty: vec![true; n],
-            estimates_at: layout.estimates_offset(),
             changed: Vec::with_capacity(n),
             was_changed: vec![false; n],
-            prev_offset: vec![0.0; n * n * m],
-            prev_decay: vec![0.0; n * n * m],
         };
         held.refresh();
         held
     }
 
-    /// Receiver i's b^i and c^i of [`Inbox::Held`] (N·m each).
+    /// Receiver i's b^i and c^i of [`Inbox::Held`](crate::closed_loop::Inbox::Held) (N·m each).
     pub fn rows(&self, i: Player) -> (&[f64], &[f64]) {
         let nm = self.width - self.width / (self.dirty.len() + 1);
         let rows = i.index() * nm..(i.index() + 1) * nm;
@@ -157,13 +149,11 @@ impl HeldInbox {
         true
     }
 
-    /// The inbox the closed loop reads.
-    pub(crate) fn inbox(&self) -> Inbox<'_> {
+    /// b^i and c^i of every receiver ([`Inbox::Held`](crate::closed_loop::Inbox::Held),
+    /// N·N·m each).
+    pub(crate) fn rates(&self) -> (&[f64], &[f64]) {
         debug_assert!(!self.dirty.contains(&true), "refreshed after every change");
-        Inbox::Held {
-            offset: &self.offset,
-            decay: &self.decay,
-        }
+        (&self.offset, &self.decay)
     }
 
     /// a_ik of edge e now.
@@ -202,8 +192,6 @@ impl HeldInbox {
             let rows = i * nm..(i + 1) * nm;
             if !std::mem::replace(&mut self.was_changed[i], true) {
                 self.changed.push(i);
-                self.prev_offset[rows.clone()].copy_from_slice(&self.offset[rows.clone()]);
-                self.prev_decay[rows.clone()].copy_from_slice(&self.decay[rows.clone()]);
             }
             self.offset[rows.clone()].fill(0.0);
             self.decay[rows.clone()].fill(0.0);
@@ -241,24 +229,6 @@ impl HeldInbox {
     /// The receivers whose b^i, c^i changed since [`HeldInbox::begin_instant`].
     pub(crate) fn changed(&self) -> &[usize] {
         &self.changed
-    }
-
-    /// Adds to `rate` (a loop state's time derivative at `state`) how the estimator part
-    /// changed since [`HeldInbox::begin_instant`]: (b' − b) − (c' − c) ⊙ x̂^i on the rows of
-    /// each receiver whose messages or weights changed. O(N·m) per such receiver.
-    pub(crate) fn add_rate_change(&self, state: &[f64], rate: &mut [f64]) {
-        let nm = self.width - self.width / (self.dirty.len() + 1);
-        for &i in &self.changed {
-            let rows = i * nm..(i + 1) * nm;
-            let at = self.estimates_at + i * nm;
-            let x = &state[at..at + nm];
-            let r = &mut rate[at..at + nm];
-            let (b, b0) = (&self.offset[rows.clone()], &self.prev_offset[rows.clone()]);
-            let (c, c0) = (&self.decay[rows.clone()], &self.prev_decay[rows]);
-            for k in 0..nm {
-                r[k] += (b[k] - b0[k]) - (c[k] - c0[k]) * x[k];
-            }
-        }
     }
 
     /// Over receiver i's active in-edges: Σ (t − send time of the held message), the number

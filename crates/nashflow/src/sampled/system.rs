@@ -1,9 +1,12 @@
-//! The smooth system between two events of a hybrid run with a continuous controller: the
-//! closed loop (csys)/(csys1) whose estimators read the held messages (a digital
-//! controller's players are integrated one by one: `sim::DigitalPlayer`).
+//! The smooth system between two events of a hybrid run with a continuous controller on a
+//! synchronous network: the closed loop (csys)/(csys1) whose estimators read the held
+//! messages, with the estimates in the coordinates where they are at rest between events
+//! ([`Inbox::Settling`]): x̂(t) = β + w ⊙ e^{−c (t − t0)}, β = b/c, exactly. (The players of
+//! any other network, and a digital controller's, are integrated one by one: module
+//! `sim`.)
 
 use super::post::HeldInbox;
-use crate::closed_loop::{BlockPreconditioner, ClosedLoop};
+use crate::closed_loop::{BlockPreconditioner, ClosedLoop, Inbox, settle_into};
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
 use crate::solve::{OdeSystem, Preconditioner};
@@ -13,15 +16,27 @@ use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
 pub(crate) struct SampledLoop<'a, G, D> {
     cl: &'a ClosedLoop<G, D>,
     held: RwLock<HeldInbox>,
+    settling: RwLock<Settling>,
+}
+
+/// β = b/c per estimate entry (0 where c = 0) and t0 of [`Inbox::Settling`].
+struct Settling {
+    rest: Vec<f64>,
+    since: f64,
 }
 
 impl<'a, G: Game, D: PlayerDynamics> SampledLoop<'a, G, D> {
     /// The loop of `cl` from `state` (every receiver holding the initial messages).
     pub fn new(cl: &'a ClosedLoop<G, D>, state: &[f64]) -> Self {
-        SampledLoop {
+        let held = HeldInbox::new(cl, state);
+        let rest = vec![0.0; held.rates().1.len()];
+        let me = SampledLoop {
             cl,
-            held: RwLock::new(HeldInbox::new(cl, state)),
-        }
+            held: RwLock::new(held),
+            settling: RwLock::new(Settling { rest, since: 0.0 }),
+        };
+        me.settle_from(0.0);
+        me
     }
 
     /// The held messages, to read.
@@ -29,14 +44,57 @@ impl<'a, G: Game, D: PlayerDynamics> SampledLoop<'a, G, D> {
         self.held.read().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// The held messages, to change at an event (between integrator steps).
+    /// The held messages, to change at an event (between integrator steps; then
+    /// [`SampledLoop::settle_from`]).
     pub fn held_mut(&self) -> RwLockWriteGuard<'_, HeldInbox> {
         self.held.write().unwrap_or_else(|e| e.into_inner())
     }
+
+    fn settling(&self) -> RwLockReadGuard<'_, Settling> {
+        self.settling.read().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Starts the settling coordinates at `t` from what is held now.
+    pub fn settle_from(&self, t: f64) {
+        let held = self.held();
+        let (b, c) = held.rates();
+        let mut s = self.settling.write().unwrap_or_else(|e| e.into_inner());
+        for ((r, b), c) in s.rest.iter_mut().zip(b).zip(c) {
+            *r = if *c > 0.0 { b / c } else { 0.0 };
+        }
+        s.since = t;
+    }
+
+    /// A state at `t` in settling coordinates turned into the loop's (x̂ for w), in place.
+    pub fn unsettle(&self, t: f64, state: &mut [f64], scratch: &mut Vec<f64>) {
+        let at = self.cl.layout().estimates_offset();
+        let (held, s) = (self.held(), self.settling());
+        let c = held.rates().1;
+        let w = &mut state[at..at + c.len()];
+        settle_into(w, Some(&s.rest), c, t - s.since, scratch);
+        w.copy_from_slice(scratch);
+    }
+
+    /// A loop state turned into settling coordinates (w = x̂ − β), in place.
+    pub fn settle(&self, state: &mut [f64]) {
+        let at = self.cl.layout().estimates_offset();
+        let s = self.settling();
+        for (x, r) in state[at..at + s.rest.len()].iter_mut().zip(&s.rest) {
+            *x -= r;
+        }
+    }
+
+    fn inbox<'s>(&self, held: &'s HeldInbox, settling: &'s Settling) -> Inbox<'s> {
+        Inbox::Settling {
+            rest: &settling.rest,
+            decay: held.rates().1,
+            since: settling.since,
+        }
+    }
 }
 
-/// The closed loop's block preconditioner (the estimators' coupling it models is held
-/// constant between events, so it is an approximation there, as everywhere).
+/// The closed loop's block preconditioner for the plants, integral states and observers; the
+/// estimate rows, at rest in settling coordinates, are the identity's.
 pub(crate) struct SampledPreconditioner(BlockPreconditioner);
 
 impl<G: Game, D: PlayerDynamics> Preconditioner<SampledLoop<'_, G, D>> for SampledPreconditioner {
@@ -45,7 +103,7 @@ impl<G: Game, D: PlayerDynamics> Preconditioner<SampledLoop<'_, G, D>> for Sampl
     }
 
     fn apply(&mut self, system: &SampledLoop<'_, G, D>, c: f64, v: &mut [f64]) {
-        self.0.apply(system.cl, c, v);
+        self.0.apply_own(system.cl, c, v);
     }
 }
 
@@ -57,11 +115,15 @@ impl<G: Game, D: PlayerDynamics> OdeSystem for SampledLoop<'_, G, D> {
     }
 
     fn rhs_into(&self, t: f64, y: &[f64], out: &mut [f64]) {
-        self.cl.rhs_inbox_into(t, y, self.held().inbox(), out);
+        let (held, settling) = (self.held(), self.settling());
+        let inbox = self.inbox(&held, &settling);
+        self.cl.rhs_inbox_into(t, y, inbox, out);
     }
 
     fn jvp_into(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]) {
-        self.cl.jvp_inbox_into(t, y, v, self.held().inbox(), out);
+        let (held, settling) = (self.held(), self.settling());
+        let inbox = self.inbox(&held, &settling);
+        self.cl.jvp_inbox_into(t, y, v, inbox, out);
     }
 
     fn preconditioner(&self) -> SampledPreconditioner {

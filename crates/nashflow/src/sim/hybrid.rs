@@ -118,9 +118,9 @@ pub(super) fn messages<G: Game, D: PlayerDynamics>(
 ) -> Result<SimResult, SolveError> {
     let layout = *cl.layout();
     let mut post = Post::new(network, cl.graph(), true);
-    let y0 = initial.to_vec();
-    let system = SampledLoop::new(cl, &y0);
+    let system = SampledLoop::new(cl, initial);
     post.start(&mut system.held_mut());
+    system.settle_from(0.0);
     let mut recorder = Recorder::new(layout, x_star, config.samples, config.record_estimates);
     let started = Instant::now();
     recorder.record(0.0, initial);
@@ -131,26 +131,30 @@ pub(super) fn messages<G: Game, D: PlayerDynamics>(
         content: vec![0.0; (layout.players() + 1) * layout.dim()],
     };
     let grid = |k: usize| config.sample_time(k);
+    // the integrator's state is in settling coordinates (`SampledLoop`), `cur` and `last`
+    // in the loop's
+    let mut y0 = initial.to_vec();
+    system.settle(&mut y0);
+    let mut scratch = Vec::new();
     let (stop_reason, stats, final_state) =
         with_integrator(&system, &y0, &config.solver, |integ| {
-            let mut cur = y0.clone();
-            let mut last = y0.clone();
+            let mut settled = y0.clone();
+            let mut cur = initial.to_vec();
+            let mut last = initial.to_vec();
             let mut next = 1;
             let mut t = 0.0;
             loop {
-                // the state is continuous, the held messages enter the right-hand side
-                // affinely, and its change is known row by row
-                let restarted = if run.events(t, &cur) {
-                    let held = system.held();
-                    integ.restart_rhs(&cur, &mut |y, rate| held.add_rate_change(y, rate))
-                } else {
-                    Ok(())
-                };
-                if let Err(e) = restarted {
-                    return (failed(e), integ.stats(), last);
+                // the held messages jumped: new settling coordinates from here
+                if run.events(t, &cur) {
+                    system.settle_from(t);
+                    settled.copy_from_slice(&cur);
+                    system.settle(&mut settled);
+                    if let Err(e) = integ.restart(&settled) {
+                        return (failed(e), integ.stats(), last);
+                    }
                 }
                 if t == 0.0
-                    && let Some(stop) = non_finite_at_start(&system, &cur, &layout)
+                    && let Some(stop) = non_finite_at_start(&system, integ.state(), &layout)
                 {
                     return (stop, integ.stats(), last);
                 }
@@ -183,6 +187,7 @@ pub(super) fn messages<G: Game, D: PlayerDynamics>(
                         if let Err(e) = integ.interpolate_into(tk, &mut last) {
                             return (failed(e), integ.stats(), last);
                         }
+                        system.unsettle(tk, &mut last, &mut scratch);
                         let steps = integ.stats().steps;
                         if let Some(stop) =
                             record(&mut recorder, observer, tk, &last, config, steps)
@@ -194,6 +199,7 @@ pub(super) fn messages<G: Game, D: PlayerDynamics>(
                 }
                 t = t_next;
                 cur.copy_from_slice(integ.state());
+                system.unsettle(t, &mut cur, &mut scratch);
                 run.post.count_event();
             }
         })?;
