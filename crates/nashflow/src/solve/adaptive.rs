@@ -37,19 +37,6 @@ pub trait OneStep {
     /// Continues from `y` at `t` as from a fresh start (the right-hand side may have changed),
     /// with `h` the next step the driver will try.
     fn restart(&mut self, t: f64, y: &[f64], h: f64, stats: &mut SolverStats);
-    /// [`OneStep::restart`] with the state unchanged and the right-hand side's jump given by
-    /// `update` (see [`super::Integrator::restart_rhs`]).
-    fn restart_rhs(
-        &mut self,
-        t: f64,
-        y: &[f64],
-        h: f64,
-        update: &mut dyn FnMut(&[f64], &mut [f64]),
-        stats: &mut SolverStats,
-    ) {
-        let _ = update;
-        self.restart(t, y, h, stats);
-    }
 }
 
 /// A [`OneStep`] method under the adaptive driver.
@@ -144,18 +131,6 @@ impl<M: OneStep> Integrator for Adaptive<M> {
         let c = &mut self.clock;
         c.t_prev = c.t;
         self.stepper.restart(c.t, y, c.h, &mut self.stats);
-        Ok(())
-    }
-
-    fn restart_rhs(
-        &mut self,
-        y: &[f64],
-        update: &mut dyn FnMut(&[f64], &mut [f64]),
-    ) -> Result<(), SolveError> {
-        let c = &mut self.clock;
-        c.t_prev = c.t;
-        self.stepper
-            .restart_rhs(c.t, y, c.h, update, &mut self.stats);
         Ok(())
     }
 

@@ -242,22 +242,6 @@ impl<S: OdeSystem + ?Sized> OneStep for Dopri5<'_, S> {
         stats.rhs_evaluations += 1;
     }
 
-    fn restart_rhs(
-        &mut self,
-        t: f64,
-        y: &[f64],
-        h: f64,
-        update: &mut dyn FnMut(&[f64], &mut [f64]),
-        stats: &mut SolverStats,
-    ) {
-        if y != self.y.as_slice() {
-            // not the state k1 was evaluated at: a full restart
-            return self.restart(t, y, h, stats);
-        }
-        // k1 = f(t, y) by first-same-as-last, updated to the new right-hand side
-        update(&self.y, &mut self.k[0]);
-    }
-
     fn interpolate_into(&self, t0: f64, t1: f64, t: f64, out: &mut [f64]) {
         // after accept: trial = y(t0), k[6] = f(t0), y = y(t1), k[0] = f(t1)
         hermite_into(t0, t1, &self.trial, &self.k[6], &self.y, &self.k[0], t, out);

@@ -272,18 +272,6 @@ pub trait Integrator {
     /// discarded (no interpolation across the jump), the proposed step size is kept, and the
     /// stop time stays set.
     fn restart(&mut self, y: &[f64]) -> Result<(), SolveError>;
-    /// [`Integrator::restart`] where only the right-hand side jumped, the state `y` being the
-    /// current one: `update(y, rate)` turns the old f(t, y) into the new one in place. A method
-    /// that keeps f(t, y) (first-same-as-last) updates it for O(the change) instead of
-    /// evaluating f; the others restart.
-    fn restart_rhs(
-        &mut self,
-        y: &[f64],
-        update: &mut dyn FnMut(&[f64], &mut [f64]),
-    ) -> Result<(), SolveError> {
-        let _ = update;
-        self.restart(y)
-    }
 }
 
 /// Estimates the spectral radius of the Jacobian of `system` at `y` by 40 steps of power
