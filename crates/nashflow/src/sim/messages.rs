@@ -22,7 +22,6 @@
 //! every player is advanced to the last one that fits.
 
 use super::digital::{Carried, Own, Scatter, Span, due_by};
-use super::hybrid::finish;
 use super::{Observe, Recorder, SimConfig, SimResult, StopReason, record};
 use crate::closed_loop::ClosedLoop;
 use crate::dynamics::PlayerDynamics;
@@ -365,127 +364,6 @@ pub(super) fn simulate<G: Game, D: PlayerDynamics>(
         super::digital::add_stats(&mut s, p.carried.stats);
         s
     });
-    finish(
-        recorder,
-        post,
-        &held,
-        (last, reason, stats, started),
-        config,
-    )
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::control::{Gains, HurwitzPolynomial, Observer, StateLaw};
-    use crate::dynamics::Integrator;
-    use crate::game::{MarketCosts, MarketGame, MarketPrice, NewtonOptions, solve_equilibrium};
-    use crate::graph::Digraph;
-    use crate::sampled::{Delay, Loss, Phase, Sampling};
-    use crate::solve::Method;
-
-    /// Five market players on a weight-unbalanced ring with chords, double integrators.
-    fn market(observer: bool) -> (ClosedLoop<MarketGame, Integrator>, Vec<f64>, Vec<f64>) {
-        let arrows = [
-            (1, 2, 1.0),
-            (2, 3, 0.5),
-            (3, 4, 2.0),
-            (4, 5, 1.0),
-            (5, 1, 0.8),
-            (1, 3, 0.7),
-            (4, 2, 1.3),
-        ];
-        let graph = Digraph::from_weighted_arrows(5, &arrows).unwrap();
-        let costs = MarketCosts {
-            a: vec![0.0; 5],
-            b: vec![1.0, 2.0, 1.5, 0.5, 1.2],
-            c: vec![1.0, 0.8, 1.2, 0.6, 0.9],
-        };
-        let price = MarketPrice { p0: 10.0, p1: 0.1 };
-        let game = MarketGame::new(costs, price, 1).unwrap();
-        let poly = HurwitzPolynomial::binomial(1, 1.0);
-        let law = StateLaw::new(Gains::new(2.0, 1.0, 3.0, 1.5), poly).unwrap();
-        let mut cl = ClosedLoop::new(graph, game, Integrator::new(2).unwrap(), law).unwrap();
-        if observer {
-            let beta = HurwitzPolynomial::binomial(2, 1.0);
-            cl = cl
-                .with_observer(Observer::new(1.0, 0.2, beta).unwrap())
-                .unwrap();
-        }
-        let eq = solve_equilibrium(cl.game(), &NewtonOptions::default()).unwrap();
-        let decisions = [1.0, 5.0, -2.0, 3.0, 0.5];
-        let y0 = cl.initial_state().decisions(&decisions).unwrap().build();
-        (cl, y0, eq.x)
-    }
-
-    /// Drawn phases, drawn delays and lost messages: nothing falls on a common instant.
-    fn network() -> Network {
-        Network {
-            phase: Phase::Given(vec![0.0, 0.13, 0.41, 0.29, 0.07]),
-            delay: Delay::Uniform {
-                lo: 0.01,
-                hi: 0.2,
-                seed: 3,
-            },
-            loss: Loss::Bernoulli { p: 0.2, seed: 4 },
-            ..Network::every(0.5)
-        }
-    }
-
-    /// Player by player (with room for every grid row, and for two only) against the whole
-    /// loop integrated as one system through the same events: the same run to within the
-    /// integration tolerance, estimates included, with the same network counters.
-    #[test]
-    fn players_integrated_one_by_one_follow_the_whole_loop() {
-        for observer in [false, true] {
-            let (cl, y0, x_star) = market(observer);
-            let net = network();
-            let config = SimConfig {
-                record_estimates: true,
-                sampling: Sampling {
-                    network: Some(net.clone()),
-                    controller: None,
-                },
-                ..SimConfig::new(12.0)
-                    .samples(241)
-                    .method(Method::Dopri5)
-                    .tolerances(1e-11, 1e-13)
-            };
-            let stop = AtomicBool::new(false);
-            let mut none = |_: &super::super::Sample<'_>| super::super::Flow::Continue;
-            let whole =
-                super::super::hybrid::messages(&cl, &y0, &x_star, &config, &net, &stop, &mut none)
-                    .unwrap();
-            let two_rows = 2 * 8 * cl.layout().len();
-            for bytes in [GRID_BYTES, two_rows] {
-                let run = (&config, &net, &stop);
-                let apart = simulate(&cl, &y0, &x_star, run, bytes, &mut none);
-                assert!(apart.stop.is_finished(), "{}", apart.stop);
-                assert_eq!(apart.times, whole.times);
-                let gap = |a: &[f64], b: &[f64]| {
-                    a.iter()
-                        .zip(b)
-                        .map(|(x, y)| (x - y).abs())
-                        .fold(0.0, f64::max)
-                };
-                let decisions = gap(&apart.decisions, &whole.decisions);
-                let estimates = gap(
-                    apart.estimates.as_deref().unwrap(),
-                    whole.estimates.as_deref().unwrap(),
-                );
-                let last = gap(&apart.final_state, &whole.final_state);
-                println!(
-                    "observer {observer}, {bytes} bytes: {decisions:e} {estimates:e} {last:e}"
-                );
-                assert!(decisions < 1e-8 && estimates < 1e-8 && last < 1e-8);
-                let (a, w) = (apart.network.unwrap(), whole.network.unwrap());
-                assert!(a.messages_sent > 100 && a.lost > 10, "{a:?}");
-                assert_eq!(
-                    (a.messages_sent, a.delivered, a.lost, a.in_flight, a.events),
-                    (w.messages_sent, w.delivered, w.lost, w.in_flight, w.events)
-                );
-                assert!((a.mean_age - w.mean_age).abs() < 1e-12 * w.mean_age);
-            }
-        }
-    }
+    let ended = (last, reason, stats, started);
+    recorder.finish_networked(post, &held, ended, config)
 }

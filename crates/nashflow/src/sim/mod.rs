@@ -728,6 +728,23 @@ impl<'a> Recorder<'a> {
         }
     }
 
+    /// The recorded hybrid run: its final state, stop reason, counters and start, and the
+    /// network's counters at its last sample.
+    fn finish_networked(
+        self,
+        post: crate::sampled::Post,
+        held: &crate::sampled::HeldInbox,
+        (final_state, stop, stats, started): (Vec<f64>, StopReason, SolverStats, Instant),
+        config: &SimConfig,
+    ) -> SimResult {
+        let t_final = self.times.last().copied().unwrap_or(0.0);
+        let network = post.finish(t_final, held);
+        let wall = started.elapsed().as_secs_f64();
+        let mut result = self.finish(final_state, stop, config.solver.method, stats, wall);
+        result.network = Some(network);
+        result
+    }
+
     /// The recorded run, ending at `final_state` for `stop`.
     pub fn finish(
         self,
