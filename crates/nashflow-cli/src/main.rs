@@ -1,24 +1,18 @@
-//! The `nashflow` command-line tool: one module per verb under `commands/`.
+//! The `nashflow` command-line tool: one module per verb under `commands/` (the library
+//! `nashflow_cli`). `launch`, `agent` and `plant` are run by the `nashflow-agent` binary
+//! beside this one (see [`forward`]).
 //!
-//! Exit codes ([`exit::Exit`]): 0 success, 1 a run that failed midway (partial results kept),
-//! 2 bad input (checked before computing), 130 interrupted.
-
-use std::io::Write;
-
-mod commands;
-mod exit;
-mod folder;
-mod output;
-mod plots;
-mod progress;
-mod render;
-mod say;
+//! Exit codes ([`nashflow_cli::exit::Exit`]): 0 success, 1 a run that failed midway (partial
+//! results kept), 2 bad input (checked before computing), 130 interrupted.
 
 use clap::{CommandFactory, Parser, Subcommand};
-use commands::{agents, check, compare, equilibrium, examples, run, shell, sweep, tune};
-use exit::{Exit, Failure};
+use nashflow_cli::commands::{check, compare, equilibrium, examples, run, shell, sweep, tune};
+use nashflow_cli::exit::Failure;
+use std::ffi::OsString;
 use std::path::PathBuf;
 use std::process::ExitCode;
+
+mod forward;
 
 /// Distributed Nash-equilibrium seeking for high-order nonlinear players over
 /// weight-unbalanced digraphs (Deng & Luo).
@@ -53,71 +47,29 @@ enum Command {
         quiet: bool,
     },
     /// Run one player as its own process: the digital controller of `[controller]`, its
-    /// plant simulated from the scenario, its messages over zenoh (started by `launch`).
+    /// plant simulated from the scenario, its messages over zenoh (started by `launch`; run
+    /// by the `nashflow-agent` binary beside this one, whose `--help` lists its options).
+    #[command(disable_help_flag = true)]
     Agent {
-        #[command(flatten)]
-        peer: agents::Peer,
-        /// Where to write the agent's trace (CBOR).
-        #[arg(long, value_name = "FILE")]
-        trace: PathBuf,
-        /// lockstep, or wall (real time, with --speed and --start-at-ms).
-        #[arg(long, value_enum, default_value = "lockstep")]
-        clock: agents::Clock,
-        /// Wall clock: logical seconds per real second.
-        #[arg(long, default_value_t = 1.0)]
-        speed: f64,
-        /// Wall clock: the run's start, milliseconds since the Unix epoch (default: now).
-        #[arg(long, value_name = "MS")]
-        start_at_ms: Option<u64>,
-        /// Resume from the checkpoint beside --trace (after a kill; wall clock).
-        #[arg(long)]
-        resume: bool,
-        /// simulated (from the scenario, here), or external: another process owns the plant
-        /// and exchanges u_i and the measurement over zenoh (docs/agents.md; lockstep).
-        #[arg(long, value_enum, default_value = "simulated")]
-        plant: agents::PlantSide,
+        /// Handed on unchanged to `nashflow-agent agent`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<OsString>,
     },
     /// Run one player's plant as its own process, simulated from the scenario, for an agent
-    /// started with --plant external (the template for a real plant: docs/agents.md).
+    /// started with --plant external (run by `nashflow-agent`, as `agent`).
+    #[command(disable_help_flag = true)]
     Plant {
-        #[command(flatten)]
-        peer: agents::Peer,
+        /// Handed on unchanged to `nashflow-agent plant`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<OsString>,
     },
     /// Run every player as its own agent process over zenoh on loopback, and write the run's
-    /// folder as `run` does.
+    /// folder as `run` does (run by `nashflow-agent`, as `agent`).
+    #[command(disable_help_flag = true)]
     Launch {
-        /// The scenario file (TOML).
-        scenario: PathBuf,
-        /// How time advances: lockstep (reproducible, equals `run`) or wall (real time).
-        #[arg(long, value_enum, default_value = "lockstep")]
-        clock: agents::Clock,
-        /// Wall clock: logical seconds per real second.
-        #[arg(long, default_value_t = 1.0)]
-        speed: f64,
-        /// Kill agent I at logical time T (a crash) and start it again D later from its
-        /// checkpoint, e.g. 3@20+5 (repeatable; wall clock).
-        #[arg(long = "kill", value_name = "I@T[+D]")]
-        kills: Vec<nashflow_agent::launch::Kill>,
-        /// Give player I's plant to its own process (`nashflow plant`, or --plant-program),
-        /// its agent started with --plant external; I may be `all` (repeatable; lockstep).
-        #[arg(long = "external-plant", value_name = "I")]
-        external: Vec<nashflow_agent::launch::Players>,
-        /// The program run for each external plant, as `PROGRAM SCENARIO --player I --run ID
-        /// --secret FILE --connect EP` (default: this nashflow's `plant`).
-        #[arg(long, value_name = "PROGRAM")]
-        plant_program: Option<PathBuf>,
-        /// Output folder (default: out/<scenario name>-agents/).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Override a key of the scenario, e.g. --set controller.period=0.01 (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<String>,
-        /// Do not draw the figures.
-        #[arg(long)]
-        no_plots: bool,
-        /// Write into a non-empty folder nashflow did not write.
-        #[arg(long)]
-        force: bool,
+        /// Handed on unchanged to `nashflow-agent launch`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<OsString>,
     },
     /// Run several scenarios and overlay their distance-to-NE curves (compare.png/.svg) with a
     /// table of settling time, rate, steps and wall time.
@@ -269,26 +221,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let cli = match Cli::try_parse() {
-        Ok(cli) => cli,
-        Err(e) => {
-            let _ = e.print();
-            let exit = if e.use_stderr() {
-                Exit::BadInput
-            } else {
-                Exit::Success
-            };
-            return exit.into();
-        }
-    };
-    match dispatch(cli.command) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(Failure { exit, error }) => {
-            // a closed or full stderr cannot be reported anywhere: the exit code still is
-            let _ = writeln!(std::io::stderr(), "{}", render::render_error(&error));
-            exit.into()
-        }
-    }
+    nashflow_cli::main_with(|cli: Cli| dispatch(cli.command))
 }
 
 fn dispatch(command: Command) -> Result<(), Failure> {
@@ -301,65 +234,9 @@ fn dispatch(command: Command) -> Result<(), Failure> {
             force,
             quiet,
         } => run::run(&scenario, out, &overrides, !no_plots, force, quiet),
-        Command::Agent {
-            peer,
-            trace,
-            clock,
-            speed,
-            start_at_ms,
-            resume,
-            plant,
-        } => {
-            let clock = match clock {
-                agents::Clock::Lockstep => nashflow_agent::agent::Clock::Lockstep,
-                agents::Clock::Wall => nashflow_agent::agent::Clock::Wall {
-                    start_ms: start_at_ms.unwrap_or_else(|| {
-                        std::time::SystemTime::now()
-                            .duration_since(std::time::UNIX_EPOCH)
-                            .map_or(0, |d| d.as_millis() as u64)
-                    }),
-                    speed,
-                },
-            };
-            let (scenario, overrides, link) = peer.split();
-            let args = nashflow_agent::agent::AgentArgs {
-                clock,
-                player: link.player,
-                run: link.run,
-                listen: link.listen,
-                connect: link.connect,
-                secret: link.secret,
-                trace,
-                resume,
-                external_plant: plant == agents::PlantSide::External,
-            };
-            agents::agent(&scenario, &overrides, &args)
-        }
-        Command::Plant { peer } => {
-            let (scenario, overrides, link) = peer.split();
-            agents::plant(&scenario, &overrides, &link)
-        }
-        Command::Launch {
-            scenario,
-            clock,
-            speed,
-            kills,
-            external,
-            plant_program,
-            out,
-            overrides,
-            no_plots,
-            force,
-        } => {
-            let timing = agents::Timing {
-                clock,
-                speed,
-                kills,
-                external,
-                plant_program,
-            };
-            agents::launch(&scenario, out, &overrides, &timing, !no_plots, force)
-        }
+        Command::Agent { args } => forward::to_agent_binary("agent", &args),
+        Command::Plant { args } => forward::to_agent_binary("plant", &args),
+        Command::Launch { args } => forward::to_agent_binary("launch", &args),
         Command::Compare {
             scenarios,
             out,

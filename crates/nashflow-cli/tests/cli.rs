@@ -1369,3 +1369,33 @@ fn a_long_run_shows_progress_on_a_terminal_only() {
     let short = in_terminal("run s.toml --out out --no-plots", dir.path());
     assert!(!short.contains("ETA"), "{short}");
 }
+
+#[test]
+fn the_agent_verbs_without_the_agent_binary_beside_exit_2_saying_how_to_build_it() {
+    // a `nashflow` alone in a folder: `launch`, `agent` and `plant` are handed to
+    // `nashflow-agent` beside it, which is missing here
+    let dir = tempfile::tempdir().unwrap();
+    let alone = dir.path().join("nashflow");
+    std::fs::copy(env!("CARGO_BIN_EXE_nashflow"), &alone).unwrap();
+    for verb in ["launch", "agent", "plant"] {
+        let o = Command::new(&alone)
+            .args([verb, "scenarios/paper-example2-state.toml"])
+            .current_dir(repo())
+            .output()
+            .unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{verb}: {err}");
+        assert!(
+            err.contains("nashflow-agent") && err.contains("cargo build --release"),
+            "{verb}: {err}"
+        );
+    }
+    // beside it, the same verb reaches the agent binary, which reads its own flags
+    let o = nashflow(&["launch", "--help"], &repo());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let help = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        help.contains("Usage: nashflow launch") && help.contains("--clock"),
+        "{help}"
+    );
+}

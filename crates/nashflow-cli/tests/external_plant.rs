@@ -16,7 +16,7 @@ fn integrator_plant() -> PathBuf {
     let path = exe.parent().unwrap().join("examples/integrator_plant");
     assert!(
         path.exists(),
-        "{} is built by `cargo test` (or `cargo build --examples -p nashflow-cli`)",
+        "{} is built by `cargo test` (or `cargo build --release --examples -p nashflow-agent-bin`)",
         path.display()
     );
     path

@@ -22,6 +22,8 @@ pub struct Flags {
     pub limits: bool,
 }
 
+/// `nashflow check`: the verdicts as text or JSON, optionally with a run and the sampled
+/// loop's limits.
 pub fn check_cmd(path: &Path, overrides: &[String], flags: Flags) -> Result<(), Failure> {
     let Flags {
         json,

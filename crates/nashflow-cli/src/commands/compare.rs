@@ -7,6 +7,7 @@ use crate::{folder, output, plots};
 use anyhow::Context;
 use std::path::{Path, PathBuf};
 
+/// `nashflow compare`: runs the scenarios and writes their overlaid curves and table.
 pub fn compare(
     paths: &[PathBuf],
     out: Option<PathBuf>,

@@ -6,6 +6,7 @@ use crate::output;
 use crate::say::sayln;
 use std::path::Path;
 
+/// `nashflow equilibrium`: prints the reference Nash equilibrium of the scenario's game.
 pub fn equilibrium(path: &Path, overrides: &[String], json: bool) -> Result<(), Failure> {
     let scenario = load(path, overrides)?;
     let game = scenario.closed_loop().game();

@@ -1,7 +1,6 @@
 //! One module per verb, and what the verbs share: loading a scenario, running it, the output
 //! folder check and the interrupt flag.
 
-pub mod agents;
 pub mod check;
 pub mod compare;
 pub mod equilibrium;

@@ -8,6 +8,7 @@ use anyhow::Context;
 use nashflow::scenario::Problem;
 use std::path::{Path, PathBuf};
 
+/// `nashflow run`: simulates the scenario and writes its output folder.
 pub fn run(
     path: &Path,
     out: Option<PathBuf>,

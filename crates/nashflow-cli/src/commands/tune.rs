@@ -11,13 +11,21 @@ use std::path::{Path, PathBuf};
 
 /// The command's arguments.
 pub struct Args<'a> {
+    /// The scenario file.
     pub path: &'a Path,
+    /// `--goal`.
     pub goal: Goal,
+    /// `--bound`, as given.
     pub bounds: &'a [String],
+    /// `--budget`.
     pub budget: usize,
+    /// `--out`.
     pub out: Option<PathBuf>,
+    /// `--set`.
     pub overrides: &'a [String],
+    /// Simulate the original and the tuned scenario (not `--no-run`).
     pub simulate: bool,
+    /// `--force`.
     pub force: bool,
 }
 

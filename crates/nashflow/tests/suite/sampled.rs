@@ -7,7 +7,7 @@ use nashflow::prelude::*;
 use nashflow::sampled::{ControlMethod, Controller, Network, Sampling};
 use nashflow::sim::SimConfig;
 
-mod common;
+use crate::common;
 use common::{simulate_problem, stacked_matrix, to_stacked};
 
 /// Four market players on a ring with a chord (weight-unbalanced), double integrators, gains

@@ -9,7 +9,7 @@ use nashflow::check::{CheckOptions, check};
 use nashflow::scenario::Problem;
 use nashflow::sim::SimResult;
 
-mod common;
+use crate::common;
 use common::simulate_problem;
 
 fn scenario(name: &str) -> std::path::PathBuf {

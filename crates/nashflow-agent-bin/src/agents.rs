@@ -1,12 +1,12 @@
 //! `nashflow agent` (one player as its own process over zenoh) and `nashflow launch` (all
 //! of a scenario's players as agents on loopback, written as a run's folder).
 
-use super::{Executed, interrupt_flag, load};
-use crate::exit::{Exit, Failure, bad_input};
-use crate::folder;
 use nashflow_agent::agent::{self, AgentArgs, AgentError};
 use nashflow_agent::launch::{self, LaunchError};
 use nashflow_agent::plant::{self, PlantArgs};
+use nashflow_cli::commands::{Executed, interrupt_flag, load};
+use nashflow_cli::exit::{Exit, Failure, bad_input};
+use nashflow_cli::folder;
 use std::path::{Path, PathBuf};
 
 /// How `launch` keeps time.
@@ -187,7 +187,7 @@ pub fn launch(
         eq,
         result: launched.result,
     };
-    super::run::finish(&out, staged, executed, plots, Some(agents))
+    nashflow_cli::commands::run::finish(&out, staged, executed, plots, Some(agents))
 }
 
 /// One agent's counters in `summary.json`'s `agents`.

@@ -12,7 +12,7 @@ use nashflow::sim::{SimConfig, simulate};
 use nashflow::solve::{Method, OdeSystem, SolverConfig, with_integrator};
 use proptest::prelude::*;
 
-mod common;
+use crate::common;
 use common::{affine_pseudo_gradient, stacked_matrix, to_stacked};
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 

@@ -13,7 +13,7 @@ use nashflow::scenario::Problem;
 use nashflow::sim::{metrics, simulate};
 use std::path::PathBuf;
 
-mod common;
+use crate::common;
 
 fn shipped(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

@@ -6,7 +6,7 @@
 //! the output law), then speaks the plant exchange of docs/agents.md through
 //! `nashflow_agent::plant::PlantLink`.
 //!
-//! Build: `cargo build --release --examples -p nashflow-cli`; run:
+//! Build: `cargo build --release --examples -p nashflow-agent-bin`; run:
 //! `nashflow launch scenarios/paper-example2-state.toml --external-plant 1 --plant-program
 //! target/release/examples/integrator_plant --set controller.period=0.01 …`.
 

@@ -1,0 +1,164 @@
+//! `nashflow-agent`: the verbs of `nashflow` that speak zenoh, `launch`, `agent` and `plant`,
+//! as a binary of their own. `nashflow launch …` (and `agent`, `plant`) runs this binary, found
+//! beside `nashflow`, with the same arguments, so building `nashflow` compiles no zenoh; the
+//! launcher starts each player's agent (and each external plant) as `nashflow-agent agent …`
+//! (`plant …`). See docs/agents.md.
+//!
+//! Exit codes ([`nashflow_cli::exit::Exit`]): 0 success, 1 a run that failed midway (partial
+//! results kept), 2 bad input (checked before computing), 130 interrupted.
+
+mod agents;
+
+use clap::{Parser, Subcommand};
+use nashflow_cli::exit::Failure;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// nashflow's players as separate processes over zenoh (the verbs `launch`, `agent` and
+/// `plant` of `nashflow`, which hands them to this binary).
+#[derive(Parser, Debug)]
+// named as the user calls it: `nashflow launch --help` prints `Usage: nashflow launch …`
+#[command(name = "nashflow", bin_name = "nashflow", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    verb: Verb,
+}
+
+#[derive(Subcommand, Debug)]
+enum Verb {
+    /// Run one player as its own process: the digital controller of `[controller]`, its
+    /// plant simulated from the scenario, its messages over zenoh (started by `launch`).
+    Agent {
+        #[command(flatten)]
+        peer: agents::Peer,
+        /// Where to write the agent's trace (CBOR).
+        #[arg(long, value_name = "FILE")]
+        trace: PathBuf,
+        /// lockstep, or wall (real time, with --speed and --start-at-ms).
+        #[arg(long, value_enum, default_value = "lockstep")]
+        clock: agents::Clock,
+        /// Wall clock: logical seconds per real second.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Wall clock: the run's start, milliseconds since the Unix epoch (default: now).
+        #[arg(long, value_name = "MS")]
+        start_at_ms: Option<u64>,
+        /// Resume from the checkpoint beside --trace (after a kill; wall clock).
+        #[arg(long)]
+        resume: bool,
+        /// simulated (from the scenario, here), or external: another process owns the plant
+        /// and exchanges u_i and the measurement over zenoh (docs/agents.md; lockstep).
+        #[arg(long, value_enum, default_value = "simulated")]
+        plant: agents::PlantSide,
+    },
+    /// Run one player's plant as its own process, simulated from the scenario, for an agent
+    /// started with --plant external (the template for a real plant: docs/agents.md).
+    Plant {
+        #[command(flatten)]
+        peer: agents::Peer,
+    },
+    /// Run every player as its own agent process over zenoh on loopback, and write the run's
+    /// folder as `run` does.
+    Launch {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// How time advances: lockstep (reproducible, equals `run`) or wall (real time).
+        #[arg(long, value_enum, default_value = "lockstep")]
+        clock: agents::Clock,
+        /// Wall clock: logical seconds per real second.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Kill agent I at logical time T (a crash) and start it again D later from its
+        /// checkpoint, e.g. 3@20+5 (repeatable; wall clock).
+        #[arg(long = "kill", value_name = "I@T[+D]")]
+        kills: Vec<nashflow_agent::launch::Kill>,
+        /// Give player I's plant to its own process (`nashflow plant`, or --plant-program),
+        /// its agent started with --plant external; I may be `all` (repeatable; lockstep).
+        #[arg(long = "external-plant", value_name = "I")]
+        external: Vec<nashflow_agent::launch::Players>,
+        /// The program run for each external plant, as `PROGRAM SCENARIO --player I --run ID
+        /// --secret FILE --connect EP` (default: this nashflow's `plant`).
+        #[arg(long, value_name = "PROGRAM")]
+        plant_program: Option<PathBuf>,
+        /// Output folder (default: out/<scenario name>-agents/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a key of the scenario, e.g. --set controller.period=0.01 (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+        /// Do not draw the figures.
+        #[arg(long)]
+        no_plots: bool,
+        /// Write into a non-empty folder nashflow did not write.
+        #[arg(long)]
+        force: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    nashflow_cli::main_with(|cli: Cli| dispatch(cli.verb))
+}
+
+fn dispatch(verb: Verb) -> Result<(), Failure> {
+    match verb {
+        Verb::Agent {
+            peer,
+            trace,
+            clock,
+            speed,
+            start_at_ms,
+            resume,
+            plant,
+        } => {
+            let clock = match clock {
+                agents::Clock::Lockstep => nashflow_agent::agent::Clock::Lockstep,
+                agents::Clock::Wall => nashflow_agent::agent::Clock::Wall {
+                    start_ms: start_at_ms.unwrap_or_else(|| {
+                        std::time::SystemTime::now()
+                            .duration_since(std::time::UNIX_EPOCH)
+                            .map_or(0, |d| d.as_millis() as u64)
+                    }),
+                    speed,
+                },
+            };
+            let (scenario, overrides, link) = peer.split();
+            let args = nashflow_agent::agent::AgentArgs {
+                clock,
+                player: link.player,
+                run: link.run,
+                listen: link.listen,
+                connect: link.connect,
+                secret: link.secret,
+                trace,
+                resume,
+                external_plant: plant == agents::PlantSide::External,
+            };
+            agents::agent(&scenario, &overrides, &args)
+        }
+        Verb::Plant { peer } => {
+            let (scenario, overrides, link) = peer.split();
+            agents::plant(&scenario, &overrides, &link)
+        }
+        Verb::Launch {
+            scenario,
+            clock,
+            speed,
+            kills,
+            external,
+            plant_program,
+            out,
+            overrides,
+            no_plots,
+            force,
+        } => {
+            let timing = agents::Timing {
+                clock,
+                speed,
+                kills,
+                external,
+                plant_program,
+            };
+            agents::launch(&scenario, out, &overrides, &timing, !no_plots, force)
+        }
+    }
+}

@@ -1,0 +1,55 @@
+//! The `nashflow-agent` binary on its own: its verbs refuse bad input before any session
+//! opens (exit 2, naming what is wrong). The runs themselves are tested through `nashflow
+//! launch` in the CLI's tests, which hand on to this binary.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn agent_binary(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nashflow-agent"))
+        .args(args)
+        .current_dir(repo())
+        .output()
+        .expect("binary runs")
+}
+
+#[test]
+fn an_agent_for_a_player_the_scenario_lacks_exits_2_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let secret = dir.path().join("secret");
+    std::fs::write(&secret, "nashflow:0123456789abcdef\n").unwrap();
+    let trace = dir.path().join("trace.cbor");
+    let o = agent_binary(&[
+        "agent",
+        "scenarios/paper-example2-state.toml",
+        "--set",
+        "controller.period=0.01",
+        "--player",
+        "7",
+        "--run",
+        "r",
+        "--secret",
+        secret.to_str().unwrap(),
+        "--trace",
+        trace.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--player 7"), "{stderr}");
+    assert!(!trace.exists());
+}
+
+#[test]
+fn launch_names_a_missing_scenario_file_and_exits_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = agent_binary(&["launch", "no-such.toml", "--out", out.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("no-such.toml"), "{stderr}");
+    assert!(!out.exists());
+}
