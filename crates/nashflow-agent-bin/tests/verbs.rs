@@ -28,6 +28,8 @@ fn an_agent_for_a_player_the_scenario_lacks_exits_2_naming_it() {
         "scenarios/paper-example2-state.toml",
         "--set",
         "controller.period=0.01",
+        "--set",
+        "controller.method=\"exact\"",
         "--player",
         "7",
         "--run",

@@ -123,43 +123,43 @@ fn diverges(name: &str, extra: &[&str], sets: &[String], what: &str) {
     );
 }
 
-/// Every limit of one scenario: the controller period for both methods (0.9 × converges at
-/// the predicted rate, 1.1 × diverges), and the message period and delay (a continuous
-/// controller), at 0.9 × / 1.1 × when finite, at the bound searched otherwise. Each run lasts
-/// 16 time constants of its predicted rate.
-fn every_limit(name: &str, extra: &[&str]) {
+/// The limits of one scenario under one controller method: its controller period (0.9 ×
+/// converges at the predicted rate, 1.1 × diverges) and, with Euler, the message period and
+/// delay (a continuous controller), at 0.9 × / 1.1 × when finite, at the bound searched
+/// otherwise. Each run lasts 16 time constants of its predicted rate.
+fn every_limit(name: &str, extra: &[&str], method: &str) {
     let messages = |period: f64, delay: f64| {
         vec![
             format!("network.period={period}"),
             format!("network.delay={delay}"),
         ]
     };
-    // one search per method; the message-period and delay searches (a continuous controller
-    // at T_s = 0.05 s) do not depend on it, and are taken from the first
-    let mut searched = None;
-    for method in ["euler", "exact"] {
-        let digital = |period: f64| {
-            vec![
-                format!("controller.period={period}"),
-                format!("controller.method={method}"),
-            ]
-        };
-        let mut at = digital(1e-4);
-        if searched.is_none() {
-            at.extend(messages(0.05, 0.0));
-        }
-        let s = theory(&load(name, extra, &at), true);
-        let limit = s
-            .max_control_period
-            .unwrap_or_else(|| panic!("{name} {method}: no controller-period limit: {s:?}"));
-        println!("{name} {method}: largest stable controller period {limit}");
-        let what = format!("{name} {method} at 0.9 × {limit}");
-        converges_at_predicted_rate(name, extra, &digital(0.9 * limit), &what);
-        let what = format!("{name} {method} at 1.1 × {limit}");
-        diverges(name, extra, &digital(1.1 * limit), &what);
-        searched.get_or_insert(s);
+    // one search per method, each its own test (they run side by side); the message-period
+    // and delay searches (a continuous controller at T_s = 0.05 s) do not depend on the
+    // method, and are made with Euler's
+    let digital = |period: f64| {
+        vec![
+            format!("controller.period={period}"),
+            format!("controller.method={method}"),
+        ]
+    };
+    let mut at = digital(1e-4);
+    let with_messages = method == "euler";
+    if with_messages {
+        at.extend(messages(0.05, 0.0));
     }
-    let s = searched.expect("searched");
+    let s = theory(&load(name, extra, &at), true);
+    let limit = s
+        .max_control_period
+        .unwrap_or_else(|| panic!("{name} {method}: no controller-period limit: {s:?}"));
+    println!("{name} {method}: largest stable controller period {limit}");
+    let what = format!("{name} {method} at 0.9 × {limit}");
+    converges_at_predicted_rate(name, extra, &digital(0.9 * limit), &what);
+    let what = format!("{name} {method} at 1.1 × {limit}");
+    diverges(name, extra, &digital(1.1 * limit), &what);
+    if !with_messages {
+        return;
+    }
     println!("{name} messages: {s:?}");
     match s.max_message_period {
         Some(limit) => {
@@ -202,23 +202,43 @@ fn every_limit(name: &str, extra: &[&str]) {
 }
 
 #[test]
-fn example1_state_law() {
-    every_limit("paper-example1-state", &[]);
+fn example1_state_law_euler_and_messages() {
+    every_limit("paper-example1-state", &[], "euler");
 }
 
 #[test]
-fn example1_output_law() {
-    every_limit("paper-example1-output", &[]);
+fn example1_state_law_exact() {
+    every_limit("paper-example1-state", &[], "exact");
 }
 
 #[test]
-fn example2_state_law() {
-    every_limit("paper-example2-state", &[]);
+fn example1_output_law_euler_and_messages() {
+    every_limit("paper-example1-output", &[], "euler");
 }
 
 #[test]
-fn example2_tuned_fast_gains() {
-    every_limit("paper-example2-state", &TUNED);
+fn example1_output_law_exact() {
+    every_limit("paper-example1-output", &[], "exact");
+}
+
+#[test]
+fn example2_state_law_euler_and_messages() {
+    every_limit("paper-example2-state", &[], "euler");
+}
+
+#[test]
+fn example2_state_law_exact() {
+    every_limit("paper-example2-state", &[], "exact");
+}
+
+#[test]
+fn example2_tuned_fast_gains_euler_and_messages() {
+    every_limit("paper-example2-state", &TUNED, "euler");
+}
+
+#[test]
+fn example2_tuned_fast_gains_exact() {
+    every_limit("paper-example2-state", &TUNED, "exact");
 }
 
 /// Example 2's output law: the theory finds its digital loop unstable already at 10⁻⁶ s (the
