@@ -1,6 +1,7 @@
 //! `nashflow agent` (one player as its own process over zenoh) and `nashflow launch` (all
 //! of a scenario's players as agents on loopback, written as a run's folder).
 
+use nashflow::scenario::Problem;
 use nashflow_agent::agent::{self, AgentArgs, AgentError};
 use nashflow_agent::launch::{self, LaunchError};
 use nashflow_agent::plant::{self, PlantArgs};
@@ -77,8 +78,8 @@ pub enum PlantSide {
 pub struct Timing {
     /// `--clock`.
     pub clock: Clock,
-    /// `--speed`.
-    pub speed: f64,
+    /// `--speed`, if given.
+    pub speed: Option<f64>,
     /// `--kill`.
     pub kills: Vec<launch::Kill>,
     /// `--external-plant`.
@@ -91,9 +92,53 @@ pub struct Timing {
 /// can be scheduled to.
 pub const MAX_SPEED: f64 = 1e4;
 
+/// The longest real time a wall-clock run may take, `simulation.t_end / --speed` (about 116
+/// days): a longer one is a mistake in the speed, and its instants would not fit the clock.
+pub const MAX_WALL_SECONDS: f64 = 1e7;
+
+/// The wall clock's speed (`None`: lockstep): `--speed` only with `--clock wall`, positive and
+/// at most [`MAX_SPEED`].
+pub fn wall_speed(clock: Clock, speed: Option<f64>) -> Result<Option<f64>, Failure> {
+    match (clock, speed) {
+        (Clock::Lockstep, None) => Ok(None),
+        (Clock::Lockstep, Some(s)) => Err(bad_input(anyhow::anyhow!(
+            "--speed {s}: only with --clock wall (a lockstep run goes as fast as its agents can)"
+        ))),
+        (Clock::Wall, s) => {
+            let s = s.unwrap_or(1.0);
+            if s.is_finite() && s > 0.0 && s <= MAX_SPEED {
+                Ok(Some(s))
+            } else {
+                Err(bad_input(anyhow::anyhow!(
+                    "--speed {s}: must be positive and at most {MAX_SPEED}"
+                )))
+            }
+        }
+    }
+}
+
+/// Refuses a wall-clock run longer than [`MAX_WALL_SECONDS`] of real time.
+fn check_wall_time(problem: &Problem, speed: Option<f64>, path: &Path) -> Result<(), Failure> {
+    let Some(speed) = speed else {
+        return Ok(());
+    };
+    let t_end = problem.sim().t_end;
+    let wall = t_end / speed;
+    if wall <= MAX_WALL_SECONDS {
+        return Ok(());
+    }
+    Err(bad_input(anyhow::anyhow!(
+        "{}: --speed {speed}: the run would take simulation.t_end / --speed = {wall:.3e} s of real time; at most {MAX_WALL_SECONDS:e} s",
+        path.display()
+    )))
+}
+
 /// `nashflow agent`.
 pub fn agent(path: &Path, overrides: &[String], args: &AgentArgs) -> Result<(), Failure> {
     let problem = load(path, overrides)?;
+    if let agent::Clock::Wall { speed, .. } = args.clock {
+        check_wall_time(&problem, Some(speed), path)?;
+    }
     match agent::run(&problem, args, interrupt_flag()) {
         Ok(trace) => match trace.stopped {
             None => Ok(()),
@@ -138,12 +183,14 @@ pub fn launch(
         ref plant_program,
     } = *timing;
     let scenario = load(path, overrides)?;
-    if !(speed.is_finite() && speed > 0.0 && speed <= MAX_SPEED) {
+    let wall_speed = wall_speed(clock, speed)?;
+    check_wall_time(&scenario, wall_speed, path)?;
+    if let (Some(program), true) = (plant_program, external.is_empty()) {
         return Err(bad_input(anyhow::anyhow!(
-            "--speed {speed}: must be positive and at most {MAX_SPEED}"
+            "--plant-program {}: needs --external-plant (it is the program of the external plants)",
+            program.display()
         )));
     }
-    let wall_speed = (clock == Clock::Wall).then_some(speed);
     let probe = match wall_speed {
         None => agent::Clock::Lockstep,
         Some(speed) => agent::Clock::Wall { start_ms: 0, speed },

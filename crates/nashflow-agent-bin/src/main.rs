@@ -37,9 +37,9 @@ enum Verb {
         /// lockstep, or wall (real time, with --speed and --start-at-ms).
         #[arg(long, value_enum, default_value = "lockstep")]
         clock: agents::Clock,
-        /// Wall clock: logical seconds per real second.
-        #[arg(long, default_value_t = 1.0)]
-        speed: f64,
+        /// Wall clock: logical seconds per real second (default 1; refused under lockstep).
+        #[arg(long)]
+        speed: Option<f64>,
         /// Wall clock: the run's start, milliseconds since the Unix epoch (default: now).
         #[arg(long, value_name = "MS")]
         start_at_ms: Option<u64>,
@@ -65,9 +65,9 @@ enum Verb {
         /// How time advances: lockstep (reproducible, equals `run`) or wall (real time).
         #[arg(long, value_enum, default_value = "lockstep")]
         clock: agents::Clock,
-        /// Wall clock: logical seconds per real second.
-        #[arg(long, default_value_t = 1.0)]
-        speed: f64,
+        /// Wall clock: logical seconds per real second (default 1; refused under lockstep).
+        #[arg(long)]
+        speed: Option<f64>,
         /// Kill agent I at logical time T (a crash) and start it again D later from its
         /// checkpoint, e.g. 3@20+5 (repeatable; wall clock).
         #[arg(long = "kill", value_name = "I@T[+D]")]
@@ -110,9 +110,9 @@ fn dispatch(verb: Verb) -> Result<(), Failure> {
             resume,
             plant,
         } => {
-            let clock = match clock {
-                agents::Clock::Lockstep => nashflow_agent::agent::Clock::Lockstep,
-                agents::Clock::Wall => nashflow_agent::agent::Clock::Wall {
+            let clock = match agents::wall_speed(clock, speed)? {
+                None => nashflow_agent::agent::Clock::Lockstep,
+                Some(speed) => nashflow_agent::agent::Clock::Wall {
                     start_ms: start_at_ms.unwrap_or_else(|| {
                         std::time::SystemTime::now()
                             .duration_since(std::time::UNIX_EPOCH)

@@ -186,6 +186,86 @@ fn io(what: &str) -> impl Fn(std::io::Error) -> LaunchError + '_ {
     move |e| LaunchError::Io(format!("{what}: {e}"))
 }
 
+/// Refuses the kills that cannot take effect, before any process starts: each needs the wall
+/// clock and a player that exists, must come, and its restart too, before the agent's last
+/// sample (a later one finds its run done), and the kills of one agent must not overlap (one
+/// while it is down, or after a kill with no restart).
+fn check_kills(kills: &[Kill], problem: &Problem, wall: bool) -> Result<(), LaunchError> {
+    let players = problem.closed_loop().layout().players();
+    let config = problem.sim();
+    // the last sample strictly before t_end: there the agent acts for the last time and flows
+    // its plant to t_end, so a kill after it finds every row written
+    let last = match config.sampling.controller {
+        Some(c) => ((config.t_end / c.period - 1e-9).ceil() - 1.0).max(0.0) * c.period,
+        None => config.t_end,
+    };
+    let refuse = |k: &Kill, why: String| {
+        let back = k.back.map_or(String::new(), |d| format!("+{d}"));
+        Err(LaunchError::Kill(format!(
+            "--kill {}@{}{back}: {why}",
+            k.player, k.at
+        )))
+    };
+    for k in kills {
+        if !wall {
+            return refuse(
+                k,
+                "needs --clock wall (a lockstep run would wait for the dead agent)".into(),
+            );
+        }
+        if k.player > players {
+            return refuse(k, format!("the scenario has players 1 to {players}"));
+        }
+        let until = k.at + k.back.unwrap_or(0.0);
+        if until >= last {
+            let what = if k.back.is_some() { "T + D" } else { "T" };
+            return refuse(
+                k,
+                format!(
+                    "{what} = {until} must lie before the agent's last sample at t = {last} (simulation.t_end = {}): a later kill or restart finds the run done",
+                    config.t_end
+                ),
+            );
+        }
+    }
+    let mut order: Vec<&Kill> = kills.iter().collect();
+    order.sort_by(|a, b| {
+        (a.player, a.at)
+            .partial_cmp(&(b.player, b.at))
+            .expect("finite")
+    });
+    for pair in order.windows(2) {
+        let (first, next) = (pair[0], pair[1]);
+        if first.player != next.player {
+            continue;
+        }
+        match first.back {
+            None => {
+                return refuse(
+                    next,
+                    format!(
+                        "agent {} is down for good from T = {}",
+                        first.player, first.at
+                    ),
+                );
+            }
+            Some(d) if next.at <= first.at + d => {
+                return refuse(
+                    next,
+                    format!(
+                        "agent {} is down from T = {} to {} (an earlier --kill): kills of one agent must not overlap",
+                        first.player,
+                        first.at,
+                        first.at + d
+                    ),
+                );
+            }
+            Some(_) => {}
+        }
+    }
+    Ok(())
+}
+
 /// Runs `problem` as one agent process per player (`exe agent …`) as `options` say (on the
 /// wall clock, `wall_speed` logical seconds per real second; otherwise in lockstep), and
 /// assembles the run, measured against `x_star`. Stops every agent when `stop` is set.
@@ -225,26 +305,7 @@ pub fn launch(
             k + 1
         )));
     }
-    for kill in kills {
-        let why = if wall_speed.is_none() {
-            Some("needs --clock wall (a lockstep run would wait for the dead agent)".to_owned())
-        } else if kill.player > players {
-            Some(format!("the scenario has players 1 to {players}"))
-        } else if kill.at >= problem.sim().t_end {
-            Some(format!(
-                "T must lie before simulation.t_end = {}",
-                problem.sim().t_end
-            ))
-        } else {
-            None
-        };
-        if let Some(why) = why {
-            return Err(LaunchError::Kill(format!(
-                "--kill {}@{}: {why}",
-                kill.player, kill.at
-            )));
-        }
-    }
+    check_kills(kills, problem, wall_speed.is_some())?;
     let dir = tempfile::Builder::new()
         .prefix("nashflow-launch-")
         .tempdir()

@@ -102,6 +102,45 @@ fn scenarios_agents_cannot_run_are_refused_naming_the_key() {
             "simulation.samples",
         ),
         (case(&[], &["--external-plant", "7"]), "players 1 to 6"),
+        // times and rates that cannot take effect, or not fit the clock
+        (case(&[], &["--speed", "2"]), "only with --clock wall"),
+        (
+            case(&[], &["--clock", "wall", "--speed", "1e-300"]),
+            "s of real time",
+        ),
+        (
+            case(&[], &["--plant-program", "/bin/true"]),
+            "needs --external-plant",
+        ),
+        (
+            case(&[], &["--clock", "wall", "--kill", "3@2+1e20"]),
+            "T + D = 100000000000000000000 must lie before",
+        ),
+        (
+            case(&[], &["--clock", "wall", "--kill", "3@2+1e6"]),
+            "T + D = 1000002 must lie before the agent's last sample at t = 999.99",
+        ),
+        (
+            case(
+                &["simulation.t_end=10"],
+                &["--clock", "wall", "--kill", "3@9.999"],
+            ),
+            "T = 9.999 must lie before the agent's last sample at t = 9.99",
+        ),
+        (
+            case(
+                &[],
+                &["--clock", "wall", "--kill", "3@2+5", "--kill", "3@3+1"],
+            ),
+            "--kill 3@3+1: agent 3 is down from T = 2 to 7",
+        ),
+        (
+            case(
+                &[],
+                &["--clock", "wall", "--kill", "3@2", "--kill", "3@30+1"],
+            ),
+            "down for good from T = 2",
+        ),
     ];
     for (extra, fragment) in cases {
         let mut args = vec!["launch", s];
@@ -321,7 +360,7 @@ fn a_killed_agent_resumes_from_its_checkpoint_and_its_silence_is_named() {
         dir.path(),
     );
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--kill 3@20: needs --clock wall"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--kill 3@20+5: needs --clock wall"));
 }
 
 #[test]

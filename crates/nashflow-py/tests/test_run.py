@@ -43,6 +43,9 @@ def test_ctrl_c_raises_keyboard_interrupt_promptly() -> None:
         sent.append(time.perf_counter())
         os.kill(os.getpid(), signal.SIGINT)
 
+    # Python installs its Ctrl-C handler only when SIGINT is not ignored at start-up, and a
+    # background job of a non-interactive shell starts with it ignored: install it here
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer = threading.Timer(0.3, interrupt)
     timer.start()
     try:
@@ -51,6 +54,7 @@ def test_ctrl_c_raises_keyboard_interrupt_promptly() -> None:
         latency = time.perf_counter() - sent[0]
     finally:
         timer.cancel()
+        signal.signal(signal.SIGINT, previous)
     # the promise is 0.1 s (one 50 ms poll plus one step); the bound here leaves room for a
     # loaded machine, and only fails when the run did not stop at its next poll
     assert latency < 1.0, latency
