@@ -197,7 +197,7 @@ pub fn launch(
     };
     let external = launch::Players::resolve(external, scenario.closed_loop().layout().players())
         .map_err(|e| bad_input(anyhow::anyhow!("{e}")))?;
-    agent::network_for(&scenario, probe)
+    agent::send_plan_for(&scenario, probe)
         .and_then(|_| match external.is_empty() {
             true => Ok(()),
             false => agent::external_plant_for(&scenario, probe),

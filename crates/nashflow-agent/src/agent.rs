@@ -16,7 +16,7 @@
 //! receiver: sample time minus the held message's send time.
 
 pub use crate::error::{AgentError, MAX_QUEUED, PATIENCE};
-use crate::mailbox::{Injected, Mailbox};
+use crate::mailbox::Mailbox;
 use crate::net::{self, NetError};
 use crate::plant::ExternalPlant;
 use crate::trace::{Checkpoint, CheckpointFile, RowLog, Silence, Trace, resident_kb};
@@ -24,7 +24,7 @@ use crate::wire::{Dropped, FORMAT_VERSION, Message, Receiver};
 use nashflow::dynamics::PlayerDynamics;
 use nashflow::game::Game;
 use nashflow::graph::Player;
-use nashflow::sampled::{Delay, HeldInbox, Loss, Network, Phase};
+use nashflow::sampled::{Channel, Delay, HeldInbox, Loss, Phase, SendPlan};
 use nashflow::scenario::Problem;
 use nashflow::sim::{DigitalPlayer, SampleClock};
 use std::path::PathBuf;
@@ -85,7 +85,7 @@ pub fn external_plant_for(problem: &Problem, clock: Clock) -> Result<(), AgentEr
     }
     let config = problem.sim();
     let Some(controller) = config.sampling.controller else {
-        return Ok(()); // network_for names the missing [controller]
+        return Ok(()); // send_plan_for names the missing [controller]
     };
     let on_samples = |t: f64| {
         let k = (t / controller.period).round();
@@ -104,25 +104,21 @@ pub fn external_plant_for(problem: &Problem, clock: Clock) -> Result<(), AgentEr
     Ok(())
 }
 
-/// The scenario's message model, if agents on `clock` can run it: aligned sends, no noise,
-/// quantisation or switching; in lockstep also no delay and no loss (what the network gives
-/// in lockstep is exact); on the wall clock a delay and a Bernoulli loss are injected at the
-/// receiver.
+/// The scenario's send plan, if agents on `clock` can run its message model: aligned sends,
+/// no noise, quantisation or switching; in lockstep also no delay and no loss (what the
+/// network gives in lockstep is exact); on the wall clock a delay and a Bernoulli loss are
+/// injected at the receiver.
 ///
 /// # Errors
 /// The first key agents on this clock cannot honour.
-pub fn network_for(problem: &Problem, clock: Clock) -> Result<Network, AgentError> {
-    let sampling = &problem.sim().sampling;
-    let Some(controller) = sampling.controller else {
+pub fn send_plan_for(problem: &Problem, clock: Clock) -> Result<SendPlan, AgentError> {
+    let Some(plan) = problem.sim().sampling.send_plan() else {
         return Err(AgentError::Scenario {
             key: "controller",
             why: "agents run a digital controller: give [controller] period and method".into(),
         });
     };
-    let network = sampling
-        .network
-        .clone()
-        .unwrap_or_else(|| Network::every(controller.period));
+    let network = &plan.network;
     let name = match clock {
         Clock::Lockstep => "lockstep",
         Clock::Wall { .. } => "wall",
@@ -145,6 +141,7 @@ pub fn network_for(problem: &Problem, clock: Clock) -> Result<Network, AgentErro
         Loss::Bernoulli { .. } if wall => {}
         Loss::Bernoulli { .. } => return refuse("network.loss", "injected loss"),
         Loss::Gilbert { .. } => return refuse("network.loss", "Gilbert–Elliott loss"),
+        _ => return refuse("network.loss", "this loss model"),
     }
     if network.noise.is_some() {
         return refuse("network.noise", "noise");
@@ -155,7 +152,7 @@ pub fn network_for(problem: &Problem, clock: Clock) -> Result<Network, AgentErro
     if network.schedule.is_some() {
         return refuse("network.schedule", "a switching schedule");
     }
-    Ok(network)
+    Ok(plan)
 }
 
 /// Runs player `args.player` of `problem` in lockstep to the end and writes its trace.
@@ -164,7 +161,7 @@ pub fn network_for(problem: &Problem, clock: Clock) -> Result<Network, AgentErro
 /// A scenario agents cannot run, a session that cannot open, a peer silent for
 /// [`PATIENCE`], or a trace that cannot be written.
 pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Trace, AgentError> {
-    let network = network_for(problem, args.clock)?;
+    let SendPlan { network, every } = send_plan_for(problem, args.clock)?;
     if args.external_plant {
         external_plant_for(problem, args.clock)?;
     }
@@ -182,9 +179,8 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
     let controller = config
         .sampling
         .controller
-        .expect("checked by lockstep_network");
+        .expect("checked by send_plan_for");
     let tc = controller.period;
-    let every = ((network.period / tc).round() as u64).max(1);
     let initial = problem.initial();
     let mut player = DigitalPlayer::new(cl, me, controller, &config.solver, initial);
     let mut held = HeldInbox::new(cl, initial);
@@ -229,7 +225,8 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
         t_end: config.t_end,
     };
     let receiver = Receiver::new(args.run.clone(), players, m);
-    let mut mail = Mailbox::new(rx, receiver, Injected::new(&network, args.player), me);
+    let injected = Channel::new(&network, players, args.player as u64);
+    let mut mail = Mailbox::new(rx, receiver, injected, me);
     let mut content = vec![0.0; (players + 1) * m];
     let mut trace = Trace {
         player: args.player as u32,

@@ -8,7 +8,7 @@
 //! output grid from their own states ([`nashflow::sim::Scatter`]), measured by the same
 //! recorder as an in-process run.
 
-use crate::agent::{AgentError, Clock, external_plant_for, network_for};
+use crate::agent::{AgentError, Clock, external_plant_for, send_plan_for};
 use crate::ports::Ports;
 use crate::trace::{CheckpointFile, RowLog, Trace};
 use nashflow::graph::Player;
@@ -290,7 +290,7 @@ pub fn launch(
         None => Clock::Lockstep,
         Some(speed) => Clock::Wall { start_ms: 0, speed },
     };
-    network_for(problem, probe)?;
+    send_plan_for(problem, probe)?;
     if !external.is_empty() {
         external_plant_for(problem, probe)?;
     }

@@ -8,8 +8,7 @@ use crate::error::{AgentError, MAX_QUEUED, PATIENCE, next_or_stop};
 use crate::trace::Trace;
 use crate::wire::{DropCounts, Message, Receiver};
 use nashflow::graph::Player;
-use nashflow::sampled::{Delay, HeldInbox, Loss, Network};
-use rand::{RngExt, SeedableRng, rngs::ChaCha8Rng};
+use nashflow::sampled::{Channel, HeldInbox};
 use std::collections::BTreeMap;
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc;
@@ -29,7 +28,9 @@ pub(crate) struct Mailbox {
     /// Wall clock: messages waiting out their injected delay, with the logical time they
     /// become usable.
     pending: Vec<(f64, Message)>,
-    injected: Injected,
+    /// The loss and delay `[network]` injects at this receiver (wall clock), one link per
+    /// sender, its streams offset by the receiver's 1-based index.
+    injected: Channel,
     me: Player,
     /// Per sender, the latest send time seen (wall clock).
     last_sent: Vec<f64>,
@@ -39,7 +40,7 @@ impl Mailbox {
     pub fn new(
         rx: mpsc::Receiver<Arrival>,
         receiver: Receiver,
-        injected: Injected,
+        injected: Channel,
         me: Player,
     ) -> Self {
         let players = receiver.players();
@@ -133,7 +134,7 @@ impl Mailbox {
             };
             trace.arrived += 1;
             self.last_sent[k] = self.last_sent[k].max(msg.t);
-            if self.injected.lost() {
+            if self.injected.lost(k) {
                 trace.lost += 1;
                 continue;
             }
@@ -176,42 +177,5 @@ fn hold(held: &mut HeldInbox, k: Player, me: Player, msg: &Message, trace: &mut 
         trace.received += 1;
     } else {
         trace.stale += 1;
-    }
-}
-
-/// The loss and delay `[network]` injects at a receiver (wall clock), drawn per message from
-/// the network's seeds offset by the receiver (1-based).
-pub(crate) struct Injected {
-    loss: Option<(f64, ChaCha8Rng)>,
-    delay: (f64, f64, Option<ChaCha8Rng>),
-}
-
-impl Injected {
-    pub fn new(network: &Network, player: usize) -> Self {
-        let rng = |seed: u64| ChaCha8Rng::seed_from_u64(seed.wrapping_add(player as u64));
-        Injected {
-            loss: match network.loss {
-                Loss::Bernoulli { p, seed } => Some((p, rng(seed))),
-                _ => None,
-            },
-            delay: match network.delay {
-                Delay::Constant(tau) => (tau, tau, None),
-                Delay::Uniform { lo, hi, seed } => (lo, hi, Some(rng(seed))),
-            },
-        }
-    }
-
-    fn lost(&mut self) -> bool {
-        self.loss
-            .as_mut()
-            .is_some_and(|(p, rng)| rng.random_bool(*p))
-    }
-
-    fn delay(&mut self) -> f64 {
-        let (lo, hi) = (self.delay.0, self.delay.1);
-        match &mut self.delay.2 {
-            Some(rng) if hi > lo => rng.random_range(lo..=hi),
-            _ => lo,
-        }
     }
 }

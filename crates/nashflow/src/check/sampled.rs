@@ -254,7 +254,7 @@ impl Split {
         let n_p = l.integral_offset();
         let n_c = n_z - n_p;
         let n_h = self.carried.len();
-        let r = (ts / tc).round().max(1.0) as usize;
+        let r = crate::sampled::samples_per_message(ts, tc) as usize;
         let lag = ((tau / tc - 1e-9).ceil() as usize).max(1);
         let q = lag.div_ceil(r);
         let dim = q.saturating_mul(n_h).saturating_add(n_z);

@@ -27,10 +27,12 @@
 //! `docs/maths.md` for the coordinates (the sampled observer is integrated in
 //! ζ^(l) = z^(l)/(ε/μ)^l).
 
+mod channel;
 mod post;
 mod schedule;
 mod system;
 
+pub use channel::Channel;
 pub use post::HeldInbox;
 pub use schedule::{Schedule, ScheduleError};
 
@@ -39,6 +41,7 @@ pub(crate) use system::SampledLoop;
 
 /// When each player sends within the message period.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum Phase {
     /// Every player at j·T_s.
     Aligned,
@@ -50,6 +53,7 @@ pub enum Phase {
 
 /// The transport delay of a message.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum Delay {
     /// τ for every message.
     Constant(f64),
@@ -66,6 +70,7 @@ pub enum Delay {
 
 /// How messages are lost, per message and link.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum Loss {
     /// Nothing is lost.
     None,
@@ -190,6 +195,15 @@ impl Sampling {
 }
 
 impl Sampling {
+    /// The send plan of a digital controller (none without `[controller]`): what every
+    /// regime that runs one (in process, in the agents) takes from here.
+    pub fn send_plan(&self) -> Option<SendPlan> {
+        let controller = self.controller?;
+        let network = (self.network.clone()).unwrap_or_else(|| Network::every(controller.period));
+        let every = samples_per_message(network.period, controller.period);
+        Some(SendPlan { network, every })
+    }
+
     /// The shortest time between two events, as far as known before the run: the controller
     /// period, and the message period (divided by N when the players send at their own
     /// phases).
@@ -199,11 +213,28 @@ impl Sampling {
             .as_ref()
             .map_or(f64::INFINITY, |net| match net.phase {
                 Phase::Aligned => net.period,
-                _ => net.period / players.max(1) as f64,
+                Phase::Staggered | Phase::Given(_) => net.period / players.max(1) as f64,
             });
         let samples = self.controller.map_or(f64::INFINITY, |c| c.period);
         messages.min(samples)
     }
+}
+
+/// How a digital controller's messages go, resolved once from `[network]` and
+/// `[controller]`: a controller sends at its samples, every `every`-th one.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SendPlan {
+    /// The network the messages go over: `[network]`, or by default one message per sample,
+    /// aligned, instant and exact ([`Network::every`] T_c).
+    pub network: Network,
+    /// The message period in samples, r = round(T_s/T_c) ≥ 1 (the scenario refuses a T_s
+    /// that is not a multiple of T_c).
+    pub every: u64,
+}
+
+/// r = round(T_s/T_c), at least 1: a message period in controller samples.
+pub fn samples_per_message(message_period: f64, control_period: f64) -> u64 {
+    (message_period / control_period).round().max(1.0) as u64
 }
 
 /// What the network carried in a run (per transmission: a message on one link).

@@ -5,12 +5,11 @@
 //! order, so a run is reproducible bit for bit from its seeds. Nothing is allocated per
 //! message once the pool of flights has grown to the number in the air at once.
 
-use super::{Delay, Loss, Network, NetworkStats, Phase};
+use super::{Channel, Network, NetworkStats, Phase};
 use crate::closed_loop::{ClosedLoop, StateLayout};
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
 use crate::graph::{Digraph, Player};
-use rand::{RngExt, SeedableRng, rngs::ChaCha8Rng};
 use std::cmp::{Ordering, Reverse};
 use std::collections::BinaryHeap;
 
@@ -311,11 +310,8 @@ pub(crate) struct Post {
     scheduled: u64,
     flights: Vec<Flight>,
     free: Vec<usize>,
-    delay_rng: Option<ChaCha8Rng>,
-    loss_rng: Option<ChaCha8Rng>,
-    noise_rng: Option<ChaCha8Rng>,
-    /// Gilbert–Elliott state per edge (true: bad).
-    bad: Vec<bool>,
+    /// Noise, quantisation, loss per edge and delay.
+    channel: Channel,
     stats: NetworkStats,
     /// ∫ Σ_e age dt so far (continuous controller) or Σ over samples of Σ_e age, over the
     /// active edges.
@@ -349,17 +345,8 @@ impl Post {
             Phase::Staggered => (0..n).map(|k| k as f64 * period / n as f64).collect(),
             Phase::Given(phases) => phases.clone(),
         };
-        let seeded = |seed: u64| Some(ChaCha8Rng::seed_from_u64(seed));
         let mut post = Post {
-            delay_rng: match network.delay {
-                Delay::Uniform { seed, .. } => seeded(seed),
-                Delay::Constant(_) => None,
-            },
-            loss_rng: match network.loss {
-                Loss::Bernoulli { seed, .. } | Loss::Gilbert { seed, .. } => seeded(seed),
-                Loss::None => None,
-            },
-            noise_rng: network.noise.and_then(|(_, seed)| seeded(seed)),
+            channel: Channel::new(network, graph.edge_count(), 0),
             network: network.clone(),
             out_links,
             rounds: vec![0; n],
@@ -369,7 +356,6 @@ impl Post {
             scheduled: 0,
             flights: Vec::new(),
             free: Vec::new(),
-            bad: vec![false; graph.edge_count()],
             stats: NetworkStats::default(),
             age_sum: 0.0,
             age_weight: 0.0,
@@ -390,7 +376,7 @@ impl Post {
     /// Whether player k sends at controller sample `s` (period T_c): its phase and the
     /// message period in samples, φ_k rounded down to a sample.
     pub fn sends_at_sample(&self, k: usize, s: u64, control_period: f64) -> bool {
-        let every = (self.network.period / control_period).round().max(1.0) as u64;
+        let every = super::samples_per_message(self.network.period, control_period);
         let first = (self.phases[k] / control_period + 1e-9).floor() as u64;
         s >= first && (s - first).is_multiple_of(every)
     }
@@ -478,16 +464,7 @@ impl Post {
         flight.sent_at = t;
         flight.content.clear();
         flight.content.extend_from_slice(content);
-        if let (Some(rng), Some((std, _))) = (&mut self.noise_rng, self.network.noise) {
-            for v in &mut flight.content {
-                *v += std * rng.sample::<f64, _>(rand_distr::StandardNormal);
-            }
-        }
-        if let Some(q) = self.network.quantise {
-            for v in &mut flight.content {
-                *v = (*v / q).round() * q;
-            }
-        }
+        self.channel.corrupt(&mut flight.content);
         flight.lost.clear();
         let (mut links, mut arriving) = (0, 0);
         for &e in &self.out_links[k] {
@@ -499,35 +476,13 @@ impl Post {
                 continue;
             }
             links += 1;
-            let lost = match (&self.network.loss, &mut self.loss_rng) {
-                (Loss::Bernoulli { p, .. }, Some(rng)) => rng.random_bool(*p),
-                (
-                    Loss::Gilbert {
-                        p_bad,
-                        p_good,
-                        loss_bad,
-                        ..
-                    },
-                    Some(rng),
-                ) => {
-                    let flip = if self.bad[e] { *p_good } else { *p_bad };
-                    if rng.random_bool(flip) {
-                        self.bad[e] = !self.bad[e];
-                    }
-                    self.bad[e] && rng.random_bool(*loss_bad)
-                }
-                _ => false,
-            };
+            let lost = self.channel.lost(e);
             arriving += u64::from(!lost);
             flight.lost.push(lost);
         }
         self.stats.messages_sent += links;
         self.stats.lost += links - arriving;
-        let tau = match (&self.network.delay, &mut self.delay_rng) {
-            (Delay::Uniform { lo, hi, .. }, Some(rng)) if hi > lo => rng.random_range(*lo..=*hi),
-            (Delay::Constant(tau), _) => *tau,
-            (Delay::Uniform { lo, .. }, _) => *lo,
-        };
+        let tau = self.channel.delay();
         self.flights[slot] = flight;
         if arriving == 0 {
             self.free.push(slot);
@@ -619,6 +574,7 @@ impl Post {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sampled::{Delay, Loss};
 
     /// 1 ⇄ 2, N = 2, m = 1: messages of 3 values.
     fn pair() -> (Digraph, StateLayout, Vec<f64>) {

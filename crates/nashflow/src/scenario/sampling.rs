@@ -36,7 +36,8 @@ pub(super) fn build(
     found.finish()?;
     if let (Some(net), Some(c)) = (&network, &controller) {
         let ratio = net.period / c.period;
-        if (ratio - ratio.round()).abs() > 1e-9 * ratio.max(1.0) || ratio.round() < 1.0 {
+        let every = crate::sampled::samples_per_message(net.period, c.period) as f64;
+        if (ratio - every).abs() > 1e-9 * ratio.max(1.0) {
             return Err(cx.err(
                 "network.period",
                 format!(

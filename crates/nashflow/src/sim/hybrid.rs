@@ -220,9 +220,8 @@ fn digital<G: Game, D: PlayerDynamics>(
     observer: &mut dyn Observe,
 ) -> SimResult {
     let layout = *cl.layout();
-    let network =
-        (config.sampling.network.clone()).unwrap_or_else(|| Network::every(controller.period));
-    let mut post = Post::new(&network, cl.graph(), false);
+    let plan = (config.sampling.send_plan()).expect("a digital run has a controller");
+    let mut post = Post::new(&plan.network, cl.graph(), false);
     let mut held = HeldInbox::new(cl, initial);
     post.start(&mut held);
     let mut players: Vec<_> = Player::all(layout.players())
