@@ -34,7 +34,7 @@ pub use conditions::{GainConditions, gain_conditions};
 pub use halton::Halton;
 pub use lemma_m::{LemmaM, strong_connectivity};
 pub use monotonicity::{Monotonicity, monotonicity};
-pub use verdict::{CheckId, Evidence, Item, Sampling, Verdict, Witness};
+pub use verdict::{Basis, CheckId, Evidence, Item, Verdict, Witness};
 
 use crate::closed_loop::ClosedLoop;
 use crate::dynamics::{LipschitzBound, PlayerDynamics};

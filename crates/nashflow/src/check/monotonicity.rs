@@ -6,7 +6,7 @@
 
 use super::CheckOptions;
 use super::halton::Halton;
-use super::verdict::{CheckId, Evidence, Item, Sampling, Verdict, Witness};
+use super::verdict::{Basis, CheckId, Evidence, Item, Verdict, Witness};
 use crate::game::{Game, pseudo_gradient, pseudo_gradient_jacobian};
 
 /// ω, θ and convexity of a game (Assumptions 3–4).
@@ -19,7 +19,7 @@ pub struct Monotonicity {
     /// min over players of λ_min(∂²J_i/∂x_i²).
     pub convexity: f64,
     /// Exact or sampled.
-    pub sampling: Sampling,
+    pub sampling: Basis,
     /// A pair of points where monotonicity fails, if found.
     pub witness: Option<Witness>,
 }
@@ -27,7 +27,7 @@ pub struct Monotonicity {
 impl Monotonicity {
     /// True when sampled (the Jacobian of F is not constant).
     pub fn estimated(&self) -> bool {
-        self.sampling != Sampling::Exact
+        self.sampling != Basis::Exact
     }
 
     /// The verdicts of Assumption 3 and of both halves of Assumption 4.
@@ -108,11 +108,11 @@ pub fn monotonicity<G: Game + ?Sized>(
             .collect()
     };
     let sampling = if points.len() > 1 {
-        Sampling::Box {
+        Basis::Box {
             points: points.len(),
         }
     } else {
-        Sampling::Exact
+        Basis::Exact
     };
     let (mut omega, mut theta, mut convexity) = (f64::INFINITY, 0.0f64, f64::INFINITY);
     let mut worst: Option<(Vec<f64>, nalgebra::DVector<f64>)> = None;

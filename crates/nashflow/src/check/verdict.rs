@@ -136,7 +136,7 @@ pub enum CheckId {
 
 /// How ω, θ and convexity were obtained.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Sampling {
+pub enum Basis {
     /// At one point: the Jacobian of F is constant, so exact.
     Exact,
     /// Over this many points of a box around x* (an estimate).
@@ -198,7 +198,7 @@ pub enum Evidence {
         /// The value: min λ of the own-blocks, ω or θ.
         value: f64,
         /// Exact or sampled.
-        sampling: Sampling,
+        sampling: Basis,
         /// For ω < 0: a pair of points proving it.
         witness: Option<Witness>,
     },

@@ -2,7 +2,7 @@
 //! from the numbers the checks return. One wording for the CLI's text and JSON and for the
 //! bindings, so that they say the same thing.
 
-use super::verdict::{CheckId, Evidence, Item, Sampling, Verdict};
+use super::verdict::{Basis, CheckId, Evidence, Item, Verdict};
 
 impl CheckId {
     /// The condition, with the paper's label, e.g. `Assumption 1 (ass.G): strongly connected`.
@@ -28,12 +28,12 @@ impl CheckId {
     }
 }
 
-impl Sampling {
+impl Basis {
     /// ` (exact: …)` or ` (estimated over … points …)`, appended to the numbers.
     pub(super) fn suffix(self) -> String {
         match self {
-            Sampling::Exact => " (exact: the Jacobian of F is constant)".into(),
-            Sampling::Box { points } => {
+            Basis::Exact => " (exact: the Jacobian of F is constant)".into(),
+            Basis::Box { points } => {
                 format!(" (estimated over {points} points of a box around x*)")
             }
         }

@@ -13,7 +13,7 @@ mod summary;
 
 pub use check::{Checked, check_problem};
 pub use execute::{Ran, RunError, equilibrium, run};
-pub use summary::{Final, Gains, Solver, Summary};
+pub use summary::{Final, GainsSummary, Solver, Summary};
 
 use crate::scenario::Problem;
 

@@ -46,7 +46,7 @@ pub struct Summary {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub hint: Option<String>,
     /// The gains the law ran with.
-    pub gains: Gains,
+    pub gains: GainsSummary,
     /// The integrator and its statistics.
     pub solver: Solver,
     /// With `[network]` or `[controller]`: what the network carried.
@@ -77,7 +77,7 @@ pub struct Final {
 
 /// `summary.json`'s `gains`.
 #[derive(Serialize, Debug, Clone)]
-pub struct Gains {
+pub struct GainsSummary {
     /// α1.
     pub alpha1: f64,
     /// α2.
@@ -150,7 +150,7 @@ impl Summary {
             stop_reason: result.stop.to_string(),
             stop_kind: result.stop.kind(),
             hint: result.stop.hint(result.method),
-            gains: Gains {
+            gains: GainsSummary {
                 alpha1: g.alpha1,
                 alpha2: g.alpha2,
                 alpha3: g.alpha3,

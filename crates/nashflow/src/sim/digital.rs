@@ -17,7 +17,8 @@
 //! own: a fresh integrator per period (the input jumps at every sample, so nothing of the
 //! last step's history carries over) started with the step size the last one proposed.
 
-use super::{StopReason, failed, max_abs};
+use super::driver::check_state;
+use super::{StopReason, failed};
 use crate::closed_loop::{ClosedLoop, PlayerParts, StateLayout};
 use crate::control::Observer;
 use crate::dynamics::PlayerDynamics;
@@ -29,7 +30,7 @@ use crate::solve::{
     with_integrator_in,
 };
 use std::ops::Range;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 
 /// Where player i's parts sit in its own state: plant, y_i, x̂^i, then the observer.
 #[derive(Clone, Copy, Debug)]
@@ -226,7 +227,7 @@ impl<D: PlayerDynamics> PlantRates<'_, D> {
 }
 
 /// Player i's rates over one period: the ODE its integrator steps.
-struct Flow<'p, G, D> {
+struct PeriodFlow<'p, G, D> {
     cl: &'p ClosedLoop<G, D>,
     player: Player,
     own: Own,
@@ -238,7 +239,7 @@ struct Flow<'p, G, D> {
     sampled: &'p Sampled,
 }
 
-impl<G: Game, D: PlayerDynamics> Flow<'_, G, D> {
+impl<G: Game, D: PlayerDynamics> PeriodFlow<'_, G, D> {
     /// The controller's rates at `state` (or their JVP along `direction`) into `out` (the
     /// controller's part); with `input`, u_i from the states at `state` too.
     fn controller(
@@ -321,7 +322,7 @@ impl<G: Game, D: PlayerDynamics> Flow<'_, G, D> {
     }
 }
 
-impl<G: Game, D: PlayerDynamics> OdeSystem for Flow<'_, G, D> {
+impl<G: Game, D: PlayerDynamics> OdeSystem for PeriodFlow<'_, G, D> {
     type Preconditioner = Unpreconditioned;
 
     fn len(&self) -> usize {
@@ -516,7 +517,7 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
         self.carried.step = None;
     }
 
-    fn flow(&self, t0: f64) -> Flow<'_, G, D> {
+    fn flow(&self, t0: f64) -> PeriodFlow<'_, G, D> {
         let status = (self.off, self.elsewhere);
         flow(
             self.cl,
@@ -713,18 +714,7 @@ impl Carried {
                 while integ.t() < t1 - t0 {
                     integ.step().map_err(failed)?;
                     let t = t0 + integ.t();
-                    if stop.load(Ordering::Relaxed) {
-                        return Err(StopReason::Interrupted { t });
-                    }
-                    let norm = max_abs(integ.state());
-                    if !norm.is_finite() {
-                        let bad = integ.state().iter().position(|v| !v.is_finite());
-                        let block = block(bad.unwrap_or(0));
-                        return Err(StopReason::NonFinite { t, block });
-                    }
-                    if norm > bound {
-                        return Err(StopReason::Diverged { t, norm });
-                    }
+                    check_state(t, integ.state(), (stop, bound), &block)?;
                     while next < grid.len() && grid[next] - t0 <= integ.t() {
                         integ
                             .interpolate_into(grid[next] - t0, scratch)
@@ -756,8 +746,8 @@ fn flow<'p, G: Game, D: PlayerDynamics>(
     sampled: &'p Sampled,
     t0: f64,
     (off, elsewhere): (bool, bool),
-) -> Flow<'p, G, D> {
-    Flow {
+) -> PeriodFlow<'p, G, D> {
+    PeriodFlow {
         cl,
         player,
         own: Own::new(cl.layout()),
@@ -797,7 +787,17 @@ pub(super) fn due_by(t: f64) -> f64 {
 }
 
 /// `total` += `more`, counter by counter.
-pub(super) fn add_stats(total: &mut SolverStats, more: SolverStats) {
+/// The counters of several integrations, summed.
+pub(super) fn total_stats(parts: impl IntoIterator<Item = SolverStats>) -> SolverStats {
+    parts
+        .into_iter()
+        .fold(SolverStats::default(), |mut total, more| {
+            add_stats(&mut total, more);
+            total
+        })
+}
+
+fn add_stats(total: &mut SolverStats, more: SolverStats) {
     total.steps += more.steps;
     total.rejected_steps += more.rejected_steps;
     total.rhs_evaluations += more.rhs_evaluations;

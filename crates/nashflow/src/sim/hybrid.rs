@@ -19,8 +19,9 @@
 //! players' dense outputs.
 
 use super::digital::{DigitalPlayer, SampleClock, due_by};
+use super::driver::{Driver, Regime, drive};
 use super::messages::HeldPlayer;
-use super::{Observe, Recorder, SimConfig, SimResult, StopReason, failed, record, step_stop};
+use super::{Observe, SimConfig, SimResult, StopReason, failed, non_finite_at_start};
 use crate::closed_loop::{ClosedLoop, StateLayout};
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
@@ -29,11 +30,10 @@ use crate::sampled::{
     Controller, ControllerStats, HeldInbox, Network, Post, SampledLoop, Sampling,
 };
 use crate::solve::{
-    EVENT_RHO_SPACING, Method, OdeSystem, SolveError, SolverStats, choose_method_between_events,
-    method_for, with_integrator,
+    EVENT_RHO_SPACING, Integrator, Method, SolveError, choose_method_between_events, method_for,
+    with_integrator,
 };
 use std::sync::atomic::AtomicBool;
-use std::time::Instant;
 
 /// [`super::simulate_with`] for a configuration with [`SimConfig::sampling`].
 pub(super) fn simulate<G: Game, D: PlayerDynamics>(
@@ -121,91 +121,119 @@ pub(super) fn messages<G: Game, D: PlayerDynamics>(
     let system = SampledLoop::new(cl, initial);
     post.start(&mut system.held_mut());
     system.settle_from(0.0);
-    let mut recorder = Recorder::new(layout, x_star, config.samples, config.record_estimates);
-    let started = Instant::now();
-    recorder.record(0.0, initial);
-    let mut run = Hybrid {
-        system: &system,
-        layout,
-        post: &mut post,
-        content: vec![0.0; (layout.players() + 1) * layout.dim()],
-    };
-    let grid = |k: usize| config.sample_time(k);
+    let mut driver = Driver::new((layout, x_star), config, initial, stop, observer);
     // the integrator's state is in settling coordinates (`SampledLoop`), `cur` and `last`
     // in the loop's
     let mut y0 = initial.to_vec();
     system.settle(&mut y0);
-    let mut scratch = Vec::new();
-    let (stop_reason, stats, final_state) =
-        with_integrator(&system, &y0, &config.solver, |integ| {
-            let mut settled = y0.clone();
-            let mut cur = initial.to_vec();
-            let mut last = initial.to_vec();
-            let mut next = 1;
-            let mut t = 0.0;
-            loop {
-                // the held messages jumped: new settling coordinates from here
-                if run.events(t, &cur) {
-                    system.settle_from(t);
-                    settled.copy_from_slice(&cur);
-                    system.settle(&mut settled);
-                    if let Err(e) = integ.restart(&settled) {
-                        return (failed(e), integ.stats(), last);
-                    }
-                }
-                if t == 0.0
-                    && let Some(stop) = non_finite_at_start(&system, integ.state(), &layout)
-                {
-                    return (stop, integ.stats(), last);
-                }
-                while next < config.samples && grid(next) <= t {
-                    last.copy_from_slice(&cur);
-                    let steps = integ.stats().steps;
-                    if let Some(stop) =
-                        record(&mut recorder, observer, grid(next), &last, config, steps)
-                    {
-                        return (stop, integ.stats(), last);
-                    }
-                    next += 1;
-                }
-                if t >= config.t_end {
-                    return (StopReason::Finished, integ.stats(), last);
-                }
-                let t_next = run.post.next_time().min(config.t_end);
-                if let Err(e) = integ.set_stop_time(t_next) {
-                    return (failed(e), integ.stats(), last);
-                }
-                while integ.t() < t_next {
-                    if let Err(e) = integ.step() {
-                        return (failed(e), integ.stats(), last);
-                    }
-                    if let Some(stop) = step_stop(integ, stop, &layout, config.divergence_bound) {
-                        return (stop, integ.stats(), last);
-                    }
-                    while next < config.samples && grid(next) <= integ.t() && grid(next) < t_next {
-                        let tk = grid(next);
-                        if let Err(e) = integ.interpolate_into(tk, &mut last) {
-                            return (failed(e), integ.stats(), last);
-                        }
-                        system.unsettle(tk, &mut last, &mut scratch);
-                        let steps = integ.stats().steps;
-                        if let Some(stop) =
-                            record(&mut recorder, observer, tk, &last, config, steps)
-                        {
-                            return (stop, integ.stats(), last);
-                        }
-                        next += 1;
-                    }
-                }
-                t = t_next;
-                cur.copy_from_slice(integ.state());
-                system.unsettle(t, &mut cur, &mut scratch);
-                run.post.count_event();
-            }
-        })?;
+    let ended = with_integrator(&system, &y0, &config.solver, |integ| {
+        let mut regime = Synchronous {
+            integ,
+            system: &system,
+            layout,
+            post: &mut post,
+            content: vec![0.0; (layout.players() + 1) * layout.dim()],
+            settled: y0.clone(),
+            cur: initial.to_vec(),
+            last: initial.to_vec(),
+            scratch: Vec::new(),
+        };
+        let stop = drive(&mut regime, &mut driver);
+        (regime.last, stop, regime.integ.stats())
+    })?;
     let held = system.held();
-    let ended = (final_state, stop_reason, stats, started);
-    Ok(recorder.finish_networked(post, &held, ended, config))
+    Ok(driver.finish(ended, Some((post, &held))))
+}
+
+/// A continuous controller on a synchronous network: the whole loop integrated as one
+/// system between the network's instants, restarted where the held messages jump.
+struct Synchronous<'r, 's, G, D> {
+    integ: &'r mut dyn Integrator,
+    system: &'s SampledLoop<'s, G, D>,
+    layout: StateLayout,
+    post: &'r mut Post,
+    /// A message being sent.
+    content: Vec<f64>,
+    /// The state at the event in settling coordinates (the integrator's).
+    settled: Vec<f64>,
+    /// The state at the event, and at the last recorded sample, in the loop's coordinates.
+    cur: Vec<f64>,
+    last: Vec<f64>,
+    scratch: Vec<f64>,
+}
+
+impl<G: Game, D: PlayerDynamics> Regime for Synchronous<'_, '_, G, D> {
+    fn at_event(&mut self, t: f64, driver: &mut Driver<'_>) -> Result<(), StopReason> {
+        // the held messages jumped: new settling coordinates from here
+        if self.events(t) {
+            self.system.settle_from(t);
+            self.settled.copy_from_slice(&self.cur);
+            self.system.settle(&mut self.settled);
+            self.integ.restart(&self.settled).map_err(failed)?;
+        }
+        if t == 0.0
+            && let Some(stop) = non_finite_at_start(self.system, self.integ.state(), &self.layout)
+        {
+            return Err(stop);
+        }
+        while driver.next_time().is_some_and(|g| g <= t) {
+            self.last.copy_from_slice(&self.cur);
+            driver.record(&self.last, self.integ.stats().steps)?;
+        }
+        Ok(())
+    }
+
+    fn next_event(&self) -> f64 {
+        self.post.next_time()
+    }
+
+    fn advance(&mut self, _: f64, t_next: f64, driver: &mut Driver<'_>) -> Result<(), StopReason> {
+        let integ = &mut *self.integ;
+        integ.set_stop_time(t_next).map_err(failed)?;
+        let block = |k: usize| self.layout.block_of(k).to_string();
+        while integ.t() < t_next {
+            integ.step().map_err(failed)?;
+            driver.check(integ.t(), integ.state(), block)?;
+            while let Some(tk) = driver.next_time().filter(|&g| g <= integ.t() && g < t_next) {
+                integ.interpolate_into(tk, &mut self.last).map_err(failed)?;
+                self.system.unsettle(tk, &mut self.last, &mut self.scratch);
+                driver.record(&self.last, integ.stats().steps)?;
+            }
+        }
+        self.cur.copy_from_slice(integ.state());
+        self.system
+            .unsettle(t_next, &mut self.cur, &mut self.scratch);
+        self.post.count_event();
+        Ok(())
+    }
+}
+
+impl<G: Game, D: PlayerDynamics> Synchronous<'_, '_, G, D> {
+    /// Everything due at `t` for the loop at the event's state; true when the right-hand
+    /// side jumped (the integrator must restart).
+    fn events(&mut self, t: f64) -> bool {
+        let l = self.layout;
+        let m = l.dim();
+        let due = due_by(t);
+        self.system.held_mut().begin_instant();
+        let changed = self.deliver(t, due);
+        while let Some(k) = self.post.pop_send(due) {
+            self.content[..m].copy_from_slice(&self.cur[l.decision(k)]);
+            self.content[m..].copy_from_slice(&self.cur[l.estimates(k)]);
+            self.post.send(k, t, &self.content);
+        }
+        let arrived = self.deliver(t, due);
+        changed || arrived
+    }
+
+    /// Switches and arrivals due by `due`, at `t`; true when the topology or a held message
+    /// changed.
+    fn deliver(&mut self, t: f64, due: f64) -> bool {
+        let mut held = self.system.held_mut();
+        self.post.age_until(t, &held);
+        let switched = self.post.switch(due, &mut held);
+        self.post.deliver(due, &mut held) || switched
+    }
 }
 
 /// A hybrid run with a digital controller: the players' periods integrated one by one
@@ -221,174 +249,135 @@ fn digital<G: Game, D: PlayerDynamics>(
 ) -> SimResult {
     let layout = *cl.layout();
     let plan = (config.sampling.send_plan()).expect("a digital run has a controller");
-    let mut post = Post::new(&plan.network, cl.graph(), false);
+    let post = Post::new(&plan.network, cl.graph(), false);
     let mut held = HeldInbox::new(cl, initial);
     post.start(&mut held);
-    let mut players: Vec<_> = Player::all(layout.players())
+    let players: Vec<_> = Player::all(layout.players())
         .map(|i| DigitalPlayer::new(cl, i, controller, &config.solver, initial))
         .collect();
-    let mut recorder = Recorder::new(layout, x_star, config.samples, config.record_estimates);
-    let started = Instant::now();
-    recorder.record(0.0, initial);
-    let mut last = initial.to_vec();
-    let mut rows: Vec<Vec<f64>> = Vec::new();
-    let mut times: Vec<f64> = Vec::new();
-    let mut content = vec![0.0; (layout.players() + 1) * layout.dim()];
-    let grid = |k: usize| config.sample_time(k);
-    let tc = controller.period;
-    let clock = SampleClock {
-        period: tc,
-        t_end: config.t_end,
+    let mut driver = Driver::new((layout, x_star), config, initial, stop, observer);
+    let mut regime = Digital {
+        players,
+        post,
+        held,
+        clock: SampleClock {
+            period: controller.period,
+            t_end: config.t_end,
+        },
+        samples: 0,
+        last: initial.to_vec(),
+        rows: Vec::new(),
+        times: Vec::new(),
+        content: vec![0.0; (layout.players() + 1) * layout.dim()],
     };
-    let (mut next, mut samples) = (1, 0u64);
-    let steps = |players: &[DigitalPlayer<'_, G, D>]| players.iter().map(|p| p.stats().steps).sum();
-    let reason = 'run: {
-        if let Some(block) = players.iter().find_map(DigitalPlayer::non_finite_rate) {
-            break 'run StopReason::NonFinite { t: 0.0, block };
-        }
-        loop {
-            let t = clock.instant(samples);
-            let due = due_by(t);
-            // arrivals and switches before this instant: held for the next sample
-            while due_by(post.next_time()) < t {
-                let ta = post.next_time();
-                post.switch(due_by(ta), &mut held);
-                post.deliver(due_by(ta), &mut held);
-                post.count_event();
-            }
-            post.switch(due, &mut held);
-            post.deliver(due, &mut held);
-            if clock.samples_at(samples) {
-                for p in &mut players {
-                    p.sample(&held);
-                }
-                post.age_sample(t, &held);
-                for p in &players {
-                    let k = p.player();
-                    if post.sends_at_sample(k.index(), samples, tc) {
-                        p.message_into(&mut content);
-                        post.send(k, t, &content);
-                    }
-                }
-                post.deliver(due, &mut held);
-                samples += 1;
-            }
-            post.count_event();
-            for p in &players {
-                p.scatter().write(p.state(), &mut last);
-            }
-            while next < config.samples && grid(next) <= t {
-                if let Some(stop) = record(
-                    &mut recorder,
-                    observer,
-                    grid(next),
-                    &last,
-                    config,
-                    steps(&players),
-                ) {
-                    break 'run stop;
-                }
-                next += 1;
-            }
-            if t >= config.t_end {
-                break 'run StopReason::Finished;
-            }
-            let t_next = clock.instant(samples);
-            times.clear();
-            times.extend((next..config.samples).map(grid).take_while(|&g| g < t_next));
-            if rows.len() < times.len() {
-                rows.resize(times.len(), last.clone());
-            }
-            for p in &mut players {
-                let scatter = p.scatter();
-                let advanced = p.advance(
-                    t,
-                    t_next,
-                    &times,
-                    stop,
-                    config.divergence_bound,
-                    |j, own| {
-                        scatter.write(own, &mut rows[j]);
-                    },
-                );
-                if let Err(reason) = advanced {
-                    break 'run reason;
-                }
-            }
-            for (j, &tk) in times.iter().enumerate() {
-                last.copy_from_slice(&rows[j]);
-                if let Some(stop) =
-                    record(&mut recorder, observer, tk, &last, config, steps(&players))
-                {
-                    break 'run stop;
-                }
-                next += 1;
-            }
-        }
-    };
-    let stats = players.iter().fold(SolverStats::default(), |mut s, p| {
-        super::digital::add_stats(&mut s, p.stats());
-        s
-    });
-    let ended = (last, reason, stats, started);
-    let mut result = recorder.finish_networked(post, &held, ended, config);
+    let reason = drive(&mut regime, &mut driver);
+    let stats = super::digital::total_stats(regime.players.iter().map(|p| p.stats()));
+    let Digital {
+        post,
+        held,
+        last,
+        samples,
+        ..
+    } = regime;
+    let mut result = driver.finish((last, reason, stats), Some((post, &held)));
     result.controller = Some(ControllerStats {
-        period: tc,
+        period: controller.period,
         method: controller.method.name(),
         samples,
     });
     result
 }
 
-/// A right-hand side already non-finite at the start (a model's NaN), named by block.
-fn non_finite_at_start<S: OdeSystem>(
-    system: &S,
-    state: &[f64],
-    layout: &StateLayout,
-) -> Option<StopReason> {
-    let mut rate = vec![0.0; state.len()];
-    system.rhs_into(0.0, state, &mut rate);
-    let bad = rate.iter().position(|v| !v.is_finite())?;
-    Some(StopReason::NonFinite {
-        t: 0.0,
-        block: format!("the time derivative of the {}", layout.block_of(bad)),
-    })
-}
-
-/// The discrete side of a hybrid run with a continuous controller.
-struct Hybrid<'r, 's, G, D> {
-    system: &'s SampledLoop<'s, G, D>,
-    layout: StateLayout,
-    post: &'r mut Post,
+/// Digital controllers: at each sample every player measures, reads what it holds, computes
+/// and holds u_i and sends; between samples each player's period is integrated on its own.
+struct Digital<'a, G, D> {
+    players: Vec<DigitalPlayer<'a, G, D>>,
+    post: Post,
+    held: HeldInbox,
+    clock: SampleClock,
+    /// Samples taken.
+    samples: u64,
+    /// The loop's state at the last event or recorded sample.
+    last: Vec<f64>,
+    /// The loop's state at the grid points of the period being integrated.
+    rows: Vec<Vec<f64>>,
+    times: Vec<f64>,
     /// A message being sent.
     content: Vec<f64>,
 }
 
-impl<G: Game, D: PlayerDynamics> Hybrid<'_, '_, G, D> {
-    /// Everything due at `t` for the loop at `state`; true when the right-hand side jumped
-    /// (the integrator must restart).
-    fn events(&mut self, t: f64, state: &[f64]) -> bool {
-        let l = self.layout;
-        let m = l.dim();
-        let due = due_by(t);
-        self.system.held_mut().begin_instant();
-        let changed = self.deliver(t, due);
-        while let Some(k) = self.post.pop_send(due) {
-            self.content[..m].copy_from_slice(&state[l.decision(k)]);
-            self.content[m..].copy_from_slice(&state[l.estimates(k)]);
-            self.post.send(k, t, &self.content);
+impl<G: Game, D: PlayerDynamics> Digital<'_, G, D> {
+    /// Integrator steps so far, over every player.
+    fn steps(&self) -> usize {
+        self.players.iter().map(|p| p.stats().steps).sum()
+    }
+}
+
+impl<G: Game, D: PlayerDynamics> Regime for Digital<'_, G, D> {
+    fn at_event(&mut self, t: f64, driver: &mut Driver<'_>) -> Result<(), StopReason> {
+        let (post, held) = (&mut self.post, &mut self.held);
+        if t == 0.0
+            && let Some(block) = self.players.iter().find_map(DigitalPlayer::non_finite_rate)
+        {
+            return Err(StopReason::NonFinite { t: 0.0, block });
         }
-        let arrived = self.deliver(t, due);
-        changed || arrived
+        let due = due_by(t);
+        // arrivals and switches before this instant: held for the next sample
+        while due_by(post.next_time()) < t {
+            let ta = post.next_time();
+            post.switch(due_by(ta), held);
+            post.deliver(due_by(ta), held);
+            post.count_event();
+        }
+        post.switch(due, held);
+        post.deliver(due, held);
+        if self.clock.samples_at(self.samples) {
+            for p in &mut self.players {
+                p.sample(held);
+            }
+            post.age_sample(t, held);
+            let tc = self.clock.period;
+            for p in &self.players {
+                let k = p.player();
+                if post.sends_at_sample(k.index(), self.samples, tc) {
+                    p.message_into(&mut self.content);
+                    post.send(k, t, &self.content);
+                }
+            }
+            post.deliver(due, held);
+            self.samples += 1;
+        }
+        post.count_event();
+        for p in &self.players {
+            p.scatter().write(p.state(), &mut self.last);
+        }
+        driver.record_through(t, &self.last, self.steps())
     }
 
-    /// Switches and arrivals due by `due`, at `t`; true when the topology or a held message
-    /// changed.
-    fn deliver(&mut self, t: f64, due: f64) -> bool {
-        let mut held = self.system.held_mut();
-        self.post.age_until(t, &held);
-        let switched = self.post.switch(due, &mut held);
-        self.post.deliver(due, &mut held) || switched
+    fn next_event(&self) -> f64 {
+        self.clock.instant(self.samples)
+    }
+
+    fn advance(&mut self, t: f64, t_next: f64, driver: &mut Driver<'_>) -> Result<(), StopReason> {
+        self.times.clear();
+        self.times
+            .extend(driver.upcoming().take_while(|&g| g < t_next));
+        if self.rows.len() < self.times.len() {
+            self.rows.resize(self.times.len(), self.last.clone());
+        }
+        let (stop, bound) = (driver.stop_flag(), driver.config().divergence_bound);
+        for p in &mut self.players {
+            let scatter = p.scatter();
+            let rows = &mut self.rows;
+            p.advance(t, t_next, &self.times, stop, bound, |j, own| {
+                scatter.write(own, &mut rows[j]);
+            })?;
+        }
+        for j in 0..self.times.len() {
+            self.last.copy_from_slice(&self.rows[j]);
+            driver.record(&self.last, self.steps())?;
+        }
+        Ok(())
     }
 }
 

@@ -22,18 +22,18 @@
 //! every player is advanced to the last one that fits.
 
 use super::digital::{Carried, Own, Scatter, Span, due_by};
-use super::{Observe, Recorder, SimConfig, SimResult, StopReason, record};
+use super::driver::{Driver, Regime, drive};
+use super::{Observe, SimConfig, SimResult, StopReason};
 use crate::closed_loop::ClosedLoop;
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
 use crate::graph::Player;
 use crate::sampled::{HeldInbox, Network, Post};
 use crate::solve::{
-    OdeSystem, SolverConfig, SolverStats, Unpreconditioned, Workspace, spectral_radius_estimate,
+    OdeSystem, SolverConfig, Unpreconditioned, Workspace, spectral_radius_estimate,
 };
 use std::collections::VecDeque;
 use std::sync::atomic::AtomicBool;
-use std::time::Instant;
 
 /// At most this many bytes of closed-loop states are kept for grid points some players have
 /// passed and others not yet (at least one row).
@@ -256,114 +256,127 @@ pub(super) fn simulate<G: Game, D: PlayerDynamics>(
     observer: &mut dyn Observe,
 ) -> SimResult {
     let layout = *cl.layout();
-    let mut post = Post::new(network, cl.graph(), true);
+    let post = Post::new(network, cl.graph(), true);
     let mut held = HeldInbox::new(cl, initial);
     post.start(&mut held);
-    let mut players: Vec<_> = Player::all(layout.players())
+    let players: Vec<_> = Player::all(layout.players())
         .map(|i| HeldPlayer::new(cl, i, &config.solver, initial, &held))
         .collect();
-    let mut recorder = Recorder::new(layout, x_star, config.samples, config.record_estimates);
-    let started = Instant::now();
-    recorder.record(0.0, initial);
+    let mut driver = Driver::new((layout, x_star), config, initial, stop, observer);
     let times: Vec<f64> = (0..config.samples).map(|k| config.sample_time(k)).collect();
-    let capacity = (grid_bytes / (8 * layout.len())).max(1);
-    let mut run = Run {
-        times: &times,
-        rows: Rows {
-            first: 1,
-            rows: VecDeque::new(),
-            spare: Vec::new(),
-            len: layout.len(),
+    let mut regime = Apart {
+        players,
+        post,
+        held,
+        run: Run {
+            times: &times,
+            rows: Rows {
+                first: 1,
+                rows: VecDeque::new(),
+                spare: Vec::new(),
+                len: layout.len(),
+            },
+            workspace: Workspace::default(),
+            stop,
+            bound: config.divergence_bound,
         },
-        workspace: Workspace::default(),
-        stop,
-        bound: config.divergence_bound,
+        capacity: (grid_bytes / (8 * layout.len())).max(1),
+        last: initial.to_vec(),
+        content: vec![0.0; (layout.players() + 1) * layout.dim()],
     };
-    let mut last = initial.to_vec();
-    let mut content = vec![0.0; (layout.players() + 1) * layout.dim()];
-    // records the grid points every player has passed; the reason to stop, if any
-    let mut record_passed = |players: &[HeldPlayer<'_, G, D>], run: &mut Run<'_>| {
-        let passed = players
-            .iter()
-            .map(|p| p.next_grid)
-            .min()
-            .unwrap_or(times.len());
-        while run.rows.first < passed {
-            let k = run.rows.first;
-            run.rows.pop_into(&mut last);
-            let steps = players.iter().map(|p| p.carried.stats.steps).sum();
-            if let Some(stop) = record(&mut recorder, observer, times[k], &last, config, steps) {
-                return Some(stop);
+    let reason = drive(&mut regime, &mut driver);
+    let stats = super::digital::total_stats(regime.players.iter().map(|p| p.carried.stats));
+    let Apart {
+        post, held, last, ..
+    } = regime;
+    driver.finish((last, reason, stats), Some((post, &held)))
+}
+
+/// Players integrated apart, each between its own events (module doc).
+struct Apart<'a, 'r, G, D> {
+    players: Vec<HeldPlayer<'a, G, D>>,
+    post: Post,
+    held: HeldInbox,
+    run: Run<'r>,
+    /// The most grid rows kept at once.
+    capacity: usize,
+    /// The last recorded sample.
+    last: Vec<f64>,
+    /// A message being sent.
+    content: Vec<f64>,
+}
+
+impl<G: Game, D: PlayerDynamics> Apart<'_, '_, G, D> {
+    /// Player k advanced to `t`.
+    fn advance(&mut self, k: usize, t: f64) -> Result<(), StopReason> {
+        self.players[k].advance(t, &mut self.run)
+    }
+
+    /// Records the grid points every player has passed.
+    fn record_passed(&mut self, driver: &mut Driver<'_>) -> Result<(), StopReason> {
+        let passed =
+            (self.players.iter().map(|p| p.next_grid).min()).unwrap_or(self.run.times.len());
+        while self.run.rows.first < passed {
+            self.run.rows.pop_into(&mut self.last);
+            let steps = self.players.iter().map(|p| p.carried.stats.steps).sum();
+            driver.record(&self.last, steps)?;
+        }
+        Ok(())
+    }
+}
+
+impl<G: Game, D: PlayerDynamics> Regime for Apart<'_, '_, G, D> {
+    fn at_event(&mut self, t: f64, driver: &mut Driver<'_>) -> Result<(), StopReason> {
+        if t == 0.0
+            && let Some(block) = self.players.iter().find_map(HeldPlayer::non_finite_rate)
+        {
+            return Err(StopReason::NonFinite { t: 0.0, block });
+        }
+        let due = due_by(t);
+        self.held.begin_instant();
+        self.post.age_until(t, &self.held);
+        self.post.switch(due, &mut self.held);
+        self.post.deliver(due, &mut self.held);
+        while let Some(k) = self.post.pop_send(due) {
+            self.advance(k.index(), t)?;
+            self.players[k.index()].message_into(&mut self.content);
+            self.post.send(k, t, &self.content);
+        }
+        self.post.deliver(due, &mut self.held);
+        for c in 0..self.held.changed().len() {
+            let i = self.held.changed()[c];
+            self.advance(i, t)?;
+            self.players[i].hold(&self.held);
+        }
+        if t >= driver.config().t_end {
+            for k in 0..self.players.len() {
+                self.advance(k, t)?;
             }
         }
-        None
-    };
-    let reason = 'run: {
-        if let Some(block) = players.iter().find_map(HeldPlayer::non_finite_rate) {
-            break 'run StopReason::NonFinite { t: 0.0, block };
-        }
-        let mut t = 0.0;
+        self.record_passed(driver)
+    }
+
+    fn next_event(&self) -> f64 {
+        self.post.next_time()
+    }
+
+    /// Only bounds the rows kept: the players advance at their own events.
+    fn advance(&mut self, _: f64, t_next: f64, driver: &mut Driver<'_>) -> Result<(), StopReason> {
+        // the grid points up to t_next must fit in the rows kept: else every player goes to
+        // the last one that fits
         loop {
-            let due = due_by(t);
-            held.begin_instant();
-            post.age_until(t, &held);
-            post.switch(due, &mut held);
-            post.deliver(due, &mut held);
-            while let Some(k) = post.pop_send(due) {
-                let p = &mut players[k.index()];
-                if let Err(reason) = p.advance(t, &mut run) {
-                    break 'run reason;
-                }
-                p.message_into(&mut content);
-                post.send(k, t, &content);
+            let first = self.run.rows.first;
+            let pending = self.run.times[first..].partition_point(|&g| g <= t_next);
+            if pending <= self.capacity {
+                break;
             }
-            post.deliver(due, &mut held);
-            for &i in held.changed() {
-                let p = &mut players[i];
-                if let Err(reason) = p.advance(t, &mut run) {
-                    break 'run reason;
-                }
-                p.hold(&held);
+            let fits = self.run.times[first + self.capacity - 1];
+            for k in 0..self.players.len() {
+                self.advance(k, fits)?;
             }
-            if t >= config.t_end {
-                for p in &mut players {
-                    if let Err(reason) = p.advance(t, &mut run) {
-                        break 'run reason;
-                    }
-                }
-            }
-            if let Some(stop) = record_passed(&players, &mut run) {
-                break 'run stop;
-            }
-            if t >= config.t_end {
-                break 'run StopReason::Finished;
-            }
-            let t_next = post.next_time().min(config.t_end);
-            // the grid points up to t_next must fit in the rows kept: else every player
-            // goes to the last one that fits
-            loop {
-                let pending = times[run.rows.first..].partition_point(|&g| g <= t_next);
-                if pending <= capacity {
-                    break;
-                }
-                let fits = times[run.rows.first + capacity - 1];
-                for p in &mut players {
-                    if let Err(reason) = p.advance(fits, &mut run) {
-                        break 'run reason;
-                    }
-                }
-                if let Some(stop) = record_passed(&players, &mut run) {
-                    break 'run stop;
-                }
-            }
-            t = t_next;
-            post.count_event();
+            self.record_passed(driver)?;
         }
-    };
-    let stats = players.iter().fold(SolverStats::default(), |mut s, p| {
-        super::digital::add_stats(&mut s, p.carried.stats);
-        s
-    });
-    let ended = (last, reason, stats, started);
-    recorder.finish_networked(post, &held, ended, config)
+        self.post.count_event();
+        Ok(())
+    }
 }

@@ -7,6 +7,7 @@
 //! decisions, not the estimates.
 
 mod digital;
+mod driver;
 mod hybrid;
 mod messages;
 pub mod metrics;
@@ -21,9 +22,11 @@ use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
 use crate::graph::Player;
 use crate::sampled::{ControllerStats, NetworkStats, Sampling};
-use crate::solve::{Integrator, Method, SolveError, SolverConfig, SolverStats, with_integrator};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
+use crate::solve::{
+    Integrator, Method, OdeSystem, SolveError, SolverConfig, SolverStats, with_integrator,
+};
+use driver::{Driver, Regime, drive};
+use std::sync::atomic::AtomicBool;
 
 /// What the simulation is asked to do.
 #[derive(Clone, Debug, PartialEq)]
@@ -530,111 +533,76 @@ fn simulate_here<G: Game, D: PlayerDynamics>(
         return hybrid::simulate(closed_loop, initial, x_star, config, stop, observer);
     }
     let layout = *closed_loop.layout();
-    let recorder = Recorder::new(layout, x_star, config.samples, config.record_estimates);
-    let started = Instant::now();
-    let mut recorder = recorder;
-    recorder.record(0.0, initial);
-    let grid = |k: usize| config.sample_time(k);
+    let mut driver = Driver::new((layout, x_star), config, initial, stop, observer);
     // A right-hand side that is already non-finite at t = 0 (a model's NaN) would only show up
     // as a collapsing step size later: name its block now.
-    let mut rate = vec![0.0; layout.len()];
-    closed_loop.rhs_into(0.0, initial, &mut rate);
-    if let Some(bad) = rate.iter().position(|v| !v.is_finite()) {
-        let stop = StopReason::NonFinite {
-            t: 0.0,
-            block: format!("the time derivative of the {}", layout.block_of(bad)),
+    if let Some(stop) = non_finite_at_start(closed_loop, initial, &layout) {
+        let ended = (initial.to_vec(), stop, SolverStats::default());
+        return Ok(driver.finish(ended, None));
+    }
+    let ended = with_integrator(closed_loop, initial, &config.solver, |integ| {
+        let mut regime = Continuous {
+            integ,
+            layout,
+            last: initial.to_vec(),
         };
-        let stats = SolverStats::default();
-        return Ok(recorder.finish(initial.to_vec(), stop, config.solver.method, stats, 0.0));
-    }
-    drop(rate); // at scale every state-sized vector counts: the integrator needs nine
-
-    let (stop, stats, final_state) =
-        with_integrator(closed_loop, initial, &config.solver, |integ| {
-            // the last recorded sample (returned as the final state)
-            let mut last = initial.to_vec();
-            let mut next = 1;
-            if let Err(e) = integ.set_stop_time(config.t_end) {
-                return (failed(e), integ.stats(), last);
-            }
-            while next < config.samples {
-                if let Err(e) = integ.step() {
-                    return (failed(e), integ.stats(), last);
-                }
-                let t = integ.t();
-                if let Some(stop) = step_stop(integ, stop, &layout, config.divergence_bound) {
-                    return (stop, integ.stats(), last);
-                }
-                while next < config.samples && grid(next) <= t {
-                    let tk = if next == config.samples - 1 {
-                        config.t_end
-                    } else {
-                        grid(next)
-                    };
-                    if tk >= t {
-                        last.copy_from_slice(integ.state());
-                    } else if let Err(e) = integ.interpolate_into(tk, &mut last) {
-                        return (failed(e), integ.stats(), last);
-                    }
-                    next += 1;
-                    let steps = integ.stats().steps;
-                    if let Some(stop) = record(&mut recorder, observer, tk, &last, config, steps) {
-                        return (stop, integ.stats(), last);
-                    }
-                }
-            }
-            (StopReason::Finished, integ.stats(), last)
-        })?;
-    Ok(recorder.finish(
-        final_state,
-        stop,
-        config.solver.method,
-        stats,
-        started.elapsed().as_secs_f64(),
-    ))
+        let stop = drive(&mut regime, &mut driver);
+        (regime.last, stop, regime.integ.stats())
+    })?;
+    Ok(driver.finish(ended, None))
 }
 
-/// Records the grid sample at `t` and shows it to the observer; the reason to stop, if any.
-fn record(
-    recorder: &mut Recorder<'_>,
-    observer: &mut dyn Observe,
-    t: f64,
+/// The paper's continuous loop (csys)/(csys1): one integration to t_end, the grid sampled by
+/// dense output; no events between.
+struct Continuous<'i> {
+    integ: &'i mut dyn Integrator,
+    layout: StateLayout,
+    /// The last recorded sample (returned as the final state).
+    last: Vec<f64>,
+}
+
+impl Regime for Continuous<'_> {
+    fn at_event(&mut self, _: f64, _: &mut Driver<'_>) -> Result<(), StopReason> {
+        Ok(())
+    }
+
+    fn next_event(&self) -> f64 {
+        f64::INFINITY
+    }
+
+    fn advance(&mut self, _: f64, t_end: f64, driver: &mut Driver<'_>) -> Result<(), StopReason> {
+        let integ = &mut *self.integ;
+        integ.set_stop_time(t_end).map_err(failed)?;
+        while driver.next_time().is_some() {
+            integ.step().map_err(failed)?;
+            let t = integ.t();
+            driver.check(t, integ.state(), |k| self.layout.block_of(k).to_string())?;
+            while let Some(tk) = driver.next_time().filter(|&g| g <= t) {
+                if tk >= t {
+                    self.last.copy_from_slice(integ.state());
+                } else {
+                    integ.interpolate_into(tk, &mut self.last).map_err(failed)?;
+                }
+                driver.record(&self.last, integ.stats().steps)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A right-hand side already non-finite at the start (a model's NaN), named by block.
+fn non_finite_at_start<S: OdeSystem>(
+    system: &S,
     state: &[f64],
-    config: &SimConfig,
-    steps: usize,
-) -> Option<StopReason> {
-    recorder.record(t, state);
-    let sample = Sample {
-        t,
-        t_end: config.t_end,
-        state,
-        distance: recorder.distance[recorder.distance.len() - 1],
-        steps,
-    };
-    (observer.observe(&sample) == Flow::Stop).then_some(StopReason::Stopped { t })
-}
-
-/// Why the run must stop after the step just taken, if it must: interrupted, a non-finite
-/// state (named by block), or past the divergence bound.
-fn step_stop(
-    integ: &dyn Integrator,
-    stop: &AtomicBool,
     layout: &StateLayout,
-    bound: f64,
 ) -> Option<StopReason> {
-    let t = integ.t();
-    if stop.load(Ordering::Relaxed) {
-        return Some(StopReason::Interrupted { t });
-    }
-    let norm = max_abs(integ.state());
-    if !norm.is_finite() {
-        let bad = integ.state().iter().position(|v| !v.is_finite());
-        return Some(StopReason::NonFinite {
-            t,
-            block: layout.block_of(bad.unwrap_or(0)).to_string(),
-        });
-    }
-    (norm > bound).then_some(StopReason::Diverged { t, norm })
+    let mut rate = vec![0.0; state.len()];
+    system.rhs_into(0.0, state, &mut rate);
+    let bad = rate.iter().position(|v| !v.is_finite())?;
+    Some(StopReason::NonFinite {
+        t: 0.0,
+        block: format!("the time derivative of the {}", layout.block_of(bad)),
+    })
 }
 
 /// max_i |v_i|, or NaN when an entry is not finite, in one pass with four lanes.
@@ -726,23 +694,6 @@ impl<'a> Recorder<'a> {
             let len = l.players() * l.players() * l.dim();
             estimates.extend_from_slice(&state[start..start + len]);
         }
-    }
-
-    /// The recorded hybrid run: its final state, stop reason, counters and start, and the
-    /// network's counters at its last sample.
-    fn finish_networked(
-        self,
-        post: crate::sampled::Post,
-        held: &crate::sampled::HeldInbox,
-        (final_state, stop, stats, started): (Vec<f64>, StopReason, SolverStats, Instant),
-        config: &SimConfig,
-    ) -> SimResult {
-        let t_final = self.times.last().copied().unwrap_or(0.0);
-        let network = post.finish(t_final, held);
-        let wall = started.elapsed().as_secs_f64();
-        let mut result = self.finish(final_state, stop, config.solver.method, stats, wall);
-        result.network = Some(network);
-        result
     }
 
     /// The recorded run, ending at `final_state` for `stop`.

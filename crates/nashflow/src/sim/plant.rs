@@ -52,13 +52,13 @@ pub struct PlantSim<'a, D> {
 }
 
 /// The plant's ODE over one period.
-struct HeldFlow<'p, D> {
+struct PlantFlow<'p, D> {
     rates: PlantRates<'p, D>,
     t0: f64,
     len: usize,
 }
 
-impl<D: PlayerDynamics> OdeSystem for HeldFlow<'_, D> {
+impl<D: PlayerDynamics> OdeSystem for PlantFlow<'_, D> {
     type Preconditioner = Unpreconditioned;
 
     fn len(&self) -> usize {
@@ -136,7 +136,7 @@ impl<'a, D: PlayerDynamics> PlantSim<'a, D> {
         stop: &AtomicBool,
         bound: f64,
     ) -> Result<(), StopReason> {
-        let flow = HeldFlow {
+        let flow = PlantFlow {
             rates: PlantRates {
                 dynamics: self.dynamics,
                 player: self.player,
