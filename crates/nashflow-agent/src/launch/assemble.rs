@@ -1,0 +1,146 @@
+//! The run from the agents' traces: the closed-loop state at each grid time every agent
+//! reached, rebuilt from their own states ([`nashflow::sim::Scatter`]) and measured by the
+//! same recorder as an in-process run, with the network's and the controller's counters
+//! summed over the agents.
+
+use super::folder::RunFolder;
+use super::{LaunchError, io};
+use crate::trace::{CheckpointFile, RowLog, Trace};
+use nashflow::graph::Player;
+use nashflow::sampled::{ControllerStats, NetworkStats};
+use nashflow::scenario::Problem;
+use nashflow::sim::{DigitalPlayer, Recorder, SimResult, StopReason};
+use nashflow::solve::SolverStats;
+use std::path::Path;
+use std::time::Instant;
+
+/// Every agent's trace from `folder`: an agent killed for good (`away`) ends at its last
+/// checkpoint; after an interruption an agent that wrote nothing left an empty trace.
+pub(super) fn traces(
+    problem: &Problem,
+    folder: &RunFolder,
+    away: &[bool],
+    interrupted: bool,
+) -> Result<Vec<Trace>, LaunchError> {
+    let cl = problem.closed_loop();
+    let controller = (problem.sim().sampling.controller).expect("agents run a controller");
+    let len = |k: usize| {
+        let (solver, initial) = (&problem.sim().solver, problem.initial());
+        let p = DigitalPlayer::new(cl, Player::new(k), controller, solver, initial);
+        p.state().len()
+    };
+    (0..away.len())
+        .map(|k| match away[k] {
+            // an interrupted agent that had not written its trace yet left nothing
+            false if interrupted && !folder.trace(k).exists() => Ok(Trace::default()),
+            false => Trace::read(&folder.trace(k)).map_err(io("reading an agent's trace")),
+            true => dead_trace(&folder.trace(k), len(k))
+                .map_err(io("reading a killed agent's checkpoint")),
+        })
+        .collect()
+}
+
+/// The run from the agents' traces: the closed-loop state at each grid time every agent
+/// reached, measured as in process.
+pub fn assemble(problem: &Problem, x_star: &[f64], traces: &[Trace]) -> SimResult {
+    let started = Instant::now();
+    let cl = problem.closed_loop();
+    let config = problem.sim();
+    let layout = *cl.layout();
+    let controller = config.sampling.controller.expect("agents run a controller");
+    let initial = problem.initial();
+    let scatters: Vec<_> = Player::all(layout.players())
+        .map(|i| DigitalPlayer::new(cl, i, controller, &config.solver, initial))
+        .collect();
+    let mut recorder = Recorder::new(layout, x_star, config.samples, config.record_estimates);
+    let rows = traces.iter().map(|t| t.times.len()).min().unwrap_or(0);
+    let mut state = initial.to_vec();
+    for j in 0..rows {
+        for (p, trace) in scatters.iter().zip(traces) {
+            let len = p.state().len();
+            p.scatter()
+                .write(&trace.rows[j * len..(j + 1) * len], &mut state);
+        }
+        recorder.record(traces[0].times[j], &state);
+    }
+    let t = if rows > 0 {
+        traces[0].times[rows - 1]
+    } else {
+        0.0
+    };
+    let stop = match traces
+        .iter()
+        .find_map(|tr| tr.stopped.as_ref().map(|s| (tr.player, s)))
+    {
+        Some((player, why)) => StopReason::SolverFailed {
+            t,
+            message: format!("agent {player} stopped: {why}"),
+        },
+        None => StopReason::Finished,
+    };
+    let mut stats = SolverStats::default();
+    for tr in traces {
+        stats.steps += tr.solver[0] as usize;
+        stats.rejected_steps += tr.solver[1] as usize;
+        stats.rhs_evaluations += tr.solver[2] as usize;
+        stats.jacobian_evaluations += tr.solver[3] as usize;
+        stats.jvp_evaluations += tr.solver[4] as usize;
+    }
+    let graph = cl.graph();
+    let sent: u64 = traces
+        .iter()
+        .map(|tr| {
+            let out = graph
+                .edges()
+                .filter(|e| e.from.index() + 1 == tr.player as usize);
+            tr.sent * out.count() as u64
+        })
+        .sum();
+    let delivered: u64 = traces.iter().map(|tr| tr.received + tr.stale).sum();
+    let lost: u64 = traces.iter().map(|tr| tr.lost).sum();
+    let (age_sum, age_count) = traces
+        .iter()
+        .fold((0.0, 0u64), |(s, n), tr| (s + tr.age_sum, n + tr.age_count));
+    let mut result = recorder.finish(
+        state,
+        stop,
+        config.solver.method,
+        stats,
+        traces
+            .iter()
+            .map(|t| t.wall_seconds)
+            .fold(0.0, f64::max)
+            .max(started.elapsed().as_secs_f64()),
+    );
+    result.network = Some(NetworkStats {
+        messages_sent: sent,
+        delivered,
+        lost,
+        in_flight: sent.saturating_sub(delivered + lost),
+        stale: traces.iter().map(|tr| tr.stale).sum(),
+        mean_age: if age_count > 0 {
+            age_sum / age_count as f64
+        } else {
+            0.0
+        },
+        max_age: traces.iter().map(|tr| tr.max_age).fold(0.0, f64::max),
+        events: traces.iter().map(|tr| tr.samples).max().unwrap_or(0),
+    });
+    result.controller = Some(ControllerStats {
+        period: controller.period,
+        method: controller.method.name(),
+        samples: traces.iter().map(|tr| tr.samples).max().unwrap_or(0),
+    });
+    result
+}
+
+/// The trace of an agent killed for good: its last checkpoint's counters and its row log up
+/// to that checkpoint, marked stopped.
+fn dead_trace(trace: &Path, len: usize) -> std::io::Result<Trace> {
+    let ck = CheckpointFile::read(&trace.with_extension("ckpt"))?;
+    let (_, times, rows) = RowLog::resume(&trace.with_extension("rows"), len, ck.t)?;
+    let mut dead = ck.trace;
+    (dead.times, dead.rows) = (times, rows);
+    dead.stopped = Some(format!("killed after its sample at t = {}", ck.t));
+    Ok(dead)
+}

@@ -1,0 +1,77 @@
+//! A launch's run folder: a private temporary folder holding the resolved scenario, a fresh
+//! secret (`nashflow:<64 hex digits>`, mode 0600), and each agent's trace and log and each
+//! external plant's log. Removed when dropped.
+
+use super::{LaunchError, io};
+use nashflow::scenario::Problem;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+/// The folder of one launch and what it holds.
+pub(super) struct RunFolder {
+    dir: tempfile::TempDir,
+    /// The resolved scenario every process reads.
+    pub(super) scenario: PathBuf,
+    /// The run's secret.
+    pub(super) secret: PathBuf,
+    /// The run's id.
+    pub(super) run: String,
+}
+
+impl RunFolder {
+    /// A new folder for `problem`, with its scenario and secret written.
+    pub(super) fn create(problem: &Problem) -> Result<RunFolder, LaunchError> {
+        let dir = tempfile::Builder::new()
+            .prefix("nashflow-launch-")
+            .tempdir()
+            .map_err(io("creating the run's folder"))?;
+        let scenario = dir.path().join("scenario.toml");
+        std::fs::write(&scenario, problem.to_toml()).map_err(io("writing the scenario"))?;
+        let secret = dir.path().join("secret");
+        write_secret(&secret)?;
+        Ok(RunFolder {
+            dir,
+            scenario,
+            secret,
+            run: format!("r{}", std::process::id()),
+        })
+    }
+
+    /// Agent k's trace (0-based k).
+    pub(super) fn trace(&self, k: usize) -> PathBuf {
+        self.dir.path().join(format!("trace-{}.cbor", k + 1))
+    }
+
+    /// Agent k's log.
+    pub(super) fn agent_log(&self, k: usize) -> PathBuf {
+        self.dir.path().join(format!("agent-{}.log", k + 1))
+    }
+
+    /// The log of player k's external plant.
+    pub(super) fn plant_log(&self, k: usize) -> PathBuf {
+        self.dir.path().join(format!("plant-{}.log", k + 1))
+    }
+}
+
+/// Writes `nashflow:<64 hex digits from the OS's random source>` to `path`, readable by its
+/// owner only.
+fn write_secret(path: &Path) -> Result<(), LaunchError> {
+    let mut bytes = [0u8; 32];
+    std::fs::File::open("/dev/urandom")
+        .and_then(|mut f| f.read_exact(&mut bytes))
+        .map_err(io("drawing the run's secret"))?;
+    let hex: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true).create_new(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        options.mode(0o600);
+    }
+    let mut file = options.open(path).map_err(io("writing the run's secret"))?;
+    std::io::Write::write_all(
+        &mut file,
+        format!("{}:{hex}\n", crate::net::USER).as_bytes(),
+    )
+    .map_err(io("writing the run's secret"))
+}

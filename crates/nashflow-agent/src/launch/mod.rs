@@ -1,0 +1,325 @@
+//! `nashflow launch`: the N agents of a scenario as child processes on loopback, and the run
+//! assembled from their traces.
+//!
+//! The launcher writes the resolved scenario and a fresh secret (`nashflow:<64 hex digits>`,
+//! mode 0600) into a private temporary folder, gives agent i a TCP endpoint on 127.0.0.1 and
+//! the endpoints of its lower-numbered neighbours on the graph (so every pair that exchanges
+//! messages has one session), waits for them, and rebuilds the closed-loop state on the
+//! output grid from their own states ([`nashflow::sim::Scatter`]), measured by the same
+//! recorder as an in-process run.
+
+mod assemble;
+mod folder;
+mod supervisor;
+
+pub use assemble::assemble;
+
+use crate::agent::{AgentError, Clock, external_plant_for, send_plan_for};
+use crate::trace::Trace;
+use folder::RunFolder;
+use nashflow::scenario::Problem;
+use nashflow::sim::{SimResult, StopReason};
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+use supervisor::{Spawner, Supervisor};
+
+/// The most agents one launch starts.
+pub const MAX_AGENTS: usize = 256;
+
+/// Why a launch failed.
+#[derive(Debug, thiserror::Error)]
+pub enum LaunchError {
+    /// The scenario does not suit agents.
+    #[error(transparent)]
+    Scenario(#[from] AgentError),
+    /// More players than [`MAX_AGENTS`].
+    #[error("game.players: {0} agents are more than a launch starts ({MAX_AGENTS})")]
+    TooMany(usize),
+    /// The run's folder, ports or processes.
+    #[error("{0}")]
+    Io(String),
+    /// An agent exited with an error.
+    #[error("agent {player} failed ({status}){log}")]
+    Agent {
+        /// Its player (1-based).
+        player: usize,
+        /// Its exit status.
+        status: String,
+        /// The end of what it wrote to stderr.
+        log: String,
+    },
+    /// A plant process exited with an error.
+    #[error("the plant of player {player} failed ({status}){log}")]
+    Plant {
+        /// Its player (1-based).
+        player: usize,
+        /// Its exit status.
+        status: String,
+        /// The end of what it wrote to stderr.
+        log: String,
+    },
+    /// Ctrl-C.
+    #[error("interrupted")]
+    Interrupted,
+    /// A `--kill` that cannot be carried out.
+    #[error("{0}")]
+    Kill(String),
+}
+
+/// `--kill I@T[+D]`: agent I killed at logical time T (SIGKILL: a crash), and started again
+/// D later from its checkpoint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Kill {
+    /// The player (1-based).
+    pub player: usize,
+    /// T.
+    pub at: f64,
+    /// D, if it comes back.
+    pub back: Option<f64>,
+}
+
+impl std::str::FromStr for Kill {
+    type Err = String;
+
+    /// `I@T` or `I@T+D`, e.g. `3@20+5`.
+    fn from_str(s: &str) -> Result<Kill, String> {
+        let bad = || format!("`{s}`: expected I@T or I@T+D, e.g. 3@20+5");
+        let (player, rest) = s.split_once('@').ok_or_else(bad)?;
+        let (at, back) = match rest.split_once('+') {
+            Some((at, back)) => (at, Some(back)),
+            None => (rest, None),
+        };
+        let number = |v: &str| {
+            v.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite() && *x > 0.0)
+        };
+        Ok(Kill {
+            player: player
+                .trim()
+                .parse()
+                .ok()
+                .filter(|&p| p > 0)
+                .ok_or_else(bad)?,
+            at: number(at).ok_or_else(bad)?,
+            back: match back {
+                Some(b) => Some(number(b).ok_or_else(bad)?),
+                None => None,
+            },
+        })
+    }
+}
+
+/// `--external-plant I`: player I, or `all`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Players {
+    /// Every player.
+    All,
+    /// One player (1-based).
+    One(usize),
+}
+
+impl std::str::FromStr for Players {
+    type Err = String;
+
+    /// `all` or a player number.
+    fn from_str(s: &str) -> Result<Players, String> {
+        if s.trim() == "all" {
+            return Ok(Players::All);
+        }
+        s.trim()
+            .parse()
+            .ok()
+            .filter(|&p| p > 0)
+            .map(Players::One)
+            .ok_or_else(|| format!("`{s}`: expected a player number (1-based) or `all`"))
+    }
+}
+
+impl Players {
+    /// The players (0-based, sorted, each once) `choices` name among `players`.
+    ///
+    /// # Errors
+    /// A player beyond `players`.
+    pub fn resolve(choices: &[Players], players: usize) -> Result<Vec<usize>, String> {
+        let mut out = Vec::new();
+        for c in choices {
+            match *c {
+                Players::All => out.extend(0..players),
+                Players::One(p) if p <= players => out.push(p - 1),
+                Players::One(p) => {
+                    return Err(format!(
+                        "--external-plant {p}: the scenario has players 1 to {players}"
+                    ));
+                }
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+        Ok(out)
+    }
+}
+
+/// How a launch runs its agents, beyond the scenario.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Options<'a> {
+    /// The wall clock's speed-up (none: lockstep).
+    pub wall_speed: Option<f64>,
+    /// Agents killed and restarted.
+    pub kills: &'a [Kill],
+    /// Players (0-based) whose plant is its own process.
+    pub external: &'a [usize],
+    /// The program each external plant runs (none: `exe plant`).
+    pub plant_program: Option<&'a Path>,
+}
+
+/// A finished launch.
+#[derive(Debug)]
+pub struct Launched {
+    /// The run, as [`nashflow::sim::simulate`] reports one.
+    pub result: SimResult,
+    /// Every agent's trace, by player.
+    pub traces: Vec<Trace>,
+}
+
+fn io(what: &str) -> impl Fn(std::io::Error) -> LaunchError + '_ {
+    move |e| LaunchError::Io(format!("{what}: {e}"))
+}
+
+/// Refuses the kills that cannot take effect, before any process starts: each needs the wall
+/// clock and a player that exists, must come, and its restart too, before the agent's last
+/// sample (a later one finds its run done), and the kills of one agent must not overlap (one
+/// while it is down, or after a kill with no restart).
+fn check_kills(kills: &[Kill], problem: &Problem, wall: bool) -> Result<(), LaunchError> {
+    let players = problem.closed_loop().layout().players();
+    let config = problem.sim();
+    // the last sample strictly before t_end: there the agent acts for the last time and flows
+    // its plant to t_end, so a kill after it finds every row written
+    let last = match config.sampling.controller {
+        Some(c) => ((config.t_end / c.period - 1e-9).ceil() - 1.0).max(0.0) * c.period,
+        None => config.t_end,
+    };
+    let refuse = |k: &Kill, why: String| {
+        let back = k.back.map_or(String::new(), |d| format!("+{d}"));
+        Err(LaunchError::Kill(format!(
+            "--kill {}@{}{back}: {why}",
+            k.player, k.at
+        )))
+    };
+    for k in kills {
+        if !wall {
+            return refuse(
+                k,
+                "needs --clock wall (a lockstep run would wait for the dead agent)".into(),
+            );
+        }
+        if k.player > players {
+            return refuse(k, format!("the scenario has players 1 to {players}"));
+        }
+        let until = k.at + k.back.unwrap_or(0.0);
+        if until >= last {
+            let what = if k.back.is_some() { "T + D" } else { "T" };
+            return refuse(
+                k,
+                format!(
+                    "{what} = {until} must lie before the agent's last sample at t = {last} (simulation.t_end = {}): a later kill or restart finds the run done",
+                    config.t_end
+                ),
+            );
+        }
+    }
+    let mut order: Vec<&Kill> = kills.iter().collect();
+    order.sort_by(|a, b| {
+        (a.player, a.at)
+            .partial_cmp(&(b.player, b.at))
+            .expect("finite")
+    });
+    for pair in order.windows(2) {
+        let (first, next) = (pair[0], pair[1]);
+        if first.player != next.player {
+            continue;
+        }
+        match first.back {
+            None => {
+                return refuse(
+                    next,
+                    format!(
+                        "agent {} is down for good from T = {}",
+                        first.player, first.at
+                    ),
+                );
+            }
+            Some(d) if next.at <= first.at + d => {
+                return refuse(
+                    next,
+                    format!(
+                        "agent {} is down from T = {} to {} (an earlier --kill): kills of one agent must not overlap",
+                        first.player,
+                        first.at,
+                        first.at + d
+                    ),
+                );
+            }
+            Some(_) => {}
+        }
+    }
+    Ok(())
+}
+
+/// Runs `problem` as one agent process per player (`exe agent …`) as `options` say (on the
+/// wall clock, `wall_speed` logical seconds per real second; otherwise in lockstep), and
+/// assembles the run, measured against `x_star`. Stops every agent when `stop` is set.
+///
+/// # Errors
+/// A scenario agents cannot run, a folder, port or process that cannot be had, an agent
+/// or plant process that fails (named, with the end of its log), or an interruption.
+pub fn launch(
+    problem: &Problem,
+    x_star: &[f64],
+    exe: &Path,
+    options: &Options<'_>,
+    stop: &AtomicBool,
+) -> Result<Launched, LaunchError> {
+    check_options(problem, options)?;
+    let folder = RunFolder::create(problem)?;
+    let spawner = Spawner::new(exe, &folder, problem, *options)?;
+    let mut supervisor = Supervisor::start(&spawner)?;
+    let interrupted = supervisor.watch(&spawner, stop)?;
+    let traces = assemble::traces(problem, &folder, supervisor.away(), interrupted)?;
+    if interrupted && traces.iter().any(|t| t.times.is_empty()) {
+        return Err(LaunchError::Interrupted);
+    }
+    let mut result = assemble(problem, x_star, &traces);
+    if interrupted {
+        result.stop = StopReason::Interrupted {
+            t: result.times.last().copied().unwrap_or(0.0),
+        };
+    }
+    Ok(Launched { result, traces })
+}
+
+/// Refuses what agents cannot run, before anything is started: the scenario on the clock
+/// `options` ask for, more than [`MAX_AGENTS`], an external plant or a kill of a player
+/// that does not exist, and kills that cannot take effect ([`check_kills`]).
+fn check_options(problem: &Problem, options: &Options<'_>) -> Result<(), LaunchError> {
+    let probe = match options.wall_speed {
+        None => Clock::Lockstep,
+        Some(speed) => Clock::Wall { start_ms: 0, speed },
+    };
+    send_plan_for(problem, probe)?;
+    if !options.external.is_empty() {
+        external_plant_for(problem, probe)?;
+    }
+    let players = problem.closed_loop().layout().players();
+    if players > MAX_AGENTS {
+        return Err(LaunchError::TooMany(players));
+    }
+    if let Some(&k) = options.external.iter().find(|&&k| k >= players) {
+        return Err(LaunchError::Io(format!(
+            "external plant {}: the scenario has players 1 to {players}",
+            k + 1
+        )));
+    }
+    check_kills(options.kills, problem, options.wall_speed.is_some())
+}

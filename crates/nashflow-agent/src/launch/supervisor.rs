@@ -1,0 +1,310 @@
+//! A launch's processes: how each agent and external plant is started ([`Spawner`]), and the
+//! [`Supervisor`] that watches them until each has finished, carrying out the `--kill`
+//! plan (SIGKILL at a logical time, a restart from the checkpoint later), and stops every
+//! one still running when it is dropped (an error, a panic) or the run is interrupted.
+
+use super::folder::RunFolder;
+use super::{Kill, LaunchError, Options, io};
+use crate::ports::Ports;
+use nashflow::scenario::Problem;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+/// Milliseconds since the Unix epoch, now.
+fn now_ms() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
+}
+
+/// How the processes of one launch are started.
+pub(super) struct Spawner<'a> {
+    exe: &'a Path,
+    folder: &'a RunFolder,
+    ports: Ports,
+    /// Per agent, the lower-numbered neighbours it connects to (one session per pair).
+    peers: Vec<Vec<usize>>,
+    options: Options<'a>,
+    /// When the wall clock starts for everyone, in ms since the Unix epoch.
+    start_ms: u64,
+}
+
+impl<'a> Spawner<'a> {
+    /// The processes of `problem`'s agents in `folder`, as `options` say, run by `exe`.
+    pub(super) fn new(
+        exe: &'a Path,
+        folder: &'a RunFolder,
+        problem: &Problem,
+        options: Options<'a>,
+    ) -> Result<Spawner<'a>, LaunchError> {
+        let graph = problem.closed_loop().graph();
+        let players = graph.players();
+        let ports = Ports::reserve(players).map_err(io("finding free ports on 127.0.0.1"))?;
+        let mut peers = vec![Vec::new(); players];
+        for e in graph.edges() {
+            let (a, b) = (e.from.index(), e.to.index());
+            let (a, b) = (a.max(b), a.min(b));
+            if !peers[a].contains(&b) {
+                peers[a].push(b);
+            }
+        }
+        Ok(Spawner {
+            exe,
+            folder,
+            ports,
+            peers,
+            options,
+            // the wall clock starts for everyone at once, once every agent has had time to
+            // come up
+            start_ms: now_ms() + 1500 + 40 * players as u64,
+        })
+    }
+
+    /// The agents' number.
+    fn players(&self) -> usize {
+        self.peers.len()
+    }
+
+    /// Starts agent k (0-based), resuming from its checkpoint if `resume`.
+    fn agent(&self, k: usize, resume: bool) -> Result<Child, LaunchError> {
+        let folder = self.folder;
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(folder.agent_log(k))
+            .map_err(io("creating an agent's log"))?;
+        let mut cmd = Command::new(self.exe);
+        cmd.arg("agent")
+            .arg(&folder.scenario)
+            .args(["--player", &(k + 1).to_string(), "--run", &folder.run])
+            .args(["--listen", &self.ports.endpoint(k)])
+            .arg("--secret")
+            .arg(&folder.secret)
+            .arg("--trace")
+            .arg(folder.trace(k))
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(log);
+        for &p in &self.peers[k] {
+            cmd.args(["--connect", &self.ports.endpoint(p)]);
+        }
+        if let Some(speed) = self.options.wall_speed {
+            cmd.args(["--clock", "wall", "--speed", &speed.to_string()])
+                .args(["--start-at-ms", &self.start_ms.to_string()]);
+        }
+        if resume {
+            cmd.arg("--resume");
+        }
+        if self.options.external.contains(&k) {
+            cmd.args(["--plant", "external"]);
+        }
+        self.ports.release(k);
+        cmd.spawn()
+            .map_err(|e| LaunchError::Io(format!("starting agent {}: {e}", k + 1)))
+    }
+
+    /// Starts the external plant of player k (`--plant-program`, or `exe plant`).
+    fn plant(&self, k: usize) -> Result<Child, LaunchError> {
+        let folder = self.folder;
+        let log =
+            std::fs::File::create(folder.plant_log(k)).map_err(io("creating a plant's log"))?;
+        let mut cmd = match self.options.plant_program {
+            Some(program) => Command::new(program),
+            None => {
+                let mut cmd = Command::new(self.exe);
+                cmd.arg("plant");
+                cmd
+            }
+        };
+        cmd.arg(&folder.scenario)
+            .args(["--player", &(k + 1).to_string(), "--run", &folder.run])
+            .arg("--secret")
+            .arg(&folder.secret)
+            .args(["--connect", &self.ports.endpoint(k)])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(log);
+        cmd.spawn()
+            .map_err(|e| LaunchError::Io(format!("starting the plant of player {}: {e}", k + 1)))
+    }
+
+    /// The kills and restarts of `kills` by real time, in order: (when, agent, restart).
+    fn kill_plan(&self, kills: &[Kill]) -> Vec<(Instant, usize, bool)> {
+        let start = Instant::now() + Duration::from_millis(self.start_ms.saturating_sub(now_ms()));
+        let speed = self.options.wall_speed.unwrap_or(1.0);
+        let at = |t: f64| start + Duration::from_secs_f64(t / speed);
+        let mut plan = Vec::new();
+        for kill in kills {
+            plan.push((at(kill.at), kill.player - 1, false));
+            if let Some(back) = kill.back {
+                plan.push((at(kill.at + back), kill.player - 1, true));
+            }
+        }
+        plan.sort_by_key(|p| p.0);
+        plan
+    }
+}
+
+/// The running processes: the agents, then the external plants (process `players + j` is the
+/// plant of player `external[j]`).
+pub(super) struct Supervisor {
+    children: Vec<Child>,
+    players: usize,
+    /// Killed and not (yet) restarted.
+    away: Vec<bool>,
+    /// Exited successfully, or killed for good.
+    done: Vec<bool>,
+}
+
+impl Drop for Supervisor {
+    fn drop(&mut self) {
+        stop_all(&mut self.children);
+    }
+}
+
+impl Supervisor {
+    /// Starts every agent, then every external plant.
+    pub(super) fn start(spawner: &Spawner<'_>) -> Result<Supervisor, LaunchError> {
+        let players = spawner.players();
+        let mut me = Supervisor {
+            children: Vec::with_capacity(players),
+            players,
+            away: Vec::new(),
+            done: Vec::new(),
+        };
+        for k in 0..players {
+            me.children.push(spawner.agent(k, false)?);
+        }
+        for &k in spawner.options.external {
+            me.children.push(spawner.plant(k)?);
+        }
+        me.away = vec![false; me.children.len()];
+        me.done = vec![false; me.children.len()];
+        Ok(me)
+    }
+
+    /// The agents killed and not restarted, by player.
+    pub(super) fn away(&self) -> &[bool] {
+        &self.away[..self.players]
+    }
+
+    /// Watches until every process has finished, carrying out the kills of `spawner`'s
+    /// options; true when `stop` interrupted the run (every process was then stopped and
+    /// has written what it had).
+    ///
+    /// # Errors
+    /// A process that failed (named, with the end of its log) or could not be started.
+    pub(super) fn watch(
+        &mut self,
+        spawner: &Spawner<'_>,
+        stop: &AtomicBool,
+    ) -> Result<bool, LaunchError> {
+        let mut plan = spawner
+            .kill_plan(spawner.options.kills)
+            .into_iter()
+            .peekable();
+        while self.done.contains(&false) {
+            if stop.load(Ordering::Relaxed) {
+                // SIGTERM: each agent stops at its next step and writes the trace it has
+                stop_all(&mut self.children);
+                return Ok(true);
+            }
+            while let Some(&(when, k, restart)) = plan.peek() {
+                if when > Instant::now() {
+                    break;
+                }
+                plan.next();
+                if restart {
+                    self.children[k] = spawner.agent(k, true)?;
+                    self.away[k] = false;
+                } else if !self.done[k] {
+                    // a crash, not a shutdown: nothing is written on the way out
+                    let _ = self.children[k].kill();
+                    let _ = self.children[k].wait();
+                    self.away[k] = true;
+                }
+            }
+            self.poll(spawner)?;
+            if self.away.iter().zip(&self.done).any(|(a, d)| *a && !*d) && plan.peek().is_none() {
+                // killed for good: its trace ends where its row log does
+                for k in (0..self.players).filter(|&k| self.away[k]) {
+                    self.done[k] = true;
+                }
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        Ok(false)
+    }
+
+    /// Marks the processes that exited successfully as done.
+    ///
+    /// # Errors
+    /// The first that failed.
+    fn poll(&mut self, spawner: &Spawner<'_>) -> Result<(), LaunchError> {
+        let (folder, external) = (spawner.folder, spawner.options.external);
+        for (k, child) in self.children.iter_mut().enumerate() {
+            if self.done[k] || self.away[k] {
+                continue;
+            }
+            match child.try_wait() {
+                Ok(Some(status)) if status.success() => self.done[k] = true,
+                Ok(Some(status)) => {
+                    let status = status.to_string();
+                    return Err(match k.checked_sub(self.players) {
+                        None => LaunchError::Agent {
+                            player: k + 1,
+                            status,
+                            log: tail(&folder.agent_log(k)),
+                        },
+                        Some(j) => LaunchError::Plant {
+                            player: external[j] + 1,
+                            status,
+                            log: tail(&folder.plant_log(external[j])),
+                        },
+                    });
+                }
+                Ok(None) => {}
+                Err(e) => {
+                    return Err(LaunchError::Io(format!("waiting for agent {}: {e}", k + 1)));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Stops every child still running (SIGTERM, then SIGKILL after a second) and reaps it.
+fn stop_all(children: &mut [Child]) {
+    for child in children.iter_mut() {
+        if let Ok(None) = child.try_wait()
+            && let Some(pid) = rustix::process::Pid::from_raw(child.id() as i32)
+        {
+            let _ = rustix::process::kill_process(pid, rustix::process::Signal::TERM);
+        }
+    }
+    // time for an agent to finish its step and write its trace
+    let deadline = Instant::now() + Duration::from_secs(3);
+    for child in children.iter_mut() {
+        while matches!(child.try_wait(), Ok(None)) && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        if matches!(child.try_wait(), Ok(None)) {
+            let _ = child.kill();
+        }
+        let _ = child.wait();
+    }
+}
+
+/// The last lines of a process's log, for an error message.
+fn tail(path: &Path) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().collect();
+    let from = lines.len().saturating_sub(8);
+    if lines.is_empty() {
+        String::new()
+    } else {
+        format!(": {}", lines[from..].join("\n  "))
+    }
+}
