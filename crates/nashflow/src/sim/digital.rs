@@ -18,7 +18,7 @@
 //! last step's history carries over) started with the step size the last one proposed.
 
 use super::driver::check_state;
-use super::{StopReason, failed};
+use super::outcome::{StopReason, failed};
 use crate::closed_loop::{ClosedLoop, PlayerParts, StateLayout};
 use crate::control::Observer;
 use crate::dynamics::PlayerDynamics;
@@ -479,6 +479,12 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
         &self.carried.state
     }
 
+    /// The plant's part of [`DigitalPlayer::state`]: x_i, …, x_i^(n−1) (what
+    /// [`DigitalPlayer::restart`] restarts from).
+    pub fn plant_state(&self) -> &[f64] {
+        &self.carried.state[..self.own.plant]
+    }
+
     /// How the player's own states map into the closed-loop state.
     pub fn scatter(&self) -> Scatter<'a> {
         Scatter {
@@ -786,7 +792,6 @@ pub(super) fn due_by(t: f64) -> f64 {
     t + 64.0 * f64::EPSILON * t.abs().max(1.0)
 }
 
-/// `total` += `more`, counter by counter.
 /// The counters of several integrations, summed.
 pub(super) fn total_stats(parts: impl IntoIterator<Item = SolverStats>) -> SolverStats {
     parts
@@ -797,6 +802,7 @@ pub(super) fn total_stats(parts: impl IntoIterator<Item = SolverStats>) -> Solve
         })
 }
 
+/// `total` += `more`, counter by counter.
 fn add_stats(total: &mut SolverStats, more: SolverStats) {
     total.steps += more.steps;
     total.rejected_steps += more.rejected_steps;

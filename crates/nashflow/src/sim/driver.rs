@@ -9,23 +9,29 @@
 //!
 //! The regimes: the paper's continuous loop (one event, at t_end), a synchronous network
 //! integrated as one system, players integrated apart between their own events, and digital
-//! controllers ([`super::hybrid`], [`super::messages`]).
+//! controllers (the hybrid and held-message modules beside this one).
 
-use super::{Observe, Recorder, Sample, SimConfig, SimResult, StopReason, max_abs};
+use super::config::SimConfig;
+use super::outcome::{SimResult, StopReason};
+use super::record::{Flow, Observe, Recorder, Sample, max_abs};
 use crate::closed_loop::StateLayout;
 use crate::sampled::{HeldInbox, Post};
-use crate::solve::SolverStats;
+use crate::solve::{OdeSystem, SolverStats};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-/// What differs between runs: the events and how the loop advances between them.
-pub(super) trait Regime {
+/// What differs between runs: the events and how the loop advances between them, given the
+/// context `C` that records what happens (the in-process [`Driver`]; an agent's own trace).
+pub trait Regime<C: ?Sized> {
+    /// Why a run stops before its end.
+    type Stop;
+
     /// Does everything due at `t`: the start (t = 0), then each instant [`Regime::advance`]
     /// reached. Records the grid points up to `t` that are known once it is done.
     ///
     /// # Errors
     /// Why the run stops here.
-    fn at_event(&mut self, t: f64, driver: &mut Driver<'_>) -> Result<(), StopReason>;
+    fn at_event(&mut self, t: f64, context: &mut C) -> Result<(), Self::Stop>;
 
     /// The time of the next event after the instant just done (∞ when there is none).
     fn next_event(&self) -> f64;
@@ -35,25 +41,38 @@ pub(super) trait Regime {
     ///
     /// # Errors
     /// Why the run stops before `t_next`.
-    fn advance(&mut self, t: f64, t_next: f64, driver: &mut Driver<'_>) -> Result<(), StopReason>;
+    fn advance(&mut self, t: f64, t_next: f64, context: &mut C) -> Result<(), Self::Stop>;
 }
 
-/// Runs `regime` from t = 0 to t_end: why it stopped ([`StopReason::Finished`] at t_end).
-pub(super) fn drive(regime: &mut impl Regime, driver: &mut Driver<'_>) -> StopReason {
-    let t_end = driver.config.t_end;
+/// The one event loop: runs `regime` from t = 0 to `t_end`, event by event (the last one at
+/// `t_end` itself).
+///
+/// # Errors
+/// Why the regime stopped before `t_end`.
+pub fn drive<C: ?Sized, R: Regime<C>>(
+    regime: &mut R,
+    context: &mut C,
+    t_end: f64,
+) -> Result<(), R::Stop> {
     let mut t = 0.0;
-    let run = (|| {
-        loop {
-            regime.at_event(t, driver)?;
-            if t >= t_end {
-                return Ok(());
-            }
-            let t_next = regime.next_event().min(t_end);
-            regime.advance(t, t_next, driver)?;
-            t = t_next;
+    loop {
+        regime.at_event(t, context)?;
+        if t >= t_end {
+            return Ok(());
         }
-    })();
-    match run {
+        let t_next = regime.next_event().min(t_end);
+        regime.advance(t, t_next, context)?;
+        t = t_next;
+    }
+}
+
+/// [`drive`] in process: why the run stopped ([`StopReason::Finished`] at t_end).
+pub(super) fn drive_run<'r, R>(regime: &mut R, driver: &mut Driver<'r>) -> StopReason
+where
+    R: Regime<Driver<'r>, Stop = StopReason>,
+{
+    let t_end = driver.config.t_end;
+    match drive(regime, driver, t_end) {
         Ok(()) => StopReason::Finished,
         Err(stop) => stop,
     }
@@ -127,12 +146,12 @@ impl<'r> Driver<'r> {
             t,
             t_end: self.config.t_end,
             state,
-            distance: self.recorder.distance[self.recorder.distance.len() - 1],
+            distance: self.recorder.last().map_or(f64::NAN, |(_, d)| d),
             steps,
         };
         match self.observer.observe(&sample) {
-            super::Flow::Continue => Ok(()),
-            super::Flow::Stop => Err(StopReason::Stopped { t }),
+            Flow::Continue => Ok(()),
+            Flow::Stop => Err(StopReason::Stopped { t }),
         }
     }
 
@@ -173,7 +192,7 @@ impl<'r> Driver<'r> {
         (final_state, stop, stats): (Vec<f64>, StopReason, SolverStats),
         network: Option<(Post, &HeldInbox)>,
     ) -> SimResult {
-        let t_final = self.recorder.times.last().copied().unwrap_or(0.0);
+        let t_final = self.recorder.last().map_or(0.0, |(t, _)| t);
         let network = network.map(|(post, held)| post.finish(t_final, held));
         let wall = self.started.elapsed().as_secs_f64();
         let method = self.config.solver.method;
@@ -207,4 +226,19 @@ pub(super) fn check_state(
         return Err(StopReason::Diverged { t, norm });
     }
     Ok(())
+}
+
+/// A right-hand side already non-finite at the start (a model's NaN), named by block.
+pub(super) fn non_finite_at_start<S: OdeSystem>(
+    system: &S,
+    state: &[f64],
+    layout: &StateLayout,
+) -> Option<StopReason> {
+    let mut rate = vec![0.0; state.len()];
+    system.rhs_into(0.0, state, &mut rate);
+    let bad = rate.iter().position(|v| !v.is_finite())?;
+    Some(StopReason::NonFinite {
+        t: 0.0,
+        block: format!("the time derivative of the {}", layout.block_of(bad)),
+    })
 }

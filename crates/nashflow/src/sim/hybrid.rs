@@ -18,10 +18,12 @@
 //! held (they are read at the next sample), and the output grid is assembled from the
 //! players' dense outputs.
 
+use super::config::SimConfig;
 use super::digital::{DigitalPlayer, SampleClock, due_by};
-use super::driver::{Driver, Regime, drive};
+use super::driver::{Driver, Regime, drive_run, non_finite_at_start};
 use super::messages::HeldPlayer;
-use super::{Observe, SimConfig, SimResult, StopReason, failed, non_finite_at_start};
+use super::outcome::{SimResult, StopReason, failed};
+use super::record::Observe;
 use crate::closed_loop::{ClosedLoop, StateLayout};
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
@@ -138,7 +140,7 @@ pub(super) fn messages<G: Game, D: PlayerDynamics>(
             last: initial.to_vec(),
             scratch: Vec::new(),
         };
-        let stop = drive(&mut regime, &mut driver);
+        let stop = drive_run(&mut regime, &mut driver);
         (regime.last, stop, regime.integ.stats())
     })?;
     let held = system.held();
@@ -162,8 +164,10 @@ struct Synchronous<'r, 's, G, D> {
     scratch: Vec<f64>,
 }
 
-impl<G: Game, D: PlayerDynamics> Regime for Synchronous<'_, '_, G, D> {
-    fn at_event(&mut self, t: f64, driver: &mut Driver<'_>) -> Result<(), StopReason> {
+impl<'r, G: Game, D: PlayerDynamics> Regime<Driver<'r>> for Synchronous<'_, '_, G, D> {
+    type Stop = StopReason;
+
+    fn at_event(&mut self, t: f64, driver: &mut Driver<'r>) -> Result<(), StopReason> {
         // the held messages jumped: new settling coordinates from here
         if self.events(t) {
             self.system.settle_from(t);
@@ -187,7 +191,7 @@ impl<G: Game, D: PlayerDynamics> Regime for Synchronous<'_, '_, G, D> {
         self.post.next_time()
     }
 
-    fn advance(&mut self, _: f64, t_next: f64, driver: &mut Driver<'_>) -> Result<(), StopReason> {
+    fn advance(&mut self, _: f64, t_next: f64, driver: &mut Driver<'r>) -> Result<(), StopReason> {
         let integ = &mut *self.integ;
         integ.set_stop_time(t_next).map_err(failed)?;
         let block = |k: usize| self.layout.block_of(k).to_string();
@@ -270,7 +274,7 @@ fn digital<G: Game, D: PlayerDynamics>(
         times: Vec::new(),
         content: vec![0.0; (layout.players() + 1) * layout.dim()],
     };
-    let reason = drive(&mut regime, &mut driver);
+    let reason = drive_run(&mut regime, &mut driver);
     let stats = super::digital::total_stats(regime.players.iter().map(|p| p.stats()));
     let Digital {
         post,
@@ -313,8 +317,10 @@ impl<G: Game, D: PlayerDynamics> Digital<'_, G, D> {
     }
 }
 
-impl<G: Game, D: PlayerDynamics> Regime for Digital<'_, G, D> {
-    fn at_event(&mut self, t: f64, driver: &mut Driver<'_>) -> Result<(), StopReason> {
+impl<'r, G: Game, D: PlayerDynamics> Regime<Driver<'r>> for Digital<'_, G, D> {
+    type Stop = StopReason;
+
+    fn at_event(&mut self, t: f64, driver: &mut Driver<'r>) -> Result<(), StopReason> {
         let (post, held) = (&mut self.post, &mut self.held);
         if t == 0.0
             && let Some(block) = self.players.iter().find_map(DigitalPlayer::non_finite_rate)
@@ -358,7 +364,7 @@ impl<G: Game, D: PlayerDynamics> Regime for Digital<'_, G, D> {
         self.clock.instant(self.samples)
     }
 
-    fn advance(&mut self, t: f64, t_next: f64, driver: &mut Driver<'_>) -> Result<(), StopReason> {
+    fn advance(&mut self, t: f64, t_next: f64, driver: &mut Driver<'r>) -> Result<(), StopReason> {
         self.times.clear();
         self.times
             .extend(driver.upcoming().take_while(|&g| g < t_next));

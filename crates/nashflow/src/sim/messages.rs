@@ -21,9 +21,11 @@
 //! for grid points not yet recorded are bounded ([`GRID_BYTES`]): when more would be needed,
 //! every player is advanced to the last one that fits.
 
+use super::config::SimConfig;
 use super::digital::{Carried, Own, Scatter, Span, due_by};
-use super::driver::{Driver, Regime, drive};
-use super::{Observe, SimConfig, SimResult, StopReason};
+use super::driver::{Driver, Regime, drive_run};
+use super::outcome::{SimResult, StopReason};
+use super::record::Observe;
 use crate::closed_loop::ClosedLoop;
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
@@ -284,7 +286,7 @@ pub(super) fn simulate<G: Game, D: PlayerDynamics>(
         last: initial.to_vec(),
         content: vec![0.0; (layout.players() + 1) * layout.dim()],
     };
-    let reason = drive(&mut regime, &mut driver);
+    let reason = drive_run(&mut regime, &mut driver);
     let stats = super::digital::total_stats(regime.players.iter().map(|p| p.carried.stats));
     let Apart {
         post, held, last, ..
@@ -325,8 +327,10 @@ impl<G: Game, D: PlayerDynamics> Apart<'_, '_, G, D> {
     }
 }
 
-impl<G: Game, D: PlayerDynamics> Regime for Apart<'_, '_, G, D> {
-    fn at_event(&mut self, t: f64, driver: &mut Driver<'_>) -> Result<(), StopReason> {
+impl<'r, G: Game, D: PlayerDynamics> Regime<Driver<'r>> for Apart<'_, '_, G, D> {
+    type Stop = StopReason;
+
+    fn at_event(&mut self, t: f64, driver: &mut Driver<'r>) -> Result<(), StopReason> {
         if t == 0.0
             && let Some(block) = self.players.iter().find_map(HeldPlayer::non_finite_rate)
         {
@@ -361,7 +365,7 @@ impl<G: Game, D: PlayerDynamics> Regime for Apart<'_, '_, G, D> {
     }
 
     /// Only bounds the rows kept: the players advance at their own events.
-    fn advance(&mut self, _: f64, t_next: f64, driver: &mut Driver<'_>) -> Result<(), StopReason> {
+    fn advance(&mut self, _: f64, t_next: f64, driver: &mut Driver<'r>) -> Result<(), StopReason> {
         // the grid points up to t_next must fit in the rows kept: else every player goes to
         // the last one that fits
         loop {

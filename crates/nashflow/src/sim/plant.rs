@@ -6,8 +6,8 @@
 //! This is the plant of [`super::DigitalPlayer`] taken out of it: what a separate plant
 //! process runs when an agent's plant is external (crate `nashflow-agent`, module `plant`).
 
-use super::StopReason;
 use super::digital::{Carried, PlantRates, Span};
+use super::outcome::StopReason;
 use crate::closed_loop::ClosedLoop;
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
