@@ -316,6 +316,25 @@ fn a_failed_run_exits_1_and_keeps_its_partial_results() {
     let csv = std::fs::read_to_string(d.path().join("out/trajectory.csv")).unwrap();
     let rows = csv.lines().count() - 1;
     assert!((1..2001).contains(&rows), "{rows} rows");
+    // the cap counts every integration of a run whose players are integrated one by one: a
+    // digital controller's (over 100 000 steps uncapped) and players apart (drawn phases)
+    for sets in [
+        &["controller.period=1e-4", "controller.method=\"euler\""][..],
+        &[
+            "network.period=0.01",
+            "network.phase={uniform=[0,0.01],seed=1}",
+        ][..],
+    ] {
+        let mut args = vec!["--set", "simulation.max_steps=1000"];
+        args.extend(sets.iter().flat_map(|s| ["--set", s]));
+        let (o, d) = run_text(&example2(), &args);
+        assert_eq!(o.status.code(), Some(1), "{sets:?}: {}", stderr(&o));
+        let summary = summary_of(d.path());
+        assert_eq!(summary["stop_kind"], "step_limit", "{sets:?}");
+        let steps = summary["solver"]["steps"].as_u64().unwrap();
+        // checked at every event: at most one period's steps of every player beyond the cap
+        assert!((1000..1100).contains(&steps), "{sets:?}: {steps} steps");
+    }
 }
 
 /// Solid series in an SVG written by plotters: each is one data polyline of width 2 plus one

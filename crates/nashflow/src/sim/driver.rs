@@ -171,6 +171,20 @@ impl<'r> Driver<'r> {
         Ok(())
     }
 
+    /// [`StopReason::StepLimit`] at `t` once `steps`, the integrator steps of every
+    /// integration of the run so far, reach the solver's `max_steps`: the one cap of a run
+    /// whose players are integrated one by one (each integration caps only itself).
+    ///
+    /// # Errors
+    /// That stop.
+    pub(super) fn count_steps(&self, t: f64, steps: usize) -> Result<(), StopReason> {
+        let cap = self.config.solver.max_steps;
+        match steps >= cap {
+            true => Err(StopReason::StepLimit { t, steps: cap }),
+            false => Ok(()),
+        }
+    }
+
     /// Why the run must stop at `t` with `state` (the integrator's, after a step), if it must:
     /// interrupted, a non-finite entry (named by `block`), or past the divergence bound.
     ///

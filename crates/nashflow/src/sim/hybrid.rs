@@ -383,7 +383,7 @@ impl<'r, G: Game, D: PlayerDynamics> Regime<Driver<'r>> for Digital<'_, G, D> {
             self.last.copy_from_slice(&self.rows[j]);
             driver.record(&self.last, self.steps())?;
         }
-        Ok(())
+        driver.count_steps(t_next, self.steps())
     }
 }
 

@@ -314,16 +314,17 @@ impl<G: Game, D: PlayerDynamics> Apart<'_, '_, G, D> {
         self.players[k].advance(t, &mut self.run)
     }
 
-    /// Records the grid points every player has passed.
-    fn record_passed(&mut self, driver: &mut Driver<'_>) -> Result<(), StopReason> {
+    /// Records the grid points every player has passed, at the event at `t`, and stops the
+    /// run at the step cap.
+    fn record_passed(&mut self, t: f64, driver: &mut Driver<'_>) -> Result<(), StopReason> {
         let passed =
             (self.players.iter().map(|p| p.next_grid).min()).unwrap_or(self.run.times.len());
+        let steps = self.players.iter().map(|p| p.carried.stats.steps).sum();
         while self.run.rows.first < passed {
             self.run.rows.pop_into(&mut self.last);
-            let steps = self.players.iter().map(|p| p.carried.stats.steps).sum();
             driver.record(&self.last, steps)?;
         }
-        Ok(())
+        driver.count_steps(t, steps)
     }
 }
 
@@ -357,7 +358,7 @@ impl<'r, G: Game, D: PlayerDynamics> Regime<Driver<'r>> for Apart<'_, '_, G, D> 
                 self.advance(k, t)?;
             }
         }
-        self.record_passed(driver)
+        self.record_passed(t, driver)
     }
 
     fn next_event(&self) -> f64 {
@@ -378,7 +379,7 @@ impl<'r, G: Game, D: PlayerDynamics> Regime<Driver<'r>> for Apart<'_, '_, G, D> 
             for k in 0..self.players.len() {
                 self.advance(k, fits)?;
             }
-            self.record_passed(driver)?;
+            self.record_passed(fits, driver)?;
         }
         self.post.count_event();
         Ok(())
