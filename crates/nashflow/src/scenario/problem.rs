@@ -548,6 +548,7 @@ fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, Scen
     // with a switching topology the loop runs on the union, which Assumption 1 is asked of
     let graph = sampling.union().cloned().unwrap_or(graph);
     sampling::check_traffic(cx, &sampling, graph.edge_count(), n, game.dim(), t_end)?;
+    sampling::check_events(cx, &sampling, (graph.edge_count(), n), t_end)?;
     let connectivity = graph.check_strongly_connected().err();
     let mut closed_loop =
         ClosedLoop::new(graph, game, dynamics, law).map_err(|e| cx.caused("game.players", e))?;

@@ -90,6 +90,62 @@ pub(super) fn check_traffic(
     Ok(())
 }
 
+/// The most events a run may have (each player's samples, sends and arrivals, and the
+/// topology's switches); more is refused before the run starts, as no run that long ends.
+pub const MAX_EVENTS: f64 = 1e9;
+
+/// Refuses a run of more than [`MAX_EVENTS`] events over `t_end` for N players on a graph of
+/// `edges` edges, naming the keys that set their count.
+pub(super) fn check_events(
+    cx: &Ctx<'_>,
+    sampling: &Sampling,
+    (edges, n): (usize, usize),
+    t_end: f64,
+) -> Result<(), ScenarioError> {
+    let over = |period: f64| (t_end / period).floor() + 1.0;
+    let mut counts: Vec<(&str, &str, f64)> = Vec::new();
+    if let Some(c) = &sampling.controller {
+        counts.push(("controller.period", "samples", n as f64 * over(c.period)));
+    }
+    // a digital controller without [network] sends at every sample
+    let sends = match (&sampling.network, &sampling.controller) {
+        (Some(net), _) => Some(("network.period", net.period)),
+        (None, Some(c)) => Some(("controller.period", c.period)),
+        (None, None) => None,
+    };
+    if let Some((key, period)) = sends {
+        let sent = (n + edges) as f64 * over(period);
+        counts.push((key, "sends and arrivals", sent));
+    }
+    if let Some(schedule) = sampling
+        .network
+        .as_ref()
+        .and_then(|net| net.schedule.as_ref())
+    {
+        let switches = schedule.count_until(t_end) as f64;
+        counts.push(("network.schedule", "switches", switches));
+    }
+    let total: f64 = counts.iter().map(|(_, _, c)| c).sum();
+    if total <= MAX_EVENTS {
+        return Ok(());
+    }
+    let (key, _, _) = counts
+        .iter()
+        .copied()
+        .fold(("", "", -1.0), |a, b| if b.2 > a.2 { b } else { a });
+    let parts: Vec<String> = counts
+        .iter()
+        .map(|(k, what, c)| format!("{c:.3e} {what} by {k}"))
+        .collect();
+    Err(cx.err(
+        key,
+        format!(
+            "the run would have {total:.3e} events over simulation.t_end = {t_end} ({}), above the limit of {MAX_EVENTS:e}: lengthen the period or shorten the run",
+            parts.join(", ")
+        ),
+    ))
+}
+
 fn longest_delay(delay: &Delay) -> f64 {
     match delay {
         Delay::Constant(tau) => *tau,
@@ -161,6 +217,12 @@ fn schedule(
     first: Option<&Digraph>,
 ) -> Result<Option<Schedule>, ScenarioError> {
     const KEY: &str = "network.schedule";
+    if spec.schedule.as_ref().is_some_and(Vec::is_empty) && spec.schedule_period.is_some() {
+        return Err(cx.err(
+            "network.schedule_period",
+            "repeats an empty network.schedule: there is nothing to repeat",
+        ));
+    }
     let Some(entries) = spec.schedule.as_mut() else {
         return match spec.schedule_period {
             Some(_) => Err(cx.err(
