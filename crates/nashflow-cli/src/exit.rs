@@ -12,7 +12,7 @@ pub enum Exit {
     RunFailed,
     /// 2: bad input (scenario, flags, output folder), refused before computing.
     BadInput,
-    /// 130: interrupted by SIGINT or SIGTERM (what was computed is kept).
+    /// 130: interrupted by SIGINT, SIGTERM or SIGHUP (what was computed is kept).
     Interrupted,
 }
 

@@ -391,3 +391,64 @@ fn an_interrupted_launch_keeps_what_its_agents_recorded_and_exits_130() {
     assert_eq!(j["stop_kind"], "interrupted", "{err}");
     assert_eq!(j["agents"].as_array().unwrap().len(), 6);
 }
+
+/// The run folder an agent of a launch reads its scenario from, by its command line.
+fn run_folder_of(agent: u32) -> Option<std::path::PathBuf> {
+    let cmdline = std::fs::read(format!("/proc/{agent}/cmdline")).ok()?;
+    let args: Vec<String> = cmdline
+        .split(|&b| b == 0)
+        .map(|a| String::from_utf8_lossy(a).into_owned())
+        .collect();
+    let scenario = args.iter().find(|a| a.ends_with("scenario.toml"))?;
+    Some(std::path::Path::new(scenario).parent()?.to_path_buf())
+}
+
+#[test]
+fn the_run_folder_is_its_owners_alone_and_a_hangup_removes_it_with_the_agents() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = repo().join("scenarios/paper-example2-state.toml");
+    let mut args = vec!["launch".to_owned(), scenario.to_str().unwrap().to_owned()];
+    args.extend(sections(100_000.0));
+    args.extend(set(&["simulation.samples=100001"]));
+    args.extend(["--no-plots", "--out", "hup"].map(String::from));
+    let child = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        .args(&args)
+        .current_dir(dir.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = Instant::now();
+    let agents = loop {
+        let agents = children(child.id());
+        if agents.len() == 6 || started.elapsed() > Duration::from_secs(20) {
+            break agents;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    std::thread::sleep(Duration::from_secs(2));
+    let folder = agents
+        .iter()
+        .find_map(|&a| run_folder_of(a))
+        .expect("an agent's folder");
+    let mode = std::fs::metadata(&folder).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode, 0o700, "{}", folder.display());
+    let hup = Command::new("kill")
+        .args(["-HUP", &child.id().to_string()])
+        .status();
+    assert!(hup.unwrap().success());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(!folder.exists(), "{} left behind", folder.display());
+    for a in agents {
+        assert!(
+            !std::path::Path::new(&format!("/proc/{a}")).exists()
+                || std::fs::read_to_string(format!("/proc/{a}/stat"))
+                    .is_ok_and(|s| s.contains(") Z ")),
+            "agent {a} outlived its launcher"
+        );
+    }
+    assert_eq!(json(dir.path(), "hup")["stop_kind"], "interrupted", "{err}");
+}

@@ -21,8 +21,11 @@ pub(super) struct RunFolder {
 impl RunFolder {
     /// A new folder for `problem`, with its scenario and secret written.
     pub(super) fn create(problem: &Problem) -> Result<RunFolder, LaunchError> {
+        use std::os::unix::fs::PermissionsExt;
+        // the owner's alone from its creation: it holds the secret and every trace
         let dir = tempfile::Builder::new()
             .prefix("nashflow-launch-")
+            .permissions(std::fs::Permissions::from_mode(0o700))
             .tempdir()
             .map_err(io("creating the run's folder"))?;
         let scenario = dir.path().join("scenario.toml");

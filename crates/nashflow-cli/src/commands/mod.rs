@@ -32,13 +32,18 @@ pub struct Executed {
     pub result: nashflow::sim::SimResult,
 }
 
-/// Set by SIGINT/SIGTERM: the run stops at its next step and keeps what it computed.
+/// Set by SIGINT, SIGTERM or SIGHUP (a closed terminal): the run stops at its next step and
+/// keeps what it computed (and a launch removes its run folder).
 pub fn interrupt_flag() -> &'static Arc<AtomicBool> {
     static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
     FLAG.get_or_init(|| {
         let flag = Arc::new(AtomicBool::new(false));
-        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-            // registration only fails for forbidden signals; these two are allowed
+        for sig in [
+            signal_hook::consts::SIGINT,
+            signal_hook::consts::SIGTERM,
+            signal_hook::consts::SIGHUP,
+        ] {
+            // registration only fails for forbidden signals; these three are allowed
             let _ = signal_hook::flag::register(sig, Arc::clone(&flag));
         }
         flag
