@@ -160,3 +160,41 @@ fn a_schedule_resolves_to_its_edges_and_check_reports_each_graph() {
     assert_eq!(frozen[1]["strongly_connected"], true, "a ring is");
     assert_eq!(report["strongly_connected"], true, "the union is");
 }
+
+#[test]
+fn a_run_that_stops_between_samples_measures_ages_to_where_it_got() {
+    // three grid points (0, 10, 20) and a step cap near t = 14: the ages were once integrated
+    // back to the last grid point, giving a mean age far above the largest
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = repo().join("scenarios/ring-10-state.toml");
+    let sets = [
+        "network.period=0.05",
+        "simulation.max_steps=300",
+        "simulation.samples=3",
+    ];
+    let mut args = vec![
+        "run",
+        scenario.to_str().unwrap(),
+        "--no-plots",
+        "--out",
+        "o",
+    ];
+    args.extend(sets.iter().flat_map(|s| ["--set", s]));
+    let o = nashflow(&args, dir.path());
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let text = std::fs::read_to_string(dir.path().join("o/summary.json")).unwrap();
+    let summary: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(summary["stop_kind"], "step_limit");
+    let net = &summary["network"];
+    let (mean, max) = (
+        net["mean_age"].as_f64().unwrap(),
+        net["max_age"].as_f64().unwrap(),
+    );
+    // messages every 0.05 s, no delay: ages run from 0 to one period
+    assert!(mean > 0.0 && mean <= max && max <= 0.05 + 1e-9, "{net}");
+}

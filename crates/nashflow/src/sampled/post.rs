@@ -547,8 +547,10 @@ impl Post {
         self.stats.events += 1;
     }
 
-    /// The counters at the end of a run at `t`.
+    /// The counters at the end of a run that reached `t` (the ages are taken up to there,
+    /// or up to the last change of `held` if that is later).
     pub fn finish(mut self, t: f64, held: &HeldInbox) -> NetworkStats {
+        let t = t.max(self.age_t);
         if self.self_scheduled {
             let (_, max) = held.ages(t);
             self.stats.max_age = self.stats.max_age.max(max);

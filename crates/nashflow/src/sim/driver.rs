@@ -206,8 +206,9 @@ impl<'r> Driver<'r> {
         (final_state, stop, stats): (Vec<f64>, StopReason, SolverStats),
         network: Option<(Post, &HeldInbox)>,
     ) -> SimResult {
-        let t_final = self.recorder.last().map_or(0.0, |(t, _)| t);
-        let network = network.map(|(post, held)| post.finish(t_final, held));
+        // the network's counters and ages run to where the loop got, past the last sample
+        let t_reached = stop.time().unwrap_or(self.config.t_end);
+        let network = network.map(|(post, held)| post.finish(t_reached, held));
         let wall = self.started.elapsed().as_secs_f64();
         let method = self.config.solver.method;
         let mut result = self.recorder.finish(final_state, stop, method, stats, wall);

@@ -62,6 +62,20 @@ impl StopReason {
     pub fn is_finished(&self) -> bool {
         matches!(self, StopReason::Finished)
     }
+
+    /// The time the run reached before it stopped (none when it finished).
+    pub fn time(&self) -> Option<f64> {
+        match self {
+            StopReason::Finished => None,
+            StopReason::SolverFailed { t, .. }
+            | StopReason::Diverged { t, .. }
+            | StopReason::StepSizeTooSmall { t, .. }
+            | StopReason::Stopped { t }
+            | StopReason::StepLimit { t, .. }
+            | StopReason::Interrupted { t }
+            | StopReason::NonFinite { t, .. } => Some(*t),
+        }
+    }
 }
 
 impl std::fmt::Display for StopReason {
