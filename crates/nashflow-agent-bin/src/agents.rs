@@ -30,8 +30,9 @@ pub struct Peer {
     /// The player (1-based).
     #[arg(long)]
     player: usize,
-    /// The run's id (its zenoh keys are nashflow/<run>/…).
-    #[arg(long)]
+    /// The run's id (its zenoh keys are nashflow/<run>/…): letters, digits, `-` and `_`, at
+    /// most 128 bytes.
+    #[arg(long, value_parser = run_id)]
     run: String,
     /// A zenoh endpoint to listen on (default tcp/127.0.0.1:0).
     #[arg(long, value_name = "EP")]
@@ -264,4 +265,19 @@ fn agent_json(t: &nashflow_agent::trace::Trace) -> serde_json::Value {
         "silences": t.silences.iter().map(|s| serde_json::json!({"player": s.player, "from": s.from, "to": s.to})).collect::<Vec<_>>(),
         "restarts": t.restarts,
     })
+}
+
+/// A run id as `--run` takes it: what a zenoh key segment and the wire format hold.
+fn run_id(id: &str) -> Result<String, String> {
+    let limit = nashflow_agent::wire::MAX_RUN_ID;
+    if id.is_empty() || id.len() > limit {
+        return Err(format!("{} bytes: a run id has 1 to {limit}", id.len()));
+    }
+    match id
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || *c == '-' || *c == '_'))
+    {
+        Some(c) => Err(format!("{c:?} is not a letter, digit, '-' or '_'")),
+        None => Ok(id.to_owned()),
+    }
 }

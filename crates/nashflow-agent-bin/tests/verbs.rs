@@ -55,3 +55,32 @@ fn launch_names_a_missing_scenario_file_and_exits_2() {
     assert!(stderr.contains("no-such.toml"), "{stderr}");
     assert!(!out.exists());
 }
+
+#[test]
+fn a_run_id_the_wire_cannot_carry_is_refused() {
+    let long = "r".repeat(129);
+    for (run, fragment) in [
+        (long.as_str(), "129 bytes"),
+        ("a/b", "'/'"),
+        ("", "0 bytes"),
+    ] {
+        let o = agent_binary(&[
+            "agent",
+            "scenarios/paper-example2-state.toml",
+            "--player",
+            "1",
+            "--run",
+            run,
+            "--secret",
+            "no-such-secret",
+            "--trace",
+            "no-such-trace",
+        ]);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{run:.20}: {stderr}");
+        assert!(
+            stderr.contains("--run") && stderr.contains(fragment),
+            "{stderr}"
+        );
+    }
+}

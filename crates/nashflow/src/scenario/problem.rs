@@ -573,6 +573,7 @@ fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, Scen
         &initial,
         sampling,
     );
+    sampling::check_quantise(cx, &sim)?;
     Ok((closed_loop, initial, sim, connectivity))
 }
 

@@ -146,6 +146,29 @@ pub(super) fn check_events(
     ))
 }
 
+/// Refuses a quantisation step `network.quantise` that cannot represent the state's scale:
+/// a transmitted value v is sent as round(v/q)·q, so every |v| up to the divergence bound
+/// must give a finite v/q (a subnormal q, or one below bound/f64::MAX, makes it infinite).
+pub(super) fn check_quantise(
+    cx: &Ctx<'_>,
+    sim: &crate::sim::SimConfig,
+) -> Result<(), ScenarioError> {
+    let Some(q) = sim.sampling.network.as_ref().and_then(|n| n.quantise) else {
+        return Ok(());
+    };
+    let bound = sim.divergence_bound;
+    let least = (bound / f64::MAX).max(f64::MIN_POSITIVE);
+    if q >= least && (bound / q).is_finite() {
+        return Ok(());
+    }
+    Err(cx.err(
+        "network.quantise",
+        format!(
+            "{q:e} cannot represent the state's scale: values up to simulation.divergence_bound = {bound:e} would be sent as infinitely many steps; use a step of at least {least:e}"
+        ),
+    ))
+}
+
 fn longest_delay(delay: &Delay) -> f64 {
     match delay {
         Delay::Constant(tau) => *tau,

@@ -630,11 +630,7 @@ pub enum DelaySpec {
 
 /// `network.loss`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(
-    untagged,
-    deny_unknown_fields,
-    expecting = "network.loss must be { p, seed } or { gilbert = { p_bad, p_good, loss_bad }, seed } (every draw needs its seed)"
-)]
+#[serde(untagged, try_from = "LossFields")]
 pub enum LossSpec {
     /// `{ p, seed }`: each transmission lost with probability p.
     Bernoulli {
@@ -650,6 +646,67 @@ pub enum LossSpec {
         /// Seed of the draws.
         seed: u64,
     },
+}
+
+/// `network.loss` as written, every field optional, so that what is wrong is named.
+#[derive(Deserialize)]
+#[serde(
+    deny_unknown_fields,
+    expecting = "network.loss must be { p, seed } or { gilbert = { p_bad, p_good, loss_bad }, seed }"
+)]
+struct LossFields {
+    p: Option<f64>,
+    gilbert: Option<GilbertFields>,
+    seed: Option<i64>,
+}
+
+/// `network.loss.gilbert` as written.
+#[derive(Deserialize)]
+#[serde(
+    deny_unknown_fields,
+    expecting = "network.loss.gilbert must be { p_bad, p_good, loss_bad }"
+)]
+struct GilbertFields {
+    p_bad: Option<f64>,
+    p_good: Option<f64>,
+    loss_bad: Option<f64>,
+}
+
+impl TryFrom<LossFields> for LossSpec {
+    type Error = String;
+
+    fn try_from(f: LossFields) -> Result<Self, String> {
+        const FORMS: &str = "{ p, seed } or { gilbert = { p_bad, p_good, loss_bad }, seed }";
+        let seed = match f.seed {
+            None => {
+                return Err(format!(
+                    "network.loss needs its seed (every draw has one): {FORMS}"
+                ));
+            }
+            Some(s) => u64::try_from(s)
+                .map_err(|_| format!("network.loss.seed = {s}: a seed is an integer ≥ 0"))?,
+        };
+        match (f.p, f.gilbert) {
+            (Some(p), None) => Ok(LossSpec::Bernoulli { p, seed }),
+            (None, Some(g)) => {
+                let field = |v: Option<f64>, name: &str| {
+                    v.ok_or_else(|| {
+                        format!(
+                            "network.loss.gilbert needs {name} (it has p_bad, p_good and loss_bad)"
+                        )
+                    })
+                };
+                let gilbert = GilbertSpec {
+                    p_bad: field(g.p_bad, "p_bad")?,
+                    p_good: field(g.p_good, "p_good")?,
+                    loss_bad: field(g.loss_bad, "loss_bad")?,
+                };
+                Ok(LossSpec::Gilbert { gilbert, seed })
+            }
+            (Some(_), Some(_)) => Err("network.loss has both p and gilbert: give one".into()),
+            (None, None) => Err(format!("network.loss needs p or gilbert: {FORMS}")),
+        }
+    }
 }
 
 /// The Gilbert–Elliott chain of `network.loss`.
