@@ -118,14 +118,14 @@ fn serve(args: &Args) -> Result<(), String> {
         connect: args.connect.clone(),
         secret: args.secret.clone(),
     };
-    let mut link = PlantLink::open(&link_args, chain.dim).map_err(|e| e.to_string())?;
+    // this example plant stops when its agent ends the run (or its parent dies), not by a flag
+    let never = AtomicBool::new(false);
+    let mut link = PlantLink::open(&link_args, chain.dim, &never).map_err(|e| e.to_string())?;
     let (mut seq, mut t) = (0, 0.0);
     loop {
         link.publish(seq, t, &chain.x[..measured])
             .map_err(|e| e.to_string())?;
-        let a = link
-            .actuation(seq, &AtomicBool::new(false))
-            .map_err(|e| e.to_string())?;
+        let a = link.actuation(seq, &never).map_err(|e| e.to_string())?;
         if a.end {
             break;
         }

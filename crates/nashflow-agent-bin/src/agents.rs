@@ -143,11 +143,18 @@ pub fn agent(path: &Path, overrides: &[String], args: &AgentArgs) -> Result<(), 
     match agent::run(&problem, args, interrupt_flag()) {
         Ok(trace) => match trace.stopped {
             None => Ok(()),
-            Some(why) => Err(Failure::run(anyhow::anyhow!(
-                "player {}: the run stopped early: {why}",
-                args.player
-            ))),
+            Some(why) => Err(Failure {
+                exit: match trace.interrupted {
+                    true => Exit::Interrupted,
+                    false => Exit::RunFailed,
+                },
+                error: anyhow::anyhow!("player {}: the run stopped early: {why}", args.player),
+            }),
         },
+        Err(e @ AgentError::Interrupted) => Err(Failure {
+            exit: Exit::Interrupted,
+            error: e.into(),
+        }),
         Err(e @ (AgentError::Scenario { .. } | AgentError::Player(..))) => {
             Err(bad_input(anyhow::anyhow!("{}: {e}", path.display())))
         }
@@ -160,6 +167,10 @@ pub fn plant(path: &Path, overrides: &[String], args: &PlantArgs) -> Result<(), 
     let problem = load(path, overrides)?;
     match plant::serve(&problem, args, interrupt_flag()) {
         Ok(_) => Ok(()),
+        Err(e @ AgentError::Interrupted) => Err(Failure {
+            exit: Exit::Interrupted,
+            error: e.into(),
+        }),
         Err(e @ AgentError::Player(..)) => {
             Err(bad_input(anyhow::anyhow!("{}: {e}", path.display())))
         }

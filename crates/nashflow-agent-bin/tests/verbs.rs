@@ -84,3 +84,48 @@ fn a_run_id_the_wire_cannot_carry_is_refused() {
         );
     }
 }
+
+#[test]
+fn an_agent_waiting_for_its_peers_stops_at_once_when_told_to() {
+    use std::time::{Duration, Instant};
+    let dir = tempfile::tempdir().unwrap();
+    let secret = dir.path().join("secret");
+    std::fs::write(&secret, "nashflow:0123456789abcdef\n").unwrap();
+    let trace = dir.path().join("trace.cbor");
+    // its out-neighbours never come: it would wait 60 s for them
+    let child = Command::new(env!("CARGO_BIN_EXE_nashflow-agent"))
+        .args([
+            "agent",
+            "scenarios/paper-example2-state.toml",
+            "--set",
+            "controller.period=0.01",
+            "--set",
+            "controller.method=\"exact\"",
+            "--player",
+            "1",
+            "--run",
+            "alone",
+            "--secret",
+            secret.to_str().unwrap(),
+            "--trace",
+            trace.to_str().unwrap(),
+        ])
+        .current_dir(repo())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let asked = Instant::now();
+    let sent = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status();
+    assert!(sent.unwrap().success());
+    let o = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{stderr}");
+    assert!(
+        asked.elapsed() < Duration::from_secs(5),
+        "{:?}",
+        asked.elapsed()
+    );
+}

@@ -99,21 +99,35 @@ pub fn open(config: zenoh::Config) -> Result<zenoh::Session, NetError> {
         .map_err(|e| NetError::Zenoh(e.to_string()))
 }
 
+/// Why [`wait_for_tokens`] gave up.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Unmet {
+    /// The keys still missing at the end of its patience (a failed query counts as nothing
+    /// found).
+    Missing(Vec<String>),
+    /// Told to stop (the stop flag was set).
+    Stopped,
+}
+
 /// Waits until the liveliness tokens `keys` (all matched by `query`) are declared, for at
-/// most `patience`.
+/// most `patience`, looking at `stop` at every query (half a second at most).
 ///
 /// # Errors
-/// The keys still missing then (a failed query counts as nothing found).
+/// What was not met.
 pub fn wait_for_tokens(
     session: &zenoh::Session,
-    query: &str,
-    mut keys: Vec<String>,
+    (query, mut keys): (&str, Vec<String>),
     patience: std::time::Duration,
-) -> Result<(), Vec<String>> {
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<(), Unmet> {
+    use std::sync::atomic::Ordering;
     use std::time::{Duration, Instant};
     use zenoh::Wait;
     let deadline = Instant::now() + patience;
     while !keys.is_empty() {
+        if stop.load(Ordering::Relaxed) {
+            return Err(Unmet::Stopped);
+        }
         let replies = session
             .liveliness()
             .get(query)
@@ -131,7 +145,7 @@ pub fn wait_for_tokens(
             break;
         }
         if Instant::now() > deadline {
-            return Err(keys);
+            return Err(Unmet::Missing(keys));
         }
         std::thread::sleep(Duration::from_millis(20));
     }

@@ -361,11 +361,11 @@ pub struct PlantLink {
 
 impl PlantLink {
     /// Opens a session as `args` say, subscribes to player `args.player`'s actuations (u_i
-    /// of `dim` values) and waits for its agent to listen.
+    /// of `dim` values) and waits for its agent to listen (or until `stop` is set).
     ///
     /// # Errors
     /// A session that cannot open, or no agent within [`PATIENCE`].
-    pub fn open(args: &PlantArgs, dim: usize) -> Result<Self, AgentError> {
+    pub fn open(args: &PlantArgs, dim: usize, stop: &AtomicBool) -> Result<Self, AgentError> {
         let session = net::open(net::config(&args.listen, &args.connect, &args.secret)?)?;
         let (tx, rx) = mpsc::channel();
         let subscriber = session
@@ -381,12 +381,16 @@ impl PlantLink {
             .wait()
             .map_err(zerr)?;
         let token = agent_token(&args.run, args.player);
-        net::wait_for_tokens(&session, &token, vec![token.clone()], PATIENCE).map_err(|_| {
-            AgentError::Silent {
-                player: args.player,
-                what: "its agent did not come up".into(),
-            }
-        })?;
+        let keys = vec![token.clone()];
+        net::wait_for_tokens(&session, (&token, keys), PATIENCE, stop).map_err(
+            |unmet| match unmet {
+                net::Unmet::Stopped => AgentError::Interrupted,
+                net::Unmet::Missing(_) => AgentError::Silent {
+                    player: args.player,
+                    what: "its agent did not come up".into(),
+                },
+            },
+        )?;
         Ok(PlantLink {
             session,
             run: args.run.clone(),
@@ -456,7 +460,7 @@ pub fn serve(problem: &Problem, args: &PlantArgs, stop: &AtomicBool) -> Result<S
     let config = problem.sim();
     let me = Player::new(args.player - 1);
     let mut plant = PlantSim::new(cl, me, &config.solver, problem.initial());
-    let mut link = PlantLink::open(args, m)?;
+    let mut link = PlantLink::open(args, m, stop)?;
     let (mut seq, mut t) = (0u64, 0.0);
     loop {
         link.publish(seq, t, plant.measurement())?;

@@ -3,8 +3,9 @@
 
 use super::AgentArgs;
 use crate::error::{AgentError, PATIENCE};
-use crate::net::{self, NetError};
+use crate::net::{self, NetError, Unmet};
 use nashflow::graph::Player;
+use std::sync::atomic::AtomicBool;
 use std::sync::mpsc;
 use std::time::Instant;
 use zenoh::Wait;
@@ -95,19 +96,24 @@ pub(super) fn wait_for_receivers(
     session: &zenoh::Session,
     args: &AgentArgs,
     receivers: &[Player],
+    stop: &AtomicBool,
 ) -> Result<(), AgentError> {
     let keys = receivers
         .iter()
         .map(|p| net::ready_key(&args.run, p.index() + 1))
         .collect();
-    net::wait_for_tokens(session, &net::ready_keys(&args.run), keys, PATIENCE).map_err(|missing| {
-        let missing: Vec<&str> = missing
-            .iter()
-            .filter_map(|k| k.rsplit('/').next())
-            .collect();
-        AgentError::Silent {
-            player: args.player,
-            what: format!("players {missing:?} did not come up"),
+    let query = net::ready_keys(&args.run);
+    net::wait_for_tokens(session, (&query, keys), PATIENCE, stop).map_err(|unmet| match unmet {
+        Unmet::Stopped => AgentError::Interrupted,
+        Unmet::Missing(missing) => {
+            let missing: Vec<&str> = missing
+                .iter()
+                .filter_map(|k| k.rsplit('/').next())
+                .collect();
+            AgentError::Silent {
+                player: args.player,
+                what: format!("players {missing:?} did not come up"),
+            }
         }
     })
 }

@@ -198,7 +198,7 @@ impl<'a, G: Game, D: PlayerDynamics> Sampler<'a, G, D> {
         let graph = cl.graph();
         if !args.resume {
             let receivers = graph.edges().filter(|e| e.from == me).map(|e| e.to);
-            wait_for_receivers(session, args, &receivers.collect::<Vec<_>>())?;
+            wait_for_receivers(session, args, &receivers.collect::<Vec<_>>(), stop)?;
         }
         let senders: Vec<Player> = graph.in_neighbours(me).map(|(k, _)| k).collect();
         let (period, t_end) = (controller.period, config.t_end);
