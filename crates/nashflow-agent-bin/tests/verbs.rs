@@ -17,13 +17,13 @@ fn agent_binary(args: &[&str]) -> Output {
         .expect("binary runs")
 }
 
-#[test]
-fn an_agent_for_a_player_the_scenario_lacks_exits_2_naming_it() {
-    let dir = tempfile::tempdir().unwrap();
-    let secret = dir.path().join("secret");
+/// The arguments of `nashflow-agent agent` for player `player` of Example 2 with a digital
+/// controller, in run `run`, its secret and trace in `dir` (the trace's path second).
+fn agent_args(dir: &std::path::Path, player: &str, run: &str) -> (Vec<String>, PathBuf) {
+    let secret = dir.join("secret");
     std::fs::write(&secret, "nashflow:0123456789abcdef\n").unwrap();
-    let trace = dir.path().join("trace.cbor");
-    let o = agent_binary(&[
+    let trace = dir.join("trace.cbor");
+    let args = [
         "agent",
         "scenarios/paper-example2-state.toml",
         "--set",
@@ -31,14 +31,23 @@ fn an_agent_for_a_player_the_scenario_lacks_exits_2_naming_it() {
         "--set",
         "controller.method=\"exact\"",
         "--player",
-        "7",
+        player,
         "--run",
-        "r",
+        run,
         "--secret",
         secret.to_str().unwrap(),
         "--trace",
         trace.to_str().unwrap(),
-    ]);
+    ];
+    (args.map(String::from).to_vec(), trace)
+}
+
+#[test]
+fn an_agent_for_a_player_the_scenario_lacks_exits_2_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let (args, trace) = agent_args(dir.path(), "7", "r");
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let o = agent_binary(&args);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("--player 7"), "{stderr}");
@@ -89,27 +98,10 @@ fn a_run_id_the_wire_cannot_carry_is_refused() {
 fn an_agent_waiting_for_its_peers_stops_at_once_when_told_to() {
     use std::time::{Duration, Instant};
     let dir = tempfile::tempdir().unwrap();
-    let secret = dir.path().join("secret");
-    std::fs::write(&secret, "nashflow:0123456789abcdef\n").unwrap();
-    let trace = dir.path().join("trace.cbor");
     // its out-neighbours never come: it would wait 60 s for them
+    let (args, _) = agent_args(dir.path(), "1", "alone");
     let child = Command::new(env!("CARGO_BIN_EXE_nashflow-agent"))
-        .args([
-            "agent",
-            "scenarios/paper-example2-state.toml",
-            "--set",
-            "controller.period=0.01",
-            "--set",
-            "controller.method=\"exact\"",
-            "--player",
-            "1",
-            "--run",
-            "alone",
-            "--secret",
-            secret.to_str().unwrap(),
-            "--trace",
-            trace.to_str().unwrap(),
-        ])
+        .args(args)
         .current_dir(repo())
         .stderr(std::process::Stdio::piped())
         .spawn()
