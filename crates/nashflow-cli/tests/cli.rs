@@ -447,6 +447,32 @@ fn compare_overlays_runs_and_tabulates_them() {
 /// `check --json` keeps its shape: a snapshot of the keys, the verdicts and the headline
 /// numbers (6 significant digits) for Example 2 with the output law.
 #[test]
+fn check_run_says_when_its_run_stopped_early() {
+    // α1 far above the guideline: the loop diverges within a second
+    let args = ["check", "scenarios/paper-example2-state.toml", "--run"];
+    let set = ["--set", "algorithm.alpha1=1e7"];
+    let text = nashflow(&[&args[..], &set[..]].concat(), &repo());
+    let out = String::from_utf8_lossy(&text.stdout);
+    assert!(
+        out.contains("the run (--run) stopped early: diverged at t = "),
+        "{out}"
+    );
+    let json = nashflow(&[&args[..], &set[..], &["--json"]].concat(), &repo());
+    let v: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
+    assert!(
+        v["run_stopped"].as_str().unwrap().starts_with("diverged"),
+        "{v}"
+    );
+    // a run that finishes leaves the key out
+    let fine = nashflow(&[&args[..], &["--json"]].concat(), &repo());
+    let v: serde_json::Value = serde_json::from_slice(&fine.stdout).unwrap();
+    assert!(
+        v.get("run_stopped").is_none() && v["measured_rate"].is_number(),
+        "{v}"
+    );
+}
+
+#[test]
 fn check_json_is_stable() {
     let o = nashflow(
         &["check", "scenarios/paper-example2-output.toml", "--json"],

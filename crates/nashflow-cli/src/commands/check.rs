@@ -103,6 +103,9 @@ pub fn render(name: &str, algorithm: &str, report: &Report) -> String {
     if let Some(s) = &report.sampled {
         out.push_str(&render_sampled(s, report.spectral_abscissa));
     }
+    if let Some(why) = &report.run_stopped {
+        out.push_str(&format!("  the run (--run) stopped early: {why}\n"));
+    }
     if let (Some(p), Some(m)) = (report.predicted_rate, report.measured_rate) {
         out.push_str(&format!(
             "  local rate: predicted {p:.6e}/s, measured in a run {m:.6e}/s ({:+.1} %)\n",

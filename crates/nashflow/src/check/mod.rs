@@ -147,6 +147,10 @@ pub struct Report {
     pub predicted_rate: Option<f64>,
     /// Filled by callers that simulate (`check --run`).
     pub measured_rate: Option<f64>,
+    /// Why the run of `check --run` stopped before t_end (diverged, step cap, …); absent
+    /// when it finished or there was no run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub run_stopped: Option<String>,
     /// The largest |x^(l)| component per level l = 0..n−1 a run reached (`check --run`; see
     /// [`Report::confront_run`]).
     pub run_extent: Option<Vec<f64>>,
@@ -259,6 +263,7 @@ pub fn check<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>, options: &CheckO
         spectral_abscissa,
         predicted_rate: spectral_abscissa.map(|s| -s),
         measured_rate: None,
+        run_stopped: None,
         run_extent: None,
         sampled,
         verdicts,

@@ -68,6 +68,7 @@ pub fn check_problem(
                     &mut reach,
                 )?;
                 report.measured_rate = crate::sim::metrics::convergence_rate(&r.times, &r.distance);
+                report.run_stopped = (!r.stop.is_finished()).then(|| r.stop.to_string());
                 report.confront_run(extent);
             }
         }
