@@ -198,3 +198,37 @@ fn a_run_that_stops_between_samples_measures_ages_to_where_it_got() {
     // messages every 0.05 s, no delay: ages run from 0 to one period
     assert!(mean > 0.0 && mean <= max && max <= 0.05 + 1e-9, "{net}");
 }
+
+#[test]
+fn a_sampled_theory_it_cannot_evaluate_says_why_and_prints_no_nan() {
+    let scenario = repo().join("scenarios/paper-example2-state.toml");
+    let scenario = scenario.to_str().unwrap();
+    // a delay of 50 message periods (too many messages in memory), a period whose
+    // exponential overflows
+    for (sets, why) in [
+        (
+            ["network.period=0.05", "network.delay=2.5"],
+            "50 message periods",
+        ),
+        (["network.period=1e308", "network.delay=0"], "not finite"),
+    ] {
+        let mut args = vec!["check", scenario];
+        args.extend(sets.iter().flat_map(|s| ["--set", *s]));
+        let text = nashflow(&args, &repo());
+        let out = String::from_utf8_lossy(&text.stdout);
+        assert!(!out.contains("NaN") && out.contains(why), "{out}");
+        args.push("--json");
+        let json = nashflow(&args, &repo());
+        let v: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
+        let sampled = &v["sampled"];
+        assert_eq!(sampled["verdict"], "unknown", "{sampled}");
+        assert!(sampled["spectral_radius"].is_null(), "{sampled}");
+        let notes = sampled["notes"].as_array().unwrap();
+        assert!(
+            notes
+                .iter()
+                .any(|n| n.as_str().unwrap().starts_with("not evaluated: ")),
+            "{sampled}"
+        );
+    }
+}

@@ -120,12 +120,13 @@ fn render_sampled(s: &nashflow::check::sampled::SampledReport, abscissa: Option<
     let mut setting = Vec::new();
     if let Some(ts) = s.message_period {
         setting.push(format!(
-            "messages every {ts} s, {} s late",
-            s.delay.unwrap_or(0.0)
+            "messages every {} s, {} s late",
+            short(ts),
+            short(s.delay.unwrap_or(0.0))
         ));
     }
     if let (Some(tc), Some(method)) = (s.control_period, s.control_method) {
-        setting.push(format!("controller every {tc} s ({method})"));
+        setting.push(format!("controller every {} s ({method})", short(tc)));
     }
     let continuous = abscissa.map_or(String::new(), |a| format!(", continuous rate {:.6e}/s", -a));
     let tag = match s.verdict {
@@ -133,12 +134,16 @@ fn render_sampled(s: &nashflow::check::sampled::SampledReport, abscissa: Option<
         "unstable" => "FAILS  ",
         _ => "unknown",
     };
+    let radius = match s.spectral_radius.is_finite() {
+        true => format!(
+            "{:.6} ({}): rate {:.6e}/s",
+            s.spectral_radius, s.verdict, s.rate
+        ),
+        false => "not evaluated (see the note)".to_string(),
+    };
     let mut out = format!(
-        "  [{tag}] Sampled loop, linearised ({})\n            spectral radius of one period {:.6} ({}): rate {:.6e}/s{continuous}\n",
+        "  [{tag}] Sampled loop, linearised ({})\n            spectral radius of one period {radius}{continuous}\n",
         setting.join("; "),
-        s.spectral_radius,
-        s.verdict,
-        s.rate,
     );
     let limit = |v: Option<f64>| v.map_or("none found".to_string(), |v| format!("{v:.6e} s"));
     let searched = s.max_message_period.is_some()
@@ -172,4 +177,12 @@ fn render_sampled(s: &nashflow::check::sampled::SampledReport, abscissa: Option<
         out.push_str(&format!("            note: {note}\n"));
     }
     out
+}
+
+/// `v` as written where that is short, in scientific notation where it is huge or tiny.
+fn short(v: f64) -> String {
+    match v != 0.0 && !(1e-4..1e6).contains(&v.abs()) {
+        true => format!("{v:e}"),
+        false => format!("{v}"),
+    }
 }

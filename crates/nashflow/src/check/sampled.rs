@@ -189,14 +189,14 @@ impl Split {
         }
     }
 
-    /// ρ of the period map of `config`, or `None` when the augmented state would exceed
-    /// [`MAX_AUGMENTED`] or the eigenvalue iteration fails.
-    fn radius(&self, config: Config) -> Option<f64> {
+    /// ρ of the period map of `config`, or why it is not evaluated: the augmented state would
+    /// exceed [`MAX_AUGMENTED`], the map is not finite, or the eigenvalue iteration fails.
+    fn radius(&self, config: Config) -> Result<f64, String> {
         spectral_radius(&self.map(config)?)
     }
 
-    /// The period map of `config` (`None` as for [`Split::radius`]).
-    fn map(&self, config: Config) -> Option<DMatrix<f64>> {
+    /// The period map of `config` (or why not, as for [`Split::radius`]).
+    fn map(&self, config: Config) -> Result<DMatrix<f64>, String> {
         match config.controller {
             None => self.message_map(config.messages),
             Some(controller) => self.digital_map(config.messages, controller),
@@ -204,7 +204,7 @@ impl Split {
     }
 
     /// The period map with a continuous controller and messages every `ts`, `tau` late.
-    fn message_map(&self, (ts, tau): (f64, f64)) -> Option<DMatrix<f64>> {
+    fn message_map(&self, (ts, tau): (f64, f64)) -> Result<DMatrix<f64>, String> {
         let n_z = self.live.nrows();
         let n_h = self.carried.len();
         let d = (tau / ts + 1e-12).floor();
@@ -214,7 +214,7 @@ impl Split {
         let q = d.saturating_add(usize::from(delta > 0.0));
         let dim = q.saturating_mul(n_h).saturating_add(n_z);
         if dim > MAX_AUGMENTED {
-            return None;
+            return Err(too_many(tau, ts, "message", dim));
         }
         let (phi_a, gamma_a) = flow(&self.live, delta);
         let (phi_b, gamma_b) = flow(&self.live, ts - delta);
@@ -240,7 +240,7 @@ impl Split {
             map.view_mut((n_z + (k - 1) * n_h, 0), (n_h, dim))
                 .copy_from(&row);
         }
-        Some(map)
+        Ok(map)
     }
 
     /// The period map with a digital controller: r = ts/tc samples per message period.
@@ -248,7 +248,7 @@ impl Split {
         &self,
         (ts, tau): (f64, f64),
         (tc, method): (f64, ControlMethod),
-    ) -> Option<DMatrix<f64>> {
+    ) -> Result<DMatrix<f64>, String> {
         let l = &self.layout;
         let n_z = l.len();
         let n_p = l.integral_offset();
@@ -258,8 +258,13 @@ impl Split {
         let lag = ((tau / tc - 1e-9).ceil() as usize).max(1);
         let q = lag.div_ceil(r);
         let dim = q.saturating_mul(n_h).saturating_add(n_z);
-        if dim > MAX_AUGMENTED || r > MAX_AUGMENTED {
-            return None;
+        if r > MAX_AUGMENTED {
+            return Err(format!(
+                "the message period is {r} controller periods, above the {MAX_AUGMENTED} the theory composes"
+            ));
+        }
+        if dim > MAX_AUGMENTED {
+            return Err(too_many(tau, tc, "controller", dim));
         }
         // plant: ṗ = A_p p + u (rows of x^(n)); u = K (p, c)
         let mut a_p = self.live.view((0, 0), (n_p, n_p)).into_owned();
@@ -327,7 +332,7 @@ impl Split {
             map.view_mut((n_z + (k - 1) * n_h, 0), (n_h, dim))
                 .copy_from(&row);
         }
-        Some(map)
+        Ok(map)
     }
 
     /// The carried coordinates of the loop state (columns `offset..offset + n_z` of w).
@@ -381,9 +386,24 @@ fn flow(a: &DMatrix<f64>, t: f64) -> (DMatrix<f64>, DMatrix<f64>) {
     )
 }
 
-/// max |λ| of `map`, `None` when the eigenvalue iteration fails.
-fn spectral_radius(map: &DMatrix<f64>) -> Option<f64> {
-    eigenvalues(map).map(|ev| ev.iter().map(|z| z.norm()).fold(0.0, f64::max))
+/// max |λ| of `map`, or why not: a map that is not finite (one period's e^{A·T} overflows)
+/// or an eigenvalue iteration that fails.
+fn spectral_radius(map: &DMatrix<f64>) -> Result<f64, String> {
+    if map.iter().any(|v| !v.is_finite()) {
+        return Err("the map over one period is not finite (e^{A·T} overflows: the period is too long for the loop's rates)".into());
+    }
+    let ev =
+        eigenvalues(map).ok_or("the eigenvalue iteration of the period map did not converge")?;
+    Ok(ev.iter().map(|z| z.norm()).fold(0.0, f64::max))
+}
+
+/// Why a delay `tau` of many periods `period` (of the messages or the controller) is not
+/// evaluated: the messages held in memory would make `dim` states.
+fn too_many(tau: f64, period: f64, of: &str, dim: usize) -> String {
+    format!(
+        "the delay {tau} s is {:.0} {of} periods: the messages in memory would make {dim} states, above the {MAX_AUGMENTED} the theory evaluates",
+        tau / period
+    )
 }
 
 /// "stable" (ρ < 1), "unstable" (ρ ≥ 1) or "unknown" (NaN).
@@ -447,8 +467,15 @@ pub fn sampled<G: Game, D: PlayerDynamics>(
         messages: (ts, tau),
         controller,
     };
-    let radius = |c: Config| split.as_ref().and_then(|s| s.radius(c));
-    let rho = radius(config).unwrap_or(f64::NAN);
+    let radius = |c: Config| split.as_ref().and_then(|s| s.radius(c).ok());
+    let rho = match split.as_ref().map(|s| s.radius(config)) {
+        Some(Ok(rho)) => rho,
+        Some(Err(why)) => {
+            notes.push(format!("not evaluated: {why}"));
+            f64::NAN
+        }
+        None => f64::NAN,
+    };
     let mut report = SampledReport {
         message_period: sampling.network.as_ref().map(|n| n.period),
         delay: sampling.network.as_ref().map(|_| tau),
@@ -535,8 +562,8 @@ fn switching<G: Game, D: PlayerDynamics>(
         let map = evaluate
             .then(|| cl.on_graph(graph.clone()).ok())
             .flatten()
-            .and_then(|g| Split::new(&g, x_star).map(config));
-        let rho = map.as_ref().and_then(spectral_radius).unwrap_or(f64::NAN);
+            .and_then(|g| Split::new(&g, x_star).map(config).ok());
+        let rho = (map.as_ref().and_then(|m| spectral_radius(m).ok())).unwrap_or(f64::NAN);
         frozen.push(FrozenGraph {
             at: if j == 0 { 0.0 } else { schedule.times()[j - 1] },
             edges: graph.edge_count(),
@@ -555,7 +582,7 @@ fn switching<G: Game, D: PlayerDynamics>(
                 .notes
                 .push("the schedule does not repeat: its last graph stays and decides".into());
             let last = maps.last().and_then(|m| m.as_ref());
-            (last.and_then(spectral_radius), ts)
+            (last.and_then(|m| spectral_radius(m).ok()), ts)
         }
         Some(p) if on_grid(p) && schedule.times().iter().all(|&t| on_grid(t)) => {
             if config.controller.is_some() || config.messages.1 > 0.0 {
@@ -583,7 +610,7 @@ fn switching<G: Game, D: PlayerDynamics>(
                     Some(before) => power * before,
                 });
             }
-            (product.as_ref().and_then(spectral_radius), p)
+            (product.as_ref().and_then(|m| spectral_radius(m).ok()), p)
         }
         Some(_) => {
             report.notes.push(format!(
