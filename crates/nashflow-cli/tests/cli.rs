@@ -473,6 +473,50 @@ fn check_run_says_when_its_run_stopped_early() {
 }
 
 #[test]
+fn check_bounds_lemma_m_and_stops_when_told_to() {
+    let ring = |n: usize| {
+        let n = n.to_string();
+        ["graph.nodes", "game.players"].map(|k| format!("{k}={n}"))
+    };
+    // above the players it solves: said, not computed (once minutes)
+    let [a, b] = ring(nashflow::check::MAX_LEMMA_M_PLAYERS + 1);
+    let args = [
+        "check",
+        "scenarios/ring-10-state.toml",
+        "--set",
+        &a,
+        "--set",
+        &b,
+    ];
+    let o = nashflow(&args, &repo());
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        out.contains("[unknown] Lemma lem.M (ii)") && out.contains("not evaluated"),
+        "{out}"
+    );
+    // at the limit it takes seconds: SIGINT ends it at once with exit 130
+    let [a, b] = ring(nashflow::check::MAX_LEMMA_M_PLAYERS);
+    let child = Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        .args([
+            "check",
+            "scenarios/ring-10-state.toml",
+            "--set",
+            &a,
+            "--set",
+            &b,
+        ])
+        .current_dir(repo())
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let o = common::interrupt(child);
+    assert!(stderr(&o).contains("check interrupted"), "{}", stderr(&o));
+}
+
+#[test]
 fn check_json_is_stable() {
     let o = nashflow(
         &["check", "scenarios/paper-example2-output.toml", "--json"],

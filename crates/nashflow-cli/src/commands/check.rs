@@ -1,6 +1,6 @@
 //! `nashflow check`: the assumption and gain report, as text or JSON.
 
-use crate::exit::{Failure, bad_input};
+use crate::exit::{Exit, Failure, bad_input};
 use crate::output;
 use crate::progress::Progress;
 use crate::say::{say, sayln};
@@ -42,15 +42,39 @@ pub fn check_cmd(path: &Path, overrides: &[String], flags: Flags) -> Result<(), 
         .with_region(region)
         .with_sampling(scenario.sim().sampling.clone(), limits);
     let mut progress = Progress::new(scenario.name(), quiet);
-    let checked = nashflow::report::check_problem(
-        &scenario,
-        connectivity.as_ref(),
-        &options,
-        run,
-        super::interrupt_flag(),
-        &mut progress,
-    );
-    drop(progress);
+    let stop = super::interrupt_flag();
+    // the dense linear algebra does not look at the flag: it runs on a worker while this
+    // thread watches the flag, and a check told to stop ends at once (it writes no file)
+    let checked = std::thread::scope(|scope| {
+        let worker = scope.spawn(|| {
+            let checked = nashflow::report::check_problem(
+                &scenario,
+                connectivity.as_ref(),
+                &options,
+                run,
+                stop,
+                &mut progress,
+            );
+            drop(progress);
+            checked
+        });
+        while !worker.is_finished() {
+            if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                eprintln!("error: check interrupted (nothing was written)");
+                std::process::exit(i32::from(Exit::Interrupted.code()));
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        worker
+            .join()
+            .map_err(|_| Failure::run(anyhow::anyhow!("the check panicked")))
+    })?;
+    if stop.load(std::sync::atomic::Ordering::Relaxed) {
+        return Err(Failure {
+            exit: Exit::Interrupted,
+            error: anyhow::anyhow!("check interrupted (nothing was written)"),
+        });
+    }
     let checked = checked.map_err(Failure::run)?;
     let name = &scenario.spec().scenario.name;
     let algorithm = output::algorithm_name(&scenario);

@@ -28,7 +28,13 @@ pub struct LemmaM {
     pub min_real_eig: f64,
     /// (λ_min(Q), λ_max(Q), max residual) over the blocks; `None` when one is singular.
     pub q: Option<(f64, f64, f64)>,
+    /// Why the blocks were not solved (too many players), if they were not.
+    pub skipped: Option<String>,
 }
+
+/// The most players whose N blocks of N×N eigenvalue and Lyapunov problems (about 30·N⁴ flops
+/// in all) Lemma `lem.M` solves; above it the lemma is reported unknown, saying so.
+pub const MAX_LEMMA_M_PLAYERS: usize = 120;
 
 impl LemmaM {
     /// Solves the N blocks of `graph`.
@@ -47,6 +53,17 @@ impl LemmaM {
     /// ```
     pub fn of(graph: &Digraph) -> Self {
         let n = graph.players();
+        if n > MAX_LEMMA_M_PLAYERS {
+            let why = format!(
+                "not evaluated: {n} players would take {n} blocks of {n}×{n} eigenvalue and Lyapunov problems (about {:.1e} flops), above the {MAX_LEMMA_M_PLAYERS} players checked",
+                30.0 * (n as f64).powi(4)
+            );
+            return LemmaM {
+                min_real_eig: f64::NAN,
+                q: None,
+                skipped: Some(why),
+            };
+        }
         let (lap, adj) = (graph.laplacian(), graph.adjacency());
         let eye = DMatrix::identity(n, n);
         let mut min_real_eig = f64::INFINITY;
@@ -74,7 +91,11 @@ impl LemmaM {
                 _ => None,
             };
         }
-        LemmaM { min_real_eig, q }
+        LemmaM {
+            min_real_eig,
+            q,
+            skipped: None,
+        }
     }
 
     /// λ_max(Q)/λ_min(Q).
@@ -84,6 +105,13 @@ impl LemmaM {
 
     /// The verdicts of parts (i) and (ii).
     pub fn items(&self) -> [Item; 2] {
+        if let Some(why) = &self.skipped {
+            let unknown = |id| Item::new(id, Verdict::unknown(why.clone()), Evidence::None);
+            return [
+                unknown(CheckId::LemmaMSpectrum),
+                unknown(CheckId::LemmaMLyapunov),
+            ];
+        }
         let spectrum = Item::new(
             CheckId::LemmaMSpectrum,
             Verdict::positive(self.min_real_eig),

@@ -32,7 +32,7 @@ mod wording;
 
 pub use conditions::{GainConditions, gain_conditions};
 pub use halton::Halton;
-pub use lemma_m::{LemmaM, strong_connectivity};
+pub use lemma_m::{LemmaM, MAX_LEMMA_M_PLAYERS, strong_connectivity};
 pub use monotonicity::{Monotonicity, monotonicity};
 pub use verdict::{Basis, CheckId, Evidence, Item, Verdict, Witness};
 
