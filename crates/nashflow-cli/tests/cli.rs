@@ -474,21 +474,20 @@ fn check_run_says_when_its_run_stopped_early() {
 
 #[test]
 fn check_bounds_lemma_m_and_stops_when_told_to() {
-    let ring = |n: usize| {
-        let n = n.to_string();
-        ["graph.nodes", "game.players"].map(|k| format!("{k}={n}"))
+    // `check` of the ring scenario with n players
+    let ring = |n: usize| -> Vec<String> {
+        let mut args = vec!["check".into(), "scenarios/ring-10-state.toml".into()];
+        for key in ["graph.nodes", "game.players"] {
+            args.extend(["--set".into(), format!("{key}={n}")]);
+        }
+        args
     };
     // above the players it solves: said, not computed (once minutes)
-    let [a, b] = ring(nashflow::check::MAX_LEMMA_M_PLAYERS + 1);
-    let args = [
-        "check",
-        "scenarios/ring-10-state.toml",
-        "--set",
-        &a,
-        "--set",
-        &b,
-    ];
-    let o = nashflow(&args, &repo());
+    let args = ring(nashflow::check::MAX_LEMMA_M_PLAYERS + 1);
+    let o = nashflow(
+        &args.iter().map(String::as_str).collect::<Vec<_>>(),
+        &repo(),
+    );
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(
@@ -496,16 +495,8 @@ fn check_bounds_lemma_m_and_stops_when_told_to() {
         "{out}"
     );
     // at the limit it takes seconds: SIGINT ends it at once with exit 130
-    let [a, b] = ring(nashflow::check::MAX_LEMMA_M_PLAYERS);
     let child = Command::new(env!("CARGO_BIN_EXE_nashflow"))
-        .args([
-            "check",
-            "scenarios/ring-10-state.toml",
-            "--set",
-            &a,
-            "--set",
-            &b,
-        ])
+        .args(ring(nashflow::check::MAX_LEMMA_M_PLAYERS))
         .current_dir(repo())
         .stderr(std::process::Stdio::piped())
         .stdout(std::process::Stdio::piped())
