@@ -438,36 +438,12 @@ pub fn sampled<G: Game, D: PlayerDynamics>(
     let schedule = sampling.network.as_ref().and_then(|n| n.schedule.as_ref());
     // a switching topology's maps are its frozen graphs' ([`switching`]), not the union's
     let split = (states <= MAX_THEORY_STATES && schedule.is_none()).then(|| Split::new(cl, x_star));
-    let (ts, tau) = match &sampling.network {
-        Some(net) => {
-            let tau = match net.delay {
-                Delay::Constant(t) => t,
-                Delay::Uniform { hi, .. } => {
-                    notes.push(format!(
-                        "delays drawn per message: the theory takes the longest, {hi}"
-                    ));
-                    hi
-                }
-            };
-            if !matches!(net.loss, crate::sampled::Loss::None)
-                || net.noise.is_some()
-                || net.quantise.is_some()
-            {
-                notes.push("loss, noise and quantisation are outside the linear theory".into());
-            }
-            if !matches!(net.phase, crate::sampled::Phase::Aligned) {
-                notes.push("the theory takes the phases aligned".into());
-            }
-            (net.period, tau)
-        }
-        None => (sampling.controller.map_or(1.0, |c| c.period), 0.0),
-    };
+    let (ts, tau) = setting(sampling, &mut notes);
     let controller = sampling.controller.map(|c| (c.period, c.method));
     let config = Config {
         messages: (ts, tau),
         controller,
     };
-    let radius = |c: Config| split.as_ref().and_then(|s| s.radius(c).ok());
     let rho = match split.as_ref().map(|s| s.radius(config)) {
         Some(Ok(rho)) => rho,
         Some(Err(why)) => {
@@ -499,47 +475,80 @@ pub fn sampled<G: Game, D: PlayerDynamics>(
         }
         return Some(report);
     }
-    if limits && split.is_some() {
-        let search = |name: &str, notes: &mut Vec<String>, at: &dyn Fn(f64) -> Config| {
-            let limit = first_unstable(&|v| radius(at(v)));
-            match limit {
-                Search::Found(v) => Some(v),
-                Search::NoneUpTo(v) => {
-                    notes.push(format!("{name}: none up to {v} s"));
-                    None
-                }
-                Search::UnstableFrom(v) => {
-                    notes.push(format!(
-                        "{name}: unstable already at {v} s, the shortest tried"
-                    ));
-                    None
-                }
-                Search::NotEvaluatedBeyond(v) => {
-                    notes.push(format!(
-                        "{name}: none up to {v} s, not evaluated beyond (the messages in memory would exceed {MAX_AUGMENTED} states)"
-                    ));
-                    None
-                }
-            }
-        };
-        let mut notes = std::mem::take(&mut report.notes);
-        report.max_message_period = search("max_message_period", &mut notes, &|v| Config {
-            messages: (v, 0.0),
-            controller: None,
-        });
-        report.max_delay = search("max_delay", &mut notes, &|v| Config {
-            messages: (ts, v),
-            controller: None,
-        });
-        if let Some((_, method)) = controller {
-            report.max_control_period = search("max_control_period", &mut notes, &|v| Config {
-                messages: (v, 0.0),
-                controller: Some((v, method)),
-            });
-        }
-        report.notes = notes;
+    if limits && let Some(split) = &split {
+        search_limits(split, config, &mut report);
     }
     Some(report)
+}
+
+/// The message period and delay the theory takes for `sampling` (the controller period, no
+/// delay, without `[network]`), noting in `notes` what it leaves out or bounds.
+fn setting(sampling: &Sampling, notes: &mut Vec<String>) -> (f64, f64) {
+    let Some(net) = &sampling.network else {
+        return (sampling.controller.map_or(1.0, |c| c.period), 0.0);
+    };
+    let tau = match net.delay {
+        Delay::Constant(t) => t,
+        Delay::Uniform { hi, .. } => {
+            notes.push(format!(
+                "delays drawn per message: the theory takes the longest, {hi}"
+            ));
+            hi
+        }
+    };
+    if !matches!(net.loss, crate::sampled::Loss::None)
+        || net.noise.is_some()
+        || net.quantise.is_some()
+    {
+        notes.push("loss, noise and quantisation are outside the linear theory".into());
+    }
+    if !matches!(net.phase, crate::sampled::Phase::Aligned) {
+        notes.push("the theory takes the phases aligned".into());
+    }
+    (net.period, tau)
+}
+
+/// The three searches of `check --limits` from `config` into `report`: the largest stable
+/// message period (no delay, continuous controller), delay (at the configured period) and,
+/// with a digital controller, controller period (sending at every sample).
+fn search_limits(split: &Split, config: Config, report: &mut SampledReport) {
+    let (ts, _) = config.messages;
+    let search = |name: &str, notes: &mut Vec<String>, at: &dyn Fn(f64) -> Config| {
+        match first_unstable(&|v| split.radius(at(v)).ok()) {
+            Search::Found(v) => Some(v),
+            Search::NoneUpTo(v) => {
+                notes.push(format!("{name}: none up to {v} s"));
+                None
+            }
+            Search::UnstableFrom(v) => {
+                notes.push(format!(
+                    "{name}: unstable already at {v} s, the shortest tried"
+                ));
+                None
+            }
+            Search::NotEvaluatedBeyond(v) => {
+                notes.push(format!(
+                    "{name}: none up to {v} s, not evaluated beyond (the messages in memory would exceed {MAX_AUGMENTED} states)"
+                ));
+                None
+            }
+        }
+    };
+    let notes = &mut report.notes;
+    report.max_message_period = search("max_message_period", notes, &|v| Config {
+        messages: (v, 0.0),
+        controller: None,
+    });
+    report.max_delay = search("max_delay", notes, &|v| Config {
+        messages: (ts, v),
+        controller: None,
+    });
+    if let Some((_, method)) = config.controller {
+        report.max_control_period = search("max_control_period", notes, &|v| Config {
+            messages: (v, 0.0),
+            controller: Some((v, method)),
+        });
+    }
 }
 
 /// The theory of a switching topology into `report`: each graph frozen, and the loop's own
