@@ -6,7 +6,7 @@
 use super::folder::RunFolder;
 use super::{LaunchError, io};
 use crate::trace::{CheckpointFile, RowLog, Trace};
-use nashflow::graph::Player;
+use nashflow::graph::{Digraph, Player};
 use nashflow::sampled::{ControllerStats, NetworkStats};
 use nashflow::scenario::Problem;
 use nashflow::sim::{DigitalPlayer, Recorder, SimResult, StopReason};
@@ -78,6 +78,28 @@ pub fn assemble(problem: &Problem, x_star: &[f64], traces: &[Trace]) -> SimResul
         },
         None => StopReason::Finished,
     };
+    let mut result = recorder.finish(
+        state,
+        stop,
+        config.solver.method,
+        solver_stats(traces),
+        traces
+            .iter()
+            .map(|t| t.wall_seconds)
+            .fold(0.0, f64::max)
+            .max(started.elapsed().as_secs_f64()),
+    );
+    result.network = Some(network_stats(cl.graph(), traces));
+    result.controller = Some(ControllerStats {
+        period: controller.period,
+        method: controller.method.name(),
+        samples: traces.iter().map(|tr| tr.samples).max().unwrap_or(0),
+    });
+    result
+}
+
+/// The agents' integrator counters, summed.
+fn solver_stats(traces: &[Trace]) -> SolverStats {
     let mut stats = SolverStats::default();
     for tr in traces {
         stats.steps += tr.solver[0] as usize;
@@ -86,7 +108,12 @@ pub fn assemble(problem: &Problem, x_star: &[f64], traces: &[Trace]) -> SimResul
         stats.jacobian_evaluations += tr.solver[3] as usize;
         stats.jvp_evaluations += tr.solver[4] as usize;
     }
-    let graph = cl.graph();
+    stats
+}
+
+/// What the network carried, from the agents' counters on `graph`: each message sent once
+/// per out-neighbour, and what is neither delivered nor lost still in flight.
+fn network_stats(graph: &Digraph, traces: &[Trace]) -> NetworkStats {
     let sent: u64 = traces
         .iter()
         .map(|tr| {
@@ -101,18 +128,7 @@ pub fn assemble(problem: &Problem, x_star: &[f64], traces: &[Trace]) -> SimResul
     let (age_sum, age_count) = traces
         .iter()
         .fold((0.0, 0u64), |(s, n), tr| (s + tr.age_sum, n + tr.age_count));
-    let mut result = recorder.finish(
-        state,
-        stop,
-        config.solver.method,
-        stats,
-        traces
-            .iter()
-            .map(|t| t.wall_seconds)
-            .fold(0.0, f64::max)
-            .max(started.elapsed().as_secs_f64()),
-    );
-    result.network = Some(NetworkStats {
+    NetworkStats {
         messages_sent: sent,
         delivered,
         lost,
@@ -125,13 +141,7 @@ pub fn assemble(problem: &Problem, x_star: &[f64], traces: &[Trace]) -> SimResul
         },
         max_age: traces.iter().map(|tr| tr.max_age).fold(0.0, f64::max),
         events: traces.iter().map(|tr| tr.samples).max().unwrap_or(0),
-    });
-    result.controller = Some(ControllerStats {
-        period: controller.period,
-        method: controller.method.name(),
-        samples: traces.iter().map(|tr| tr.samples).max().unwrap_or(0),
-    });
-    result
+    }
 }
 
 /// The trace of an agent killed for good: its last checkpoint's counters and its row log up
