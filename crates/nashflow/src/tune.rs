@@ -125,16 +125,17 @@ impl TunedGains {
         self
     }
 
-    /// The gains of a closed loop (μ when it has an observer).
-    pub fn of_closed_loop<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>) -> Self {
-        let g = cl.law().gains();
-        TunedGains {
+    /// The gains of a closed loop under the paper's law (μ when it has an observer); `None`
+    /// under another law.
+    pub fn of_closed_loop<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>) -> Option<Self> {
+        let g = cl.law().paper()?.gains();
+        Some(TunedGains {
             eps: g.eps,
             alpha1: g.alpha1,
             alpha2: g.alpha2,
             alpha3: g.alpha3,
             mu: cl.observer().map(|o| o.mu()),
-        }
+        })
     }
 }
 

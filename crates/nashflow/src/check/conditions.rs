@@ -6,7 +6,7 @@ use super::certificate::{CertificateInputs, observer_matrix};
 use super::lyapunov;
 use super::monotonicity::Monotonicity;
 use super::verdict::{CheckId, Evidence, Item, Verdict};
-use crate::control::{Observer, StateLaw};
+use crate::control::{Law, Observer};
 use crate::dynamics::LipschitzBound;
 use nalgebra::DMatrix;
 
@@ -34,7 +34,7 @@ pub struct GainConditions {
 /// Decides the gain conditions of `law` (and `observer`) on dynamics of order `order`, with
 /// N = `players`, the drift's constants `lipschitz` and the game's `monotonicity`.
 pub fn gain_conditions(
-    law: &StateLaw,
+    law: &dyn Law,
     observer: Option<&Observer>,
     players: usize,
     lipschitz: Option<&LipschitzBound>,
@@ -42,6 +42,17 @@ pub fn gain_conditions(
 ) -> GainConditions {
     let order = law.order();
     let mut out = GainConditions::default();
+    let Some(law) = law.paper() else {
+        out.items.push(Item::new(
+            CheckId::StateCertificate,
+            Verdict::unknown(format!(
+                "not applicable: the paper's certificates are for its laws (s.al) and (o.al), not `{}`",
+                law.name()
+            )),
+            Evidence::None,
+        ));
+        return out;
+    };
     if order < 2 {
         out.items.push(Item::new(
             CheckId::StateCertificate,

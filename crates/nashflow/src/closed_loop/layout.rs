@@ -3,7 +3,8 @@
 //! Order (all 0-based, each block m values):
 //! 1. the plants, player-major: x_i, x_i^(1), …, x_i^(n−1) for i = 1..N (N·n·m values), so a
 //!    player's physical state is contiguous, as [`crate::dynamics::PlayerDynamics`] reads it;
-//! 2. the integral states y_1, …, y_N (N·m);
+//! 2. the law's own states, player by player: the integral states y_1, …, y_N (N·m) of
+//!    (s.al), or as many per player as the law keeps ([`crate::control::Law::own_len`]);
 //! 3. the estimates, holder-major: x̂^i = (x̂_1^i, …, x̂_N^i) for i = 1..N (N²·m), as in (csys),
 //!    so the vector a holder's neighbours read is contiguous;
 //! 4. for the output-based law (o.al) only, the observers in scaled error coordinates
@@ -20,6 +21,8 @@ pub struct StateLayout {
     players: usize,
     dim: usize,
     order: usize,
+    /// The law's own states per player.
+    own: usize,
     observer: bool,
 }
 
@@ -35,7 +38,7 @@ pub enum Block {
         /// Component.
         component: usize,
     },
-    /// y_i, component k.
+    /// The law's own state k of player i (y_i, component k, for (s.al)).
     Integral {
         /// The player.
         player: Player,
@@ -107,14 +110,26 @@ impl std::fmt::Display for Block {
 }
 
 impl StateLayout {
-    /// The layout for N players of order n with decisions in R^m.
+    /// The layout for N players of order n with decisions in R^m under the paper's law
+    /// (m own states per player, y_i).
     pub fn new(players: usize, dim: usize, order: usize) -> Self {
         StateLayout {
             players,
             dim,
             order,
+            own: dim,
             observer: false,
         }
+    }
+
+    /// The same layout for a law that keeps `own` states per player.
+    pub fn with_own(self, own: usize) -> Self {
+        StateLayout { own, ..self }
+    }
+
+    /// The law's own states per player (m for (s.al)).
+    pub fn own(&self) -> usize {
+        self.own
     }
 
     /// The same layout with the observer block of the output-based law appended.
@@ -145,7 +160,7 @@ impl StateLayout {
         self.order
     }
 
-    /// Total number of states, N·n·m + N·m + N²·m (+ N·n·m with an observer).
+    /// Total number of states, N·n·m + N·(own states) + N²·m (+ N·n·m with an observer).
     pub fn len(&self) -> usize {
         let obs = if self.observer {
             self.players * self.order * self.dim
@@ -218,20 +233,20 @@ impl StateLayout {
         }
     }
 
-    /// Where the integral states start.
+    /// Where the law's own states (the integral states of (s.al)) start.
     pub fn integral_offset(&self) -> usize {
         self.players * self.order * self.dim
     }
 
-    /// y_i.
+    /// Player i's own states of the law (y_i for (s.al)).
     pub fn integral(&self, i: Player) -> Range<usize> {
-        let start = self.integral_offset() + i.index() * self.dim;
-        start..start + self.dim
+        let start = self.integral_offset() + i.index() * self.own;
+        start..start + self.own
     }
 
     /// Where the estimates start.
     pub fn estimates_offset(&self) -> usize {
-        self.integral_offset() + self.players * self.dim
+        self.integral_offset() + self.players * self.own
     }
 
     /// x̂^i, all N·m estimates held by player i.
@@ -261,8 +276,8 @@ impl StateLayout {
         } else if index < self.estimates_offset() {
             let r = index - self.integral_offset();
             Block::Integral {
-                player: Player::new(r / m),
-                component: r % m,
+                player: Player::new(r / self.own),
+                component: r % self.own,
             }
         } else if index >= self.observer_offset() {
             let r = index - self.observer_offset();

@@ -32,7 +32,9 @@ pub(crate) use layout::PlayerParts;
 pub use layout::{Block, StateLayout};
 pub use preconditioner::BlockPreconditioner;
 
-use crate::control::{Gains, GainsError, Message, Observer, StateLaw, estimator_rhs_into};
+use crate::control::{
+    Derivatives, Gains, GainsError, Law, LawInput, Message, Observer, estimator_rhs_into,
+};
 use crate::dynamics::PlayerDynamics;
 use crate::game::{Game, View};
 use crate::graph::{Digraph, Player};
@@ -114,7 +116,7 @@ pub struct ClosedLoop<G, D> {
     graph: Digraph,
     game: G,
     dynamics: D,
-    law: StateLaw,
+    law: Arc<dyn Law>,
     observer: Option<Observer>,
     /// d_in^i = Σ_k a_ik per player.
     in_degree: Vec<f64>,
@@ -127,7 +129,17 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         graph: Digraph,
         game: G,
         dynamics: D,
-        law: StateLaw,
+        law: impl Law + 'static,
+    ) -> Result<Self, ClosedLoopError> {
+        Self::with_shared_law(graph, game, dynamics, Arc::new(law))
+    }
+
+    /// [`ClosedLoop::new`] with a law already shared (a copy of another closed loop's).
+    pub fn with_shared_law(
+        graph: Digraph,
+        game: G,
+        dynamics: D,
+        law: Arc<dyn Law>,
     ) -> Result<Self, ClosedLoopError> {
         if game.players() != graph.players() {
             return Err(ClosedLoopError::PlayerCount {
@@ -144,8 +156,9 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         let in_degree = Player::all(graph.players())
             .map(|i| graph.in_degree(i))
             .collect();
+        let layout = StateLayout::new(graph.players(), game.dim(), dynamics.order());
         Ok(ClosedLoop {
-            layout: StateLayout::new(graph.players(), game.dim(), dynamics.order()),
+            layout: layout.with_own(law.own_len(game.dim())),
             graph,
             game,
             dynamics,
@@ -188,12 +201,13 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     /// let law = StateLaw::new(Gains::new(1.0, 1.0, 1.0, 1.0), HurwitzPolynomial::binomial(1, 1.0))?;
     /// let cl = ClosedLoop::new(graph, game, Integrator::new(2)?, law)?;
     /// let faster = cl.with_gains(Gains::new(4.0, 2.0, 10.0, 2.0), None)?;
-    /// assert_eq!(faster.law().gains().alpha3, 10.0);
-    /// assert_eq!(faster.law().polynomial().coefficients(), [1.0]); // k kept
+    /// let paper = faster.law().paper().unwrap();
+    /// assert_eq!(paper.gains().alpha3, 10.0);
+    /// assert_eq!(paper.polynomial().coefficients(), [1.0]); // k kept
     /// # Ok::<(), nashflow::Error>(())
     /// ```
     pub fn with_gains(mut self, gains: Gains, mu: Option<f64>) -> Result<Self, ClosedLoopError> {
-        self.law = StateLaw::new(gains, self.law.polynomial().clone())?;
+        self.law = self.law.retuned(&gains)?;
         if let Some(observer) = &self.observer {
             let mu = mu.unwrap_or(observer.mu());
             let beta = observer.polynomial().clone();
@@ -240,7 +254,8 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     /// # Errors
     /// [`ClosedLoopError::PlayerCount`] for a graph of another size.
     pub fn on_graph(&self, graph: Digraph) -> Result<ClosedLoop<&G, &D>, ClosedLoopError> {
-        let mut cl = ClosedLoop::new(graph, &self.game, &self.dynamics, self.law.clone())?;
+        let mut cl =
+            ClosedLoop::with_shared_law(graph, &self.game, &self.dynamics, self.law.clone())?;
         if let Some(observer) = &self.observer {
             cl = cl.with_observer(observer.clone())?;
         }
@@ -280,8 +295,8 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     }
 
     /// The law.
-    pub fn law(&self) -> &StateLaw {
-        &self.law
+    pub fn law(&self) -> &dyn Law {
+        &*self.law
     }
 
     /// The right-hand side of (csys) at (t, state), written into `out`.
@@ -314,7 +329,8 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     }
 
     /// The equilibrium of (csys) for a Nash equilibrium x* (Theorem `tm.equ1`):
-    /// x^(l) = 0, y* = f(x*, 0, …)/α2, x̂* = 1_N ⊗ x*.
+    /// x^(l) = 0, the law's own states at rest ([`Law::own_at_rest`]; y* = f(x*, 0, …)/α2
+    /// for (s.al)), x̂* = 1_N ⊗ x*.
     pub fn equilibrium_state(&self, x_star: &[f64]) -> Vec<f64> {
         let l = &self.layout;
         let m = l.dim();
@@ -325,9 +341,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             let plant = s[l.plant(i)].to_vec();
             let mut f = vec![0.0; m];
             self.dynamics.drift_into(i, 0.0, &plant, &mut f);
-            for (yk, fk) in s[l.integral(i)].iter_mut().zip(&f) {
-                *yk = fk / self.law.gains().alpha2;
-            }
+            self.law.own_at_rest(&f, &mut s[l.integral(i)]);
             s[l.estimates(i)].copy_from_slice(x_star);
         }
         s
@@ -366,7 +380,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         let block = (PARALLEL_ESTIMATES / 4 / (players * m))
             .max(1)
             .min(players.div_ceil(2));
-        let (bp, by, be) = (block * n * m, block * m, block * players * m);
+        let (bp, by, be) = (block * n * m, block * l.own(), block * players * m);
         let chunks = plant_out
             .par_chunks_mut(bp)
             .zip(y_out.par_chunks_mut(by))
@@ -399,63 +413,60 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
 
     /// Steps 1–3 of the right-hand side (or of its JVP) for player i: the derivative chain,
     /// drift and gradient, the law, and with the output-based law the observer, from the
-    /// player's parts of the state (and of the direction) into the player's `plant_out` (n·m),
-    /// `ydot` (m) and `observer_out` (n·m, empty without observer).
-    #[allow(clippy::too_many_arguments)]
+    /// player's parts of the state (and of the direction) into the player's parts of `out`
+    /// (its plant n·m, its law's own states, its estimates N·m and its observer n·m, empty
+    /// without observer). The estimates' part only holds the gradient on the way: the
+    /// estimator writes it after.
     fn eval_player(
         &self,
         t: f64,
         state: PlayerParts<'_>,
         direction: Option<PlayerParts<'_>>,
         i: Player,
-        plant_out: &mut [f64],
-        ydot: &mut [f64],
-        observer_out: &mut [f64],
+        out: Outputs<'_>,
     ) {
         let l = &self.layout;
         let (n, m) = (l.order(), l.dim());
         let src = direction.unwrap_or(state);
-        let (chain, accel) = plant_out.split_at_mut((n - 1) * m);
+        let (chain, accel) = out.plant.split_at_mut((n - 1) * m);
         // 1. the derivative chain
         chain.copy_from_slice(&src.plant[m..]);
         // 2. drift and gradient on i's own view
+        let gradient = &mut out.estimates[..m];
         let view = View::new(i, &state.plant[..m], state.estimates);
         match direction {
             None => {
                 self.dynamics.drift_into(i, t, state.plant, accel);
-                self.game.gradient_into(&view, ydot);
+                self.game.gradient_into(&view, gradient);
             }
             Some(d) => {
                 self.dynamics
                     .drift_jvp_into(i, t, state.plant, d.plant, accel);
                 let dview = View::new(i, &d.plant[..m], d.estimates);
-                self.game.gradient_jvp_into(&view, &dview, ydot);
+                self.game.gradient_jvp_into(&view, &dview, gradient);
             }
         }
-        // 3. the law (s.alga)-(s.algb), on x^(l) or on the observer's z^(l)
-        match &self.observer {
-            None => self
-                .law
-                .apply(|lvl, c| src.plant[lvl * m + c], src.integral, ydot, accel),
-            Some(observer) => {
-                self.law.apply(
-                    |lvl, c| {
-                        observer.estimate(lvl, src.plant[lvl * m + c], src.observer[lvl * m + c])
-                    },
-                    src.integral,
-                    ydot,
-                    accel,
-                );
-                observer.rhs_into(src.observer, accel, observer_out);
-            }
+        // 3. the law, on x^(l) or on the observer's z^(l) (linear: the JVP reads the direction)
+        let derivatives = match &self.observer {
+            None => Derivatives::measured(m, src.plant),
+            Some(observer) => Derivatives::observed(m, src.plant, src.observer, observer),
+        };
+        let input = LawInput {
+            derivatives,
+            own: src.integral,
+            gradient,
+        };
+        self.law.control(input, out.ydot, accel);
+        if let Some(observer) = &self.observer {
+            observer.rhs_into(src.observer, accel, out.observer);
         }
     }
 
     /// Player i's part of the right-hand side (or of its JVP along `direction`) with its
     /// estimator reading the held messages folded into `held` = (b^i, c^i) of
     /// [`Inbox::Held`], from and into the player's parts laid out one after the other
-    /// (x_i, …, x_i^(n−1) | y_i | x̂^i | the observer): between two events of a networked run
-    /// nothing else enters it, so a player can be integrated on its own.
+    /// (x_i, …, x_i^(n−1) | the law's own states | x̂^i | the observer): between two events of
+    /// a networked run nothing else enters it, so a player can be integrated on its own.
     pub(crate) fn player_rhs_into(
         &self,
         t: f64,
@@ -466,12 +477,18 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     ) {
         let l = &self.layout;
         let (n, m) = (l.order(), l.dim());
-        let (plant_out, rest) = out.split_at_mut(n * m);
-        let (ydot, rest) = rest.split_at_mut(m);
-        let (est_out, observer_out) = rest.split_at_mut(l.players() * m);
-        self.eval_player(t, state, direction, i, plant_out, ydot, observer_out);
+        let (plant, rest) = out.split_at_mut(n * m);
+        let (ydot, rest) = rest.split_at_mut(l.own());
+        let (estimates, observer) = rest.split_at_mut(l.players() * m);
+        let outputs = Outputs {
+            plant,
+            ydot,
+            estimates: &mut *estimates,
+            observer,
+        };
+        self.eval_player(t, state, direction, i, outputs);
         let jvp = direction.is_some();
-        held_estimator_into(direction.unwrap_or(state).estimates, b, c, jvp, est_out);
+        held_estimator_into(direction.unwrap_or(state).estimates, b, c, jvp, estimates);
     }
 
     /// [`ClosedLoop::eval`] for the consecutive players from `first` whose outputs are given.
@@ -482,24 +499,20 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         direction: Option<&[f64]>,
         inbox: Inbox<'_>,
         first: usize,
-        out: Outputs<'_>,
+        mut out: Outputs<'_>,
     ) {
         let l = &self.layout;
         let (n, m) = (l.order(), l.dim());
         let src = direction.unwrap_or(state);
-        let count = out.ydot.len() / m;
-        for (b, i) in (first..first + count).map(Player::new).enumerate() {
-            let observer_out = if self.observer.is_some() {
-                &mut out.observer[b * n * m..(b + 1) * n * m]
-            } else {
-                &mut []
-            };
-            let (plant_out, ydot) = (
-                &mut out.plant[b * n * m..(b + 1) * n * m],
-                &mut out.ydot[b * m..(b + 1) * m],
-            );
+        let nm = l.players() * m;
+        let obs = if self.observer.is_some() { n * m } else { 0 };
+        let sizes = (n * m, l.own(), nm, obs);
+        for (b, i) in (first..first + out.estimates.len() / nm)
+            .map(Player::new)
+            .enumerate()
+        {
+            let player_out = out.player(b, sizes);
             let (parts, dparts) = (l.parts(i, state), direction.map(|d| l.parts(i, d)));
-            let nm = l.players() * m;
             match inbox {
                 Inbox::Settling { rest, decay, since } => SETTLED.with_borrow_mut(|(x, dx)| {
                     let rows = l.estimates(i).start - l.estimates_offset();
@@ -514,9 +527,9 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
                         ..parts
                     };
                     let dparts = dparts.map(|d| PlayerParts { estimates: dx, ..d });
-                    self.eval_player(t, parts, dparts, i, plant_out, ydot, observer_out);
+                    self.eval_player(t, parts, dparts, i, player_out);
                 }),
-                _ => self.eval_player(t, parts, dparts, i, plant_out, ydot, observer_out),
+                _ => self.eval_player(t, parts, dparts, i, player_out),
             }
             // 4. the estimator (s.algc), from in-neighbours' messages only
             let jvp = direction.is_some();
@@ -579,7 +592,7 @@ impl<G, D> ClosedLoop<G, D> {
                     estimates: &src[l.estimates(k)],
                     decision: &src[l.decision(k)],
                 });
-                estimator_rhs_into(self.law.gains().alpha3, own, messages, out);
+                estimator_rhs_into(self.law.estimator_gain(), own, messages, out);
             }
             Inbox::Held { offset, decay } => {
                 let rows = l.estimates(i).start - l.estimates_offset();
@@ -654,12 +667,26 @@ fn held_estimator_into(own: &[f64], b: &[f64], c: &[f64], jvp: bool, out: &mut [
 /// this many: `bench/README.md`).
 pub(crate) const PARALLEL_ESTIMATES: usize = 1 << 15;
 
-/// The output slices of a block of consecutive players.
+/// The output slices of a block of consecutive players (or of one): their plants, their
+/// law's own states, their estimates and their observers.
 struct Outputs<'a> {
     plant: &'a mut [f64],
     ydot: &'a mut [f64],
     estimates: &'a mut [f64],
     observer: &'a mut [f64],
+}
+
+impl Outputs<'_> {
+    /// The outputs of the `b`-th player of the block, whose parts have the given sizes.
+    fn player(&mut self, b: usize, sizes: (usize, usize, usize, usize)) -> Outputs<'_> {
+        let (p, y, e, o) = sizes;
+        Outputs {
+            plant: &mut self.plant[b * p..(b + 1) * p],
+            ydot: &mut self.ydot[b * y..(b + 1) * y],
+            estimates: &mut self.estimates[b * e..(b + 1) * e],
+            observer: &mut self.observer[b * o..(b + 1) * o],
+        }
+    }
 }
 
 impl<G: Game, D: PlayerDynamics> crate::solve::OdeSystem for ClosedLoop<G, D> {

@@ -18,7 +18,7 @@
 //! derivatives out), so it follows whatever they compute.
 
 use super::shifted_inverse::{serves, shifted_inverse_into};
-use crate::control::{Observer, StateLaw};
+use crate::control::{Derivatives, Law, LawInput, Observer};
 use nalgebra::DMatrix;
 
 /// J_o and the inverse of I − c·J_o for the last c used.
@@ -40,22 +40,24 @@ struct Inverse {
 
 impl ObserverBlock {
     /// J_o of `observer` under `law`.
-    pub(super) fn new(observer: &Observer, law: &StateLaw) -> Self {
+    pub(super) fn new(observer: &Observer, law: &dyn Law) -> Self {
         let n = observer.order();
         let mut jacobian = DMatrix::zeros(n, n);
         let mut unit = vec![0.0; n];
         let mut column = vec![0.0; n];
+        let (plant, own) = (vec![0.0; n], vec![0.0; law.own_len(1)]);
+        let mut own_rate = own.clone();
         for q in 0..n {
             unit.fill(0.0);
             unit[q] = 1.0;
-            // the law's u for z^(l) = 0 + (ε/μ)^l·ẽ^(l), y = 0 and a zero gradient
-            let (mut accel, mut ydot) = ([0.0], [0.0]);
-            law.apply(
-                |l, _| observer.estimate(l, 0.0, unit[l]),
-                &[0.0],
-                &mut ydot,
-                &mut accel,
-            );
+            // the law's u for z^(l) = 0 + (ε/μ)^l·ẽ^(l), its own states 0 and a zero gradient
+            let mut accel = [0.0];
+            let input = LawInput {
+                derivatives: Derivatives::observed(1, &plant, &unit, observer),
+                own: &own,
+                gradient: &[0.0],
+            };
+            law.control(input, &mut own_rate, &mut accel);
             observer.rhs_into(&unit, &accel, &mut column);
             jacobian.set_column(q, &nalgebra::DVector::from_column_slice(&column));
         }

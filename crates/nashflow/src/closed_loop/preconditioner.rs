@@ -4,9 +4,9 @@
 //! each player's observer (module `observer_block`), then a symmetric Gauss–Seidel sweep of
 //! the estimator block (s.algc).
 
-use super::ClosedLoop;
 use super::observer_block::ObserverBlock;
 use super::player_blocks::PlayerBlocks;
+use super::{ClosedLoop, Outputs};
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
 use crate::graph::Player;
@@ -32,38 +32,40 @@ impl BlockPreconditioner {
 
 impl<G: Game, D: PlayerDynamics> Preconditioner<ClosedLoop<G, D>> for BlockPreconditioner {
     /// Reads each player's block J_i of the Jacobian at (t, state) when `refresh` is set or
-    /// none has been read yet: (n+1)·m per-player JVPs of unit directions, without the
-    /// estimator (about (n+1)·m right-hand sides in all).
+    /// none has been read yet: one per-player JVP per unit direction in the player's plant
+    /// and its law's own states, without the estimator (about (n+1)·m right-hand sides in
+    /// all under (s.al)).
     fn prepare(&mut self, cl: &ClosedLoop<G, D>, t: f64, state: &[f64], refresh: bool) {
         if !refresh && self.player_blocks.is_set() {
             return;
         }
         let l = &cl.layout;
         let (n, m) = (l.order(), l.dim());
+        let own = n * m;
         let mut direction = vec![0.0; l.len()];
-        let (mut plant, mut ydot) = (vec![0.0; n * m], vec![0.0; m]);
-        let mut observer = vec![0.0; if cl.observer.is_some() { n * m } else { 0 }];
+        let mut plant = vec![0.0; own];
+        let mut ydot = vec![0.0; l.own()];
+        let mut estimates = vec![0.0; l.players() * m];
+        let mut observer = vec![0.0; if cl.observer.is_some() { own } else { 0 }];
         self.player_blocks
-            .refresh(l.players(), (n + 1) * m, |i, q, column| {
+            .refresh(l.players(), own + l.own(), |i, q, column| {
                 let i = Player::new(i);
-                let entry = if q < n * m {
+                let entry = if q < own {
                     l.plant(i).start + q
                 } else {
-                    l.integral(i).start + q - n * m
+                    l.integral(i).start + q - own
                 };
                 direction[entry] = 1.0;
-                cl.eval_player(
-                    t,
-                    l.parts(i, state),
-                    Some(l.parts(i, &direction)),
-                    i,
-                    &mut plant,
-                    &mut ydot,
-                    &mut observer,
-                );
+                let out = Outputs {
+                    plant: &mut plant,
+                    ydot: &mut ydot,
+                    estimates: &mut estimates,
+                    observer: &mut observer,
+                };
+                cl.eval_player(t, l.parts(i, state), Some(l.parts(i, &direction)), i, out);
                 direction[entry] = 0.0;
-                column[..n * m].copy_from_slice(&plant);
-                column[n * m..].copy_from_slice(&ydot);
+                column[..own].copy_from_slice(&plant);
+                column[own..].copy_from_slice(&ydot);
             });
     }
 
@@ -133,7 +135,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         let l = &self.layout;
         let m = l.dim();
         let nm = l.players() * m;
-        let ca = c * self.law.gains().alpha3;
+        let ca = c * self.law.estimator_gain();
         let start = l.estimates_offset();
         let (lo, hi) = v.split_at_mut(start + i.index() * nm);
         let (own, above) = hi.split_at_mut(nm);

@@ -1,217 +1,217 @@
-//! The state-based law (s.al), eqs. (s.alga)–(s.algb), for player i of order n:
+//! What a player's controller is, as one trait: the seam every control law plugs into.
 //!
-//! u_i = −Σ_{l=1}^{n−1} ε^{n−l} k_l x_i^(l) − α1 ∇_{x_i}J_i(x_i, x̂_{−i}) − α2 y_i,
-//! dy_i/dt = Σ_{l=1}^{n−1} ε^{1−l} k_l x_i^(l) + (α1/ε^{n−1}) ∇_{x_i}J_i(x_i, x̂_{−i}).
+//! A law of player i keeps its own states (y_i for the paper's (s.al), none for a plain
+//! gradient law) beside the estimates x̂^i that the estimator (s.algc) keeps for it. At each
+//! instant it reads
+//! - the derivatives x_i^(l), l = 1..n−1, as measured (the state-based law) or as the
+//!   high-gain observer estimates them, z_i^(l) (the output-based law (o.al) is the state law
+//!   fed with z): a [`Derivatives`];
+//! - its own states;
+//! - the partial gradient ∇_{x_i}J_i on its own view (x_i, x̂^i_{−i});
 //!
-//! With n = 1 there are no derivative terms: u = −α1 g − α2 y, ẏ = α1 g (the degenerate law;
-//! the paper's proofs need n ≥ 2). The output-based law (o.al) is the same map fed with observer
-//! states z_i^(l) instead of x_i^(l). The law is linear in (x^(l), y, ∇J), so the same code gives
-//! its Jacobian-vector product.
+//! and gives the input u_i, added to x_i^(n) = f_i + u_i, and the rates of its own states.
+//! The closed loop ([`crate::closed_loop::ClosedLoop`]), the player integrated apart between
+//! held messages, the digital controller and the agent all call a law through this trait
+//! alone, so a new law runs in every regime. `docs/extending.md` writes one out.
 
-use super::hurwitz::HurwitzPolynomial;
+use super::observer::Observer;
+use super::state_law::{Gains, GainsError, StateLaw};
+use std::fmt::Debug;
+use std::sync::Arc;
 
-/// The scalar gains of (s.al).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Gains {
-    /// α1: weight of the gradient.
-    pub alpha1: f64,
-    /// α2: weight of the integral state y.
-    pub alpha2: f64,
-    /// α3: estimator gain in (s.algc).
-    pub alpha3: f64,
-    /// ε: time-scale of the derivative feedback.
-    pub eps: f64,
+/// The derivatives x_i^(l) a law reads, for l = 1..n−1 (component c of x_i^(l) is
+/// [`Derivatives::get`]`(l, c)`): measured, or the observer's estimates.
+#[derive(Clone, Copy, Debug)]
+pub struct Derivatives<'a> {
+    dim: usize,
+    source: Source<'a>,
 }
 
-impl Gains {
-    /// The gains α1, α2, α3 and ε of (s.al) (checked by [`StateLaw::new`]).
-    pub fn new(alpha1: f64, alpha2: f64, alpha3: f64, eps: f64) -> Self {
-        Gains {
-            alpha1,
-            alpha2,
-            alpha3,
-            eps,
+#[derive(Clone, Copy, Debug)]
+enum Source<'a> {
+    Measured(&'a [f64]),
+    Observed {
+        plant: &'a [f64],
+        error: &'a [f64],
+        observer: &'a Observer,
+    },
+    Scaled {
+        zeta: &'a [f64],
+        observer: &'a Observer,
+    },
+    Zero,
+}
+
+impl<'a> Derivatives<'a> {
+    /// Measured derivatives: `plant` = (x_i, x_i^(1), …, x_i^(n−1)), m values each.
+    pub fn measured(dim: usize, plant: &'a [f64]) -> Self {
+        Derivatives {
+            dim,
+            source: Source::Measured(plant),
+        }
+    }
+
+    /// The observer's z_i^(l) = x_i^(l) + r^l·ẽ_i^(l) from the plant and the observer's
+    /// scaled errors ẽ_i (both n·m values), as the closed loop (csys1) integrates them.
+    pub fn observed(
+        dim: usize,
+        plant: &'a [f64],
+        error: &'a [f64],
+        observer: &'a Observer,
+    ) -> Self {
+        Derivatives {
+            dim,
+            source: Source::Observed {
+                plant,
+                error,
+                observer,
+            },
+        }
+    }
+
+    /// The observer's z_i^(l) = r^l·ζ^(l) from the observer held in scaled coordinates ζ
+    /// (n·m values), as a sampled controller integrates it.
+    pub fn scaled(dim: usize, zeta: &'a [f64], observer: &'a Observer) -> Self {
+        Derivatives {
+            dim,
+            source: Source::Scaled { zeta, observer },
+        }
+    }
+
+    /// All zero: sampled measurements, constant over a period, in a Jacobian-vector product.
+    pub fn zero(dim: usize) -> Self {
+        Derivatives {
+            dim,
+            source: Source::Zero,
+        }
+    }
+
+    /// m.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Component `c` of x_i^(l) (or of z_i^(l)).
+    #[inline]
+    pub fn get(&self, l: usize, c: usize) -> f64 {
+        let at = l * self.dim + c;
+        match self.source {
+            Source::Measured(plant) => plant[at],
+            Source::Observed {
+                plant,
+                error,
+                observer,
+            } => observer.estimate(l, plant[at], error[at]),
+            Source::Scaled { zeta, observer } => observer.scale(l) * zeta[at],
+            Source::Zero => 0.0,
         }
     }
 }
 
-/// A gain that is not a finite positive number.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("gain `{name}` = {value}: must be finite and > 0")]
-pub struct GainsError {
-    /// The gain's name (`alpha1`, …).
-    pub name: &'static str,
-    /// Its value.
-    pub value: f64,
+/// What a law reads for one player at one instant (see the module documentation).
+#[derive(Clone, Copy, Debug)]
+pub struct LawInput<'a> {
+    /// x_i^(l) or z_i^(l), l = 1..n−1.
+    pub derivatives: Derivatives<'a>,
+    /// The law's own states ([`Law::own_len`] values).
+    pub own: &'a [f64],
+    /// ∇_{x_i}J_i on the player's own view (m values).
+    pub gradient: &'a [f64],
 }
 
-impl Gains {
-    /// Checks every gain is finite and positive.
-    pub fn validate(&self) -> Result<(), GainsError> {
-        for (name, value) in [
-            ("alpha1", self.alpha1),
-            ("alpha2", self.alpha2),
-            ("alpha3", self.alpha3),
-            ("eps", self.eps),
-        ] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(GainsError { name, value });
-            }
-        }
-        Ok(())
-    }
-}
+/// A player's control law: its own states, their rates, its input u_i, and what it reads.
+///
+/// A law is linear in what it reads (its derivatives, its own states, the gradient), as (s.al)
+/// and the first-order laws it is compared with are; what is nonlinear in the closed loop is
+/// the game and the dynamics, whose Jacobian-vector products they give. The closed loop's
+/// Jacobian-vector product therefore applies the law to the direction, and is exact.
+pub trait Law: Debug + Send + Sync {
+    /// Its name, as reports print it.
+    fn name(&self) -> &'static str;
 
-/// The law (s.alga)–(s.algb) with its coefficients precomputed.
-#[derive(Clone, Debug, PartialEq)]
-pub struct StateLaw {
-    gains: Gains,
-    k: HurwitzPolynomial,
-    /// ε^{n−l} k_l for l = 1..n−1 (index l−1).
-    u_coeff: Vec<f64>,
-    /// ε^{1−l} k_l for l = 1..n−1.
-    y_coeff: Vec<f64>,
-    /// α1/ε^{n−1}.
-    y_grad: f64,
-}
+    /// The order n of the players it drives.
+    fn order(&self) -> usize;
 
-impl StateLaw {
-    /// The law for order n = `k.degree() + 1`.
+    /// How many states of its own it keeps per player, for decisions in R^`dim`.
+    fn own_len(&self, dim: usize) -> usize;
+
+    /// The gain α3 of the estimator (s.algc) run on its in-neighbours' messages.
+    fn estimator_gain(&self) -> f64;
+
+    /// u_i *added* to `accel` (which holds the drift f_i) and the rates of its own states
+    /// written into `own_rate`.
+    fn control(&self, input: LawInput<'_>, own_rate: &mut [f64], accel: &mut [f64]);
+
+    /// The rates of its own states alone, u_i held: what a sampled controller integrates
+    /// between its samples.
+    fn own_rates(&self, input: LawInput<'_>, own_rate: &mut [f64]);
+
+    /// Its own states at an equilibrium of the closed loop where the plant is at rest at a
+    /// Nash equilibrium (every derivative and every gradient 0) with drift `drift`.
+    fn own_at_rest(&self, drift: &[f64], own: &mut [f64]);
+
+    /// The same law with `gains` in place of its own, its structure (k) kept.
+    ///
     /// # Errors
-    /// [`GainsError`] naming a gain that is not finite and positive.
-    ///
-    /// # Examples
-    ///
-    /// ```
-    /// use nashflow::control::{Gains, HurwitzPolynomial, StateLaw};
-    ///
-    /// let k = HurwitzPolynomial::binomial(3, 1.0); // n = 4
-    /// let law = StateLaw::new(Gains::new(500.0, 400.0, 400.0, 20.0), k.clone())?;
-    /// assert_eq!(law.order(), 4);
-    /// let bad = StateLaw::new(Gains::new(500.0, -1.0, 400.0, 20.0), k).unwrap_err();
-    /// assert_eq!(bad.name, "alpha2");
-    /// # Ok::<(), nashflow::control::GainsError>(())
-    /// ```
-    pub fn new(gains: Gains, k: HurwitzPolynomial) -> Result<Self, GainsError> {
-        gains.validate()?;
-        let n = k.degree() + 1;
-        let eps = gains.eps;
-        let u_coeff = (1..n)
-            .map(|l| eps.powi((n - l) as i32) * k.coefficients()[l - 1])
-            .collect();
-        let y_coeff = (1..n)
-            .map(|l| eps.powi(1 - l as i32) * k.coefficients()[l - 1])
-            .collect();
-        Ok(StateLaw {
-            gains,
-            y_grad: gains.alpha1 / eps.powi(n as i32 - 1),
-            k,
-            u_coeff,
-            y_coeff,
-        })
-    }
+    /// [`GainsError`] for a gain that is not finite and positive.
+    fn retuned(&self, gains: &Gains) -> Result<Arc<dyn Law>, GainsError>;
 
-    /// The gains.
-    pub fn gains(&self) -> &Gains {
-        &self.gains
-    }
-
-    /// The polynomial p(s) of eq. (cp).
-    pub fn polynomial(&self) -> &HurwitzPolynomial {
-        &self.k
-    }
-
-    /// The order n.
-    pub fn order(&self) -> usize {
-        self.k.degree() + 1
-    }
-
-    /// dy_i/dt of (s.algb) alone, in place of ∇_{x_i}J_i in `grad_then_ydot`, with
-    /// `derivative` as in [`StateLaw::apply`]: what a sampled controller integrates between
-    /// its samples, where u_i is held.
-    #[inline]
-    pub fn integral_rate(
-        &self,
-        derivative: impl Fn(usize, usize) -> f64,
-        grad_then_ydot: &mut [f64],
-    ) {
-        for (c, g) in grad_then_ydot.iter_mut().enumerate() {
-            let mut ydot = self.y_grad * *g;
-            for (l, cy) in self.y_coeff.iter().enumerate() {
-                ydot += cy * derivative(l + 1, c);
-            }
-            *g = ydot;
-        }
-    }
-
-    /// Applies the law for one player with decisions in R^m.
-    ///
-    /// - `derivative(l, c)`: component c of x_i^(l) (state law) or of the observer's z_i^(l)
-    ///   (output law), l = 1..n−1;
-    /// - `y`: y_i (m values);
-    /// - `grad_then_ydot`: on entry ∇_{x_i}J_i on the player's view, on exit dy_i/dt (m values);
-    /// - `accel`: u_i is *added* to it (it typically holds the drift f_i already).
-    ///
-    /// Working in place keeps the right-hand side free of scratch buffers.
-    #[inline]
-    pub fn apply(
-        &self,
-        derivative: impl Fn(usize, usize) -> f64,
-        y: &[f64],
-        grad_then_ydot: &mut [f64],
-        accel: &mut [f64],
-    ) {
-        let Gains { alpha1, alpha2, .. } = self.gains;
-        for c in 0..y.len() {
-            let g = grad_then_ydot[c];
-            let mut u = -alpha1 * g - alpha2 * y[c];
-            let mut ydot = self.y_grad * g;
-            for (l, (cu, cy)) in self.u_coeff.iter().zip(&self.y_coeff).enumerate() {
-                let d = derivative(l + 1, c);
-                u -= cu * d;
-                ydot += cy * d;
-            }
-            accel[c] += u;
-            grad_then_ydot[c] = ydot;
-        }
+    /// The paper's law (s.al), when this is it: the paper's certificates and gain
+    /// conditions apply to it alone.
+    fn paper(&self) -> Option<&StateLaw> {
+        None
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn law_matches_the_printed_formula() {
-        // n = 3, eps = 2: u = -(4 k1 x1 + 2 k2 x2) - a1 g - a2 y ; ydot = k1 x1 + k2 x2 / 2 + a1 g / 4
-        let gains = Gains {
-            alpha1: 3.0,
-            alpha2: 5.0,
-            alpha3: 1.0,
-            eps: 2.0,
-        };
-        let k = HurwitzPolynomial::new(vec![2.0, 3.0]).unwrap();
-        let law = StateLaw::new(gains, k).unwrap();
-        let (x1, x2, y, g) = (0.7, -1.1, 0.3, 2.5);
-        let mut gy = [g];
-        let mut acc = [10.0];
-        let d = [x1, x2];
-        law.apply(|l, _| d[l - 1], &[y], &mut gy, &mut acc);
-        let u = -(4.0 * 2.0 * x1 + 2.0 * 3.0 * x2) - 3.0 * g - 5.0 * y;
-        let ydot = 2.0 * x1 + 3.0 * x2 / 2.0 + 3.0 * g / 4.0;
-        assert!((acc[0] - 10.0 - u).abs() < 1e-14);
-        assert!((gy[0] - ydot).abs() < 1e-14);
+/// The paper's state-based law (s.al), eqs. (s.alga)–(s.algb), as a [`Law`]: its own state
+/// is y_i (m values).
+impl Law for StateLaw {
+    fn name(&self) -> &'static str {
+        "state"
     }
 
-    #[test]
-    fn non_positive_gain_is_rejected() {
-        let gains = Gains {
-            alpha1: 3.0,
-            alpha2: -1.0,
-            alpha3: 1.0,
-            eps: 2.0,
-        };
-        let err = StateLaw::new(gains, HurwitzPolynomial::binomial(1, 1.0)).unwrap_err();
-        assert_eq!(err.name, "alpha2");
+    fn order(&self) -> usize {
+        StateLaw::order(self)
+    }
+
+    fn own_len(&self, dim: usize) -> usize {
+        dim
+    }
+
+    fn estimator_gain(&self) -> f64 {
+        self.gains().alpha3
+    }
+
+    #[inline]
+    fn control(&self, input: LawInput<'_>, own_rate: &mut [f64], accel: &mut [f64]) {
+        let d = input.derivatives;
+        self.apply(
+            |l, c| d.get(l, c),
+            input.own,
+            input.gradient,
+            own_rate,
+            accel,
+        );
+    }
+
+    #[inline]
+    fn own_rates(&self, input: LawInput<'_>, own_rate: &mut [f64]) {
+        let d = input.derivatives;
+        self.integral_rate(|l, c| d.get(l, c), input.gradient, own_rate);
+    }
+
+    /// y* = f(x*, 0, …)/α2 (Theorem `tm.equ1`).
+    fn own_at_rest(&self, drift: &[f64], own: &mut [f64]) {
+        for (y, f) in own.iter_mut().zip(drift) {
+            *y = f / self.gains().alpha2;
+        }
+    }
+
+    fn retuned(&self, gains: &Gains) -> Result<Arc<dyn Law>, GainsError> {
+        Ok(Arc::new(StateLaw::new(*gains, self.polynomial().clone())?))
+    }
+
+    fn paper(&self) -> Option<&StateLaw> {
+        Some(self)
     }
 }

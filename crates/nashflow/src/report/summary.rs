@@ -125,14 +125,14 @@ impl Summary {
         let last = result.times.len() - 1;
         let rel = result.relative_distance();
         let settling_time = metrics::settling_time(&result.times, &rel, SETTLING_TOLERANCE);
-        let law = scenario.closed_loop().law();
-        let g = law.gains();
+        let cl = scenario.closed_loop();
+        let g = &scenario.spec().algorithm;
         Summary {
             scenario: scenario.spec().scenario.name.clone(),
             algorithm: algorithm_name(scenario).into(),
             players: result.players,
             dim: result.dim,
-            order: law.order(),
+            order: cl.law().order(),
             t_end: scenario.sim().t_end,
             equilibrium: rows(&eq.x, result.dim),
             equilibrium_residual: eq.residual,
@@ -155,8 +155,8 @@ impl Summary {
                 alpha2: g.alpha2,
                 alpha3: g.alpha3,
                 eps: g.eps,
-                k: law.polynomial().coefficients().to_vec(),
-                mu: scenario.closed_loop().observer().map(|o| o.mu()),
+                k: g.k.clone().unwrap_or_default(),
+                mu: cl.observer().map(|o| o.mu()),
                 beta: scenario.spec().algorithm.beta.clone(),
             },
             solver: Solver {

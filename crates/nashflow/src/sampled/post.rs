@@ -56,7 +56,7 @@ impl HeldInbox {
     /// Every receiver of `cl` holding its in-neighbours' initial messages, read from the
     /// closed-loop state `state`.
     pub fn new<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>, state: &[f64]) -> HeldInbox {
-        HeldInbox::on(cl.graph(), cl.layout(), state, cl.law().gains().alpha3)
+        HeldInbox::on(cl.graph(), cl.layout(), state, cl.law().estimator_gain())
     }
 
     /// [`HeldInbox::new`] for `graph`, `layout` and the estimator gain `alpha3`.

@@ -313,9 +313,16 @@ impl Problem {
         })
     }
 
-    /// The problem's gains.
+    /// The problem's gains, as its scenario resolved them.
     pub fn gains(&self) -> crate::tune::TunedGains {
-        crate::tune::TunedGains::of_closed_loop(&self.closed_loop)
+        let a = &self.spec().algorithm;
+        crate::tune::TunedGains {
+            eps: a.eps,
+            alpha1: a.alpha1,
+            alpha2: a.alpha2,
+            alpha3: a.alpha3,
+            mu: self.closed_loop.observer().map(|o| o.mu()),
+        }
     }
 
     /// The file named in messages for a problem built from text.

@@ -20,7 +20,7 @@
 use super::driver::check_state;
 use super::outcome::{StopReason, failed};
 use crate::closed_loop::{ClosedLoop, PlayerParts, StateLayout};
-use crate::control::Observer;
+use crate::control::{Derivatives, LawInput, Observer};
 use crate::dynamics::PlayerDynamics;
 use crate::game::{Game, View};
 use crate::graph::Player;
@@ -39,6 +39,8 @@ pub(super) struct Own {
     plant: usize,
     /// m.
     dim: usize,
+    /// The law's own states.
+    own: usize,
     /// N·m.
     estimates: usize,
     /// n·m with an observer, else 0.
@@ -51,13 +53,14 @@ impl Own {
         Own {
             plant,
             dim: l.dim(),
+            own: l.own(),
             estimates: l.players() * l.dim(),
             observer: if l.has_observer() { plant } else { 0 },
         }
     }
 
     pub(super) fn len(&self) -> usize {
-        self.plant + self.dim + self.estimates + self.observer
+        self.plant + self.own + self.estimates + self.observer
     }
 
     /// m.
@@ -76,7 +79,7 @@ impl Own {
     }
 
     fn integral(&self) -> Range<usize> {
-        self.plant..self.plant + self.dim
+        self.plant..self.plant + self.own
     }
 
     pub(super) fn estimates(&self) -> Range<usize> {
@@ -252,30 +255,36 @@ impl<G: Game, D: PlayerDynamics> PeriodFlow<'_, G, D> {
         let (cl, o, s) = (self.cl, self.own, self.sampled);
         let m = o.dim;
         let src = direction.unwrap_or(state);
-        let (ydot, rest) = out.split_at_mut(m);
+        let (own_rate, rest) = out.split_at_mut(o.own);
         let (est_out, obs_out) = rest.split_at_mut(o.estimates);
+        // the gradient is held where the estimator's rates go next
+        let gradient = &mut est_out[..m];
         let decision = &s.measured[..m];
         let view = View::new(self.player, decision, &state[o.estimates()]);
         match direction {
-            None => cl.game().gradient_into(&view, ydot),
+            None => cl.game().gradient_into(&view, gradient),
             Some(d) => {
                 let dview = View::new(self.player, &s.zeros, &d[o.estimates()]);
-                cl.game().gradient_jvp_into(&view, &dview, ydot);
+                cl.game().gradient_jvp_into(&view, &dview, gradient);
             }
         }
         let observer = cl.observer();
-        let obs_at = o.observer().start;
-        let sampled = |lvl: usize, c: usize| match (observer, direction) {
-            (Some(ob), _) => ob.scale(lvl) * src[obs_at + lvl * m + c],
-            (None, None) => s.measured[lvl * m + c],
-            (None, Some(_)) => 0.0,
+        let derivatives = match (observer, direction) {
+            (Some(ob), _) => Derivatives::scaled(m, &src[o.observer()], ob),
+            (None, None) => Derivatives::measured(m, &s.measured),
+            (None, Some(_)) => Derivatives::zero(m),
+        };
+        let reads = LawInput {
+            derivatives,
+            own: &src[o.integral()],
+            gradient,
         };
         match input {
             Some(u) => {
                 u.fill(0.0);
-                cl.law().apply(sampled, &src[o.integral()], ydot, u);
+                cl.law().control(reads, own_rate, u);
             }
-            None => cl.law().integral_rate(sampled, ydot),
+            None => cl.law().own_rates(reads, own_rate),
         }
         let est = &src[o.estimates()];
         if direction.is_some() {

@@ -165,7 +165,7 @@ fn example1_numbers_are_pinned_and_recomputed() {
     // spectral abscissae of (csys) and (csys1) linearised at the equilibrium
     let law = state.closed_loop().law();
     let game = state.closed_loop().game();
-    let (a, _) = common::stacked_matrix(graph, game, law);
+    let (a, _) = common::stacked_matrix(graph, game, law.paper().unwrap());
     let abscissa = |a: &DMatrix<f64>| real_parts(a).into_iter().fold(f64::NEG_INFINITY, f64::max);
     pinned(
         "state abscissa",
@@ -177,7 +177,7 @@ fn example1_numbers_are_pinned_and_recomputed() {
     let (a, _) = common::raw_output_matrix(
         graph,
         output.closed_loop().game(),
-        output.closed_loop().law(),
+        output.closed_loop().law().paper().unwrap(),
         mu,
         &beta,
     );
@@ -291,7 +291,7 @@ fn spectral_abscissa_matches_the_explicitly_assembled_closed_loop() {
     // unbalanced; that the abscissa is an eigenvalue is confirmed independently by the
     // smallest singular value of A − λI (nalgebra's SVD)
     let graph = sc.closed_loop().graph().clone();
-    let law = sc.closed_loop().law().clone();
+    let law = sc.closed_loop().law().paper().unwrap().clone();
     let (a, _) = common::stacked_matrix(&graph, &market_as_quadratic(), &law);
     let n = a.nrows();
     let fa = faer::Mat::<f64>::from_fn(n, n, |i, j| a[(i, j)]);

@@ -200,7 +200,7 @@ fn preconditioner_is_symmetric_gauss_seidel_of_the_estimator_block() {
     let l = cl.layout();
     let n = l.players();
     let c = 0.7;
-    let ca = c * cl.law().gains().alpha3;
+    let ca = c * cl.law().estimator_gain();
     let len = l.len();
     let v: Vec<f64> = (0..len).map(|k| (k as f64 * 0.61).sin()).collect();
     let mut got = v.clone();

@@ -329,7 +329,7 @@ fn a_non_finite_model_is_named() {
         )
         .unwrap(),
         Broken,
-        sc.closed_loop().law().clone(),
+        sc.closed_loop().law().paper().unwrap().clone(),
     )
     .unwrap();
     let r = simulate(&cl, sc.initial(), &[0.0; 6], sc.sim()).unwrap();

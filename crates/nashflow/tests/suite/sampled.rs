@@ -74,7 +74,7 @@ fn messages_every(period: f64) -> Sampling {
 #[test]
 fn held_messages_follow_the_matrix_exponential_of_each_period() {
     let (cl, y0, x_star) = market();
-    let (a, c) = stacked_matrix(cl.graph(), cl.game(), cl.law());
+    let (a, c) = stacked_matrix(cl.graph(), cl.game(), cl.law().paper().unwrap());
     let l = *cl.layout();
     let (n, m) = (l.players(), l.dim());
     let nm = n * m;
