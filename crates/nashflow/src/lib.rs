@@ -53,6 +53,11 @@ pub mod solve;
 pub mod tune;
 
 pub use error::Error;
+
+/// `docs/extending.md`, whose example law is compiled and run as a test.
+#[cfg(doctest)]
+#[doc = include_str!("../../../docs/extending.md")]
+pub struct ExtendingGuide;
 pub use scenario::Problem;
 
 /// What a program that builds and runs closed loops needs, in one `use`.
@@ -60,7 +65,9 @@ pub mod prelude {
     pub use crate::Error;
     pub use crate::check::{CheckId, CheckOptions, Report, Verdict, check};
     pub use crate::closed_loop::{ClosedLoop, EstimatesStart, ObserverStart};
-    pub use crate::control::{Gains, HurwitzPolynomial, Observer, StateLaw};
+    pub use crate::control::{
+        Derivatives, Gains, HurwitzPolynomial, Law, LawInput, Observer, StateLaw,
+    };
     pub use crate::dynamics::{Integrator, PlayerDynamics, Vehicles};
     pub use crate::game::{
         FormationGame, Game, MarketCosts, MarketGame, MarketPrice, NewtonOptions, QuadraticGame,

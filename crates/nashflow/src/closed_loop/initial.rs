@@ -67,7 +67,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             closed_loop: self,
             decisions: vec![0.0; nm],
             derivatives: vec![vec![0.0; nm]; l.order() - 1],
-            integral: vec![0.0; nm],
+            integral: vec![0.0; l.players() * l.own()],
             estimates: EstimatesStart::default(),
             observer: ObserverStart::default(),
         }
@@ -122,12 +122,12 @@ impl<G: Game, D: PlayerDynamics> InitialState<'_, G, D> {
         Ok(self)
     }
 
-    /// y(0), N·m values.
+    /// The law's own states at 0, player by player: y(0), N·m values, for (s.al) (default 0).
     ///
     /// # Errors
-    /// [`ClosedLoopError::InitialLength`] when not N·m values.
+    /// [`ClosedLoopError::InitialLength`] when not N × the law's own states.
     pub fn integral(mut self, y: &[f64]) -> Result<Self, ClosedLoopError> {
-        self.integral = profile(y, self.nm(), "integral states")?;
+        self.integral = profile(y, self.integral.len(), "integral states")?;
         Ok(self)
     }
 
@@ -155,7 +155,8 @@ impl<G: Game, D: PlayerDynamics> InitialState<'_, G, D> {
             for (lvl, d) in self.derivatives.iter().enumerate() {
                 state[l.derivative(i, lvl + 1)].copy_from_slice(&d[own.clone()]);
             }
-            state[l.integral(i)].copy_from_slice(&self.integral[own]);
+            let integral = i.index() * l.own()..(i.index() + 1) * l.own();
+            state[l.integral(i)].copy_from_slice(&self.integral[integral]);
             if self.estimates == EstimatesStart::True {
                 state[l.estimates(i)].copy_from_slice(&self.decisions);
             }

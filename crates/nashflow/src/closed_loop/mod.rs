@@ -74,6 +74,12 @@ pub enum ClosedLoopError {
     /// A gain of the law that is not finite and positive.
     #[error(transparent)]
     Gains(#[from] GainsError),
+    /// New gains for a law whose gains are not the paper's four.
+    #[error("the law `{law}` cannot take the paper's gains (alpha1, alpha2, alpha3, eps)")]
+    NotTunable {
+        /// The law's name.
+        law: &'static str,
+    },
     /// Observer gains that are not finite and positive.
     #[error("observer gains ε = {eps}, μ = {mu}: both must be finite and > 0")]
     ObserverGains {
@@ -186,7 +192,8 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     /// which follows the law's); k and β are kept.
     ///
     /// # Errors
-    /// [`ClosedLoopError::Gains`] for a gain that is not finite and positive.
+    /// [`ClosedLoopError::Gains`] for a gain that is not finite and positive;
+    /// [`ClosedLoopError::NotTunable`] under a law that does not take these gains.
     /// # Examples
     ///
     /// ```
@@ -207,7 +214,12 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     /// # Ok::<(), nashflow::Error>(())
     /// ```
     pub fn with_gains(mut self, gains: Gains, mu: Option<f64>) -> Result<Self, ClosedLoopError> {
-        self.law = self.law.retuned(&gains)?;
+        self.law = self
+            .law
+            .retuned(&gains)
+            .ok_or(ClosedLoopError::NotTunable {
+                law: self.law.name(),
+            })??;
         if let Some(observer) = &self.observer {
             let mu = mu.unwrap_or(observer.mu());
             let beta = observer.polynomial().clone();

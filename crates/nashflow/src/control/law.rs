@@ -150,11 +150,13 @@ pub trait Law: Debug + Send + Sync {
     /// Nash equilibrium (every derivative and every gradient 0) with drift `drift`.
     fn own_at_rest(&self, drift: &[f64], own: &mut [f64]);
 
-    /// The same law with `gains` in place of its own, its structure (k) kept.
-    ///
-    /// # Errors
+    /// The same law with `gains` in place of its own, its structure (k) kept, for sweeps and
+    /// tuning: `None` (the default) for a law whose gains are not the paper's four, else
     /// [`GainsError`] for a gain that is not finite and positive.
-    fn retuned(&self, gains: &Gains) -> Result<Arc<dyn Law>, GainsError>;
+    fn retuned(&self, gains: &Gains) -> Option<Result<Arc<dyn Law>, GainsError>> {
+        let _ = gains;
+        None
+    }
 
     /// The paper's law (s.al), when this is it: the paper's certificates and gain
     /// conditions apply to it alone.
@@ -207,8 +209,9 @@ impl Law for StateLaw {
         }
     }
 
-    fn retuned(&self, gains: &Gains) -> Result<Arc<dyn Law>, GainsError> {
-        Ok(Arc::new(StateLaw::new(*gains, self.polynomial().clone())?))
+    fn retuned(&self, gains: &Gains) -> Option<Result<Arc<dyn Law>, GainsError>> {
+        let law = StateLaw::new(*gains, self.polynomial().clone());
+        Some(law.map(|l| Arc::new(l) as Arc<dyn Law>))
     }
 
     fn paper(&self) -> Option<&StateLaw> {
