@@ -596,6 +596,34 @@ fn check_reports_a_disconnected_graph_and_tune_writes_a_scenario() {
     assert!(stderr(&o).contains("LO:HI"));
 }
 
+/// `tune` ranks by the continuous loop's rate, so a scenario with a sampled section is refused,
+/// naming the file and the section, before any search (issue 32, item 20).
+#[test]
+fn tune_refuses_a_sampled_loop_it_cannot_rank() {
+    let dir = tempfile::tempdir().unwrap();
+    for (section, table) in [
+        (
+            "controller",
+            "[controller]\nperiod = 0.01\nmethod = \"euler\"\n",
+        ),
+        ("network", "[network]\nperiod = 0.05\n"),
+    ] {
+        std::fs::write(
+            dir.path().join("s.toml"),
+            format!("{}\n{table}", example2()),
+        )
+        .unwrap();
+        let o = nashflow(&["tune", "s.toml", "--budget", "5"], dir.path());
+        assert_eq!(o.status.code(), Some(2), "{section}: {}", stderr(&o));
+        let err = stderr(&o);
+        assert!(
+            err.contains("s.toml") && err.contains(&format!("[{section}]")),
+            "{err}"
+        );
+        assert!(!dir.path().join("paper-example2-state-tuned.toml").exists());
+    }
+}
+
 /// Each kind of formula error exits 2 and points at file:line:column with the span underlined.
 #[test]
 fn formula_diagnostics_point_into_the_file() {

@@ -135,6 +135,24 @@ impl From<GoalArg> for Goal {
     }
 }
 
+/// Refuses a scenario with `[network]` or `[controller]`: the search ranks gains by the
+/// continuous loop's predicted rate, which says nothing of a sampled loop's (a digital loop
+/// at gains it ranks first can diverge).
+fn refuse_sampled(path: &std::path::Path, scenario: &Problem) -> Result<(), Failure> {
+    let sampling = &scenario.sim().sampling;
+    let section = match (&sampling.controller, &sampling.network) {
+        (Some(_), _) => "controller",
+        (None, Some(_)) => "network",
+        (None, None) => return Ok(()),
+    };
+    Err(bad_input(anyhow::anyhow!(
+        "{}: [{section}]: tune ranks gains by the continuous loop's predicted rate, which is not \
+         the rate of a loop with [{section}]; tune a copy without [{section}], then check the \
+         tuned gains with it (`nashflow check --limits` gives the sampled loop's rate)",
+        path.display()
+    )))
+}
+
 /// Runs the command.
 pub fn run(args: &Args<'_>) -> Result<(), Failure> {
     let goal = args.goal;
@@ -145,6 +163,7 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         )));
     }
     let scenario = Problem::load(args.path, args.overrides).map_err(bad_input)?;
+    refuse_sampled(args.path, &scenario)?;
     let name = scenario.name().to_owned();
     let out = out_file(args, &name)?;
     let bounds = parse_bounds(args.bounds, &scenario.gains())?;
