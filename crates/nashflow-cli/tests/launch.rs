@@ -363,6 +363,44 @@ fn a_killed_agent_resumes_from_its_checkpoint_and_its_silence_is_named() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("--kill 3@20+5: needs --clock wall"));
 }
 
+/// An agent killed for good ends the run as `agent_lost`, naming the player, with its partial
+/// results, no solver hint, and the killed agent's samples up to its last checkpoint
+/// (issue 32, item 14).
+#[test]
+fn an_agent_killed_for_good_is_reported_lost_not_as_a_solver_failure() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = repo().join("scenarios/paper-example1-output.toml");
+    let mut args = vec!["launch".to_owned(), scenario.to_str().unwrap().to_owned()];
+    args.extend(set(&[
+        "controller.period=0.005",
+        "controller.method=\"exact\"",
+        "network.period=0.005",
+        "simulation.t_end=20",
+        "simulation.samples=201",
+    ]));
+    args.extend(["--clock", "wall", "--speed", "10", "--kill", "3@5"].map(String::from));
+    args.extend(["--no-plots", "--out", "lost"].map(String::from));
+    let o = nashflow(
+        &args.iter().map(String::as_str).collect::<Vec<_>>(),
+        dir.path(),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("lost the agent of player 3"), "{err}");
+    let j = json(dir.path(), "lost");
+    assert_eq!(j["stop_kind"], "agent_lost", "{}", j["stop_reason"]);
+    let hint = j["hint"].as_str().unwrap();
+    assert!(
+        hint.contains("restart delay") && !hint.contains("stiff"),
+        "{hint}"
+    );
+    let samples = j["agents"][2]["samples"].as_u64().unwrap();
+    // killed at t = 5 of a 0.005 s controller: about 1000 samples, never 0
+    assert!((900..=1100).contains(&samples), "{}", j["agents"][2]);
+    let t = j["final"]["t"].as_f64().unwrap();
+    assert!((4.0..=5.5).contains(&t), "rows end at the kill: {t}");
+}
+
 #[test]
 fn an_interrupted_launch_keeps_what_its_agents_recorded_and_exits_130() {
     let dir = tempfile::tempdir().unwrap();

@@ -41,8 +41,8 @@ pub(super) fn traces(
 }
 
 /// The run from the agents' traces: the closed-loop state at each grid time every agent
-/// reached, measured as in process.
-pub fn assemble(problem: &Problem, x_star: &[f64], traces: &[Trace]) -> SimResult {
+/// reached, measured as in process; `away` marks the agents killed for good.
+pub fn assemble(problem: &Problem, x_star: &[f64], traces: &[Trace], away: &[bool]) -> SimResult {
     let started = Instant::now();
     let cl = problem.closed_loop();
     let config = problem.sim();
@@ -70,9 +70,15 @@ pub fn assemble(problem: &Problem, x_star: &[f64], traces: &[Trace]) -> SimResul
     };
     let stop = match traces
         .iter()
-        .find_map(|tr| tr.stopped.as_ref().map(|s| (tr.player, s)))
+        .zip(away)
+        .find_map(|(tr, &away)| tr.stopped.as_ref().map(|s| (tr.player, s, away)))
     {
-        Some((player, why)) => StopReason::SolverFailed {
+        Some((player, why, true)) => StopReason::AgentLost {
+            t,
+            player: player as usize,
+            why: why.clone(),
+        },
+        Some((player, why, false)) => StopReason::SolverFailed {
             t,
             message: format!("agent {player} stopped: {why}"),
         },
@@ -150,7 +156,7 @@ fn dead_trace(trace: &Path, len: usize) -> std::io::Result<Trace> {
     let ck = CheckpointFile::read(&trace.with_extension("ckpt"))?;
     let (_, times, rows) = RowLog::resume(&trace.with_extension("rows"), len, ck.t)?;
     let mut dead = ck.trace;
-    (dead.times, dead.rows) = (times, rows);
+    (dead.times, dead.rows, dead.samples) = (times, rows, ck.samples);
     dead.stopped = Some(format!("killed after its sample at t = {}", ck.t));
     Ok(dead)
 }

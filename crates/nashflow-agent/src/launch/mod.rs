@@ -290,7 +290,7 @@ pub fn launch(
     if interrupted && traces.iter().any(|t| t.times.is_empty()) {
         return Err(LaunchError::Interrupted);
     }
-    let mut result = assemble(problem, x_star, &traces);
+    let mut result = assemble(problem, x_star, &traces, supervisor.away());
     if interrupted {
         result.stop = StopReason::Interrupted {
             t: result.times.last().copied().unwrap_or(0.0),

@@ -55,6 +55,16 @@ pub enum StopReason {
         /// The first non-finite entry, named.
         block: String,
     },
+    /// A networked run lost one of its agents (killed for good): the run's rows end at the
+    /// last sample it recorded.
+    AgentLost {
+        /// Time reached.
+        t: f64,
+        /// The player whose agent was lost (1-based).
+        player: usize,
+        /// What happened to it.
+        why: String,
+    },
 }
 
 impl StopReason {
@@ -73,7 +83,8 @@ impl StopReason {
             | StopReason::Stopped { t }
             | StopReason::StepLimit { t, .. }
             | StopReason::Interrupted { t }
-            | StopReason::NonFinite { t, .. } => Some(*t),
+            | StopReason::NonFinite { t, .. }
+            | StopReason::AgentLost { t, .. } => Some(*t),
         }
     }
 }
@@ -105,6 +116,9 @@ impl std::fmt::Display for StopReason {
             }
             StopReason::Interrupted { t } => write!(f, "interrupted at t = {t}"),
             StopReason::Stopped { t } => write!(f, "stopped by its observer at t = {t}"),
+            StopReason::AgentLost { t, player, why } => {
+                write!(f, "lost the agent of player {player} at t = {t}: {why}")
+            }
         }
     }
 }
@@ -130,11 +144,14 @@ pub enum StopKind {
     Stopped,
     /// The state became NaN or infinite.
     NonFinite,
+    /// A networked run lost an agent.
+    AgentLost,
 }
 
 impl StopKind {
     /// The name scripts read: `finished`, `solver_failed`, `diverged`,
-    /// `step_size_too_small`, `step_limit`, `interrupted`, `stopped`, `non_finite`.
+    /// `step_size_too_small`, `step_limit`, `interrupted`, `stopped`, `non_finite`,
+    /// `agent_lost`.
     /// # Examples
     ///
     /// ```
@@ -154,6 +171,7 @@ impl StopKind {
             StopKind::Interrupted => "interrupted",
             StopKind::Stopped => "stopped",
             StopKind::NonFinite => "non_finite",
+            StopKind::AgentLost => "agent_lost",
         }
     }
 }
@@ -176,6 +194,7 @@ impl StopReason {
             StopReason::Interrupted { .. } => StopKind::Interrupted,
             StopReason::Stopped { .. } => StopKind::Stopped,
             StopReason::NonFinite { .. } => StopKind::NonFinite,
+            StopReason::AgentLost { .. } => StopKind::AgentLost,
         }
     }
 
@@ -185,6 +204,10 @@ impl StopReason {
             StopReason::Finished | StopReason::Interrupted { .. } | StopReason::Stopped { .. } => {
                 None
             }
+            StopReason::AgentLost { player, .. } => Some(format!(
+                "agent {player} was killed for good; give its --kill a restart delay \
+                 (I@T+DELAY) to see the loop recover"
+            )),
             StopReason::Diverged { .. } | StopReason::NonFinite { .. } => Some(
                 "the closed loop is unstable with these gains or this start: run `nashflow check` \
                  (do the sufficient conditions hold? is the spectral abscissa negative?) or `nashflow tune`"
