@@ -53,6 +53,9 @@ pub struct Trace {
     /// It stopped because it was told to (SIGINT or SIGTERM).
     #[serde(default)]
     pub interrupted: bool,
+    /// Why its own run stopped before the end (diverged, …), typed, when it did.
+    #[serde(default)]
+    pub reason: Option<nashflow::sim::StopReason>,
 }
 
 /// An in-neighbour's silence, as a receiver saw it.

@@ -363,6 +363,64 @@ fn a_killed_agent_resumes_from_its_checkpoint_and_its_silence_is_named() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("--kill 3@20+5: needs --clock wall"));
 }
 
+/// A launch whose loop diverges writes its partial results as `run` does, with the agent's own
+/// typed reason, and stops the other agents at once instead of letting them wait for its
+/// messages (issue 32, item 16).
+#[test]
+fn a_diverging_launch_writes_what_it_computed_and_why_it_stopped() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = repo().join("scenarios/paper-example2-state.toml");
+    let mut args = vec!["launch".to_owned(), scenario.to_str().unwrap().to_owned()];
+    args.extend(set(&[
+        "controller.period=0.05",
+        "controller.method=\"euler\"",
+        "simulation.t_end=50",
+        "simulation.samples=501",
+    ]));
+    args.extend(["--no-plots", "--out", "div"].map(String::from));
+    let started = std::time::Instant::now();
+    let o = nashflow(
+        &args.iter().map(String::as_str).collect::<Vec<_>>(),
+        dir.path(),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("diverged at t = "), "{err}");
+    // the agents' start-up wait is 60 s: the others were stopped, not left to time out
+    assert!(started.elapsed().as_secs() < 50, "{:?}", started.elapsed());
+    let j = json(dir.path(), "div");
+    assert_eq!(j["stop_kind"], "diverged", "{}", j["stop_reason"]);
+    let rows = trajectory(dir.path(), "div");
+    assert!(
+        rows.len() >= 2,
+        "the grid times before the divergence are kept"
+    );
+    // the same loop in process diverges too, within a controller period of the agents (each
+    // agent bounds its own state; the process, the whole state)
+    let mut run = vec!["run", scenario.to_str().unwrap()];
+    run.extend(args[2..10].iter().map(String::as_str));
+    run.extend(["--no-plots", "--out", "div-run"]);
+    let o = nashflow(&run, dir.path());
+    assert_eq!(o.status.code(), Some(1));
+    let r = json(dir.path(), "div-run");
+    assert_eq!(r["stop_kind"], "diverged");
+    let at = |v: &serde_json::Value| -> f64 {
+        let s = v["stop_reason"].as_str().unwrap();
+        s["diverged at t = ".len()..]
+            .split(':')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    assert!(
+        (at(&j) - at(&r)).abs() <= 0.05 + 1e-9,
+        "{} vs {}",
+        j["stop_reason"],
+        r["stop_reason"]
+    );
+}
+
 /// An agent killed for good ends the run as `agent_lost`, naming the player, with its partial
 /// results, no solver hint, and the killed agent's samples up to its last checkpoint
 /// (issue 32, item 14).

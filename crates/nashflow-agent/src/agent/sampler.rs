@@ -388,6 +388,7 @@ impl<G: Game, D: PlayerDynamics> Regime<()> for Sampler<'_, G, D> {
         if let Err(reason) = advanced {
             let shown = self.trace.rows.len() / self.player.state().len();
             self.trace.times.truncate(shown);
+            self.trace.reason = Some(reason.clone());
             return Err(Halt::Stopped(reason.to_string()));
         }
         Ok(())

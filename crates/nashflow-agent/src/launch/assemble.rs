@@ -15,12 +15,13 @@ use std::path::Path;
 use std::time::Instant;
 
 /// Every agent's trace from `folder`: an agent killed for good (`away`) ends at its last
-/// checkpoint; after an interruption an agent that wrote nothing left an empty trace.
+/// checkpoint; after the run was `stopped` (interrupted, or stopped after an agent's own run
+/// ended early) an agent that wrote nothing left an empty trace.
 pub(super) fn traces(
     problem: &Problem,
     folder: &RunFolder,
     away: &[bool],
-    interrupted: bool,
+    stopped: bool,
 ) -> Result<Vec<Trace>, LaunchError> {
     let cl = problem.closed_loop();
     let controller = (problem.sim().sampling.controller).expect("agents run a controller");
@@ -32,7 +33,7 @@ pub(super) fn traces(
     (0..away.len())
         .map(|k| match away[k] {
             // an interrupted agent that had not written its trace yet left nothing
-            false if interrupted && !folder.trace(k).exists() => Ok(Trace::default()),
+            false if stopped && !folder.trace(k).exists() => Ok(Trace::default()),
             false => Trace::read(&folder.trace(k)).map_err(io("reading an agent's trace")),
             true => dead_trace(&folder.trace(k), len(k))
                 .map_err(io("reading a killed agent's checkpoint")),
@@ -68,11 +69,14 @@ pub fn assemble(problem: &Problem, x_star: &[f64], traces: &[Trace], away: &[boo
     } else {
         0.0
     };
+    // an agent's own early stop (diverged, …) first: the others were stopped after it
+    let own = traces.iter().find_map(|tr| tr.reason.clone());
     let stop = match traces
         .iter()
         .zip(away)
         .find_map(|(tr, &away)| tr.stopped.as_ref().map(|s| (tr.player, s, away)))
     {
+        _ if own.is_some() => own.unwrap_or(StopReason::Finished),
         Some((player, why, true)) => StopReason::AgentLost {
             t,
             player: player as usize,

@@ -286,9 +286,20 @@ pub fn launch(
     let spawner = Spawner::new(exe, &folder, problem, *options)?;
     let mut supervisor = Supervisor::start(&spawner)?;
     let interrupted = supervisor.watch(&spawner, stop)?;
-    let traces = assemble::traces(problem, &folder, supervisor.away(), interrupted)?;
-    if interrupted && traces.iter().any(|t| t.times.is_empty()) {
-        return Err(LaunchError::Interrupted);
+    let stopped = interrupted || supervisor.ended_early();
+    let traces = assemble::traces(problem, &folder, supervisor.away(), stopped)?;
+    if traces.iter().any(|t| t.times.is_empty()) {
+        if interrupted {
+            return Err(LaunchError::Interrupted);
+        }
+        if let Some(t) = traces.iter().find(|t| t.reason.is_some()) {
+            // stopped before the first grid time any other agent wrote
+            return Err(LaunchError::Io(format!(
+                "agent {} stopped before the first output time: {}",
+                t.player,
+                t.stopped.as_deref().unwrap_or("")
+            )));
+        }
     }
     let mut result = assemble(problem, x_star, &traces, supervisor.away());
     if interrupted {

@@ -156,6 +156,8 @@ pub(super) struct Supervisor {
     away: Vec<bool>,
     /// Exited successfully, or killed for good.
     done: Vec<bool>,
+    /// An agent's own run stopped early (diverged, …) and the rest were stopped after it.
+    ended_early: bool,
 }
 
 impl Drop for Supervisor {
@@ -173,6 +175,7 @@ impl Supervisor {
             players,
             away: Vec::new(),
             done: Vec::new(),
+            ended_early: false,
         };
         for k in 0..players {
             me.children.push(spawner.agent(k, false)?);
@@ -183,6 +186,12 @@ impl Supervisor {
         me.away = vec![false; me.children.len()];
         me.done = vec![false; me.children.len()];
         Ok(me)
+    }
+
+    /// Whether an agent's own run stopped early, and the others were stopped after it (each
+    /// has written its trace up to there).
+    pub(super) fn ended_early(&self) -> bool {
+        self.ended_early
     }
 
     /// The agents killed and not restarted, by player.
@@ -227,6 +236,12 @@ impl Supervisor {
                 }
             }
             self.poll(spawner)?;
+            if self.ended_early {
+                // its neighbours cannot go on without its messages: stop them where they are
+                stop_all(&mut self.children);
+                self.done.fill(true);
+                return Ok(false);
+            }
             if self.away.iter().zip(&self.done).any(|(a, d)| *a && !*d) && plan.peek().is_none() {
                 // killed for good: its trace ends where its row log does
                 for k in (0..self.players).filter(|&k| self.away[k]) {
@@ -250,6 +265,13 @@ impl Supervisor {
             }
             match child.try_wait() {
                 Ok(Some(status)) if status.success() => self.done[k] = true,
+                // its own run stopped early (exit 1 after writing its trace, which says why)
+                Ok(Some(status))
+                    if k < self.players && status.code() == Some(1) && folder.trace(k).exists() =>
+                {
+                    self.done[k] = true;
+                    self.ended_early = true;
+                }
                 Ok(Some(status)) => {
                     let status = status.to_string();
                     return Err(match k.checked_sub(self.players) {

@@ -4,8 +4,8 @@
 use crate::sampled::{ControllerStats, NetworkStats};
 use crate::solve::{Method, SolveError, SolverStats};
 
-/// Why a run stopped.
-#[derive(Clone, Debug, PartialEq)]
+/// Why a run stopped (serialisable: an agent hands its own to the launcher in its trace).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[non_exhaustive]
 pub enum StopReason {
     /// Reached t_end.
