@@ -137,6 +137,7 @@ fn check_wall_time(problem: &Problem, speed: Option<f64>, path: &Path) -> Result
 /// `nashflow agent`.
 pub fn agent(path: &Path, overrides: &[String], args: &AgentArgs) -> Result<(), Failure> {
     let problem = load(path, overrides)?;
+    readable("--secret", &args.secret)?;
     if let agent::Clock::Wall { speed, .. } = args.clock {
         check_wall_time(&problem, Some(speed), path)?;
     }
@@ -162,9 +163,48 @@ pub fn agent(path: &Path, overrides: &[String], args: &AgentArgs) -> Result<(), 
     }
 }
 
+/// Refuses (exit 2) a file given by `flag` that cannot be opened for reading, before anything
+/// starts.
+fn readable(flag: &str, file: &Path) -> Result<(), Failure> {
+    std::fs::File::open(file)
+        .map(drop)
+        .map_err(|e| bad_input(anyhow::anyhow!("{flag} {}: {e}", file.display())))
+}
+
+/// Refuses (exit 2) a `--plant-program` that is not an executable file, before any agent
+/// starts.
+fn executable(program: &Path) -> Result<(), Failure> {
+    use std::os::unix::fs::PermissionsExt;
+    let refuse = |why: String| {
+        bad_input(anyhow::anyhow!(
+            "--plant-program {}: {why}",
+            program.display()
+        ))
+    };
+    // a bare name is looked up on PATH, as the process will be started
+    let found = match program.components().count() {
+        1 if !program.exists() => std::env::var_os("PATH")
+            .iter()
+            .flat_map(std::env::split_paths)
+            .map(|dir| dir.join(program))
+            .find(|p| p.is_file()),
+        _ => None,
+    };
+    let meta = std::fs::metadata(found.as_deref().unwrap_or(program))
+        .map_err(|e| refuse(e.to_string()))?;
+    if !meta.is_file() {
+        return Err(refuse("not a file".into()));
+    }
+    if meta.permissions().mode() & 0o111 == 0 {
+        return Err(refuse("not executable".into()));
+    }
+    Ok(())
+}
+
 /// `nashflow plant`.
 pub fn plant(path: &Path, overrides: &[String], args: &PlantArgs) -> Result<(), Failure> {
     let problem = load(path, overrides)?;
+    readable("--secret", &args.secret)?;
     match plant::serve(&problem, args, interrupt_flag()) {
         Ok(_) => Ok(()),
         Err(e @ AgentError::Interrupted) => Err(Failure {
@@ -202,6 +242,9 @@ pub fn launch(
             "--plant-program {}: needs --external-plant (it is the program of the external plants)",
             program.display()
         )));
+    }
+    if let Some(program) = plant_program {
+        executable(program)?;
     }
     let probe = match wall_speed {
         None => agent::Clock::Lockstep,

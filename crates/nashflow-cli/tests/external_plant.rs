@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 
 mod common;
-use common::{ran, set, trajectory};
+use common::{nashflow, ran, repo, set, trajectory};
 
 /// The example plant program, built beside the binary by `cargo test`.
 fn integrator_plant() -> PathBuf {
@@ -78,4 +78,78 @@ fn example_1_through_plants_that_publish_only_positions_equals_the_simulated_pla
     ran("run", scenario, &sets, dir.path(), "run");
     let d = largest_difference(dir.path(), "external", "run");
     assert!(d <= 1e-6, "largest difference {d}");
+}
+
+/// A `--plant-program` that cannot run, or a `--secret` that cannot be read, is refused (exit 2)
+/// before any process starts; a plant that exits at once is named as the cause, not the agents
+/// left waiting for it (issue 32, item 15).
+#[test]
+fn a_plant_that_cannot_run_or_vanishes_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = repo().join("scenarios/paper-example2-state.toml");
+    let launch = |program: &str| {
+        let mut args = vec!["launch".to_owned(), scenario.to_str().unwrap().to_owned()];
+        args.extend(set(&[
+            "controller.period=0.01",
+            "controller.method=\"exact\"",
+            "network.period=0.05",
+            "simulation.t_end=5",
+            "simulation.samples=51",
+        ]));
+        args.extend(["--external-plant", "1", "--plant-program", program].map(String::from));
+        args.extend(["--no-plots", "--out", "out"].map(String::from));
+        let started = std::time::Instant::now();
+        let o = nashflow(
+            &args.iter().map(String::as_str).collect::<Vec<_>>(),
+            dir.path(),
+        );
+        (o, started.elapsed())
+    };
+    let text = dir.path().join("plant.sh");
+    std::fs::write(&text, "#!/bin/sh\n").unwrap();
+    for (program, why) in [
+        ("/nonexistent/plant", "No such file"),
+        (text.to_str().unwrap(), "not executable"),
+        ("/", "not a file"),
+    ] {
+        let (o, took) = launch(program);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{program}: {err}");
+        assert!(
+            err.contains(&format!("--plant-program {program}: {why}")),
+            "{err}"
+        );
+        assert!(
+            took.as_secs() < 10,
+            "refused before anything started: {took:?}"
+        );
+    }
+    // a plant that exits at once: its agent waits for it, its neighbours for the agent
+    let (o, took) = launch("true");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_ne!(o.status.code(), Some(0), "{err}");
+    assert!(err.contains("the plant of player 1 failed"), "{err}");
+    assert!(
+        took.as_secs() < 30,
+        "named within the grace, not after the agents' 60 s: {took:?}"
+    );
+    // an agent whose secret file is missing
+    let o = nashflow(
+        &[
+            "agent",
+            scenario.to_str().unwrap(),
+            "--player",
+            "1",
+            "--run",
+            "r",
+            "--secret",
+            "/nonexistent/secret",
+            "--trace",
+            "trace.cbor",
+        ],
+        dir.path(),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--secret /nonexistent/secret"), "{err}");
 }

@@ -158,6 +158,8 @@ pub(super) struct Supervisor {
     done: Vec<bool>,
     /// An agent's own run stopped early (diverged, …) and the rest were stopped after it.
     ended_early: bool,
+    /// When each external plant exited while its agent was still running.
+    plant_gone: Vec<Option<Instant>>,
 }
 
 impl Drop for Supervisor {
@@ -176,6 +178,7 @@ impl Supervisor {
             away: Vec::new(),
             done: Vec::new(),
             ended_early: false,
+            plant_gone: vec![None; spawner.options.external.len()],
         };
         for k in 0..players {
             me.children.push(spawner.agent(k, false)?);
@@ -256,15 +259,25 @@ impl Supervisor {
     /// Marks the processes that exited successfully as done.
     ///
     /// # Errors
-    /// The first that failed.
+    /// The first that failed; when an agent failed while an external plant had already
+    /// exited before its agent finished, that plant (the cause: its agent waited for it, and
+    /// the agent's neighbours for the agent).
     fn poll(&mut self, spawner: &Spawner<'_>) -> Result<(), LaunchError> {
         let (folder, external) = (spawner.folder, spawner.options.external);
+        let mut failed = None;
         for (k, child) in self.children.iter_mut().enumerate() {
             if self.done[k] || self.away[k] {
                 continue;
             }
             match child.try_wait() {
-                Ok(Some(status)) if status.success() => self.done[k] = true,
+                Ok(Some(status)) if status.success() => {
+                    self.done[k] = true;
+                    if let Some(j) = k.checked_sub(self.players)
+                        && !self.done[external[j]]
+                    {
+                        self.plant_gone[j] = Some(Instant::now());
+                    }
+                }
                 // its own run stopped early (exit 1 after writing its trace, which says why)
                 Ok(Some(status))
                     if k < self.players && status.code() == Some(1) && folder.trace(k).exists() =>
@@ -273,19 +286,8 @@ impl Supervisor {
                     self.ended_early = true;
                 }
                 Ok(Some(status)) => {
-                    let status = status.to_string();
-                    return Err(match k.checked_sub(self.players) {
-                        None => LaunchError::Agent {
-                            player: k + 1,
-                            status,
-                            log: tail(&folder.agent_log(k)),
-                        },
-                        Some(j) => LaunchError::Plant {
-                            player: external[j] + 1,
-                            status,
-                            log: tail(&folder.plant_log(external[j])),
-                        },
-                    });
+                    failed = Some((k, status.to_string()));
+                    break;
                 }
                 Ok(None) => {}
                 Err(e) => {
@@ -293,9 +295,37 @@ impl Supervisor {
                 }
             }
         }
-        Ok(())
+        // a plant gone before its agent finished is the cause of its agent's failure, and
+        // of the run's if its agent has not finished within a grace after it
+        let gone =
+            (0..external.len()).find(|&j| self.plant_gone[j].is_some() && !self.done[external[j]]);
+        let plant = |j: usize, status: String| LaunchError::Plant {
+            player: external[j] + 1,
+            status,
+            log: tail(&folder.plant_log(external[j])),
+        };
+        let gone_for = |j: usize| self.plant_gone[j].map_or(Duration::ZERO, |t| t.elapsed());
+        let Some((k, status)) = failed else {
+            return match gone.filter(|&j| gone_for(j) > PLANT_GRACE) {
+                Some(j) => Err(plant(j, "exited while its agent still needed it".into())),
+                None => Ok(()),
+            };
+        };
+        Err(match (k.checked_sub(self.players), gone) {
+            (None, Some(j)) => plant(j, "exited while its agent still needed it".into()),
+            (None, None) => LaunchError::Agent {
+                player: k + 1,
+                status,
+                log: tail(&folder.agent_log(k)),
+            },
+            (Some(j), _) => plant(j, status),
+        })
     }
 }
+
+/// How long an agent may run on after its external plant exited (the plant of a finishing
+/// agent may exit first) before the launch fails, naming the plant.
+const PLANT_GRACE: Duration = Duration::from_secs(3);
 
 /// Stops every child still running (SIGTERM, then SIGKILL after a second) and reaps it.
 fn stop_all(children: &mut [Child]) {

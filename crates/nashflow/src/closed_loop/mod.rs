@@ -126,6 +126,8 @@ pub struct ClosedLoop<G, D> {
     observer: Option<Observer>,
     /// d_in^i = Σ_k a_ik per player.
     in_degree: Vec<f64>,
+    /// α3 of the law's estimator, read once (the right-hand side reads it per player).
+    alpha3: f64,
     parallel_from: usize,
 }
 
@@ -164,6 +166,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             .collect();
         let layout = StateLayout::new(graph.players(), game.dim(), dynamics.order());
         Ok(ClosedLoop {
+            alpha3: law.estimator_gain(),
             layout: layout.with_own(law.own_len(game.dim())),
             graph,
             game,
@@ -220,6 +223,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             .ok_or(ClosedLoopError::NotTunable {
                 law: self.law.name(),
             })??;
+        self.alpha3 = self.law.estimator_gain();
         if let Some(observer) = &self.observer {
             let mu = mu.unwrap_or(observer.mu());
             let beta = observer.polynomial().clone();
@@ -256,6 +260,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             law: self.law,
             observer: self.observer,
             in_degree: self.in_degree,
+            alpha3: self.alpha3,
             parallel_from: self.parallel_from,
         })
     }
@@ -604,7 +609,7 @@ impl<G, D> ClosedLoop<G, D> {
                     estimates: &src[l.estimates(k)],
                     decision: &src[l.decision(k)],
                 });
-                estimator_rhs_into(self.law.estimator_gain(), own, messages, out);
+                estimator_rhs_into(self.alpha3, own, messages, out);
             }
             Inbox::Held { offset, decay } => {
                 let rows = l.estimates(i).start - l.estimates_offset();

@@ -135,7 +135,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         let l = &self.layout;
         let m = l.dim();
         let nm = l.players() * m;
-        let ca = c * self.law.estimator_gain();
+        let ca = c * self.alpha3;
         let start = l.estimates_offset();
         let (lo, hi) = v.split_at_mut(start + i.index() * nm);
         let (own, above) = hi.split_at_mut(nm);

@@ -32,6 +32,7 @@ pub struct Message<'a> {
 /// The messages are taken [`BATCH`] at a time and each batch is one pass over the N·m
 /// entries (`own` and the batch's estimate vectors read once, `out` written once), so a
 /// holder with up to four in-neighbours costs one pass instead of one per neighbour.
+#[inline(always)]
 pub fn estimator_rhs_into<'a>(
     alpha3: f64,
     own: &[f64],

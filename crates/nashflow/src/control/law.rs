@@ -108,6 +108,38 @@ impl<'a> Derivatives<'a> {
     }
 }
 
+/// Calls `$body` with the derivatives as a closure `|l, c| …` specialised to their source:
+/// the source is matched once per call of a law, not once per value (the right-hand side's
+/// inner loop).
+macro_rules! on_derivatives {
+    ($derivatives:expr, |$d:ident| $body:expr) => {{
+        let m = $derivatives.dim;
+        match $derivatives.source {
+            Source::Measured(plant) => {
+                let $d = |l: usize, c: usize| plant[l * m + c];
+                $body
+            }
+            Source::Observed {
+                plant,
+                error,
+                observer,
+            } => {
+                let $d =
+                    |l: usize, c: usize| observer.estimate(l, plant[l * m + c], error[l * m + c]);
+                $body
+            }
+            Source::Scaled { zeta, observer } => {
+                let $d = |l: usize, c: usize| observer.scale(l) * zeta[l * m + c];
+                $body
+            }
+            Source::Zero => {
+                let $d = |_: usize, _: usize| 0.0;
+                $body
+            }
+        }
+    }};
+}
+
 /// What a law reads for one player at one instant (see the module documentation).
 #[derive(Clone, Copy, Debug)]
 pub struct LawInput<'a> {
@@ -184,22 +216,14 @@ impl Law for StateLaw {
         self.gains().alpha3
     }
 
-    #[inline]
     fn control(&self, input: LawInput<'_>, own_rate: &mut [f64], accel: &mut [f64]) {
-        let d = input.derivatives;
-        self.apply(
-            |l, c| d.get(l, c),
-            input.own,
-            input.gradient,
-            own_rate,
-            accel,
-        );
+        let (y, g) = (input.own, input.gradient);
+        on_derivatives!(input.derivatives, |d| self.apply(d, y, g, own_rate, accel));
     }
 
-    #[inline]
     fn own_rates(&self, input: LawInput<'_>, own_rate: &mut [f64]) {
-        let d = input.derivatives;
-        self.integral_rate(|l, c| d.get(l, c), input.gradient, own_rate);
+        let g = input.gradient;
+        on_derivatives!(input.derivatives, |d| self.integral_rate(d, g, own_rate));
     }
 
     /// y* = f(x*, 0, …)/α2 (Theorem `tm.equ1`).
