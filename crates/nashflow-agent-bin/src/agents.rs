@@ -237,27 +237,13 @@ pub fn launch(
     let scenario = load(path, overrides)?;
     let wall_speed = wall_speed(clock, speed)?;
     check_wall_time(&scenario, wall_speed, path)?;
-    if let (Some(program), true) = (plant_program, external.is_empty()) {
-        return Err(bad_input(anyhow::anyhow!(
-            "--plant-program {}: needs --external-plant (it is the program of the external plants)",
-            program.display()
-        )));
-    }
-    if let Some(program) = plant_program {
-        executable(program)?;
-    }
-    let probe = match wall_speed {
-        None => agent::Clock::Lockstep,
-        Some(speed) => agent::Clock::Wall { start_ms: 0, speed },
-    };
-    let external = launch::Players::resolve(external, scenario.closed_loop().layout().players())
-        .map_err(|e| bad_input(anyhow::anyhow!("{e}")))?;
-    agent::send_plan_for(&scenario, probe)
-        .and_then(|_| match external.is_empty() {
-            true => Ok(()),
-            false => agent::external_plant_for(&scenario, probe),
-        })
-        .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))?;
+    let external = launchable(
+        &scenario,
+        path,
+        wall_speed,
+        external,
+        plant_program.as_deref(),
+    )?;
     let out = out.unwrap_or_else(|| {
         Path::new("out").join(format!("{}-agents", scenario.spec().scenario.name))
     });
@@ -290,6 +276,40 @@ pub fn launch(
         result: launched.result,
     };
     nashflow_cli::commands::run::finish(&out, staged, executed, plots, Some(agents))
+}
+
+/// The players whose plants run apart, after refusing what a launch could not run: a
+/// --plant-program without external plants or that is not executable, and a scenario
+/// whose send plan (or external plant) the agents cannot follow under this clock.
+fn launchable(
+    scenario: &Problem,
+    path: &Path,
+    wall_speed: Option<f64>,
+    external: &[launch::Players],
+    plant_program: Option<&Path>,
+) -> Result<Vec<usize>, Failure> {
+    if let (Some(program), true) = (plant_program, external.is_empty()) {
+        return Err(bad_input(anyhow::anyhow!(
+            "--plant-program {}: needs --external-plant (it is the program of the external plants)",
+            program.display()
+        )));
+    }
+    if let Some(program) = plant_program {
+        executable(program)?;
+    }
+    let probe = match wall_speed {
+        None => agent::Clock::Lockstep,
+        Some(speed) => agent::Clock::Wall { start_ms: 0, speed },
+    };
+    let external = launch::Players::resolve(external, scenario.closed_loop().layout().players())
+        .map_err(|e| bad_input(anyhow::anyhow!("{e}")))?;
+    agent::send_plan_for(scenario, probe)
+        .and_then(|_| match external.is_empty() {
+            true => Ok(()),
+            false => agent::external_plant_for(scenario, probe),
+        })
+        .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))?;
+    Ok(external)
 }
 
 /// One agent's counters in `summary.json`'s `agents`.

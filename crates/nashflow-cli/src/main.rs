@@ -117,33 +117,7 @@ enum Command {
     },
     /// Suggest gains: maximise the predicted local rate, or satisfy the paper's certificate
     /// with the least gain, within bounds; writes the tuned scenario.
-    Tune {
-        /// The scenario file (TOML).
-        scenario: PathBuf,
-        /// rate (default) | certificate.
-        #[arg(long, value_enum, default_value_t = tune::GoalArg::Rate)]
-        goal: tune::GoalArg,
-        /// Bounds of one gain, e.g. --bound eps=1:100 (default: a decade either side of the
-        /// scenario's value). Gains: eps, alpha1, alpha2, alpha3, mu.
-        #[arg(long = "bound", value_name = "GAIN=LO:HI")]
-        bounds: Vec<String>,
-        /// Candidates to evaluate.
-        #[arg(long, default_value_t = 400)]
-        budget: usize,
-        /// Where to write the tuned scenario (default: out/<name>-tuned.toml, replaced by
-        /// each tune).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Override a key of the scenario (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<String>,
-        /// Do not simulate the original and the tuned scenario to compare measured rates.
-        #[arg(long)]
-        no_run: bool,
-        /// Replace an existing file given with --out (never the input scenario).
-        #[arg(long)]
-        force: bool,
-    },
+    Tune(TuneCmd),
     /// Print the reference Nash equilibrium of a scenario's game.
     Equilibrium {
         /// The scenario file (TOML).
@@ -158,40 +132,7 @@ enum Command {
     /// Run every combination of the --grid values in parallel: a table (sweep.csv and the
     /// terminal) of converged / settling time / rate / final distance / wall time per point,
     /// and a heat map for two axes. Interrupted sweeps keep finished points (--resume).
-    Sweep {
-        /// The scenario file (TOML).
-        scenario: PathBuf,
-        /// One axis, KEY=V1,V2,… (repeatable; points are all combinations).
-        #[arg(long = "grid", value_name = "KEY=V1,V2,…")]
-        grids: Vec<String>,
-        /// Points run at once (default: the number of cores).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Output folder (default: out/<scenario name>-sweep[-KofM]/).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Continue an interrupted sweep in its folder: run only the missing points.
-        #[arg(long, conflicts_with = "force")]
-        resume: bool,
-        /// Overwrite an existing, non-empty output folder.
-        #[arg(long)]
-        force: bool,
-        /// Run one slice of the grid, K/M (points k with k mod M = K − 1), e.g. for a Slurm
-        /// array; join the slices with sweep-merge.
-        #[arg(long, value_name = "K/M")]
-        shard: Option<sweep::Shard>,
-        /// Override a key in every point (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<String>,
-        /// Repeat every point over K seeds (repetition r adds r to every `seed` of the
-        /// scenario); writes seeds.csv (median and 5–95 % of settling time and final distance
-        /// per point), bands.csv and band.png.
-        #[arg(long, value_name = "K")]
-        seeds: Option<usize>,
-        /// Do not draw the heat map.
-        #[arg(long)]
-        no_plots: bool,
-    },
+    Sweep(SweepCmd),
     /// Join the folders of sharded sweeps into one table (and heat map).
     SweepMerge {
         /// The shard folders.
@@ -218,6 +159,105 @@ enum Command {
     },
     /// Print the man page (roff), e.g. `nashflow man > ~/.local/share/man/man1/nashflow.1`.
     Man,
+}
+
+/// `nashflow tune`'s arguments.
+#[derive(clap::Args, Debug)]
+struct TuneCmd {
+    /// The scenario file (TOML).
+    scenario: PathBuf,
+    /// rate (default) | certificate.
+    #[arg(long, value_enum, default_value_t = tune::GoalArg::Rate)]
+    goal: tune::GoalArg,
+    /// Bounds of one gain, e.g. --bound eps=1:100 (default: a decade either side of the
+    /// scenario's value). Gains: eps, alpha1, alpha2, alpha3, mu.
+    #[arg(long = "bound", value_name = "GAIN=LO:HI")]
+    bounds: Vec<String>,
+    /// Candidates to evaluate.
+    #[arg(long, default_value_t = 400)]
+    budget: usize,
+    /// Where to write the tuned scenario (default: out/<name>-tuned.toml, replaced by
+    /// each tune).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Override a key of the scenario (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
+    /// Do not simulate the original and the tuned scenario to compare measured rates.
+    #[arg(long)]
+    no_run: bool,
+    /// Replace an existing file given with --out (never the input scenario).
+    #[arg(long)]
+    force: bool,
+}
+
+impl TuneCmd {
+    fn run(self) -> Result<(), Failure> {
+        tune::run(&tune::Args {
+            path: &self.scenario,
+            goal: self.goal.into(),
+            bounds: &self.bounds,
+            budget: self.budget,
+            out: self.out,
+            overrides: &self.overrides,
+            simulate: !self.no_run,
+            force: self.force,
+        })
+    }
+}
+
+/// `nashflow sweep`'s arguments.
+#[derive(clap::Args, Debug)]
+struct SweepCmd {
+    /// The scenario file (TOML).
+    scenario: PathBuf,
+    /// One axis, KEY=V1,V2,… (repeatable; points are all combinations).
+    #[arg(long = "grid", value_name = "KEY=V1,V2,…")]
+    grids: Vec<String>,
+    /// Points run at once (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Output folder (default: out/<scenario name>-sweep[-KofM]/).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue an interrupted sweep in its folder: run only the missing points.
+    #[arg(long, conflicts_with = "force")]
+    resume: bool,
+    /// Overwrite an existing, non-empty output folder.
+    #[arg(long)]
+    force: bool,
+    /// Run one slice of the grid, K/M (points k with k mod M = K − 1), e.g. for a Slurm
+    /// array; join the slices with sweep-merge.
+    #[arg(long, value_name = "K/M")]
+    shard: Option<sweep::Shard>,
+    /// Override a key in every point (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
+    /// Repeat every point over K seeds (repetition r adds r to every `seed` of the
+    /// scenario); writes seeds.csv (median and 5–95 % of settling time and final distance
+    /// per point), bands.csv and band.png.
+    #[arg(long, value_name = "K")]
+    seeds: Option<usize>,
+    /// Do not draw the heat map.
+    #[arg(long)]
+    no_plots: bool,
+}
+
+impl SweepCmd {
+    fn run(self) -> Result<(), Failure> {
+        sweep::run(&sweep::Args {
+            path: &self.scenario,
+            grids: &self.grids,
+            overrides: &self.overrides,
+            jobs: self.jobs,
+            out: self.out,
+            resume: self.resume,
+            force: self.force,
+            shard: self.shard,
+            plots: !self.no_plots,
+            seeds: self.seeds,
+        })
+    }
 }
 
 fn main() -> ExitCode {
@@ -268,48 +308,8 @@ fn dispatch(command: Command) -> Result<(), Failure> {
                 limits,
             },
         ),
-        Command::Tune {
-            scenario,
-            goal,
-            bounds,
-            budget,
-            out,
-            overrides,
-            no_run,
-            force,
-        } => tune::run(&tune::Args {
-            path: &scenario,
-            goal: goal.into(),
-            bounds: &bounds,
-            budget,
-            out,
-            overrides: &overrides,
-            simulate: !no_run,
-            force,
-        }),
-        Command::Sweep {
-            scenario,
-            grids,
-            jobs,
-            out,
-            resume,
-            force,
-            shard,
-            overrides,
-            seeds,
-            no_plots,
-        } => sweep::run(&sweep::Args {
-            path: &scenario,
-            grids: &grids,
-            overrides: &overrides,
-            jobs,
-            out,
-            resume,
-            force,
-            shard,
-            plots: !no_plots,
-            seeds,
-        }),
+        Command::Tune(cmd) => cmd.run(),
+        Command::Sweep(cmd) => cmd.run(),
         Command::SweepMerge {
             dirs,
             out,

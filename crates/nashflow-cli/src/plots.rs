@@ -450,36 +450,19 @@ fn paths<DB: DrawingBackend>(
             .map_err(err)?
             .label(format!("player {}", i + 1))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
-        chart
-            .draw_series(std::iter::once(TriangleMarker::new(
-                at(0),
-                9,
-                colour(i).filled(),
-            )))
-            .map_err(err)?;
-        chart
-            .draw_series(std::iter::once(Circle::new(
-                at(samples - 1),
-                6,
-                colour(i).filled(),
-            )))
-            .map_err(err)?;
+        let ends = (
+            TriangleMarker::new(at(0), 9, colour(i).filled()),
+            Circle::new(at(samples - 1), 6, colour(i).filled()),
+        );
+        chart.draw_series(std::iter::once(ends.0)).map_err(err)?;
+        chart.draw_series(std::iter::once(ends.1)).map_err(err)?;
     }
     if run.outline {
-        let last = samples - 1;
-        let corner = |i: usize| {
-            (
-                run.decisions[last * nm + i * 2],
-                run.decisions[last * nm + i * 2 + 1],
-            )
-        };
+        let last = &run.decisions[(samples - 1) * nm..samples * nm];
+        let corners = (0..=run.players)
+            .map(|i| (last[(i % run.players) * 2], last[(i % run.players) * 2 + 1]));
         chart
-            .draw_series(DashedLineSeries::new(
-                (0..=run.players).map(|i| corner(i % run.players)),
-                6,
-                4,
-                BLACK.stroke_width(1),
-            ))
+            .draw_series(DashedLineSeries::new(corners, 6, 4, BLACK.stroke_width(1)))
             .map_err(err)?
             .label("final formation")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(1)));
@@ -510,21 +493,7 @@ fn log_curves<DB: DrawingBackend>(
     marks: (&[f64], u64),
 ) -> anyhow::Result<()> {
     root.fill(&WHITE).map_err(err)?;
-    let positive = curves
-        .iter()
-        .flat_map(|c| {
-            let (lo, hi) = c.band.unwrap_or((&[], &[]));
-            c.values.iter().chain(lo).chain(hi).copied()
-        })
-        .filter(|v| *v > 0.0 && v.is_finite());
-    let (lo, hi) = positive.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-        (a.min(v), b.max(v))
-    });
-    let (lo, hi) = if lo.is_finite() {
-        (lo / 2.0, hi * 2.0)
-    } else {
-        (1e-12, 1.0)
-    };
+    let (lo, hi) = log_range(curves);
     let t_end = curves
         .iter()
         .filter_map(|c| c.times.last().copied())
@@ -547,22 +516,7 @@ fn log_curves<DB: DrawingBackend>(
         .map_err(err)?;
     for (c, curve) in curves.iter().enumerate() {
         if let Some((below, above)) = curve.band {
-            // the envelope, clipped to the axis (a diverged run's +∞ is the top)
-            let clip = |v: f64| if v.is_nan() { lo } else { v.clamp(lo, hi) };
-            let mut outline: Vec<(f64, f64)> = curve
-                .times
-                .iter()
-                .zip(below)
-                .map(|(t, v)| (*t, clip(*v)))
-                .collect();
-            outline.extend(
-                curve
-                    .times
-                    .iter()
-                    .zip(above)
-                    .rev()
-                    .map(|(t, v)| (*t, clip(*v))),
-            );
+            let outline = band_outline(curve.times, (below, above), (lo, hi));
             chart
                 .draw_series(std::iter::once(Polygon::new(
                     outline,
@@ -589,6 +543,43 @@ fn log_curves<DB: DrawingBackend>(
     legend(&mut chart)?;
     root.present().map_err(err)?;
     Ok(())
+}
+
+/// The y range of a log plot: the positive finite values of the curves and their bands,
+/// widened by 2× either way ([1e-12, 1] when there are none).
+fn log_range(curves: &[Curve<'_>]) -> (f64, f64) {
+    let positive = curves
+        .iter()
+        .flat_map(|c| {
+            let (lo, hi) = c.band.unwrap_or((&[], &[]));
+            c.values.iter().chain(lo).chain(hi).copied()
+        })
+        .filter(|v| *v > 0.0 && v.is_finite());
+    let (lo, hi) = positive.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
+    if lo.is_finite() {
+        (lo / 2.0, hi * 2.0)
+    } else {
+        (1e-12, 1.0)
+    }
+}
+
+/// The polygon of an envelope (below along the times, above back), clipped to the axis
+/// [lo, hi]: a diverged run's +∞ is the top, NaN the bottom.
+fn band_outline(
+    times: &[f64],
+    (below, above): (&[f64], &[f64]),
+    (lo, hi): (f64, f64),
+) -> Vec<(f64, f64)> {
+    let clip = |v: f64| if v.is_nan() { lo } else { v.clamp(lo, hi) };
+    let mut outline: Vec<(f64, f64)> = times
+        .iter()
+        .zip(below)
+        .map(|(t, v)| (*t, clip(*v)))
+        .collect();
+    outline.extend(times.iter().zip(above).rev().map(|(t, v)| (*t, clip(*v))));
+    outline
 }
 
 /// Writes every figure of a run into `dir`; returns the files written.

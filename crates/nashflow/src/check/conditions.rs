@@ -42,25 +42,25 @@ pub fn gain_conditions(
 ) -> GainConditions {
     let order = law.order();
     let mut out = GainConditions::default();
-    let Some(law) = law.paper() else {
-        out.items.push(Item::new(
-            CheckId::StateCertificate,
-            Verdict::unknown(format!(
-                "not applicable: the paper's certificates are for its laws (s.al) and (o.al), not `{}`",
-                law.name()
-            )),
-            Evidence::None,
-        ));
-        return out;
+    let law = match (law.paper(), order) {
+        (Some(paper), 2..) => paper,
+        (paper, _) => {
+            let why = match paper {
+                None => format!(
+                    "not applicable: the paper's certificates are for its laws (s.al) and (o.al), not `{}`",
+                    law.name()
+                ),
+                Some(_) => "n = 1: the proofs need n ≥ 2; no certificate applies".into(),
+            };
+            let item = Item::new(
+                CheckId::StateCertificate,
+                Verdict::unknown(why),
+                Evidence::None,
+            );
+            out.items.push(item);
+            return out;
+        }
     };
-    if order < 2 {
-        out.items.push(Item::new(
-            CheckId::StateCertificate,
-            Verdict::unknown("n = 1: the proofs need n ≥ 2; no certificate applies"),
-            Evidence::None,
-        ));
-        return out;
-    }
     let (p, p_item) = solve_lyapunov(CheckId::LyapunovP, "P", &law.polynomial().companion());
     out.items.push(p_item);
     let Some((p, residual)) = p else { return out };
@@ -102,7 +102,20 @@ pub fn gain_conditions(
             eps_high: gains.eps.powi(order as i32),
         },
     ));
-    let Some(obs) = observer else { return out };
+    if let Some(obs) = observer {
+        output_conditions(&mut out, obs, &inputs, estimated);
+    }
+    out
+}
+
+/// The output law's conditions of Theorem `Th.con2`, after (s.al)'s: R of the observer's
+/// matrix, μ̄ and ρ̂.
+fn output_conditions(
+    out: &mut GainConditions,
+    obs: &Observer,
+    inputs: &CertificateInputs,
+    estimated: bool,
+) {
     // β_l is the coefficient of s^{n−l}: the polynomial stores the constant term first
     let beta: Vec<f64> = obs
         .polynomial()
@@ -121,7 +134,6 @@ pub fn gain_conditions(
         out.items
             .push(certificate(CheckId::OutputCertificate, "ρ̂", &rho_hat).estimated(estimated));
     }
-    out
 }
 
 /// Solves X A + Aᵀ X = −I and decides X > 0 as `id`; returns X with its residual when the

@@ -116,23 +116,8 @@ impl Compiler<'_> {
         args: &[Ast],
         span: &Range<usize>,
     ) -> Node {
-        let arity = |want: usize, this: &mut Self| {
-            if args.len() != want {
-                this.fail(
-                    span,
-                    format!(
-                        "`{name}` takes {want} argument{}, got {}",
-                        if want == 1 { "" } else { "s" },
-                        args.len()
-                    ),
-                );
-                false
-            } else {
-                true
-            }
-        };
         let one = |f: Func, this: &mut Self| {
-            if arity(1, this) {
+            if this.arity(name, 1, args, span) {
                 Node::Call(f, Box::new(this.node(&args[0])))
             } else {
                 Node::Const(f64::NAN)
@@ -148,7 +133,7 @@ impl Compiler<'_> {
             "abs" => one(Func::Abs, self),
             "tanh" => one(Func::Tanh, self),
             "min" | "max" | "pow" => {
-                if !arity(2, self) {
+                if !self.arity(name, 2, args, span) {
                     return Node::Const(f64::NAN);
                 }
                 let (a, b) = (Box::new(self.node(&args[0])), Box::new(self.node(&args[1])));
@@ -161,36 +146,52 @@ impl Compiler<'_> {
                     },
                 }
             }
-            "sum" => {
-                if !matches!(self.context, Context::Cost { .. }) {
-                    return self.fail(name_span, "`sum` is only available in cost formulas".into());
-                }
-                if !arity(2, self) {
-                    return Node::Const(f64::NAN);
-                }
-                let var = match &args[0].kind {
-                    AstKind::Name(v, None) if self.is_free(v) => v.clone(),
-                    _ => {
-                        return self.fail(
-                            &args[0].span,
-                            "the first argument of `sum` must be a new index name, e.g. sum(j, x_j)".into(),
-                        );
-                    }
-                };
-                if self.bound.len() >= MAX_SUMS {
-                    return self.fail(span, format!("more than {MAX_SUMS} nested sums"));
-                }
-                self.bound.push(var);
-                let depth = self.bound.len() - 1;
-                let body = self.node(&args[1]);
-                self.bound.pop();
-                Node::Sum(depth, Box::new(body))
-            }
+            "sum" => self.sum(name_span, args, span),
             _ => self.fail(
                 name_span,
                 format!("unknown function `{name}` (known: sin, cos, tan, exp, log, sqrt, abs, tanh, min, max, pow, sum)"),
             ),
         }
+    }
+
+    /// Whether a call of `name` has `want` arguments; fails at `span` if not.
+    fn arity(&mut self, name: &str, want: usize, args: &[Ast], span: &Range<usize>) -> bool {
+        if args.len() == want {
+            return true;
+        }
+        let plural = if want == 1 { "" } else { "s" };
+        self.fail(
+            span,
+            format!("`{name}` takes {want} argument{plural}, got {}", args.len()),
+        );
+        false
+    }
+
+    /// `sum(j, body)` in a cost formula: j bound over the players while `body` compiles.
+    fn sum(&mut self, name_span: &Range<usize>, args: &[Ast], span: &Range<usize>) -> Node {
+        if !matches!(self.context, Context::Cost { .. }) {
+            return self.fail(name_span, "`sum` is only available in cost formulas".into());
+        }
+        if !self.arity("sum", 2, args, span) {
+            return Node::Const(f64::NAN);
+        }
+        let var = match &args[0].kind {
+            AstKind::Name(v, None) if self.is_free(v) => v.clone(),
+            _ => {
+                return self.fail(
+                    &args[0].span,
+                    "the first argument of `sum` must be a new index name, e.g. sum(j, x_j)".into(),
+                );
+            }
+        };
+        if self.bound.len() >= MAX_SUMS {
+            return self.fail(span, format!("more than {MAX_SUMS} nested sums"));
+        }
+        self.bound.push(var);
+        let depth = self.bound.len() - 1;
+        let body = self.node(&args[1]);
+        self.bound.pop();
+        Node::Sum(depth, Box::new(body))
     }
 
     /// A name can be bound by `sum` if it means nothing else.

@@ -110,65 +110,15 @@ impl Gmres {
                 precondition(&head[k], z);
                 operator(z, &mut tail[0]);
                 iterations += 1;
-                let w = &mut tail[0];
                 let col = &mut self.hess[k * (m + 1)..(k + 1) * (m + 1)];
-                for (j, v) in head.iter().enumerate() {
-                    let hij = dot(w, v);
-                    col[j] = hij;
-                    w.iter_mut().zip(v).for_each(|(a, b)| *a -= hij * b);
-                }
-                let norm = dot(w, w).sqrt();
-                col[k + 1] = norm;
-                if norm > 0.0 {
-                    w.iter_mut().for_each(|a| *a /= norm);
-                }
-                for j in 0..k {
-                    let (c, s) = (self.cs[j], self.sn[j]);
-                    let (a, b) = (col[j], col[j + 1]);
-                    col[j] = c * a + s * b;
-                    col[j + 1] = -s * a + c * b;
-                }
-                let (a, b) = (col[k], col[k + 1]);
-                let r = a.hypot(b);
-                let (c, s) = if r == 0.0 { (1.0, 0.0) } else { (a / r, b / r) };
-                self.cs[k] = c;
-                self.sn[k] = s;
-                col[k] = r;
-                col[k + 1] = 0.0;
-                self.g[k + 1] = -s * self.g[k];
-                self.g[k] *= c;
-                residual = self.g[k + 1].abs();
+                let norm = orthogonalise(&mut tail[0], head, col);
+                residual = self.rotate(k);
                 k += 1;
                 if residual <= tol || norm == 0.0 {
                     break;
                 }
             }
-            // y = H⁻¹ g (upper triangular k × k); x += Σ y_j z_j over the kept z_j and
-            // M⁻¹·Σ y_j v_j over the rest
-            let y = &mut self.g[..k];
-            for i in (0..k).rev() {
-                let mut s = y[i];
-                for (j, yj) in y.iter().enumerate().skip(i + 1) {
-                    s -= self.hess[j * (m + 1) + i] * yj;
-                }
-                y[i] = s / self.hess[i * (m + 1) + i];
-            }
-            let kept = if first_cycle { k.min(KEPT) } else { 0 };
-            for (yj, z) in y.iter().zip(&self.kept).take(kept) {
-                x.iter_mut().zip(z).for_each(|(a, z)| *a += yj * z);
-            }
-            if k > kept {
-                // u = Σ_{j ≥ kept} y_j v_j into v_k (free: y has k entries), x += M⁻¹·u
-                let (v, rest) = self.basis.split_at_mut(k);
-                let u = &mut rest[0];
-                u.fill(0.0);
-                for (yj, v) in y.iter().zip(v.iter()).skip(kept) {
-                    u.iter_mut().zip(v).for_each(|(a, v)| *a += yj * v);
-                }
-                let z = &mut self.kept[KEPT];
-                precondition(u, z);
-                x.iter_mut().zip(z.iter()).for_each(|(a, z)| *a += z);
-            }
+            self.update(k, first_cycle, &mut precondition, x);
             first_cycle = false;
             beta = residual;
             if residual <= tol || iterations >= max_iterations {
@@ -188,6 +138,82 @@ impl Gmres {
             converged: beta <= tol,
         }
     }
+    /// Applies the earlier Givens rotations to column k of the Hessenberg matrix, then the
+    /// one that zeroes its subdiagonal entry, and carries it into g; returns |g_{k+1}|, the
+    /// residual after k + 1 iterations.
+    fn rotate(&mut self, k: usize) -> f64 {
+        let m = self.restart;
+        let col = &mut self.hess[k * (m + 1)..(k + 1) * (m + 1)];
+        for j in 0..k {
+            let (c, s) = (self.cs[j], self.sn[j]);
+            let (a, b) = (col[j], col[j + 1]);
+            col[j] = c * a + s * b;
+            col[j + 1] = -s * a + c * b;
+        }
+        let (a, b) = (col[k], col[k + 1]);
+        let r = a.hypot(b);
+        let (c, s) = if r == 0.0 { (1.0, 0.0) } else { (a / r, b / r) };
+        self.cs[k] = c;
+        self.sn[k] = s;
+        col[k] = r;
+        col[k + 1] = 0.0;
+        self.g[k + 1] = -s * self.g[k];
+        self.g[k] *= c;
+        self.g[k + 1].abs()
+    }
+
+    /// The end of a cycle of k iterations: y = H⁻¹ g (upper triangular k × k); x += Σ y_j z_j
+    /// over the kept z_j and M⁻¹·Σ y_j v_j over the rest.
+    fn update(
+        &mut self,
+        k: usize,
+        first_cycle: bool,
+        precondition: &mut impl FnMut(&[f64], &mut [f64]),
+        x: &mut [f64],
+    ) {
+        let m = self.restart;
+        let y = &mut self.g[..k];
+        for i in (0..k).rev() {
+            let mut s = y[i];
+            for (j, yj) in y.iter().enumerate().skip(i + 1) {
+                s -= self.hess[j * (m + 1) + i] * yj;
+            }
+            y[i] = s / self.hess[i * (m + 1) + i];
+        }
+        let kept = if first_cycle { k.min(KEPT) } else { 0 };
+        for (yj, z) in y.iter().zip(&self.kept).take(kept) {
+            x.iter_mut().zip(z).for_each(|(a, z)| *a += yj * z);
+        }
+        if k > kept {
+            // u = Σ_{j ≥ kept} y_j v_j into v_k (free: y has k entries), x += M⁻¹·u
+            let (v, rest) = self.basis.split_at_mut(k);
+            let u = &mut rest[0];
+            u.fill(0.0);
+            for (yj, v) in y.iter().zip(v.iter()).skip(kept) {
+                u.iter_mut().zip(v).for_each(|(a, v)| *a += yj * v);
+            }
+            let z = &mut self.kept[KEPT];
+            precondition(u, z);
+            x.iter_mut().zip(z.iter()).for_each(|(a, z)| *a += z);
+        }
+    }
+}
+
+/// Modified Gram–Schmidt: w made orthogonal to the basis `head` and normalised, the
+/// coefficients and ‖w‖ written into the Hessenberg column `col`; returns ‖w‖ (0 at a
+/// breakdown, when w is left unnormalised).
+fn orthogonalise(w: &mut [f64], head: &[Vec<f64>], col: &mut [f64]) -> f64 {
+    for (j, v) in head.iter().enumerate() {
+        let hij = dot(w, v);
+        col[j] = hij;
+        w.iter_mut().zip(v).for_each(|(a, b)| *a -= hij * b);
+    }
+    let norm = dot(w, w).sqrt();
+    col[head.len()] = norm;
+    if norm > 0.0 {
+        w.iter_mut().for_each(|a| *a /= norm);
+    }
+    norm
 }
 
 #[cfg(test)]

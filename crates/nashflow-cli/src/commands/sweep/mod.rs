@@ -27,6 +27,7 @@ use anyhow::{Context, anyhow};
 use nashflow::scenario::Problem;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::time::Instant;
@@ -429,6 +430,60 @@ fn prepare_folder(
 /// `nashflow sweep`.
 pub fn run(args: &Args<'_>) -> Result<(), Failure> {
     interrupt_flag(); // handle SIGINT from the start: finished points are kept
+    let (mut manifest, jobs) = manifest_of(args)?;
+    let (out, _lock, done) = prepare_folder(args, &mut manifest)?;
+    start_folder(&out, &manifest).map_err(Failure::run)?;
+
+    let mine: Vec<usize> = (0..manifest.runs())
+        .filter(|k| manifest.shard.is_none_or(|[s, m]| k % m == s - 1))
+        .collect();
+    let finished: HashSet<usize> = done.iter().map(|p| p.run(&manifest)).collect();
+    let todo: Vec<usize> = mine
+        .iter()
+        .copied()
+        .filter(|k| !finished.contains(k))
+        .collect();
+    let epoch = Instant::now();
+    run_points(&out, &manifest, &todo, mine.len(), jobs, epoch)?;
+    let wall = epoch.elapsed().as_secs_f64();
+    let points = read_points(&out).map_err(Failure::run)?;
+    write_table(&out, &manifest, &points, args.plots).map_err(Failure::run)?;
+    say!("{}", terminal_table(&manifest, &points))?;
+    let ran: Vec<&Point> = points
+        .iter()
+        .filter(|p| !finished.contains(&p.run(&manifest)))
+        .collect();
+    let busy: f64 = ran.iter().map(|p| p.wall_seconds).sum();
+    // with --seeds a run is one seed of a point
+    let unit = if manifest.seeds.is_some() {
+        "runs"
+    } else {
+        "points"
+    };
+    sayln!(
+        "{} {unit} run in {wall:.2} s with {jobs} job(s) ({:.2} {unit}/s; busy {:.0} % of {jobs} job(s)); table: {}",
+        ran.len(),
+        ran.len() as f64 / wall.max(1e-9),
+        100.0 * busy / (wall.max(1e-9) * jobs as f64),
+        out.join("sweep.csv").display()
+    )?;
+    if points.len() < mine.len() {
+        return Err(Failure {
+            exit: Exit::Interrupted,
+            error: anyhow!(
+                "the sweep was interrupted: {} of {} points done (kept in {}); continue with --resume",
+                points.len(),
+                mine.len(),
+                out.display()
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// The sweep's manifest from the command line (its grid, shard and seeds checked, the
+/// resolved hash still to fill in) and the jobs it runs with.
+fn manifest_of(args: &Args<'_>) -> Result<(Manifest, usize), Failure> {
     if args.grids.is_empty() {
         return Err(bad_input(anyhow!("give at least one --grid KEY=V1,V2,…")));
     }
@@ -450,7 +505,6 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         .try_fold(1usize, |n, a| n.checked_mul(a.values.len()))
         .filter(|&n| n <= MAX_POINTS)
         .ok_or_else(|| bad_input(anyhow!("the grid has more than {MAX_POINTS} points")))?;
-    let shard = args.shard.map(|s| s.0);
     let jobs = match args.jobs {
         Some(0) => return Err(bad_input(anyhow!("--jobs 0: need at least one job"))),
         Some(j) if j > MAX_JOBS => {
@@ -460,16 +514,6 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         }
         Some(j) => j,
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
-    };
-    let mut manifest = Manifest {
-        format: FOLDER_FORMAT,
-        scenario: args.path.to_path_buf(),
-        resolved_sha256: String::new(),
-        overrides: args.overrides.to_vec(),
-        points,
-        grid,
-        shard,
-        seeds: args.seeds,
     };
     match args.seeds {
         Some(0) => {
@@ -484,21 +528,30 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         }
         _ => {}
     }
-    let (out, _lock, done) = prepare_folder(args, &mut manifest)?;
-    start_folder(&out, &manifest).map_err(Failure::run)?;
+    let manifest = Manifest {
+        format: FOLDER_FORMAT,
+        scenario: args.path.to_path_buf(),
+        resolved_sha256: String::new(),
+        overrides: args.overrides.to_vec(),
+        points,
+        grid,
+        shard: args.shard.map(|s| s.0),
+        seeds: args.seeds,
+    };
+    Ok((manifest, jobs))
+}
 
-    let mine: Vec<usize> = (0..manifest.runs())
-        .filter(|k| shard.is_none_or(|[s, m]| k % m == s - 1))
-        .collect();
-    let finished: std::collections::HashSet<usize> =
-        done.iter().map(|p| p.run(&manifest)).collect();
-    let todo: Vec<usize> = mine
-        .iter()
-        .copied()
-        .filter(|k| !finished.contains(k))
-        .collect();
-    let bar = indicatif::ProgressBar::new(mine.len() as u64)
-        .with_position((mine.len() - todo.len()) as u64);
+/// Runs the points `todo` (of the `mine` this shard owns) on `jobs` threads, each written to
+/// its file as it finishes, with a progress bar; an interrupt stops taking new points.
+fn run_points(
+    out: &Path,
+    manifest: &Manifest,
+    todo: &[usize],
+    mine: usize,
+    jobs: usize,
+    epoch: Instant,
+) -> Result<(), Failure> {
+    let bar = indicatif::ProgressBar::new(mine as u64).with_position((mine - todo.len()) as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(if manifest.seeds.is_some() {
             "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} runs, ETA {eta}"
@@ -511,7 +564,6 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
         .num_threads(jobs)
         .build()
         .map_err(Failure::run)?;
-    let epoch = Instant::now();
     let written: Vec<anyhow::Result<()>> = pool.install(|| {
         todo.par_iter()
             .with_max_len(1)
@@ -519,51 +571,17 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
                 if interrupt_flag().load(Ordering::Relaxed) {
                     return None;
                 }
-                let point = run_point(&manifest, k, epoch)?;
-                let r = write_json(&point_path(&out, &manifest, k), &point);
+                let point = run_point(manifest, k, epoch)?;
+                let r = write_json(&point_path(out, manifest, k), &point);
                 bar.inc(1);
                 Some(r)
             })
             .collect()
     });
     bar.finish_and_clear();
-    let wall = epoch.elapsed().as_secs_f64();
-    for r in written {
-        r.map_err(Failure::run)?;
-    }
-    let points = read_points(&out).map_err(Failure::run)?;
-    let ran = points.len() - done.len().min(points.len());
-    write_table(&out, &manifest, &points, args.plots).map_err(Failure::run)?;
-    say!("{}", terminal_table(&manifest, &points))?;
-    let busy: f64 = points
-        .iter()
-        .filter(|p| !finished.contains(&p.run(&manifest)))
-        .map(|p| p.wall_seconds)
-        .sum();
-    // with --seeds a run is one seed of a point
-    let unit = if manifest.seeds.is_some() {
-        "runs"
-    } else {
-        "points"
-    };
-    sayln!(
-        "{ran} {unit} run in {wall:.2} s with {jobs} job(s) ({:.2} {unit}/s; busy {:.0} % of {jobs} job(s)); table: {}",
-        ran as f64 / wall.max(1e-9),
-        100.0 * busy / (wall.max(1e-9) * jobs as f64),
-        out.join("sweep.csv").display()
-    )?;
-    if points.len() < mine.len() {
-        return Err(Failure {
-            exit: Exit::Interrupted,
-            error: anyhow!(
-                "the sweep was interrupted: {} of {} points done (kept in {}); continue with --resume",
-                points.len(),
-                mine.len(),
-                out.display()
-            ),
-        });
-    }
-    Ok(())
+    written
+        .into_iter()
+        .try_for_each(|r| r.map_err(Failure::run))
 }
 
 /// The most points (runs, with `--seeds`) a sweep accepts.
@@ -750,8 +768,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool, plots: bool) -> Result<(
         committed.path.join("sweep.csv").display()
     )?;
     if points.len() < manifest.runs() {
-        let have: std::collections::HashSet<usize> =
-            points.iter().map(|p| p.run(&manifest)).collect();
+        let have: HashSet<usize> = points.iter().map(|p| p.run(&manifest)).collect();
         let missing: Vec<String> = (0..manifest.runs())
             .filter(|k| !have.contains(k))
             .take(10)
