@@ -169,12 +169,9 @@ fn render_sampled(s: &nashflow::check::sampled::SampledReport, abscissa: Option<
         "  [{tag}] Sampled loop, linearised ({})\n            spectral radius of one period {radius}{continuous}\n",
         setting.join("; "),
     );
-    let limit = |v: Option<f64>| v.map_or("none found".to_string(), |v| format!("{v:.6e} s"));
-    let searched = s.max_message_period.is_some()
-        || s.max_delay.is_some()
-        || s.max_control_period.is_some()
-        || s.notes.iter().any(|n| n.starts_with("max_"));
-    if searched {
+    let limit =
+        |v: Option<f64>| v.map_or("none (see its note)".to_string(), |v| format!("{v:.6e} s"));
+    if s.limits.is_some() {
         out.push_str(&format!(
             "            largest stable: message period {}, delay {}, controller period {}\n",
             limit(s.max_message_period),

@@ -23,19 +23,23 @@
 //! c + T_c (A_cc c + A_cp p + A_h h) (`euler`), composed over the r samples of a message
 //! period.
 //!
+//! Every map is formed as its deviation from the identity, M − I, with Φ − I = A·Γ, and its
+//! radius read from the eigenvalues μ of M − I as ρ² = 1 + max (2 Re μ + |μ|²): at a short
+//! period ρ is 1 − (a tiny number), which M itself would round to 1 + (rounding).
+//!
 //! The limits isolate one factor each: the message period and the delay for a continuous
 //! controller, the controller period with messages at every sample. Loss, noise,
 //! quantisation and drawn phases or delays are outside the linear theory (their mean effect
-//! is left to simulation); each search runs on a log grid from 10⁻⁶ s by doubling, then
-//! bisects to 10⁻⁴ relative.
+//! is left to simulation); each scans a log grid from 10⁻⁶ s by doubling up to 10 s, and
+//! bisects every change of verdict to 10⁻⁴ relative.
 
-use super::local::eigenvalues;
+use super::local::{balance, eigenvalues};
 use crate::closed_loop::{Block, ClosedLoop, StateLayout};
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
 use crate::graph::Player;
 use crate::sampled::{ControlMethod, Delay, Sampling, Schedule};
-use nalgebra::DMatrix;
+use nalgebra::{Complex, DMatrix};
 
 /// The largest period or delay the limit searches go to, in seconds.
 pub const LIMIT_BOUND: f64 = 10.0;
@@ -43,6 +47,9 @@ pub const LIMIT_BOUND: f64 = 10.0;
 /// The largest augmented state (the loop plus the messages in memory) the theory evaluates;
 /// longer delays are not evaluated (the search stops there and says so).
 pub const MAX_AUGMENTED: usize = 1500;
+
+/// The shortest period (of the messages or the controller) the theory evaluates, in seconds.
+pub const MIN_PERIOD: f64 = 1e-12;
 
 /// The largest closed loop (states) the sampled theory evaluates: each evaluation takes matrix
 /// exponentials of twice this size.
@@ -63,16 +70,22 @@ pub struct SampledReport {
     pub spectral_radius: f64,
     /// −ln ρ / period (the period of the map: T_s, or T_c with messages at every sample).
     pub rate: f64,
-    /// The largest stable T_s for a continuous controller (with `--limits`).
+    /// The largest stable T_s for a continuous controller (with `--limits`): where the first
+    /// stable interval of its scan ends ([`LimitScan::first_limit`]).
     pub max_message_period: Option<f64>,
-    /// The largest stable τ at T_s for a continuous controller (with `--limits`).
+    /// The largest stable τ at T_s for a continuous controller (with `--limits`), as
+    /// `max_message_period`.
     pub max_delay: Option<f64>,
-    /// The largest stable T_c with messages at every sample (with `--limits`).
+    /// The largest stable T_c with messages at every sample (with `--limits`), as
+    /// `max_message_period`.
     pub max_control_period: Option<f64>,
     /// `stable` (ρ < 1), `unstable`, or `unknown` (not evaluated: see the notes).
     pub verdict: &'static str,
-    /// What the theory leaves out, and limits not found up to their bound.
+    /// What the theory leaves out, and each limit scan in words.
     pub notes: Vec<String>,
+    /// With `--limits`: every stable interval of each scan.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub limits: Option<Limits>,
     /// With a switching topology: each graph of the schedule, frozen (`[graph]` first).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub schedule: Option<Vec<FrozenGraph>>,
@@ -189,13 +202,21 @@ impl Split {
         }
     }
 
-    /// ρ of the period map of `config`, or why it is not evaluated: the augmented state would
-    /// exceed [`MAX_AUGMENTED`], the map is not finite, or the eigenvalue iteration fails.
-    fn radius(&self, config: Config) -> Result<f64, String> {
-        spectral_radius(&self.map(config)?)
+    /// The growth of the period map of `config`, or why it is not evaluated: a period below
+    /// [`MIN_PERIOD`], an augmented state above [`MAX_AUGMENTED`], a map that is not finite,
+    /// or an eigenvalue iteration that fails.
+    fn growth(&self, config: Config) -> Result<Growth, String> {
+        let shortest = config.controller.map_or(config.messages.0, |c| c.0);
+        if shortest < MIN_PERIOD {
+            return Err(format!(
+                "the period {shortest:e} s is below the {MIN_PERIOD:e} s the theory evaluates; as the period goes to 0 the sampled rate tends to the continuous one"
+            ));
+        }
+        growth(&self.map(config)?)
     }
 
-    /// The period map of `config` (or why not, as for [`Split::radius`]).
+    /// The period map of `config` as its deviation from the identity, M − I (or why not, as
+    /// for [`Split::growth`]).
     fn map(&self, config: Config) -> Result<DMatrix<f64>, String> {
         match config.controller {
             None => self.message_map(config.messages),
@@ -216,8 +237,8 @@ impl Split {
         if dim > MAX_AUGMENTED {
             return Err(too_many(tau, ts, "message", dim));
         }
-        let (phi_a, gamma_a) = flow(&self.live, delta);
-        let (phi_b, gamma_b) = flow(&self.live, ts - delta);
+        let (dphi_a, gamma_a) = flow(&self.live, delta);
+        let (dphi_b, gamma_b) = flow(&self.live, ts - delta);
         let mut map = DMatrix::zeros(dim, dim);
         let select = self.selector(dim, 0);
         // h_i as a row block of w: i = 0 (sent now) or the memory slot i ≥ 1
@@ -228,18 +249,16 @@ impl Split {
                 slot(dim, n_z, n_h, i)
             }
         };
-        let mut z = &phi_b * &phi_a * row_block(dim, 0, n_z);
+        // Φ_b Φ_a − I = (Φ_b − I) + (Φ_a − I) + (Φ_b − I)(Φ_a − I)
+        let dphi = &dphi_b + &dphi_a + &dphi_b * &dphi_a;
+        let mut z = dphi * row_block(dim, 0, n_z);
         if delta > 0.0 {
-            z += &phi_b * &gamma_a * &self.read * message(d + 1);
+            let phi_b = dphi_b + DMatrix::identity(n_z, n_z);
+            z += phi_b * &gamma_a * &self.read * message(d + 1);
         }
         z += &gamma_b * &self.read * message(d);
         map.view_mut((0, 0), (n_z, dim)).copy_from(&z);
-        // shift the memory: slot 1 ← h_j, slot k ← slot k − 1
-        for k in 1..=q {
-            let row = message(k - 1);
-            map.view_mut((n_z + (k - 1) * n_h, 0), (n_h, dim))
-                .copy_from(&row);
-        }
+        shift_memory(&mut map, (n_z, n_h, q), message);
         Ok(map)
     }
 
@@ -251,8 +270,6 @@ impl Split {
     ) -> Result<DMatrix<f64>, String> {
         let l = &self.layout;
         let n_z = l.len();
-        let n_p = l.integral_offset();
-        let n_c = n_z - n_p;
         let n_h = self.carried.len();
         let r = crate::sampled::samples_per_message(ts, tc) as usize;
         let lag = ((tau / tc - 1e-9).ceil() as usize).max(1);
@@ -266,6 +283,40 @@ impl Split {
         if dim > MAX_AUGMENTED {
             return Err(too_many(tau, tc, "controller", dim));
         }
+        let (df, g) = self.sample_step(tc, method);
+        let sent = self.selector(dim, 0);
+        // x = e0 + X over the samples, e0 the loop's rows of the identity on w:
+        // x ← F x + G h is X ← X + (F − I)(e0 + X) + G h
+        let e0 = row_block(dim, 0, n_z);
+        let mut x = DMatrix::zeros(n_z, dim);
+        for s in 0..r {
+            // the message read at sample s was sent (s − L)/r periods from now (rounded down)
+            let back = (lag as isize - s as isize + r as isize - 1).div_euclid(r as isize);
+            let h = if back <= 0 {
+                sent.clone()
+            } else {
+                slot(dim, n_z, n_h, back as usize)
+            };
+            x += &df * (&e0 + &x) + &g * h;
+        }
+        let mut map = DMatrix::zeros(dim, dim);
+        map.view_mut((0, 0), (n_z, dim)).copy_from(&x);
+        let message = |i: usize| match i {
+            0 => sent.clone(),
+            i => slot(dim, n_z, n_h, i),
+        };
+        shift_memory(&mut map, (n_z, n_h, q), message);
+        Ok(map)
+    }
+
+    /// One controller sample, [p; c] ← F [p; c] + G h, with the plant held at u = K (p, c)
+    /// over tc and the controller's states advanced exactly or by Euler; returns (F − I, G).
+    fn sample_step(&self, tc: f64, method: ControlMethod) -> (DMatrix<f64>, DMatrix<f64>) {
+        let l = &self.layout;
+        let n_z = l.len();
+        let n_p = l.integral_offset();
+        let n_c = n_z - n_p;
+        let n_h = self.carried.len();
         // plant: ṗ = A_p p + u (rows of x^(n)); u = K (p, c)
         let mut a_p = self.live.view((0, 0), (n_p, n_p)).into_owned();
         let mut k = DMatrix::zeros(n_p, n_z);
@@ -286,53 +337,27 @@ impl Split {
                 }
             }
         }
-        let (phi_p, gamma_p) = flow(&a_p, tc);
+        let (dphi_p, gamma_p) = flow(&a_p, tc);
         // controller: ċ = A_cc c + A_cp p + A_h h
         let a_cc = self.live.view((n_p, n_p), (n_c, n_c)).into_owned();
         let a_cp = self.live.view((n_p, 0), (n_c, n_p)).into_owned();
         let a_h = self.read.view((n_p, 0), (n_c, n_h)).into_owned();
-        let (phi_c, gamma_c) = match method {
+        let (dphi_c, gamma_c) = match method {
             ControlMethod::Exact => flow(&a_cc, tc),
-            ControlMethod::Euler => (
-                DMatrix::identity(n_c, n_c) + &a_cc * tc,
-                DMatrix::identity(n_c, n_c) * tc,
-            ),
+            ControlMethod::Euler => (&a_cc * tc, DMatrix::identity(n_c, n_c) * tc),
         };
-        // one sample: [p; c] ← F [p; c] + G h
+        // one sample: [p; c] ← F [p; c] + G h, kept as F − I
         let mut f = DMatrix::zeros(n_z, n_z);
         f.view_mut((0, 0), (n_p, n_z)).copy_from(&(&gamma_p * &k));
-        let pp = f.view((0, 0), (n_p, n_p)) + &phi_p;
+        let pp = f.view((0, 0), (n_p, n_p)) + &dphi_p;
         f.view_mut((0, 0), (n_p, n_p)).copy_from(&pp);
         f.view_mut((n_p, 0), (n_c, n_p))
             .copy_from(&(&gamma_c * &a_cp));
-        f.view_mut((n_p, n_p), (n_c, n_c)).copy_from(&phi_c);
+        f.view_mut((n_p, n_p), (n_c, n_c)).copy_from(&dphi_c);
         let mut g = DMatrix::zeros(n_z, n_h);
         g.view_mut((n_p, 0), (n_c, n_h))
             .copy_from(&(&gamma_c * &a_h));
-        let sent = self.selector(dim, 0);
-        let mut x = row_block(dim, 0, n_z);
-        for s in 0..r {
-            // the message read at sample s was sent (s − L)/r periods from now (rounded down)
-            let back = (lag as isize - s as isize + r as isize - 1).div_euclid(r as isize);
-            let h = if back <= 0 {
-                sent.clone()
-            } else {
-                slot(dim, n_z, n_h, back as usize)
-            };
-            x = &f * &x + &g * h;
-        }
-        let mut map = DMatrix::zeros(dim, dim);
-        map.view_mut((0, 0), (n_z, dim)).copy_from(&x);
-        for k in 1..=q {
-            let row = if k == 1 {
-                sent.clone()
-            } else {
-                slot(dim, n_z, n_h, k - 1)
-            };
-            map.view_mut((n_z + (k - 1) * n_h, 0), (n_h, dim))
-                .copy_from(&row);
-        }
-        Ok(map)
+        (f, g)
     }
 
     /// The carried coordinates of the loop state (columns `offset..offset + n_z` of w).
@@ -369,32 +394,121 @@ fn slot(dim: usize, n_z: usize, n_h: usize, i: usize) -> DMatrix<f64> {
     row_block(dim, n_z + (i - 1) * n_h, n_h)
 }
 
-/// Φ(t) = e^{A t} and Γ(t) = ∫₀^t e^{A s} ds, from one exponential of [[A, I], [0, 0]]·t.
+/// Φ(t) − I and Γ(t) = ∫₀^t e^{A s} ds, Φ(t) = e^{A t}, from one exponential of
+/// [[A, I], [0, 0]]·t. Φ − I is formed as A·Γ, not from Φ's block: at a short period that
+/// block is I plus terms below its rounding, which would put every eigenvalue of a stable map
+/// at 1 + (rounding).
 fn flow(a: &DMatrix<f64>, t: f64) -> (DMatrix<f64>, DMatrix<f64>) {
     let n = a.nrows();
     if t == 0.0 {
-        return (DMatrix::identity(n, n), DMatrix::zeros(n, n));
+        return (DMatrix::zeros(n, n), DMatrix::zeros(n, n));
     }
     let mut aug = DMatrix::zeros(2 * n, 2 * n);
     aug.view_mut((0, 0), (n, n)).copy_from(&(a * t));
     aug.view_mut((0, n), (n, n))
         .copy_from(&(DMatrix::<f64>::identity(n, n) * t));
-    let e = aug.exp();
-    (
-        e.view((0, 0), (n, n)).into_owned(),
-        e.view((0, n), (n, n)).into_owned(),
-    )
+    let gamma = aug.exp().view((0, n), (n, n)).into_owned();
+    (a * &gamma, gamma)
 }
 
-/// max |λ| of `map`, or why not: a map that is not finite (one period's e^{A·T} overflows)
-/// or an eigenvalue iteration that fails.
-fn spectral_radius(map: &DMatrix<f64>) -> Result<f64, String> {
-    if map.iter().any(|v| !v.is_finite()) {
+/// The memory rows of a period map's deviation from the identity: slot k ← h_{k−1} (`message`
+/// of [`Split::message_map`]) minus slot k itself, for k = 1..q, with the loop's `n_z` states
+/// first and `n_h` carried coordinates per slot.
+fn shift_memory(
+    map: &mut DMatrix<f64>,
+    (n_z, n_h, q): (usize, usize, usize),
+    message: impl Fn(usize) -> DMatrix<f64>,
+) {
+    let dim = map.ncols();
+    for k in 1..=q {
+        let row = message(k - 1) - slot(dim, n_z, n_h, k);
+        map.view_mut((n_z + (k - 1) * n_h, 0), (n_h, dim))
+            .copy_from(&row);
+    }
+}
+
+/// The growth of a period map M given as D = M − I, or why not: a map that is not finite
+/// (one period's e^{A·T} overflows) or an eigenvalue iteration that fails.
+///
+/// The eigenvalues of D come with an absolute error of about ε_mach·‖D‖ (D balanced), and
+/// ‖D‖ is at least 1 when messages are held in memory (their rows shift: slot k ← slot
+/// k − 1). The slow modes' μ ≈ T λ are then below that error at a short period, so the
+/// eigenvalues of D below 10⁻⁶ ‖D‖ are taken from D⁻¹ instead, whose largest eigenvalues
+/// 1/μ it gives to relative precision.
+fn growth(deviation: &DMatrix<f64>) -> Result<Growth, String> {
+    if deviation.iter().any(|v| !v.is_finite()) {
         return Err("the map over one period is not finite (e^{A·T} overflows: the period is too long for the loop's rates)".into());
     }
-    let ev =
-        eigenvalues(map).ok_or("the eigenvalue iteration of the period map did not converge")?;
-    Ok(ev.iter().map(|z| z.norm()).fold(0.0, f64::max))
+    let failed = "the eigenvalue iteration of the period map did not converge";
+    let ev = eigenvalues(deviation).ok_or(failed)?;
+    // |1 + μ|² − 1 = 2 Re μ + |μ|², without forming 1 + μ
+    let q = |mu: Complex<f64>| 2.0 * mu.re + mu.norm_sqr();
+    let mut balanced = deviation.clone();
+    balance(&mut balanced);
+    let tiny = 1e-6 * balanced.norm();
+    let mut growth = ev
+        .iter()
+        .filter(|mu| mu.norm() >= tiny)
+        .map(|mu| q(*mu))
+        .fold(f64::NEG_INFINITY, f64::max);
+    if ev.iter().any(|mu| mu.norm() < tiny) {
+        // the small ones from D⁻¹ (overlapping the direct ones by 2×, so none is missed
+        // at the threshold); a singular D has μ = 0: ρ = 1
+        let small = match deviation.clone().try_inverse() {
+            None => 0.0,
+            Some(inverse) => eigenvalues(&inverse)
+                .ok_or(failed)?
+                .iter()
+                .map(|nu| nu.inv())
+                .filter(|mu| mu.norm() < 2.0 * tiny)
+                .map(q)
+                .fold(f64::NEG_INFINITY, f64::max),
+        };
+        growth = growth.max(small);
+    }
+    Ok(Growth(growth))
+}
+
+/// How one period of a linear map grows its slowest mode: q = ρ² − 1, ρ its spectral
+/// radius, computed from the eigenvalues μ of M − I as max (2 Re μ + |μ|²), so that at a
+/// short period, where ρ is 1 − (a tiny number), both the verdict (q < 0) and the rate
+/// −ln ρ / T = −ln(1 + q) / (2T) keep their precision. NaN when not evaluated.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Growth(f64);
+
+impl Growth {
+    const UNKNOWN: Growth = Growth(f64::NAN);
+
+    /// ρ.
+    fn radius(self) -> f64 {
+        (1.0 + self.q()).sqrt()
+    }
+
+    /// −ln ρ / period.
+    fn rate(self, period: f64) -> f64 {
+        -0.5 * self.q().ln_1p() / period
+    }
+
+    /// q, at least −1 (below only by rounding), NaN when not evaluated.
+    fn q(self) -> f64 {
+        if self.0 < -1.0 { -1.0 } else { self.0 }
+    }
+
+    /// "stable" (ρ < 1), "unstable" (ρ ≥ 1) or "unknown" (not evaluated).
+    fn verdict(self) -> &'static str {
+        if self.0 < 0.0 {
+            "stable"
+        } else if self.0 >= 0.0 {
+            "unstable"
+        } else {
+            "unknown"
+        }
+    }
+
+    /// ρ ≥ 1, or not evaluated.
+    fn unstable(self) -> bool {
+        self.verdict() != "stable"
+    }
 }
 
 /// Why a delay `tau` of many periods `period` (of the messages or the controller) is not
@@ -404,17 +518,6 @@ fn too_many(tau: f64, period: f64, of: &str, dim: usize) -> String {
         "the delay {tau} s is {:.0} {of} periods: the messages in memory would make {dim} states, above the {MAX_AUGMENTED} the theory evaluates",
         tau / period
     )
-}
-
-/// "stable" (ρ < 1), "unstable" (ρ ≥ 1) or "unknown" (NaN).
-fn verdict_of(rho: f64) -> &'static str {
-    if rho < 1.0 {
-        "stable"
-    } else if rho >= 1.0 {
-        "unstable"
-    } else {
-        "unknown"
-    }
 }
 
 /// The theory for `sampling` (None when the run is continuous); with `limits`, the three
@@ -444,26 +547,27 @@ pub fn sampled<G: Game, D: PlayerDynamics>(
         messages: (ts, tau),
         controller,
     };
-    let rho = match split.as_ref().map(|s| s.radius(config)) {
-        Some(Ok(rho)) => rho,
+    let growth = match split.as_ref().map(|s| s.growth(config)) {
+        Some(Ok(growth)) => growth,
         Some(Err(why)) => {
             notes.push(format!("not evaluated: {why}"));
-            f64::NAN
+            Growth::UNKNOWN
         }
-        None => f64::NAN,
+        None => Growth::UNKNOWN,
     };
     let mut report = SampledReport {
         message_period: sampling.network.as_ref().map(|n| n.period),
         delay: sampling.network.as_ref().map(|_| tau),
         control_period: controller.map(|c| c.0),
         control_method: controller.map(|c| c.1.name()),
-        spectral_radius: rho,
-        rate: -rho.ln() / config.period(),
+        spectral_radius: growth.radius(),
+        rate: growth.rate(config.period()),
         max_message_period: None,
         max_delay: None,
         max_control_period: None,
-        verdict: verdict_of(rho),
+        verdict: growth.verdict(),
         notes,
+        limits: None,
         schedule: None,
     };
     if let Some(schedule) = schedule {
@@ -508,47 +612,39 @@ fn setting(sampling: &Sampling, notes: &mut Vec<String>) -> (f64, f64) {
     (net.period, tau)
 }
 
-/// The three searches of `check --limits` from `config` into `report`: the largest stable
-/// message period (no delay, continuous controller), delay (at the configured period) and,
-/// with a digital controller, controller period (sending at every sample).
+/// The three searches of `check --limits` from `config` into `report`: the stable message
+/// periods (no delay, continuous controller), delays (at the configured period) and, with a
+/// digital controller, controller periods (sending at every sample), each over the whole grid.
 fn search_limits(split: &Split, config: Config, report: &mut SampledReport) {
     let (ts, _) = config.messages;
     let search = |name: &str, notes: &mut Vec<String>, at: &dyn Fn(f64) -> Config| {
-        match first_unstable(&|v| split.radius(at(v)).ok()) {
-            Search::Found(v) => Some(v),
-            Search::NoneUpTo(v) => {
-                notes.push(format!("{name}: none up to {v} s"));
-                None
-            }
-            Search::UnstableFrom(v) => {
-                notes.push(format!(
-                    "{name}: unstable already at {v} s, the shortest tried"
-                ));
-                None
-            }
-            Search::NotEvaluatedBeyond(v) => {
-                notes.push(format!(
-                    "{name}: none up to {v} s, not evaluated beyond (the messages in memory would exceed {MAX_AUGMENTED} states)"
-                ));
-                None
-            }
-        }
+        let found = scan(&|v| split.growth(at(v)).ok());
+        notes.push(format!("{name}: {}", found.describe()));
+        found
     };
     let notes = &mut report.notes;
-    report.max_message_period = search("max_message_period", notes, &|v| Config {
+    let message_period = search("max_message_period", notes, &|v| Config {
         messages: (v, 0.0),
         controller: None,
     });
-    report.max_delay = search("max_delay", notes, &|v| Config {
+    let delay = search("max_delay", notes, &|v| Config {
         messages: (ts, v),
         controller: None,
     });
-    if let Some((_, method)) = config.controller {
-        report.max_control_period = search("max_control_period", notes, &|v| Config {
+    let control_period = config.controller.map(|(_, method)| {
+        search("max_control_period", notes, &|v| Config {
             messages: (v, 0.0),
             controller: Some((v, method)),
-        });
-    }
+        })
+    });
+    report.max_message_period = message_period.first_limit();
+    report.max_delay = delay.first_limit();
+    report.max_control_period = control_period.as_ref().and_then(LimitScan::first_limit);
+    report.limits = Some(Limits {
+        message_period,
+        delay,
+        control_period,
+    });
 }
 
 /// The theory of a switching topology into `report`: each graph frozen, and the loop's own
@@ -572,26 +668,26 @@ fn switching<G: Game, D: PlayerDynamics>(
             .then(|| cl.on_graph(graph.clone()).ok())
             .flatten()
             .and_then(|g| Split::new(&g, x_star).map(config).ok());
-        let rho = (map.as_ref().and_then(|m| spectral_radius(m).ok())).unwrap_or(f64::NAN);
+        let g = (map.as_ref().and_then(|m| growth(m).ok())).unwrap_or(Growth::UNKNOWN);
         frozen.push(FrozenGraph {
             at: if j == 0 { 0.0 } else { schedule.times()[j - 1] },
             edges: graph.edge_count(),
             strongly_connected: graph.check_strongly_connected().is_ok(),
-            spectral_radius: rho,
-            verdict: verdict_of(rho),
+            spectral_radius: g.radius(),
+            verdict: g.verdict(),
         });
         maps.push(map);
     }
     report.schedule = Some(frozen);
     let ts = config.period();
     let on_grid = |t: f64| ((t / ts).round() - t / ts).abs() <= 1e-9 * (t / ts).max(1.0);
-    let (rho, period) = match schedule.repeat() {
+    let (g, period) = match schedule.repeat() {
         None => {
             report
                 .notes
                 .push("the schedule does not repeat: its last graph stays and decides".into());
             let last = maps.last().and_then(|m| m.as_ref());
-            (last.and_then(|m| spectral_radius(m).ok()), ts)
+            (last.and_then(|m| growth(m).ok()), ts)
         }
         Some(p) if on_grid(p) && schedule.times().iter().all(|&t| on_grid(t)) => {
             if config.controller.is_some() || config.messages.1 > 0.0 {
@@ -600,26 +696,8 @@ fn switching<G: Game, D: PlayerDynamics>(
                         .into(),
                 );
             }
-            let mut bounds: Vec<usize> = schedule
-                .times()
-                .iter()
-                .map(|t| (t / ts).round() as usize)
-                .collect();
-            bounds.insert(0, 0);
-            bounds.push((p / ts).round() as usize);
-            let mut product: Option<DMatrix<f64>> = None;
-            for (j, run) in bounds.windows(2).enumerate() {
-                let Some(map) = &maps[j] else {
-                    product = None;
-                    break;
-                };
-                let power = power(map, run[1] - run[0]);
-                product = Some(match product {
-                    None => power,
-                    Some(before) => power * before,
-                });
-            }
-            (product.as_ref().and_then(|m| spectral_radius(m).ok()), p)
+            let product = schedule_map(&maps, schedule.times(), p, ts);
+            (product.as_ref().and_then(|m| growth(m).ok()), p)
         }
         Some(_) => {
             report.notes.push(format!(
@@ -628,75 +706,217 @@ fn switching<G: Game, D: PlayerDynamics>(
             (None, ts)
         }
     };
-    let rho = rho.unwrap_or(f64::NAN);
-    report.spectral_radius = rho;
-    report.rate = -rho.ln() / period;
-    report.verdict = verdict_of(rho);
-    if schedule.repeat().is_some() && rho.is_finite() {
+    let g = g.unwrap_or(Growth::UNKNOWN);
+    report.spectral_radius = g.radius();
+    report.rate = g.rate(period);
+    report.verdict = g.verdict();
+    if schedule.repeat().is_some() && g.0.is_finite() {
         report
             .notes
             .push(format!("the period map is one schedule period, {period} s"));
     }
 }
 
-/// `map`^k by squaring (k ≥ 0).
+/// The map of one schedule period P: the product of the frozen graphs' maps, each to the
+/// power of its message periods between the switching times (all on the grid of T_s = `ts`);
+/// None when a graph's map is unknown.
+fn schedule_map(
+    maps: &[Option<DMatrix<f64>>],
+    times: &[f64],
+    p: f64,
+    ts: f64,
+) -> Option<DMatrix<f64>> {
+    let mut bounds: Vec<usize> = times.iter().map(|t| (t / ts).round() as usize).collect();
+    bounds.insert(0, 0);
+    bounds.push((p / ts).round() as usize);
+    let mut product: Option<DMatrix<f64>> = None;
+    for (map, run) in maps.iter().zip(bounds.windows(2)) {
+        let power = power(map.as_ref()?, run[1] - run[0]);
+        product = Some(match product {
+            None => power,
+            Some(before) => compose(&power, &before),
+        });
+    }
+    product
+}
+
+/// (I + a)(I + b) − I = a + b + a b: two maps composed (b first), as deviations.
+fn compose(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
+    a + b + a * b
+}
+
+/// (I + D)^k − I by squaring (k ≥ 0), D a map's deviation from the identity.
 fn power(map: &DMatrix<f64>, mut k: usize) -> DMatrix<f64> {
-    let mut result = DMatrix::identity(map.nrows(), map.ncols());
+    let mut result = DMatrix::zeros(map.nrows(), map.ncols());
     let mut base = map.clone();
     while k > 0 {
         if k & 1 == 1 {
-            result = &base * &result;
+            result = compose(&base, &result);
         }
         k >>= 1;
         if k > 0 {
-            base = &base * &base;
+            base = compose(&base, &base);
         }
     }
     result
 }
 
-/// The outcome of a limit search.
-enum Search {
-    /// The first value at which ρ reaches 1 (to 10⁻⁴ relative).
-    Found(f64),
-    /// Stable up to the bound.
-    NoneUpTo(f64),
-    /// Unstable already at the first value tried.
-    UnstableFrom(f64),
-    /// Stable up to this value, beyond which the augmented state would exceed
-    /// [`MAX_AUGMENTED`] (or the eigenvalues failed).
-    NotEvaluatedBeyond(f64),
+/// What `check --limits` found on each of its scans (the `limits` key of the sampled report).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Limits {
+    /// Message periods T_s, no delay, continuous controller.
+    pub message_period: LimitScan,
+    /// Delays τ at the configured message period, continuous controller.
+    pub delay: LimitScan,
+    /// Controller periods T_c with messages at every sample (with a digital controller).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub control_period: Option<LimitScan>,
 }
 
-/// The first v on a log grid from 10⁻⁶ (doubling up to [`LIMIT_BOUND`]) at which ρ(v) ≥ 1,
-/// refined by bisection to 10⁻⁴ relative.
-fn first_unstable(rho: &dyn Fn(f64) -> Option<f64>) -> Search {
-    let unstable = |v: f64| rho(v).map(|r| r.is_nan() || r >= 1.0);
-    let mut lo = 1e-6;
-    match unstable(lo) {
-        Some(true) => return Search::UnstableFrom(lo),
-        None => return Search::NotEvaluatedBeyond(0.0),
-        Some(false) => {}
+/// One scan of a limit over the grid from [`LIMIT_SHORTEST`] doubling up to [`LIMIT_BOUND`]:
+/// every stable interval found, each change of verdict between grid points refined by
+/// bisection to 10⁻⁴ relative (an edge is the first value of the new verdict).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct LimitScan {
+    /// The stable intervals [from, to], in s. The first starts at `shortest` when the loop is
+    /// stable there, the last ends at `evaluated_to` when it is stable there: those ends are
+    /// where the scan started or stopped, not limits.
+    pub stable: Vec<[f64; 2]>,
+    /// The shortest value tried.
+    pub shortest: f64,
+    /// The largest value evaluated: [`LIMIT_BOUND`], or where the theory stopped evaluating.
+    pub evaluated_to: f64,
+    /// Stable at the shortest value tried.
+    pub stable_at_shortest: bool,
+    /// Stable at `evaluated_to`.
+    pub stable_at_end: bool,
+    /// The scan reached [`LIMIT_BOUND`] (false: beyond `evaluated_to` the map is not
+    /// evaluated; the notes say why).
+    pub reached_bound: bool,
+}
+
+/// The shortest period or delay the limit scans try, in seconds.
+pub const LIMIT_SHORTEST: f64 = 1e-6;
+
+impl LimitScan {
+    /// The end of the first stable interval where the loop turns unstable (the `max_*` keys):
+    /// none when no interval ends inside the scan.
+    pub fn first_limit(&self) -> Option<f64> {
+        let [_, to] = *self.stable.first()?;
+        (!self.stable_at_end || self.stable.len() > 1).then_some(to)
     }
-    let mut hi = lo;
-    loop {
-        hi = (hi * 2.0).min(LIMIT_BOUND);
-        match unstable(hi) {
-            Some(true) => break,
-            None => return Search::NotEvaluatedBeyond(lo),
-            Some(false) if hi >= LIMIT_BOUND => return Search::NoneUpTo(LIMIT_BOUND),
-            Some(false) => lo = hi,
+
+    /// The scan in words, for the notes and the text report.
+    pub fn describe(&self) -> String {
+        let intervals: Vec<String> = self
+            .stable
+            .iter()
+            .map(|[a, b]| format!("[{}, {}]", short(*a), short(*b)))
+            .collect();
+        let end = match self.reached_bound {
+            true => "the bound".to_string(),
+            false => format!(
+                "{} s, beyond which the map is not evaluated",
+                short(self.evaluated_to)
+            ),
+        };
+        match (self.stable.is_empty(), self.stable_at_shortest) {
+            (true, _) => format!(
+                "unstable already at {} s, the shortest tried, and at every value tried up to {end}",
+                short(self.shortest)
+            ),
+            (false, true) if self.stable.len() == 1 && self.stable_at_end => {
+                format!("none up to {end}: stable on all of {} s", intervals[0])
+            }
+            (false, at_shortest) => format!(
+                "{}stable on {} s (scanned from {} s up to {end})",
+                if at_shortest {
+                    String::new()
+                } else {
+                    format!(
+                        "unstable already at {} s, the shortest tried; ",
+                        short(self.shortest)
+                    )
+                },
+                intervals.join(", "),
+                short(self.shortest),
+            ),
         }
     }
+}
+
+/// A period or delay for the words of a scan: four significant digits.
+fn short(v: f64) -> String {
+    format!("{v:.4e}")
+}
+
+/// Scans `growth` over the grid from [`LIMIT_SHORTEST`] doubling up to [`LIMIT_BOUND`], each
+/// change of verdict refined by bisection to 10⁻⁴ relative; stops where `growth` gives no
+/// answer (None: the theory does not evaluate the map there).
+fn scan(growth: &dyn Fn(f64) -> Option<Growth>) -> LimitScan {
+    let stable = |v: f64| growth(v).map(|g| !g.unstable());
+    let mut found = LimitScan {
+        stable: Vec::new(),
+        shortest: LIMIT_SHORTEST,
+        evaluated_to: LIMIT_SHORTEST,
+        stable_at_shortest: false,
+        stable_at_end: false,
+        reached_bound: false,
+    };
+    let mut open: Option<f64> = None;
+    let mut prev: Option<(f64, bool)> = None;
+    let mut v = LIMIT_SHORTEST;
+    while let Some(now) = stable(v) {
+        match prev {
+            None => {
+                found.stable_at_shortest = now;
+                if now {
+                    open = Some(v);
+                }
+            }
+            Some((before, was)) if was != now => {
+                let Some(edge) = bisect(before, v, was, &stable) else {
+                    break;
+                };
+                match open.take() {
+                    Some(from) => found.stable.push([from, edge]),
+                    None => open = Some(edge),
+                }
+            }
+            Some(_) => {}
+        }
+        prev = Some((v, now));
+        found.evaluated_to = v;
+        found.stable_at_end = now;
+        if v >= LIMIT_BOUND {
+            found.reached_bound = true;
+            break;
+        }
+        v = (v * 2.0).min(LIMIT_BOUND);
+    }
+    if let Some(from) = open {
+        found.stable.push([from, found.evaluated_to]);
+    }
+    found
+}
+
+/// The first value of the verdict opposite to `lo`'s (`was`) between `lo` and `hi`, to 10⁻⁴
+/// relative; None when the theory stops answering in between.
+fn bisect(
+    mut lo: f64,
+    mut hi: f64,
+    was: bool,
+    stable: &dyn Fn(f64) -> Option<bool>,
+) -> Option<f64> {
     while (hi - lo) > 1e-4 * hi {
         let mid = 0.5 * (lo + hi);
-        match unstable(mid) {
-            Some(true) => hi = mid,
-            Some(false) => lo = mid,
-            None => return Search::NotEvaluatedBeyond(lo),
+        if stable(mid)? == was {
+            lo = mid;
+        } else {
+            hi = mid;
         }
     }
-    Search::Found(hi)
+    Some(hi)
 }
 
 #[cfg(test)]
@@ -746,5 +966,57 @@ mod tests {
             let report = sampled(&cl, &x, &sampling, false).unwrap();
             assert_eq!(report.verdict, "unknown", "{report:?}");
         }
+    }
+
+    /// A loop stable on two windows, unstable at the shortest period tried: the scan finds
+    /// both windows, their edges to 10⁻⁴ relative, and keeps "unstable at the shortest" apart
+    /// from "stable up to the bound"; a theory that stops answering ends the scan there.
+    #[test]
+    fn the_scan_reports_every_stable_interval() {
+        let windows = [(3e-5, 2e-3), (0.3, 20.0)];
+        let stable_at = |v: f64| windows.iter().any(|(a, b)| (*a..*b).contains(&v));
+        let growth = |v: f64| Some(Growth(if stable_at(v) { -1e-3 } else { 1e-3 }));
+        let found = scan(&growth);
+        assert!(!found.stable_at_shortest && found.stable_at_end && found.reached_bound);
+        assert_eq!(found.stable.len(), 2, "{found:?}");
+        let [[a, b], [c, d]] = [found.stable[0], found.stable[1]];
+        for (got, want) in [(a, 3e-5), (b, 2e-3), (c, 0.3)] {
+            assert!((got - want).abs() <= 2e-4 * want, "{got} against {want}");
+        }
+        assert_eq!(d, LIMIT_BOUND);
+        assert_eq!(found.first_limit(), Some(b));
+        assert!(
+            found.describe().starts_with("unstable already at"),
+            "{}",
+            found.describe()
+        );
+
+        let cut = |v: f64| (v < 1e-2).then_some(Growth(-1.0));
+        let found = scan(&cut);
+        assert!(found.stable_at_shortest && found.stable_at_end && !found.reached_bound);
+        assert_eq!(found.first_limit(), None);
+        assert!(
+            found.evaluated_to < 1e-2 && found.evaluated_to > 5e-3,
+            "{found:?}"
+        );
+
+        let never = scan(&|_| Some(Growth(0.5)));
+        assert!(never.stable.is_empty() && never.reached_bound && never.first_limit().is_none());
+    }
+
+    /// At a short period the verdict and the rate keep their precision: the map I + T·J of a
+    /// stable J is stable with rate −max Re λ(J), where forming I + T·J itself would round.
+    #[test]
+    fn a_map_near_the_identity_keeps_its_rate() {
+        let t = 1e-9;
+        // J = [[−0.5, 3], [0, −2]] and one message slot that copies the first state
+        let j = DMatrix::from_row_slice(2, 2, &[-0.5, 3.0, 0.0, -2.0]);
+        let mut d = DMatrix::zeros(3, 3);
+        d.view_mut((0, 0), (2, 2)).copy_from(&(&j * t));
+        d[(2, 0)] = 1.0;
+        d[(2, 2)] = -1.0;
+        let g = growth(&d).unwrap();
+        assert_eq!(g.verdict(), "stable");
+        assert!((g.rate(t) - 0.5).abs() < 1e-6, "{}", g.rate(t));
     }
 }

@@ -126,8 +126,9 @@ fn diverges(name: &str, extra: &[&str], sets: &[String], what: &str) {
 /// The limits of one scenario under one controller method: its controller period (0.9 ×
 /// converges at the predicted rate, 1.1 × diverges) and, with Euler, the message period and
 /// delay (a continuous controller), at 0.9 × / 1.1 × when finite, at the bound searched
-/// otherwise. Each run lasts 16 time constants of its predicted rate.
-fn every_limit(name: &str, extra: &[&str], method: &str) {
+/// otherwise. Each run lasts 16 time constants of its predicted rate. Returns the
+/// controller-period limit.
+fn every_limit(name: &str, extra: &[&str], method: &str) -> f64 {
     let messages = |period: f64, delay: f64| {
         vec![
             format!("network.period={period}"),
@@ -158,8 +159,9 @@ fn every_limit(name: &str, extra: &[&str], method: &str) {
     let what = format!("{name} {method} at 1.1 × {limit}");
     diverges(name, extra, &digital(1.1 * limit), &what);
     if !with_messages {
-        return;
+        return limit;
     }
+    let scans = s.limits.as_ref().unwrap();
     println!("{name} messages: {s:?}");
     match s.max_message_period {
         Some(limit) => {
@@ -170,11 +172,9 @@ fn every_limit(name: &str, extra: &[&str], method: &str) {
         }
         None => {
             let bound = nashflow::check::sampled::LIMIT_BOUND;
-            assert!(
-                s.notes
-                    .iter()
-                    .any(|n| n.contains(&format!("max_message_period: none up to {bound} s")))
-            );
+            let scan = &scans.message_period;
+            assert!(scan.reached_bound && scan.stable_at_end, "{scan:?}");
+            assert_eq!(scan.stable.len(), 1, "{scan:?}");
             let what = format!("{name} messages every {bound} s");
             converges_at_predicted_rate(name, extra, &messages(bound, 0.0), &what);
         }
@@ -187,18 +187,15 @@ fn every_limit(name: &str, extra: &[&str], method: &str) {
             diverges(name, extra, &messages(0.05, 1.1 * limit), &what);
         }
         None => {
-            // "none up to τ": where the search stopped (its bound, or the memory cap)
-            let note = s.notes.iter().find(|n| n.starts_with("max_delay")).unwrap();
-            let tau: f64 = note
-                .split("none up to ")
-                .nth(1)
-                .and_then(|r| r.split(' ').next())
-                .and_then(|v| v.parse().ok())
-                .unwrap_or_else(|| panic!("{note}"));
+            // stable as far as the scan went (its bound, or the memory cap)
+            let scan = &scans.delay;
+            assert!(scan.stable_at_end && scan.stable.len() == 1, "{scan:?}");
+            let tau = scan.evaluated_to;
             let what = format!("{name} delay {tau} (none up to it)");
             converges_at_predicted_rate(name, extra, &messages(0.05, tau), &what);
         }
     }
+    limit
 }
 
 #[test]
@@ -241,31 +238,105 @@ fn example2_tuned_fast_gains_exact() {
     every_limit("paper-example2-state", &TUNED, "exact");
 }
 
-/// Example 2's output law: the theory finds its digital loop unstable already at 10⁻⁶ s (the
-/// observer's ε/μ = 2000 against the law's high gains); a run at 10⁻⁴ s diverges.
+/// Example 2's output law with an Euler controller: every limit as for the others, and the
+/// controller-period limit bracketed by simulation, the independent computation, to 10⁻³
+/// relative: a run at 0.999 × converges at the predicted rate, at 1.001 × diverges. (Before
+/// the period maps were formed as their deviation from the identity, the theory called this
+/// loop unstable at every period.)
 #[test]
-fn example2_output_law_digital_loop_is_unstable() {
-    let sets = [
-        "controller.period=1e-6".to_string(),
-        "controller.method=exact".into(),
-        "simulation.t_end=1".into(),
-    ];
-    let s = theory(&load("paper-example2-output", &[], &sets), true);
-    assert!(s.max_control_period.is_none());
-    assert!(
-        s.notes
-            .iter()
-            .any(|n| n.contains("max_control_period: unstable already")),
-        "{s:?}"
+fn example2_output_law_euler_and_messages_bracketed() {
+    let name = "paper-example2-output";
+    let limit = every_limit(name, &[], "euler");
+    let at = |f: f64| {
+        vec![
+            format!("controller.period={}", f * limit),
+            "controller.method=euler".into(),
+        ]
+    };
+    converges_at_predicted_rate(
+        name,
+        &[],
+        &at(0.999),
+        "Example 2 output law at 0.999 × limit",
     );
+    // at 1.001 × the critical mode grows at about 2/s from the little the initial state puts
+    // on it: a minute lets it take over
+    let s = theory(&load(name, &[], &at(1.001)), false);
+    assert!(s.spectral_radius > 1.0, "{s:?}");
+    let mut sets = at(1.001);
+    sets.extend([
+        "simulation.t_end=60".into(),
+        "simulation.samples=601".into(),
+    ]);
+    let run = simulate_problem(&load(name, &[], &sets));
+    let relative = run.relative_distance();
+    let nearest = relative.iter().fold(f64::INFINITY, |a, r| a.min(*r));
+    let last = *relative.last().unwrap();
+    assert!(
+        !run.stop.is_finished() || last > 100.0 * nearest,
+        "1.001 × limit: {} with relative distance {last} (nearest {nearest})",
+        run.stop
+    );
+}
+
+/// Example 2's output law with an exact controller: its limit is two orders below Euler's
+/// (the controller's own high-gain observer integrated exactly over a period while the plant's
+/// measurement is held), and a run at 1.1 × it diverges; at 0.9 × a run to 20 time constants
+/// would take 10⁸ samples, which the Euler tests stand in for.
+#[test]
+fn example2_output_law_exact_limit() {
+    let name = "paper-example2-output";
     let sets = [
         "controller.period=1e-4".to_string(),
         "controller.method=exact".into(),
+        "simulation.t_end=2".into(),
+    ];
+    let s = theory(&load(name, &[], &sets), true);
+    let limit = s.max_control_period.expect("a finite exact limit");
+    assert!((1e-6..1e-4).contains(&limit), "{s:?}");
+    let sets = [
+        format!("controller.period={}", 1.1 * limit),
+        "controller.method=exact".into(),
+        "simulation.t_end=2".into(),
     ];
     diverges(
-        "paper-example2-output",
+        name,
         &[],
         &sets,
-        "Example 2 output law at 1e-4 s",
+        "Example 2 output law, exact, at 1.1 × limit",
     );
+}
+
+/// As the controller period goes to 0 the sampled loop's rate tends to the continuous one:
+/// at T_c = 10⁻⁸ s they agree to 10⁻³ relative on both examples under both laws and both
+/// methods (the period map is I minus about 10⁻¹⁰; formed directly, it rounded to a radius of
+/// 1 + 10⁻⁸ and called the loop unstable).
+#[test]
+fn a_tiny_controller_period_has_the_continuous_rate() {
+    for name in [
+        "paper-example1-state",
+        "paper-example1-output",
+        "paper-example2-state",
+        "paper-example2-output",
+    ] {
+        for method in ["euler", "exact"] {
+            let sets = [
+                "controller.period=1e-8".to_string(),
+                format!("controller.method={method}"),
+                "simulation.t_end=1e-3".into(),
+            ];
+            let problem = load(name, &[], &sets);
+            let options =
+                CheckOptions::default().with_sampling(problem.sim().sampling.clone(), false);
+            let report = check(problem.closed_loop(), &options);
+            let continuous = -report.spectral_abscissa.unwrap();
+            let s = report.sampled.unwrap();
+            assert_eq!(s.verdict, "stable", "{name} {method}: {s:?}");
+            assert!(
+                (s.rate - continuous).abs() <= 1e-3 * continuous,
+                "{name} {method}: sampled {} against continuous {continuous}",
+                s.rate
+            );
+        }
+    }
 }
