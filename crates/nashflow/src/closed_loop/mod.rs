@@ -434,6 +434,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     /// (its plant n·m, its law's own states, its estimates N·m and its observer n·m, empty
     /// without observer). The estimates' part only holds the gradient on the way: the
     /// estimator writes it after.
+    #[inline(always)]
     fn eval_player(
         &self,
         t: f64,
@@ -530,24 +531,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         {
             let player_out = out.player(b, sizes);
             let (parts, dparts) = (l.parts(i, state), direction.map(|d| l.parts(i, d)));
-            match inbox {
-                Inbox::Settling { rest, decay, since } => SETTLED.with_borrow_mut(|(x, dx)| {
-                    let rows = l.estimates(i).start - l.estimates_offset();
-                    let rows = rows..rows + nm;
-                    let (rest, decay) = (&rest[rows.clone()], &decay[rows]);
-                    settle_into(parts.estimates, Some(rest), decay, t - since, x);
-                    if let Some(d) = dparts {
-                        settle_into(d.estimates, None, decay, t - since, dx);
-                    }
-                    let parts = PlayerParts {
-                        estimates: x,
-                        ..parts
-                    };
-                    let dparts = dparts.map(|d| PlayerParts { estimates: dx, ..d });
-                    self.eval_player(t, parts, dparts, i, player_out);
-                }),
-                _ => self.eval_player(t, parts, dparts, i, player_out),
-            }
+            self.eval_player(t, parts, dparts, i, player_out);
             // 4. the estimator (s.algc), from in-neighbours' messages only
             let jvp = direction.is_some();
             self.estimator_into(i, src, inbox, jvp, &mut out.estimates[b * nm..(b + 1) * nm]);
@@ -569,20 +553,6 @@ pub enum Inbox<'a> {
         offset: &'a [f64],
         /// c^i for every player i (N·N·m).
         decay: &'a [f64],
-    },
-    /// The held messages of [`Inbox::Held`] with the estimates in the coordinates where the
-    /// estimator is at rest between two events: the state's estimate entries hold
-    /// w = x̂(t0) − β with β = b^i/c^i (0 where c^i = 0, as b^i is then), so that
-    /// x̂(t) = β + w ⊙ e^{−c^i (t − t0)} exactly and the estimate rates are 0; the rest of the
-    /// loop reads x̂(t). The estimator's stiffness (rates up to α3·(in-degree + 1)) is then
-    /// no integrator's concern.
-    Settling {
-        /// β for every player i (N·N·m).
-        rest: &'a [f64],
-        /// c^i for every player i (N·N·m).
-        decay: &'a [f64],
-        /// t0, the last event.
-        since: f64,
     },
 }
 
@@ -616,17 +586,8 @@ impl<G, D> ClosedLoop<G, D> {
                 let rows = rows..rows + own.len();
                 held_estimator_into(own, &offset[rows.clone()], &decay[rows], jvp, out);
             }
-            // at rest in these coordinates
-            Inbox::Settling { .. } => out.fill(0.0),
         }
     }
-}
-
-thread_local! {
-    /// x̂^i(t) and its direction under [`Inbox::Settling`], reused from one evaluation to the
-    /// next (each of rayon's threads has its own).
-    static SETTLED: std::cell::RefCell<(Vec<f64>, Vec<f64>)> =
-        const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
 }
 
 /// x̂(t) = β + w ⊙ e^{−c·τ} into `out` from the settling coordinates `w` (`rest` = β; none

@@ -1,7 +1,7 @@
 //! The smooth system between two events of a hybrid run with a continuous controller on a
 //! synchronous network: the closed loop (csys)/(csys1) whose estimators read the held
 //! messages, with the estimates in the coordinates where they are at rest between events
-//! ([`Inbox::Settling`]): x̂(t) = β + w ⊙ e^{−c (t − t0)}, β = b/c, exactly. (The players of
+//! ([`SampledLoop`]): x̂(t) = β + w ⊙ e^{−c (t − t0)}, β = b/c, exactly. (The players of
 //! any other network, and a digital controller's, are integrated one by one: module
 //! `sim`.)
 
@@ -10,16 +10,22 @@ use crate::closed_loop::{BlockPreconditioner, ClosedLoop, Inbox, settle_into};
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
 use crate::solve::{OdeSystem, Preconditioner};
-use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
+use std::cell::{Ref, RefCell, RefMut};
 
-/// The closed loop reading held messages, between events.
+/// The closed loop reading held messages, between events, in settling coordinates: a wrapper
+/// that turns the integrator's state (estimates as w) into the loop's (x̂ = β + w ⊙ e^{−c τ})
+/// and hands it to the closed loop reading [`Inbox::Held`], with the estimate rates 0 (w is
+/// at rest). The held messages change only at events, between integrator steps, on the
+/// thread that steps: a `RefCell`, no lock.
 pub(crate) struct SampledLoop<'a, G, D> {
     cl: &'a ClosedLoop<G, D>,
-    held: RwLock<HeldInbox>,
-    settling: RwLock<Settling>,
+    held: RefCell<HeldInbox>,
+    settling: RefCell<Settling>,
+    /// The state, and a direction, in the loop's coordinates (reused between evaluations).
+    scratch: RefCell<(Vec<f64>, Vec<f64>, Vec<f64>)>,
 }
 
-/// β = b/c per estimate entry (0 where c = 0) and t0 of [`Inbox::Settling`].
+/// β = b/c per estimate entry (0 where c = 0) and t0, the last event.
 struct Settling {
     rest: Vec<f64>,
     since: f64,
@@ -32,33 +38,30 @@ impl<'a, G: Game, D: PlayerDynamics> SampledLoop<'a, G, D> {
         let rest = vec![0.0; held.rates().1.len()];
         let me = SampledLoop {
             cl,
-            held: RwLock::new(held),
-            settling: RwLock::new(Settling { rest, since: 0.0 }),
+            held: RefCell::new(held),
+            settling: RefCell::new(Settling { rest, since: 0.0 }),
+            scratch: RefCell::new(Default::default()),
         };
         me.settle_from(0.0);
         me
     }
 
     /// The held messages, to read.
-    pub fn held(&self) -> RwLockReadGuard<'_, HeldInbox> {
-        self.held.read().unwrap_or_else(|e| e.into_inner())
+    pub fn held(&self) -> Ref<'_, HeldInbox> {
+        self.held.borrow()
     }
 
     /// The held messages, to change at an event (between integrator steps; then
     /// [`SampledLoop::settle_from`]).
-    pub fn held_mut(&self) -> RwLockWriteGuard<'_, HeldInbox> {
-        self.held.write().unwrap_or_else(|e| e.into_inner())
-    }
-
-    fn settling(&self) -> RwLockReadGuard<'_, Settling> {
-        self.settling.read().unwrap_or_else(|e| e.into_inner())
+    pub fn held_mut(&self) -> RefMut<'_, HeldInbox> {
+        self.held.borrow_mut()
     }
 
     /// Starts the settling coordinates at `t` from what is held now.
     pub fn settle_from(&self, t: f64) {
         let held = self.held();
         let (b, c) = held.rates();
-        let mut s = self.settling.write().unwrap_or_else(|e| e.into_inner());
+        let mut s = self.settling.borrow_mut();
         for ((r, b), c) in s.rest.iter_mut().zip(b).zip(c) {
             *r = if *c > 0.0 { b / c } else { 0.0 };
         }
@@ -68,7 +71,7 @@ impl<'a, G: Game, D: PlayerDynamics> SampledLoop<'a, G, D> {
     /// A state at `t` in settling coordinates turned into the loop's (x̂ for w), in place.
     pub fn unsettle(&self, t: f64, state: &mut [f64], scratch: &mut Vec<f64>) {
         let at = self.cl.layout().estimates_offset();
-        let (held, s) = (self.held(), self.settling());
+        let (held, s) = (self.held(), self.settling.borrow());
         let c = held.rates().1;
         let w = &mut state[at..at + c.len()];
         settle_into(w, Some(&s.rest), c, t - s.since, scratch);
@@ -78,18 +81,42 @@ impl<'a, G: Game, D: PlayerDynamics> SampledLoop<'a, G, D> {
     /// A loop state turned into settling coordinates (w = x̂ − β), in place.
     pub fn settle(&self, state: &mut [f64]) {
         let at = self.cl.layout().estimates_offset();
-        let s = self.settling();
+        let s = self.settling.borrow();
         for (x, r) in state[at..at + s.rest.len()].iter_mut().zip(&s.rest) {
             *x -= r;
         }
     }
 
-    fn inbox<'s>(&self, held: &'s HeldInbox, settling: &'s Settling) -> Inbox<'s> {
-        Inbox::Settling {
-            rest: &settling.rest,
-            decay: held.rates().1,
-            since: settling.since,
+    /// The closed loop's right-hand side (or its product along `v`) at the loop state of `y`
+    /// (and `v`) in settling coordinates, with the estimate rates 0.
+    fn eval(&self, t: f64, y: &[f64], v: Option<&[f64]>, out: &mut [f64]) {
+        let l = self.cl.layout();
+        let at = l.estimates_offset();
+        let (held, s) = (self.held(), self.settling.borrow());
+        let (b, c) = held.rates();
+        let est = at..at + c.len();
+        let tau = t - s.since;
+        let mut scratch = self.scratch.borrow_mut();
+        let (state, direction, settled) = &mut *scratch;
+        state.clear();
+        state.extend_from_slice(y);
+        settle_into(&y[est.clone()], Some(&s.rest), c, tau, settled);
+        state[est.clone()].copy_from_slice(settled);
+        let inbox = Inbox::Held {
+            offset: b,
+            decay: c,
+        };
+        match v {
+            None => self.cl.rhs_inbox_into(t, state, inbox, out),
+            Some(v) => {
+                direction.clear();
+                direction.extend_from_slice(v);
+                settle_into(&v[est.clone()], None, c, tau, settled);
+                direction[est.clone()].copy_from_slice(settled);
+                self.cl.jvp_inbox_into(t, state, direction, inbox, out);
+            }
         }
+        out[est].fill(0.0);
     }
 }
 
@@ -115,15 +142,11 @@ impl<G: Game, D: PlayerDynamics> OdeSystem for SampledLoop<'_, G, D> {
     }
 
     fn rhs_into(&self, t: f64, y: &[f64], out: &mut [f64]) {
-        let (held, settling) = (self.held(), self.settling());
-        let inbox = self.inbox(&held, &settling);
-        self.cl.rhs_inbox_into(t, y, inbox, out);
+        self.eval(t, y, None, out);
     }
 
     fn jvp_into(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]) {
-        let (held, settling) = (self.held(), self.settling());
-        let inbox = self.inbox(&held, &settling);
-        self.cl.jvp_inbox_into(t, y, v, inbox, out);
+        self.eval(t, y, Some(v), out);
     }
 
     fn preconditioner(&self) -> SampledPreconditioner {
