@@ -259,9 +259,10 @@ pub fn launch(
     };
     let launched = launch::launch(&scenario, &eq.x, &exe, &options, interrupt_flag()).map_err(
         |e| match e {
-            LaunchError::Scenario(_) | LaunchError::TooMany(_) | LaunchError::Kill(_) => {
-                bad_input(e)
-            }
+            LaunchError::Scenario(_)
+            | LaunchError::TooMany(_)
+            | LaunchError::Recording { .. }
+            | LaunchError::Kill(_) => bad_input(e),
             LaunchError::Interrupted => Failure {
                 exit: Exit::Interrupted,
                 error: e.into(),
@@ -269,6 +270,9 @@ pub fn launch(
             e => Failure::run(e),
         },
     )?;
+    for warning in warnings(&launched, wall_speed) {
+        eprintln!("warning: {warning}");
+    }
     let agents = launched.traces.iter().map(agent_json).collect();
     let executed = Executed {
         scenario,
@@ -310,6 +314,35 @@ fn launchable(
         })
         .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))?;
     Ok(external)
+}
+
+/// What a finished launch did not do as the scenario says: agents that fell behind the wall
+/// clock (more than 1 % of their samples started a period late), and messages that never
+/// arrived.
+fn warnings(launched: &launch::Launched, wall_speed: Option<f64>) -> Vec<String> {
+    let mut out: Vec<String> = launched
+        .traces
+        .iter()
+        .filter(|t| t.overruns > 0 && t.overruns * 100 >= t.samples)
+        .map(|t| {
+            format!(
+                "agent {} started {} of its {} samples more than a controller period late: it could not keep the wall clock{}, so its loop ran slower than the scenario's; lower --speed",
+                t.player,
+                t.overruns,
+                t.samples,
+                wall_speed.map_or(String::new(), |s| format!(" at --speed {s}"))
+            )
+        })
+        .collect();
+    if let Some(net) = &launched.result.network
+        && net.undelivered > 0
+    {
+        out.push(format!(
+            "{} of {} messages never arrived (the transport dropped them, or they came after their receiver had stopped); they are counted as `undelivered`, not in flight",
+            net.undelivered, net.messages_sent
+        ));
+    }
+    out
 }
 
 /// One agent's counters in `summary.json`'s `agents`.

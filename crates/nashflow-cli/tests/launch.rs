@@ -102,6 +102,11 @@ fn scenarios_agents_cannot_run_are_refused_naming_the_key() {
             "simulation.samples",
         ),
         (case(&[], &["--external-plant", "7"]), "players 1 to 6"),
+        // within a run's recording limit, above it once every agent keeps its own state
+        (
+            case(&["simulation.samples=2000001"], &[]),
+            "values in the agents' traces",
+        ),
         // times and rates that cannot take effect, or not fit the clock
         (case(&[], &["--speed", "2"]), "only with --clock wall"),
         (
@@ -275,10 +280,10 @@ fn wall_clock_agents_reach_the_star_through_injected_loss_and_delay() {
     let distance = j["final"]["distance"].as_f64().unwrap();
     assert!(distance <= 1e-3, "the star to 1e-3 m: {distance}");
     let net = &j["network"];
-    let count = |k: &str| net[k].as_u64().unwrap();
+    let count = |k: &str| net[k].as_u64().unwrap_or(0);
     assert_eq!(
         count("messages_sent"),
-        count("delivered") + count("lost") + count("in_flight")
+        count("delivered") + count("lost") + count("in_flight") + count("undelivered")
     );
     let agents = j["agents"].as_array().unwrap();
     let (lost, arrived) = agents.iter().fold((0, 0), |(l, a), x| {
@@ -452,11 +457,17 @@ fn an_agent_killed_for_good_is_reported_lost_not_as_a_solver_failure() {
         hint.contains("restart delay") && !hint.contains("stiff"),
         "{hint}"
     );
-    let samples = j["agents"][2]["samples"].as_u64().unwrap();
-    // killed at t = 5 of a 0.005 s controller: about 1000 samples, never 0
-    assert!((900..=1100).contains(&samples), "{}", j["agents"][2]);
+    // killed at t = 5 of a 0.005 s controller: its samples up to its last checkpoint, never
+    // 0, and the rows end there (earlier than 5 when a loaded machine let it fall behind the
+    // wall clock)
+    let samples = j["agents"][2]["samples"].as_u64().unwrap() as f64;
     let t = j["final"]["t"].as_f64().unwrap();
-    assert!((4.0..=5.5).contains(&t), "rows end at the kill: {t}");
+    assert!((0.5..=5.5).contains(&t), "rows end at the kill: {t}");
+    assert!(
+        (samples - t / 0.005).abs() <= 0.1 * t / 0.005 + 20.0,
+        "{} samples against rows to t = {t}",
+        j["agents"][2]
+    );
 }
 
 #[test]
@@ -547,4 +558,36 @@ fn the_run_folder_is_its_owners_alone_and_a_hangup_removes_it_with_the_agents() 
         );
     }
     assert_eq!(json(dir.path(), "hup")["stop_kind"], "interrupted", "{err}");
+}
+
+/// A wall clock the agents cannot keep is said on stderr, not reported as a plain finish: at
+/// --speed 10000 a controller period of 0.01 s is 1 µs of real time.
+#[test]
+fn a_wall_clock_the_agents_cannot_keep_is_said() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = repo().join("scenarios/paper-example2-state.toml");
+    let mut args = vec!["launch".to_string(), scenario.to_str().unwrap().into()];
+    args.extend(sections(20.0));
+    args.extend(set(&["simulation.samples=201"]));
+    args.extend(["--clock", "wall", "--speed", "10000", "--no-plots"].map(String::from));
+    args.extend(["--out".into(), "fast".into()]);
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let o = nashflow(&args, dir.path());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("could not keep the wall clock at --speed 10000"),
+        "{:?}: {err}",
+        o.status
+    );
+    let j = json(dir.path(), "fast");
+    let overruns: u64 = (j["agents"].as_array().unwrap().iter())
+        .map(|a| a["overruns"].as_u64().unwrap())
+        .sum();
+    assert!(overruns > 0, "{j}");
+    let net = &j["network"];
+    let count = |k: &str| net[k].as_u64().unwrap_or(0);
+    assert_eq!(
+        count("messages_sent"),
+        count("delivered") + count("lost") + count("in_flight") + count("undelivered")
+    );
 }

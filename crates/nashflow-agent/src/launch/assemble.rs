@@ -99,7 +99,12 @@ pub fn assemble(problem: &Problem, x_star: &[f64], traces: &[Trace], away: &[boo
             .fold(0.0, f64::max)
             .max(started.elapsed().as_secs_f64()),
     );
-    result.network = Some(network_stats(cl.graph(), traces));
+    let plan = config
+        .sampling
+        .send_plan()
+        .expect("agents run a controller");
+    let window = in_flight_window(plan.network.delay.longest(), plan.network.period);
+    result.network = Some(network_stats(cl.graph(), traces, window));
     result.controller = Some(ControllerStats {
         period: controller.period,
         method: controller.method.name(),
@@ -121,9 +126,16 @@ fn solver_stats(traces: &[Trace]) -> SolverStats {
     stats
 }
 
+/// The most messages one link can still carry when a run ends: those sent within the longest
+/// delay of the end, one per message period, and the last one sent.
+fn in_flight_window(longest_delay: f64, period: f64) -> u64 {
+    (longest_delay / period).ceil().min(1e9) as u64 + 1
+}
+
 /// What the network carried, from the agents' counters on `graph`: each message sent once
-/// per out-neighbour, and what is neither delivered nor lost still in flight.
-fn network_stats(graph: &Digraph, traces: &[Trace]) -> NetworkStats {
+/// per out-neighbour; of what is neither delivered nor lost, at most `window` per link is
+/// still in flight ([`in_flight_window`]) and the rest never arrived.
+fn network_stats(graph: &Digraph, traces: &[Trace], window: u64) -> NetworkStats {
     let sent: u64 = traces
         .iter()
         .map(|tr| {
@@ -138,11 +150,14 @@ fn network_stats(graph: &Digraph, traces: &[Trace]) -> NetworkStats {
     let (age_sum, age_count) = traces
         .iter()
         .fold((0.0, 0u64), |(s, n), tr| (s + tr.age_sum, n + tr.age_count));
+    let missing = sent.saturating_sub(delivered + lost);
+    let in_flight = missing.min(window.saturating_mul(graph.edge_count() as u64));
     NetworkStats {
         messages_sent: sent,
         delivered,
         lost,
-        in_flight: sent.saturating_sub(delivered + lost),
+        in_flight,
+        undelivered: missing - in_flight,
         stale: traces.iter().map(|tr| tr.stale).sum(),
         mean_age: if age_count > 0 {
             age_sum / age_count as f64
@@ -163,4 +178,32 @@ fn dead_trace(trace: &Path, len: usize) -> std::io::Result<Trace> {
     (dead.times, dead.rows, dead.samples) = (times, rows, ck.samples);
     dead.stopped = Some(format!("killed after its sample at t = {}", ck.t));
     Ok(dead)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Of what neither arrived nor was lost, one window per link is in flight and the rest
+    /// never arrived: 2 players sending 100 messages each on a 2-link ring, 50 delivered.
+    #[test]
+    fn messages_past_the_in_flight_window_are_undelivered() {
+        let graph = Digraph::from_arrows(2, &[(1, 2), (2, 1)]).unwrap();
+        let trace = |player| Trace {
+            player,
+            sent: 100,
+            received: 20,
+            stale: 5,
+            ..Trace::default()
+        };
+        let traces = [trace(1), trace(2)];
+        // a delay of 0.12 s at T_s = 0.05 s: 3 periods and the last message, 4 per link
+        let window = in_flight_window(0.12, 0.05);
+        assert_eq!(window, 4);
+        let net = network_stats(&graph, &traces, window);
+        assert_eq!((net.messages_sent, net.delivered), (200, 50));
+        assert_eq!((net.in_flight, net.undelivered), (8, 142));
+        let all = network_stats(&graph, &traces, 1000);
+        assert_eq!((all.in_flight, all.undelivered), (150, 0));
+    }
 }

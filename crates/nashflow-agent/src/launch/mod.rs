@@ -35,6 +35,20 @@ pub enum LaunchError {
     /// More players than [`MAX_AGENTS`].
     #[error("game.players: {0} agents are more than a launch starts ({MAX_AGENTS})")]
     TooMany(usize),
+    /// The agents' traces together would hold more than the recording limit.
+    #[error(
+        "simulation.samples: {samples} samples of every agent's own state ({states} states in all) would record {values} values in the agents' traces ({gb:.1} GB), above the limit of {limit}: lower simulation.samples",
+        gb = *values as f64 * 8e-9,
+        limit = nashflow::scenario::MAX_RECORDED
+    )]
+    Recording {
+        /// simulation.samples.
+        samples: usize,
+        /// The loop's states (the agents' own states, summed).
+        states: usize,
+        /// samples × states.
+        values: u64,
+    },
     /// The run's folder, ports or processes.
     #[error("{0}")]
     Io(String),
@@ -311,7 +325,7 @@ pub fn launch(
 }
 
 /// Refuses what agents cannot run, before anything is started: the scenario on the clock
-/// `options` ask for, more than [`MAX_AGENTS`], an external plant or a kill of a player
+/// `options` ask for, more than [`MAX_AGENTS`], traces above the recording limit, an external plant or a kill of a player
 /// that does not exist, and kills that cannot take effect ([`check_kills`]).
 fn check_options(problem: &Problem, options: &Options<'_>) -> Result<(), LaunchError> {
     let probe = match options.wall_speed {
@@ -325,6 +339,16 @@ fn check_options(problem: &Problem, options: &Options<'_>) -> Result<(), LaunchE
     let players = problem.closed_loop().layout().players();
     if players > MAX_AGENTS {
         return Err(LaunchError::TooMany(players));
+    }
+    // each agent records its own state at every sample, and the launcher reads them all
+    let (samples, states) = (problem.sim().samples, problem.closed_loop().layout().len());
+    let values = samples as u64 * states as u64;
+    if values > nashflow::scenario::MAX_RECORDED {
+        return Err(LaunchError::Recording {
+            samples,
+            states,
+            values,
+        });
     }
     if let Some(&k) = options.external.iter().find(|&&k| k >= players) {
         return Err(LaunchError::Io(format!(

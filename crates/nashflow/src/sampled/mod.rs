@@ -68,6 +68,16 @@ pub enum Delay {
     },
 }
 
+impl Delay {
+    /// The longest delay a message can have.
+    pub fn longest(&self) -> f64 {
+        match self {
+            Delay::Constant(tau) => *tau,
+            Delay::Uniform { hi, .. } => *hi,
+        }
+    }
+}
+
 /// How messages are lost, per message and link.
 #[derive(Clone, Debug, PartialEq)]
 #[non_exhaustive]
@@ -249,6 +259,11 @@ pub struct NetworkStats {
     pub lost: u64,
     /// Transmissions still on their way at the end of the run.
     pub in_flight: u64,
+    /// Transmissions that never arrived and cannot still be on their way: agents only, whose
+    /// transport dropped them or delivered them after the receiver had stopped (absent when
+    /// 0).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub undelivered: u64,
     /// Arrivals older than the message held, dropped.
     pub stale: u64,
     /// Mean age t − (send time) of the held information when used: over time and links for
@@ -258,6 +273,10 @@ pub struct NetworkStats {
     pub max_age: f64,
     /// Event instants at which the integration stopped (sends, deliveries, samples).
     pub events: u64,
+}
+
+fn is_zero(v: &u64) -> bool {
+    *v == 0
 }
 
 /// What a digital controller did in a run.

@@ -32,7 +32,7 @@ pub use crate::closed_loop::DynClosedLoop;
 pub use dynamics::MAX_ORDER;
 pub use locate::{Location, key_at, key_line};
 pub use problem::{MAX_PLAYERS, MAX_STATES, Problem, ProblemBuilder};
-pub use simulation::OutputFormat;
+pub use simulation::{MAX_RECORDED, OutputFormat};
 pub use spec::ScenarioFile;
 
 use std::path::{Path, PathBuf};

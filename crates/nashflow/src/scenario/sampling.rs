@@ -69,7 +69,7 @@ pub(super) fn check_traffic(
     let width = (n as f64 + 1.0) * m as f64;
     let held = edges as f64 * width;
     let (period, longest) = match &sampling.network {
-        Some(net) => (net.period, longest_delay(&net.delay)),
+        Some(net) => (net.period, net.delay.longest()),
         None => (sampling.controller.map_or(1.0, |c| c.period), 0.0),
     };
     let flying = n as f64 * (longest.min(t_end) / period + 1.0).ceil() * width;
@@ -167,13 +167,6 @@ pub(super) fn check_quantise(
             "{q:e} cannot represent the state's scale: values up to simulation.divergence_bound = {bound:e} would be sent as infinitely many steps; use a step of at least {least:e}"
         ),
     ))
-}
-
-fn longest_delay(delay: &Delay) -> f64 {
-    match delay {
-        Delay::Constant(tau) => *tau,
-        Delay::Uniform { hi, .. } => *hi,
-    }
 }
 
 fn controller(cx: &Ctx<'_>, spec: &ControllerSpec) -> Result<Controller, ScenarioError> {
