@@ -507,6 +507,43 @@ fn check_bounds_lemma_m_and_stops_when_told_to() {
     assert!(stderr(&o).contains("check interrupted"), "{}", stderr(&o));
 }
 
+/// `check --limits` on a loop above the size its scans evaluate says so at once (with the
+/// size) instead of computing for minutes; the single period map is still evaluated.
+#[test]
+fn check_limits_are_bounded_by_the_loop_size() {
+    // a ring of 17 second-order players: 17·2 + 17 + 17² = 340 states
+    let mut args: Vec<String> = [
+        "check",
+        "scenarios/ring-10-state.toml",
+        "--json",
+        "--limits",
+    ]
+    .map(String::from)
+    .to_vec();
+    for set in [
+        "graph.nodes=17",
+        "game.players=17",
+        "controller.period=0.001",
+        "controller.method=\"euler\"",
+    ] {
+        args.extend(["--set".into(), set.into()]);
+    }
+    let o = nashflow(
+        &args.iter().map(String::as_str).collect::<Vec<_>>(),
+        &repo(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let s = &v["sampled"];
+    assert_eq!(s["verdict"], "stable", "{s}");
+    let states = nashflow::check::sampled::MAX_LIMIT_STATES;
+    let said = s["notes"].as_array().unwrap().iter().any(|n| {
+        let n = n.as_str().unwrap();
+        n.contains("limits not searched: 340 states") && n.contains(&states.to_string())
+    });
+    assert!(said && s.get("limits").is_none(), "{s}");
+}
+
 #[test]
 fn check_json_is_stable() {
     let o = nashflow(

@@ -48,6 +48,10 @@ pub const LIMIT_BOUND: f64 = 10.0;
 /// longer delays are not evaluated (the search stops there and says so).
 pub const MAX_AUGMENTED: usize = 1500;
 
+/// The largest closed loop (states) whose limits `--limits` scans (about half a minute at
+/// this size on two cores).
+pub const MAX_LIMIT_STATES: usize = 320;
+
 /// The shortest period (of the messages or the controller) the theory evaluates, in seconds.
 pub const MIN_PERIOD: f64 = 1e-12;
 
@@ -580,7 +584,13 @@ pub fn sampled<G: Game, D: PlayerDynamics>(
         return Some(report);
     }
     if limits && let Some(split) = &split {
-        search_limits(split, config, &mut report);
+        if states > MAX_LIMIT_STATES {
+            report.notes.push(format!(
+                "limits not searched: {states} states, above the {MAX_LIMIT_STATES} the scans evaluate (each scan takes 30 to 100 period maps, every one a matrix exponential of twice the states and an eigenvalue problem of up to {MAX_AUGMENTED}; at this size they would take minutes)"
+            ));
+        } else {
+            search_limits(split, config, &mut report);
+        }
     }
     Some(report)
 }
