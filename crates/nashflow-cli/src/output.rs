@@ -61,7 +61,7 @@ pub fn paragraph(summary: &Summary, out: &Path) -> String {
         .convergence_rate
         .map_or("no rate fitted".into(), |r| format!("fitted rate {r:.4}/s"));
     format!(
-        "{name}: {n} players (m = {m}, order {order}) under the {alg}-based law, t = 0 → {t:.4} ({stop}).\n\
+        "{name}: {n} players (m = {m}, order {order}) under the {alg}, t = 0 → {t:.4} ({stop}).\n\
          Final relative distance to the Nash equilibrium {rel:.3e} (distance {d:.3e}, estimate error {e:.3e}); {settle}; {rate}.\n\
          Solver {method}: {steps} steps ({rej} rejected), {rhs} right-hand-side and {jac} Jacobian evaluations, {wall:.3} s wall.\n\
          Output: {out}",
@@ -69,7 +69,7 @@ pub fn paragraph(summary: &Summary, out: &Path) -> String {
         n = summary.players,
         m = summary.dim,
         order = summary.order,
-        alg = summary.algorithm,
+        alg = nashflow::report::law_phrase(&summary.algorithm),
         t = summary.last.t,
         stop = summary.stop_reason,
         rel = summary.last.relative_distance,

@@ -91,7 +91,10 @@ pub fn check_cmd(path: &Path, overrides: &[String], flags: Flags) -> Result<(), 
 
 /// The text form of a report.
 pub fn render(name: &str, algorithm: &str, report: &Report) -> String {
-    let mut out = format!("Check of {name} ({algorithm}-based law)\n");
+    let mut out = format!(
+        "Check of {name} ({})\n",
+        nashflow::report::law_phrase(algorithm)
+    );
     for item in &report.verdicts {
         let tag = match item.verdict {
             Verdict::Holds { .. } => "holds  ",
@@ -122,6 +125,12 @@ pub fn render(name: &str, algorithm: &str, report: &Report) -> String {
         out.push_str(&format!(
             "  weight-unbalanced digraph (allowed by the paper): players {}\n",
             unbalanced.join(", ")
+        ));
+    }
+    if let Some(d) = report.rest_distance {
+        out.push_str(&format!(
+            "  the closed loop comes to rest at distance {d:.6e} from the Nash equilibrium \
+             (the local picture is taken there)\n"
         ));
     }
     if let Some(s) = &report.sampled {

@@ -105,9 +105,9 @@ pub fn run_series<'a>(
     };
     plots::RunSeries {
         title: format!(
-            "{} ({}-based law)",
+            "{} ({})",
             meta.name,
-            output::algorithm_name(scenario)
+            nashflow::report::law_phrase(output::algorithm_name(scenario))
         ),
         decision_label: meta
             .decision_label

@@ -166,15 +166,16 @@ pub fn run(args: &Args<'_>) -> Result<(), Failure> {
     refuse_sampled(args.path, &scenario)?;
     let name = scenario.name().to_owned();
     let out = out_file(args, &name)?;
-    let bounds = parse_bounds(args.bounds, &scenario.gains())?;
-    let tuned = tune(
-        scenario.tuner(),
-        scenario.gains(),
-        &bounds,
-        goal,
-        args.budget,
-    )
-    .map_err(bad_input)?;
+    let Some(start) = scenario.gains() else {
+        return Err(bad_input(anyhow::anyhow!(
+            "{}: algorithm.kind = \"{}\": tune searches the gains of the paper's laws \
+             (\"state\", \"output\") only",
+            args.path.display(),
+            scenario.spec().algorithm.kind.name()
+        )));
+    };
+    let bounds = parse_bounds(args.bounds, &start)?;
+    let tuned = tune(scenario.tuner(), start, &bounds, goal, args.budget).map_err(bad_input)?;
     sayln!(
         "Tuning {name} for {} over {} candidates",
         goal.name(),

@@ -28,6 +28,52 @@ pub fn jacobian<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>, state: &[f64]
     jac
 }
 
+/// The closed loop's equilibrium for the Nash equilibrium `x_star`: for the paper's laws,
+/// exactly the state of Theorem `tm.equ1` ([`ClosedLoop::equilibrium_state`]); for any other
+/// law, which may come to rest elsewhere (a first-order law applied to players with a drift),
+/// Newton's method on the right-hand side with its dense Jacobian, from that state.
+///
+/// # Errors
+/// Why no equilibrium was found near it: a singular Jacobian, or no convergence.
+pub fn rest_point<G: Game, D: PlayerDynamics>(
+    cl: &ClosedLoop<G, D>,
+    x_star: &[f64],
+) -> Result<Vec<f64>, String> {
+    let mut z = cl.equilibrium_state(x_star);
+    if cl.law().paper().is_some() {
+        return Ok(z);
+    }
+    let mut f = vec![0.0; z.len()];
+    let scale = |z: &[f64]| 1.0 + z.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    for _ in 0..REST_NEWTON_STEPS {
+        cl.rhs_into(0.0, &z, &mut f);
+        let residual = f.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        if !residual.is_finite() {
+            return Err("the right-hand side is not finite on the way to it".into());
+        }
+        if residual <= REST_TOLERANCE * scale(&z) {
+            return Ok(z);
+        }
+        let step = jacobian(cl, &z)
+            .lu()
+            .solve(&DMatrix::from_column_slice(f.len(), 1, &f))
+            .ok_or("the Jacobian is singular: the equilibrium is not isolated")?;
+        for (v, d) in z.iter_mut().zip(step.iter()) {
+            *v -= d;
+        }
+    }
+    cl.rhs_into(0.0, &z, &mut f);
+    let residual = f.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    Err(format!(
+        "Newton's method did not converge in {REST_NEWTON_STEPS} steps (residual {residual:.3e})"
+    ))
+}
+
+/// Newton steps [`rest_point`] takes at most.
+const REST_NEWTON_STEPS: usize = 50;
+/// Its residual test, relative to 1 + the largest state entry.
+const REST_TOLERANCE: f64 = 1e-12;
+
 /// Balances `a` in place by a diagonal similarity D⁻¹ A D with power-of-two entries, so that
 /// each row and its column have comparable norms (eigenvalues unchanged, exactly).
 pub fn balance(a: &mut DMatrix<f64>) {

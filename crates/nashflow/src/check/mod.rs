@@ -39,6 +39,7 @@ pub use verdict::{Basis, CheckId, Evidence, Item, Verdict, Witness};
 use crate::closed_loop::ClosedLoop;
 use crate::dynamics::{LipschitzBound, PlayerDynamics};
 use crate::game::{Game, NewtonOptions, solve_equilibrium};
+use crate::graph::Player;
 use serde::Serialize;
 
 /// Options of the checker.
@@ -143,6 +144,10 @@ pub struct Report {
     pub guideline: Option<bool>,
     /// max Re λ of the closed-loop Jacobian at its equilibrium.
     pub spectral_abscissa: Option<f64>,
+    /// Under a law other than the paper's: how far from x* (Euclidean, over the decisions) the
+    /// closed loop comes to rest, the equilibrium the local picture is taken at.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rest_distance: Option<f64>,
     /// −spectral_abscissa: the predicted local exponential rate (1/s).
     pub predicted_rate: Option<f64>,
     /// Filled by callers that simulate (`check --run`).
@@ -222,7 +227,7 @@ pub fn check<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>, options: &CheckO
         &mono,
     );
     verdicts.extend(gains.items.iter().cloned());
-    let local = local_item(cl, x_star.as_deref(), options);
+    let (local, rest_distance) = local_item(cl, x_star.as_deref(), options);
     let spectral_abscissa = match &local.evidence {
         Evidence::Local { abscissa } => Some(*abscissa),
         _ => None,
@@ -261,6 +266,7 @@ pub fn check<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>, options: &CheckO
         rho_hat: gains.rho_hat,
         guideline: gains.guideline,
         spectral_abscissa,
+        rest_distance,
         predicted_rate: spectral_abscissa.map(|s| -s),
         measured_rate: None,
         run_stopped: None,
@@ -288,12 +294,14 @@ fn drift_item(lip: Option<&LipschitzBound>, kind: &str) -> Item {
 }
 
 /// The local picture: the spectral abscissa of the closed loop's Jacobian at its equilibrium
-/// (x*, x^(l) = 0, y* = f*/α2, x̂ = 1 ⊗ x*, z* = x*), whose negation is the local rate.
+/// (x*, x^(l) = 0, y* = f*/α2, x̂ = 1 ⊗ x*, z* = x* under the paper's laws; where another law
+/// comes to rest, [`local::rest_point`]), whose negation is the local rate; and under another
+/// law, how far from x* that equilibrium is.
 fn local_item<G: Game, D: PlayerDynamics>(
     cl: &ClosedLoop<G, D>,
     x_star: Option<&[f64]>,
     options: &CheckOptions,
-) -> Item {
+) -> (Item, Option<f64>) {
     let unknown = |reason: String| {
         Item::new(
             CheckId::LocalStability,
@@ -303,21 +311,40 @@ fn local_item<G: Game, D: PlayerDynamics>(
     };
     let states = cl.layout().len();
     let Some(x) = x_star else {
-        return unknown("no reference equilibrium".into());
+        return (unknown("no reference equilibrium".into()), None);
     };
     if states > options.max_dense_states {
-        return unknown(format!(
+        let why = format!(
             "{states} states: above the dense limit of {}",
             options.max_dense_states
-        ));
+        );
+        return (unknown(why), None);
     }
-    let jac = local::jacobian(cl, &cl.equilibrium_state(x));
-    match local::spectral_abscissa(&jac) {
+    let rest = match local::rest_point(cl, x) {
+        Ok(rest) => rest,
+        Err(why) => {
+            return (
+                unknown(format!("no equilibrium of the closed loop: {why}")),
+                None,
+            );
+        }
+    };
+    let l = cl.layout();
+    let distance = cl.law().paper().is_none().then(|| {
+        Player::all(l.players())
+            .flat_map(|i| rest[l.decision(i)].iter().zip(&x[i.index() * l.dim()..]))
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    });
+    let jac = local::jacobian(cl, &rest);
+    let item = match local::spectral_abscissa(&jac) {
         Some(abscissa) => Item::new(
             CheckId::LocalStability,
             Verdict::positive(-abscissa),
             Evidence::Local { abscissa },
         ),
         None => unknown("the eigenvalue iteration did not converge".into()),
-    }
+    };
+    (item, distance)
 }

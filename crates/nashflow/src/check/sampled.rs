@@ -140,9 +140,13 @@ struct Split {
 }
 
 impl Split {
-    fn new<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>, x_star: &[f64]) -> Split {
+    fn new<G: Game, D: PlayerDynamics>(
+        cl: &ClosedLoop<G, D>,
+        x_star: &[f64],
+    ) -> Result<Split, String> {
         let l = *cl.layout();
-        let eq = cl.equilibrium_state(x_star);
+        let eq = super::local::rest_point(cl, x_star)
+            .map_err(|why| format!("no equilibrium of the closed loop: {why}"))?;
         let mut jac = super::local::jacobian(cl, &eq);
         if let Some(obs) = cl.observer() {
             // ẽ → ζ = ẽ + x^(l)/r^l: J_ζ = (I + E) J (I − E), E plant → observer
@@ -162,12 +166,11 @@ impl Split {
             let id = DMatrix::<f64>::identity(n_z, n_z);
             jac = (&id + &e) * jac * (&id - &e);
         }
+        // what messages carry: the announced decisions and the estimates
         let carried: Vec<usize> = (0..l.len())
             .filter(|&k| {
-                matches!(
-                    l.block_of(k),
-                    Block::Plant { derivative: 0, .. } | Block::Estimate { .. }
-                )
+                matches!(l.block_of(k), Block::Estimate { .. })
+                    || Player::all(l.players()).any(|i| l.announced(i).contains(&k))
             })
             .collect();
         let mut read = DMatrix::zeros(l.len(), carried.len());
@@ -197,13 +200,13 @@ impl Split {
                 }
             }
         }
-        Split {
+        Ok(Split {
             layout: l,
             carried,
             live: jac,
             read,
             drift,
-        }
+        })
     }
 
     /// The growth of the period map of `config`, or why it is not evaluated: a period below
@@ -544,7 +547,13 @@ pub fn sampled<G: Game, D: PlayerDynamics>(
     }
     let schedule = sampling.network.as_ref().and_then(|n| n.schedule.as_ref());
     // a switching topology's maps are its frozen graphs' ([`switching`]), not the union's
-    let split = (states <= MAX_THEORY_STATES && schedule.is_none()).then(|| Split::new(cl, x_star));
+    let split = (states <= MAX_THEORY_STATES && schedule.is_none())
+        .then(|| Split::new(cl, x_star))
+        .transpose()
+        .unwrap_or_else(|why| {
+            notes.push(format!("not evaluated: {why}"));
+            None
+        });
     let (ts, tau) = setting(sampling, &mut notes);
     let controller = sampling.controller.map(|c| (c.period, c.method));
     let config = Config {
@@ -677,7 +686,7 @@ fn switching<G: Game, D: PlayerDynamics>(
         let map = evaluate
             .then(|| cl.on_graph(graph.clone()).ok())
             .flatten()
-            .and_then(|g| Split::new(&g, x_star).map(config).ok());
+            .and_then(|g| Split::new(&g, x_star).and_then(|s| s.map(config)).ok());
         let g = (map.as_ref().and_then(|m| growth(m).ok())).unwrap_or(Growth::UNKNOWN);
         frozen.push(FrozenGraph {
             at: if j == 0 { 0.0 } else { schedule.times()[j - 1] },

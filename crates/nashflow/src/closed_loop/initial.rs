@@ -53,7 +53,7 @@ pub struct InitialState<'a, G, D> {
     closed_loop: &'a ClosedLoop<G, D>,
     decisions: Vec<f64>,
     derivatives: Vec<Vec<f64>>,
-    integral: Vec<f64>,
+    integral: Option<Vec<f64>>,
     estimates: EstimatesStart,
     observer: ObserverStart,
 }
@@ -67,7 +67,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             closed_loop: self,
             decisions: vec![0.0; nm],
             derivatives: vec![vec![0.0; nm]; l.order() - 1],
-            integral: vec![0.0; l.players() * l.own()],
+            integral: None,
             estimates: EstimatesStart::default(),
             observer: ObserverStart::default(),
         }
@@ -122,12 +122,15 @@ impl<G: Game, D: PlayerDynamics> InitialState<'_, G, D> {
         Ok(self)
     }
 
-    /// The law's own states at 0, player by player: y(0), N·m values, for (s.al) (default 0).
+    /// The law's own states at 0, player by player: y(0), N·m values, for (s.al). By default
+    /// 0, except a virtual decision r_i ([`StateLayout::announced`](super::StateLayout::announced)),
+    /// which starts at x_i(0).
     ///
     /// # Errors
     /// [`ClosedLoopError::InitialLength`] when not N × the law's own states.
     pub fn integral(mut self, y: &[f64]) -> Result<Self, ClosedLoopError> {
-        self.integral = profile(y, self.integral.len(), "integral states")?;
+        let l = self.closed_loop.layout();
+        self.integral = Some(profile(y, l.players() * l.own(), "integral states")?);
         Ok(self)
     }
 
@@ -156,7 +159,13 @@ impl<G: Game, D: PlayerDynamics> InitialState<'_, G, D> {
                 state[l.derivative(i, lvl + 1)].copy_from_slice(&d[own.clone()]);
             }
             let integral = i.index() * l.own()..(i.index() + 1) * l.own();
-            state[l.integral(i)].copy_from_slice(&self.integral[integral]);
+            match &self.integral {
+                Some(y) => state[l.integral(i)].copy_from_slice(&y[integral]),
+                None if l.announces_own() => {
+                    state[l.announced(i)].copy_from_slice(&self.decisions[own.clone()]);
+                }
+                None => {}
+            }
             if self.estimates == EstimatesStart::True {
                 state[l.estimates(i)].copy_from_slice(&self.decisions);
             }

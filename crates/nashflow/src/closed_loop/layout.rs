@@ -23,6 +23,9 @@ pub struct StateLayout {
     order: usize,
     /// The law's own states per player.
     own: usize,
+    /// The first m of them are the decision the law plays and sends (a virtual decision r_i
+    /// of a cascade), not the plant's x_i.
+    announce_own: bool,
     observer: bool,
 }
 
@@ -118,6 +121,7 @@ impl StateLayout {
             dim,
             order,
             own: dim,
+            announce_own: false,
             observer: false,
         }
     }
@@ -125,6 +129,32 @@ impl StateLayout {
     /// The same layout for a law that keeps `own` states per player.
     pub fn with_own(self, own: usize) -> Self {
         StateLayout { own, ..self }
+    }
+
+    /// The same layout for a law whose first m own states are the decision it plays and
+    /// sends ([`crate::control::Law::announces_own`]; needs at least m own states).
+    pub fn with_announced_own(self) -> Self {
+        debug_assert!(self.own >= self.dim);
+        StateLayout {
+            announce_own: true,
+            ..self
+        }
+    }
+
+    /// Player i's announced decision: what its gradient reads as its own decision and what
+    /// it sends its out-neighbours, x_i itself or the law's virtual decision r_i.
+    pub fn announced(&self, i: Player) -> Range<usize> {
+        if self.announce_own {
+            let start = self.integral(i).start;
+            start..start + self.dim
+        } else {
+            self.decision(i)
+        }
+    }
+
+    /// Whether the announced decision is the law's own state (see [`StateLayout::announced`]).
+    pub fn announces_own(&self) -> bool {
+        self.announce_own
     }
 
     /// The law's own states per player (m for (s.al)).
@@ -183,6 +213,7 @@ impl StateLayout {
             integral: &state[self.integral(i)],
             estimates: &state[self.estimates(i)],
             observer: &state[self.observer(i)],
+            announced: &state[self.announced(i)],
         }
     }
 
@@ -342,4 +373,6 @@ pub(crate) struct PlayerParts<'a> {
     pub(crate) estimates: &'a [f64],
     /// ẽ_i^(0..n−1).
     pub(crate) observer: &'a [f64],
+    /// The announced decision: x_i, or the law's r_i ([`StateLayout::announced`]).
+    pub(crate) announced: &'a [f64],
 }

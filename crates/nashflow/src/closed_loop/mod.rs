@@ -164,10 +164,14 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         let in_degree = Player::all(graph.players())
             .map(|i| graph.in_degree(i))
             .collect();
-        let layout = StateLayout::new(graph.players(), game.dim(), dynamics.order());
+        let mut layout = StateLayout::new(graph.players(), game.dim(), dynamics.order())
+            .with_own(law.own_len(game.dim()));
+        if law.announces_own() {
+            layout = layout.with_announced_own();
+        }
         Ok(ClosedLoop {
             alpha3: law.estimator_gain(),
-            layout: layout.with_own(law.own_len(game.dim())),
+            layout,
             graph,
             game,
             dynamics,
@@ -358,7 +362,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             let plant = s[l.plant(i)].to_vec();
             let mut f = vec![0.0; m];
             self.dynamics.drift_into(i, 0.0, &plant, &mut f);
-            self.law.own_at_rest(&f, &mut s[l.integral(i)]);
+            self.law.own_at_rest(xi, &f, &mut s[l.integral(i)]);
             s[l.estimates(i)].copy_from_slice(x_star);
         }
         s
@@ -451,7 +455,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         chain.copy_from_slice(&src.plant[m..]);
         // 2. drift and gradient on i's own view
         let gradient = &mut out.estimates[..m];
-        let view = View::new(i, &state.plant[..m], state.estimates);
+        let view = View::new(i, state.announced, state.estimates);
         match direction {
             None => {
                 self.dynamics.drift_into(i, t, state.plant, accel);
@@ -460,7 +464,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             Some(d) => {
                 self.dynamics
                     .drift_jvp_into(i, t, state.plant, d.plant, accel);
-                let dview = View::new(i, &d.plant[..m], d.estimates);
+                let dview = View::new(i, d.announced, d.estimates);
                 self.game.gradient_jvp_into(&view, &dview, gradient);
             }
         }
@@ -577,7 +581,7 @@ impl<G, D> ClosedLoop<G, D> {
                     from: k,
                     weight,
                     estimates: &src[l.estimates(k)],
-                    decision: &src[l.decision(k)],
+                    decision: &src[l.announced(k)],
                 });
                 estimator_rhs_into(self.alpha3, own, messages, out);
             }

@@ -19,7 +19,7 @@ use super::state_law::{Gains, GainsError, StateLaw};
 use std::fmt::Debug;
 use std::sync::Arc;
 
-/// The derivatives x_i^(l) a law reads, for l = 1..n−1 (component c of x_i^(l) is
+/// The derivatives x_i^(l) a law reads, for l = 0..n−1 (component c of x_i^(l) is
 /// [`Derivatives::get`]`(l, c)`): measured, or the observer's estimates.
 #[derive(Clone, Copy, Debug)]
 pub struct Derivatives<'a> {
@@ -143,7 +143,7 @@ macro_rules! on_derivatives {
 /// What a law reads for one player at one instant (see the module documentation).
 #[derive(Clone, Copy, Debug)]
 pub struct LawInput<'a> {
-    /// x_i^(l) or z_i^(l), l = 1..n−1.
+    /// x_i^(l) or z_i^(l), l = 0..n−1 (l = 0: the measured output, or its estimate z_i).
     pub derivatives: Derivatives<'a>,
     /// The law's own states ([`Law::own_len`] values).
     pub own: &'a [f64],
@@ -178,9 +178,18 @@ pub trait Law: Debug + Send + Sync {
     /// between its samples.
     fn own_rates(&self, input: LawInput<'_>, own_rate: &mut [f64]);
 
-    /// Its own states at an equilibrium of the closed loop where the plant is at rest at a
-    /// Nash equilibrium (every derivative and every gradient 0) with drift `drift`.
-    fn own_at_rest(&self, drift: &[f64], own: &mut [f64]);
+    /// Whether the first m of its own states are the decision it plays and sends, a virtual
+    /// decision r_i that the plant tracks (a cascade), rather than the plant's x_i: the
+    /// gradient then reads r_i as the player's own decision, and messages carry r_i.
+    fn announces_own(&self) -> bool {
+        false
+    }
+
+    /// Its own states where the plant is at rest at the decision `decision` (every derivative
+    /// and every gradient 0) with drift `drift`: the equilibrium of the closed loop at a Nash
+    /// equilibrium for the paper's law, a first guess of it for laws whose equilibrium is
+    /// elsewhere (`check` refines it).
+    fn own_at_rest(&self, decision: &[f64], drift: &[f64], own: &mut [f64]);
 
     /// The same law with `gains` in place of its own, its structure (k) kept, for sweeps and
     /// tuning: `None` (the default) for a law whose gains are not the paper's four, else
@@ -227,7 +236,7 @@ impl Law for StateLaw {
     }
 
     /// y* = f(x*, 0, …)/α2 (Theorem `tm.equ1`).
-    fn own_at_rest(&self, drift: &[f64], own: &mut [f64]) {
+    fn own_at_rest(&self, _decision: &[f64], drift: &[f64], own: &mut [f64]) {
         for (y, f) in own.iter_mut().zip(drift) {
             *y = f / self.gains().alpha2;
         }

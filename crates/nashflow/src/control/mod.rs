@@ -4,16 +4,25 @@
 //! - [`estimator`]: the estimate dynamics (s.algc);
 //! - [`law`]: what a control law is, the trait every law implements;
 //! - [`state_law`]: the state-based law (s.alga)–(s.algb) and its gains;
-//! - [`observer`]: the high-gain observer of the output-based law (o.al).
+//! - [`observer`]: the high-gain observer of the output-based law (o.al);
+//! - [`first_order`]: how a first-order law drives players of order n (direct or cascade);
+//! - [`consensus_gradient`]: the baseline of Ye & Hu (2017);
+//! - [`registry`]: the laws scenario files name beyond the paper's two.
 
+pub mod consensus_gradient;
 pub mod estimator;
+pub mod first_order;
 pub mod hurwitz;
 pub mod law;
 pub mod observer;
+pub mod registry;
 pub mod state_law;
 
+pub use consensus_gradient::ConsensusGradient;
 pub use estimator::{Message, estimator_rhs_into};
+pub use first_order::{Apply, ApplyError, FirstOrder, Velocity};
 pub use hurwitz::{HurwitzError, HurwitzPolynomial};
 pub use law::{Derivatives, Law, LawInput};
 pub use observer::Observer;
+pub use registry::{LAWS, LawEntry, LawKeyError, LawKeys};
 pub use state_law::{Gains, GainsError, StateLaw};

@@ -39,11 +39,21 @@ pub fn rows(flat: &[f64], m: usize) -> Vec<Vec<f64>> {
     flat.chunks(m.max(1)).map(<[f64]>::to_vec).collect()
 }
 
-/// `"state"` for (s.al), `"output"` for (o.al): the law `problem` runs.
+/// How reports name the law `algorithm` ([`algorithm_name`]): "the state-based law" for
+/// (s.al), "the output-based law" for (o.al), "the law consensus-gradient" for the others.
+pub fn law_phrase(algorithm: &str) -> String {
+    match algorithm {
+        "state" | "output" => format!("{algorithm}-based law"),
+        law => format!("law {law}"),
+    }
+}
+
+/// `"state"` for (s.al), `"output"` for (o.al), else the law's own name (its
+/// `algorithm.kind`): the law `problem` runs.
 pub fn algorithm_name(problem: &Problem) -> &'static str {
     if problem.closed_loop().observer().is_some() {
         "output"
     } else {
-        "state"
+        problem.closed_loop().law().name()
     }
 }

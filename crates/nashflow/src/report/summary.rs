@@ -78,16 +78,24 @@ pub struct Final {
 /// `summary.json`'s `gains`.
 #[derive(Serialize, Debug, Clone)]
 pub struct GainsSummary {
+    /// How a first-order law drives the players (`direct` | `cascade`), for such a law.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub apply: Option<String>,
     /// α1.
-    pub alpha1: f64,
-    /// α2.
-    pub alpha2: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub alpha1: Option<f64>,
+    /// α2 (the paper's laws).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub alpha2: Option<f64>,
     /// α3.
-    pub alpha3: f64,
-    /// ε.
-    pub eps: f64,
-    /// The coefficients k of the Hurwitz polynomial.
-    pub k: Vec<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub alpha3: Option<f64>,
+    /// ε (the paper's laws, and a cascade).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub eps: Option<f64>,
+    /// The coefficients k of the Hurwitz polynomial (the paper's laws).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub k: Option<Vec<f64>>,
     /// μ of the observer (o.al).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mu: Option<f64>,
@@ -151,11 +159,12 @@ impl Summary {
             stop_kind: result.stop.kind(),
             hint: result.stop.hint(result.method),
             gains: GainsSummary {
+                apply: g.apply.clone(),
                 alpha1: g.alpha1,
                 alpha2: g.alpha2,
                 alpha3: g.alpha3,
                 eps: g.eps,
-                k: g.k.clone().unwrap_or_default(),
+                k: g.k.clone(),
                 mu: cl.observer().map(|o| o.mu()),
                 beta: scenario.spec().algorithm.beta.clone(),
             },

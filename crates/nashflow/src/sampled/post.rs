@@ -72,7 +72,7 @@ impl HeldInbox {
         let mut messages = vec![0.0; edges * width];
         for (e, edge) in graph.edges().enumerate() {
             let held = &mut messages[e * width..(e + 1) * width];
-            held[..m].copy_from_slice(&state[layout.decision(edge.from)]);
+            held[..m].copy_from_slice(&state[layout.announced(edge.from)]);
             held[m..].copy_from_slice(&state[layout.estimates(edge.from)]);
         }
         let mut in_start = vec![0];

@@ -5,6 +5,7 @@ use super::context::Ctx;
 use super::draw;
 use super::spec::*;
 use crate::closed_loop::{self, DynClosedLoop, EstimatesStart};
+use crate::graph::Player;
 
 /// The initial state; records the derivatives and integral states it used in `spec`.
 pub(super) fn build_initial(
@@ -34,9 +35,19 @@ pub(super) fn build_initial(
         }
         None => vec![vec![0.0; n * m]; order - 1],
     };
+    let own = l.own();
     let y = match &spec.y {
-        Some(rows) => cx.rows("initial.y", rows, n, m)?,
-        None => vec![0.0; n * m],
+        Some(_) if own == 0 => {
+            return Err(cx.err(
+                "initial.y",
+                format!(
+                    "the law `{}` keeps no states of its own to start",
+                    cl.law().name()
+                ),
+            ));
+        }
+        Some(rows) => Some(cx.rows("initial.y", rows, n, own)?),
+        None => None,
     };
     let start = cl
         .initial_state()
@@ -50,11 +61,10 @@ pub(super) fn build_initial(
         });
     // every length was checked above, with its key
     let lengths = |e: closed_loop::ClosedLoopError| cx.caused("initial", e);
-    let mut start = start
-        .decisions(&x)
-        .map_err(lengths)?
-        .integral(&y)
-        .map_err(lengths)?;
+    let mut start = start.decisions(&x).map_err(lengths)?;
+    if let Some(y) = &y {
+        start = start.integral(y).map_err(lengths)?;
+    }
     for (lvl, d) in derivatives.iter().enumerate() {
         start = start.derivative(lvl + 1, d).map_err(lengths)?;
     }
@@ -65,6 +75,11 @@ pub(super) fn build_initial(
             .map(|d| d.chunks(m).map(<[f64]>::to_vec).collect())
             .collect(),
     );
-    spec.y = Some(y.chunks(m).map(<[f64]>::to_vec).collect());
+    if own > 0 {
+        let y: Vec<f64> = Player::all(n)
+            .flat_map(|i| state[l.integral(i)].to_vec())
+            .collect();
+        spec.y = Some(y.chunks(own).map(<[f64]>::to_vec).collect());
+    }
     Ok(state)
 }

@@ -394,7 +394,7 @@ t_end = 1.0
             ],
         )
         .unwrap();
-        assert_eq!(s.algorithm.eps, 10.0);
+        assert_eq!(s.algorithm.eps, Some(10.0));
         assert_eq!(s.simulation.solver.as_deref(), Some("bdf"));
         assert_eq!(s.algorithm.k, Some(vec![2.0]));
         let msg = p(MINIMAL, &["algorithm.epz=10"]).unwrap_err().to_string();

@@ -273,11 +273,11 @@ impl Problem {
     ///     .initial(InitialSpec::at(vec![vec![0.0], vec![0.0]]))
     ///     .simulation(SimulationSpec::until(40.0))
     ///     .build()?;
-    /// let start = problem.gains();
+    /// let start = problem.gains().expect("the paper's law has the paper's gains");
     /// let tuned = tune(problem.tuner(), start, &Bounds::around(&start), Goal::Rate, 30)?;
     /// assert!(tuned.best.predicted_rate > tuned.original.predicted_rate);
     /// let faster = problem.with_gains(&tuned.best.gains)?;
-    /// assert_eq!(faster.spec().algorithm.eps, tuned.best.gains.eps);
+    /// assert_eq!(faster.spec().algorithm.eps, Some(tuned.best.gains.eps));
     /// # Ok::<(), nashflow::Error>(())
     /// ```
     pub fn tuner(
@@ -313,16 +313,17 @@ impl Problem {
         })
     }
 
-    /// The problem's gains, as its scenario resolved them.
-    pub fn gains(&self) -> crate::tune::TunedGains {
-        let a = &self.spec().algorithm;
-        crate::tune::TunedGains {
-            eps: a.eps,
-            alpha1: a.alpha1,
-            alpha2: a.alpha2,
-            alpha3: a.alpha3,
+    /// The problem's gains, as its scenario resolved them: those of the paper's law, which
+    /// tuning searches (`None` under any other law).
+    pub fn gains(&self) -> Option<crate::tune::TunedGains> {
+        let g = self.closed_loop.law().paper()?.gains();
+        Some(crate::tune::TunedGains {
+            eps: g.eps,
+            alpha1: g.alpha1,
+            alpha2: g.alpha2,
+            alpha3: g.alpha3,
             mu: self.closed_loop.observer().map(|o| o.mu()),
-        }
+        })
     }
 
     /// The file named in messages for a problem built from text.
@@ -557,8 +558,8 @@ fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, Scen
     sampling::check_traffic(cx, &sampling, graph.edge_count(), n, game.dim(), t_end)?;
     sampling::check_events(cx, &sampling, (graph.edge_count(), n), t_end)?;
     let connectivity = graph.check_strongly_connected().err();
-    let mut closed_loop =
-        ClosedLoop::new(graph, game, dynamics, law).map_err(|e| cx.caused("game.players", e))?;
+    let mut closed_loop = ClosedLoop::with_shared_law(graph, game, dynamics, law)
+        .map_err(|e| cx.caused("game.players", e))?;
     if let Some(observer) = observer {
         closed_loop = closed_loop
             .with_observer(observer)
@@ -670,7 +671,8 @@ impl ScenarioFile {
     /// Sets the law's gains to `g` (μ only where the law has an observer).
     pub fn set_gains(&mut self, g: &crate::tune::TunedGains) {
         let a = &mut self.algorithm;
-        (a.eps, a.alpha1, a.alpha2, a.alpha3) = (g.eps, g.alpha1, g.alpha2, g.alpha3);
+        (a.eps, a.alpha1, a.alpha2, a.alpha3) =
+            (Some(g.eps), Some(g.alpha1), Some(g.alpha2), Some(g.alpha3));
         if g.mu.is_some() {
             a.mu = g.mu;
         }

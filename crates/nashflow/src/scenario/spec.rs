@@ -437,30 +437,91 @@ pub struct VehicleSpec {
     pub mech_drag: f64,
 }
 
-/// `algorithm.kind`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+/// `algorithm.kind`: the paper's two laws, or one of the laws of
+/// [`crate::control::registry::LAWS`] by its name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(into = "String")]
 pub enum AlgorithmKind {
     /// The state-based law (s.al).
     State,
     /// The output-based law (o.al).
     Output,
+    /// A law of the registry, by its name (`"consensus-gradient"`, …).
+    Registered(&'static str),
 }
 
-/// `[algorithm]`.
+impl AlgorithmKind {
+    /// Its name in scenario files.
+    pub fn name(self) -> &'static str {
+        match self {
+            AlgorithmKind::State => "state",
+            AlgorithmKind::Output => "output",
+            AlgorithmKind::Registered(kind) => kind,
+        }
+    }
+}
+
+impl TryFrom<String> for AlgorithmKind {
+    type Error = String;
+
+    fn try_from(kind: String) -> Result<Self, String> {
+        match kind.as_str() {
+            "state" => Ok(AlgorithmKind::State),
+            "output" => Ok(AlgorithmKind::Output),
+            other => match crate::control::registry::find(other) {
+                Some(entry) => Ok(AlgorithmKind::Registered(entry.kind)),
+                None => {
+                    let known: Vec<String> = ["state", "output"]
+                        .into_iter()
+                        .chain(crate::control::LAWS.iter().map(|e| e.kind))
+                        .map(|k| format!("`{k}`"))
+                        .collect();
+                    Err(format!(
+                        "unknown variant `{other}`, expected one of {}",
+                        known.join(", ")
+                    ))
+                }
+            },
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for AlgorithmKind {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let kind = String::deserialize(d)?;
+        AlgorithmKind::try_from(kind).map_err(serde::de::Error::custom)
+    }
+}
+
+impl From<AlgorithmKind> for String {
+    fn from(kind: AlgorithmKind) -> String {
+        kind.name().to_owned()
+    }
+}
+
+/// `[algorithm]`. Which keys a law needs and takes depends on its kind: the paper's two take
+/// α1, α2, α3, ε and k (and μ, β for the output law); the others, the keys of their entry in
+/// [`crate::control::registry::LAWS`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AlgorithmSpec {
-    /// state | output.
+    /// state | output | a registered law's name.
     pub kind: AlgorithmKind,
+    /// How a first-order law drives players of order n: `direct` | `cascade`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub apply: Option<String>,
     /// α1.
-    pub alpha1: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha1: Option<f64>,
     /// α2.
-    pub alpha2: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha2: Option<f64>,
     /// α3.
-    pub alpha3: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha3: Option<f64>,
     /// ε.
-    pub eps: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eps: Option<f64>,
     /// k_1..k_{n−1}; default from (s+1)^{n−1}.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub k: Option<Vec<f64>>,
@@ -874,14 +935,57 @@ impl AlgorithmSpec {
     fn with_gains(kind: AlgorithmKind, g: crate::control::Gains, mu: Option<f64>) -> Self {
         AlgorithmSpec {
             kind,
-            alpha1: g.alpha1,
-            alpha2: g.alpha2,
-            alpha3: g.alpha3,
-            eps: g.eps,
+            apply: None,
+            alpha1: Some(g.alpha1),
+            alpha2: Some(g.alpha2),
+            alpha3: Some(g.alpha3),
+            eps: Some(g.eps),
             k: None,
             mu,
             beta: None,
         }
+    }
+
+    /// The law `kind` of the registry ([`crate::control::registry::LAWS`]) with its keys
+    /// `gains` (e.g. `[("alpha1", 1.0), ("alpha3", 10.0)]`) and, for a first-order law on
+    /// players of order n > 1, `apply`.
+    ///
+    /// # Errors
+    /// A kind the registry does not have, or a key `[algorithm]` has no place for.
+    pub fn registered(
+        kind: &str,
+        gains: &[(&str, f64)],
+        apply: Option<&str>,
+    ) -> Result<AlgorithmSpec, String> {
+        let mut spec = AlgorithmSpec {
+            kind: AlgorithmKind::try_from(kind.to_owned())?,
+            apply: apply.map(str::to_owned),
+            alpha1: None,
+            alpha2: None,
+            alpha3: None,
+            eps: None,
+            k: None,
+            mu: None,
+            beta: None,
+        };
+        for &(key, value) in gains {
+            *spec
+                .gain_mut(key)
+                .ok_or_else(|| format!("`{key}` is not a gain of [algorithm]"))? = Some(value);
+        }
+        Ok(spec)
+    }
+
+    /// The gain `key` (`alpha1`, `alpha2`, `alpha3`, `eps`, `mu`), to set.
+    pub(crate) fn gain_mut(&mut self, key: &str) -> Option<&mut Option<f64>> {
+        Some(match key {
+            "alpha1" => &mut self.alpha1,
+            "alpha2" => &mut self.alpha2,
+            "alpha3" => &mut self.alpha3,
+            "eps" => &mut self.eps,
+            "mu" => &mut self.mu,
+            _ => return None,
+        })
     }
 
     /// The state-based law (s.al) with gains `g` (k from (s+1)^{n−1}).

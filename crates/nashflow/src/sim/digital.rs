@@ -45,6 +45,8 @@ pub(super) struct Own {
     estimates: usize,
     /// n·m with an observer, else 0.
     observer: usize,
+    /// The announced decision is the law's own r_i ([`StateLayout::announced`]).
+    announce_own: bool,
 }
 
 impl Own {
@@ -56,6 +58,7 @@ impl Own {
             own: l.own(),
             estimates: l.players() * l.dim(),
             observer: if l.has_observer() { plant } else { 0 },
+            announce_own: l.announces_own(),
         }
     }
 
@@ -75,7 +78,14 @@ impl Own {
             integral: &y[self.integral()],
             estimates: &y[self.estimates()],
             observer: &y[self.observer()],
+            announced: &y[self.announced()],
         }
+    }
+
+    /// The announced decision in the own state: x_i, or the law's r_i.
+    pub(super) fn announced(&self) -> Range<usize> {
+        let start = if self.announce_own { self.plant } else { 0 };
+        start..start + self.dim
     }
 
     fn integral(&self) -> Range<usize> {
@@ -259,12 +269,16 @@ impl<G: Game, D: PlayerDynamics> PeriodFlow<'_, G, D> {
         let (est_out, obs_out) = rest.split_at_mut(o.estimates);
         // the gradient is held where the estimator's rates go next
         let gradient = &mut est_out[..m];
-        let decision = &s.measured[..m];
+        // the sampled x_i, or the controller's own r_i as it flows
+        let (decision, ddecision) = match o.announce_own {
+            false => (&s.measured[..m], &s.zeros[..]),
+            true => (&state[o.announced()], &src[o.announced()]),
+        };
         let view = View::new(self.player, decision, &state[o.estimates()]);
         match direction {
             None => cl.game().gradient_into(&view, gradient),
             Some(d) => {
-                let dview = View::new(self.player, &s.zeros, &d[o.estimates()]);
+                let dview = View::new(self.player, ddecision, &d[o.estimates()]);
                 cl.game().gradient_jvp_into(&view, &dview, gradient);
             }
         }
@@ -624,10 +638,13 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
     }
 
     /// The message the player sends after its sample ((N + 1)·m values into `out`): its
-    /// measured decision, then its estimates.
+    /// measured decision (or the law's r_i, [`StateLayout::announced`]), then its estimates.
     pub fn message_into(&self, out: &mut [f64]) {
         let m = self.own.dim;
-        out[..m].copy_from_slice(&self.sampled.measured[..m]);
+        match self.own.announce_own {
+            false => out[..m].copy_from_slice(&self.sampled.measured[..m]),
+            true => out[..m].copy_from_slice(&self.carried.state[self.own.announced()]),
+        }
         out[m..].copy_from_slice(&self.carried.state[self.own.estimates()]);
     }
 

@@ -222,7 +222,7 @@ impl<G: Game, D: PlayerDynamics> Synchronous<'_, '_, G, D> {
         self.system.held_mut().begin_instant();
         let changed = self.deliver(t, due);
         while let Some(k) = self.post.pop_send(due) {
-            self.content[..m].copy_from_slice(&self.cur[l.decision(k)]);
+            self.content[..m].copy_from_slice(&self.cur[l.announced(k)]);
             self.content[m..].copy_from_slice(&self.cur[l.estimates(k)]);
             self.post.send(k, t, &self.content);
         }

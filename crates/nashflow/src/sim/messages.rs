@@ -169,10 +169,10 @@ impl<'a, G: Game, D: PlayerDynamics> HeldPlayer<'a, G, D> {
         self.holds.decay.copy_from_slice(c);
     }
 
-    /// Its message ((N + 1)·m values into `out`): its decision, then its estimates.
+    /// Its message ((N + 1)·m values into `out`): its announced decision, then its estimates.
     fn message_into(&self, out: &mut [f64]) {
         let own = self.holds.own;
-        out[..own.dim()].copy_from_slice(&self.carried.state[..own.dim()]);
+        out[..own.dim()].copy_from_slice(&self.carried.state[own.announced()]);
         out[own.dim()..].copy_from_slice(&self.carried.state[own.estimates()]);
     }
 

@@ -400,7 +400,7 @@ fn tune_finds_faster_gains_and_certified_gains_for_example2() {
     use nashflow::tune::{Bounds, Goal, tune};
     let path = shipped("paper-example2-state.toml");
     let sc = Problem::load(&path, &[]).unwrap();
-    let own = sc.gains();
+    let own = sc.gains().unwrap();
     // the default box: a decade either side
     let fast = tune(sc.tuner(), own, &Bounds::around(&own), Goal::Rate, 200).unwrap();
     let (p0, p1) = (

@@ -2,6 +2,7 @@
 //! (one compile and one link of the library and its dependencies, where a file per binary
 //! made twelve).
 
+mod baselines;
 mod check;
 mod common;
 mod examples_run;

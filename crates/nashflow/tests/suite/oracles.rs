@@ -17,7 +17,7 @@ use common::{affine_pseudo_gradient, stacked_matrix, to_stacked};
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 
 /// A seeded runner: the same cases on every machine.
-fn runner(cases: u32) -> TestRunner {
+pub(crate) fn runner(cases: u32) -> TestRunner {
     TestRunner::new_with_rng(
         Config {
             cases,
@@ -29,7 +29,7 @@ fn runner(cases: u32) -> TestRunner {
 
 /// A directed ring 1→2→…→N→1 (strongly connected) plus random chords, random weights in
 /// [0.2, 3): weight-unbalanced in general.
-fn digraph_strategy(n_range: std::ops::Range<usize>) -> impl Strategy<Value = Digraph> {
+pub(crate) fn digraph_strategy(n_range: std::ops::Range<usize>) -> impl Strategy<Value = Digraph> {
     n_range
         .prop_flat_map(|n| {
             (
@@ -64,7 +64,7 @@ fn digraph_strategy(n_range: std::ops::Range<usize>) -> impl Strategy<Value = Di
 
 /// A random quadratic game with symmetric Q_i; `monotone` adds a multiple of the identity large
 /// enough to make the pseudo-gradient Jacobian strongly monotone.
-fn quadratic_strategy(n: usize, m: usize) -> impl Strategy<Value = QuadraticGame> {
+pub(crate) fn quadratic_strategy(n: usize, m: usize) -> impl Strategy<Value = QuadraticGame> {
     let nm = n * m;
     (
         prop::collection::vec(prop::collection::vec(-0.3f64..0.3, nm * nm), n),
@@ -210,22 +210,8 @@ fn assembled_rhs_and_jvp_equal_the_stacked_kronecker_form() {
             .unwrap();
             let (a, c) = stacked_matrix(&graph, &game, &law);
             let cl = ClosedLoop::new(graph, game, Integrator::new(order).unwrap(), law).unwrap();
-            let len = cl.layout().len();
-            let state: Vec<f64> = (0..len)
-                .map(|k| ((k * 31 % 17) as f64 - 8.0) * 0.21)
-                .collect();
-            let dir: Vec<f64> = (0..len)
-                .map(|k| ((k * 13 % 11) as f64 - 5.0) * 0.3)
-                .collect();
-            let mut out = vec![0.0; len];
-            cl.rhs_into(0.0, &state, &mut out);
-            let expected = &a * to_stacked(&cl, &state) + &c;
-            let err = (to_stacked(&cl, &out) - &expected).amax();
-            prop_assert!(err < 1e-11 * (1.0 + expected.amax()), "rhs error {err}");
-            cl.jvp_into(0.0, &state, &dir, &mut out);
-            let expected = &a * to_stacked(&cl, &dir);
-            let err = (to_stacked(&cl, &out) - &expected).amax();
-            prop_assert!(err < 1e-11 * (1.0 + expected.amax()), "jvp error {err}");
+            let matched = common::matches_stacked(&cl, &a, &c);
+            prop_assert!(matched.is_ok(), "{:?}", matched);
             Ok(())
         })
         .unwrap();

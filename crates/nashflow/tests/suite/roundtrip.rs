@@ -70,10 +70,10 @@ fn a_problem_built_in_code_equals_its_file() {
         .game(s.game.clone())
         .dynamics(s.dynamics.clone())
         .algorithm(AlgorithmSpec::state(Gains::new(
-            s.algorithm.alpha1,
-            s.algorithm.alpha2,
-            s.algorithm.alpha3,
-            s.algorithm.eps,
+            s.algorithm.alpha1.unwrap(),
+            s.algorithm.alpha2.unwrap(),
+            s.algorithm.alpha3.unwrap(),
+            s.algorithm.eps.unwrap(),
         )))
         .initial(s.initial.clone())
         .simulation(SimulationSpec {
@@ -92,7 +92,7 @@ fn a_problem_built_in_code_equals_its_file() {
     ];
     built = built.set(&sets).unwrap();
     let again = file.set(&sets).unwrap();
-    assert_eq!(built.spec().algorithm.eps, 7.5);
+    assert_eq!(built.spec().algorithm.eps, Some(7.5));
     assert_eq!(built.to_toml(), again.to_toml());
     assert_eq!(built.initial(), again.initial());
 }

@@ -17,18 +17,14 @@ pub fn affine_pseudo_gradient<G: Game + ?Sized>(game: &G) -> (DMatrix<f64>, DVec
     (g, DVector::from_vec(f0))
 }
 
-/// The closed loop of an affine game (a quadratic one) with integrator players, assembled explicitly in the
-/// paper's stacked coordinates (x, x^(1), …, x^(n−1), y, x̂) as one matrix: (csys) is linear.
-pub fn stacked_matrix<G: Game + ?Sized>(
-    graph: &Digraph,
+/// F(d, x̂) = G_own d + G_est x̂ + g0 for an affine game, split by what player i reads: its own
+/// decision d_i (own columns) and its estimates x̂^i of the others (N·m columns per player).
+pub fn split_pseudo_gradient<G: Game + ?Sized>(
     game: &G,
-    law: &StateLaw,
-) -> (DMatrix<f64>, DVector<f64>) {
-    let (n, m, order) = (graph.players(), game.dim(), law.order());
+) -> (DMatrix<f64>, DMatrix<f64>, DVector<f64>) {
+    let (n, m) = (game.players(), game.dim());
     let nm = n * m;
-    let size = order * nm + nm + n * n * m;
     let (g_full, g0) = affine_pseudo_gradient(game);
-    // F(x, x̂) = G_own x + G_est x̂ + g0: own columns from x, the others from i's estimates
     let mut g_own = DMatrix::zeros(nm, nm);
     let mut g_est = DMatrix::zeros(nm, n * nm);
     for i in 0..n {
@@ -45,6 +41,40 @@ pub fn stacked_matrix<G: Game + ?Sized>(
             }
         }
     }
+    (g_own, g_est, g0)
+}
+
+/// The estimator (s.algc) stacked, dx̂/dt = −α3 (E x̂ − P d) with E = (L⊗I_N)⊗I_m + M⊗I_m and
+/// P = (M⊗I_m)(1_N ⊗ I_{Nm}), from the decisions d its pinning terms read: (E, P).
+pub fn estimator_blocks(graph: &Digraph, m: usize) -> (DMatrix<f64>, DMatrix<f64>) {
+    let n = graph.players();
+    let nm = n * m;
+    let lap = graph.laplacian();
+    let adj = graph.adjacency();
+    let im = DMatrix::<f64>::identity(m, m);
+    let l_big = lap.kronecker(&DMatrix::identity(n, n)).kronecker(&im);
+    let mut m_diag = DMatrix::zeros(n * n, n * n);
+    for i in 0..n {
+        for j in 0..n {
+            m_diag[(i * n + j, i * n + j)] = adj[(i, j)];
+        }
+    }
+    let m_big = m_diag.kronecker(&im);
+    let ones = DMatrix::from_fn(n, 1, |_, _| 1.0).kronecker(&DMatrix::<f64>::identity(nm, nm));
+    (&l_big + &m_big, m_big * ones)
+}
+
+/// The closed loop of an affine game (a quadratic one) with integrator players, assembled explicitly in the
+/// paper's stacked coordinates (x, x^(1), …, x^(n−1), y, x̂) as one matrix: (csys) is linear.
+pub fn stacked_matrix<G: Game + ?Sized>(
+    graph: &Digraph,
+    game: &G,
+    law: &StateLaw,
+) -> (DMatrix<f64>, DVector<f64>) {
+    let (n, m, order) = (graph.players(), game.dim(), law.order());
+    let nm = n * m;
+    let size = order * nm + nm + n * n * m;
+    let (g_own, g_est, g0) = split_pseudo_gradient(game);
     let gains = law.gains();
     let k = law.polynomial().coefficients();
     let eps = gains.eps;
@@ -82,22 +112,11 @@ pub fn stacked_matrix<G: Game + ?Sized>(
     a.view_mut((y0, e0), (nm, n * nm)).copy_from(&(&g_est * fy));
     c.rows_mut(y0, nm).copy_from(&(&g0 * fy));
     // dx̂/dt = −α3 (((L⊗I_N)⊗I_m) x̂ + (M⊗I_m)(x̂ − 1_N⊗x))
-    let lap = graph.laplacian();
-    let adj = graph.adjacency();
-    let im = DMatrix::<f64>::identity(m, m);
-    let l_big = lap.kronecker(&DMatrix::identity(n, n)).kronecker(&im);
-    let mut m_diag = DMatrix::zeros(n * n, n * n);
-    for i in 0..n {
-        for j in 0..n {
-            m_diag[(i * n + j, i * n + j)] = adj[(i, j)];
-        }
-    }
-    let m_big = m_diag.kronecker(&im);
-    let ones = DMatrix::from_fn(n, 1, |_, _| 1.0).kronecker(&eye); // 1_N ⊗ I_{Nm}
+    let (e, p) = estimator_blocks(graph, m);
     a.view_mut((e0, e0), (n * nm, n * nm))
-        .copy_from(&((&l_big + &m_big) * -gains.alpha3));
+        .copy_from(&(e * -gains.alpha3));
     a.view_mut((e0, 0), (n * nm, nm))
-        .copy_from(&(&m_big * ones * gains.alpha3));
+        .copy_from(&(p * gains.alpha3));
     (a, c)
 }
 
@@ -164,6 +183,37 @@ pub fn to_stacked<G: Game, D: PlayerDynamics>(
         v.extend_from_slice(&state[l.estimates(i)]);
     }
     DVector::from_vec(v)
+}
+
+/// Whether the closed loop's right-hand side and Jacobian-vector product equal the stacked
+/// affine form ż = A z + c at a fixed state and direction (to 1e-11 relative), and if not, by
+/// how much they differ.
+pub fn matches_stacked<G: Game, D: PlayerDynamics>(
+    cl: &ClosedLoop<G, D>,
+    a: &DMatrix<f64>,
+    c: &DVector<f64>,
+) -> Result<(), String> {
+    let len = cl.layout().len();
+    let state: Vec<f64> = (0..len)
+        .map(|k| ((k * 31 % 17) as f64 - 8.0) * 0.21)
+        .collect();
+    let dir: Vec<f64> = (0..len)
+        .map(|k| ((k * 13 % 11) as f64 - 5.0) * 0.3)
+        .collect();
+    let mut out = vec![0.0; len];
+    cl.rhs_into(0.0, &state, &mut out);
+    let expected = a * to_stacked(cl, &state) + c;
+    let err = (to_stacked(cl, &out) - &expected).amax();
+    if err >= 1e-11 * (1.0 + expected.amax()) {
+        return Err(format!("rhs error {err}"));
+    }
+    cl.jvp_into(0.0, &state, &dir, &mut out);
+    let expected = a * to_stacked(cl, &dir);
+    let err = (to_stacked(cl, &out) - &expected).amax();
+    if err >= 1e-11 * (1.0 + expected.amax()) {
+        return Err(format!("jvp error {err}"));
+    }
+    Ok(())
 }
 
 /// A scenario's run, from its reference Nash equilibrium.

@@ -1,0 +1,167 @@
+//! The baseline laws on the law seam, against oracles assembled by hand: the stacked linear
+//! closed loop of a first-order law (direct and cascade) on random quadratic games and
+//! weight-unbalanced digraphs, the matrix exponential of that closed loop against a run,
+//! and the scenario keys each kind takes.
+
+use nalgebra::{DMatrix, DVector};
+use nashflow::closed_loop::ClosedLoop;
+use nashflow::control::{Apply, ConsensusGradient, FirstOrder};
+use nashflow::dynamics::Integrator;
+use nashflow::game::{Game, NewtonOptions, solve_equilibrium};
+use nashflow::graph::Digraph;
+use nashflow::scenario::Problem;
+use nashflow::sim::{SimConfig, simulate};
+use proptest::prelude::*;
+
+use crate::common::{self, estimator_blocks, split_pseudo_gradient, to_stacked};
+use crate::oracles::{digraph_strategy, quadratic_strategy, runner};
+
+/// C(n, l).
+fn binomial(n: usize, l: usize) -> f64 {
+    (0..l).fold(1.0, |c, j| c * (n - j) as f64 / (j + 1) as f64)
+}
+
+/// consensus-gradient on integrator players of order `order` for an affine game, in the
+/// stacked coordinates (x^(0..n−1) | r (cascade only) | x̂), from the equations of
+/// docs/maths.md ("Baseline laws"):
+/// - direct: x^(n) = v(x, x̂);
+/// - cascade: ṙ = v(r, x̂), x^(n) = −Σ_l C(n,l) ε^{n−l} x^(l) + ε^n r;
+///
+/// with v(d, x̂) = −α1 (G_own d + G_est x̂ + g0) and dx̂/dt = −α3 (E x̂ − P d).
+fn baseline_matrix<G: Game>(
+    graph: &Digraph,
+    game: &G,
+    order: usize,
+    (alpha1, alpha3): (f64, f64),
+    cascade: Option<f64>,
+) -> (DMatrix<f64>, DVector<f64>) {
+    let nm = game.players() * game.dim();
+    let own = if cascade.is_some() { nm } else { 0 };
+    let (x0, r0, e0) = (0, order * nm, order * nm + own);
+    let size = e0 + game.players() * nm;
+    let (g_own, g_est, g0) = split_pseudo_gradient(game);
+    let (e, p) = estimator_blocks(graph, game.dim());
+    let eye = DMatrix::<f64>::identity(nm, nm);
+    let mut a = DMatrix::zeros(size, size);
+    let mut c = DVector::zeros(size);
+    for l in 0..order - 1 {
+        a.view_mut((l * nm, (l + 1) * nm), (nm, nm)).copy_from(&eye);
+    }
+    let xn = (order - 1) * nm;
+    // where v lands, and the decision d it and the estimator's pinning read
+    let (v_row, d_col) = match cascade {
+        None => (xn, x0),
+        Some(eps) => {
+            for l in 0..order {
+                let k = binomial(order, l) * eps.powi((order - l) as i32);
+                a.view_mut((xn, l * nm), (nm, nm)).copy_from(&(&eye * -k));
+            }
+            let k0 = eps.powi(order as i32);
+            a.view_mut((xn, r0), (nm, nm)).copy_from(&(&eye * k0));
+            (r0, r0)
+        }
+    };
+    a.view_mut((v_row, d_col), (nm, nm))
+        .copy_from(&(&g_own * -alpha1));
+    a.view_mut((v_row, e0), (nm, game.players() * nm))
+        .copy_from(&(&g_est * -alpha1));
+    c.rows_mut(v_row, nm).copy_from(&(&g0 * -alpha1));
+    let ne = game.players() * nm;
+    a.view_mut((e0, e0), (ne, ne)).copy_from(&(e * -alpha3));
+    a.view_mut((e0, d_col), (ne, nm)).copy_from(&(p * alpha3));
+    (a, c)
+}
+
+fn law(order: usize, cascade: Option<f64>) -> FirstOrder<ConsensusGradient> {
+    let apply = match cascade {
+        None => Apply::Direct,
+        Some(eps) => Apply::Cascade { eps },
+    };
+    let velocity = ConsensusGradient {
+        alpha1: 1.3,
+        alpha3: 2.1,
+    };
+    FirstOrder::new(velocity, order, apply).unwrap()
+}
+
+#[test]
+fn consensus_gradient_rhs_and_jvp_equal_the_stacked_form() {
+    let mut runner = runner(24);
+    let strategy = (digraph_strategy(2..6), 1usize..3, 1usize..5, any::<bool>()).prop_flat_map(
+        |(g, m, order, cascade)| {
+            let n = g.players();
+            let cascade = cascade && order > 1;
+            (
+                Just(g),
+                quadratic_strategy(n, m),
+                Just(order),
+                Just(cascade),
+                0.5f64..3.0,
+            )
+        },
+    );
+    runner
+        .run(&strategy, |(graph, game, order, cascade, eps)| {
+            let cascade = cascade.then_some(eps);
+            let (a, c) = baseline_matrix(&graph, &game, order, (1.3, 2.1), cascade);
+            let cl = ClosedLoop::new(
+                graph,
+                game,
+                Integrator::new(order).unwrap(),
+                law(order, cascade),
+            )
+            .unwrap();
+            prop_assert_eq!(cl.layout().len(), a.nrows());
+            let matched = common::matches_stacked(&cl, &a, &c);
+            prop_assert!(matched.is_ok(), "{:?}", matched);
+            Ok(())
+        })
+        .unwrap();
+}
+
+/// Ex. 2's market on its weight-unbalanced digraph, with the cascade at ε = 3 on players of
+/// order 2: the run equals e^{At} of the stacked form, and both reach the Nash equilibrium.
+#[test]
+fn a_cascade_run_equals_the_matrix_exponential() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scenarios/paper-example2-state.toml"
+    );
+    let text = std::fs::read_to_string(path)
+        .unwrap()
+        .replace("order = 4", "order = 2")
+        .replace(
+            "kind = \"state\"",
+            "kind = \"consensus-gradient\"\napply = \"cascade\"",
+        )
+        .replace("alpha1 = 500.0", "alpha1 = 2.0")
+        .replace("alpha2 = 400.0\n", "")
+        .replace("alpha3 = 400.0", "alpha3 = 10.0")
+        .replace("eps = 20.0", "eps = 3.0");
+    let problem = Problem::from_toml(&text).unwrap();
+    let cl = problem.closed_loop();
+    let eq = solve_equilibrium(cl.game(), &NewtonOptions::default()).unwrap();
+    let t_end = 40.0;
+    let config = SimConfig::new(t_end).samples(5).tolerances(1e-11, 1e-11);
+    let run = simulate(cl, problem.initial(), &eq.x, &config).unwrap();
+    assert!(run.stop.is_finished());
+    let (a, c) = baseline_matrix(cl.graph(), cl.game(), 2, (2.0, 10.0), Some(3.0));
+    // z(t) = e^{At}(z0 + A⁻¹c) − A⁻¹c
+    let shift = a.clone().lu().solve(&c).unwrap();
+    let z0 = to_stacked(cl, problem.initial());
+    let exact = |t: f64| (&a * t).exp() * (&z0 + &shift) - &shift;
+    let nm = cl.layout().players() * cl.layout().dim();
+    for (k, &t) in run.times.iter().enumerate() {
+        let x = exact(t).rows(0, nm).clone_owned();
+        let err = (DVector::from_column_slice(run.decisions_at(k)) - &x).amax();
+        assert!(err < 1e-6 * (1.0 + x.amax()), "t = {t}: error {err} in x");
+    }
+    let last = exact(t_end);
+    let err = (to_stacked(cl, &run.final_state) - &last).amax();
+    assert!(err < 1e-6 * (1.0 + last.amax()), "final state: error {err}");
+    let last = run.times.len() - 1;
+    assert!(
+        run.relative_distance()[last] < 1e-6,
+        "at the Nash equilibrium"
+    );
+}
