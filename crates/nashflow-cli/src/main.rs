@@ -72,11 +72,17 @@ enum Command {
         args: Vec<OsString>,
     },
     /// Run several scenarios and overlay their distance-to-NE curves (compare.png/.svg) with a
-    /// table of settling time, rate, steps and wall time.
+    /// table of settling time, rate, steps and wall time; or, with --laws, one scenario under
+    /// several laws, with each law's outcome and local spectral abscissa.
     Compare {
-        /// Two or more scenario files.
-        #[arg(required = true, num_args = 2..)]
+        /// Two or more scenario files (one with --laws).
+        #[arg(required = true, num_args = 1..)]
         scenarios: Vec<PathBuf>,
+        /// Run the one scenario under each of these laws, `KIND` or `KIND:APPLY`
+        /// (e.g. state,consensus-gradient,consensus-gradient:cascade); each reads its own keys
+        /// of [algorithm] and leaves the others out.
+        #[arg(long, value_delimiter = ',', value_name = "LAWS")]
+        laws: Option<Vec<String>>,
         /// Output folder (default: out/compare/).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -279,11 +285,15 @@ fn dispatch(command: Command) -> Result<(), Failure> {
         Command::Launch { args } => forward::to_agent_binary("launch", &args),
         Command::Compare {
             scenarios,
+            laws,
             out,
             overrides,
             force,
             quiet,
-        } => compare::compare(&scenarios, out, &overrides, force, quiet),
+        } => match laws {
+            Some(laws) => compare::compare_laws(&scenarios, &laws, out, &overrides, force, quiet),
+            None => compare::compare(&scenarios, out, &overrides, force, quiet),
+        },
         Command::Equilibrium {
             scenario,
             overrides,

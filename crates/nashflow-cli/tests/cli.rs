@@ -444,6 +444,68 @@ fn compare_overlays_runs_and_tabulates_them() {
     assert_eq!(json[1]["algorithm"], "output");
 }
 
+#[test]
+fn compare_laws_runs_one_scenario_under_each_law() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = repo().join("scenarios/paper-example2-state.toml");
+    let a = a.to_str().unwrap();
+    let o = nashflow(
+        &[
+            "compare",
+            a,
+            "--laws",
+            "state,consensus-gradient:cascade,consensus-gradient",
+            "--out",
+            "laws",
+            "--set",
+            "simulation.t_end=20",
+        ],
+        dir.path(),
+    );
+    // a law that diverges is a finding, not a failed comparison
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = dir.path().join("laws");
+    assert_eq!(solid_series(&check_svg(&out.join("compare.svg"))), 3);
+    let rows: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("laws.json")).unwrap()).unwrap();
+    let outcome: Vec<&str> = rows
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["outcome"].as_str().unwrap())
+        .collect();
+    assert_eq!(outcome, ["not settled", "converged", "diverged"]);
+    assert_eq!(rows[2]["law"], "consensus-gradient:direct");
+    let table = std::fs::read_to_string(out.join("compare.txt")).unwrap();
+    assert!(
+        table.contains("abscissa") && !table.contains("wrong point"),
+        "{table}"
+    );
+    for (args, message) in [
+        (
+            vec!["compare", a],
+            "two or more scenarios, or one with --laws",
+        ),
+        (
+            vec!["compare", a, a, "--laws", "state"],
+            "give one scenario, not 2",
+        ),
+        (
+            vec!["compare", a, "--laws", "state,newton"],
+            "unknown variant `newton`",
+        ),
+        (
+            vec!["compare", a, "--laws", "state:cascade"],
+            "takes no application",
+        ),
+        (vec!["compare", a, "--laws", "output"], "algorithm.mu"),
+    ] {
+        let o = nashflow(&args, dir.path());
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(message), "{args:?}: {}", stderr(&o));
+    }
+}
+
 /// `check --json` keeps its shape: a snapshot of the keys, the verdicts and the headline
 /// numbers (6 significant digits) for Example 2 with the output law.
 #[test]

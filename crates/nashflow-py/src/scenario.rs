@@ -203,6 +203,43 @@ impl NativeScenario {
         Ok(out)
     }
 
+    /// This scenario under the law `law` (`KIND` or `KIND:APPLY`), keeping only the keys of
+    /// `[algorithm]` that law reads; a Python game is kept.
+    fn for_law(&self, py: Python<'_>, law: &str) -> PyResult<Self> {
+        let choice = nashflow::scenario::LawChoice::parse(law)
+            .map_err(|e| PyValueError::new_err(format!("law `{law}`: {e}")))?;
+        let problem = Arc::clone(&self.problem);
+        let built = py.detach(move || problem.for_law(&choice));
+        let problem = built.map_err(|e| scenario_error(py, &e, None))?;
+        Self::attach(py, problem, self.game.clone())
+    }
+
+    /// One row of `compare --laws` as JSON: the run, and `check`'s local picture of it.
+    fn law_row(&self, py: Python<'_>, progress: bool) -> PyResult<String> {
+        let problem = Arc::clone(&self.problem);
+        let line = progress.then(|| Progress {
+            label: problem.name().to_owned(),
+            t_end: problem.sim().t_end,
+        });
+        let row = interruptible(py, line.as_ref(), |shared| {
+            report::run(&problem, &shared.stop, &mut watcher(shared)).map(|ran| {
+                let summary = Summary::new(&problem, &ran.equilibrium, &ran.result);
+                let options = nashflow::check::CheckOptions::default()
+                    .with_sampling(problem.sim().sampling.clone(), false);
+                let checked = nashflow::check::check(problem.closed_loop(), &options);
+                report::law_row(&problem, &summary, &checked)
+            })
+        })?;
+        if let Some(e) = self.game_failure() {
+            return Err(e);
+        }
+        let row = row.map_err(|e| match e {
+            RunError::Equilibrium(e) => scenario_error(py, &e, None),
+            e => run_error(e),
+        })?;
+        Ok(row.to_json())
+    }
+
     /// `check --json`'s text, after a confirming run with `run`.
     fn check(&self, py: Python<'_>, run: bool, region: f64, limits: bool) -> PyResult<String> {
         if !(region.is_finite() && region > 0.0) {

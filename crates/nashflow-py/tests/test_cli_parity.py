@@ -94,3 +94,26 @@ def test_check_run_equals_check_run_json() -> None:
     assert done.returncode == 0, done.stderr
     assert report == json.loads(done.stdout)
     assert report["measured_rate"] == pytest.approx(report["predicted_rate"], rel=0.1)
+
+
+def test_compare_laws_equals_laws_json(tmp_path: Path) -> None:
+    path = SCENARIOS / "paper-example2-state.toml"
+    laws = ["state", "consensus-gradient", "consensus-gradient:cascade"]
+    s = nf.Scenario.load(path).set("simulation.t_end", 50.0)
+    rows = nf.compare(s, laws)
+    out = tmp_path / "laws"
+    done = run_cli(
+        "compare", str(path), "--laws", ",".join(laws), "--set", "simulation.t_end=50.0",
+        "--out", str(out),
+    )
+    assert done.returncode == 0, done.stderr
+    assert rows == json.loads((out / "laws.json").read_text())
+    # the paper's law has not settled in 50 s; applied directly the baseline diverges on
+    # these 4th-order players; as a cascade it converges
+    assert [r["outcome"] for r in rows] == ["not settled", "diverged", "converged"]
+    assert rows[1]["spectral_abscissa"] > 0 > rows[2]["spectral_abscissa"]
+    assert rows[0]["law"] == "state" and rows[2]["law"] == "consensus-gradient:cascade"
+    frame = nf.compare(s, ["consensus-gradient:cascade"], as_frame=True)
+    assert list(frame["outcome"]) == ["converged"]
+    with pytest.raises(nf.ScenarioError, match="algorithm.mu"):
+        nf.compare(s, ["output"])

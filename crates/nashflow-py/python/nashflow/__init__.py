@@ -54,6 +54,7 @@ __all__ = [
     "ScenarioError",
     "__version__",
     "sweep",
+    "compare",
 ]
 
 #: A float array.
@@ -439,13 +440,63 @@ def sweep(
             wall_seconds=wall,
             message=s["stop_reason"],
         )
-    if as_frame:
-        try:
-            import pandas
-        except ImportError as e:  # pragma: no cover - depends on the environment
-            raise ImportError("sweep(as_frame=True) needs pandas: pip install pandas") from e
-        return pandas.DataFrame(rows)
-    return rows
+    return _frame(rows, "sweep") if as_frame else rows
+
+
+def _frame(rows: List[Dict[str, Any]], what: str) -> "pandas.DataFrame":
+    """``rows`` as a pandas DataFrame, for ``what(as_frame=True)``."""
+    try:
+        import pandas
+    except ImportError as e:  # pragma: no cover - depends on the environment
+        raise ImportError(f"{what}(as_frame=True) needs pandas: pip install pandas") from e
+    return pandas.DataFrame(rows)
+
+
+@overload
+def compare(
+    scenario: Scenario,
+    laws: Sequence[str],
+    progress: bool = False,
+    as_frame: Literal[False] = False,
+) -> List[Dict[str, Any]]: ...
+
+
+@overload
+def compare(
+    scenario: Scenario,
+    laws: Sequence[str],
+    progress: bool = False,
+    *,
+    as_frame: Literal[True],
+) -> "pandas.DataFrame": ...
+
+
+def compare(
+    scenario: Scenario,
+    laws: Sequence[str],
+    progress: bool = False,
+    as_frame: bool = False,
+) -> Any:
+    """Runs ``scenario`` under each of ``laws`` (``"state"``, ``"consensus-gradient"``,
+    ``"consensus-gradient:cascade"``, …) and returns one dict per law with the columns of
+    ``nashflow compare --laws``'s ``laws.json``: ``law``, ``outcome`` (``"converged"``,
+    ``"wrong point"``, ``"diverged"``, ``"not settled"`` or an early stop's kind),
+    ``stop_kind``, ``final_relative_distance``, ``settling_time``, ``convergence_rate``,
+    ``spectral_abscissa`` (from :meth:`Scenario.check`'s local picture) and
+    ``rest_distance``. Each law reads its own keys of ``[algorithm]`` and leaves the others
+    out. With ``as_frame``, a pandas DataFrame.
+    """
+    if not laws:
+        raise ValueError("compare: give at least one law")
+    if len(laws) > MAX_LAWS:
+        raise ValueError(f"compare: {len(laws)} laws, above the limit of {MAX_LAWS}")
+    natives = [scenario._native.for_law(law) for law in laws]
+    rows: List[Dict[str, Any]] = [json.loads(n.law_row(progress)) for n in natives]
+    return _frame(rows, "compare") if as_frame else rows
+
+
+#: The most laws one :func:`compare` runs (as ``nashflow compare --laws``).
+MAX_LAWS = 32
 
 
 #: The most points one sweep runs (as ``nashflow sweep``).

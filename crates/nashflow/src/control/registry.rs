@@ -47,6 +47,28 @@ impl LawKeyError {
     }
 }
 
+/// The option of `options` that `given` names, as a `choice` of [`LawKeys`] takes it.
+///
+/// # Errors
+/// `name` with the options, for any other value.
+pub fn pick(
+    name: &'static str,
+    given: &str,
+    options: &[&'static str],
+) -> Result<&'static str, LawKeyError> {
+    options
+        .iter()
+        .copied()
+        .find(|o| *o == given)
+        .ok_or_else(|| {
+            let options: Vec<String> = options.iter().map(|o| format!("\"{o}\"")).collect();
+            LawKeyError::new(
+                name,
+                format!("\"{given}\": expected one of {}", options.join(", ")),
+            )
+        })
+}
+
 /// A law as scenario files name it.
 #[derive(Clone, Copy, Debug)]
 pub struct LawEntry {

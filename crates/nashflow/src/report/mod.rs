@@ -5,13 +5,16 @@
 //! - [`Summary`]: `summary.json`, what a run came to (distance to x*, settling, the fitted
 //!   rate, the gains, the solver, the network);
 //! - [`check_problem`]: `check --json`, the assumption and gain report of [`crate::check`],
-//!   optionally confronted with a run.
+//!   optionally confronted with a run;
+//! - [`LawRow`]: one row of `compare --laws`, a law's run beside its local picture.
 
 mod check;
+mod compare;
 mod execute;
 mod summary;
 
 pub use check::{Checked, check_problem};
+pub use compare::{LawRow, law_row, law_table};
 pub use execute::{Ran, RunError, equilibrium, run};
 pub use summary::{Final, GainsSummary, Solver, Summary};
 

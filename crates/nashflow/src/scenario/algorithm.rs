@@ -185,17 +185,7 @@ impl LawKeys for SpecKeys<'_> {
             self.defaults.push((name, default));
             return Ok(default);
         };
-        options
-            .iter()
-            .copied()
-            .find(|o| *o == given)
-            .ok_or_else(|| {
-                let options: Vec<String> = options.iter().map(|o| format!("\"{o}\"")).collect();
-                LawKeyError::new(
-                    name,
-                    format!("\"{given}\": expected one of {}", options.join(", ")),
-                )
-            })
+        registry::pick(name, given, options)
     }
 }
 

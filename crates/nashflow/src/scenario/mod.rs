@@ -21,6 +21,7 @@ mod formulas;
 mod game;
 mod graph;
 mod initial;
+mod law_choice;
 mod locate;
 mod problem;
 pub mod resolve;
@@ -30,6 +31,7 @@ pub mod spec;
 
 pub use crate::closed_loop::DynClosedLoop;
 pub use dynamics::MAX_ORDER;
+pub use law_choice::LawChoice;
 pub use locate::{Location, key_at, key_line};
 pub use problem::{MAX_PLAYERS, MAX_STATES, Problem, ProblemBuilder};
 pub use simulation::{MAX_RECORDED, OutputFormat};
@@ -176,6 +178,43 @@ pub fn load(path: &Path, overrides: &[String]) -> Result<ScenarioFile, ScenarioE
 
 /// Parses scenario text (`file` is for messages), applying `overrides`.
 pub fn parse(text: &str, file: &Path, overrides: &[String]) -> Result<ScenarioFile, ScenarioError> {
+    parse_edited(text, file, overrides, None)
+}
+
+/// [`load`] for the law `law` in place of the file's: `algorithm.kind` (and `apply`) set after
+/// the overrides, and the keys of `[algorithm]` and `[initial]` the law does not read left out
+/// ([`LawChoice`]), so that one scenario runs under several laws (`nashflow compare --laws`).
+///
+/// # Errors
+/// As [`load`].
+pub fn load_for_law(
+    path: &Path,
+    overrides: &[String],
+    law: &LawChoice,
+) -> Result<ScenarioFile, ScenarioError> {
+    let text = read_text(path, MAX_SCENARIO_BYTES).map_err(|message| ScenarioError::Io {
+        file: path.to_owned(),
+        message,
+    })?;
+    parse_edited(&text, path, overrides, Some(&|t| law.rewrite(t)))
+}
+
+/// [`parse`] of scenario text for the law `law` (see [`load_for_law`]).
+pub(crate) fn parse_for_law(
+    text: &str,
+    file: &Path,
+    law: &LawChoice,
+) -> Result<ScenarioFile, ScenarioError> {
+    parse_edited(text, file, &[], Some(&|t| law.rewrite(t)))
+}
+
+/// [`parse`], then `edit` applied to the table after the overrides.
+fn parse_edited(
+    text: &str,
+    file: &Path,
+    overrides: &[String],
+    edit: Option<&dyn Fn(&mut toml::Table)>,
+) -> Result<ScenarioFile, ScenarioError> {
     let parse_err = |e: toml::de::Error, suffix: &str| ScenarioError::Parse {
         file: file.to_owned(),
         message: format!("{}{suffix}", clip_lines(e.to_string().trim_end())),
@@ -184,7 +223,7 @@ pub fn parse(text: &str, file: &Path, overrides: &[String]) -> Result<ScenarioFi
     let mut table: toml::Table = toml::from_str(text).map_err(|e| parse_err(e, ""))?;
     let direct: Result<ScenarioFile, _> = toml::from_str(text);
     let name = file.display().to_string();
-    if overrides.is_empty() {
+    if overrides.is_empty() && edit.is_none() {
         let mut spec = direct.map_err(|e| parse_err(e, ""))?;
         reject_non_finite(&toml::Value::Table(table), "", file)?;
         spec.source = Some(spec::Source {
@@ -196,6 +235,9 @@ pub fn parse(text: &str, file: &Path, overrides: &[String]) -> Result<ScenarioFi
     }
     for arg in overrides {
         apply_override(&mut table, arg)?;
+    }
+    if let Some(edit) = edit {
+        edit(&mut table);
     }
     reject_non_finite(&toml::Value::Table(table.clone()), "", file)?;
     let merged = toml::to_string(&table).map_err(|e| ScenarioError::Parse {

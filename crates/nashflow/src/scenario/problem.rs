@@ -94,6 +94,40 @@ impl Problem {
         Problem::build(super::load(path, overrides)?, path)
     }
 
+    /// [`Problem::load`] under the law `law` in place of the file's ([`LawChoice`]: the keys
+    /// of `[algorithm]` it does not read are left out).
+    ///
+    /// # Errors
+    /// As [`Problem::load`]; a key the law needs and the scenario lacks is named.
+    pub fn load_for_law(
+        path: &Path,
+        overrides: &[String],
+        law: &super::LawChoice,
+    ) -> Result<Problem, ScenarioError> {
+        Problem::build(super::load_for_law(path, overrides, law)?, path)
+    }
+
+    /// This problem under the law `law` in place of its own, from its resolved scenario (as
+    /// [`Problem::load_for_law`]; a game put in by [`Problem::with_game`] is not carried).
+    ///
+    /// # Errors
+    /// A key the law needs and the scenario lacks, named.
+    pub fn for_law(&self, law: &super::LawChoice) -> Result<Problem, ScenarioError> {
+        let file = self.file.clone();
+        let spec = super::parse_for_law(&self.to_toml(), &file, law)?;
+        Problem::build(spec, &file)
+    }
+
+    /// The law as tables name it: its kind, and `:apply` for a first-order law
+    /// (`consensus-gradient:cascade`).
+    pub fn law_label(&self) -> String {
+        let a = &self.spec().algorithm;
+        match &a.apply {
+            Some(apply) => format!("{}:{apply}", a.kind.name()),
+            None => a.kind.name().to_owned(),
+        }
+    }
+
     /// Like [`Problem::load`], but a graph that is not strongly connected is returned beside
     /// the problem, as [`Problem::build_unconnected`] does.
     ///

@@ -8,7 +8,8 @@
 //!   the decisions see dominates, above the integration-error floor. (Over [1e-9, 1e-1] the fit
 //!   would average the slowest modes: 0.0234/s instead of 0.0204/s for Example 2, whose two
 //!   slowest modes enter the decisions with weights 0.03 and 0.5.) Falls back to [1e-9, 1e-1],
-//!   then to every positive sample, when a window has fewer than 3 points.
+//!   then to every sample above the round-off floor (1e-12 relative), when a window has fewer
+//!   than 3 points.
 
 /// The settling time of `relative` (sampled at `times`) for `tolerance`; `None` if the last
 /// sample is above it.
@@ -39,10 +40,11 @@ pub fn convergence_rate(times: &[f64], distance: &[f64]) -> Option<f64> {
         points = window(1e-9, 1e-1);
     }
     if points.len() < 3 {
+        // above the round-off floor: a run that decays within a few samples ends flat there
         points = times
             .iter()
             .zip(distance)
-            .filter(|(_, d)| **d > 0.0)
+            .filter(|(_, d)| **d > ROUND_OFF_FLOOR * d0)
             .map(|(t, d)| (*t, d.ln()))
             .collect();
     }
@@ -59,6 +61,9 @@ pub fn convergence_rate(times: &[f64], distance: &[f64]) -> Option<f64> {
     (sxx > 0.0).then(|| -sxy / sxx)
 }
 
+/// Relative distance below which a distance is round-off, not decay.
+const ROUND_OFF_FLOOR: f64 = 1e-12;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -73,6 +78,15 @@ mod tests {
         let ts = settling_time(&times, &rel, 1e-3).unwrap();
         // e^{-0.7 t} <= 1e-3  <=>  t >= 9.868
         assert!((ts - 9.9).abs() < 1e-9, "{ts}");
+    }
+
+    #[test]
+    fn a_decay_faster_than_the_samples_is_fitted_above_the_round_off_floor() {
+        // e^{-20 t} sampled every 0.5 s: 1, 4.5e-5, 2.1e-9, then the floor for good
+        let times: Vec<f64> = (0..100).map(|k| k as f64 * 0.5).collect();
+        let d: Vec<f64> = times.iter().map(|t| (-20.0 * t).exp().max(1e-15)).collect();
+        let rate = convergence_rate(&times, &d).unwrap();
+        assert!((rate - 20.0).abs() < 1e-9, "{rate}");
     }
 
     #[test]

@@ -1,0 +1,90 @@
+//! `nashflow compare --laws` and the Python `nashflow.compare`: one scenario under several
+//! laws, one [`LawRow`] each, built here so that both say the same.
+
+use super::Summary;
+use crate::check::Report;
+use crate::scenario::Problem;
+use crate::sim::StopKind;
+use serde::Serialize;
+
+/// What one law did on the scenario: its run and `check`'s local picture of it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LawRow {
+    /// The law, `KIND` or `KIND:APPLY`.
+    pub law: String,
+    /// `converged` (settled at the Nash equilibrium), `wrong point` (came to rest where `check`
+    /// puts the closed loop's own equilibrium, away from it), `diverged`, `not settled`, or the
+    /// kind of an early stop.
+    pub outcome: String,
+    /// Why the run stopped.
+    pub stop_kind: StopKind,
+    /// ‖x − x*‖/‖x(0) − x*‖ at the last sample.
+    pub final_relative_distance: f64,
+    /// When the relative distance fell below the settling tolerance for good.
+    pub settling_time: Option<f64>,
+    /// The fitted exponential rate (1/s).
+    pub convergence_rate: Option<f64>,
+    /// max Re λ of the closed loop's Jacobian at its equilibrium, from `check`.
+    pub spectral_abscissa: Option<f64>,
+    /// How far from x* that equilibrium is, for a law other than the paper's.
+    pub rest_distance: Option<f64>,
+}
+
+impl LawRow {
+    /// The row as JSON (one object of `laws.json`).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).expect("a row serialises")
+    }
+}
+
+/// Tolerance, relative to the distance itself, within which a run that did not settle is
+/// taken to have come to rest at `check`'s equilibrium.
+const AT_REST: f64 = 1e-3;
+
+/// The row of `problem`'s run (`summary`) and of its `check` report.
+pub fn law_row(problem: &Problem, summary: &Summary, report: &Report) -> LawRow {
+    let d = summary.last.distance;
+    let at_rest_elsewhere = report.rest_distance.is_some_and(|r| {
+        r > super::SETTLING_TOLERANCE * summary.initial_distance && (d - r).abs() <= AT_REST * r
+    });
+    let outcome = match summary.stop_kind {
+        StopKind::Diverged => "diverged".to_owned(),
+        StopKind::Finished if summary.converged => "converged".to_owned(),
+        StopKind::Finished if at_rest_elsewhere => "wrong point".to_owned(),
+        StopKind::Finished => "not settled".to_owned(),
+        other => other.to_string(),
+    };
+    LawRow {
+        law: problem.law_label(),
+        outcome,
+        stop_kind: summary.stop_kind,
+        final_relative_distance: summary.last.relative_distance,
+        settling_time: summary.settling_time,
+        convergence_rate: summary.convergence_rate,
+        spectral_abscissa: report.spectral_abscissa,
+        rest_distance: report.rest_distance,
+    }
+}
+
+/// The rows as the text table `compare --laws` prints and writes.
+pub fn law_table(rows: &[LawRow]) -> String {
+    let mut t = format!(
+        "{:<30} {:<12} {:>12} {:>10} {:>11} {:>13}\n",
+        "law", "outcome", "rel. dist.", "settling", "rate (1/s)", "abscissa"
+    );
+    let opt =
+        |v: Option<f64>, precision: usize| v.map_or("-".to_owned(), |v| format!("{v:.precision$}"));
+    for r in rows {
+        t.push_str(&format!(
+            "{:<30} {:<12} {:>12.3e} {:>10} {:>11} {:>13}\n",
+            r.law,
+            r.outcome,
+            r.final_relative_distance,
+            opt(r.settling_time, 3),
+            opt(r.convergence_rate, 4),
+            r.spectral_abscissa
+                .map_or("-".to_owned(), |v| format!("{v:.4e}")),
+        ));
+    }
+    t
+}
