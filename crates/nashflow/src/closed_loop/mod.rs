@@ -402,34 +402,23 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             .max(1)
             .min(players.div_ceil(2));
         let (bp, by, be) = (block * n * m, block * l.own(), block * players * m);
-        let chunks = plant_out
+        let blocks = players.div_ceil(block);
+        let by_obs = if obs_out.is_empty() { 0 } else { bp };
+        plant_out
             .par_chunks_mut(bp)
-            .zip(y_out.par_chunks_mut(by))
+            .zip(blocks_of(y_out, by, blocks))
             .zip(est_out.par_chunks_mut(be))
-            .enumerate();
-        if obs_out.is_empty() {
-            chunks.for_each(|(b, ((plant, ydot), estimates))| {
+            .zip(blocks_of(obs_out, by_obs, blocks))
+            .enumerate()
+            .for_each(|(b, (((plant, ydot), estimates), observer))| {
                 let outputs = Outputs {
                     plant,
                     ydot,
                     estimates,
-                    observer: &mut [],
+                    observer,
                 };
                 self.eval_block(t, state, direction, inbox, b * block, outputs);
             });
-        } else {
-            chunks.zip(obs_out.par_chunks_mut(bp)).for_each(
-                |((b, ((plant, ydot), estimates)), observer)| {
-                    let outputs = Outputs {
-                        plant,
-                        ydot,
-                        estimates,
-                        observer,
-                    };
-                    self.eval_block(t, state, direction, inbox, b * block, outputs);
-                },
-            );
-        }
     }
 
     /// Steps 1–3 of the right-hand side (or of its JVP) for player i: the derivative chain,
@@ -642,6 +631,20 @@ fn held_estimator_into(own: &[f64], b: &[f64], c: &[f64], jvp: bool, out: &mut [
         for (((o, x), c), b) in out.iter_mut().zip(own).zip(c).zip(b) {
             *o = b - c * x;
         }
+    }
+}
+
+/// `out` in `count` consecutive blocks of `size` values for the threads (`count` empty ones
+/// when `size` is 0: a law with no states of its own, a loop without observer).
+fn blocks_of(
+    out: &mut [f64],
+    size: usize,
+    count: usize,
+) -> impl IndexedParallelIterator<Item = &mut [f64]> {
+    if size == 0 {
+        rayon::iter::Either::Left((0..count).into_par_iter().map(|_| <&mut [f64]>::default()))
+    } else {
+        rayon::iter::Either::Right(out.par_chunks_mut(size))
     }
 }
 

@@ -97,12 +97,10 @@ impl PlayerBlocks {
             b.c = Some(c);
         }
         let rest = size - split;
-        for ((inv, plant), integral) in b
-            .inverses
-            .chunks_exact(size * size)
-            .zip(plants.chunks_exact_mut(split))
-            .zip(integrals.chunks_exact_mut(rest))
-        {
+        // by index: a law with no states of its own has rest = 0, which chunks cannot take
+        for (p, inv) in b.inverses.chunks_exact(size * size).enumerate() {
+            let plant = &mut plants[p * split..(p + 1) * split];
+            let integral = &mut integrals[p * rest..(p + 1) * rest];
             b.work[..split].copy_from_slice(plant);
             b.work[split..].copy_from_slice(integral);
             let mut rows = inv.chunks_exact(size);

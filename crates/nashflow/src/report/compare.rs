@@ -13,7 +13,8 @@ pub struct LawRow {
     /// The law, `KIND` or `KIND:APPLY`.
     pub law: String,
     /// `converged` (settled at the Nash equilibrium), `wrong point` (came to rest where `check`
-    /// puts the closed loop's own equilibrium, away from it), `diverged`, `not settled`, or the
+    /// puts the closed loop's own equilibrium, away from it by more than round-off, however
+    /// little), `diverged`, `not settled`, or the
     /// kind of an early stop.
     pub outcome: String,
     /// Why the run stopped.
@@ -37,6 +38,9 @@ impl LawRow {
     }
 }
 
+/// A rest point farther than this from x*, relative to the initial distance, is not x*.
+const OFF_EQUILIBRIUM: f64 = 1e-9;
+
 /// Tolerance, relative to the distance itself, within which a run that did not settle is
 /// taken to have come to rest at `check`'s equilibrium.
 const AT_REST: f64 = 1e-3;
@@ -44,13 +48,15 @@ const AT_REST: f64 = 1e-3;
 /// The row of `problem`'s run (`summary`) and of its `check` report.
 pub fn law_row(problem: &Problem, summary: &Summary, report: &Report) -> LawRow {
     let d = summary.last.distance;
+    // a rest point off x* by more than round-off, which the run reached: however close, the
+    // law does not seek the Nash equilibrium there
     let at_rest_elsewhere = report.rest_distance.is_some_and(|r| {
-        r > super::SETTLING_TOLERANCE * summary.initial_distance && (d - r).abs() <= AT_REST * r
+        r > OFF_EQUILIBRIUM * summary.initial_distance && (d - r).abs() <= AT_REST * r
     });
     let outcome = match summary.stop_kind {
         StopKind::Diverged => "diverged".to_owned(),
-        StopKind::Finished if summary.converged => "converged".to_owned(),
         StopKind::Finished if at_rest_elsewhere => "wrong point".to_owned(),
+        StopKind::Finished if summary.converged => "converged".to_owned(),
         StopKind::Finished => "not settled".to_owned(),
         other => other.to_string(),
     };
@@ -69,21 +75,22 @@ pub fn law_row(problem: &Problem, summary: &Summary, report: &Report) -> LawRow 
 /// The rows as the text table `compare --laws` prints and writes.
 pub fn law_table(rows: &[LawRow]) -> String {
     let mut t = format!(
-        "{:<30} {:<12} {:>12} {:>10} {:>11} {:>13}\n",
-        "law", "outcome", "rel. dist.", "settling", "rate (1/s)", "abscissa"
+        "{:<30} {:<12} {:>12} {:>10} {:>11} {:>13} {:>12}\n",
+        "law", "outcome", "rel. dist.", "settling", "rate (1/s)", "abscissa", "rest offset"
     );
     let opt =
         |v: Option<f64>, precision: usize| v.map_or("-".to_owned(), |v| format!("{v:.precision$}"));
     for r in rows {
+        let sci = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.4e}"));
         t.push_str(&format!(
-            "{:<30} {:<12} {:>12.3e} {:>10} {:>11} {:>13}\n",
+            "{:<30} {:<12} {:>12.3e} {:>10} {:>11} {:>13} {:>12}\n",
             r.law,
             r.outcome,
             r.final_relative_distance,
             opt(r.settling_time, 3),
             opt(r.convergence_rate, 4),
-            r.spectral_abscissa
-                .map_or("-".to_owned(), |v| format!("{v:.4e}")),
+            sci(r.spectral_abscissa),
+            sci(r.rest_distance),
         ));
     }
     t

@@ -165,3 +165,39 @@ fn a_cascade_run_equals_the_matrix_exponential() {
         "at the Nash equilibrium"
     );
 }
+
+fn scenario(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios")
+        .join(name)
+}
+
+/// A law with no states of its own through the threaded right-hand side and the Krylov
+/// solvers' preconditioner (both once split their work in chunks of the law's state count,
+/// which is 0 here, and panicked).
+#[test]
+fn a_law_without_own_states_takes_the_threads_and_the_preconditioner() {
+    use nashflow::scenario::LawChoice;
+    let direct = LawChoice::parse("consensus-gradient").unwrap();
+    // 200 players: N²·m = 40 000 estimates, on the threaded path
+    let sets = ["graph.nodes=200", "game.players=200"].map(String::from);
+    let ring = Problem::load_for_law(&scenario("ring-10-state.toml"), &sets, &direct).unwrap();
+    let threaded = ring.closed_loop();
+    let serial = threaded.clone().with_parallel_threshold(usize::MAX);
+    let y = ring.initial();
+    let v: Vec<f64> = (0..y.len()).map(|k| (k % 7) as f64 - 3.0).collect();
+    let (mut a, mut b) = (vec![0.0; y.len()], vec![0.0; y.len()]);
+    threaded.rhs_into(0.0, y, &mut a);
+    serial.rhs_into(0.0, y, &mut b);
+    assert_eq!(a, b);
+    threaded.jvp_into(0.0, y, &v, &mut a);
+    serial.jvp_into(0.0, y, &v, &mut b);
+    assert_eq!(a, b);
+    // Example 1's vehicles under the preconditioned BDF
+    let sets = ["simulation.solver=\"bdf_krylov\"", "simulation.t_end=2"].map(String::from);
+    let ex1 =
+        Problem::load_for_law(&scenario("paper-example1-state.toml"), &sets, &direct).unwrap();
+    let run = crate::common::simulate_problem(&ex1);
+    assert!(run.stop.is_finished(), "{}", run.stop);
+    assert!(run.stats.steps > 0);
+}
