@@ -33,7 +33,8 @@ pub use layout::{Block, StateLayout};
 pub use preconditioner::BlockPreconditioner;
 
 use crate::control::{
-    Derivatives, Gains, GainsError, Law, LawInput, Message, Observer, estimator_rhs_into,
+    Derivatives, EstimatorKind, Gains, GainsError, Law, LawInput, Message, Observer,
+    estimator_kind_rhs_into,
 };
 use crate::dynamics::PlayerDynamics;
 use crate::game::{Game, View};
@@ -128,6 +129,8 @@ pub struct ClosedLoop<G, D> {
     in_degree: Vec<f64>,
     /// α3 of the law's estimator, read once (the right-hand side reads it per player).
     alpha3: f64,
+    /// The law's estimator, read once.
+    estimator: EstimatorKind,
     parallel_from: usize,
 }
 
@@ -171,6 +174,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         }
         Ok(ClosedLoop {
             alpha3: law.estimator_gain(),
+            estimator: law.estimator(),
             layout,
             graph,
             game,
@@ -228,6 +232,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
                 law: self.law.name(),
             })??;
         self.alpha3 = self.law.estimator_gain();
+        self.estimator = self.law.estimator();
         if let Some(observer) = &self.observer {
             let mu = mu.unwrap_or(observer.mu());
             let beta = observer.polynomial().clone();
@@ -265,6 +270,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             observer: self.observer,
             in_degree: self.in_degree,
             alpha3: self.alpha3,
+            estimator: self.estimator,
             parallel_from: self.parallel_from,
         })
     }
@@ -442,8 +448,13 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         let (chain, accel) = out.plant.split_at_mut((n - 1) * m);
         // 1. the derivative chain
         chain.copy_from_slice(&src.plant[m..]);
-        // 2. drift and gradient on i's own view
-        let gradient = &mut out.estimates[..m];
+        // 2. drift and gradient on i's own view (the estimates' part holds the gradient and,
+        // under the augmented estimator, the disagreement that `eval_block` put there)
+        let (gradient, held) = out.estimates.split_at_mut(m);
+        let disagreement = match self.estimator {
+            EstimatorKind::Augmented if held.len() >= m => &held[..m],
+            _ => &[],
+        };
         let view = View::new(i, state.announced, state.estimates);
         match direction {
             None => {
@@ -466,6 +477,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             derivatives,
             own: src.integral,
             gradient,
+            disagreement,
         };
         self.law.control(input, out.ydot, accel);
         if let Some(observer) = &self.observer {
@@ -523,6 +535,9 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             .enumerate()
         {
             let player_out = out.player(b, sizes);
+            if self.estimator == EstimatorKind::Augmented {
+                self.disagreement_into(i, src, &mut player_out.estimates[m..]);
+            }
             let (parts, dparts) = (l.parts(i, state), direction.map(|d| l.parts(i, d)));
             self.eval_player(t, parts, dparts, i, player_out);
             // 4. the estimator (s.algc), from in-neighbours' messages only
@@ -550,6 +565,22 @@ pub enum Inbox<'a> {
 }
 
 impl<G, D> ClosedLoop<G, D> {
+    /// Σ_k a_ik (d_i − x̂_i^k) of player i from the live states (or directions) `src`, into
+    /// the first m values of `out` (nothing when N = 1: no room is needed, nobody sends).
+    fn disagreement_into(&self, i: Player, src: &[f64], out: &mut [f64]) {
+        let l = &self.layout;
+        let m = l.dim();
+        let Some(out) = out.get_mut(..m) else { return };
+        let mine = &src[l.announced(i)];
+        out.fill(0.0);
+        for (k, weight) in self.graph.in_neighbours(i) {
+            let theirs = &src[l.estimate(k, i)];
+            for ((o, d), x) in out.iter_mut().zip(mine).zip(theirs) {
+                *o += weight * (d - x);
+            }
+        }
+    }
+
     /// The estimator (s.algc) of player i into `out` (N·m): from its in-neighbours' states
     /// `src` (live) or the held messages of `inbox`, whose values are constants (they carry no
     /// direction in a Jacobian-vector product, `jvp`).
@@ -572,7 +603,7 @@ impl<G, D> ClosedLoop<G, D> {
                     estimates: &src[l.estimates(k)],
                     decision: &src[l.announced(k)],
                 });
-                estimator_rhs_into(self.alpha3, own, messages, out);
+                estimator_kind_rhs_into(self.estimator, self.alpha3, own, messages, out);
             }
             Inbox::Held { offset, decay } => {
                 let rows = l.estimates(i).start - l.estimates_offset();

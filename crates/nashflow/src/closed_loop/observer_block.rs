@@ -56,6 +56,7 @@ impl ObserverBlock {
                 derivatives: Derivatives::observed(1, &plant, &unit, observer),
                 own: &own,
                 gradient: &[0.0],
+                disagreement: &[],
             };
             law.control(input, &mut own_rate, &mut accel);
             observer.rhs_into(&unit, &accel, &mut column);

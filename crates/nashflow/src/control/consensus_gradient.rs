@@ -8,8 +8,8 @@
 //! paper's law keeps them. A first-order law: applied to players of order n by
 //! [`super::first_order`]. See docs/maths.md, "Baseline laws".
 
-use super::first_order::{self, Velocity};
-use super::registry::LawEntry;
+use super::first_order::{self, Velocity, VelocityInput};
+use super::keys::LawEntry;
 
 /// v_i = −α1 ∇_{x_i}J_i on the player's own view, estimates by (s.algc) with gain α3.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -29,8 +29,8 @@ impl Velocity for ConsensusGradient {
         self.alpha3
     }
 
-    fn add_into(&self, gradient: &[f64], out: &mut [f64]) {
-        for (o, g) in out.iter_mut().zip(gradient) {
+    fn add_into(&self, input: VelocityInput<'_>, out: &mut [f64]) {
+        for (o, g) in out.iter_mut().zip(input.gradient) {
             *o -= self.alpha1 * g;
         }
     }

@@ -12,6 +12,20 @@
 
 use crate::graph::Player;
 
+/// Which estimator a law keeps its estimates x̂^i with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum EstimatorKind {
+    /// The paper's (s.algc): consensus with the in-neighbours' estimates, and each estimate of
+    /// an in-neighbour j pinned to j's own decision, −α3 a_ij (x̂_j^i − x_j).
+    Paper,
+    /// The augmented estimator of Gadjov & Pavel (2019): x̂_k^k is x_k itself, so consensus
+    /// reads x_k in place of the sender's self-estimate and nothing is pinned:
+    /// dx̂_j^i/dt = −α3 Σ_k a_ik (x̂_j^i − x̂_j^k), x̂_k^k := x_k. (The holder's own entry
+    /// x̂_i^i follows the same formula and is read by nobody: its law uses x_i.)
+    Augmented,
+}
+
 /// What player i receives from in-neighbour k.
 #[derive(Clone, Copy, Debug)]
 pub struct Message<'a> {
@@ -36,6 +50,20 @@ pub struct Message<'a> {
 pub fn estimator_rhs_into<'a>(
     alpha3: f64,
     own: &[f64],
+    inbox: impl ExactSizeIterator<Item = Message<'a>>,
+    out: &mut [f64],
+) {
+    estimator_kind_rhs_into(EstimatorKind::Paper, alpha3, own, inbox, out);
+}
+
+/// [`estimator_rhs_into`] for the estimator `kind`: (s.algc), or the augmented one, whose
+/// per-message term at the sender's block k reads −α3 a_ik (x̂_k^k − x_k) (the sender's
+/// self-estimate replaced by its decision) in place of the pinning term.
+#[inline(always)]
+pub fn estimator_kind_rhs_into<'a>(
+    kind: EstimatorKind,
+    alpha3: f64,
+    own: &[f64],
     mut inbox: impl ExactSizeIterator<Item = Message<'a>>,
     out: &mut [f64],
 ) {
@@ -49,10 +77,34 @@ pub fn estimator_rhs_into<'a>(
     while remaining > 0 {
         let count = remaining.min(BATCH);
         match count {
-            1 => batch_pass::<1>(alpha3, own, std::array::from_fn(|_| next()), out, first),
-            2 => batch_pass::<2>(alpha3, own, std::array::from_fn(|_| next()), out, first),
-            3 => batch_pass::<3>(alpha3, own, std::array::from_fn(|_| next()), out, first),
-            _ => batch_pass::<BATCH>(alpha3, own, std::array::from_fn(|_| next()), out, first),
+            1 => batch_pass::<1>(
+                (kind, alpha3),
+                own,
+                std::array::from_fn(|_| next()),
+                out,
+                first,
+            ),
+            2 => batch_pass::<2>(
+                (kind, alpha3),
+                own,
+                std::array::from_fn(|_| next()),
+                out,
+                first,
+            ),
+            3 => batch_pass::<3>(
+                (kind, alpha3),
+                own,
+                std::array::from_fn(|_| next()),
+                out,
+                first,
+            ),
+            _ => batch_pass::<BATCH>(
+                (kind, alpha3),
+                own,
+                std::array::from_fn(|_| next()),
+                out,
+                first,
+            ),
         }
         first = false;
         remaining -= count;
@@ -66,7 +118,7 @@ pub const BATCH: usize = 4;
 /// then their pinning terms −α3·a_ik (x̂_k^i − x_k).
 #[inline(always)]
 fn batch_pass<const K: usize>(
-    alpha3: f64,
+    (kind, alpha3): (EstimatorKind, f64),
     own: &[f64],
     msgs: [Message<'_>; K],
     out: &mut [f64],
@@ -95,9 +147,14 @@ fn batch_pass<const K: usize>(
     for (msg, w) in msgs.iter().zip(w) {
         let m = msg.decision.len();
         let k = msg.from.index();
+        // (s.algc) pins the holder's estimate of k; the augmented one swaps k's own
+        let pinned = match kind {
+            EstimatorKind::Paper => &own[k * m..(k + 1) * m],
+            EstimatorKind::Augmented => &msg.estimates[k * m..(k + 1) * m],
+        };
         for ((o, &mine), &truth) in out[k * m..(k + 1) * m]
             .iter_mut()
-            .zip(&own[k * m..(k + 1) * m])
+            .zip(pinned)
             .zip(msg.decision)
         {
             *o -= w * (mine - truth);

@@ -12,22 +12,46 @@
 //! drift f_i, so where f_i ≠ 0 at the Nash equilibrium the closed loop comes to rest
 //! elsewhere (`check` says where). See docs/maths.md, "Baseline laws".
 
+use super::estimator::EstimatorKind;
+use super::keys::{LawKeyError, LawKeys};
 use super::law::{Law, LawInput};
-use super::registry::{LawKeyError, LawKeys};
 use std::fmt::Debug;
 use std::sync::Arc;
 
-/// A first-order law: v_i from the player's partial gradient on its own view.
+/// A first-order law: v_i from what the player reads ([`VelocityInput`]).
 pub trait Velocity: Debug + Send + Sync + 'static {
     /// Its name, as scenario files and reports give it.
     fn name(&self) -> &'static str;
 
-    /// The gain α3 of the estimator (s.algc) that keeps its estimates.
+    /// The gain α3 of the estimator that keeps its estimates.
     fn estimator_gain(&self) -> f64;
 
-    /// v_i *added* to `out` (m values), from ∇_{x_i}J_i on the player's own view. Linear in
-    /// the gradient, so the same code gives its Jacobian-vector product.
-    fn add_into(&self, gradient: &[f64], out: &mut [f64]);
+    /// Which estimator that is: the paper's (s.algc) by default.
+    fn estimator(&self) -> EstimatorKind {
+        EstimatorKind::Paper
+    }
+
+    /// v_i *added* to `out` (m values). Linear in what it reads, so the same code gives its
+    /// Jacobian-vector product.
+    fn add_into(&self, input: VelocityInput<'_>, out: &mut [f64]);
+}
+
+/// What a first-order law reads (see [`LawInput`]).
+#[derive(Clone, Copy, Debug)]
+pub struct VelocityInput<'a> {
+    /// ∇_{x_i}J_i on the player's own view (d_i, x̂^i_{−i}).
+    pub gradient: &'a [f64],
+    /// Σ_k a_ik (d_i − x̂_i^k) under the augmented estimator, else empty (read as 0).
+    pub disagreement: &'a [f64],
+}
+
+impl<'a> From<&LawInput<'a>> for VelocityInput<'a> {
+    fn from(input: &LawInput<'a>) -> Self {
+        VelocityInput {
+            gradient: input.gradient,
+            disagreement: input.disagreement,
+        }
+    }
 }
 
 /// How v_i becomes the input of a player of order n.
@@ -138,13 +162,17 @@ impl<V: Velocity> Law for FirstOrder<V> {
         self.velocity.estimator_gain()
     }
 
+    fn estimator(&self) -> EstimatorKind {
+        self.velocity.estimator()
+    }
+
     fn announces_own(&self) -> bool {
         self.is_cascade()
     }
 
     fn control(&self, input: LawInput<'_>, own_rate: &mut [f64], accel: &mut [f64]) {
         if !self.is_cascade() {
-            self.velocity.add_into(input.gradient, accel);
+            self.velocity.add_into((&input).into(), accel);
             return;
         }
         self.own_rates(input, own_rate);
@@ -160,7 +188,7 @@ impl<V: Velocity> Law for FirstOrder<V> {
 
     fn own_rates(&self, input: LawInput<'_>, own_rate: &mut [f64]) {
         own_rate.fill(0.0);
-        self.velocity.add_into(input.gradient, own_rate);
+        self.velocity.add_into((&input).into(), own_rate);
     }
 
     /// Cascade: r_i = x_i − f_i/ε^n, where the tracking input cancels the drift.
@@ -210,7 +238,7 @@ mod tests {
             fn estimator_gain(&self) -> f64 {
                 1.0
             }
-            fn add_into(&self, _: &[f64], _: &mut [f64]) {}
+            fn add_into(&self, _: VelocityInput<'_>, _: &mut [f64]) {}
         }
         let law = FirstOrder::new(Still, 3, Apply::Cascade { eps: 2.0 }).unwrap();
         assert_eq!(law.tracking, [8.0, 12.0, 6.0]);

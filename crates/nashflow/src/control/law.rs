@@ -14,6 +14,7 @@
 //! held messages, the digital controller and the agent all call a law through this trait
 //! alone, so a new law runs in every regime. `docs/extending.md` writes one out.
 
+use super::estimator::EstimatorKind;
 use super::observer::Observer;
 use super::state_law::{Gains, GainsError, StateLaw};
 use std::fmt::Debug;
@@ -149,6 +150,10 @@ pub struct LawInput<'a> {
     pub own: &'a [f64],
     /// ∇_{x_i}J_i on the player's own view (m values).
     pub gradient: &'a [f64],
+    /// Σ_k a_ik (d_i − x̂_i^k), how far the in-neighbours' estimates of player i are from its
+    /// announced decision d_i (m values), for a law with the augmented estimator; empty (read
+    /// as 0) for any other law and for a player with no in-neighbours.
+    pub disagreement: &'a [f64],
 }
 
 /// A player's control law: its own states, their rates, its input u_i, and what it reads.
@@ -167,8 +172,13 @@ pub trait Law: Debug + Send + Sync {
     /// How many states of its own it keeps per player, for decisions in R^`dim`.
     fn own_len(&self, dim: usize) -> usize;
 
-    /// The gain α3 of the estimator (s.algc) run on its in-neighbours' messages.
+    /// The gain α3 of the estimator run on its in-neighbours' messages.
     fn estimator_gain(&self) -> f64;
+
+    /// Which estimator keeps its estimates: the paper's (s.algc) by default.
+    fn estimator(&self) -> EstimatorKind {
+        EstimatorKind::Paper
+    }
 
     /// u_i *added* to `accel` (which holds the drift f_i) and the rates of its own states
     /// written into `own_rate`.

@@ -1,90 +1,12 @@
 //! The laws scenario files can name by `algorithm.kind`, beyond the paper's two (which the
-//! scenario layer builds itself, with their observer): one entry per law, each reading its
-//! own keys through [`LawKeys`]. A new law is its file and its line in [`LAWS`].
+//! scenario layer builds itself, with their observer): one entry per law ([`LawEntry`], in
+//! [`super::keys`]), each reading its own keys. A new law is its file and its line in [`LAWS`].
 
-use super::consensus_gradient;
-use super::law::Law;
-use std::sync::Arc;
-
-/// The `[algorithm]` keys as a law reads them; whatever it does not read is refused by the
-/// reader as not used by that law.
-pub trait LawKeys {
-    /// A gain the law needs (`alpha1`, …): present, finite and > 0.
-    ///
-    /// # Errors
-    /// The key named, missing or out of range.
-    fn gain(&mut self, name: &'static str) -> Result<f64, LawKeyError>;
-
-    /// One of `options` (`default` when absent).
-    ///
-    /// # Errors
-    /// The key named, with the options, for any other value.
-    fn choice(
-        &mut self,
-        name: &'static str,
-        options: &[&'static str],
-        default: &'static str,
-    ) -> Result<&'static str, LawKeyError>;
-}
-
-/// A key of `[algorithm]` a law cannot take, named (without the section).
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-#[error("{message}")]
-pub struct LawKeyError {
-    /// The key, e.g. `alpha1`.
-    pub key: &'static str,
-    /// What is wrong with it.
-    pub message: String,
-}
-
-impl LawKeyError {
-    /// `key` with what is wrong.
-    pub fn new(key: &'static str, message: impl Into<String>) -> Self {
-        LawKeyError {
-            key,
-            message: message.into(),
-        }
-    }
-}
-
-/// The option of `options` that `given` names, as a `choice` of [`LawKeys`] takes it.
-///
-/// # Errors
-/// `name` with the options, for any other value.
-pub fn pick(
-    name: &'static str,
-    given: &str,
-    options: &[&'static str],
-) -> Result<&'static str, LawKeyError> {
-    options
-        .iter()
-        .copied()
-        .find(|o| *o == given)
-        .ok_or_else(|| {
-            let options: Vec<String> = options.iter().map(|o| format!("\"{o}\"")).collect();
-            LawKeyError::new(
-                name,
-                format!("\"{given}\": expected one of {}", options.join(", ")),
-            )
-        })
-}
-
-/// A law as scenario files name it.
-#[derive(Clone, Copy, Debug)]
-pub struct LawEntry {
-    /// Its `algorithm.kind`.
-    pub kind: &'static str,
-    /// One line on what it is, for errors and listings.
-    pub summary: &'static str,
-    /// Builds it for players of the given order from its keys.
-    pub build: BuildLaw,
-}
-
-/// How an entry builds its law for players of the given order from its keys.
-pub type BuildLaw = fn(&mut dyn LawKeys, usize) -> Result<Arc<dyn Law>, LawKeyError>;
+use super::keys::LawEntry;
+use super::{augmented_gradient, consensus_gradient};
 
 /// Every law beyond the paper's two.
-pub const LAWS: &[LawEntry] = &[consensus_gradient::ENTRY];
+pub const LAWS: &[LawEntry] = &[consensus_gradient::ENTRY, augmented_gradient::ENTRY];
 
 /// The entry of `kind`, if there is one.
 pub fn find(kind: &str) -> Option<&'static LawEntry> {

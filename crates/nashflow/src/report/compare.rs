@@ -12,9 +12,9 @@ use serde::Serialize;
 pub struct LawRow {
     /// The law, `KIND` or `KIND:APPLY`.
     pub law: String,
-    /// `converged` (settled at the Nash equilibrium), `wrong point` (came to rest where `check`
-    /// puts the closed loop's own equilibrium, away from it by more than round-off, however
-    /// little), `diverged`, `not settled`, or the
+    /// `converged` (settled at the Nash equilibrium), `wrong point` (came to rest, or settled
+    /// near, where `check` puts the closed loop's own equilibrium, away from x* by more than
+    /// round-off, however little), `diverged`, `not settled`, or the
     /// kind of an early stop.
     pub outcome: String,
     /// Why the run stopped.
@@ -48,14 +48,15 @@ const AT_REST: f64 = 1e-3;
 /// The row of `problem`'s run (`summary`) and of its `check` report.
 pub fn law_row(problem: &Problem, summary: &Summary, report: &Report) -> LawRow {
     let d = summary.last.distance;
-    // a rest point off x* by more than round-off, which the run reached: however close, the
-    // law does not seek the Nash equilibrium there
-    let at_rest_elsewhere = report.rest_distance.is_some_and(|r| {
-        r > OFF_EQUILIBRIUM * summary.initial_distance && (d - r).abs() <= AT_REST * r
+    // a rest point off x* by more than round-off, which the run reached or is settling near:
+    // however close, the law does not seek the Nash equilibrium
+    let elsewhere = report.rest_distance.is_some_and(|r| {
+        let off = r > OFF_EQUILIBRIUM * summary.initial_distance;
+        off && (summary.converged || (d - r).abs() <= AT_REST * r)
     });
     let outcome = match summary.stop_kind {
         StopKind::Diverged => "diverged".to_owned(),
-        StopKind::Finished if at_rest_elsewhere => "wrong point".to_owned(),
+        StopKind::Finished if elsewhere => "wrong point".to_owned(),
         StopKind::Finished if summary.converged => "converged".to_owned(),
         StopKind::Finished => "not settled".to_owned(),
         other => other.to_string(),

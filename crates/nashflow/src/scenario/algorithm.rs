@@ -10,7 +10,8 @@
 use super::ScenarioError;
 use super::context::Ctx;
 use super::spec::*;
-use crate::control::registry::{self, LawKeyError, LawKeys};
+use crate::control::keys::{self, LawKeyError, LawKeys};
+use crate::control::registry;
 use crate::control::{Gains, HurwitzPolynomial, Law, Observer, StateLaw};
 use std::sync::Arc;
 
@@ -185,7 +186,7 @@ impl LawKeys for SpecKeys<'_> {
             self.defaults.push((name, default));
             return Ok(default);
         };
-        registry::pick(name, given, options)
+        keys::pick(name, given, options)
     }
 }
 

@@ -9,7 +9,8 @@
 //! building it once on placeholder values, so they are its own, never a copy kept here.
 
 use super::spec::AlgorithmKind;
-use crate::control::registry::{self, LawKeyError, LawKeys};
+use crate::control::keys::{self, LawKeyError, LawKeys};
+use crate::control::registry;
 
 /// A law to run a scenario under: its kind and, for a first-order law, its application.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -118,7 +119,7 @@ impl LawKeys for Placeholder {
         };
         // an application the law does not know is its own error when it is built for real
         Ok(given
-            .and_then(|g| registry::pick(name, g, options).ok())
+            .and_then(|g| keys::pick(name, g, options).ok())
             .unwrap_or(default))
     }
 }

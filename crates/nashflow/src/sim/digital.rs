@@ -292,6 +292,7 @@ impl<G: Game, D: PlayerDynamics> PeriodFlow<'_, G, D> {
             derivatives,
             own: &src[o.integral()],
             gradient,
+            disagreement: &[],
         };
         match input {
             Some(u) => {

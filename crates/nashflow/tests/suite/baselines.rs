@@ -5,13 +5,14 @@
 
 use nalgebra::{DMatrix, DVector};
 use nashflow::closed_loop::ClosedLoop;
-use nashflow::control::{Apply, ConsensusGradient, FirstOrder};
+use nashflow::control::{Apply, AugmentedGradient, ConsensusGradient, FirstOrder, Law};
 use nashflow::dynamics::Integrator;
 use nashflow::game::{Game, NewtonOptions, solve_equilibrium};
 use nashflow::graph::Digraph;
 use nashflow::scenario::Problem;
 use nashflow::sim::{SimConfig, simulate};
 use proptest::prelude::*;
+use std::sync::Arc;
 
 use crate::common::{self, estimator_blocks, split_pseudo_gradient, to_stacked};
 use crate::oracles::{digraph_strategy, quadratic_strategy, runner};
@@ -21,9 +22,9 @@ fn binomial(n: usize, l: usize) -> f64 {
     (0..l).fold(1.0, |c, j| c * (n - j) as f64 / (j + 1) as f64)
 }
 
-/// consensus-gradient on integrator players of order `order` for an affine game, in the
-/// stacked coordinates (x^(0..n−1) | r (cascade only) | x̂), from the equations of
-/// docs/maths.md ("Baseline laws"):
+/// consensus-gradient (or, `augmented`, augmented-gradient) on integrator players of order
+/// `order` for an affine game, in the stacked coordinates (x^(0..n−1) | r (cascade only) | x̂),
+/// from the equations of docs/maths.md ("Baseline laws"):
 /// - direct: x^(n) = v(x, x̂);
 /// - cascade: ṙ = v(r, x̂), x^(n) = −Σ_l C(n,l) ε^{n−l} x^(l) + ε^n r;
 ///
@@ -33,7 +34,7 @@ fn baseline_matrix<G: Game>(
     game: &G,
     order: usize,
     (alpha1, alpha3): (f64, f64),
-    cascade: Option<f64>,
+    (cascade, augmented): (Option<f64>, bool),
 ) -> (DMatrix<f64>, DVector<f64>) {
     let nm = game.players() * game.dim();
     let own = if cascade.is_some() { nm } else { 0 };
@@ -67,55 +68,94 @@ fn baseline_matrix<G: Game>(
         .copy_from(&(&g_est * -alpha1));
     c.rows_mut(v_row, nm).copy_from(&(&g0 * -alpha1));
     let ne = game.players() * nm;
-    a.view_mut((e0, e0), (ne, ne)).copy_from(&(e * -alpha3));
-    a.view_mut((e0, d_col), (ne, nm)).copy_from(&(p * alpha3));
+    if !augmented {
+        a.view_mut((e0, e0), (ne, ne)).copy_from(&(e * -alpha3));
+        a.view_mut((e0, d_col), (ne, nm)).copy_from(&(p * alpha3));
+        return (a, c);
+    }
+    // Gadjov & Pavel, entry by entry: dx̂_j^i = −α3 Σ_k a_ik (x̂_j^i − x̂_j^k), x̂_k^k := d_k,
+    // and v_i −= α3 Σ_k a_ik (d_i − x̂_i^k)
+    let (n, m) = (game.players(), game.dim());
+    let adj = graph.adjacency();
+    let est = |holder: usize, about: usize, comp: usize| e0 + holder * nm + about * m + comp;
+    for i in 0..n {
+        for k in (0..n).filter(|&k| adj[(i, k)] != 0.0) {
+            let w = alpha3 * adj[(i, k)];
+            for j in 0..n {
+                for q in 0..m {
+                    let row = est(i, j, q);
+                    a[(row, row)] -= w;
+                    let col = if j == k {
+                        d_col + k * m + q
+                    } else {
+                        est(k, j, q)
+                    };
+                    a[(row, col)] += w;
+                }
+            }
+            for q in 0..m {
+                a[(v_row + i * m + q, d_col + i * m + q)] -= w;
+                a[(v_row + i * m + q, est(k, i, q))] += w;
+            }
+        }
+    }
     (a, c)
 }
 
-fn law(order: usize, cascade: Option<f64>) -> FirstOrder<ConsensusGradient> {
+fn law(order: usize, cascade: Option<f64>, augmented: bool) -> Arc<dyn Law> {
     let apply = match cascade {
         None => Apply::Direct,
         Some(eps) => Apply::Cascade { eps },
     };
-    let velocity = ConsensusGradient {
-        alpha1: 1.3,
-        alpha3: 2.1,
-    };
-    FirstOrder::new(velocity, order, apply).unwrap()
+    let (alpha1, alpha3) = (1.3, 2.1);
+    if augmented {
+        let velocity = AugmentedGradient { alpha1, alpha3 };
+        Arc::new(FirstOrder::new(velocity, order, apply).unwrap())
+    } else {
+        let velocity = ConsensusGradient { alpha1, alpha3 };
+        Arc::new(FirstOrder::new(velocity, order, apply).unwrap())
+    }
 }
 
 #[test]
-fn consensus_gradient_rhs_and_jvp_equal_the_stacked_form() {
-    let mut runner = runner(24);
-    let strategy = (digraph_strategy(2..6), 1usize..3, 1usize..5, any::<bool>()).prop_flat_map(
-        |(g, m, order, cascade)| {
+fn baseline_rhs_and_jvp_equal_the_stacked_form() {
+    let mut runner = runner(48);
+    let strategy = (
+        digraph_strategy(2..6),
+        1usize..3,
+        1usize..5,
+        any::<bool>(),
+        any::<bool>(),
+    )
+        .prop_flat_map(|(g, m, order, cascade, augmented)| {
             let n = g.players();
             let cascade = cascade && order > 1;
+            let flags = (Just(cascade), Just(augmented));
             (
                 Just(g),
                 quadratic_strategy(n, m),
                 Just(order),
-                Just(cascade),
+                flags,
                 0.5f64..3.0,
             )
-        },
-    );
+        });
     runner
-        .run(&strategy, |(graph, game, order, cascade, eps)| {
-            let cascade = cascade.then_some(eps);
-            let (a, c) = baseline_matrix(&graph, &game, order, (1.3, 2.1), cascade);
-            let cl = ClosedLoop::new(
-                graph,
-                game,
-                Integrator::new(order).unwrap(),
-                law(order, cascade),
-            )
-            .unwrap();
-            prop_assert_eq!(cl.layout().len(), a.nrows());
-            let matched = common::matches_stacked(&cl, &a, &c);
-            prop_assert!(matched.is_ok(), "{:?}", matched);
-            Ok(())
-        })
+        .run(
+            &strategy,
+            |(graph, game, order, (cascade, augmented), eps)| {
+                let cascade = cascade.then_some(eps);
+                let (a, c) =
+                    baseline_matrix(&graph, &game, order, (1.3, 2.1), (cascade, augmented));
+                let law = law(order, cascade, augmented);
+                let cl =
+                    ClosedLoop::with_shared_law(graph, game, Integrator::new(order).unwrap(), law)
+                        .unwrap();
+                prop_assert_eq!(cl.layout().len(), a.nrows());
+                let matched = common::matches_stacked(&cl, &a, &c);
+                prop_assert!(matched.is_ok(), "{:?}", matched);
+                Ok(())
+            },
+        )
         .unwrap();
 }
 
@@ -145,7 +185,7 @@ fn a_cascade_run_equals_the_matrix_exponential() {
     let config = SimConfig::new(t_end).samples(5).tolerances(1e-11, 1e-11);
     let run = simulate(cl, problem.initial(), &eq.x, &config).unwrap();
     assert!(run.stop.is_finished());
-    let (a, c) = baseline_matrix(cl.graph(), cl.game(), 2, (2.0, 10.0), Some(3.0));
+    let (a, c) = baseline_matrix(cl.graph(), cl.game(), 2, (2.0, 10.0), (Some(3.0), false));
     // z(t) = e^{At}(z0 + A⁻¹c) − A⁻¹c
     let shift = a.clone().lu().solve(&c).unwrap();
     let z0 = to_stacked(cl, problem.initial());
@@ -200,4 +240,55 @@ fn a_law_without_own_states_takes_the_threads_and_the_preconditioner() {
     let run = crate::common::simulate_problem(&ex1);
     assert!(run.stop.is_finished(), "{}", run.stop);
     assert!(run.stats.steps > 0);
+}
+
+/// `check`'s spectral abscissa of each baseline, direct and cascade, at orders 1, 2 and 4 on
+/// Example 2's game and unbalanced digraph, against the eigenvalues of the stacked matrix
+/// written out above (faer's solver on the unbalanced matrix; `check` balances its own).
+#[test]
+fn check_abscissa_of_every_baseline_matches_the_stacked_matrix() {
+    use nashflow::check::{CheckOptions, check};
+    use nashflow::scenario::LawChoice;
+    for law in ["consensus-gradient", "augmented-gradient"] {
+        for order in [1, 2, 4] {
+            for cascade in [false, true] {
+                if cascade && order == 1 {
+                    continue;
+                }
+                let choice = if cascade {
+                    format!("{law}:cascade")
+                } else {
+                    law.to_owned()
+                };
+                let sets = [format!("dynamics.order={order}"), "algorithm.eps=3".into()];
+                let problem = Problem::load_for_law(
+                    &scenario("paper-example2-state.toml"),
+                    &sets,
+                    &LawChoice::parse(&choice).unwrap(),
+                )
+                .unwrap();
+                let cl = problem.closed_loop();
+                let got = check(cl, &CheckOptions::default())
+                    .spectral_abscissa
+                    .unwrap();
+                let flags = (cascade.then_some(3.0), law == "augmented-gradient");
+                let (a, _) = baseline_matrix(cl.graph(), cl.game(), order, (500.0, 400.0), flags);
+                let n = a.nrows();
+                let want = faer::Mat::<f64>::from_fn(n, n, |i, j| a[(i, j)])
+                    .eigenvalues()
+                    .expect("eigenvalues")
+                    .iter()
+                    .map(|l| l.re)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                // a cascade's tracking poles are n-fold at −ε: an n-fold eigenvalue moves by
+                // about ε·(round-off)^(1/n) in any eigenvalue solver
+                let tolerance = if cascade { 1e-3 } else { 1e-6 };
+                let scale = 1.0 + want.abs();
+                assert!(
+                    (got - want).abs() <= tolerance * scale,
+                    "{choice} at order {order}: check {got}, stacked matrix {want}"
+                );
+            }
+        }
+    }
 }
