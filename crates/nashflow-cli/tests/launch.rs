@@ -69,28 +69,28 @@ fn the_output_law_through_agents_equals_the_in_process_run() {
 }
 
 #[test]
-fn a_baseline_law_through_agents_equals_the_in_process_run() {
-    // consensus-gradient as a cascade: its messages carry the virtual decision r_i
-    let dir = tempfile::tempdir().unwrap();
-    let text = std::fs::read_to_string(repo().join("scenarios/paper-example2-state.toml"))
-        .unwrap()
-        .replace(
-            "kind = \"state\"",
-            "kind = \"consensus-gradient\"\napply = \"cascade\"",
-        )
-        .replace("alpha2 = 400.0\n", "");
-    let scenario = dir.path().join("baseline.toml");
-    std::fs::write(&scenario, text).unwrap();
-    let scenario = scenario.to_str().unwrap();
-    let sets = sections(10.0);
-    ran("launch", scenario, &sets, dir.path(), "agents");
-    ran("run", scenario, &sets, dir.path(), "run");
-    let bytes = |out: &str| std::fs::read(dir.path().join(out).join("trajectory.csv")).unwrap();
-    assert_eq!(bytes("agents"), bytes("run"), "the same bytes");
-    assert_eq!(
-        json(dir.path(), "agents")["algorithm"],
-        "consensus-gradient"
-    );
+fn baseline_laws_through_agents_equal_the_in_process_run() {
+    // both baselines as cascades: their messages carry the virtual decision r_i, and the
+    // augmented one reads its neighbours' held estimates of itself
+    for law in ["consensus-gradient", "augmented-gradient"] {
+        let dir = tempfile::tempdir().unwrap();
+        let text = std::fs::read_to_string(repo().join("scenarios/paper-example2-state.toml"))
+            .unwrap()
+            .replace(
+                "kind = \"state\"",
+                &format!("kind = \"{law}\"\napply = \"cascade\""),
+            )
+            .replace("alpha2 = 400.0\n", "");
+        let scenario = dir.path().join("baseline.toml");
+        std::fs::write(&scenario, text).unwrap();
+        let scenario = scenario.to_str().unwrap();
+        let sets = sections(10.0);
+        ran("launch", scenario, &sets, dir.path(), "agents");
+        ran("run", scenario, &sets, dir.path(), "run");
+        let bytes = |out: &str| std::fs::read(dir.path().join(out).join("trajectory.csv")).unwrap();
+        assert_eq!(bytes("agents"), bytes("run"), "{law}: the same bytes");
+        assert_eq!(json(dir.path(), "agents")["algorithm"], law);
+    }
 }
 
 #[test]

@@ -495,7 +495,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         t: f64,
         i: Player,
         (state, direction): (PlayerParts<'_>, Option<PlayerParts<'_>>),
-        (b, c): (&[f64], &[f64]),
+        (b, c, consensus): (&[f64], &[f64], &[f64]),
         out: &mut [f64],
     ) {
         let l = &self.layout;
@@ -503,6 +503,15 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         let (plant, rest) = out.split_at_mut(n * m);
         let (ydot, rest) = rest.split_at_mut(l.own());
         let (estimates, observer) = rest.split_at_mut(l.players() * m);
+        if !consensus.is_empty() {
+            let decision = direction.unwrap_or(state).announced;
+            held_disagreement_into(
+                consensus,
+                decision,
+                direction.is_some(),
+                &mut estimates[m..],
+            );
+        }
         let outputs = Outputs {
             plant,
             ydot,
@@ -536,7 +545,15 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         {
             let player_out = out.player(b, sizes);
             if self.estimator == EstimatorKind::Augmented {
-                self.disagreement_into(i, src, &mut player_out.estimates[m..]);
+                let out = &mut player_out.estimates[m..];
+                match inbox {
+                    Inbox::Live => self.disagreement_into(i, src, out),
+                    Inbox::Held { consensus, .. } => {
+                        let row = &consensus[i.index() * (m + 1)..(i.index() + 1) * (m + 1)];
+                        let jvp = direction.is_some();
+                        held_disagreement_into(row, &src[l.announced(i)], jvp, out);
+                    }
+                }
             }
             let (parts, dparts) = (l.parts(i, state), direction.map(|d| l.parts(i, d)));
             self.eval_player(t, parts, dparts, i, player_out);
@@ -561,6 +578,9 @@ pub enum Inbox<'a> {
         offset: &'a [f64],
         /// c^i for every player i (N·N·m).
         decay: &'a [f64],
+        /// Under the augmented estimator, per receiver, Σ_k a_ik x̂_i^k then Σ_k a_ik from the
+        /// held messages (N·(m + 1)); empty otherwise.
+        consensus: &'a [f64],
     },
 }
 
@@ -605,7 +625,7 @@ impl<G, D> ClosedLoop<G, D> {
                 });
                 estimator_kind_rhs_into(self.estimator, self.alpha3, own, messages, out);
             }
-            Inbox::Held { offset, decay } => {
+            Inbox::Held { offset, decay, .. } => {
                 let rows = l.estimates(i).start - l.estimates_offset();
                 let rows = rows..rows + own.len();
                 held_estimator_into(own, &offset[rows.clone()], &decay[rows], jvp, out);
@@ -646,6 +666,20 @@ pub(crate) fn settle_into(
         for (o, r) in out.iter_mut().zip(rest) {
             *o += r;
         }
+    }
+}
+
+/// A player's disagreement Σ_k a_ik (d_i − x̂_i^k) on held messages into the first m values
+/// of `out` (nothing when N = 1), from its consensus row `row` (Σ_k a_ik x̂_i^k, then
+/// Σ_k a_ik) and its decision `decision` (for a Jacobian-vector product, `jvp`, the
+/// direction: the held part is constant).
+#[inline]
+pub(crate) fn held_disagreement_into(row: &[f64], decision: &[f64], jvp: bool, out: &mut [f64]) {
+    let m = decision.len();
+    let Some(out) = out.get_mut(..m) else { return };
+    let degree = row[m];
+    for ((o, d), about) in out.iter_mut().zip(decision).zip(row) {
+        *o = degree * d - if jvp { 0.0 } else { *about };
     }
 }
 

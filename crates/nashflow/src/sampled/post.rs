@@ -7,6 +7,7 @@
 
 use super::{Channel, Network, NetworkStats, Phase};
 use crate::closed_loop::{ClosedLoop, StateLayout};
+use crate::control::EstimatorKind;
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
 use crate::graph::{Digraph, Player};
@@ -45,6 +46,11 @@ pub struct HeldInbox {
     /// b^i and c^i of [`Inbox::Held`](crate::closed_loop::Inbox::Held), N·N·m each.
     offset: Vec<f64>,
     decay: Vec<f64>,
+    /// The estimator the law keeps its estimates with.
+    kind: EstimatorKind,
+    /// Under the augmented estimator, per receiver i, Σ_k a_ik x̂_i^k (m values) then
+    /// Σ_k a_ik (N·(m + 1) in all; empty otherwise): what its disagreement reads.
+    consensus: Vec<f64>,
     /// Receivers whose b^i, c^i are out of date.
     dirty: Vec<bool>,
     /// The receivers whose b^i, c^i changed since [`HeldInbox::begin_instant`].
@@ -56,15 +62,17 @@ impl HeldInbox {
     /// Every receiver of `cl` holding its in-neighbours' initial messages, read from the
     /// closed-loop state `state`.
     pub fn new<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>, state: &[f64]) -> HeldInbox {
-        HeldInbox::on(cl.graph(), cl.layout(), state, cl.law().estimator_gain())
+        let law = cl.law();
+        let estimator = (law.estimator_gain(), law.estimator());
+        HeldInbox::on(cl.graph(), cl.layout(), state, estimator)
     }
 
-    /// [`HeldInbox::new`] for `graph`, `layout` and the estimator gain `alpha3`.
+    /// [`HeldInbox::new`] for `graph`, `layout` and the estimator's gain α3 and kind.
     pub(crate) fn on(
         graph: &Digraph,
         layout: &StateLayout,
         state: &[f64],
-        alpha3: f64,
+        (alpha3, kind): (f64, EstimatorKind),
     ) -> HeldInbox {
         let (n, m) = (layout.players(), layout.dim());
         let width = (n + 1) * m;
@@ -94,6 +102,11 @@ impl HeldInbox {
             in_start,
             offset: vec![0.0; n * n * m],
             decay: vec![0.0; n * n * m],
+            kind,
+            consensus: match kind {
+                EstimatorKind::Paper => Vec::new(),
+                EstimatorKind::Augmented => vec![0.0; n * (m + 1)],
+            },
             dirty: vec![true; n],
             changed: Vec::with_capacity(n),
             was_changed: vec![false; n],
@@ -102,11 +115,23 @@ impl HeldInbox {
         held
     }
 
-    /// Receiver i's b^i and c^i of [`Inbox::Held`](crate::closed_loop::Inbox::Held) (N·m each).
-    pub fn rows(&self, i: Player) -> (&[f64], &[f64]) {
-        let nm = self.width - self.width / (self.dirty.len() + 1);
+    /// Receiver i's b^i and c^i of [`Inbox::Held`](crate::closed_loop::Inbox::Held) (N·m each),
+    /// and its consensus row ([`HeldInbox::consensus`]: m + 1 values, or none).
+    pub fn rows(&self, i: Player) -> (&[f64], &[f64], &[f64]) {
+        let m = self.width / (self.dirty.len() + 1);
+        let nm = self.width - m;
         let rows = i.index() * nm..(i.index() + 1) * nm;
-        (&self.offset[rows.clone()], &self.decay[rows])
+        let consensus = match self.consensus.is_empty() {
+            true => &[][..],
+            false => &self.consensus[i.index() * (m + 1)..(i.index() + 1) * (m + 1)],
+        };
+        (&self.offset[rows.clone()], &self.decay[rows], consensus)
+    }
+
+    /// Every receiver's consensus row under the augmented estimator, Σ_k a_ik x̂_i^k then
+    /// Σ_k a_ik over the active in-edges (N·(m + 1)); empty under (s.algc).
+    pub(crate) fn consensus(&self) -> &[f64] {
+        &self.consensus
     }
 
     /// Holds message `content` ((N + 1)·m values: x_k, then x̂^k) that `from` sent `to` at
@@ -194,6 +219,11 @@ impl HeldInbox {
             }
             self.offset[rows.clone()].fill(0.0);
             self.decay[rows.clone()].fill(0.0);
+            let augmented = self.kind == EstimatorKind::Augmented;
+            let consensus = i * (m + 1)..(i + 1) * (m + 1);
+            if augmented {
+                self.consensus[consensus.clone()].fill(0.0);
+            }
             for e in self.in_start[i]..self.in_start[i + 1] {
                 let w = self.alpha3 * self.weight(e);
                 if w == 0.0 {
@@ -209,9 +239,23 @@ impl HeldInbox {
                     *c += w;
                 }
                 let k = self.ends[e].0;
-                for (slot, x) in (k * m..(k + 1) * m).zip(&held[..m]) {
-                    b[slot] += w * x;
-                    c[slot] += w;
+                let own_estimate = &held[m + k * m..m + (k + 1) * m];
+                for ((slot, x), mine) in (k * m..(k + 1) * m).zip(&held[..m]).zip(own_estimate) {
+                    if augmented {
+                        // the sender's self-estimate read as its decision, nothing pinned
+                        b[slot] += w * (x - mine);
+                    } else {
+                        b[slot] += w * x;
+                        c[slot] += w;
+                    }
+                }
+                if augmented {
+                    let a = self.weight(e);
+                    let row = &mut self.consensus[consensus.clone()];
+                    for (r, x) in row.iter_mut().zip(&held[m + i * m..m + (i + 1) * m]) {
+                        *r += a * x;
+                    }
+                    row[m] += a;
                 }
             }
         }
@@ -597,7 +641,7 @@ mod tests {
     #[test]
     fn a_late_older_message_never_replaces_a_newer_one() {
         let (graph, layout, state) = pair();
-        let mut held = HeldInbox::on(&graph, &layout, &state, 1.0);
+        let mut held = HeldInbox::on(&graph, &layout, &state, (1.0, EstimatorKind::Paper));
         // the initial message of player 1, as player 2 holds it on edge 1 (edges by receiver)
         assert_eq!(held.messages[3..6], [state[0], state[4], state[5]]);
         let delay = Delay::Uniform {
@@ -665,7 +709,7 @@ mod tests {
     #[test]
     fn ages_integrate_the_time_since_each_held_message_was_sent() {
         let (graph, layout, state) = pair();
-        let mut held = HeldInbox::on(&graph, &layout, &state, 1.0);
+        let mut held = HeldInbox::on(&graph, &layout, &state, (1.0, EstimatorKind::Paper));
         let mut post = Post::new(&network(Delay::Constant(0.25), Loss::None), &graph, true);
         // both send at 0, 1, 2, … and their messages arrive 0.25 later: the age on each link
         // rises 0 → 0.25 (the initial message), then runs from 0.25 to 1.25 and back (mean

@@ -105,6 +105,7 @@ impl<'a, G: Game, D: PlayerDynamics> SampledLoop<'a, G, D> {
         let inbox = Inbox::Held {
             offset: b,
             decay: c,
+            consensus: held.consensus(),
         };
         match v {
             None => self.cl.rhs_inbox_into(t, state, inbox, out),

@@ -591,9 +591,6 @@ fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, Scen
     let graph = sampling.union().cloned().unwrap_or(graph);
     sampling::check_traffic(cx, &sampling, graph.edge_count(), n, game.dim(), t_end)?;
     sampling::check_events(cx, &sampling, (graph.edge_count(), n), t_end)?;
-    if law.estimator() != crate::control::EstimatorKind::Paper {
-        refuse_sampling(cx, &sampling, law.name())?;
-    }
     let connectivity = graph.check_strongly_connected().err();
     let mut closed_loop = ClosedLoop::with_shared_law(graph, game, dynamics, law)
         .map_err(|e| cx.caused("game.players", e))?;
@@ -620,27 +617,6 @@ fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, Scen
     );
     sampling::check_quantise(cx, &sim)?;
     Ok((closed_loop, initial, sim, connectivity))
-}
-
-/// `[network]` and `[controller]` refused for a law whose estimator the sampled regimes do
-/// not fold (the augmented one): what is refused, and why, named.
-fn refuse_sampling(
-    cx: &Ctx<'_>,
-    sampling: &crate::sampled::Sampling,
-    law: &str,
-) -> Result<(), ScenarioError> {
-    let section = match (&sampling.network, &sampling.controller) {
-        (Some(_), _) => "network",
-        (None, Some(_)) => "controller",
-        (None, None) => return Ok(()),
-    };
-    Err(cx.err(
-        section,
-        format!(
-            "kind = \"{law}\" runs in the continuous loop only: its augmented estimator has no \
-             held-message form yet, so [network], [controller] and agents are not available for it"
-        ),
-    ))
 }
 
 /// The scenario's name names the output folder: letters, digits, `-`, `_` and `.` only.

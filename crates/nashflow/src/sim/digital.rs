@@ -19,7 +19,7 @@
 
 use super::driver::check_state;
 use super::outcome::{StopReason, failed};
-use crate::closed_loop::{ClosedLoop, PlayerParts, StateLayout};
+use crate::closed_loop::{ClosedLoop, PlayerParts, StateLayout, held_disagreement_into};
 use crate::control::{Derivatives, LawInput, Observer};
 use crate::dynamics::PlayerDynamics;
 use crate::game::{Game, View};
@@ -207,6 +207,8 @@ struct Sampled {
     /// b^i and c^i of the held messages (N·m each).
     offset: Vec<f64>,
     decay: Vec<f64>,
+    /// The consensus row of the held messages under the augmented estimator (else empty).
+    consensus: Vec<f64>,
     /// m zeros.
     zeros: Vec<f64>,
 }
@@ -267,8 +269,8 @@ impl<G: Game, D: PlayerDynamics> PeriodFlow<'_, G, D> {
         let src = direction.unwrap_or(state);
         let (own_rate, rest) = out.split_at_mut(o.own);
         let (est_out, obs_out) = rest.split_at_mut(o.estimates);
-        // the gradient is held where the estimator's rates go next
-        let gradient = &mut est_out[..m];
+        // the gradient (and a disagreement) is held where the estimator's rates go next
+        let (gradient, scratch) = est_out.split_at_mut(m);
         // the sampled x_i, or the controller's own r_i as it flows
         let (decision, ddecision) = match o.announce_own {
             false => (&s.measured[..m], &s.zeros[..]),
@@ -288,11 +290,23 @@ impl<G: Game, D: PlayerDynamics> PeriodFlow<'_, G, D> {
             (None, None) => Derivatives::measured(m, &s.measured),
             (None, Some(_)) => Derivatives::zero(m),
         };
+        let disagreement = match s.consensus.is_empty() || scratch.len() < m {
+            true => &[][..],
+            false => {
+                let d = if direction.is_some() {
+                    ddecision
+                } else {
+                    decision
+                };
+                held_disagreement_into(&s.consensus, d, direction.is_some(), scratch);
+                &scratch[..m]
+            }
+        };
         let reads = LawInput {
             derivatives,
             own: &src[o.integral()],
             gradient,
-            disagreement: &[],
+            disagreement,
         };
         match input {
             Some(u) => {
@@ -474,6 +488,7 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
                 measured: initial[l.plant(player)].to_vec(),
                 offset: vec![0.0; own.estimates],
                 decay: vec![0.0; own.estimates],
+                consensus: Vec::new(),
                 zeros: vec![0.0; own.dim],
             },
             rate: vec![0.0; own.len() - own.plant],
@@ -625,9 +640,11 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
                 *s += tc * r;
             }
         }
-        let (b, c) = held.rows(self.player);
+        let (b, c, consensus) = held.rows(self.player);
         self.sampled.offset.copy_from_slice(b);
         self.sampled.decay.copy_from_slice(c);
+        self.sampled.consensus.clear();
+        self.sampled.consensus.extend_from_slice(consensus);
         let mut input = std::mem::take(&mut self.sampled.input);
         let mut rate = std::mem::take(&mut self.rate);
         self.flow(0.0)

@@ -59,6 +59,8 @@ struct Holds<'a, G, D> {
     own: Own,
     offset: Vec<f64>,
     decay: Vec<f64>,
+    /// Its consensus row under the augmented estimator (else empty).
+    consensus: Vec<f64>,
 }
 
 impl<G, D> Holds<'_, G, D> {
@@ -71,6 +73,7 @@ impl<G, D> Holds<'_, G, D> {
             t0,
             offset: &self.offset,
             decay: &self.decay,
+            consensus: &self.consensus,
         }
     }
 }
@@ -85,6 +88,7 @@ struct HeldFlow<'p, G, D> {
     t0: f64,
     offset: &'p [f64],
     decay: &'p [f64],
+    consensus: &'p [f64],
 }
 
 impl<G: Game, D: PlayerDynamics> OdeSystem for HeldFlow<'_, G, D> {
@@ -96,13 +100,13 @@ impl<G: Game, D: PlayerDynamics> OdeSystem for HeldFlow<'_, G, D> {
 
     fn rhs_into(&self, t: f64, y: &[f64], out: &mut [f64]) {
         let state = (self.own.parts(y), None);
-        let held = (self.offset, self.decay);
+        let held = (self.offset, self.decay, self.consensus);
         (self.cl).player_rhs_into(self.t0 + t, self.player, state, held, out);
     }
 
     fn jvp_into(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]) {
         let state = (self.own.parts(y), Some(self.own.parts(v)));
-        let held = (self.offset, self.decay);
+        let held = (self.offset, self.decay, self.consensus);
         (self.cl).player_rhs_into(self.t0 + t, self.player, state, held, out);
     }
 
@@ -121,13 +125,14 @@ impl<'a, G: Game, D: PlayerDynamics> HeldPlayer<'a, G, D> {
         initial: &[f64],
         held: &HeldInbox,
     ) -> Self {
-        let (b, c) = held.rows(player);
+        let (b, c, consensus) = held.rows(player);
         let holds = Holds {
             cl,
             player,
             own: Own::new(cl.layout()),
             offset: b.to_vec(),
             decay: c.to_vec(),
+            consensus: consensus.to_vec(),
         };
         HeldPlayer {
             carried: Scatter::plain(*cl.layout(), player).carried(solver, initial),
@@ -164,9 +169,10 @@ impl<'a, G: Game, D: PlayerDynamics> HeldPlayer<'a, G, D> {
 
     /// Takes the b^i, c^i `held` holds for it now (after an event that changed them).
     fn hold(&mut self, held: &HeldInbox) {
-        let (b, c) = held.rows(self.holds.player);
+        let (b, c, consensus) = held.rows(self.holds.player);
         self.holds.offset.copy_from_slice(b);
         self.holds.decay.copy_from_slice(c);
+        self.holds.consensus.copy_from_slice(consensus);
     }
 
     /// Its message ((N + 1)·m values into `out`): its announced decision, then its estimates.

@@ -152,18 +152,6 @@ pub fn simulate_with<G: Game, D: PlayerDynamics>(
     stop: &AtomicBool,
     observer: &mut dyn Observe,
 ) -> Result<SimResult, SolveError> {
-    if !config.sampling.is_continuous()
-        && closed_loop.law().estimator() != crate::control::EstimatorKind::Paper
-    {
-        // the held-message form of (s.algc) is the only one the sampled regimes fold
-        return Err(SolveError::Setup {
-            method: config.solver.method,
-            message: format!(
-                "the law `{}` keeps its estimates with the augmented estimator, which runs in                  the continuous loop only: [network] and [controller] are not available for it",
-                closed_loop.law().name()
-            ),
-        });
-    }
     let mut run = || {
         if config.sampling.is_continuous() {
             continuous::simulate(closed_loop, initial, x_star, config, stop, observer)

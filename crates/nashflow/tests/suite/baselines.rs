@@ -292,3 +292,56 @@ fn check_abscissa_of_every_baseline_matches_the_stacked_matrix() {
         }
     }
 }
+
+/// The augmented estimator on held messages (its folded form and the held disagreement):
+/// as the message period, or the digital controller's, shrinks, the run tends to the
+/// continuous one at first order (halving the period halves the error), for the direct law
+/// on first-order players and the cascade on Example 2's fourth-order ones.
+#[test]
+fn augmented_gradient_on_held_messages_tends_to_the_continuous_loop() {
+    use nashflow::scenario::LawChoice;
+    let cases = [
+        ("augmented-gradient", "dynamics.order=1", "network.period"),
+        (
+            "augmented-gradient:cascade",
+            "algorithm.eps=5",
+            "controller.period",
+        ),
+    ];
+    for (law, order, key) in cases {
+        let base = [
+            order.to_owned(),
+            "simulation.t_end=0.2".into(),
+            "simulation.samples=5".into(),
+        ];
+        let load = |extra: &[String]| {
+            let sets: Vec<String> = base.iter().chain(extra).cloned().collect();
+            let choice = LawChoice::parse(law).unwrap();
+            let p = Problem::load_for_law(&scenario("paper-example2-state.toml"), &sets, &choice)
+                .unwrap();
+            crate::common::simulate_problem(&p)
+        };
+        let continuous = load(&[]);
+        let error = |period: f64| {
+            let mut extra = vec![format!("{key}={period}")];
+            if key == "controller.period" {
+                extra.push("controller.method=\"exact\"".into());
+            }
+            let run = load(&extra);
+            assert!(run.stop.is_finished(), "{law} at {period}: {}", run.stop);
+            (run.decisions_at(4).iter().zip(continuous.decisions_at(4)))
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max)
+        };
+        let (coarse, fine) = (error(2e-4), error(1e-4));
+        let scale = continuous
+            .decisions_at(4)
+            .iter()
+            .fold(0.0f64, |a, v| a.max(v.abs()));
+        let ratio = coarse / fine;
+        assert!(
+            fine < 1e-2 * scale && (1.6..2.5).contains(&ratio),
+            "{law}: errors {coarse:e}, {fine:e} (decisions up to {scale})"
+        );
+    }
+}
