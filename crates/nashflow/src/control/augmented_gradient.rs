@@ -53,8 +53,6 @@ impl Velocity for AugmentedGradient {
 /// The scenario entry: keys `alpha1`, `alpha3`, `apply` and, for a cascade, `eps`.
 pub const ENTRY: LawEntry = LawEntry {
     kind: "augmented-gradient",
-    summary: "gradient descent plus a Laplacian pull towards the neighbours' estimates, \
-              augmented estimator (Gadjov & Pavel, 2019)",
     build: |keys, order| {
         let velocity = AugmentedGradient {
             alpha1: keys.gain("alpha1")?,

@@ -39,7 +39,6 @@ impl Velocity for ConsensusGradient {
 /// The scenario entry: keys `alpha1`, `alpha3`, `apply` and, for a cascade, `eps`.
 pub const ENTRY: LawEntry = LawEntry {
     kind: "consensus-gradient",
-    summary: "gradient descent on the player's own view, estimates by (s.algc) (Ye & Hu, 2017)",
     build: |keys, order| {
         let velocity = ConsensusGradient {
             alpha1: keys.gain("alpha1")?,

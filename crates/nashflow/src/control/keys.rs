@@ -72,8 +72,6 @@ pub fn pick(
 pub struct LawEntry {
     /// Its `algorithm.kind`.
     pub kind: &'static str,
-    /// One line on what it is, for errors and listings.
-    pub summary: &'static str,
     /// Builds it for players of the given order from its keys.
     pub build: BuildLaw,
 }

@@ -169,11 +169,15 @@ pub fn read_text(path: &Path, limit: u64) -> Result<String, String> {
 /// A file that cannot be read (or is not a regular file, or is above
 /// [`MAX_SCENARIO_BYTES`]), bad TOML or a bad override.
 pub fn load(path: &Path, overrides: &[String]) -> Result<ScenarioFile, ScenarioError> {
-    let text = read_text(path, MAX_SCENARIO_BYTES).map_err(|message| ScenarioError::Io {
+    parse(&read_scenario(path)?, path, overrides)
+}
+
+/// The text of the scenario file at `path`, bounded by [`MAX_SCENARIO_BYTES`].
+fn read_scenario(path: &Path) -> Result<String, ScenarioError> {
+    read_text(path, MAX_SCENARIO_BYTES).map_err(|message| ScenarioError::Io {
         file: path.to_owned(),
         message,
-    })?;
-    parse(&text, path, overrides)
+    })
 }
 
 /// Parses scenario text (`file` is for messages), applying `overrides`.
@@ -192,10 +196,7 @@ pub fn load_for_law(
     overrides: &[String],
     law: &LawChoice,
 ) -> Result<ScenarioFile, ScenarioError> {
-    let text = read_text(path, MAX_SCENARIO_BYTES).map_err(|message| ScenarioError::Io {
-        file: path.to_owned(),
-        message,
-    })?;
+    let text = read_scenario(path)?;
     parse_edited(&text, path, overrides, Some(&|t| law.rewrite(t)))
 }
 

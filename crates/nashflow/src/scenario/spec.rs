@@ -946,48 +946,6 @@ impl AlgorithmSpec {
         }
     }
 
-    /// The law `kind` of the registry ([`crate::control::registry::LAWS`]) with its keys
-    /// `gains` (e.g. `[("alpha1", 1.0), ("alpha3", 10.0)]`) and, for a first-order law on
-    /// players of order n > 1, `apply`.
-    ///
-    /// # Errors
-    /// A kind the registry does not have, or a key `[algorithm]` has no place for.
-    pub fn registered(
-        kind: &str,
-        gains: &[(&str, f64)],
-        apply: Option<&str>,
-    ) -> Result<AlgorithmSpec, String> {
-        let mut spec = AlgorithmSpec {
-            kind: AlgorithmKind::try_from(kind.to_owned())?,
-            apply: apply.map(str::to_owned),
-            alpha1: None,
-            alpha2: None,
-            alpha3: None,
-            eps: None,
-            k: None,
-            mu: None,
-            beta: None,
-        };
-        for &(key, value) in gains {
-            *spec
-                .gain_mut(key)
-                .ok_or_else(|| format!("`{key}` is not a gain of [algorithm]"))? = Some(value);
-        }
-        Ok(spec)
-    }
-
-    /// The gain `key` (`alpha1`, `alpha2`, `alpha3`, `eps`, `mu`), to set.
-    pub(crate) fn gain_mut(&mut self, key: &str) -> Option<&mut Option<f64>> {
-        Some(match key {
-            "alpha1" => &mut self.alpha1,
-            "alpha2" => &mut self.alpha2,
-            "alpha3" => &mut self.alpha3,
-            "eps" => &mut self.eps,
-            "mu" => &mut self.mu,
-            _ => return None,
-        })
-    }
-
     /// The state-based law (s.al) with gains `g` (k from (s+1)^{n−1}).
     pub fn state(g: crate::control::Gains) -> AlgorithmSpec {
         AlgorithmSpec::with_gains(AlgorithmKind::State, g, None)
