@@ -69,7 +69,7 @@ pub fn paragraph(summary: &Summary, out: &Path) -> String {
         n = summary.players,
         m = summary.dim,
         order = summary.order,
-        alg = nashflow::report::law_phrase(&summary.algorithm),
+        alg = nashflow::report::law_phrase(&summary.algorithm, summary.distributed),
         t = summary.last.t,
         stop = summary.stop_reason,
         rel = summary.last.relative_distance,

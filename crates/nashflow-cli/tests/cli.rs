@@ -337,6 +337,39 @@ fn a_failed_run_exits_1_and_keeps_its_partial_results() {
     }
 }
 
+/// Where `check` puts a baseline's spectral abscissa above 0 the run diverges: exit 1,
+/// `stop_kind = "diverged"`, and what it computed kept. Gradient play applied directly to
+/// Example 2's fourth-order players (+3.46/s): the full-information reference, which every
+/// output marks as not distributed.
+#[test]
+fn a_diverging_baseline_exits_1_and_keeps_what_it_computed() {
+    let text = example2().replace(
+        "kind = \"state\"\nalpha1 = 500.0\nalpha2 = 400.0\nalpha3 = 400.0\neps = 20.0",
+        "kind = \"gradient-play\"\nalpha1 = 500.0",
+    );
+    assert!(
+        text.contains("gradient-play"),
+        "the scenario's [algorithm] changed"
+    );
+    let (o, d) = run_text(&text, &[]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let summary = summary_of(d.path());
+    assert_eq!(summary["stop_kind"], "diverged", "{summary}");
+    assert_eq!(summary["distributed"], false);
+    assert_eq!(summary["algorithm"], "gradient-play");
+    let rows = csv_rows(d.path());
+    assert!((2..2001).contains(&rows), "{rows} rows kept");
+    let said = format!("{}{}", stderr(&o), String::from_utf8_lossy(&o.stdout));
+    assert!(said.contains("not distributed"), "{said}");
+    let o = nashflow(&["check", "s.toml", "--json"], d.path());
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(report["distributed"], false);
+    assert!(
+        report["spectral_abscissa"].as_f64().unwrap() > 3.0,
+        "{report}"
+    );
+}
+
 /// Solid series in an SVG written by plotters: each is one data polyline of width 2 plus one
 /// legend sample of width 2.
 fn solid_series(svg: &str) -> usize {

@@ -78,10 +78,11 @@ pub fn check_cmd(path: &Path, overrides: &[String], flags: Flags) -> Result<(), 
     let checked = checked.map_err(Failure::run)?;
     let name = &scenario.spec().scenario.name;
     let algorithm = output::algorithm_name(&scenario);
+    let law = nashflow::report::law_phrase(algorithm, nashflow::report::distributed(&scenario));
     if json {
         sayln!("{}", checked.to_json(&scenario))?;
     } else {
-        say!("{}", render(name, algorithm, &checked.report))?;
+        say!("{}", render(name, &law, &checked.report))?;
         if let Some(n) = &checked.note {
             sayln!("  {n}")?;
         }
@@ -89,12 +90,9 @@ pub fn check_cmd(path: &Path, overrides: &[String], flags: Flags) -> Result<(), 
     Ok(())
 }
 
-/// The text form of a report.
-pub fn render(name: &str, algorithm: &str, report: &Report) -> String {
-    let mut out = format!(
-        "Check of {name} ({})\n",
-        nashflow::report::law_phrase(algorithm)
-    );
+/// The text form of a report, of the law `law` (as [`nashflow::report::law_phrase`] names it).
+pub fn render(name: &str, law: &str, report: &Report) -> String {
+    let mut out = format!("Check of {name} ({law})\n");
     for item in &report.verdicts {
         let tag = match item.verdict {
             Verdict::Holds { .. } => "holds  ",

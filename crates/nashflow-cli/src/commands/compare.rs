@@ -110,7 +110,13 @@ pub fn compare_laws(
         })
         .collect();
     let table = nashflow::report::law_table(&rows);
-    let labels: Vec<String> = rows.iter().map(|r| r.law.clone()).collect();
+    let labels: Vec<String> = rows
+        .iter()
+        .map(|r| match r.distributed {
+            true => r.law.clone(),
+            false => format!("{} (not distributed)", r.law),
+        })
+        .collect();
     let written = write(staged.dir(), (&runs, &labels), &summaries, &table).and_then(|()| {
         let json = serde_json::to_string_pretty(&rows)? + "\n";
         output::write_atomic(&staged.dir().join("laws.json"), json.as_bytes())

@@ -107,7 +107,10 @@ pub fn run_series<'a>(
         title: format!(
             "{} ({})",
             meta.name,
-            nashflow::report::law_phrase(output::algorithm_name(scenario))
+            nashflow::report::law_phrase(
+                output::algorithm_name(scenario),
+                nashflow::report::distributed(scenario)
+            )
         ),
         decision_label: meta
             .decision_label

@@ -206,6 +206,16 @@ pub fn check<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>, options: &CheckO
     let balance = graph.balance();
     let lemma = LemmaM::of(graph);
     verdicts.extend(lemma.items());
+    if layout.full_information() {
+        // the graph's conditions are the estimator's; a law that reads the truth has none
+        let why = format!(
+            "not applicable: `{}` reads every player's true decision and uses no graph",
+            cl.law().name()
+        );
+        for item in &mut verdicts {
+            *item = Item::new(item.id, Verdict::unknown(why.clone()), Evidence::None);
+        }
+    }
     let lip = cl.dynamics().lipschitz(options.region);
     verdicts.push(drift_item(lip.as_ref(), cl.dynamics().kind()));
     let eq = solve_equilibrium(cl.game(), &NewtonOptions::default());

@@ -166,7 +166,7 @@ impl<G: Game, D: PlayerDynamics> InitialState<'_, G, D> {
                 }
                 None => {}
             }
-            if self.estimates == EstimatesStart::True {
+            if self.estimates == EstimatesStart::True && !l.full_information() {
                 state[l.estimates(i)].copy_from_slice(&self.decisions);
             }
             let Some(obs) = cl.observer() else { continue };

@@ -6,7 +6,8 @@
 //! 2. the law's own states, player by player: the integral states y_1, …, y_N (N·m) of
 //!    (s.al), or as many per player as the law keeps ([`crate::control::Law::own_len`]);
 //! 3. the estimates, holder-major: x̂^i = (x̂_1^i, …, x̂_N^i) for i = 1..N (N²·m), as in (csys),
-//!    so the vector a holder's neighbours read is contiguous;
+//!    so the vector a holder's neighbours read is contiguous; none under a full-information
+//!    law, whose gradient reads the true decisions in place;
 //! 4. for the output-based law (o.al) only, the observers in scaled error coordinates
 //!    ẽ_i^(0), …, ẽ_i^(n−1) for i = 1..N (N·n·m; see [`crate::control::observer`]).
 //!
@@ -26,6 +27,8 @@ pub struct StateLayout {
     /// The first m of them are the decision the law plays and sends (a virtual decision r_i
     /// of a cascade), not the plant's x_i.
     announce_own: bool,
+    /// No estimates: the gradient reads everyone's announced decision (gradient play).
+    full_information: bool,
     observer: bool,
 }
 
@@ -122,6 +125,7 @@ impl StateLayout {
             order,
             own: dim,
             announce_own: false,
+            full_information: false,
             observer: false,
         }
     }
@@ -150,6 +154,49 @@ impl StateLayout {
         } else {
             self.decision(i)
         }
+    }
+
+    /// The same layout without estimates, for a law whose gradient reads the true profile
+    /// ([`crate::control::EstimatorKind::FullInformation`]).
+    pub fn with_full_information(self) -> Self {
+        StateLayout {
+            full_information: true,
+            ..self
+        }
+    }
+
+    /// Whether there are no estimates (see [`StateLayout::with_full_information`]).
+    pub fn full_information(&self) -> bool {
+        self.full_information
+    }
+
+    /// How many estimates each player holds: N·m, or 0 under full information.
+    pub fn held(&self) -> usize {
+        if self.full_information {
+            0
+        } else {
+            self.players * self.dim
+        }
+    }
+
+    /// What player i's gradient reads as the others' decisions: its estimates (m apart), or
+    /// under full information the announced decisions of all players where they lie in
+    /// `state`, a fixed stride apart, as (values, stride): N = ⌈values.len() / stride⌉ either
+    /// way.
+    #[inline]
+    pub(crate) fn profile<'a>(&self, i: Player, state: &'a [f64]) -> (&'a [f64], usize) {
+        if !self.full_information {
+            return (&state[self.estimates(i)], self.dim);
+        }
+        let first = self.announced(Player::new(0)).start;
+        let stride = if self.announce_own {
+            self.own
+        } else {
+            self.order * self.dim
+        };
+        // from the first announced decision to the end of the last, so N = ⌈len/stride⌉
+        let last = self.announced(Player::new(self.players - 1)).end;
+        (&state[first..last], stride)
     }
 
     /// Whether the announced decision is the law's own state (see [`StateLayout::announced`]).
@@ -190,7 +237,8 @@ impl StateLayout {
         self.order
     }
 
-    /// Total number of states, N·n·m + N·(own states) + N²·m (+ N·n·m with an observer).
+    /// Total number of states, N·n·m + N·(own states) + N²·m (none under full information)
+    /// (+ N·n·m with an observer).
     pub fn len(&self) -> usize {
         let obs = if self.observer {
             self.players * self.order * self.dim
@@ -202,7 +250,7 @@ impl StateLayout {
 
     /// Where the observer states start (the end of the estimates).
     pub fn observer_offset(&self) -> usize {
-        self.estimates_offset() + self.players * self.players * self.dim
+        self.estimates_offset() + self.players * self.held()
     }
 
     /// Player i's parts of `state` (a closed-loop state or a direction).
@@ -214,6 +262,7 @@ impl StateLayout {
             estimates: &state[self.estimates(i)],
             observer: &state[self.observer(i)],
             announced: &state[self.announced(i)],
+            profile: self.profile(i, state),
         }
     }
 
@@ -280,9 +329,9 @@ impl StateLayout {
         self.integral_offset() + self.players * self.own
     }
 
-    /// x̂^i, all N·m estimates held by player i.
+    /// x̂^i, all N·m estimates held by player i (empty under full information).
     pub fn estimates(&self, holder: Player) -> Range<usize> {
-        let s = self.players * self.dim;
+        let s = self.held();
         let start = self.estimates_offset() + holder.index() * s;
         start..start + s
     }
@@ -375,4 +424,16 @@ pub(crate) struct PlayerParts<'a> {
     pub(crate) observer: &'a [f64],
     /// The announced decision: x_i, or the law's r_i ([`StateLayout::announced`]).
     pub(crate) announced: &'a [f64],
+    /// What the gradient reads as the others' decisions ([`StateLayout::profile`]).
+    pub(crate) profile: (&'a [f64], usize),
+}
+
+impl<'a> PlayerParts<'a> {
+    /// Player i's view for its gradient: its announced decision and [`PlayerParts::profile`].
+    #[inline]
+    pub(crate) fn view(&self, i: Player) -> crate::game::View<'a> {
+        let (values, stride) = self.profile;
+        let players = values.len().div_ceil(stride.max(1));
+        crate::game::View::strided(i, self.announced, values, stride, players)
+    }
 }

@@ -37,7 +37,7 @@ use crate::control::{
     estimator_kind_rhs_into,
 };
 use crate::dynamics::PlayerDynamics;
-use crate::game::{Game, View};
+use crate::game::Game;
 use crate::graph::{Digraph, Player};
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -171,6 +171,9 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             .with_own(law.own_len(game.dim()));
         if law.announces_own() {
             layout = layout.with_announced_own();
+        }
+        if law.estimator() == EstimatorKind::FullInformation {
+            layout = layout.with_full_information();
         }
         Ok(ClosedLoop {
             alpha3: law.estimator_gain(),
@@ -369,7 +372,9 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             let mut f = vec![0.0; m];
             self.dynamics.drift_into(i, 0.0, &plant, &mut f);
             self.law.own_at_rest(xi, &f, &mut s[l.integral(i)]);
-            s[l.estimates(i)].copy_from_slice(x_star);
+            if !l.full_information() {
+                s[l.estimates(i)].copy_from_slice(x_star);
+            }
         }
         s
     }
@@ -407,13 +412,13 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         let block = (PARALLEL_ESTIMATES / 4 / (players * m))
             .max(1)
             .min(players.div_ceil(2));
-        let (bp, by, be) = (block * n * m, block * l.own(), block * players * m);
+        let (bp, by, be) = (block * n * m, block * l.own(), block * l.held());
         let blocks = players.div_ceil(block);
         let by_obs = if obs_out.is_empty() { 0 } else { bp };
         plant_out
             .par_chunks_mut(bp)
             .zip(blocks_of(y_out, by, blocks))
-            .zip(est_out.par_chunks_mut(be))
+            .zip(blocks_of(est_out, be, blocks))
             .zip(blocks_of(obs_out, by_obs, blocks))
             .enumerate()
             .for_each(|(b, (((plant, ydot), estimates), observer))| {
@@ -449,13 +454,23 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         // 1. the derivative chain
         chain.copy_from_slice(&src.plant[m..]);
         // 2. drift and gradient on i's own view (the estimates' part holds the gradient and,
-        // under the augmented estimator, the disagreement that `eval_block` put there)
-        let (gradient, held) = out.estimates.split_at_mut(m);
+        // under the augmented estimator, the disagreement that `eval_block` put there; with
+        // no estimates, a buffer on the stack: a crate for this would bring its features into
+        // the build of every package for eight numbers)
+        let (mut spare, mut spill) = ([0.0; 8], Vec::new());
+        let (gradient, held) = match out.estimates.len() >= m {
+            true => out.estimates.split_at_mut(m),
+            false if m <= spare.len() => (&mut spare[..m], &mut [][..]),
+            false => {
+                spill.resize(m, 0.0);
+                (&mut spill[..], &mut [][..])
+            }
+        };
         let disagreement = match self.estimator {
             EstimatorKind::Augmented if held.len() >= m => &held[..m],
             _ => &[],
         };
-        let view = View::new(i, state.announced, state.estimates);
+        let view = state.view(i);
         match direction {
             None => {
                 self.dynamics.drift_into(i, t, state.plant, accel);
@@ -464,7 +479,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             Some(d) => {
                 self.dynamics
                     .drift_jvp_into(i, t, state.plant, d.plant, accel);
-                let dview = View::new(i, d.announced, d.estimates);
+                let dview = d.view(i);
                 self.game.gradient_jvp_into(&view, &dview, gradient);
             }
         }
@@ -502,7 +517,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         let (n, m) = (l.order(), l.dim());
         let (plant, rest) = out.split_at_mut(n * m);
         let (ydot, rest) = rest.split_at_mut(l.own());
-        let (estimates, observer) = rest.split_at_mut(l.players() * m);
+        let (estimates, observer) = rest.split_at_mut(l.held());
         if !consensus.is_empty() {
             let decision = direction.unwrap_or(state).announced;
             held_disagreement_into(
@@ -536,10 +551,10 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         let l = &self.layout;
         let (n, m) = (l.order(), l.dim());
         let src = direction.unwrap_or(state);
-        let nm = l.players() * m;
+        let nm = l.held();
         let obs = if self.observer.is_some() { n * m } else { 0 };
         let sizes = (n * m, l.own(), nm, obs);
-        for (b, i) in (first..first + out.estimates.len() / nm)
+        for (b, i) in (first..first + out.plant.len() / (n * m))
             .map(Player::new)
             .enumerate()
         {
@@ -558,8 +573,11 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             let (parts, dparts) = (l.parts(i, state), direction.map(|d| l.parts(i, d)));
             self.eval_player(t, parts, dparts, i, player_out);
             // 4. the estimator (s.algc), from in-neighbours' messages only
-            let jvp = direction.is_some();
-            self.estimator_into(i, src, inbox, jvp, &mut out.estimates[b * nm..(b + 1) * nm]);
+            if nm > 0 {
+                let jvp = direction.is_some();
+                let out = &mut out.estimates[b * nm..(b + 1) * nm];
+                self.estimator_into(i, src, inbox, jvp, out);
+            }
         }
     }
 }

@@ -45,7 +45,7 @@ impl<G: Game, D: PlayerDynamics> Preconditioner<ClosedLoop<G, D>> for BlockPreco
         let mut direction = vec![0.0; l.len()];
         let mut plant = vec![0.0; own];
         let mut ydot = vec![0.0; l.own()];
-        let mut estimates = vec![0.0; l.players() * m];
+        let mut estimates = vec![0.0; l.held()];
         let mut observer = vec![0.0; if cl.observer.is_some() { own } else { 0 }];
         self.player_blocks
             .refresh(l.players(), own + l.own(), |i, q, column| {
@@ -85,6 +85,9 @@ impl<G: Game, D: PlayerDynamics> Preconditioner<ClosedLoop<G, D>> for BlockPreco
     fn apply(&mut self, cl: &ClosedLoop<G, D>, c: f64, v: &mut [f64]) {
         let l = &cl.layout;
         self.apply_own(cl, c, v);
+        if l.full_information() {
+            return; // no estimates to sweep
+        }
         let players = l.players();
         // forward: w_i = (v_i + c·α3·Σ_{k<i} a_ik·w_k) / D_i
         for i in Player::all(players) {

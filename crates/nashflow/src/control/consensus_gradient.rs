@@ -30,9 +30,7 @@ impl Velocity for ConsensusGradient {
     }
 
     fn add_into(&self, input: VelocityInput<'_>, out: &mut [f64]) {
-        for (o, g) in out.iter_mut().zip(input.gradient) {
-            *o -= self.alpha1 * g;
-        }
+        first_order::descend(self.alpha1, input.gradient, out);
     }
 }
 

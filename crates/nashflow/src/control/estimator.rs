@@ -24,6 +24,9 @@ pub enum EstimatorKind {
     /// dx̂_j^i/dt = −α3 Σ_k a_ik (x̂_j^i − x̂_j^k), x̂_k^k := x_k. (The holder's own entry
     /// x̂_i^i follows the same formula and is read by nobody: its law uses x_i.)
     Augmented,
+    /// None: the law's gradient reads every player's true decision (gradient play, not
+    /// distributed), and the closed loop keeps no estimates (nothing calls the estimator).
+    FullInformation,
 }
 
 /// What player i receives from in-neighbour k.
@@ -149,7 +152,7 @@ fn batch_pass<const K: usize>(
         let k = msg.from.index();
         // (s.algc) pins the holder's estimate of k; the augmented one swaps k's own
         let pinned = match kind {
-            EstimatorKind::Paper => &own[k * m..(k + 1) * m],
+            EstimatorKind::Paper | EstimatorKind::FullInformation => &own[k * m..(k + 1) * m],
             EstimatorKind::Augmented => &msg.estimates[k * m..(k + 1) * m],
         };
         for ((o, &mine), &truth) in out[k * m..(k + 1) * m]

@@ -36,6 +36,14 @@ pub trait Velocity: Debug + Send + Sync + 'static {
     fn add_into(&self, input: VelocityInput<'_>, out: &mut [f64]);
 }
 
+/// −α1 ∇_{x_i}J_i added to `out`: the gradient step every baseline takes.
+#[inline]
+pub fn descend(alpha1: f64, gradient: &[f64], out: &mut [f64]) {
+    for (o, g) in out.iter_mut().zip(gradient) {
+        *o -= alpha1 * g;
+    }
+}
+
 /// What a first-order law reads (see [`LawInput`]).
 #[derive(Clone, Copy, Debug)]
 pub struct VelocityInput<'a> {

@@ -3,10 +3,14 @@
 //! [`super::keys`]), each reading its own keys. A new law is its file and its line in [`LAWS`].
 
 use super::keys::LawEntry;
-use super::{augmented_gradient, consensus_gradient};
+use super::{augmented_gradient, consensus_gradient, gradient_play};
 
 /// Every law beyond the paper's two.
-pub const LAWS: &[LawEntry] = &[consensus_gradient::ENTRY, augmented_gradient::ENTRY];
+pub const LAWS: &[LawEntry] = &[
+    gradient_play::ENTRY,
+    consensus_gradient::ENTRY,
+    augmented_gradient::ENTRY,
+];
 
 /// The entry of `kind`, if there is one.
 pub fn find(kind: &str) -> Option<&'static LawEntry> {

@@ -26,12 +26,17 @@ use nalgebra::DMatrix;
 /// A player's view of the decision profile: its own decision and its estimates of the others.
 ///
 /// `estimates` has length N·m, ordered by player; its block `player` (the self-estimate x̂_i^i)
-/// is ignored: [`View::decision`] returns `own` there.
+/// is ignored: [`View::decision`] returns `own` there. A full-information view
+/// ([`View::strided`]) reads the others' true decisions where they lie in a closed-loop state,
+/// a fixed stride apart.
 #[derive(Clone, Copy, Debug)]
 pub struct View<'a> {
     player: Player,
     own: &'a [f64],
     estimates: &'a [f64],
+    /// Where player j's block starts in `estimates`: j·stride (m for estimates).
+    stride: usize,
+    players: usize,
 }
 
 impl<'a> View<'a> {
@@ -42,6 +47,8 @@ impl<'a> View<'a> {
             player,
             own,
             estimates,
+            stride: own.len(),
+            players: estimates.len() / own.len().max(1),
         }
     }
 
@@ -51,9 +58,30 @@ impl<'a> View<'a> {
         View::new(player, &x[i * dim..(i + 1) * dim], x)
     }
 
+    /// Player `player`'s view of `players` decisions of m = `own.len()` values that start
+    /// `stride` apart in `values` (player j's at j·stride), its own read from `own`: the true
+    /// profile as it lies in a closed-loop state, read in place.
+    pub fn strided(
+        player: Player,
+        own: &'a [f64],
+        values: &'a [f64],
+        stride: usize,
+        players: usize,
+    ) -> Self {
+        debug_assert!(stride >= own.len());
+        debug_assert!(players == 0 || values.len() >= (players - 1) * stride + own.len());
+        View {
+            player,
+            own,
+            estimates: values,
+            stride,
+            players,
+        }
+    }
+
     /// N.
     pub fn players(&self) -> usize {
-        self.estimates.len() / self.own.len().max(1)
+        self.players
     }
 
     /// The owner of the view.
@@ -71,25 +99,25 @@ impl<'a> View<'a> {
         if j == self.player {
             self.own
         } else {
-            let m = self.own.len();
-            &self.estimates[j.index() * m..(j.index() + 1) * m]
+            let start = j.index() * self.stride;
+            &self.estimates[start..start + self.own.len()]
         }
     }
 
     /// Component `k` of Σ_j x_j as seen by the owner.
     pub fn sum_component(&self, k: usize) -> f64 {
         let m = self.own.len();
-        let n = self.estimates.len() / m;
-        let i = self.player.index();
+        let (i, stride) = (self.player.index(), self.stride);
         // Σ over every estimate, then the self-estimate swapped for the own decision: one
         // branch-free (vectorisable) pass instead of a loop that skips j = i
-        let all: f64 = if m == 1 {
-            sum4(self.estimates)
+        let all: f64 = if stride == 1 {
+            sum4(&self.estimates[..self.players])
         } else {
-            self.estimates[k..].iter().step_by(m).sum()
+            let values = self.estimates[k..].iter().step_by(stride);
+            values.take(self.players).sum()
         };
-        debug_assert_eq!(self.estimates.len(), n * m);
-        all - self.estimates[i * m + k] + self.own[k]
+        debug_assert!(k < m);
+        all - self.estimates[i * stride + k] + self.own[k]
     }
 }
 

@@ -1,7 +1,7 @@
 //! `check --json`: the report of [`crate::check`] on a [`Problem`], optionally confronted
 //! with a run (the measured rate beside the predicted one, and the region the run reached).
 
-use super::algorithm_name;
+use super::{algorithm_name, distributed};
 use crate::check::{CheckOptions, Report, check};
 use crate::graph::GraphError;
 use crate::scenario::Problem;
@@ -19,11 +19,13 @@ pub struct Checked {
 }
 
 impl Checked {
-    /// The text of `check --json`: the report's keys plus `scenario` and `algorithm`.
+    /// The text of `check --json`: the report's keys plus `scenario`, `algorithm` and
+    /// `distributed`.
     pub fn to_json(&self, problem: &Problem) -> String {
         let mut v = serde_json::to_value(&self.report).expect("a report serialises");
         v["scenario"] = serde_json::json!(problem.name());
         v["algorithm"] = serde_json::json!(algorithm_name(problem));
+        v["distributed"] = serde_json::json!(distributed(problem));
         serde_json::to_string_pretty(&v).expect("json")
     }
 }

@@ -29,6 +29,8 @@ pub struct LawRow {
     pub spectral_abscissa: Option<f64>,
     /// How far from x* that equilibrium is, for a law other than the paper's.
     pub rest_distance: Option<f64>,
+    /// False for the full-information reference (`gradient-play`), marked in the table.
+    pub distributed: bool,
 }
 
 impl LawRow {
@@ -70,6 +72,7 @@ pub fn law_row(problem: &Problem, summary: &Summary, report: &Report) -> LawRow 
         convergence_rate: summary.convergence_rate,
         spectral_abscissa: report.spectral_abscissa,
         rest_distance: report.rest_distance,
+        distributed: super::distributed(problem),
     }
 }
 
@@ -83,9 +86,14 @@ pub fn law_table(rows: &[LawRow]) -> String {
         |v: Option<f64>, precision: usize| v.map_or("-".to_owned(), |v| format!("{v:.precision$}"));
     for r in rows {
         let sci = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.4e}"));
+        let law = if r.distributed {
+            r.law.clone()
+        } else {
+            format!("{} *", r.law)
+        };
         t.push_str(&format!(
             "{:<30} {:<12} {:>12.3e} {:>10} {:>11} {:>13} {:>12}\n",
-            r.law,
+            law,
             r.outcome,
             r.final_relative_distance,
             opt(r.settling_time, 3),
@@ -93,6 +101,9 @@ pub fn law_table(rows: &[LawRow]) -> String {
             sci(r.spectral_abscissa),
             sci(r.rest_distance),
         ));
+    }
+    if rows.iter().any(|r| !r.distributed) {
+        t.push_str("* not distributed: reads every player's true decision (the reference)\n");
     }
     t
 }

@@ -44,11 +44,18 @@ pub fn rows(flat: &[f64], m: usize) -> Vec<Vec<f64>> {
 
 /// How reports name the law `algorithm` ([`algorithm_name`]): "the state-based law" for
 /// (s.al), "the output-based law" for (o.al), "the law consensus-gradient" for the others.
-pub fn law_phrase(algorithm: &str) -> String {
+pub fn law_phrase(algorithm: &str, distributed: bool) -> String {
     match algorithm {
         "state" | "output" => format!("{algorithm}-based law"),
-        law => format!("law {law}"),
+        law if distributed => format!("law {law}"),
+        law => format!("law {law} (full information: not distributed)"),
     }
+}
+
+/// Whether the law `problem` runs is distributed: false for a law that reads every player's
+/// true decision (gradient play, the reference), which every output says.
+pub fn distributed(problem: &Problem) -> bool {
+    !problem.closed_loop().layout().full_information()
 }
 
 /// `"state"` for (s.al), `"output"` for (o.al), else the law's own name (its

@@ -1,6 +1,6 @@
 //! `summary.json`: what one run of a [`Problem`] came to.
 
-use super::{SETTLING_TOLERANCE, algorithm_name, rows};
+use super::{SETTLING_TOLERANCE, algorithm_name, distributed, rows};
 use crate::game::Equilibrium;
 use crate::scenario::Problem;
 use crate::sim::{SimResult, StopKind, metrics};
@@ -13,8 +13,11 @@ use serde::Serialize;
 pub struct Summary {
     /// `[scenario] name`.
     pub scenario: String,
-    /// `"state"` or `"output"`.
+    /// `"state"` or `"output"`, or the `algorithm.kind` of another law.
     pub algorithm: String,
+    /// False for a law that reads every player's true decision (`gradient-play`, the
+    /// full-information reference), which is not distributed.
+    pub distributed: bool,
     /// N.
     pub players: usize,
     /// m.
@@ -138,6 +141,7 @@ impl Summary {
         Summary {
             scenario: scenario.spec().scenario.name.clone(),
             algorithm: algorithm_name(scenario).into(),
+            distributed: distributed(scenario),
             players: result.players,
             dim: result.dim,
             order: cl.law().order(),

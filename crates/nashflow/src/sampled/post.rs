@@ -104,7 +104,7 @@ impl HeldInbox {
             decay: vec![0.0; n * n * m],
             kind,
             consensus: match kind {
-                EstimatorKind::Paper => Vec::new(),
+                EstimatorKind::Paper | EstimatorKind::FullInformation => Vec::new(),
                 EstimatorKind::Augmented => vec![0.0; n * (m + 1)],
             },
             dirty: vec![true; n],

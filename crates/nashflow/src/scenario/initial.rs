@@ -49,6 +49,19 @@ pub(super) fn build_initial(
         Some(rows) => Some(cx.rows("initial.y", rows, n, own)?),
         None => None,
     };
+    if l.full_information() {
+        if spec.estimates.is_some() {
+            return Err(cx.err(
+                "initial.estimates",
+                format!(
+                    "the law `{}` reads the true decisions and keeps no estimates to start",
+                    cl.law().name()
+                ),
+            ));
+        }
+    } else {
+        spec.estimates.get_or_insert(EstimateStart::Zero); // recorded in the resolved file
+    }
     let start = cl
         .initial_state()
         .estimates(match spec.estimates.unwrap_or(EstimateStart::Zero) {

@@ -5,10 +5,12 @@
 //! and leaves out every key of `[algorithm]` the law does not read, so the keys the scenario
 //! gives for one law (the paper's α2, its k, the observer's μ) do not stop another from
 //! running; `initial.y` (the law's own states) and `initial.observer` are kept only for the
-//! file's own law and the output law. The keys a law of the registry reads are found by
+//! file's own law and the output law, `initial.estimates` only for laws that keep estimates
+//! (not the full-information reference). The keys a law of the registry reads are found by
 //! building it once on placeholder values, so they are its own, never a copy kept here.
 
 use super::spec::AlgorithmKind;
+use crate::control::EstimatorKind;
 use crate::control::keys::{self, LawKeyError, LawKeys};
 use crate::control::registry;
 
@@ -49,11 +51,15 @@ impl LawChoice {
         }
     }
 
-    /// The keys of `[algorithm]` besides `kind` that the law reads.
-    fn reads(&self) -> Vec<&'static str> {
+    /// The keys of `[algorithm]` besides `kind` that the law reads, and whether it keeps
+    /// estimates.
+    fn reads(&self) -> (Vec<&'static str>, bool) {
         match self.kind {
-            AlgorithmKind::State => vec!["alpha1", "alpha2", "alpha3", "eps", "k"],
-            AlgorithmKind::Output => vec!["alpha1", "alpha2", "alpha3", "eps", "k", "mu", "beta"],
+            AlgorithmKind::State => (vec!["alpha1", "alpha2", "alpha3", "eps", "k"], true),
+            AlgorithmKind::Output => (
+                vec!["alpha1", "alpha2", "alpha3", "eps", "k", "mu", "beta"],
+                true,
+            ),
             AlgorithmKind::Registered(kind) => {
                 let entry = registry::find(kind).expect("a kind parsed from the registry");
                 let mut keys = Placeholder {
@@ -61,15 +67,17 @@ impl LawChoice {
                     taken: Vec::new(),
                 };
                 // built once for its keys; orders 2 and up take every application
-                let _ = (entry.build)(&mut keys, 2);
-                keys.taken
+                let law = (entry.build)(&mut keys, 2);
+                let estimates =
+                    law.map_or(true, |l| l.estimator() != EstimatorKind::FullInformation);
+                (keys.taken, estimates)
             }
         }
     }
 
     /// `table` (a scenario after its overrides) rewritten for this law.
     pub(super) fn rewrite(&self, table: &mut toml::Table) {
-        let reads = self.reads();
+        let (reads, estimates) = self.reads();
         let own_law = table
             .get("algorithm")
             .and_then(|a| a.get("kind"))
@@ -88,6 +96,9 @@ impl LawChoice {
             }
             if self.kind != AlgorithmKind::Output {
                 initial.remove("observer");
+            }
+            if !estimates {
+                initial.remove("estimates");
             }
         }
     }

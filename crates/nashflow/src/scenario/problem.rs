@@ -591,7 +591,15 @@ fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, Scen
     let graph = sampling.union().cloned().unwrap_or(graph);
     sampling::check_traffic(cx, &sampling, graph.edge_count(), n, game.dim(), t_end)?;
     sampling::check_events(cx, &sampling, (graph.edge_count(), n), t_end)?;
-    let connectivity = graph.check_strongly_connected().err();
+    let full_information = law.estimator() == crate::control::EstimatorKind::FullInformation;
+    if full_information {
+        refuse_sampling(cx, &sampling, law.name())?;
+    }
+    // a law that reads the true profile uses no graph: Assumption 1 is not asked of it
+    let connectivity = match full_information {
+        true => None,
+        false => graph.check_strongly_connected().err(),
+    };
     let mut closed_loop = ClosedLoop::with_shared_law(graph, game, dynamics, law)
         .map_err(|e| cx.caused("game.players", e))?;
     if let Some(observer) = observer {
@@ -617,6 +625,28 @@ fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, Scen
     );
     sampling::check_quantise(cx, &sim)?;
     Ok((closed_loop, initial, sim, connectivity))
+}
+
+/// `[network]` and `[controller]` refused for a law that reads every player's true decision
+/// (it sends no messages, so there are none to hold or sample): what is refused, and why.
+fn refuse_sampling(
+    cx: &Ctx<'_>,
+    sampling: &crate::sampled::Sampling,
+    law: &str,
+) -> Result<(), ScenarioError> {
+    let section = match (&sampling.network, &sampling.controller) {
+        (Some(_), _) => "network",
+        (None, Some(_)) => "controller",
+        (None, None) => return Ok(()),
+    };
+    Err(cx.err(
+        section,
+        format!(
+            "kind = \"{law}\" reads every player's true decision and sends no messages (it is \
+             the full-information reference, not distributed): [network], [controller] and \
+             agents do not apply to it; remove [{section}]"
+        ),
+    ))
 }
 
 /// The scenario's name names the output folder: letters, digits, `-`, `_` and `.` only.

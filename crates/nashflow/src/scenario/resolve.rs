@@ -42,7 +42,6 @@ pub(super) fn defaults(spec: &mut ScenarioFile) {
         air_density.get_or_insert(AIR_DENSITY);
     }
     let initial = &mut spec.initial;
-    initial.estimates.get_or_insert(EstimateStart::Zero);
     if spec.algorithm.kind == AlgorithmKind::Output {
         initial.observer.get_or_insert(ObserverStart::Measured);
     }

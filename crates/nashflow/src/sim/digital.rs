@@ -79,6 +79,7 @@ impl Own {
             estimates: &y[self.estimates()],
             observer: &y[self.observer()],
             announced: &y[self.announced()],
+            profile: (&y[self.estimates()], self.dim),
         }
     }
 

@@ -152,6 +152,17 @@ pub fn simulate_with<G: Game, D: PlayerDynamics>(
     stop: &AtomicBool,
     observer: &mut dyn Observe,
 ) -> Result<SimResult, SolveError> {
+    if !config.sampling.is_continuous() && closed_loop.layout().full_information() {
+        // no estimates, no messages: nothing for a network or a controller to hold
+        return Err(SolveError::Setup {
+            method: config.solver.method,
+            message: format!(
+                "the law `{}` reads every player's true decision and sends no messages: \
+                 [network] and [controller] do not apply to it",
+                closed_loop.law().name()
+            ),
+        });
+    }
     let mut run = || {
         if config.sampling.is_continuous() {
             continuous::simulate(closed_loop, initial, x_star, config, stop, observer)

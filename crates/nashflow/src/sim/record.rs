@@ -84,7 +84,8 @@ impl<'a> Recorder<'a> {
             for (k, &v) in xi.iter().enumerate() {
                 dist2 += (v - self.x_star[i.index() * m + k]).powi(2);
             }
-            for j in Player::all(l.players()) {
+            // under full information there are no estimates: every view is the truth
+            for j in Player::all(if l.full_information() { 0 } else { l.players() }) {
                 let xj = &state[l.decision(j)];
                 for (e, x) in state[l.estimate(i, j)].iter().zip(xj) {
                     est2 += (e - x).powi(2);
@@ -96,7 +97,7 @@ impl<'a> Recorder<'a> {
         self.estimate_error.push(est2.sqrt());
         if let Some(estimates) = &mut self.estimates {
             let start = l.estimates_offset();
-            let len = l.players() * l.players() * l.dim();
+            let len = l.players() * l.held();
             estimates.extend_from_slice(&state[start..start + len]);
         }
     }

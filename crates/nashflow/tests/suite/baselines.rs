@@ -5,7 +5,9 @@
 
 use nalgebra::{DMatrix, DVector};
 use nashflow::closed_loop::ClosedLoop;
-use nashflow::control::{Apply, AugmentedGradient, ConsensusGradient, FirstOrder, Law};
+use nashflow::control::{
+    Apply, AugmentedGradient, ConsensusGradient, FirstOrder, GradientPlay, Law,
+};
 use nashflow::dynamics::Integrator;
 use nashflow::game::{Game, NewtonOptions, solve_equilibrium};
 use nashflow::graph::Digraph;
@@ -14,7 +16,9 @@ use nashflow::sim::{SimConfig, simulate};
 use proptest::prelude::*;
 use std::sync::Arc;
 
-use crate::common::{self, estimator_blocks, split_pseudo_gradient, to_stacked};
+use crate::common::{
+    self, affine_pseudo_gradient, estimator_blocks, split_pseudo_gradient, to_stacked,
+};
 use crate::oracles::{digraph_strategy, quadratic_strategy, runner};
 
 /// C(n, l).
@@ -22,24 +26,50 @@ fn binomial(n: usize, l: usize) -> f64 {
     (0..l).fold(1.0, |c, j| c * (n - j) as f64 / (j + 1) as f64)
 }
 
-/// consensus-gradient (or, `augmented`, augmented-gradient) on integrator players of order
-/// `order` for an affine game, in the stacked coordinates (x^(0..n−1) | r (cascade only) | x̂),
-/// from the equations of docs/maths.md ("Baseline laws"):
+/// The baselines, as the oracle below names them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Baseline {
+    /// consensus-gradient: estimates by (s.algc).
+    Consensus,
+    /// augmented-gradient: estimates by the augmented estimator, and the disagreement term.
+    Augmented,
+    /// gradient-play: no estimates, the gradient at the true profile.
+    Full,
+}
+
+impl Baseline {
+    const ALL: [Baseline; 3] = [Baseline::Consensus, Baseline::Augmented, Baseline::Full];
+
+    fn kind(self) -> &'static str {
+        match self {
+            Baseline::Consensus => "consensus-gradient",
+            Baseline::Augmented => "augmented-gradient",
+            Baseline::Full => "gradient-play",
+        }
+    }
+}
+
+/// A baseline on integrator players of order `order` for an affine game, in the stacked
+/// coordinates (x^(0..n−1) | r (cascade only) | x̂ (none for gradient-play)), from the
+/// equations of docs/maths.md ("Baseline laws"):
 /// - direct: x^(n) = v(x, x̂);
 /// - cascade: ṙ = v(r, x̂), x^(n) = −Σ_l C(n,l) ε^{n−l} x^(l) + ε^n r;
 ///
-/// with v(d, x̂) = −α1 (G_own d + G_est x̂ + g0) and dx̂/dt = −α3 (E x̂ − P d).
+/// with v(d, x̂) = −α1 (G_own d + G_est x̂ + g0) and dx̂/dt = −α3 (E x̂ − P d) for
+/// consensus-gradient, entry by entry for augmented-gradient, and v(d) = −α1 (G d + g0) with
+/// the whole Jacobian G of F for gradient-play.
 fn baseline_matrix<G: Game>(
     graph: &Digraph,
     game: &G,
     order: usize,
     (alpha1, alpha3): (f64, f64),
-    (cascade, augmented): (Option<f64>, bool),
+    (cascade, baseline): (Option<f64>, Baseline),
 ) -> (DMatrix<f64>, DVector<f64>) {
     let nm = game.players() * game.dim();
     let own = if cascade.is_some() { nm } else { 0 };
     let (x0, r0, e0) = (0, order * nm, order * nm + own);
-    let size = e0 + game.players() * nm;
+    let held = if baseline == Baseline::Full { 0 } else { nm };
+    let size = e0 + game.players() * held;
     let (g_own, g_est, g0) = split_pseudo_gradient(game);
     let (e, p) = estimator_blocks(graph, game.dim());
     let eye = DMatrix::<f64>::identity(nm, nm);
@@ -62,13 +92,20 @@ fn baseline_matrix<G: Game>(
             (r0, r0)
         }
     };
+    if baseline == Baseline::Full {
+        let (g, g0) = affine_pseudo_gradient(game);
+        a.view_mut((v_row, d_col), (nm, nm))
+            .copy_from(&(&g * -alpha1));
+        c.rows_mut(v_row, nm).copy_from(&(&g0 * -alpha1));
+        return (a, c);
+    }
     a.view_mut((v_row, d_col), (nm, nm))
         .copy_from(&(&g_own * -alpha1));
     a.view_mut((v_row, e0), (nm, game.players() * nm))
         .copy_from(&(&g_est * -alpha1));
     c.rows_mut(v_row, nm).copy_from(&(&g0 * -alpha1));
     let ne = game.players() * nm;
-    if !augmented {
+    if baseline == Baseline::Consensus {
         a.view_mut((e0, e0), (ne, ne)).copy_from(&(e * -alpha3));
         a.view_mut((e0, d_col), (ne, nm)).copy_from(&(p * alpha3));
         return (a, c);
@@ -102,18 +139,25 @@ fn baseline_matrix<G: Game>(
     (a, c)
 }
 
-fn law(order: usize, cascade: Option<f64>, augmented: bool) -> Arc<dyn Law> {
+fn law(order: usize, cascade: Option<f64>, baseline: Baseline) -> Arc<dyn Law> {
     let apply = match cascade {
         None => Apply::Direct,
         Some(eps) => Apply::Cascade { eps },
     };
     let (alpha1, alpha3) = (1.3, 2.1);
-    if augmented {
-        let velocity = AugmentedGradient { alpha1, alpha3 };
-        Arc::new(FirstOrder::new(velocity, order, apply).unwrap())
-    } else {
-        let velocity = ConsensusGradient { alpha1, alpha3 };
-        Arc::new(FirstOrder::new(velocity, order, apply).unwrap())
+    match baseline {
+        Baseline::Augmented => {
+            let velocity = AugmentedGradient { alpha1, alpha3 };
+            Arc::new(FirstOrder::new(velocity, order, apply).unwrap())
+        }
+        Baseline::Consensus => {
+            let velocity = ConsensusGradient { alpha1, alpha3 };
+            Arc::new(FirstOrder::new(velocity, order, apply).unwrap())
+        }
+        Baseline::Full => {
+            let velocity = GradientPlay { alpha1 };
+            Arc::new(FirstOrder::new(velocity, order, apply).unwrap())
+        }
     }
 }
 
@@ -125,12 +169,12 @@ fn baseline_rhs_and_jvp_equal_the_stacked_form() {
         1usize..3,
         1usize..5,
         any::<bool>(),
-        any::<bool>(),
+        prop::sample::select(Baseline::ALL.to_vec()),
     )
-        .prop_flat_map(|(g, m, order, cascade, augmented)| {
+        .prop_flat_map(|(g, m, order, cascade, baseline)| {
             let n = g.players();
             let cascade = cascade && order > 1;
-            let flags = (Just(cascade), Just(augmented));
+            let flags = (Just(cascade), Just(baseline));
             (
                 Just(g),
                 quadratic_strategy(n, m),
@@ -142,11 +186,10 @@ fn baseline_rhs_and_jvp_equal_the_stacked_form() {
     runner
         .run(
             &strategy,
-            |(graph, game, order, (cascade, augmented), eps)| {
+            |(graph, game, order, (cascade, baseline), eps)| {
                 let cascade = cascade.then_some(eps);
-                let (a, c) =
-                    baseline_matrix(&graph, &game, order, (1.3, 2.1), (cascade, augmented));
-                let law = law(order, cascade, augmented);
+                let (a, c) = baseline_matrix(&graph, &game, order, (1.3, 2.1), (cascade, baseline));
+                let law = law(order, cascade, baseline);
                 let cl =
                     ClosedLoop::with_shared_law(graph, game, Integrator::new(order).unwrap(), law)
                         .unwrap();
@@ -185,7 +228,8 @@ fn a_cascade_run_equals_the_matrix_exponential() {
     let config = SimConfig::new(t_end).samples(5).tolerances(1e-11, 1e-11);
     let run = simulate(cl, problem.initial(), &eq.x, &config).unwrap();
     assert!(run.stop.is_finished());
-    let (a, c) = baseline_matrix(cl.graph(), cl.game(), 2, (2.0, 10.0), (Some(3.0), false));
+    let flags = (Some(3.0), Baseline::Consensus);
+    let (a, c) = baseline_matrix(cl.graph(), cl.game(), 2, (2.0, 10.0), flags);
     // z(t) = e^{At}(z0 + A⁻¹c) − A⁻¹c
     let shift = a.clone().lu().solve(&c).unwrap();
     let z0 = to_stacked(cl, problem.initial());
@@ -212,34 +256,36 @@ fn scenario(name: &str) -> std::path::PathBuf {
         .join(name)
 }
 
-/// A law with no states of its own through the threaded right-hand side and the Krylov
-/// solvers' preconditioner (both once split their work in chunks of the law's state count,
-/// which is 0 here, and panicked).
+/// A law with no states of its own (and gradient-play, with no estimates either) through the
+/// threaded right-hand side and the Krylov solvers' preconditioner (both once split their
+/// work in chunks of the law's state count, which is 0 here, and panicked).
 #[test]
 fn a_law_without_own_states_takes_the_threads_and_the_preconditioner() {
     use nashflow::scenario::LawChoice;
-    let direct = LawChoice::parse("consensus-gradient").unwrap();
-    // 200 players: N²·m = 40 000 estimates, on the threaded path
-    let sets = ["graph.nodes=200", "game.players=200"].map(String::from);
-    let ring = Problem::load_for_law(&scenario("ring-10-state.toml"), &sets, &direct).unwrap();
-    let threaded = ring.closed_loop();
-    let serial = threaded.clone().with_parallel_threshold(usize::MAX);
-    let y = ring.initial();
-    let v: Vec<f64> = (0..y.len()).map(|k| (k % 7) as f64 - 3.0).collect();
-    let (mut a, mut b) = (vec![0.0; y.len()], vec![0.0; y.len()]);
-    threaded.rhs_into(0.0, y, &mut a);
-    serial.rhs_into(0.0, y, &mut b);
-    assert_eq!(a, b);
-    threaded.jvp_into(0.0, y, &v, &mut a);
-    serial.jvp_into(0.0, y, &v, &mut b);
-    assert_eq!(a, b);
-    // Example 1's vehicles under the preconditioned BDF
-    let sets = ["simulation.solver=\"bdf_krylov\"", "simulation.t_end=2"].map(String::from);
-    let ex1 =
-        Problem::load_for_law(&scenario("paper-example1-state.toml"), &sets, &direct).unwrap();
-    let run = crate::common::simulate_problem(&ex1);
-    assert!(run.stop.is_finished(), "{}", run.stop);
-    assert!(run.stats.steps > 0);
+    for kind in ["consensus-gradient", "gradient-play"] {
+        let direct = LawChoice::parse(kind).unwrap();
+        // 200 players: N²·m = 40 000 estimates, on the threaded path
+        let sets = ["graph.nodes=200", "game.players=200"].map(String::from);
+        let ring = Problem::load_for_law(&scenario("ring-10-state.toml"), &sets, &direct).unwrap();
+        let threaded = ring.closed_loop();
+        let serial = threaded.clone().with_parallel_threshold(usize::MAX);
+        let y = ring.initial();
+        let v: Vec<f64> = (0..y.len()).map(|k| (k % 7) as f64 - 3.0).collect();
+        let (mut a, mut b) = (vec![0.0; y.len()], vec![0.0; y.len()]);
+        threaded.rhs_into(0.0, y, &mut a);
+        serial.rhs_into(0.0, y, &mut b);
+        assert_eq!(a, b, "{kind}");
+        threaded.jvp_into(0.0, y, &v, &mut a);
+        serial.jvp_into(0.0, y, &v, &mut b);
+        assert_eq!(a, b, "{kind}");
+        // Example 1's vehicles under the preconditioned BDF
+        let sets = ["simulation.solver=\"bdf_krylov\"", "simulation.t_end=2"].map(String::from);
+        let ex1 =
+            Problem::load_for_law(&scenario("paper-example1-state.toml"), &sets, &direct).unwrap();
+        let run = crate::common::simulate_problem(&ex1);
+        assert!(run.stop.is_finished(), "{kind}: {}", run.stop);
+        assert!(run.stats.steps > 0);
+    }
 }
 
 /// `check`'s spectral abscissa of each baseline, direct and cascade, at orders 1, 2 and 4 on
@@ -249,7 +295,8 @@ fn a_law_without_own_states_takes_the_threads_and_the_preconditioner() {
 fn check_abscissa_of_every_baseline_matches_the_stacked_matrix() {
     use nashflow::check::{CheckOptions, check};
     use nashflow::scenario::LawChoice;
-    for law in ["consensus-gradient", "augmented-gradient"] {
+    for baseline in Baseline::ALL {
+        let law = baseline.kind();
         for order in [1, 2, 4] {
             for cascade in [false, true] {
                 if cascade && order == 1 {
@@ -271,7 +318,7 @@ fn check_abscissa_of_every_baseline_matches_the_stacked_matrix() {
                 let got = check(cl, &CheckOptions::default())
                     .spectral_abscissa
                     .unwrap();
-                let flags = (cascade.then_some(3.0), law == "augmented-gradient");
+                let flags = (cascade.then_some(3.0), baseline);
                 let (a, _) = baseline_matrix(cl.graph(), cl.game(), order, (500.0, 400.0), flags);
                 let n = a.nrows();
                 let want = faer::Mat::<f64>::from_fn(n, n, |i, j| a[(i, j)])
@@ -343,5 +390,60 @@ fn augmented_gradient_on_held_messages_tends_to_the_continuous_loop() {
             fine < 1e-2 * scale && (1.6..2.5).contains(&ratio),
             "{law}: errors {coarse:e}, {fine:e} (decisions up to {scale})"
         );
+    }
+}
+
+/// Runs agree with the local theory: where `check`'s spectral abscissa of a baseline is
+/// negative, the run reaches the Nash equilibrium (to 1e-8 relative) and its distance decays
+/// at the predicted rate −abscissa (±10 %), for each baseline applied directly to
+/// first-order players and as a cascade on second-order ones (ε = 20, far faster than the
+/// slowest mode of the law, whose rate the fit then measures; with the tracking poles
+/// slowest, their n-fold multiplicity, t^{n−1}e^{−εt}, would bias any finite-window fit).
+/// Example 2's market and its weight-unbalanced digraph, at gains (α1 = 5, α3 = 40) whose
+/// slowest modes differ by law.
+#[test]
+fn baseline_runs_converge_at_the_rate_check_predicts() {
+    use nashflow::check::{CheckOptions, check};
+    use nashflow::scenario::LawChoice;
+    use nashflow::sim::metrics;
+    for baseline in Baseline::ALL {
+        for (order, apply) in [(1, "direct"), (2, "cascade")] {
+            let choice = format!("{}:{apply}", baseline.kind());
+            let law = LawChoice::parse(&choice).unwrap();
+            let mut sets: Vec<String> = [
+                format!("dynamics.order={order}"),
+                "algorithm.alpha1=5".into(),
+                "algorithm.alpha3=40".into(),
+                "algorithm.eps=20".into(),
+                "simulation.rtol=1e-10".into(),
+                "simulation.atol=1e-12".into(),
+            ]
+            .into();
+            let path = scenario("paper-example2-state.toml");
+            let problem = Problem::load_for_law(&path, &sets, &law).unwrap();
+            let abscissa = check(problem.closed_loop(), &CheckOptions::default())
+                .spectral_abscissa
+                .unwrap();
+            assert!(abscissa < 0.0, "{choice}: abscissa {abscissa}");
+            let predicted = -abscissa;
+            // long enough to fall 11 decades, sampled 400 times per time constant
+            let t_end = 26.0 / predicted;
+            sets.push(format!("simulation.t_end={t_end}"));
+            sets.push(format!("simulation.samples={}", (400.0 * 26.0) as usize));
+            let problem = Problem::load_for_law(&path, &sets, &law).unwrap();
+            let run = common::simulate_problem(&problem);
+            assert!(run.stop.is_finished(), "{choice}: {}", run.stop);
+            let rel = run.relative_distance();
+            let last = *rel.last().unwrap();
+            assert!(
+                last < 1e-8,
+                "{choice}: relative distance {last} at t = {t_end}"
+            );
+            let fitted = metrics::convergence_rate(&run.times, &run.distance).unwrap();
+            assert!(
+                (fitted - predicted).abs() <= 0.1 * predicted,
+                "{choice}: fitted rate {fitted}, predicted {predicted}"
+            );
+        }
     }
 }
