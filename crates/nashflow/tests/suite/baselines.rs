@@ -447,3 +447,41 @@ fn baseline_runs_converge_at_the_rate_check_predicts() {
         }
     }
 }
+
+/// The lab's row 4 (docs/baselines.md): on the strongly coupled game of
+/// `docs/baselines/skew6-*.toml` (same edges, same total weight), augmented-gradient turns
+/// stable between α3 = 5 and 10 on both graphs, already at α3 = 8 on the weight-unbalanced
+/// digraph but not on the balanced one, and consensus-gradient is unstable at α3 = 10 on both.
+#[test]
+fn the_lab_thresholds_of_the_strongly_coupled_game() {
+    use nashflow::check::{CheckOptions, check};
+    use nashflow::scenario::LawChoice;
+    let report = |file: &str, law: &str, alpha3: f64| {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../docs/baselines")
+            .join(file);
+        let sets = [format!("algorithm.alpha3={alpha3}")];
+        let law = LawChoice::parse(law).unwrap();
+        let problem = Problem::load_for_law(&path, &sets, &law).unwrap();
+        let total: f64 = problem
+            .closed_loop()
+            .graph()
+            .edges()
+            .map(|e| e.weight)
+            .sum();
+        assert_eq!(total, 12.0, "{file}: the same total weight");
+        check(problem.closed_loop(), &CheckOptions::default())
+    };
+    let abscissa =
+        |file: &str, law: &str, alpha3: f64| report(file, law, alpha3).spectral_abscissa.unwrap();
+    let (unbalanced, balanced) = ("skew6-unbalanced.toml", "skew6-balanced.toml");
+    assert!(!report(unbalanced, "state", 10.0).balanced);
+    assert!(report(balanced, "state", 10.0).balanced);
+    for file in [unbalanced, balanced] {
+        assert!(abscissa(file, "augmented-gradient", 5.0) > 0.0, "{file}");
+        assert!(abscissa(file, "augmented-gradient", 10.0) < 0.0, "{file}");
+        assert!(abscissa(file, "consensus-gradient", 10.0) > 0.0, "{file}");
+    }
+    assert!(abscissa(unbalanced, "augmented-gradient", 8.0) < 0.0);
+    assert!(abscissa(balanced, "augmented-gradient", 8.0) > 0.0);
+}
