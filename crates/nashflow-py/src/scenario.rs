@@ -152,7 +152,7 @@ impl NativeScenario {
         self.problem.closed_loop().layout().order()
     }
 
-    /// `"state"` or `"output"`.
+    /// `"state"` or `"output"`, or the `algorithm.kind` of a baseline law.
     #[getter]
     fn algorithm(&self) -> &'static str {
         report::algorithm_name(&self.problem)

@@ -117,3 +117,15 @@ def test_compare_laws_equals_laws_json(tmp_path: Path) -> None:
     assert list(frame["outcome"]) == ["converged"]
     with pytest.raises(nf.ScenarioError, match="algorithm.mu"):
         nf.compare(s, ["output"])
+
+
+def test_gradient_play_is_marked_not_distributed_and_refuses_a_network() -> None:
+    s = nf.Scenario.load(SCENARIOS / "paper-example2-state.toml").set("simulation.t_end", 5.0)
+    rows = nf.compare(s, ["gradient-play:cascade", "consensus-gradient:cascade"])
+    assert [r["distributed"] for r in rows] == [False, True]
+    # the same closed loop but for the estimates: the same slowest mode (the tracking poles)
+    assert rows[0]["outcome"] == "converged"
+    assert rows[0]["spectral_abscissa"] == pytest.approx(-20.0, rel=1e-3)
+    with pytest.raises(nf.ScenarioError, match="sends no messages") as refused:
+        nf.compare(s.set("network.period", 0.05), ["gradient-play"])
+    assert refused.value.key == "network"

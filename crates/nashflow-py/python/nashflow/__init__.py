@@ -482,8 +482,9 @@ def compare(
     ``nashflow compare --laws``'s ``laws.json``: ``law``, ``outcome`` (``"converged"``,
     ``"wrong point"``, ``"diverged"``, ``"not settled"`` or an early stop's kind),
     ``stop_kind``, ``final_relative_distance``, ``settling_time``, ``convergence_rate``,
-    ``spectral_abscissa`` (from :meth:`Scenario.check`'s local picture) and
-    ``rest_distance``. Each law reads its own keys of ``[algorithm]`` and leaves the others
+    ``spectral_abscissa`` (from :meth:`Scenario.check`'s local picture),
+    ``rest_distance`` and ``distributed`` (false for ``"gradient-play"``, the
+    full-information reference, which reads every player's true decision). Each law reads its own keys of ``[algorithm]`` and leaves the others
     out. With ``as_frame``, a pandas DataFrame.
     """
     if not laws:
