@@ -173,6 +173,23 @@ impl Report {
     }
 }
 
+/// The graph's verdicts, Assumption 1 and Lemma `lem.M`: not applicable to a law that reads
+/// the true profile (they are the estimator's conditions, and it has none).
+fn graph_items<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>, lemma: &LemmaM) -> Vec<Item> {
+    let mut items = vec![strong_connectivity(cl.graph())];
+    items.extend(lemma.items());
+    if cl.layout().full_information() {
+        let why = format!(
+            "not applicable: `{}` reads every player's true decision and uses no graph",
+            cl.law().name()
+        );
+        for item in &mut items {
+            *item = Item::new(item.id, Verdict::unknown(why.clone()), Evidence::None);
+        }
+    }
+    items
+}
+
 /// Checks a closed loop: every condition of the paper on its own graph, game, dynamics and
 /// gains, and the local picture at its equilibrium.
 ///
@@ -201,21 +218,10 @@ impl Report {
 pub fn check<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>, options: &CheckOptions) -> Report {
     let graph = cl.graph();
     let layout = *cl.layout();
-    let mut verdicts = vec![strong_connectivity(graph)];
-    let strongly_connected = verdicts[0].verdict.holds();
-    let balance = graph.balance();
     let lemma = LemmaM::of(graph);
-    verdicts.extend(lemma.items());
-    if layout.full_information() {
-        // the graph's conditions are the estimator's; a law that reads the truth has none
-        let why = format!(
-            "not applicable: `{}` reads every player's true decision and uses no graph",
-            cl.law().name()
-        );
-        for item in &mut verdicts {
-            *item = Item::new(item.id, Verdict::unknown(why.clone()), Evidence::None);
-        }
-    }
+    let mut verdicts = graph_items(cl, &lemma);
+    let strongly_connected = graph.check_strongly_connected().is_ok();
+    let balance = graph.balance();
     let lip = cl.dynamics().lipschitz(options.region);
     verdicts.push(drift_item(lip.as_ref(), cl.dynamics().kind()));
     let eq = solve_equilibrium(cl.game(), &NewtonOptions::default());

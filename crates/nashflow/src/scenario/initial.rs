@@ -7,6 +7,33 @@ use super::spec::*;
 use crate::closed_loop::{self, DynClosedLoop, EstimatesStart};
 use crate::graph::Player;
 
+/// `initial.y` as rows of the law's own states, refused for a law that keeps none; and
+/// `initial.estimates`, refused for a law that keeps no estimates, its default recorded in
+/// `spec` for the others.
+fn law_states(
+    cx: &Ctx<'_>,
+    spec: &mut InitialSpec,
+    cl: &DynClosedLoop,
+) -> Result<Option<Vec<f64>>, ScenarioError> {
+    let l = cl.layout();
+    let refuse =
+        |key: &str, what: &str| Err(cx.err(key, format!("the law `{}` {what}", cl.law().name())));
+    if l.full_information() && spec.estimates.is_some() {
+        return refuse(
+            "initial.estimates",
+            "reads the true decisions and keeps no estimates to start",
+        );
+    }
+    if !l.full_information() {
+        spec.estimates.get_or_insert(EstimateStart::Zero); // recorded in the resolved file
+    }
+    match &spec.y {
+        Some(_) if l.own() == 0 => refuse("initial.y", "keeps no states of its own to start"),
+        Some(rows) => Ok(Some(cx.rows("initial.y", rows, l.players(), l.own())?)),
+        None => Ok(None),
+    }
+}
+
 /// The initial state; records the derivatives and integral states it used in `spec`.
 pub(super) fn build_initial(
     cx: &Ctx<'_>,
@@ -35,33 +62,7 @@ pub(super) fn build_initial(
         }
         None => vec![vec![0.0; n * m]; order - 1],
     };
-    let own = l.own();
-    let y = match &spec.y {
-        Some(_) if own == 0 => {
-            return Err(cx.err(
-                "initial.y",
-                format!(
-                    "the law `{}` keeps no states of its own to start",
-                    cl.law().name()
-                ),
-            ));
-        }
-        Some(rows) => Some(cx.rows("initial.y", rows, n, own)?),
-        None => None,
-    };
-    if l.full_information() {
-        if spec.estimates.is_some() {
-            return Err(cx.err(
-                "initial.estimates",
-                format!(
-                    "the law `{}` reads the true decisions and keeps no estimates to start",
-                    cl.law().name()
-                ),
-            ));
-        }
-    } else {
-        spec.estimates.get_or_insert(EstimateStart::Zero); // recorded in the resolved file
-    }
+    let y = law_states(cx, spec, cl)?;
     let start = cl
         .initial_state()
         .estimates(match spec.estimates.unwrap_or(EstimateStart::Zero) {
@@ -88,11 +89,11 @@ pub(super) fn build_initial(
             .map(|d| d.chunks(m).map(<[f64]>::to_vec).collect())
             .collect(),
     );
-    if own > 0 {
+    if l.own() > 0 {
         let y: Vec<f64> = Player::all(n)
             .flat_map(|i| state[l.integral(i)].to_vec())
             .collect();
-        spec.y = Some(y.chunks(own).map(<[f64]>::to_vec).collect());
+        spec.y = Some(y.chunks(l.own()).map(<[f64]>::to_vec).collect());
     }
     Ok(state)
 }

@@ -591,15 +591,7 @@ fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, Scen
     let graph = sampling.union().cloned().unwrap_or(graph);
     sampling::check_traffic(cx, &sampling, graph.edge_count(), n, game.dim(), t_end)?;
     sampling::check_events(cx, &sampling, (graph.edge_count(), n), t_end)?;
-    let full_information = law.estimator() == crate::control::EstimatorKind::FullInformation;
-    if full_information {
-        refuse_sampling(cx, &sampling, law.name())?;
-    }
-    // a law that reads the true profile uses no graph: Assumption 1 is not asked of it
-    let connectivity = match full_information {
-        true => None,
-        false => graph.check_strongly_connected().err(),
-    };
+    let connectivity = connectivity(cx, &sampling, &graph, &*law)?;
     let mut closed_loop = ClosedLoop::with_shared_law(graph, game, dynamics, law)
         .map_err(|e| cx.caused("game.players", e))?;
     if let Some(observer) = observer {
@@ -627,17 +619,23 @@ fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, Scen
     Ok((closed_loop, initial, sim, connectivity))
 }
 
-/// `[network]` and `[controller]` refused for a law that reads every player's true decision
-/// (it sends no messages, so there are none to hold or sample): what is refused, and why.
-fn refuse_sampling(
+/// Why `graph` is not strongly connected (Assumption 1), if it is not. A law that reads every
+/// player's true decision uses no graph, so nothing is asked of it; it sends no messages, so
+/// `[network]` and `[controller]` (none to hold or sample) are refused, saying why.
+fn connectivity(
     cx: &Ctx<'_>,
     sampling: &crate::sampled::Sampling,
-    law: &str,
-) -> Result<(), ScenarioError> {
+    graph: &crate::graph::Digraph,
+    law: &dyn crate::control::Law,
+) -> Result<Option<crate::graph::GraphError>, ScenarioError> {
+    if law.estimator() != crate::control::EstimatorKind::FullInformation {
+        return Ok(graph.check_strongly_connected().err());
+    }
+    let law = law.name();
     let section = match (&sampling.network, &sampling.controller) {
         (Some(_), _) => "network",
         (None, Some(_)) => "controller",
-        (None, None) => return Ok(()),
+        (None, None) => return Ok(None),
     };
     Err(cx.err(
         section,
