@@ -5,8 +5,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-/// How long an agent waits for a message or a peer before it gives up.
+/// How long an agent waits for a peer to appear, or for its plant, before it gives up (and a
+/// plant for its agent).
 pub const PATIENCE: Duration = Duration::from_secs(60);
+
+/// How long an agent waits for a neighbour's message before it gives up: longer than
+/// [`PATIENCE`], so that an agent whose plant never answers gives up first and the launch
+/// names that plant, not the neighbours left waiting on its agent.
+pub const PEER_PATIENCE: Duration = Duration::from_secs(75);
 
 /// Messages from one sender queued ahead of their sample, at most.
 pub const MAX_QUEUED: usize = 4096;
@@ -28,13 +34,15 @@ pub enum AgentError {
     /// The session.
     #[error(transparent)]
     Net(#[from] NetError),
-    /// No word from a peer in time.
-    #[error("player {player}: {what} within {secs} s", secs = PATIENCE.as_secs())]
+    /// No word from a peer, or from the plant, in time.
+    #[error("player {player}: {what} within {secs} s")]
     Silent {
         /// This agent's player.
         player: usize,
         /// What did not come.
         what: String,
+        /// How long it was waited for, in seconds.
+        secs: u64,
     },
     /// The plant (external, or a plant process's own) failed.
     #[error("player {player}: {why}")]
@@ -60,16 +68,17 @@ pub enum AgentError {
 /// How often a wait looks at its stop flag.
 const STOP_POLL: Duration = Duration::from_millis(50);
 
-/// The next item on `rx`, waited for at most [`PATIENCE`]: `Ok(None)` when it does not come
+/// The next item on `rx`, waited for at most `patience`: `Ok(None)` when it does not come
 /// in time, [`AgentError::Interrupted`] as soon as `stop` is set.
 ///
 /// # Errors
 /// [`AgentError::Interrupted`].
 pub(crate) fn next_or_stop<T>(
     rx: &mpsc::Receiver<T>,
+    patience: Duration,
     stop: &AtomicBool,
 ) -> Result<Option<T>, AgentError> {
-    let deadline = Instant::now() + PATIENCE;
+    let deadline = Instant::now() + patience;
     loop {
         if stop.load(Ordering::Relaxed) {
             return Err(AgentError::Interrupted);

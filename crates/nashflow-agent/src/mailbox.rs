@@ -4,7 +4,7 @@
 //! a queue); on the wall clock, once their injected delay has passed, unless the injected
 //! loss drops them.
 
-use crate::error::{AgentError, MAX_QUEUED, PATIENCE, next_or_stop};
+use crate::error::{AgentError, MAX_QUEUED, PATIENCE, PEER_PATIENCE, next_or_stop};
 use crate::trace::Trace;
 use crate::wire::{DropCounts, Message, Receiver};
 use nashflow::graph::Player;
@@ -70,7 +70,7 @@ impl Mailbox {
     }
 
     /// Lockstep: holds, from each of `senders`, every message up to number `needed`, waiting
-    /// for them at most [`PATIENCE`] each, or until `stop` is set.
+    /// for them at most [`PEER_PATIENCE`] each, or until `stop` is set.
     pub fn lockstep(
         &mut self,
         needed: u64,
@@ -83,10 +83,12 @@ impl Mailbox {
             let i = k.index();
             while self.newest[i] < needed {
                 let Some(msg) = self.queues[i].remove(&(self.newest[i] + 1)) else {
-                    let got = next_or_stop(&self.rx, stop)?.ok_or_else(|| AgentError::Silent {
+                    let silent = || AgentError::Silent {
                         player: self.me.index() + 1,
                         what: format!("no message {} from player {}", self.newest[i] + 1, i + 1),
-                    })?;
+                        secs: PEER_PATIENCE.as_secs(),
+                    };
+                    let got = next_or_stop(&self.rx, PEER_PATIENCE, stop)?.ok_or_else(silent)?;
                     self.queue(got)?;
                     continue;
                 };
@@ -161,6 +163,7 @@ impl Mailbox {
             return Err(AgentError::Silent {
                 player: self.me.index() + 1,
                 what: format!("player {} ran more than {MAX_QUEUED} messages ahead", k + 1),
+                secs: PEER_PATIENCE.as_secs(),
             });
         }
         self.queues[k].insert(msg.seq, msg);

@@ -202,10 +202,12 @@ fn await_message<T>(
     mut accept: impl FnMut(&[u8]) -> Result<T, Dropped>,
 ) -> Result<T, AgentError> {
     loop {
-        let bytes = next_or_stop(rx, stop)?.ok_or_else(|| AgentError::Silent {
+        let silent = || AgentError::Silent {
             player,
             what: what.to_owned(),
-        })?;
+            secs: PATIENCE.as_secs(),
+        };
+        let bytes = next_or_stop(rx, PATIENCE, stop)?.ok_or_else(silent)?;
         match accept(&bytes) {
             Ok(message) => return Ok(message),
             Err(_) => *dropped += 1,
@@ -388,6 +390,7 @@ impl PlantLink {
                 net::Unmet::Missing(_) => AgentError::Silent {
                     player: args.player,
                     what: "its agent did not come up".into(),
+                    secs: PATIENCE.as_secs(),
                 },
             },
         )?;

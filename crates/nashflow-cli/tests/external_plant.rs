@@ -81,19 +81,19 @@ fn example_1_through_plants_that_publish_only_positions_equals_the_simulated_pla
 }
 
 /// A `--plant-program` that cannot run, or a `--secret` that cannot be read, is refused (exit 2)
-/// before any process starts; a plant that exits at once is named as the cause, not the agents
-/// left waiting for it (issue 32, item 15).
+/// before any process starts; a plant that exits at once, or runs and never answers, is named
+/// as the cause, not the agents left waiting for it (issue 32, item 15).
 #[test]
 fn a_plant_that_cannot_run_or_vanishes_is_named() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = repo().join("scenarios/paper-example2-state.toml");
-    let launch = |program: &str| {
+    let launch_for = |program: &str, t_end: &str| {
         let mut args = vec!["launch".to_owned(), scenario.to_str().unwrap().to_owned()];
         args.extend(set(&[
             "controller.period=0.01",
             "controller.method=\"exact\"",
             "network.period=0.05",
-            "simulation.t_end=5",
+            t_end,
             "simulation.samples=51",
         ]));
         args.extend(["--external-plant", "1", "--plant-program", program].map(String::from));
@@ -105,6 +105,7 @@ fn a_plant_that_cannot_run_or_vanishes_is_named() {
         );
         (o, started.elapsed())
     };
+    let launch = |program: &str| launch_for(program, "simulation.t_end=5");
     let text = dir.path().join("plant.sh");
     std::fs::write(&text, "#!/bin/sh\n").unwrap();
     for (program, why) in [
@@ -132,6 +133,26 @@ fn a_plant_that_cannot_run_or_vanishes_is_named() {
     assert!(
         took.as_secs() < 30,
         "named within the grace, not after the agents' 60 s: {took:?}"
+    );
+    // a plant that answers for a while, then hangs (stopped, alive, silent) mid-run: its
+    // agent gives up first (it waits 60 s for its plant, its neighbours 75 s for it), and the
+    // launch names it and its plant, not a neighbour left waiting on it
+    let silent = dir.path().join("silent.sh");
+    let script = format!(
+        "#!/bin/sh\n{} \"$@\" &\npid=$!\ntrap 'kill -KILL $pid; exit 0' TERM INT HUP\n\
+         sleep 1\nkill -STOP $pid\nwait $pid\n",
+        integrator_plant().display()
+    );
+    std::fs::write(&silent, script).unwrap();
+    std::fs::set_permissions(&silent, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let (o, took) = launch_for(silent.to_str().unwrap(), "simulation.t_end=100000");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_ne!(o.status.code(), Some(0), "{err}");
+    assert!(err.contains("agent 1 failed"), "{err}");
+    assert!(err.contains("from its plant within 60 s"), "{err}");
+    assert!(
+        took.as_secs() < 75,
+        "before any neighbour gave up: {took:?}"
     );
     // an agent whose secret file is missing
     let o = nashflow(

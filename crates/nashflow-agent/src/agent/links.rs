@@ -113,6 +113,7 @@ pub(super) fn wait_for_receivers(
             AgentError::Silent {
                 player: args.player,
                 what: format!("players {missing:?} did not come up"),
+                secs: PATIENCE.as_secs(),
             }
         }
     })

@@ -15,7 +15,7 @@
 //! message from the network's seeds offset by the receiver). Ages are measured at the
 //! receiver: sample time minus the held message's send time.
 
-pub use crate::error::{AgentError, MAX_QUEUED, PATIENCE};
+pub use crate::error::{AgentError, MAX_QUEUED, PATIENCE, PEER_PATIENCE};
 use crate::trace::{Silence, Trace, resident_kb};
 use crate::wire::Dropped;
 use links::Links;
