@@ -67,6 +67,59 @@ impl Drop for Progress {
     }
 }
 
+/// A spinner on stderr for work whose end is not known in advance (`check`'s theory: the
+/// dense linear algebra of its verdicts): hidden until [`DELAY`] has passed, drawn only when
+/// stderr is a terminal, never with `--quiet`, and cleared when dropped.
+pub struct Spinner {
+    bar: Option<ProgressBar>,
+    started: Instant,
+    shown: bool,
+}
+
+impl Spinner {
+    /// A spinner for `label` saying `what` is being done.
+    pub fn new(label: &str, what: String, quiet: bool) -> Spinner {
+        let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+            let bar = ProgressBar::with_draw_target(None, ProgressDrawTarget::hidden());
+            bar.set_style(
+                ProgressStyle::with_template("{prefix} [{elapsed_precise}] {spinner} {wide_msg}")
+                    .expect("valid template"),
+            );
+            bar.set_prefix(label.to_owned());
+            bar.set_message(what);
+            bar
+        });
+        Spinner {
+            bar,
+            started: Instant::now(),
+            shown: false,
+        }
+    }
+
+    /// Advances it, showing it once [`DELAY`] has passed.
+    pub fn tick(&mut self) {
+        let Some(bar) = &self.bar else { return };
+        if !self.shown && self.started.elapsed() >= DELAY {
+            bar.set_draw_target(ProgressDrawTarget::stderr());
+            self.shown = true;
+        }
+        bar.tick();
+    }
+
+    /// Clears it for good (the work it stood for is done).
+    pub fn finish(&mut self) {
+        if let Some(bar) = self.bar.take() {
+            bar.finish_and_clear();
+        }
+    }
+}
+
+impl Drop for Spinner {
+    fn drop(&mut self) {
+        self.finish();
+    }
+}
+
 impl Observe for Progress {
     fn observe(&mut self, sample: &Sample<'_>) -> Flow {
         self.update(sample);

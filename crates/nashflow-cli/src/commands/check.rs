@@ -2,7 +2,7 @@
 
 use crate::exit::{Exit, Failure, bad_input};
 use crate::output;
-use crate::progress::Progress;
+use crate::progress::{Progress, Spinner};
 use crate::say::{say, sayln};
 use nashflow::check::{Report, Verdict};
 use nashflow::scenario::Problem;
@@ -42,6 +42,19 @@ pub fn check_cmd(path: &Path, overrides: &[String], flags: Flags) -> Result<(), 
         .with_region(region)
         .with_sampling(scenario.sim().sampling.clone(), limits);
     let mut progress = Progress::new(scenario.name(), quiet);
+    let states = scenario.closed_loop().layout().len();
+    let mut theory = Spinner::new(
+        scenario.name(),
+        format!("the theory: {states} states"),
+        quiet,
+    );
+    // the first sample of --run's run ends the theory (its own bar takes over)
+    let running = std::sync::atomic::AtomicBool::new(false);
+    let started = &running;
+    let mut observe = move |s: &nashflow::sim::Sample<'_>| {
+        started.store(true, std::sync::atomic::Ordering::Relaxed);
+        nashflow::sim::Observe::observe(&mut progress, s)
+    };
     let stop = super::interrupt_flag();
     // the dense linear algebra does not look at the flag: it runs on a worker while this
     // thread watches the flag, and a check told to stop ends at once (it writes no file)
@@ -53,18 +66,12 @@ pub fn check_cmd(path: &Path, overrides: &[String], flags: Flags) -> Result<(), 
                 &options,
                 run,
                 stop,
-                &mut progress,
+                &mut observe,
             );
-            drop(progress);
+            drop(observe);
             checked
         });
-        while !worker.is_finished() {
-            if stop.load(std::sync::atomic::Ordering::Relaxed) {
-                eprintln!("error: check interrupted (nothing was written)");
-                std::process::exit(i32::from(Exit::Interrupted.code()));
-            }
-            std::thread::sleep(std::time::Duration::from_millis(20));
-        }
+        watch(&worker, stop, &running, &mut theory);
         worker
             .join()
             .map_err(|_| Failure::run(anyhow::anyhow!("the check panicked")))
@@ -88,6 +95,29 @@ pub fn check_cmd(path: &Path, overrides: &[String], flags: Flags) -> Result<(), 
         }
     }
     Ok(())
+}
+
+/// Waits for the check's `worker`, spinning `theory` until the run (if any) has `running`,
+/// and ends the process at once (exit 130, nothing written) when `stop` is set.
+fn watch<T>(
+    worker: &std::thread::ScopedJoinHandle<'_, T>,
+    stop: &std::sync::atomic::AtomicBool,
+    running: &std::sync::atomic::AtomicBool,
+    theory: &mut Spinner,
+) {
+    use std::sync::atomic::Ordering::Relaxed;
+    while !worker.is_finished() {
+        if stop.load(Relaxed) {
+            eprintln!("error: check interrupted (nothing was written)");
+            std::process::exit(i32::from(Exit::Interrupted.code()));
+        }
+        match running.load(Relaxed) {
+            true => theory.finish(),
+            false => theory.tick(),
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    theory.finish();
 }
 
 /// The text form of a report, of the law `law` (as [`nashflow::report::law_phrase`] names it).
