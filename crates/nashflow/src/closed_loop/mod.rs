@@ -457,12 +457,16 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         // under the augmented estimator, the disagreement that `eval_block` put there; with
         // no estimates, a buffer on the stack: a crate for this would bring its features into
         // the build of every package for eight numbers)
-        let (mut spare, mut spill) = ([0.0; 8], Vec::new());
+        // (initialised only in the branch that needs them: nothing extra per player otherwise)
+        let (mut spare, mut spill): ([f64; 8], Vec<f64>);
         let (gradient, held) = match out.estimates.len() >= m {
             true => out.estimates.split_at_mut(m),
-            false if m <= spare.len() => (&mut spare[..m], &mut [][..]),
+            false if m <= 8 => {
+                spare = [0.0; 8];
+                (&mut spare[..m], &mut [][..])
+            }
             false => {
-                spill.resize(m, 0.0);
+                spill = vec![0.0; m];
                 (&mut spill[..], &mut [][..])
             }
         };
