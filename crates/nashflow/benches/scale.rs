@@ -14,7 +14,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use nashflow::game::{NewtonOptions, solve_equilibrium};
 use nashflow::sim::simulate;
-use nashflow::solve::Method;
+use nashflow::solve::{Method, OdeSystem, SolverConfig, Threaded};
 use std::hint::black_box;
 
 mod common;
@@ -43,16 +43,14 @@ fn rhs(c: &mut Criterion) {
         let state = sc.initial().to_vec();
         let mut out = vec![0.0; len];
         let cl = sc.closed_loop();
+        // as the integrators evaluate it (threaded from the default threshold on)
+        let threaded = Threaded::new(cl, &SolverConfig::default());
         group.bench_function(format!("rhs/{name}"), |b| {
-            b.iter(|| cl.rhs_into(0.0, black_box(&state), black_box(&mut out)))
+            b.iter(|| threaded.rhs_into(0.0, black_box(&state), black_box(&mut out)))
         });
         if len > 1_000_000 {
-            let serial = load(file, &[])
-                .closed_loop()
-                .clone()
-                .with_parallel_threshold(usize::MAX);
             group.bench_function(format!("rhs_serial/{name}"), |b| {
-                b.iter(|| serial.rhs_into(0.0, black_box(&state), black_box(&mut out)))
+                b.iter(|| cl.rhs_into(0.0, black_box(&state), black_box(&mut out)))
             });
         }
         let src = vec![1.0f64; len];

@@ -131,7 +131,6 @@ pub struct ClosedLoop<G, D> {
     alpha3: f64,
     /// The law's estimator, read once.
     estimator: EstimatorKind,
-    parallel_from: usize,
 }
 
 impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
@@ -185,7 +184,6 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             law,
             observer: None,
             in_degree,
-            parallel_from: PARALLEL_ESTIMATES,
         })
     }
 
@@ -274,7 +272,6 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             in_degree: self.in_degree,
             alpha3: self.alpha3,
             estimator: self.estimator,
-            parallel_from: self.parallel_from,
         })
     }
 
@@ -289,14 +286,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         if let Some(observer) = &self.observer {
             cl = cl.with_observer(observer.clone())?;
         }
-        Ok(cl.with_parallel_threshold(self.parallel_from))
-    }
-
-    /// Evaluations split across threads from `estimates` estimate entries (N²·m) on
-    /// (default 2¹⁵; `usize::MAX` keeps them in one thread).
-    pub fn with_parallel_threshold(mut self, estimates: usize) -> Self {
-        self.parallel_from = estimates;
-        self
+        Ok(cl)
     }
 
     /// The observer of the output-based law, if any.
@@ -329,33 +319,33 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         &*self.law
     }
 
-    /// The right-hand side of (csys) at (t, state), written into `out`.
+    /// The right-hand side of (csys) at (t, state), written into `out`, in this thread
+    /// (split across threads: [`crate::solve::OdeSystem::rhs_split_into`], or through
+    /// [`crate::solve::Threaded`]).
     pub fn rhs_into(&self, t: f64, state: &[f64], out: &mut [f64]) {
-        self.eval(t, state, None, Inbox::Live, out);
+        self.eval(t, state, None, Inbox::Live, false, out);
     }
 
-    /// The Jacobian of the right-hand side at (t, state) applied to `direction`, into `out`.
+    /// The Jacobian of the right-hand side at (t, state) applied to `direction`, into `out`,
+    /// in this thread.
     pub fn jvp_into(&self, t: f64, state: &[f64], direction: &[f64], out: &mut [f64]) {
-        self.eval(t, state, Some(direction), Inbox::Live, out);
+        self.eval(t, state, Some(direction), Inbox::Live, false, out);
     }
 
-    /// The right-hand side with the estimator reading its in-neighbours' messages from
-    /// `inbox` (held messages: a networked run between two events).
-    pub fn rhs_inbox_into(&self, t: f64, state: &[f64], inbox: Inbox<'_>, out: &mut [f64]) {
-        self.eval(t, state, None, inbox, out);
-    }
-
-    /// The Jacobian-vector product of [`ClosedLoop::rhs_inbox_into`] (held messages are
-    /// constants: they contribute nothing).
-    pub fn jvp_inbox_into(
+    /// The right-hand side (or, with `direction`, its Jacobian-vector product) with the
+    /// estimator reading its in-neighbours' messages from `inbox` (held messages, which are
+    /// constants of the JVP: a networked run between two events); split across rayon's
+    /// threads when `split` is set.
+    pub fn eval_inbox_into(
         &self,
         t: f64,
         state: &[f64],
-        direction: &[f64],
+        direction: Option<&[f64]>,
         inbox: Inbox<'_>,
+        split: bool,
         out: &mut [f64],
     ) {
-        self.eval(t, state, Some(direction), inbox, out);
+        self.eval(t, state, direction, inbox, split, out);
     }
 
     /// The equilibrium of (csys) for a Nash equilibrium x* (Theorem `tm.equ1`):
@@ -382,15 +372,17 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
     /// One evaluation: the right-hand side (`direction = None`) or its JVP. The law and the
     /// estimator are linear, so they read `direction` in place of `state` for the JVP.
     ///
-    /// The output is split into blocks of consecutive players (their plant, integral,
-    /// estimate and observer slices are each contiguous); from [`PARALLEL_ESTIMATES`]
-    /// estimate entries on, the blocks run on rayon's threads, below it in this thread.
+    /// With `split`, the output is split into blocks of consecutive players (their plant,
+    /// integral, estimate and observer slices are each contiguous) of about
+    /// [`BLOCK_ESTIMATES`] estimate entries, run on rayon's threads; without, one block in
+    /// this thread.
     fn eval(
         &self,
         t: f64,
         state: &[f64],
         direction: Option<&[f64]>,
         inbox: Inbox<'_>,
+        split: bool,
         out: &mut [f64],
     ) {
         let l = &self.layout;
@@ -398,8 +390,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
         let (plant_out, rest_out) = out.split_at_mut(l.integral_offset());
         let (y_out, rest_out) = rest_out.split_at_mut(l.estimates_offset() - l.integral_offset());
         let (est_out, obs_out) = rest_out.split_at_mut(l.observer_offset() - l.estimates_offset());
-        let estimates = players * players * m;
-        if estimates < self.parallel_from {
+        if !split {
             let outputs = Outputs {
                 plant: plant_out,
                 ydot: y_out,
@@ -409,7 +400,7 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             self.eval_block(t, state, direction, inbox, 0, outputs);
             return;
         }
-        let block = (PARALLEL_ESTIMATES / 4 / (players * m))
+        let block = (BLOCK_ESTIMATES / (players * m))
             .max(1)
             .min(players.div_ceil(2));
         let (bp, by, be) = (block * n * m, block * l.own(), block * l.held());
@@ -735,9 +726,10 @@ fn blocks_of(
     }
 }
 
-/// From this many estimate entries (N²·m) on, one evaluation is split across threads (why
-/// this many: `bench/README.md`).
-pub(crate) const PARALLEL_ESTIMATES: usize = 1 << 15;
+/// The estimate entries of one block of players in a threaded evaluation: a quarter of the
+/// solver's default threshold ([`crate::solve::PARALLEL_WORK`]), so that an evaluation just
+/// above it makes about four blocks.
+const BLOCK_ESTIMATES: usize = crate::solve::PARALLEL_WORK / 4;
 
 /// The output slices of a block of consecutive players (or of one): their plants, their
 /// law's own states, their estimates and their observers.
@@ -778,5 +770,19 @@ impl<G: Game, D: PlayerDynamics> crate::solve::OdeSystem for ClosedLoop<G, D> {
 
     fn preconditioner(&self) -> BlockPreconditioner {
         BlockPreconditioner::new(self)
+    }
+
+    /// N²·m, the estimate entries (what an evaluation's cost grows with).
+    fn work(&self) -> usize {
+        let l = &self.layout;
+        l.players() * l.players() * l.dim()
+    }
+
+    fn rhs_split_into(&self, t: f64, y: &[f64], out: &mut [f64]) {
+        self.eval(t, y, None, Inbox::Live, true, out);
+    }
+
+    fn jvp_split_into(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]) {
+        self.eval(t, y, Some(v), Inbox::Live, true, out);
     }
 }

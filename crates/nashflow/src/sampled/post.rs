@@ -116,7 +116,7 @@ impl HeldInbox {
     }
 
     /// Receiver i's b^i and c^i of [`Inbox::Held`](crate::closed_loop::Inbox::Held) (N·m each),
-    /// and its consensus row ([`HeldInbox::consensus`]: m + 1 values, or none).
+    /// and its consensus row (`HeldInbox::consensus`: m + 1 values, or none).
     pub fn rows(&self, i: Player) -> (&[f64], &[f64], &[f64]) {
         let m = self.width / (self.dirty.len() + 1);
         let nm = self.width - m;

@@ -38,7 +38,7 @@ pub enum ScheduleError {
     /// A repeat period that is not finite and positive.
     #[error("repeat period {0}: must be finite and > 0")]
     Repeat(f64),
-    /// More graph-by-edge weights than [`MAX_SCHEDULE_WEIGHTS`].
+    /// More graph-by-edge weights than `MAX_SCHEDULE_WEIGHTS`.
     #[error(
         "{graphs} graphs on a union of {edges} edges would take {} weights, above the limit of {MAX_SCHEDULE_WEIGHTS}",
         *graphs as u64 * *edges as u64

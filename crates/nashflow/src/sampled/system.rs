@@ -88,8 +88,9 @@ impl<'a, G: Game, D: PlayerDynamics> SampledLoop<'a, G, D> {
     }
 
     /// The closed loop's right-hand side (or its product along `v`) at the loop state of `y`
-    /// (and `v`) in settling coordinates, with the estimate rates 0.
-    fn eval(&self, t: f64, y: &[f64], v: Option<&[f64]>, out: &mut [f64]) {
+    /// (and `v`) in settling coordinates, with the estimate rates 0; split across threads
+    /// with `split`.
+    fn eval(&self, t: f64, y: &[f64], v: Option<&[f64]>, split: bool, out: &mut [f64]) {
         let l = self.cl.layout();
         let at = l.estimates_offset();
         let (held, s) = (self.held(), self.settling.borrow());
@@ -107,16 +108,14 @@ impl<'a, G: Game, D: PlayerDynamics> SampledLoop<'a, G, D> {
             decay: c,
             consensus: held.consensus(),
         };
-        match v {
-            None => self.cl.rhs_inbox_into(t, state, inbox, out),
-            Some(v) => {
-                direction.clear();
-                direction.extend_from_slice(v);
-                settle_into(&v[est.clone()], None, c, tau, settled);
-                direction[est.clone()].copy_from_slice(settled);
-                self.cl.jvp_inbox_into(t, state, direction, inbox, out);
-            }
-        }
+        let direction = v.map(|v| {
+            direction.clear();
+            direction.extend_from_slice(v);
+            settle_into(&v[est.clone()], None, c, tau, settled);
+            direction[est.clone()].copy_from_slice(settled);
+            &direction[..]
+        });
+        (self.cl).eval_inbox_into(t, state, direction, inbox, split, out);
         out[est].fill(0.0);
     }
 }
@@ -143,11 +142,23 @@ impl<G: Game, D: PlayerDynamics> OdeSystem for SampledLoop<'_, G, D> {
     }
 
     fn rhs_into(&self, t: f64, y: &[f64], out: &mut [f64]) {
-        self.eval(t, y, None, out);
+        self.eval(t, y, None, false, out);
     }
 
     fn jvp_into(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]) {
-        self.eval(t, y, Some(v), out);
+        self.eval(t, y, Some(v), false, out);
+    }
+
+    fn work(&self) -> usize {
+        self.cl.work()
+    }
+
+    fn rhs_split_into(&self, t: f64, y: &[f64], out: &mut [f64]) {
+        self.eval(t, y, None, true, out);
+    }
+
+    fn jvp_split_into(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]) {
+        self.eval(t, y, Some(v), true, out);
     }
 
     fn preconditioner(&self) -> SampledPreconditioner {

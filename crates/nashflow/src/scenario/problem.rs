@@ -94,7 +94,7 @@ impl Problem {
         Problem::build(super::load(path, overrides)?, path)
     }
 
-    /// [`Problem::load`] under the law `law` in place of the file's ([`LawChoice`]: the keys
+    /// [`Problem::load`] under the law `law` in place of the file's ([`LawChoice`](super::LawChoice): the keys
     /// of `[algorithm]` it does not read are left out).
     ///
     /// # Errors

@@ -178,6 +178,7 @@ pub(super) fn finish(
             rtol: settings.rtol,
             atol: vec![settings.atol],
             max_steps: settings.max_steps,
+            ..SolverConfig::default()
         },
         divergence_bound,
         record_estimates: settings.estimates,

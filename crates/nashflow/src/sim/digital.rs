@@ -111,7 +111,7 @@ impl Own {
 
 /// Moves player i's part of a closed-loop state (observer block as the scaled errors
 /// ẽ^(l) = (z^(l) − x^(l))/r^l) to and from its own state (observer as ζ^(l) = ẽ^(l) + x^(l)/r^l
-/// for a digital controller, as ẽ^(l) for [`Scatter::plain`]).
+/// for a digital controller, as ẽ^(l) for `Scatter::plain`).
 #[derive(Clone, Copy)]
 pub struct Scatter<'a> {
     layout: StateLayout,

@@ -21,7 +21,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// What differs between runs: the events and how the loop advances between them, given the
-/// context `C` that records what happens (the in-process [`Driver`]; an agent's own trace).
+/// context `C` that records what happens (the in-process `Driver`; an agent's own trace).
 pub trait Regime<C: ?Sized> {
     /// Why a run stops before its end.
     type Stop;

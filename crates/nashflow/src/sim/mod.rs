@@ -31,7 +31,7 @@ use crate::game::Game;
 use crate::solve::SolveError;
 use std::sync::atomic::AtomicBool;
 
-/// Integrates `closed_loop` from `initial` (a full state, see [`StateLayout`]) and measures
+/// Integrates `closed_loop` from `initial` (a full state, see [`StateLayout`](crate::closed_loop::StateLayout)) and measures
 /// it against the reference equilibrium `x_star`. A run that stops early (diverged, step
 /// size collapsed, …) is not an error: it returns what it recorded with the reason in
 /// [`SimResult::stop`].

@@ -28,6 +28,9 @@ mod gmres;
 mod krylov;
 mod newton_krylov;
 pub(crate) mod stage;
+mod threads;
+
+pub use threads::{Forwarded, PARALLEL_WORK, Threaded};
 
 use diffsol::{
     FaerSparseLU, FaerSparseMat, NonLinearOp, OdeBuilder, OdeEquations, OdeSolverMethod,
@@ -61,6 +64,25 @@ pub trait OdeSystem {
 
     /// A fresh preconditioner, which the integrator owns for the run.
     fn preconditioner(&self) -> Self::Preconditioner;
+
+    /// The size of one evaluation, for the solver's thread threshold
+    /// ([`SolverConfig::parallel_from`]): a system that can split an evaluation across
+    /// threads says how large it is (the closed loop: its N²·m estimate entries); 0, the
+    /// default, for one that cannot.
+    fn work(&self) -> usize {
+        0
+    }
+
+    /// [`OdeSystem::rhs_into`] split across rayon's threads (by default in this thread);
+    /// the integrators call it through [`Threaded`].
+    fn rhs_split_into(&self, t: f64, y: &[f64], out: &mut [f64]) {
+        self.rhs_into(t, y, out);
+    }
+
+    /// [`OdeSystem::jvp_into`] split across rayon's threads (by default in this thread).
+    fn jvp_split_into(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]) {
+        self.jvp_into(t, y, v, out);
+    }
 }
 
 /// An approximation of (I − c·J)⁻¹ for the Krylov methods, owned by the integrator and set
@@ -176,16 +198,21 @@ pub struct SolverConfig {
     pub atol: Vec<f64>,
     /// Cap on accepted steps; the run fails with a clear reason beyond it.
     pub max_steps: usize,
+    /// Evaluations of at least this much work ([`OdeSystem::work`]) are split across
+    /// rayon's threads ([`Threaded`]); `usize::MAX` keeps every evaluation in one thread.
+    pub parallel_from: usize,
 }
 
 impl Default for SolverConfig {
-    /// dopri5, rtol 1e-8, atol 1e-10 (the scenario file's defaults), at most 10⁷ steps.
+    /// dopri5, rtol 1e-8, atol 1e-10 (the scenario file's defaults), at most 10⁷ steps,
+    /// evaluations split across threads from [`PARALLEL_WORK`] on.
     fn default() -> Self {
         SolverConfig {
             method: Method::Dopri5,
             rtol: 1e-8,
             atol: vec![1e-10],
             max_steps: 10_000_000,
+            parallel_from: PARALLEL_WORK,
         }
     }
 }
@@ -275,8 +302,10 @@ pub trait Integrator {
 }
 
 /// Estimates the spectral radius of the Jacobian of `system` at `y` by 40 steps of power
-/// iteration on the exact JVP from a fixed start vector (deterministic).
+/// iteration on the exact JVP from a fixed start vector (deterministic), threaded as by
+/// default ([`PARALLEL_WORK`]).
 pub fn spectral_radius_estimate<S: OdeSystem>(system: &S, y: &[f64]) -> f64 {
+    let system = Threaded::new(system, &SolverConfig::default());
     let n = system.len();
     let mut v: Vec<f64> = (0..n)
         .map(|i| 1.0 + ((i * 7919) % 13) as f64 / 13.0)
@@ -347,7 +376,8 @@ pub fn choose_method_between_events<S: OdeSystem>(
     }
 }
 
-/// Builds the integrator for `system` from `y0` at t = 0 and hands it to `body`.
+/// Builds the integrator for `system` from `y0` at t = 0 and hands it to `body`; the
+/// integrator evaluates `system` threaded as `config` says ([`Threaded`]).
 pub fn with_integrator<S: OdeSystem, R>(
     system: &S,
     y0: &[f64],
@@ -381,7 +411,8 @@ pub fn with_integrator_in<S: OdeSystem, R>(
         return with_integrator_from(system, y0, config, h0, body);
     }
     let buffers = std::mem::take(&mut workspace.dopri5);
-    let mut integ = dopri5::Dopri5::start_in(system, y0, config, h0, buffers);
+    let system = Threaded::new(system, config);
+    let mut integ = dopri5::Dopri5::start_in(&system, y0, config, h0, buffers);
     let out = body(&mut integ);
     workspace.dopri5 = integ.into_stepper().into_buffers();
     Ok(out)
@@ -397,6 +428,7 @@ pub fn with_integrator_from<S: OdeSystem, R>(
     h0: Option<f64>,
     body: impl FnOnce(&mut dyn Integrator) -> R,
 ) -> Result<R, SolveError> {
+    let system = &Threaded::new(system, config);
     match config.method {
         Method::Dopri5 => return Ok(body(&mut dopri5::Dopri5::start(system, y0, config, h0))),
         Method::TrBdf2Krylov => {
@@ -633,6 +665,7 @@ mod tests {
                 rtol: 1e-8,
                 atol: vec![1e-10],
                 max_steps: 100_000,
+                ..SolverConfig::default()
             };
             let (t_end, y) = with_integrator(&Linear, &[1.0, 0.0, 0.0], &config, |integ| {
                 integ.set_stop_time(2.0).unwrap();
@@ -686,6 +719,7 @@ mod tests {
                 rtol: 1e-9,
                 atol: vec![1e-12],
                 max_steps: 100_000,
+                ..SolverConfig::default()
             };
             let system = Held(Cell::new(0.0));
             let y = with_integrator(&system, &[1.0], &config, |integ| {
@@ -758,6 +792,7 @@ mod tests {
                     rtol,
                     atol: vec![rtol * 1e-2],
                     max_steps: 1_000_000,
+                    ..SolverConfig::default()
                 };
                 let (err, interp_err, steps) =
                     with_integrator(&Oscillator, &[1.0, 0.0], &config, |integ| {

@@ -262,21 +262,23 @@ fn scenario(name: &str) -> std::path::PathBuf {
 #[test]
 fn a_law_without_own_states_takes_the_threads_and_the_preconditioner() {
     use nashflow::scenario::LawChoice;
+    use nashflow::solve::{OdeSystem, SolverConfig, Threaded};
     for kind in ["consensus-gradient", "gradient-play"] {
         let direct = LawChoice::parse(kind).unwrap();
         // 200 players: N²·m = 40 000 estimates, on the threaded path
         let sets = ["graph.nodes=200", "game.players=200"].map(String::from);
         let ring = Problem::load_for_law(&scenario("ring-10-state.toml"), &sets, &direct).unwrap();
-        let threaded = ring.closed_loop();
-        let serial = threaded.clone().with_parallel_threshold(usize::MAX);
+        let cl = ring.closed_loop();
+        let threaded = Threaded::new(cl, &SolverConfig::default());
+        assert!(threaded.splits(), "{kind}");
         let y = ring.initial();
         let v: Vec<f64> = (0..y.len()).map(|k| (k % 7) as f64 - 3.0).collect();
         let (mut a, mut b) = (vec![0.0; y.len()], vec![0.0; y.len()]);
         threaded.rhs_into(0.0, y, &mut a);
-        serial.rhs_into(0.0, y, &mut b);
+        cl.rhs_into(0.0, y, &mut b);
         assert_eq!(a, b, "{kind}");
         threaded.jvp_into(0.0, y, &v, &mut a);
-        serial.jvp_into(0.0, y, &v, &mut b);
+        cl.jvp_into(0.0, y, &v, &mut b);
         assert_eq!(a, b, "{kind}");
         // Example 1's vehicles under the preconditioned BDF
         let sets = ["simulation.solver=\"bdf_krylov\"", "simulation.t_end=2"].map(String::from);

@@ -160,6 +160,7 @@ fn estimator_with_frozen_decisions_equals_the_matrix_exponential() {
                 rtol: 1e-11,
                 atol: vec![1e-13],
                 max_steps: 1_000_000,
+                ..SolverConfig::default()
             };
             let y_num = with_integrator(&sys, &y0, &config, |integ| {
                 integ.set_stop_time(t).unwrap();
@@ -383,6 +384,7 @@ fn quadratic_games_converge_to_their_closed_form_equilibrium() {
                             rtol: 1e-9,
                             atol: vec![1e-11],
                             max_steps: 1_000_000,
+                            ..SolverConfig::default()
                         },
                         divergence_bound: 1e12,
                         ..SimConfig::default()

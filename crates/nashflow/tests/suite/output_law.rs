@@ -24,6 +24,7 @@ fn integrate<S: OdeSystem>(sys: &S, y0: &[f64], t: f64) -> Vec<f64> {
         rtol: 1e-12,
         atol: vec![1e-12],
         max_steps: 10_000_000,
+        ..SolverConfig::default()
     };
     with_integrator(sys, y0, &config, |integ| {
         integ.set_stop_time(t).unwrap();
