@@ -89,16 +89,8 @@ pub struct Timing {
     pub plant_program: Option<PathBuf>,
 }
 
-/// The largest `--speed`: beyond it a sample period of real time is below what a process
-/// can be scheduled to.
-pub const MAX_SPEED: f64 = 1e4;
-
-/// The longest real time a wall-clock run may take, `simulation.t_end / --speed` (about 116
-/// days): a longer one is a mistake in the speed, and its instants would not fit the clock.
-pub const MAX_WALL_SECONDS: f64 = 1e7;
-
 /// The wall clock's speed (`None`: lockstep): `--speed` only with `--clock wall`, positive and
-/// at most [`MAX_SPEED`].
+/// at most [`agent::MAX_SPEED`].
 pub fn wall_speed(clock: Clock, speed: Option<f64>) -> Result<Option<f64>, Failure> {
     match (clock, speed) {
         (Clock::Lockstep, None) => Ok(None),
@@ -107,40 +99,35 @@ pub fn wall_speed(clock: Clock, speed: Option<f64>) -> Result<Option<f64>, Failu
         ))),
         (Clock::Wall, s) => {
             let s = s.unwrap_or(1.0);
-            if s.is_finite() && s > 0.0 && s <= MAX_SPEED {
+            if s.is_finite() && s > 0.0 && s <= agent::MAX_SPEED {
                 Ok(Some(s))
             } else {
                 Err(bad_input(anyhow::anyhow!(
-                    "--speed {s}: must be positive and at most {MAX_SPEED}"
+                    "--speed {s}: must be positive and at most {}",
+                    agent::MAX_SPEED
                 )))
             }
         }
     }
 }
 
-/// Refuses a wall-clock run longer than [`MAX_WALL_SECONDS`] of real time.
-fn check_wall_time(problem: &Problem, speed: Option<f64>, path: &Path) -> Result<(), Failure> {
+/// Refuses (exit 2) a wall clock of `speed` agents cannot keep for `problem`
+/// ([`agent::check_clock`]: the run's length in real time).
+pub fn check_wall_time(problem: &Problem, speed: Option<f64>, path: &Path) -> Result<(), Failure> {
     let Some(speed) = speed else {
         return Ok(());
     };
-    let t_end = problem.sim().t_end;
-    let wall = t_end / speed;
-    if wall <= MAX_WALL_SECONDS {
-        return Ok(());
-    }
-    Err(bad_input(anyhow::anyhow!(
-        "{}: --speed {speed}: the run would take simulation.t_end / --speed = {wall:.3e} s of real time; at most {MAX_WALL_SECONDS:e} s",
-        path.display()
-    )))
+    let clock = agent::Clock::Wall { start_ms: 0, speed };
+    agent::check_clock(problem, clock)
+        .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))
 }
 
 /// `nashflow agent`.
 pub fn agent(path: &Path, overrides: &[String], args: &AgentArgs) -> Result<(), Failure> {
     let problem = load(path, overrides)?;
     readable("--secret", &args.secret)?;
-    if let agent::Clock::Wall { speed, .. } = args.clock {
-        check_wall_time(&problem, Some(speed), path)?;
-    }
+    agent::check_clock(&problem, args.clock)
+        .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))?;
     match agent::run(&problem, args, interrupt_flag()) {
         Ok(trace) => match trace.stopped {
             None => Ok(()),

@@ -1,5 +1,6 @@
 //! `nashflow-agent`: the verbs of `nashflow` that speak zenoh, `launch`, `agent` and `plant`,
-//! as a binary of their own. `nashflow launch …` (and `agent`, `plant`) runs this binary, found
+//! and those that deploy agents on separate machines, `plan` and `certs`, as a binary of
+//! their own. `nashflow launch …` (and `agent`, `plant`) runs this binary, found
 //! beside `nashflow`, with the same arguments, so building `nashflow` compiles no zenoh; the
 //! launcher starts each player's agent (and each external plant) as `nashflow-agent agent …`
 //! (`plant …`). See docs/agents.md.
@@ -8,6 +9,7 @@
 //! results kept), 2 bad input (checked before computing), 130 interrupted.
 
 mod agents;
+mod deploy;
 
 use clap::{Parser, Subcommand};
 use nashflow_cli::exit::Failure;
@@ -93,6 +95,22 @@ enum Verb {
         #[arg(long)]
         force: bool,
     },
+    /// Deal a scenario's players to hosts for a run on separate machines, and write the
+    /// deployment plan (docs/deploy.md).
+    Plan(deploy::PlanArgs),
+    /// Issue a run's certificates for mutual TLS from its plan: a CA made for the run (its
+    /// key never written), each player's and the collector's key pair and certificate, and
+    /// the run's secret (docs/deploy.md).
+    Certs {
+        /// The deployment plan (`nashflow plan`).
+        plan: PathBuf,
+        /// The folder to write (new, or empty), readable by its owner only.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// How long the certificates are valid, in days.
+        #[arg(long, default_value_t = nashflow_agent::deploy::certs::DEFAULT_DAYS)]
+        days: i64,
+    },
 }
 
 fn main() -> ExitCode {
@@ -160,5 +178,7 @@ fn dispatch(verb: Verb) -> Result<(), Failure> {
             };
             agents::launch(&scenario, out, &overrides, &timing, !no_plots, force)
         }
+        Verb::Plan(args) => deploy::plan(&args),
+        Verb::Certs { plan, out, days } => deploy::certs(&plan, &out, days),
     }
 }

@@ -1,9 +1,12 @@
 //! The `nashflow-agent` binary on its own: its verbs refuse bad input before any session
-//! opens (exit 2, naming what is wrong). The runs themselves are tested through `nashflow
+//! opens (exit 2, naming what is wrong), and the deployment verbs (module `deploy`). The runs themselves are tested through `nashflow
 //! launch` in the CLI's tests, which hand on to this binary.
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
+
+#[path = "verbs/deploy.rs"]
+mod deploy;
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -63,6 +66,31 @@ fn launch_names_a_missing_scenario_file_and_exits_2() {
     assert_eq!(o.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("no-such.toml"), "{stderr}");
     assert!(!out.exists());
+}
+
+/// Times an agent cannot keep are refused before it opens a session: a start beyond a day
+/// ahead (it would wait without end; u64::MAX once overflowed the clock), a speed beyond the
+/// range, a run longer than the wall-clock budget.
+#[test]
+fn an_agent_refuses_a_wall_clock_it_cannot_keep() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut args, trace) = agent_args(dir.path(), "1", "r");
+    args.extend(["--clock", "wall"].map(String::from));
+    let far = (u64::MAX).to_string();
+    let cases: [(&[&str], &str); 3] = [
+        (&["--start-at-ms", &far], "--start-at-ms"),
+        (&["--speed", "1e-300"], "of real time"),
+        (&["--speed", "1e5"], "at most 10000"),
+    ];
+    for (extra, expected) in cases {
+        let mut all: Vec<&str> = args.iter().map(String::as_str).collect();
+        all.extend_from_slice(extra);
+        let o = agent_binary(&all);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {stderr}");
+        assert!(stderr.contains(expected), "{extra:?}: {stderr}");
+        assert!(!trace.exists());
+    }
 }
 
 #[test]

@@ -16,9 +16,12 @@
 //!   and `nashflow plant`, a simulated one;
 //! - [`ports`]: the loopback ports of a run's processes, held until each binds its own;
 //! - [`trace`]: what an agent leaves for its launcher;
-//! - [`launch`]: the N agents as child processes, and the run assembled from their traces.
+//! - [`launch`]: the N agents as child processes, and the run assembled from their traces;
+//! - [`deploy`]: agents on separate machines: the deployment plan and the run's
+//!   certificates for mutual TLS.
 
 pub mod agent;
+pub mod deploy;
 mod error;
 pub mod launch;
 mod mailbox;

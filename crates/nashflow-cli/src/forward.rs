@@ -1,7 +1,8 @@
-//! `nashflow launch`, `agent` and `plant`: handed on to the `nashflow-agent` binary.
+//! `nashflow launch`, `agent`, `plant`, `plan` and `certs`: handed on to the `nashflow-agent`
+//! binary.
 //!
-//! These three verbs speak zenoh, whose dependency tree is about half of everything the
-//! workspace compiles. They live in their own binary (crate `nashflow-agent-bin`, built by
+//! These verbs speak zenoh (whose dependency tree is about half of everything the workspace
+//! compiles) or deploy agents that do. They live in their own binary (crate `nashflow-agent-bin`, built by
 //! `cargo build --release` and installed beside `nashflow`), so that building `nashflow` for
 //! `run`, `check`, `sweep` and the rest does not compile zenoh. The verbs, their flags and
 //! their exit codes are unchanged: `nashflow launch ARGS` runs `nashflow-agent launch ARGS` in

@@ -10,11 +10,11 @@
 pub mod commands;
 pub mod exit;
 pub mod folder;
-mod output;
+pub mod output;
 mod plots;
 mod progress;
 mod render;
-mod say;
+pub mod say;
 
 use exit::{Exit, Failure};
 use std::io::Write;

@@ -71,6 +71,22 @@ enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<OsString>,
     },
+    /// Deal a scenario's players to hosts for a run on separate machines and write the
+    /// deployment plan (run by `nashflow-agent`, as `agent`; docs/deploy.md).
+    #[command(disable_help_flag = true)]
+    Plan {
+        /// Handed on unchanged to `nashflow-agent plan`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<OsString>,
+    },
+    /// Issue a run's certificates for mutual TLS from its plan (run by `nashflow-agent`, as
+    /// `agent`; docs/deploy.md).
+    #[command(disable_help_flag = true)]
+    Certs {
+        /// Handed on unchanged to `nashflow-agent certs`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<OsString>,
+    },
     /// Run several scenarios and overlay their distance-to-NE curves (compare.png/.svg) with a
     /// table of settling time, rate, steps and wall time; or, with --laws, one scenario under
     /// several laws, with each law's outcome and local spectral abscissa.
@@ -283,6 +299,8 @@ fn dispatch(command: Command) -> Result<(), Failure> {
         Command::Agent { args } => forward::to_agent_binary("agent", &args),
         Command::Plant { args } => forward::to_agent_binary("plant", &args),
         Command::Launch { args } => forward::to_agent_binary("launch", &args),
+        Command::Plan { args } => forward::to_agent_binary("plan", &args),
+        Command::Certs { args } => forward::to_agent_binary("certs", &args),
         Command::Compare {
             scenarios,
             laws,

@@ -18,6 +18,9 @@
 pub use crate::error::{AgentError, MAX_QUEUED, PATIENCE, PEER_PATIENCE};
 use crate::trace::{Silence, Trace, resident_kb};
 use crate::wire::Dropped;
+pub use clock::{
+    MAX_SPEED, MAX_START_AHEAD_MS, MAX_WALL_SECONDS, check_clock, instant_of, now_ms, real_time,
+};
 use links::Links;
 use nashflow::dynamics::PlayerDynamics;
 use nashflow::game::Game;
@@ -28,9 +31,9 @@ use nashflow::sim::{DigitalPlayer, drive};
 use sampler::{Halt, Sampler};
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
-use std::time::{Duration, Instant};
 use zenoh::Wait;
 
+mod clock;
 mod durable;
 mod links;
 mod pace;
@@ -161,9 +164,10 @@ pub fn send_plan_for(problem: &Problem, clock: Clock) -> Result<SendPlan, AgentE
 /// Runs player `args.player` of `problem` to the end, on its clock, and writes its trace.
 ///
 /// # Errors
-/// A scenario agents cannot run, a session that cannot open, a peer silent for
+/// A scenario or clock agents cannot run ([`check_clock`]), a session that cannot open, a peer silent for
 /// [`PATIENCE`], or a trace that cannot be written.
 pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Trace, AgentError> {
+    check_clock(problem, args.clock)?;
     let plan = send_plan_for(problem, args.clock)?;
     if args.external_plant {
         external_plant_for(problem, args.clock)?;
@@ -233,20 +237,6 @@ fn trace_error(path: &std::path::Path) -> impl Fn(std::io::Error) -> AgentError 
 /// Why an agent told to stop while waiting at its sample at `t` stopped.
 fn interrupted(t: f64) -> String {
     nashflow::sim::StopReason::Interrupted { t }.to_string()
-}
-
-/// The instant of `ms` milliseconds since the Unix epoch (in the past or the future).
-pub fn instant_of(ms: u64) -> Instant {
-    let now_ms = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as u64);
-    let now = Instant::now();
-    if ms >= now_ms {
-        now + Duration::from_millis(ms - now_ms)
-    } else {
-        now.checked_sub(Duration::from_millis(now_ms - ms))
-            .unwrap_or(now)
-    }
 }
 
 /// Records that in-neighbour `k` (1-based) went (`gone`) or came back at logical time `at`.

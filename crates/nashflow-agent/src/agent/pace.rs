@@ -7,7 +7,7 @@
 //! period late as an overrun, and holds what arrived by then; it has a logical "now", so a
 //! killed agent can resume there.
 
-use super::{Clock, instant_of, note_liveliness};
+use super::{Clock, instant_of, note_liveliness, real_time};
 use crate::error::AgentError;
 use crate::mailbox::Mailbox;
 use crate::trace::Trace;
@@ -15,7 +15,7 @@ use nashflow::graph::Player;
 use nashflow::sampled::HeldInbox;
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// What a pace reads and fills at a sample: the mailbox, the held messages, the trace.
 pub(super) struct Inbox<'a> {
@@ -86,10 +86,10 @@ struct Wall {
 
 impl Pace for Wall {
     fn before_sample(&mut self, _: u64, t: f64, inbox: Inbox<'_>) -> Result<(), AgentError> {
-        let at = self.start + Duration::from_secs_f64(t / self.speed);
+        let at = self.start + real_time(t, self.speed);
         if let Some(wait) = at.checked_duration_since(Instant::now()) {
             std::thread::sleep(wait);
-        } else if Instant::now() - at > Duration::from_secs_f64(self.period / self.speed) {
+        } else if Instant::now() - at > real_time(self.period, self.speed) {
             inbox.trace.overruns += 1;
         }
         let Inbox { mail, held, trace } = inbox;

@@ -4,8 +4,7 @@
 
 use super::{LaunchError, io};
 use nashflow::scenario::Problem;
-use std::io::Read;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// The folder of one launch and what it holds.
 pub(super) struct RunFolder {
@@ -31,7 +30,7 @@ impl RunFolder {
         let scenario = dir.path().join("scenario.toml");
         std::fs::write(&scenario, problem.to_toml()).map_err(io("writing the scenario"))?;
         let secret = dir.path().join("secret");
-        write_secret(&secret)?;
+        crate::deploy::write_secret(&secret).map_err(io("writing the run's secret"))?;
         Ok(RunFolder {
             dir,
             scenario,
@@ -54,27 +53,4 @@ impl RunFolder {
     pub(super) fn plant_log(&self, k: usize) -> PathBuf {
         self.dir.path().join(format!("plant-{}.log", k + 1))
     }
-}
-
-/// Writes `nashflow:<64 hex digits from the OS's random source>` to `path`, readable by its
-/// owner only.
-fn write_secret(path: &Path) -> Result<(), LaunchError> {
-    let mut bytes = [0u8; 32];
-    std::fs::File::open("/dev/urandom")
-        .and_then(|mut f| f.read_exact(&mut bytes))
-        .map_err(io("drawing the run's secret"))?;
-    let hex: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
-    let mut options = std::fs::OpenOptions::new();
-    options.write(true).create_new(true);
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::OpenOptionsExt;
-        options.mode(0o600);
-    }
-    let mut file = options.open(path).map_err(io("writing the run's secret"))?;
-    std::io::Write::write_all(
-        &mut file,
-        format!("{}:{hex}\n", crate::net::USER).as_bytes(),
-    )
-    .map_err(io("writing the run's secret"))
 }

@@ -14,7 +14,7 @@ mod supervisor;
 
 pub use assemble::assemble;
 
-use crate::agent::{AgentError, Clock, external_plant_for, send_plan_for};
+use crate::agent::{AgentError, Clock, check_clock, external_plant_for, send_plan_for};
 use crate::trace::Trace;
 use folder::RunFolder;
 use nashflow::scenario::Problem;
@@ -327,11 +327,18 @@ pub fn launch(
 /// Refuses what agents cannot run, before anything is started: the scenario on the clock
 /// `options` ask for, more than [`MAX_AGENTS`], traces above the recording limit, an external plant or a kill of a player
 /// that does not exist, and kills that cannot take effect ([`check_kills`]).
-fn check_options(problem: &Problem, options: &Options<'_>) -> Result<(), LaunchError> {
+/// Refuses, before any process starts, options a launch of `problem` cannot carry out: a
+/// scenario or a clock agents cannot run ([`send_plan_for`], [`check_clock`]), too many
+/// agents, a recording over budget, external plants or kills that cannot take effect.
+///
+/// # Errors
+/// The first option that cannot take effect.
+pub fn check_options(problem: &Problem, options: &Options<'_>) -> Result<(), LaunchError> {
     let probe = match options.wall_speed {
         None => Clock::Lockstep,
         Some(speed) => Clock::Wall { start_ms: 0, speed },
     };
+    check_clock(problem, probe)?;
     send_plan_for(problem, probe)?;
     if !options.external.is_empty() {
         external_plant_for(problem, probe)?;

@@ -5,19 +5,13 @@
 
 use super::folder::RunFolder;
 use super::{Kill, LaunchError, Options, io};
+use crate::agent::now_ms;
 use crate::ports::Ports;
 use nashflow::scenario::Problem;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
-
-/// Milliseconds since the Unix epoch, now.
-fn now_ms() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as u64)
-}
+use std::time::{Duration, Instant};
 
 /// How the processes of one launch are started.
 pub(super) struct Spawner<'a> {
@@ -134,7 +128,7 @@ impl<'a> Spawner<'a> {
     fn kill_plan(&self, kills: &[Kill]) -> Vec<(Instant, usize, bool)> {
         let start = Instant::now() + Duration::from_millis(self.start_ms.saturating_sub(now_ms()));
         let speed = self.options.wall_speed.unwrap_or(1.0);
-        let at = |t: f64| start + Duration::from_secs_f64(t / speed);
+        let at = |t: f64| start + crate::agent::real_time(t, speed);
         let mut plan = Vec::new();
         for kill in kills {
             plan.push((at(kill.at), kill.player - 1, false));

@@ -22,6 +22,17 @@ pub fn load(path: &Path, overrides: &[String]) -> Result<Problem, Failure> {
     Problem::load(path, overrides).map_err(bad_input)
 }
 
+/// The lower-case hex SHA-256 of the resolved scenario (`scenario.resolved.toml`: every
+/// default filled in, the overrides applied): what a sweep's manifest and a deployment plan
+/// pin a scenario by.
+pub fn resolved_sha256(problem: &Problem) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(problem.to_toml().as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
 /// A scenario, its reference equilibrium and its simulated run.
 pub struct Executed {
     /// The scenario.

@@ -11,7 +11,7 @@
 //! over the axes in the order given (the last axis varies fastest); shard K/M runs the points
 //! with k mod M = K − 1.
 //!
-//! With `--seeds K` each point runs K times (module [`seeds`]): run k of the sweep is point
+//! With `--seeds K` each point runs K times (module `seeds`): run k of the sweep is point
 //! ⌊k/K⌋ with seed offset k mod K, its file `points/<point>-<r>.json` (r = offset + 1);
 //! `sweep.csv` gains a `seed_offset` column, and `seeds.csv`, `bands.csv` and `band.png`
 //! summarise each point over its seeds. Shards slice the runs.
@@ -58,7 +58,7 @@ const FOLDER_FORMAT: u32 = 2;
 /// `sweep.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
-    /// [`FOLDER_FORMAT`] (absent, read as 1, in folders of earlier versions).
+    /// `FOLDER_FORMAT` (absent, read as 1, in folders of earlier versions).
     #[serde(default = "format_one")]
     pub format: u32,
     /// The scenario file, as given (informational: `--resume` compares the hash).
@@ -323,15 +323,6 @@ fn run_point(manifest: &Manifest, run: usize, epoch: Instant) -> Option<Point> {
     Some(point)
 }
 
-/// Lower-case hex SHA-256 of `bytes`.
-fn sha256_hex(bytes: &[u8]) -> String {
-    use sha2::Digest;
-    sha2::Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
-}
-
 /// Writes `value` as pretty JSON to `path`, atomically.
 fn write_json(path: &Path, value: &impl Serialize) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(value).expect("sweep records serialise");
@@ -401,7 +392,7 @@ fn prepare_folder(
     if let Some([k, m]) = manifest.shard {
         name.push_str(&format!("-{k}of{m}"));
     }
-    manifest.resolved_sha256 = sha256_hex(first.to_toml().as_bytes());
+    manifest.resolved_sha256 = super::resolved_sha256(&first);
     drop(first);
     let out = args
         .out

@@ -1,0 +1,301 @@
+//! `nashflow plan` and `nashflow certs`: the plan pins the resolved scenario (its sha256
+//! against coreutils' `sha256sum` of the resolved TOML), deals players in turn, and refuses
+//! what cannot run; the certificates verify against their CA by openssl, with the plan's
+//! names and addresses, keys private, never overwritten.
+
+use super::agent_binary;
+use std::os::unix::fs::PermissionsExt;
+use std::path::Path;
+use std::process::Command;
+
+const EXAMPLE2: &str = "scenarios/paper-example2-state.toml";
+
+/// `plan` on Example 2 with a digital controller over `hosts`, into `dir`/plan.toml, with
+/// `extra` arguments.
+fn make_plan(dir: &Path, hosts: &str, extra: &[&str]) -> std::process::Output {
+    let hosts_file = dir.join("hosts.txt");
+    std::fs::write(&hosts_file, hosts).unwrap();
+    let out = dir.join("plan.toml");
+    let mut args = vec![
+        "plan",
+        EXAMPLE2,
+        "--set",
+        "controller.period=0.01",
+        "--set",
+        "controller.method=\"exact\"",
+        "--hosts",
+        hosts_file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    agent_binary(&args)
+}
+
+fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn a_plan_deals_players_in_turn_and_pins_the_resolved_scenario() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = make_plan(dir.path(), "# rig\n10.77.0.1\nfd00::2\ngen-3\n", &[]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let text = std::fs::read_to_string(dir.path().join("plan.toml")).unwrap();
+    let plan: toml::Table = toml::from_str(&text).unwrap();
+    let players = plan["players"].as_array().unwrap();
+    assert_eq!(players.len(), 6);
+    let host = |k: usize| players[k]["host"].as_str().unwrap().to_owned();
+    assert_eq!(
+        [host(0), host(1), host(2), host(3)],
+        ["10.77.0.1", "fd00::2", "gen-3", "10.77.0.1"]
+    );
+    assert_eq!(players[5]["port"].as_integer(), Some(7453));
+    assert_eq!(plan["collector"]["port"].as_integer(), Some(7447));
+    assert_eq!(plan["clock"].as_str(), Some("lockstep"));
+    // the hash is the resolved scenario's, computed by another implementation
+    let overrides = ["controller.period=0.01", "controller.method=\"exact\""].map(String::from);
+    let problem =
+        nashflow::scenario::Problem::load(&super::repo().join(EXAMPLE2), &overrides).unwrap();
+    let resolved = dir.path().join("resolved.toml");
+    std::fs::write(&resolved, problem.to_toml()).unwrap();
+    let sum = Command::new("sha256sum").arg(&resolved).output().unwrap();
+    let sum = String::from_utf8(sum.stdout).unwrap();
+    assert_eq!(
+        plan["scenario_sha256"].as_str(),
+        sum.split_whitespace().next()
+    );
+    // another override, another hash
+    let other = tempfile::tempdir().unwrap();
+    let o = make_plan(
+        other.path(),
+        "10.77.0.1\n",
+        &["--set", "simulation.t_end=20"],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let text2 = std::fs::read_to_string(other.path().join("plan.toml")).unwrap();
+    let plan2: toml::Table = toml::from_str(&text2).unwrap();
+    assert_ne!(plan2["scenario_sha256"], plan["scenario_sha256"]);
+}
+
+#[test]
+fn a_plan_refuses_what_cannot_run_before_writing() {
+    let cases: [(&str, &[&str], &str); 6] = [
+        (
+            "10.77.0.1\n",
+            &["--speed", "2"],
+            "--speed 2: only with --clock wall",
+        ),
+        (
+            "10.77.0.1\n10.77.0.2:80\n",
+            &[],
+            "hosts.txt: line 2: `10.77.0.2:80`",
+        ),
+        (
+            "10.77.0.1\n",
+            &["--port-base", "65530"],
+            "--port-base 65530",
+        ),
+        (
+            "10.77.0.1\n",
+            &["--collector", "10.77.0.1:7449"],
+            "player 2",
+        ),
+        ("", &[], "hosts.txt: the hosts file: lists no host"),
+        (
+            "10.77.0.1\n",
+            &[
+                "--set",
+                "network.period=0.05",
+                "--set",
+                "network.phase={ uniform = [0, 0.05], seed = 1 }",
+            ],
+            "network.phase",
+        ),
+    ];
+    for (hosts, extra, expected) in cases {
+        let dir = tempfile::tempdir().unwrap();
+        let o = make_plan(dir.path(), hosts, extra);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(expected), "{extra:?}: {}", stderr(&o));
+        assert!(!dir.path().join("plan.toml").exists(), "{extra:?}");
+    }
+    // agents run a digital controller: a scenario without one is refused
+    let dir = tempfile::tempdir().unwrap();
+    let hosts = dir.path().join("hosts.txt");
+    std::fs::write(&hosts, "10.77.0.1\n").unwrap();
+    let out = dir.path().join("plan.toml");
+    let o = agent_binary(&[
+        "plan",
+        EXAMPLE2,
+        "--hosts",
+        hosts.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("controller: agents run a digital controller"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+/// `openssl` on `args`: its status and its standard output (None where openssl is missing).
+fn openssl(args: &[&str]) -> Option<(bool, String)> {
+    let o = Command::new("openssl").args(args).output().ok()?;
+    Some((
+        o.status.success(),
+        String::from_utf8_lossy(&o.stdout).into_owned() + &stderr(&o),
+    ))
+}
+
+#[test]
+fn certificates_verify_against_the_runs_ca_with_the_plans_names_and_stay_private() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = make_plan(
+        dir.path(),
+        "10.77.0.1\nfd00::2\n",
+        &["--collector", "10.77.0.9"],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let plan_file = dir.path().join("plan.toml");
+    let certs = dir.path().join("certs");
+    let o = agent_binary(&[
+        "certs",
+        plan_file.to_str().unwrap(),
+        "--out",
+        certs.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let mode = |name: &str| {
+        std::fs::metadata(certs.join(name))
+            .unwrap()
+            .permissions()
+            .mode()
+            & 0o777
+    };
+    assert_eq!(
+        std::fs::metadata(&certs).unwrap().permissions().mode() & 0o777,
+        0o700
+    );
+    let mut names: Vec<String> = std::fs::read_dir(&certs)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    names.sort();
+    assert_eq!(names.len(), 1 + 2 * 7 + 1, "{names:?}"); // ca.pem, 6 players and the collector, secret
+    assert!(
+        !names.iter().any(|n| n.starts_with("ca.") && n != "ca.pem"),
+        "the CA's key is never written: {names:?}"
+    );
+    for name in ["secret", "player-1.key", "player-6.key", "collector.key"] {
+        assert_eq!(mode(name), 0o600, "{name}");
+    }
+    let secret = std::fs::read_to_string(certs.join("secret")).unwrap();
+    assert!(
+        secret.starts_with("nashflow:") && secret.trim().len() == 9 + 64,
+        "{secret}"
+    );
+    let ca = certs.join("ca.pem");
+    let ca = ca.to_str().unwrap();
+    let expected = [
+        ("player-1", "10.77.0.1"),
+        ("player-2", "FD00:0:0:0:0:0:0:2"),
+        ("player-5", "10.77.0.1"),
+        ("collector", "10.77.0.9"),
+    ];
+    for (name, address) in expected {
+        let pem = certs.join(format!("{name}.pem"));
+        let pem = pem.to_str().unwrap();
+        let Some((ok, said)) = openssl(&["verify", "-CAfile", ca, pem]) else {
+            eprintln!("openssl is not installed: the certificates are not verified");
+            return;
+        };
+        assert!(ok, "{name}: {said}");
+        let (_, said) = openssl(&[
+            "x509",
+            "-in",
+            pem,
+            "-noout",
+            "-subject",
+            "-ext",
+            "subjectAltName",
+        ])
+        .unwrap();
+        assert!(
+            said.contains(&format!("CN = {name}")) || said.contains(&format!("CN={name}")),
+            "{name}: {said}"
+        );
+        assert!(
+            said.contains(&format!("IP Address:{address}")),
+            "{name}: {said}"
+        );
+        // the key is the certificate's
+        let key = certs.join(format!("{name}.key"));
+        let (_, from_key) = openssl(&["pkey", "-in", key.to_str().unwrap(), "-pubout"]).unwrap();
+        let (_, from_cert) = openssl(&["x509", "-in", pem, "-noout", "-pubkey"]).unwrap();
+        assert_eq!(from_key, from_cert, "{name}");
+    }
+    // another run's CA does not vouch for this run's players
+    let other = tempfile::tempdir().unwrap();
+    let other_certs = other.path().join("certs");
+    let o = agent_binary(&[
+        "certs",
+        plan_file.to_str().unwrap(),
+        "--out",
+        other_certs.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let foreign = other_certs.join("player-1.pem");
+    let (ok, _) = openssl(&["verify", "-CAfile", ca, foreign.to_str().unwrap()]).unwrap();
+    assert!(!ok, "a certificate of another run's CA verified");
+}
+
+#[test]
+fn certificates_are_never_overwritten_and_a_bad_plan_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = make_plan(dir.path(), "10.77.0.1\n", &[]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let plan_file = dir.path().join("plan.toml");
+    let certs = dir.path().join("certs");
+    let args = |days: &str| {
+        agent_binary(&[
+            "certs",
+            plan_file.to_str().unwrap(),
+            "--out",
+            certs.to_str().unwrap(),
+            "--days",
+            days,
+        ])
+    };
+    assert_eq!(args("0").status.code(), Some(2));
+    assert!(!certs.exists());
+    assert_eq!(args("1").status.code(), Some(0));
+    let before = std::fs::read(certs.join("player-1.key")).unwrap();
+    let o = args("1");
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("exists and is not empty"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(std::fs::read(certs.join("player-1.key")).unwrap(), before);
+    // a hand-edited plan: the entry is named
+    let text = std::fs::read_to_string(&plan_file).unwrap();
+    std::fs::write(&plan_file, text.replacen("port = 7449", "port = 7448", 1)).unwrap();
+    let fresh = dir.path().join("fresh");
+    let o = agent_binary(&[
+        "certs",
+        plan_file.to_str().unwrap(),
+        "--out",
+        fresh.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("plan.toml: players[1]: 10.77.0.1:7448 is also player 1's"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!fresh.exists());
+}
