@@ -1,5 +1,6 @@
 //! The zenoh side of an agent: its session (peer mode, explicit endpoints, no scouting,
-//! user/password authentication with the run's secret) and the key expressions of a run.
+//! user/password authentication with the run's secret; across machines also mutual TLS
+//! with the run's certificates, [`with_tls`]) and the key expressions of a run.
 //!
 //! Keys, for run `R` and player k (1-based):
 //! - `nashflow/R/msg/k`: k's messages ([`crate::wire`]), one put per send;
@@ -7,7 +8,7 @@
 //!   and holds while it runs (its disappearance is k falling silent);
 //! - `nashflow/R/plant/k/…`: k's plant when it is another process's ([`crate::plant`]).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The key k publishes its messages on.
 pub fn message_key(run: &str, k: usize) -> String {
@@ -85,6 +86,78 @@ pub fn config(
     let dictionary = serde_json::to_string(&secret_file.display().to_string())
         .map_err(|e| secret(e.to_string()))?;
     set(&mut c, "transport/auth/usrpwd/dictionary_file", dictionary)?;
+    Ok(c)
+}
+
+/// A peer's credentials for mutual TLS, as `nashflow certs` writes them
+/// ([`crate::deploy::certs`]), and the certificate names it talks to.
+#[derive(Clone, Debug)]
+pub struct Tls {
+    /// The run's certificate authority (`ca.pem`).
+    pub ca: PathBuf,
+    /// This peer's certificate (`player-I.pem`, `collector.pem`).
+    pub certificate: PathBuf,
+    /// This peer's private key (`player-I.key`, `collector.key`).
+    pub key: PathBuf,
+    /// The certificate common names of the peers it exchanges anything with: the plan's
+    /// players and its collector.
+    pub peers: Vec<String>,
+}
+
+/// The message kinds of zenoh's access control: every one is allowed between the run's
+/// peers on the run's keys, none otherwise.
+const ACL_MESSAGES: [&str; 9] = [
+    "put",
+    "delete",
+    "declare_subscriber",
+    "query",
+    "declare_queryable",
+    "reply",
+    "liveliness_token",
+    "declare_liveliness_subscriber",
+    "liveliness_query",
+];
+
+/// `config` over mutual TLS with `tls`: every link is TLS, the peer's certificate must be
+/// signed by the run's CA (both ways: `enable_mtls`) and, on connecting, name the address
+/// connected to; a link closes when a certificate expires; and zenoh's access control,
+/// denying by default, lets messages (`nashflow/**`) in and out only for peers whose
+/// certificate's common name is one of `tls.peers`. The endpoints must be `tls/…`.
+///
+/// # Errors
+/// A configuration zenoh refuses.
+pub fn with_tls(mut c: zenoh::Config, tls: &Tls) -> Result<zenoh::Config, NetError> {
+    let path = |p: &Path| serde_json::to_string(&p.display().to_string()).unwrap_or_default();
+    let mut set = |key: &str, value: String| {
+        c.insert_json5(key, &value)
+            .map_err(|e| NetError::Zenoh(format!("{key}: {e}")))
+    };
+    let link = "transport/link/tls";
+    set(&format!("{link}/root_ca_certificate"), path(&tls.ca))?;
+    for side in ["listen", "connect"] {
+        set(&format!("{link}/{side}_private_key"), path(&tls.key))?;
+        set(
+            &format!("{link}/{side}_certificate"),
+            path(&tls.certificate),
+        )?;
+    }
+    set(&format!("{link}/enable_mtls"), "true".into())?;
+    set(&format!("{link}/verify_name_on_connect"), "true".into())?;
+    set(&format!("{link}/close_link_on_expiration"), "true".into())?;
+    let acl = serde_json::json!({
+        "enabled": true,
+        "default_permission": "deny",
+        "rules": [{
+            "id": "run",
+            "messages": ACL_MESSAGES,
+            "flows": ["egress", "ingress"],
+            "permission": "allow",
+            "key_exprs": ["nashflow/**"],
+        }],
+        "subjects": [{ "id": "peers", "cert_common_names": tls.peers }],
+        "policies": [{ "rules": ["run"], "subjects": ["peers"] }],
+    });
+    set("access_control", acl.to_string())?;
     Ok(c)
 }
 

@@ -1,4 +1,5 @@
-//! A zenoh session without the run's secret cannot get a message to an agent's session: the
+//! A zenoh session without the run's secret (or, over TLS, without the run's certificates)
+//! cannot get a message to an agent's session: the
 //! transport refuses it before any subscriber sees it. With the secret, the same put arrives
 //! (so the test can tell the two apart).
 
@@ -77,4 +78,124 @@ fn a_malformed_secret_file_is_refused_with_its_path() {
     }
     let missing = net::config(&[], &[], &dir.path().join("missing")).unwrap_err();
     assert!(missing.to_string().contains("missing"));
+}
+
+/// Mutual TLS with the run's certificates (`nashflow certs`): a listener with player 1's
+/// credentials, accepting players 1 and 2 and the collector, gets a put from player 2 of
+/// its run, and nothing from a certificate of another run's CA, from a certificate of its
+/// own CA whose name it does not accept (player 3), from a plain TCP session, or from the
+/// right certificate without the run's secret.
+mod tls {
+    use super::*;
+    use nashflow_agent::deploy::certs::{self, COLLECTOR_NAME, Validity, player_name};
+    use nashflow_agent::deploy::hosts::Host;
+    use nashflow_agent::deploy::plan::{Place, Plan, PlanClock};
+
+    /// A plan of three players and a collector on loopback, at ports from `port`.
+    fn plan(port: u16) -> Plan {
+        let at = |p: u16| Place {
+            host: Host::parse("127.0.0.1").unwrap(),
+            port: p,
+        };
+        Plan {
+            scenario: "test.toml".into(),
+            scenario_sha256: "0f".repeat(32),
+            overrides: vec![],
+            clock: PlanClock::Lockstep,
+            collector: at(port),
+            players: (1..=3).map(|k| at(port + k)).collect(),
+        }
+    }
+
+    /// Player `k`'s credentials in `dir`, accepting players 1 and 2 and the collector.
+    fn creds(dir: &Path, k: usize) -> net::Tls {
+        net::Tls {
+            ca: dir.join("ca.pem"),
+            certificate: dir.join(format!("{}.pem", player_name(k))),
+            key: dir.join(format!("{}.key", player_name(k))),
+            peers: vec![player_name(1), player_name(2), COLLECTOR_NAME.into()],
+        }
+    }
+
+    /// Whether a session connecting to `endpoint` (with `tls`, if any, and `secret`) gets a
+    /// put through to the listener's channel within `for_`.
+    fn through(
+        endpoint: &str,
+        tls: Option<&net::Tls>,
+        secret: &Path,
+        rx: &mpsc::Receiver<Vec<u8>>,
+        for_: Duration,
+    ) -> bool {
+        let mut config = net::config(&[], &[endpoint.into()], secret).unwrap();
+        if let Some(tls) = tls {
+            config = net::with_tls(config, tls).unwrap();
+        }
+        let session = net::open(config).unwrap();
+        let key = net::message_key("tls-test", 2);
+        let deadline = Instant::now() + for_;
+        let mut got = false;
+        while Instant::now() < deadline && !got {
+            session.put(&key, b"hello".to_vec()).wait().unwrap();
+            got = rx.recv_timeout(Duration::from_millis(100)).is_ok();
+        }
+        session.close().wait().unwrap();
+        got
+    }
+
+    #[test]
+    fn only_the_runs_own_named_peers_with_the_secret_get_through() {
+        let dir = tempfile::tempdir().unwrap();
+        let ports = nashflow_agent::ports::Ports::reserve(1).unwrap();
+        let tcp = ports.endpoint(0);
+        ports.release(0);
+        let port: u16 = tcp.rsplit(':').next().unwrap().parse().unwrap();
+        let endpoint = format!("tls/127.0.0.1:{port}");
+        let validity = Validity::days_from_now(1);
+        let (run, other) = (dir.path().join("run"), dir.path().join("other"));
+        certs::issue(&plan(port - 1), &run, validity).unwrap();
+        certs::issue(&plan(port - 1), &other, validity).unwrap();
+        let secret_file = run.join("secret");
+        let wrong = secret(dir.path(), "wrong", "fedcba9876543210");
+        let config = net::config(std::slice::from_ref(&endpoint), &[], &secret_file).unwrap();
+        let listener = net::open(net::with_tls(config, &creds(&run, 1)).unwrap()).unwrap();
+        let (tx, rx) = mpsc::channel();
+        let _sub = listener
+            .declare_subscriber(net::message_key("tls-test", 2))
+            .callback(move |s| {
+                let _ = tx.send(s.payload().to_bytes().into_owned());
+            })
+            .wait()
+            .unwrap();
+        let short = Duration::from_secs(3);
+        let cases = [
+            ("another run's CA", Some(creds(&other, 2)), &secret_file),
+            (
+                "a name outside the plan",
+                Some(creds(&run, 3)),
+                &secret_file,
+            ),
+            ("without the secret", Some(creds(&run, 2)), &wrong),
+        ];
+        for (what, tls, secret) in &cases {
+            assert!(
+                !through(&endpoint, tls.as_ref(), secret, &rx, short),
+                "{what}: a message got through"
+            );
+        }
+        let plain = format!("tcp/127.0.0.1:{port}");
+        assert!(
+            !through(&plain, None, &secret_file, &rx, short),
+            "a plain TCP session got a message through"
+        );
+        assert!(
+            through(
+                &endpoint,
+                Some(&creds(&run, 2)),
+                &secret_file,
+                &rx,
+                Duration::from_secs(20)
+            ),
+            "player 2 of the run, with its secret, must get through"
+        );
+    }
 }
