@@ -23,45 +23,84 @@ pub enum Clock {
 #[derive(Clone, Debug, clap::Args)]
 pub struct Peer {
     /// The scenario file (TOML).
-    scenario: PathBuf,
+    pub(crate) scenario: PathBuf,
     /// Override a key of the scenario (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
-    overrides: Vec<String>,
+    pub(crate) overrides: Vec<String>,
     /// The player (1-based).
     #[arg(long)]
-    player: usize,
+    pub(crate) player: usize,
     /// The run's id (its zenoh keys are nashflow/<run>/…): letters, digits, `-` and `_`, at
-    /// most 128 bytes.
+    /// most 128 bytes (required, but with `agent --plan`, which gives it).
     #[arg(long, value_parser = run_id)]
-    run: String,
-    /// A zenoh endpoint to listen on (default tcp/127.0.0.1:0).
+    pub(crate) run: Option<String>,
+    /// A zenoh endpoint to listen on (default tcp/127.0.0.1:0; not with --plan). A
+    /// non-loopback one needs --insecure (no TLS but with --plan).
     #[arg(long, value_name = "EP")]
-    listen: Vec<String>,
-    /// A zenoh endpoint to connect to (repeatable).
+    pub(crate) listen: Vec<String>,
+    /// A zenoh endpoint to connect to (repeatable; not with --plan).
     #[arg(long, value_name = "EP")]
-    connect: Vec<String>,
-    /// The run's secret file (one line `nashflow:<secret>`).
+    pub(crate) connect: Vec<String>,
+    /// The run's secret file, one line `nashflow:<secret>` (required, but with `agent
+    /// --plan`, which reads it from --certs).
     #[arg(long, value_name = "FILE")]
-    secret: PathBuf,
+    pub(crate) secret: Option<PathBuf>,
 }
 
 impl Peer {
-    /// The scenario, its overrides, and the process's place in the run (listening on
-    /// tcp/127.0.0.1:0 unless told otherwise).
-    pub fn split(self) -> (PathBuf, Vec<String>, PlantArgs) {
-        let listen = if self.listen.is_empty() {
-            vec!["tcp/127.0.0.1:0".to_owned()]
-        } else {
-            self.listen
+    /// The process's place in the run as the command line gives it: `--run` and `--secret`
+    /// required, listening on tcp/127.0.0.1:0 unless told otherwise, and on no address
+    /// beyond loopback without TLS unless `insecure` (then with a warning).
+    ///
+    /// # Errors
+    /// A missing `--run` or `--secret`, a `tls/` endpoint (TLS needs `--plan`), or a
+    /// non-loopback `--listen` without `insecure`.
+    pub fn link(&self, insecure: bool) -> Result<PlantArgs, Failure> {
+        let missing = |flag: &str| {
+            bad_input(anyhow::anyhow!(
+                "{flag} is required (a run on separate machines gives it with --plan and --certs)"
+            ))
         };
-        let link = PlantArgs {
+        let run = self.run.clone().ok_or_else(|| missing("--run"))?;
+        let secret = self.secret.clone().ok_or_else(|| missing("--secret"))?;
+        for endpoint in self.listen.iter().chain(&self.connect) {
+            check_plain(endpoint, insecure)?;
+        }
+        let listen = match self.listen.is_empty() {
+            true => vec!["tcp/127.0.0.1:0".to_owned()],
+            false => self.listen.clone(),
+        };
+        Ok(PlantArgs {
             player: self.player,
-            run: self.run,
+            run,
             listen,
-            connect: self.connect,
-            secret: self.secret,
-        };
-        (self.scenario, self.overrides, link)
+            connect: self.connect.clone(),
+            secret,
+        })
+    }
+}
+
+/// Refuses a `tls/` endpoint without a plan, and a plain one beyond loopback unless
+/// `insecure` (then warns: its messages cross the network in the clear).
+fn check_plain(endpoint: &str, insecure: bool) -> Result<(), Failure> {
+    let refuse = |why: &str| Err(bad_input(anyhow::anyhow!("{endpoint}: {why}")));
+    if endpoint.starts_with("tls/") {
+        return refuse("TLS needs the run's certificates: give --plan and --certs");
+    }
+    let address = endpoint.strip_prefix("tcp/").unwrap_or(endpoint);
+    let loopback =
+        nashflow_agent::deploy::plan::Place::parse(address, 1).is_ok_and(|p| p.host.is_loopback());
+    match (loopback, insecure) {
+        (true, _) => Ok(()),
+        (false, false) => refuse(
+            "beyond loopback without TLS: run on separate machines with --plan and --certs (docs/deploy.md), or say --insecure",
+        ),
+        (false, true) => {
+            eprintln!(
+                "warning: {endpoint}: --insecure: messages cross the network unencrypted and peers are checked by the run's secret alone"
+            );
+            Ok(())
+        }
     }
 }
 
@@ -122,13 +161,55 @@ pub fn check_wall_time(problem: &Problem, speed: Option<f64>, path: &Path) -> Re
         .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))
 }
 
+/// How `nashflow agent` runs, beyond its [`Peer`] flags.
+pub struct AgentRun {
+    /// `--clock`, `--speed`, `--start-at-ms`.
+    pub clock: agent::Clock,
+    /// `--trace` (default with `--plan`: `trace-I.cbor` here).
+    pub trace: Option<PathBuf>,
+    /// `--resume`.
+    pub resume: bool,
+    /// `--plant external`.
+    pub external_plant: bool,
+    /// `--plan` and `--certs`: a run on separate machines.
+    pub deploy: Option<(PathBuf, PathBuf)>,
+    /// `--insecure`.
+    pub insecure: bool,
+}
+
 /// `nashflow agent`.
-pub fn agent(path: &Path, overrides: &[String], args: &AgentArgs) -> Result<(), Failure> {
-    let problem = load(path, overrides)?;
-    readable("--secret", &args.secret)?;
+pub fn agent(peer: &Peer, how: &AgentRun) -> Result<(), Failure> {
+    let path = &peer.scenario;
+    let problem = load(path, &peer.overrides)?;
+    let (link, tls) = match &how.deploy {
+        Some((plan, certs)) => crate::deploy::planned(&problem, peer, plan, certs)?,
+        None => (peer.link(how.insecure)?, None),
+    };
+    let trace = match (&how.trace, &how.deploy) {
+        (Some(trace), _) => trace.clone(),
+        (None, Some(_)) => PathBuf::from(format!("trace-{}.cbor", peer.player)),
+        (None, None) => {
+            return Err(bad_input(anyhow::anyhow!(
+                "--trace is required (but with --plan)"
+            )));
+        }
+    };
+    readable("--secret", &link.secret)?;
+    let args = AgentArgs {
+        clock: how.clock,
+        player: link.player,
+        run: link.run,
+        listen: link.listen,
+        connect: link.connect,
+        secret: link.secret,
+        trace,
+        resume: how.resume,
+        external_plant: how.external_plant,
+        tls,
+    };
     agent::check_clock(&problem, args.clock)
         .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))?;
-    match agent::run(&problem, args, interrupt_flag()) {
+    match agent::run(&problem, &args, interrupt_flag()) {
         Ok(trace) => match trace.stopped {
             None => Ok(()),
             Some(why) => Err(Failure {
@@ -189,8 +270,9 @@ fn executable(program: &Path) -> Result<(), Failure> {
 }
 
 /// `nashflow plant`.
-pub fn plant(path: &Path, overrides: &[String], args: &PlantArgs) -> Result<(), Failure> {
-    let problem = load(path, overrides)?;
+pub fn plant(peer: &Peer) -> Result<(), Failure> {
+    let (path, args) = (&peer.scenario, &peer.link(false)?);
+    let problem = load(path, &peer.overrides)?;
     readable("--secret", &args.secret)?;
     match plant::serve(&problem, args, interrupt_flag()) {
         Ok(_) => Ok(()),

@@ -33,9 +33,10 @@ enum Verb {
     Agent {
         #[command(flatten)]
         peer: agents::Peer,
-        /// Where to write the agent's trace (CBOR).
+        /// Where to write the agent's trace (CBOR; required, but with --plan: default
+        /// trace-I.cbor here).
         #[arg(long, value_name = "FILE")]
-        trace: PathBuf,
+        trace: Option<PathBuf>,
         /// lockstep, or wall (real time, with --speed and --start-at-ms).
         #[arg(long, value_enum, default_value = "lockstep")]
         clock: agents::Clock,
@@ -52,6 +53,18 @@ enum Verb {
         /// and exchanges u_i and the measurement over zenoh (docs/agents.md; lockstep).
         #[arg(long, value_enum, default_value = "simulated")]
         plant: agents::PlantSide,
+        /// A run on separate machines: the deployment plan (`nashflow plan`), which gives
+        /// --run, --listen and --connect (docs/deploy.md).
+        #[arg(long, value_name = "FILE", requires = "certs")]
+        plan: Option<PathBuf>,
+        /// The run's certificates (`nashflow certs`): mutual TLS with player I's, and the
+        /// run's secret.
+        #[arg(long, value_name = "DIR", requires = "plan")]
+        certs: Option<PathBuf>,
+        /// Listen beyond loopback without TLS (messages unencrypted, peers checked by the
+        /// secret alone; without --plan).
+        #[arg(long)]
+        insecure: bool,
     },
     /// Run one player's plant as its own process, simulated from the scenario, for an agent
     /// started with --plant external (the template for a real plant: docs/agents.md).
@@ -127,6 +140,9 @@ fn dispatch(verb: Verb) -> Result<(), Failure> {
             start_at_ms,
             resume,
             plant,
+            plan,
+            certs,
+            insecure,
         } => {
             let clock = match agents::wall_speed(clock, speed)? {
                 None => nashflow_agent::agent::Clock::Lockstep,
@@ -139,24 +155,17 @@ fn dispatch(verb: Verb) -> Result<(), Failure> {
                     speed,
                 },
             };
-            let (scenario, overrides, link) = peer.split();
-            let args = nashflow_agent::agent::AgentArgs {
+            let how = agents::AgentRun {
                 clock,
-                player: link.player,
-                run: link.run,
-                listen: link.listen,
-                connect: link.connect,
-                secret: link.secret,
                 trace,
                 resume,
                 external_plant: plant == agents::PlantSide::External,
+                deploy: plan.zip(certs),
+                insecure,
             };
-            agents::agent(&scenario, &overrides, &args)
+            agents::agent(&peer, &how)
         }
-        Verb::Plant { peer } => {
-            let (scenario, overrides, link) = peer.split();
-            agents::plant(&scenario, &overrides, &link)
-        }
+        Verb::Plant { peer } => agents::plant(&peer),
         Verb::Launch {
             scenario,
             clock,

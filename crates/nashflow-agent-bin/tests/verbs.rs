@@ -70,17 +70,23 @@ fn launch_names_a_missing_scenario_file_and_exits_2() {
 
 /// Times an agent cannot keep are refused before it opens a session: a start beyond a day
 /// ahead (it would wait without end; u64::MAX once overflowed the clock), a speed beyond the
-/// range, a run longer than the wall-clock budget.
+/// range, a run or a controller period longer than the wall-clock budget.
 #[test]
 fn an_agent_refuses_a_wall_clock_it_cannot_keep() {
     let dir = tempfile::tempdir().unwrap();
     let (mut args, trace) = agent_args(dir.path(), "1", "r");
     args.extend(["--clock", "wall"].map(String::from));
     let far = (u64::MAX).to_string();
-    let cases: [(&[&str], &str); 3] = [
+    let cases: [(&[&str], &str); 4] = [
         (&["--start-at-ms", &far], "--start-at-ms"),
         (&["--speed", "1e-300"], "of real time"),
         (&["--speed", "1e5"], "at most 10000"),
+        // found by the fuzz target agent_times: a run of 5e-297 s at that speed is 1 s of
+        // real time, but its controller period of 0.01 s would be 2e294 s
+        (
+            &["--set", "simulation.t_end=5e-297", "--speed", "5e-297"],
+            "controller.period) / --speed",
+        ),
     ];
     for (extra, expected) in cases {
         let mut all: Vec<&str> = args.iter().map(String::as_str).collect();

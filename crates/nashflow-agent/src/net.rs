@@ -25,6 +25,21 @@ pub fn ready_keys(run: &str) -> String {
     format!("nashflow/{run}/ready/*")
 }
 
+/// Per player (0-based), the lower-numbered neighbours it connects to (an edge in either
+/// direction makes two players neighbours), so that each pair of neighbours shares one
+/// session, opened by the higher-numbered one.
+pub fn connections(graph: &nashflow::graph::Digraph) -> Vec<Vec<usize>> {
+    let mut peers = vec![Vec::new(); graph.players()];
+    for e in graph.edges() {
+        let (a, b) = (e.from.index(), e.to.index());
+        let (a, b) = (a.max(b), a.min(b));
+        if !peers[a].contains(&b) {
+            peers[a].push(b);
+        }
+    }
+    peers
+}
+
 /// The user name of a run's credentials (the secret is the password).
 pub const USER: &str = "nashflow";
 

@@ -32,6 +32,25 @@ fn make_plan(dir: &Path, hosts: &str, extra: &[&str]) -> std::process::Output {
     agent_binary(&args)
 }
 
+/// A plan (as [`make_plan`]) and its certificates in `dir`/certs: (plan file, certs folder).
+fn plan_and_certs(
+    dir: &Path,
+    hosts: &str,
+    extra: &[&str],
+) -> (std::path::PathBuf, std::path::PathBuf) {
+    let o = make_plan(dir, hosts, extra);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let (plan_file, certs) = (dir.join("plan.toml"), dir.join("certs"));
+    let o = agent_binary(&[
+        "certs",
+        plan_file.to_str().unwrap(),
+        "--out",
+        certs.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    (plan_file, certs)
+}
+
 fn stderr(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -153,21 +172,11 @@ fn openssl(args: &[&str]) -> Option<(bool, String)> {
 #[test]
 fn certificates_verify_against_the_runs_ca_with_the_plans_names_and_stay_private() {
     let dir = tempfile::tempdir().unwrap();
-    let o = make_plan(
+    let (plan_file, certs) = plan_and_certs(
         dir.path(),
         "10.77.0.1\nfd00::2\n",
         &["--collector", "10.77.0.9"],
     );
-    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let plan_file = dir.path().join("plan.toml");
-    let certs = dir.path().join("certs");
-    let o = agent_binary(&[
-        "certs",
-        plan_file.to_str().unwrap(),
-        "--out",
-        certs.to_str().unwrap(),
-    ]);
-    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let mode = |name: &str| {
         std::fs::metadata(certs.join(name))
             .unwrap()
@@ -298,4 +307,127 @@ fn certificates_are_never_overwritten_and_a_bad_plan_is_named() {
         stderr(&o)
     );
     assert!(!fresh.exists());
+}
+
+/// A free port on loopback whose next `n` ports were free a moment ago (a plan's port base).
+fn port_base(n: u16) -> u16 {
+    for _ in 0..50 {
+        let probe = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let base = probe.local_addr().unwrap().port();
+        if base > u16::MAX - n - 1 {
+            continue;
+        }
+        let free = (1..=n).all(|k| std::net::TcpListener::bind(("127.0.0.1", base + k)).is_ok());
+        if free {
+            return base;
+        }
+    }
+    panic!("no {n} free ports in a row on loopback");
+}
+
+/// `agent --plan --certs` for player `k` of the plan in `dir`, with `extra` arguments.
+fn planned_agent(dir: &Path, k: usize, extra: &[&str]) -> Command {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_nashflow-agent"));
+    let trace = dir.join(format!("trace-{k}.cbor"));
+    cmd.current_dir(super::repo())
+        .args([
+            "agent",
+            EXAMPLE2,
+            "--set",
+            "controller.period=0.01",
+            "--set",
+            "controller.method=\"exact\"",
+        ])
+        .args(extra)
+        .args(["--player", &k.to_string()])
+        .arg("--plan")
+        .arg(dir.join("plan.toml"))
+        .arg("--certs")
+        .arg(dir.join("certs"))
+        .arg("--trace")
+        .arg(trace);
+    cmd
+}
+
+/// Six agents of Example 2 on loopback, each started from the plan and its certificates
+/// alone (no --run, --listen, --connect or --secret), run to the end over mutual TLS in
+/// lockstep and write their traces; an agent for another scenario, or with an expired
+/// certificate or a missing key, is refused with exit 2 before it opens a session.
+#[test]
+fn agents_run_from_a_plan_over_mutual_tls_and_refuse_what_does_not_match() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = port_base(7);
+    let extra = [
+        "--port-base",
+        &base.to_string(),
+        "--set",
+        "simulation.t_end=2",
+    ];
+    let (plan_file, certs) = plan_and_certs(dir.path(), "127.0.0.1\n", &extra);
+    let t_end = ["--set", "simulation.t_end=2"];
+    let mut agents: Vec<_> = (1..=6)
+        .map(|k| {
+            planned_agent(dir.path(), k, &t_end)
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for (k, agent) in agents.drain(..).enumerate() {
+        let o = agent.wait_with_output().unwrap();
+        assert_eq!(o.status.code(), Some(0), "agent {}: {}", k + 1, stderr(&o));
+        assert!(dir.path().join(format!("trace-{}.cbor", k + 1)).is_file());
+    }
+    // another scenario than the plan's
+    let o = planned_agent(dir.path(), 1, &["--set", "simulation.t_end=3"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("scenario_sha256: the plan is for"),
+        "{}",
+        stderr(&o)
+    );
+    // a flag the plan gives
+    let o = planned_agent(
+        dir.path(),
+        1,
+        &["--set", "simulation.t_end=2", "--run", "r1"],
+    )
+    .output()
+    .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("--run: not with --plan"),
+        "{}",
+        stderr(&o)
+    );
+    // a missing key
+    std::fs::remove_file(certs.join("player-2.key")).unwrap();
+    let o = planned_agent(dir.path(), 2, &t_end).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("player-2.key: --certs: cannot be read"),
+        "{}",
+        stderr(&o)
+    );
+    // an expired certificate
+    let plan = nashflow_agent::deploy::plan::Plan::read(&plan_file).unwrap();
+    let expired = dir.path().join("expired");
+    let day = time::Duration::days(1);
+    let now = time::OffsetDateTime::now_utc();
+    let validity = nashflow_agent::deploy::certs::Validity {
+        not_before: now - day * 2,
+        not_after: now - day,
+    };
+    nashflow_agent::deploy::certs::issue(&plan, &expired, validity).unwrap();
+    std::fs::remove_dir_all(&certs).unwrap();
+    std::fs::rename(&expired, &certs).unwrap();
+    let o = planned_agent(dir.path(), 3, &t_end).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("player-3.pem: --certs: the certificate is valid from"),
+        "{}",
+        stderr(&o)
+    );
 }

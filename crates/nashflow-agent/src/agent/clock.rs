@@ -19,7 +19,8 @@ pub const MAX_WALL_SECONDS: f64 = 1e7;
 pub const MAX_START_AHEAD_MS: u64 = 86_400_000;
 
 /// Refuses a clock agents cannot keep for `problem`: a speed that is not positive or above
-/// [`MAX_SPEED`], a run longer than [`MAX_WALL_SECONDS`] of real time, a start more than
+/// [`MAX_SPEED`], a run (or a controller period) longer than [`MAX_WALL_SECONDS`] of real
+/// time, a start more than
 /// [`MAX_START_AHEAD_MS`] ahead. Lockstep needs nothing.
 ///
 /// # Errors
@@ -35,12 +36,15 @@ pub fn check_clock(problem: &Problem, clock: Clock) -> Result<(), AgentError> {
             format!("{speed}: must be positive and at most {MAX_SPEED}"),
         );
     }
-    let wall = problem.sim().t_end / speed;
+    // the run, and its longest interval (a controller period may exceed a short run)
+    let config = problem.sim();
+    let period = config.sampling.controller.map_or(0.0, |c| c.period);
+    let wall = config.t_end.max(period) / speed;
     if wall > MAX_WALL_SECONDS {
         return refuse(
             "--speed",
             format!(
-                "{speed}: the run would take simulation.t_end / --speed = {wall:.3e} s of real time; at most {MAX_WALL_SECONDS:e} s"
+                "{speed}: the run would take max(simulation.t_end, controller.period) / --speed = {wall:.3e} s of real time; at most {MAX_WALL_SECONDS:e} s"
             ),
         );
     }
@@ -55,7 +59,7 @@ pub fn check_clock(problem: &Problem, clock: Clock) -> Result<(), AgentError> {
 }
 
 /// The real time from a wall-clock run's start to its logical time `t` at `speed`, for a
-/// clock [`check_clock`] accepted and 0 ≤ t ≤ `simulation.t_end`.
+/// clock [`check_clock`] accepted and 0 ≤ t ≤ max(`simulation.t_end`, `controller.period`).
 pub fn real_time(t: f64, speed: f64) -> Duration {
     Duration::from_secs_f64(t / speed)
 }

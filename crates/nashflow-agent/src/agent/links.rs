@@ -34,7 +34,11 @@ impl Links {
     /// the agent's publisher and token (after its subscribers, so that a sender that sees
     /// the token knows it is heard).
     pub(super) fn open(args: &AgentArgs, senders: &[Player]) -> Result<(Links, Wires), AgentError> {
-        let session = net::open(net::config(&args.listen, &args.connect, &args.secret)?)?;
+        let mut config = net::config(&args.listen, &args.connect, &args.secret)?;
+        if let Some(tls) = &args.tls {
+            config = net::with_tls(config, tls)?;
+        }
+        let session = net::open(config)?;
         let zerr = |e: zenoh::Error| AgentError::Net(NetError::Zenoh(e.to_string()));
         let (tx, messages) = mpsc::channel();
         let mut subscribers = Vec::new();

@@ -75,6 +75,9 @@ pub struct AgentArgs {
     pub resume: bool,
     /// The plant is another process's ([`crate::plant`]; lockstep), not simulated here.
     pub external_plant: bool,
+    /// Mutual TLS with the run's certificates (a run on separate machines); the endpoints
+    /// are then `tls/…`.
+    pub tls: Option<crate::net::Tls>,
 }
 
 /// Whether an external plant can drive `problem` on `clock`: in lockstep only, with every

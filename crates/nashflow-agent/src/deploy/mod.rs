@@ -9,6 +9,7 @@
 
 pub mod certs;
 pub mod hosts;
+pub mod identity;
 pub mod plan;
 
 use std::io::Read;

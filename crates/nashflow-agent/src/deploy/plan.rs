@@ -165,6 +165,29 @@ impl Plan {
         player.checked_sub(1).and_then(|k| self.players.get(k))
     }
 
+    /// The run id of the plan's agents (their zenoh keys): `p` and the first 16 hex digits
+    /// of the scenario's hash.
+    pub fn run_id(&self) -> String {
+        format!("p{}", &self.scenario_sha256[..16])
+    }
+
+    /// The TLS endpoints of player `player` (1-based, in the plan): where it listens, and
+    /// where the lower-numbered neighbours `connections` gives it listen
+    /// ([`crate::net::connections`]).
+    pub fn endpoints(
+        &self,
+        player: usize,
+        connections: &[Vec<usize>],
+    ) -> (Vec<String>, Vec<String>) {
+        let locator = |p: &Place| p.host.locator("tls", p.port);
+        let listen = vec![locator(&self.players[player - 1])];
+        let connect = connections[player - 1]
+            .iter()
+            .map(|&k| locator(&self.players[k]))
+            .collect();
+        (listen, connect)
+    }
+
     /// The plan as `plan.toml`'s text.
     pub fn to_toml(&self) -> String {
         let (clock, speed) = match self.clock {

@@ -36,14 +36,7 @@ impl<'a> Spawner<'a> {
         let graph = problem.closed_loop().graph();
         let players = graph.players();
         let ports = Ports::reserve(players).map_err(io("finding free ports on 127.0.0.1"))?;
-        let mut peers = vec![Vec::new(); players];
-        for e in graph.edges() {
-            let (a, b) = (e.from.index(), e.to.index());
-            let (a, b) = (a.max(b), a.min(b));
-            if !peers[a].contains(&b) {
-                peers[a].push(b);
-            }
-        }
+        let peers = crate::net::connections(graph);
         Ok(Spawner {
             exe,
             folder,
