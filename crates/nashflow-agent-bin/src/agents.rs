@@ -270,8 +270,8 @@ fn executable(program: &Path) -> Result<(), Failure> {
 }
 
 /// `nashflow plant`.
-pub fn plant(peer: &Peer) -> Result<(), Failure> {
-    let (path, args) = (&peer.scenario, &peer.link(false)?);
+pub fn plant(peer: &Peer, insecure: bool) -> Result<(), Failure> {
+    let (path, args) = (&peer.scenario, &peer.link(insecure)?);
     let problem = load(path, &peer.overrides)?;
     readable("--secret", &args.secret)?;
     match plant::serve(&problem, args, interrupt_flag()) {

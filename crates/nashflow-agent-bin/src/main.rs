@@ -71,6 +71,10 @@ enum Verb {
     Plant {
         #[command(flatten)]
         peer: agents::Peer,
+        /// Listen beyond loopback without TLS (messages unencrypted, peers checked by the
+        /// secret alone).
+        #[arg(long)]
+        insecure: bool,
     },
     /// Run every player as its own agent process over zenoh on loopback, and write the run's
     /// folder as `run` does.
@@ -165,7 +169,7 @@ fn dispatch(verb: Verb) -> Result<(), Failure> {
             };
             agents::agent(&peer, &how)
         }
-        Verb::Plant { peer } => agents::plant(&peer),
+        Verb::Plant { peer, insecure } => agents::plant(&peer, insecure),
         Verb::Launch {
             scenario,
             clock,

@@ -68,6 +68,44 @@ fn launch_names_a_missing_scenario_file_and_exits_2() {
     assert!(!out.exists());
 }
 
+/// Without a plan, plain TCP beyond loopback is refused (it would carry the messages in the
+/// clear) unless --insecure is said, and TLS without the run's certificates too; the plant
+/// verb alike.
+#[test]
+fn plain_tcp_beyond_loopback_and_tls_without_certificates_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let (args, trace) = agent_args(dir.path(), "1", "r");
+    for (endpoint, expected) in [
+        ("tcp/10.77.0.1:7447", "beyond loopback without TLS"),
+        ("tcp/[fd00::1]:7447", "beyond loopback without TLS"),
+        ("tls/127.0.0.1:7447", "give --plan and --certs"),
+    ] {
+        let mut all: Vec<&str> = args.iter().map(String::as_str).collect();
+        all.extend_from_slice(&["--listen", endpoint]);
+        let o = agent_binary(&all);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{endpoint}: {stderr}");
+        assert!(stderr.contains(expected), "{endpoint}: {stderr}");
+        assert!(!trace.exists());
+    }
+    let secret = dir.path().join("secret");
+    let o = agent_binary(&[
+        "plant",
+        "scenarios/paper-example2-state.toml",
+        "--player",
+        "1",
+        "--run",
+        "r",
+        "--secret",
+        secret.to_str().unwrap(),
+        "--listen",
+        "tcp/10.77.0.1:7447",
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--insecure"), "{stderr}");
+}
+
 /// Times an agent cannot keep are refused before it opens a session: a start beyond a day
 /// ahead (it would wait without end; u64::MAX once overflowed the clock), a speed beyond the
 /// range, a run or a controller period longer than the wall-clock budget.
