@@ -3,9 +3,12 @@
 
 use nashflow::scenario::Problem;
 use nashflow_agent::agent::{self, AgentArgs, AgentError};
+use nashflow_agent::deploy::certs::player_name;
+use nashflow_agent::deploy::identity::Identity;
+use nashflow_agent::deploy::plan::Plan;
 use nashflow_agent::launch::{self, LaunchError};
 use nashflow_agent::plant::{self, PlantArgs};
-use nashflow_cli::commands::{Executed, interrupt_flag, load};
+use nashflow_cli::commands::{Executed, interrupt_flag, load, resolved_sha256};
 use nashflow_cli::exit::{Exit, Failure, bad_input};
 use nashflow_cli::folder;
 use std::path::{Path, PathBuf};
@@ -182,7 +185,7 @@ pub fn agent(peer: &Peer, how: &AgentRun) -> Result<(), Failure> {
     let path = &peer.scenario;
     let problem = load(path, &peer.overrides)?;
     let (link, tls) = match &how.deploy {
-        Some((plan, certs)) => crate::deploy::planned(&problem, peer, plan, certs)?,
+        Some((plan, certs)) => planned(&problem, peer, plan, certs)?,
         None => (peer.link(how.insecure)?, None),
     };
     let trace = match (&how.trace, &how.deploy) {
@@ -456,4 +459,55 @@ fn run_id(id: &str) -> Result<String, String> {
         Some(c) => Err(format!("{c:?} is not a letter, digit, '-' or '_'")),
         None => Ok(id.to_owned()),
     }
+}
+
+/// An agent's place in a run on separate machines, from its plan and certificates: the
+/// plan checked against the scenario (its hash, its players), player I's TLS endpoints (where
+/// the plan has it listen, and its lower-numbered neighbours' places), the run id, and its
+/// identity (certificate valid now, key and secret readable).
+///
+/// # Errors
+/// Exit 2: `--run`, `--listen`, `--connect` or `--secret` given beside the plan, a plan for
+/// another scenario or other players, a player the plan lacks, certificates that cannot be
+/// read or are not valid now.
+pub fn planned(
+    problem: &nashflow::scenario::Problem,
+    peer: &Peer,
+    plan_path: &Path,
+    certs_dir: &Path,
+) -> Result<(PlantArgs, Option<nashflow_agent::net::Tls>), Failure> {
+    let given = [
+        ("--run", peer.run.is_some()),
+        ("--listen", !peer.listen.is_empty()),
+        ("--connect", !peer.connect.is_empty()),
+        ("--secret", peer.secret.is_some()),
+    ];
+    if let Some((flag, _)) = given.iter().find(|(_, on)| *on) {
+        return Err(bad_input(anyhow::anyhow!(
+            "{flag}: not with --plan, which says it (docs/deploy.md)"
+        )));
+    }
+    let plan = Plan::read(plan_path).map_err(bad_input)?;
+    plan.check_scenario(plan_path, &resolved_sha256(problem))
+        .map_err(bad_input)?;
+    let players = problem.closed_loop().layout().players();
+    plan.check_players(plan_path, players).map_err(bad_input)?;
+    let player = peer.player;
+    if plan.place(player).is_none() {
+        return Err(bad_input(anyhow::anyhow!(
+            "--player {player}: the plan {} places players 1 to {players}",
+            plan_path.display()
+        )));
+    }
+    let identity = Identity::load(certs_dir, &player_name(player), &plan).map_err(bad_input)?;
+    let connections = nashflow_agent::net::connections(problem.closed_loop().graph());
+    let (listen, connect) = plan.endpoints(player, &connections);
+    let link = PlantArgs {
+        player,
+        run: plan.run_id(),
+        listen,
+        connect,
+        secret: identity.secret,
+    };
+    Ok((link, Some(identity.tls)))
 }

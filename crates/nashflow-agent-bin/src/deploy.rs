@@ -1,14 +1,11 @@
 //! `nashflow plan` (which player runs where) and `nashflow certs` (the run's certificates for
 //! mutual TLS): the first two steps of a run on separate machines (docs/deploy.md).
 
-use crate::agents::{Clock, Peer, check_wall_time, wall_speed};
+use crate::agents::{Clock, check_wall_time, wall_speed};
 use nashflow_agent::agent;
 use nashflow_agent::deploy::certs::{self, MAX_DAYS, Validity};
 use nashflow_agent::deploy::hosts::read_hosts;
-use nashflow_agent::deploy::identity::Identity;
 use nashflow_agent::deploy::plan::{DEFAULT_PORT_BASE, Deal, Plan, PlanClock};
-use nashflow_agent::net::Tls;
-use nashflow_agent::plant::PlantArgs;
 use nashflow_cli::commands::{load, resolved_sha256};
 use nashflow_cli::exit::{Failure, bad_input};
 use nashflow_cli::output::write_atomic;
@@ -106,56 +103,4 @@ pub fn certs(plan_path: &Path, out: &Path, days: i64) -> Result<(), Failure> {
 /// A line on standard output.
 fn say(line: std::fmt::Arguments<'_>) -> Result<(), Failure> {
     nashflow_cli::say::write_out(format_args!("{line}\n"))
-}
-
-/// An agent's place in a run on separate machines, from its plan and certificates: the
-/// plan checked against the scenario (its hash, its players), player I's TLS endpoints (where
-/// the plan has it listen, and its lower-numbered neighbours' places), the run id, and its
-/// identity (certificate valid now, key and secret readable).
-///
-/// # Errors
-/// Exit 2: `--run`, `--listen`, `--connect` or `--secret` given beside the plan, a plan for
-/// another scenario or other players, a player the plan lacks, certificates that cannot be
-/// read or are not valid now.
-pub fn planned(
-    problem: &nashflow::scenario::Problem,
-    peer: &Peer,
-    plan_path: &Path,
-    certs_dir: &Path,
-) -> Result<(PlantArgs, Option<Tls>), Failure> {
-    let given = [
-        ("--run", peer.run.is_some()),
-        ("--listen", !peer.listen.is_empty()),
-        ("--connect", !peer.connect.is_empty()),
-        ("--secret", peer.secret.is_some()),
-    ];
-    if let Some((flag, _)) = given.iter().find(|(_, on)| *on) {
-        return Err(bad_input(anyhow::anyhow!(
-            "{flag}: not with --plan, which says it (docs/deploy.md)"
-        )));
-    }
-    let plan = Plan::read(plan_path).map_err(bad_input)?;
-    plan.check_scenario(plan_path, &resolved_sha256(problem))
-        .map_err(bad_input)?;
-    let players = problem.closed_loop().layout().players();
-    plan.check_players(plan_path, players).map_err(bad_input)?;
-    let player = peer.player;
-    if plan.place(player).is_none() {
-        return Err(bad_input(anyhow::anyhow!(
-            "--player {player}: the plan {} places players 1 to {players}",
-            plan_path.display()
-        )));
-    }
-    let identity =
-        Identity::load(certs_dir, &certs::player_name(player), &plan).map_err(bad_input)?;
-    let connections = nashflow_agent::net::connections(problem.closed_loop().graph());
-    let (listen, connect) = plan.endpoints(player, &connections);
-    let link = PlantArgs {
-        player,
-        run: plan.run_id(),
-        listen,
-        connect,
-        secret: identity.secret,
-    };
-    Ok((link, Some(identity.tls)))
 }

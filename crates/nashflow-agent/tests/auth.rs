@@ -15,17 +15,25 @@ fn secret(dir: &Path, name: &str, secret: &str) -> std::path::PathBuf {
     path
 }
 
-/// Puts on `key` from a session connecting to `endpoint` with `secret_file` for `for_`,
-/// and whether the listener's channel got one.
+/// Puts on the key of player `k` from a session connecting to `endpoint` with
+/// `secret_file` (and `tls`, if any) for `for_`, and whether the listener's channel got one.
 fn delivered(
-    endpoint: &str,
+    (endpoint, tls): (&str, Option<&net::Tls>),
+    (run, k): (&str, usize),
     secret_file: &Path,
     rx: &mpsc::Receiver<Vec<u8>>,
     for_: Duration,
 ) -> bool {
-    let config = net::config(&["tcp/127.0.0.1:0".into()], &[endpoint.into()], secret_file).unwrap();
+    let listen: Vec<String> = match tls {
+        None => vec!["tcp/127.0.0.1:0".into()],
+        Some(_) => vec![],
+    };
+    let mut config = net::config(&listen, &[endpoint.into()], secret_file).unwrap();
+    if let Some(tls) = tls {
+        config = net::with_tls(config, tls).unwrap();
+    }
     let session = net::open(config).unwrap();
-    let key = net::message_key("auth-test", 1);
+    let key = net::message_key(run, k);
     let deadline = Instant::now() + for_;
     let mut got = false;
     while Instant::now() < deadline && !got {
@@ -55,11 +63,23 @@ fn a_session_without_the_secret_gets_nothing_through() {
         .wait()
         .unwrap();
     assert!(
-        !delivered(&endpoint, &wrong, &rx, Duration::from_secs(3)),
+        !delivered(
+            (&endpoint, None),
+            ("auth-test", 1),
+            &wrong,
+            &rx,
+            Duration::from_secs(3)
+        ),
         "a session with another secret got a message through"
     );
     assert!(
-        delivered(&endpoint, &right, &rx, Duration::from_secs(20)),
+        delivered(
+            (&endpoint, None),
+            ("auth-test", 1),
+            &right,
+            &rx,
+            Duration::from_secs(20)
+        ),
         "the run's own secret must get through"
     );
 }
@@ -126,20 +146,7 @@ mod tls {
         rx: &mpsc::Receiver<Vec<u8>>,
         for_: Duration,
     ) -> bool {
-        let mut config = net::config(&[], &[endpoint.into()], secret).unwrap();
-        if let Some(tls) = tls {
-            config = net::with_tls(config, tls).unwrap();
-        }
-        let session = net::open(config).unwrap();
-        let key = net::message_key("tls-test", 2);
-        let deadline = Instant::now() + for_;
-        let mut got = false;
-        while Instant::now() < deadline && !got {
-            session.put(&key, b"hello".to_vec()).wait().unwrap();
-            got = rx.recv_timeout(Duration::from_millis(100)).is_ok();
-        }
-        session.close().wait().unwrap();
-        got
+        delivered((endpoint, tls), ("tls-test", 2), secret, rx, for_)
     }
 
     #[test]
