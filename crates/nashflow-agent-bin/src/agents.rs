@@ -5,7 +5,7 @@ use nashflow::scenario::Problem;
 use nashflow_agent::agent::{self, AgentArgs, AgentError};
 use nashflow_agent::deploy::certs::player_name;
 use nashflow_agent::deploy::identity::Identity;
-use nashflow_agent::deploy::plan::Plan;
+use nashflow_agent::deploy::plan::{Plan, PlanClock};
 use nashflow_agent::launch::{self, LaunchError};
 use nashflow_agent::plant::{self, PlantArgs};
 use nashflow_cli::commands::{Executed, interrupt_flag, load, resolved_sha256};
@@ -164,10 +164,43 @@ pub fn check_wall_time(problem: &Problem, speed: Option<f64>, path: &Path) -> Re
         .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))
 }
 
+/// `nashflow agent`'s clock from `--clock`, `--speed` and `--start-at-ms` (default: lockstep;
+/// a wall clock starts now unless told): none with `--plan`, which says it.
+///
+/// # Errors
+/// Exit 2: a clock flag beside `--plan`, or a speed [`wall_speed`] refuses.
+pub fn agent_clock(
+    (clock, speed, start_at_ms): (Option<Clock>, Option<f64>, Option<u64>),
+    planned: bool,
+) -> Result<Option<agent::Clock>, Failure> {
+    if planned {
+        let given = [
+            ("--clock", clock.is_some()),
+            ("--speed", speed.is_some()),
+            ("--start-at-ms", start_at_ms.is_some()),
+        ];
+        return match given.iter().find(|(_, on)| *on) {
+            Some((flag, _)) => Err(bad_input(anyhow::anyhow!(
+                "{flag}: not with --plan, which says how the run keeps time (the collector gives the wall clock's start)"
+            ))),
+            None => Ok(None),
+        };
+    }
+    Ok(Some(
+        match wall_speed(clock.unwrap_or(Clock::Lockstep), speed)? {
+            None => agent::Clock::Lockstep,
+            Some(speed) => agent::Clock::Wall {
+                start_ms: start_at_ms.unwrap_or_else(agent::now_ms),
+                speed,
+            },
+        },
+    ))
+}
+
 /// How `nashflow agent` runs, beyond its [`Peer`] flags.
 pub struct AgentRun {
-    /// `--clock`, `--speed`, `--start-at-ms`.
-    pub clock: agent::Clock,
+    /// `--clock`, `--speed`, `--start-at-ms` (none with `--plan`, which says it).
+    pub clock: Option<agent::Clock>,
     /// `--trace` (default with `--plan`: `trace-I.cbor` here).
     pub trace: Option<PathBuf>,
     /// `--resume`.
@@ -184,9 +217,16 @@ pub struct AgentRun {
 pub fn agent(peer: &Peer, how: &AgentRun) -> Result<(), Failure> {
     let path = &peer.scenario;
     let problem = load(path, &peer.overrides)?;
-    let (link, tls) = match &how.deploy {
-        Some((plan, certs)) => planned(&problem, peer, plan, certs)?,
-        None => (peer.link(how.insecure)?, None),
+    let (link, tls, clock) = match (&how.deploy, how.clock) {
+        (Some((plan, certs)), _) => {
+            let (link, tls, clock) = planned(&problem, peer, plan, certs)?;
+            (link, Some(tls), clock)
+        }
+        (None, clock) => (
+            peer.link(how.insecure)?,
+            None,
+            clock.unwrap_or(agent::Clock::Lockstep),
+        ),
     };
     let trace = match (&how.trace, &how.deploy) {
         (Some(trace), _) => trace.clone(),
@@ -199,7 +239,7 @@ pub fn agent(peer: &Peer, how: &AgentRun) -> Result<(), Failure> {
     };
     readable("--secret", &link.secret)?;
     let args = AgentArgs {
-        clock: how.clock,
+        clock,
         player: link.player,
         run: link.run,
         listen: link.listen,
@@ -208,6 +248,7 @@ pub fn agent(peer: &Peer, how: &AgentRun) -> Result<(), Failure> {
         trace,
         resume: how.resume,
         external_plant: how.external_plant,
+        collector: tls.is_some(),
         tls,
     };
     agent::check_clock(&problem, args.clock)
@@ -342,16 +383,36 @@ pub fn launch(
             e => Failure::run(e),
         },
     )?;
-    for warning in warnings(&launched, wall_speed) {
-        eprintln!("warning: {warning}");
-    }
-    let agents = launched.traces.iter().map(agent_json).collect();
     let executed = Executed {
         scenario,
         eq,
         result: launched.result,
     };
-    nashflow_cli::commands::run::finish(&out, staged, executed, plots, Some(agents))
+    finish_run(
+        (&out, staged),
+        executed,
+        &launched.traces,
+        wall_speed,
+        plots,
+    )
+}
+
+/// Writes a run of agents (a launch's, a collector's) as `run` writes its folder, with every
+/// agent's counters as `summary.json`'s `agents`, after warning of what did not go as the
+/// scenario says ([`warnings`]).
+pub fn finish_run(
+    (out, staged): (&Path, folder::Staged),
+    executed: Executed,
+    traces: &[nashflow_agent::trace::Trace],
+    wall_speed: Option<f64>,
+    plots: bool,
+) -> Result<(), Failure> {
+    let period = (executed.scenario.sim().sampling.controller).map_or(0.0, |c| c.period);
+    for warning in warnings(traces, &executed.result, (wall_speed, period)) {
+        eprintln!("warning: {warning}");
+    }
+    let agents = traces.iter().map(agent_json).collect();
+    nashflow_cli::commands::run::finish(out, staged, executed, plots, Some(agents))
 }
 
 /// The players whose plants run apart, after refusing what a launch could not run: a
@@ -388,12 +449,15 @@ fn launchable(
     Ok(external)
 }
 
-/// What a finished launch did not do as the scenario says: agents that fell behind the wall
-/// clock (more than 1 % of their samples started a period late), and messages that never
-/// arrived.
-fn warnings(launched: &launch::Launched, wall_speed: Option<f64>) -> Vec<String> {
-    let mut out: Vec<String> = launched
-        .traces
+/// What a finished run of agents did not do as the scenario says: agents that fell behind
+/// the wall clock (more than 1 % of their samples started a period late), clocks more than a
+/// tenth of the controller `period` apart, and messages that never arrived.
+fn warnings(
+    traces: &[nashflow_agent::trace::Trace],
+    result: &nashflow::sim::SimResult,
+    (wall_speed, period): (Option<f64>, f64),
+) -> Vec<String> {
+    let mut out: Vec<String> = traces
         .iter()
         .filter(|t| t.overruns > 0 && t.overruns * 100 >= t.samples)
         .map(|t| {
@@ -406,7 +470,15 @@ fn warnings(launched: &launch::Launched, wall_speed: Option<f64>) -> Vec<String>
             )
         })
         .collect();
-    if let Some(net) = &launched.result.network
+    for t in traces {
+        let whose = format!("player {}", t.player);
+        out.extend(nashflow_agent::offset::beyond(
+            &t.offsets,
+            period / 10.0,
+            &whose,
+        ));
+    }
+    if let Some(net) = &result.network
         && net.undelivered > 0
     {
         out.push(format!(
@@ -443,6 +515,7 @@ fn agent_json(t: &nashflow_agent::trace::Trace) -> serde_json::Value {
         "stopped": t.stopped,
         "silences": t.silences.iter().map(|s| serde_json::json!({"player": s.player, "from": s.from, "to": s.to})).collect::<Vec<_>>(),
         "restarts": t.restarts,
+        "offsets": t.offsets.iter().map(|o| serde_json::json!({"peer": o.peer, "offset": o.offset, "rtt": o.rtt})).collect::<Vec<_>>(),
     })
 }
 
@@ -463,8 +536,9 @@ fn run_id(id: &str) -> Result<String, String> {
 
 /// An agent's place in a run on separate machines, from its plan and certificates: the
 /// plan checked against the scenario (its hash, its players), player I's TLS endpoints (where
-/// the plan has it listen, and its lower-numbered neighbours' places), the run id, and its
-/// identity (certificate valid now, key and secret readable).
+/// the plan has it listen; its lower-numbered neighbours' places and the collector's), the
+/// run id, its identity (certificate valid now, key and secret readable), and the plan's
+/// clock (a wall clock's start is the collector's to give).
 ///
 /// # Errors
 /// Exit 2: `--run`, `--listen`, `--connect` or `--secret` given beside the plan, a plan for
@@ -475,7 +549,7 @@ pub fn planned(
     peer: &Peer,
     plan_path: &Path,
     certs_dir: &Path,
-) -> Result<(PlantArgs, Option<nashflow_agent::net::Tls>), Failure> {
+) -> Result<(PlantArgs, nashflow_agent::net::Tls, agent::Clock), Failure> {
     let given = [
         ("--run", peer.run.is_some()),
         ("--listen", !peer.listen.is_empty()),
@@ -509,5 +583,9 @@ pub fn planned(
         connect,
         secret: identity.secret,
     };
-    Ok((link, Some(identity.tls)))
+    let clock = match plan.clock {
+        PlanClock::Lockstep => agent::Clock::Lockstep,
+        PlanClock::Wall { speed } => agent::Clock::Wall { start_ms: 0, speed },
+    };
+    Ok((link, identity.tls, clock))
 }

@@ -1,5 +1,5 @@
 //! `nashflow-agent`: the verbs of `nashflow` that speak zenoh, `launch`, `agent` and `plant`,
-//! and those that deploy agents on separate machines, `plan` and `certs`, as a binary of
+//! and those that deploy agents on separate machines, `plan`, `certs` and `collect`, as a binary of
 //! their own. `nashflow launch …` (and `agent`, `plant`) runs this binary, found
 //! beside `nashflow`, with the same arguments, so building `nashflow` compiles no zenoh; the
 //! launcher starts each player's agent (and each external plant) as `nashflow-agent agent …`
@@ -9,6 +9,7 @@
 //! results kept), 2 bad input (checked before computing), 130 interrupted.
 
 mod agents;
+mod collect;
 mod deploy;
 
 use clap::{Parser, Subcommand};
@@ -37,9 +38,10 @@ enum Verb {
         /// trace-I.cbor here).
         #[arg(long, value_name = "FILE")]
         trace: Option<PathBuf>,
-        /// lockstep, or wall (real time, with --speed and --start-at-ms).
-        #[arg(long, value_enum, default_value = "lockstep")]
-        clock: agents::Clock,
+        /// lockstep (the default), or wall (real time, with --speed and --start-at-ms); not
+        /// with --plan, which says it (and the collector gives the wall clock's start).
+        #[arg(long, value_enum)]
+        clock: Option<agents::Clock>,
         /// Wall clock: logical seconds per real second (default 1; refused under lockstep).
         #[arg(long)]
         speed: Option<f64>,
@@ -128,6 +130,10 @@ enum Verb {
         #[arg(long, default_value_t = nashflow_agent::deploy::certs::DEFAULT_DAYS)]
         days: i64,
     },
+    /// Join a run on separate machines as its collector: give the wall clock's start,
+    /// receive every agent's trace, and write the run's folder as `launch` does
+    /// (docs/deploy.md).
+    Collect(collect::Collect),
 }
 
 fn main() -> ExitCode {
@@ -148,17 +154,7 @@ fn dispatch(verb: Verb) -> Result<(), Failure> {
             certs,
             insecure,
         } => {
-            let clock = match agents::wall_speed(clock, speed)? {
-                None => nashflow_agent::agent::Clock::Lockstep,
-                Some(speed) => nashflow_agent::agent::Clock::Wall {
-                    start_ms: start_at_ms.unwrap_or_else(|| {
-                        std::time::SystemTime::now()
-                            .duration_since(std::time::UNIX_EPOCH)
-                            .map_or(0, |d| d.as_millis() as u64)
-                    }),
-                    speed,
-                },
-            };
+            let clock = agents::agent_clock((clock, speed, start_at_ms), plan.is_some())?;
             let how = agents::AgentRun {
                 clock,
                 trace,
@@ -193,5 +189,6 @@ fn dispatch(verb: Verb) -> Result<(), Failure> {
         }
         Verb::Plan(args) => deploy::plan(&args),
         Verb::Certs { plan, out, days } => deploy::certs(&plan, &out, days),
+        Verb::Collect(args) => collect::collect(&args),
     }
 }

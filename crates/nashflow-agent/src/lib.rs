@@ -18,14 +18,19 @@
 //! - [`trace`]: what an agent leaves for its launcher;
 //! - [`launch`]: the N agents as child processes, and the run assembled from their traces;
 //! - [`deploy`]: agents on separate machines: the deployment plan and the run's
-//!   certificates for mutual TLS.
+//!   certificates for mutual TLS;
+//! - [`collect`]: the collector of a run on separate machines, which gives the wall clock's
+//!   start and gathers the agents' traces;
+//! - [`offset`]: the offset of a peer's clock, by a ping exchange.
 
 pub mod agent;
+pub mod collect;
 pub mod deploy;
 mod error;
 pub mod launch;
 mod mailbox;
 pub mod net;
+pub mod offset;
 pub mod plant;
 pub mod ports;
 pub mod trace;

@@ -6,7 +6,11 @@
 //! - `nashflow/R/msg/k`: k's messages ([`crate::wire`]), one put per send;
 //! - `nashflow/R/ready/k`: a liveliness token k declares once its subscribers are in place,
 //!   and holds while it runs (its disappearance is k falling silent);
-//! - `nashflow/R/plant/k/…`: k's plant when it is another process's ([`crate::plant`]).
+//! - `nashflow/R/plant/k/…`: k's plant when it is another process's ([`crate::plant`]);
+//! - across machines, with a collector ([`crate::collect`]): `nashflow/R/trace/k`, k's trace
+//!   when it is done, answered on `nashflow/R/receipt/k`; `nashflow/R/collector`, the
+//!   collector's liveliness token; `nashflow/R/start`, the wall clock's start it answers
+//!   with; and `nashflow/R/clock/NAME`, each peer's clock ([`crate::offset`]).
 
 use std::path::{Path, PathBuf};
 
@@ -23,6 +27,36 @@ pub fn ready_key(run: &str, k: usize) -> String {
 /// Every player's liveliness token.
 pub fn ready_keys(run: &str) -> String {
     format!("nashflow/{run}/ready/*")
+}
+
+/// The key k's trace goes to the collector on.
+pub fn trace_key(run: &str, k: usize) -> String {
+    format!("nashflow/{run}/trace/{k}")
+}
+
+/// Every player's trace.
+pub fn trace_keys(run: &str) -> String {
+    format!("nashflow/{run}/trace/*")
+}
+
+/// The key the collector answers k's trace on: empty when it took it, otherwise why not.
+pub fn receipt_key(run: &str, k: usize) -> String {
+    format!("nashflow/{run}/receipt/{k}")
+}
+
+/// The collector's liveliness token.
+pub fn collector_key(run: &str) -> String {
+    format!("nashflow/{run}/collector")
+}
+
+/// The collector's answer to when the wall clock starts.
+pub fn start_key(run: &str) -> String {
+    format!("nashflow/{run}/start")
+}
+
+/// The clock of the peer `name` (`player-I`, `collector`).
+pub fn clock_key(run: &str, name: &str) -> String {
+    format!("nashflow/{run}/clock/{name}")
 }
 
 /// Per player (0-based), the lower-numbered neighbours it connects to (an edge in either
@@ -133,11 +167,16 @@ const ACL_MESSAGES: [&str; 9] = [
     "liveliness_query",
 ];
 
+/// How long a link across machines may carry nothing before it is closed (zenoh's lease;
+/// four keep-alives are sent within it).
+pub const LINK_LEASE_MS: u64 = 3000;
+
 /// `config` over mutual TLS with `tls`: every link is TLS, the peer's certificate must be
 /// signed by the run's CA (both ways: `enable_mtls`) and, on connecting, name the address
 /// connected to; a link closes when a certificate expires; and zenoh's access control,
 /// denying by default, lets messages (`nashflow/**`) in and out only for peers whose
-/// certificate's common name is one of `tls.peers`. The endpoints must be `tls/…`.
+/// certificate's common name is one of `tls.peers`; a link silent for [`LINK_LEASE_MS`] is
+/// closed. The endpoints must be `tls/…`.
 ///
 /// # Errors
 /// A configuration zenoh refuses.
@@ -159,6 +198,10 @@ pub fn with_tls(mut c: zenoh::Config, tls: &Tls) -> Result<zenoh::Config, NetErr
     set(&format!("{link}/enable_mtls"), "true".into())?;
     set(&format!("{link}/verify_name_on_connect"), "true".into())?;
     set(&format!("{link}/close_link_on_expiration"), "true".into())?;
+    // a link that carries nothing, not even a keep-alive, for LINK_LEASE_MS is closed, so a
+    // cut cable shows as its peers falling silent; the connecting side opens it again
+    set("transport/link/tx/lease", LINK_LEASE_MS.to_string())?;
+    set("transport/link/tx/keep_alive", "4".into())?;
     let acl = serde_json::json!({
         "enabled": true,
         "default_permission": "deny",

@@ -56,6 +56,10 @@ pub struct Trace {
     /// Why its own run stopped before the end (diverged, …), typed, when it did.
     #[serde(default)]
     pub reason: Option<nashflow::sim::StopReason>,
+    /// The clocks of its out-neighbours and the collector, as it measured them before the
+    /// start (a run on separate machines).
+    #[serde(default)]
+    pub offsets: Vec<crate::offset::ClockOffset>,
 }
 
 /// An in-neighbour's silence, as a receiver saw it.

@@ -1,4 +1,4 @@
-//! `nashflow launch`, `agent`, `plant`, `plan` and `certs`: handed on to the `nashflow-agent`
+//! `nashflow launch`, `agent`, `plant`, `plan`, `certs` and `collect`: handed on to the `nashflow-agent`
 //! binary.
 //!
 //! These verbs speak zenoh (whose dependency tree is about half of everything the workspace

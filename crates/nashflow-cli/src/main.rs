@@ -87,6 +87,15 @@ enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<OsString>,
     },
+    /// Join a run on separate machines as its collector: receive every agent's trace and
+    /// write the run's folder as `launch` does (run by `nashflow-agent`, as `agent`;
+    /// docs/deploy.md).
+    #[command(disable_help_flag = true)]
+    Collect {
+        /// Handed on unchanged to `nashflow-agent collect`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<OsString>,
+    },
     /// Run several scenarios and overlay their distance-to-NE curves (compare.png/.svg) with a
     /// table of settling time, rate, steps and wall time; or, with --laws, one scenario under
     /// several laws, with each law's outcome and local spectral abscissa.
@@ -301,6 +310,7 @@ fn dispatch(command: Command) -> Result<(), Failure> {
         Command::Launch { args } => forward::to_agent_binary("launch", &args),
         Command::Plan { args } => forward::to_agent_binary("plan", &args),
         Command::Certs { args } => forward::to_agent_binary("certs", &args),
+        Command::Collect { args } => forward::to_agent_binary("collect", &args),
         Command::Compare {
             scenarios,
             laws,

@@ -349,10 +349,47 @@ fn planned_agent(dir: &Path, k: usize, extra: &[&str]) -> Command {
     cmd
 }
 
+/// `collect` for the plan in `dir`, into `dir`/out, with `extra` arguments.
+fn collector(dir: &Path, extra: &[&str]) -> Command {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_nashflow-agent"));
+    cmd.current_dir(super::repo())
+        .args([
+            "collect",
+            EXAMPLE2,
+            "--set",
+            "controller.period=0.01",
+            "--set",
+            "controller.method=\"exact\"",
+        ])
+        .args(extra)
+        .arg("--plan")
+        .arg(dir.join("plan.toml"))
+        .arg("--certs")
+        .arg(dir.join("certs"))
+        .arg("--out")
+        .arg(dir.join("out"))
+        .arg("--no-plots");
+    cmd
+}
+
+/// `nashflow run` of Example 2 with the plan's sections and `extra` overrides, in process,
+/// into `out`: the reference a run of agents in lockstep equals byte for byte.
+pub(super) fn reference_run(out: &Path, extra: &[&str]) {
+    let mut overrides = vec!["controller.period=0.01", "controller.method=\"exact\""];
+    overrides.extend_from_slice(extra);
+    let overrides: Vec<String> = overrides.into_iter().map(String::from).collect();
+    let scenario = super::repo().join(EXAMPLE2);
+    let out = Some(out.to_path_buf());
+    let ran = nashflow_cli::commands::run::run(&scenario, out, &overrides, false, false, true);
+    assert!(ran.is_ok(), "{:?}", ran.err().map(|f| f.error));
+}
+
 /// Six agents of Example 2 on loopback, each started from the plan and its certificates
 /// alone (no --run, --listen, --connect or --secret), run to the end over mutual TLS in
-/// lockstep and write their traces; an agent for another scenario, or with an expired
-/// certificate or a missing key, is refused with exit 2 before it opens a session.
+/// lockstep and hand their traces to the collector, whose folder's `trajectory.csv` is
+/// `run`'s byte for byte, each agent's clock offsets measured; an agent for another
+/// scenario, or with an expired certificate or a missing key, is refused with exit 2 before
+/// it opens a session.
 #[test]
 fn agents_run_from_a_plan_over_mutual_tls_and_refuse_what_does_not_match() {
     let dir = tempfile::tempdir().unwrap();
@@ -373,10 +410,29 @@ fn agents_run_from_a_plan_over_mutual_tls_and_refuse_what_does_not_match() {
                 .unwrap()
         })
         .collect();
+    let o = collector(dir.path(), &t_end).output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "collector: {}", stderr(&o));
     for (k, agent) in agents.drain(..).enumerate() {
         let o = agent.wait_with_output().unwrap();
         assert_eq!(o.status.code(), Some(0), "agent {}: {}", k + 1, stderr(&o));
         assert!(dir.path().join(format!("trace-{}.cbor", k + 1)).is_file());
+    }
+    reference_run(&dir.path().join("ref"), &["simulation.t_end=2"]);
+    let csv = |f: &str| std::fs::read(dir.path().join(f).join("trajectory.csv")).unwrap();
+    assert!(
+        csv("out") == csv("ref"),
+        "the collector's trajectory.csv is not run's"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("out/summary.json")).unwrap())
+            .unwrap();
+    for agent in summary["agents"].as_array().unwrap() {
+        let offsets = agent["offsets"].as_array().unwrap();
+        // its out-neighbours' and the collector's, one machine: well within a millisecond
+        assert!(offsets.iter().any(|o| o["peer"] == "collector"), "{agent}");
+        for o in offsets {
+            assert!(o["offset"].as_f64().unwrap().abs() < 1e-3, "{o}");
+        }
     }
     // another scenario than the plan's
     let o = planned_agent(dir.path(), 1, &["--set", "simulation.t_end=3"])

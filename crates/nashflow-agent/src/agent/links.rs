@@ -19,6 +19,8 @@ pub(super) struct Links {
     pub(super) subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
     _token: zenoh::liveliness::LivelinessToken,
     _liveliness: zenoh::pubsub::Subscriber<()>,
+    /// Its clock, for peers that measure their offset from it (with a collector).
+    _clock: Option<zenoh::query::Queryable<()>>,
 }
 
 /// What the sample loop reads and writes through the [`Links`]: the messages that arrive,
@@ -31,8 +33,8 @@ pub(super) struct Wires {
 
 impl Links {
     /// Opens the session `args` give, subscribes to the messages of `senders`, and declares
-    /// the agent's publisher and token (after its subscribers, so that a sender that sees
-    /// the token knows it is heard).
+    /// the agent's publisher, its clock (with a collector) and its token (after the rest, so
+    /// that a sender that sees the token knows it is heard).
     pub(super) fn open(args: &AgentArgs, senders: &[Player]) -> Result<(Links, Wires), AgentError> {
         let mut config = net::config(&args.listen, &args.connect, &args.secret)?;
         if let Some(tls) = &args.tls {
@@ -60,6 +62,16 @@ impl Links {
             .congestion_control(zenoh::qos::CongestionControl::Block)
             .wait()
             .map_err(zerr)?;
+        let clock = match args.collector {
+            true => {
+                let name = crate::deploy::certs::player_name(args.player);
+                Some(
+                    crate::offset::serve(&session, net::clock_key(&args.run, &name))
+                        .map_err(zerr)?,
+                )
+            }
+            false => None,
+        };
         let token = session
             .liveliness()
             .declare_token(net::ready_key(&args.run, args.player))
@@ -83,6 +95,7 @@ impl Links {
             subscribers,
             _token: token,
             _liveliness: liveliness,
+            _clock: clock,
         };
         Ok((
             links,

@@ -15,13 +15,14 @@
 //! message from the network's seeds offset by the receiver). Ages are measured at the
 //! receiver: sample time minus the held message's send time.
 
+use crate::deploy::certs::COLLECTOR_NAME;
 pub use crate::error::{AgentError, MAX_QUEUED, PATIENCE, PEER_PATIENCE};
 use crate::trace::{Silence, Trace, resident_kb};
 use crate::wire::Dropped;
 pub use clock::{
     MAX_SPEED, MAX_START_AHEAD_MS, MAX_WALL_SECONDS, check_clock, instant_of, now_ms, real_time,
 };
-use links::Links;
+use links::{Links, wait_for_receivers};
 use nashflow::dynamics::PlayerDynamics;
 use nashflow::game::Game;
 use nashflow::graph::Player;
@@ -37,6 +38,7 @@ mod clock;
 mod durable;
 mod links;
 mod pace;
+mod report;
 mod sampler;
 
 /// How an agent keeps time.
@@ -78,6 +80,10 @@ pub struct AgentArgs {
     /// Mutual TLS with the run's certificates (a run on separate machines); the endpoints
     /// are then `tls/…`.
     pub tls: Option<crate::net::Tls>,
+    /// The run has a collector ([`crate::collect`]; a run on separate machines): the agent
+    /// measures its clock's offsets, takes the wall clock's start from the collector (the
+    /// start of `clock` is then ignored), and hands it its trace when done.
+    pub collector: bool,
 }
 
 /// Whether an external plant can drive `problem` on `clock`: in lockstep only, with every
@@ -186,6 +192,11 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
     let me = Player::new(args.player - 1);
     let senders: Vec<Player> = cl.graph().in_neighbours(me).map(|(k, _)| k).collect();
     let (links, wires) = Links::open(args, &senders)?;
+    if !args.resume {
+        let receivers = receivers_of(cl.graph(), me);
+        wait_for_receivers(&links.session, args, &receivers, stop)?;
+    }
+    let (args, offsets) = &meet_collector(&links.session, args, (problem, me), stop)?;
     let model = (cl, config, problem.initial());
     let net = (&links.session, wires);
     let mut sampler = Sampler::new(model, (args, plan), net, stop)?;
@@ -194,11 +205,58 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
         Err(Halt::Stopped(why)) => Some(why),
         Err(Halt::Failed(e)) => return Err(e),
     };
-    let trace = sampler.finish(stopped);
+    let mut trace = sampler.finish(stopped);
+    trace.offsets.clone_from(offsets);
     drop(links.subscribers);
     trace.write(&args.trace).map_err(trace_error(&args.trace))?;
+    if args.collector
+        && let Err(why) = report::deliver(&links.session, args, &trace, stop)
+    {
+        eprintln!(
+            "warning: player {}: the trace did not reach the collector ({why}); it is in {}",
+            args.player,
+            args.trace.display()
+        );
+    }
     let _ = links.session.close().wait();
     Ok(trace)
+}
+
+/// The out-neighbours of `me`: the players that read its messages.
+fn receivers_of(graph: &nashflow::graph::Digraph, me: Player) -> Vec<Player> {
+    graph
+        .edges()
+        .filter(|e| e.from == me)
+        .map(|e| e.to)
+        .collect()
+}
+
+/// With a collector: the clock offsets from the out-neighbours and the collector (warned of
+/// beyond a tenth of the controller period), and the wall clock's start as the collector
+/// announces it, in `args` returned; without, `args` as they are.
+fn meet_collector(
+    session: &zenoh::Session,
+    args: &AgentArgs,
+    (problem, me): (&Problem, Player),
+    stop: &AtomicBool,
+) -> Result<(AgentArgs, Vec<crate::offset::ClockOffset>), AgentError> {
+    let mut args = args.clone();
+    if !args.collector {
+        return Ok((args, Vec::new()));
+    }
+    let receivers = receivers_of(problem.closed_loop().graph(), me);
+    let offsets = report::offsets(session, &args, &receivers, stop)?;
+    let period = (problem.sim().sampling.controller).map_or(0.0, |c| c.period);
+    let whose = format!("player {}", args.player);
+    for warning in crate::offset::beyond(&offsets, period / 10.0, &whose) {
+        eprintln!("warning: {warning}");
+    }
+    if let Clock::Wall { speed, .. } = args.clock {
+        let collector = offsets.iter().find(|o| o.peer == COLLECTOR_NAME);
+        let start_ms = report::agreed_start(session, &args, collector, stop)?;
+        args.clock = Clock::Wall { start_ms, speed };
+    }
+    Ok((args, offsets))
 }
 
 /// The counters a finished agent reports: samples, the integrator's, what the wire checks

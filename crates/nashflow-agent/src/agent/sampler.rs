@@ -5,7 +5,7 @@
 //! output grid's rows are recorded into its trace (and its row log, when it has one).
 
 use super::durable::{Durable, Resumed};
-use super::links::{Wires, wait_for_receivers};
+use super::links::Wires;
 use super::pace::{Inbox, Pace, pace_for};
 use super::{AgentArgs, count_up, interrupted};
 use crate::error::AgentError;
@@ -196,10 +196,6 @@ impl<'a, G: Game, D: PlayerDynamics> Sampler<'a, G, D> {
             false => None,
         };
         let graph = cl.graph();
-        if !args.resume {
-            let receivers = graph.edges().filter(|e| e.from == me).map(|e| e.to);
-            wait_for_receivers(session, args, &receivers.collect::<Vec<_>>(), stop)?;
-        }
         let senders: Vec<Player> = graph.in_neighbours(me).map(|(k, _)| k).collect();
         let (period, t_end) = (controller.period, config.t_end);
         let timing = (period, t_end - plan.network.period, plan.every);

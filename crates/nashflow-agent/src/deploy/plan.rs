@@ -172,8 +172,8 @@ impl Plan {
     }
 
     /// The TLS endpoints of player `player` (1-based, in the plan): where it listens, and
-    /// where the lower-numbered neighbours `connections` gives it listen
-    /// ([`crate::net::connections`]).
+    /// where those it connects to listen: the lower-numbered neighbours `connections` gives
+    /// it ([`crate::net::connections`]), then the collector.
     pub fn endpoints(
         &self,
         player: usize,
@@ -184,6 +184,7 @@ impl Plan {
         let connect = connections[player - 1]
             .iter()
             .map(|&k| locator(&self.players[k]))
+            .chain(std::iter::once(locator(&self.collector)))
             .collect();
         (listen, connect)
     }
