@@ -7,6 +7,12 @@ use std::process::{Command, Output};
 
 #[path = "verbs/deploy.rs"]
 mod deploy;
+#[path = "verbs/hosts.rs"]
+mod hosts;
+#[path = "verbs/intruders.rs"]
+mod intruders;
+#[path = "verbs/netns.rs"]
+mod netns;
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")

@@ -23,6 +23,9 @@
 //!   start and gathers the agents' traces;
 //! - [`offset`]: the offset of a peer's clock, by a ping exchange.
 
+/// The zenoh this crate speaks, for programs that open sessions as its agents do.
+pub use zenoh;
+
 pub mod agent;
 pub mod collect;
 pub mod deploy;

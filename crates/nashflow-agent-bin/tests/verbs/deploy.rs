@@ -8,7 +8,7 @@ use std::os::unix::fs::PermissionsExt;
 use std::path::Path;
 use std::process::Command;
 
-const EXAMPLE2: &str = "scenarios/paper-example2-state.toml";
+pub(super) const EXAMPLE2: &str = "scenarios/paper-example2-state.toml";
 
 /// `plan` on Example 2 with a digital controller over `hosts`, into `dir`/plan.toml, with
 /// `extra` arguments.
@@ -51,7 +51,7 @@ fn plan_and_certs(
     (plan_file, certs)
 }
 
-fn stderr(o: &std::process::Output) -> String {
+pub(super) fn stderr(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 

@@ -57,9 +57,16 @@ impl Links {
                 .map_err(zerr)?;
             subscribers.push(sub);
         }
+        // lockstep needs every message, so a full queue makes the sender wait; on the wall
+        // clock the newest message is all a receiver uses, and a sender waiting on a cut link
+        // would fall behind its clock and starve its other links, so a full queue drops
+        let congestion = match args.clock {
+            super::Clock::Lockstep => zenoh::qos::CongestionControl::Block,
+            super::Clock::Wall { .. } => zenoh::qos::CongestionControl::Drop,
+        };
         let publisher = session
             .declare_publisher(net::message_key(&args.run, args.player))
-            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .congestion_control(congestion)
             .wait()
             .map_err(zerr)?;
         let clock = match args.collector {
