@@ -1,15 +1,15 @@
 //! A zenoh peer for checking a run's security on the network it will use: it opens a
 //! session exactly as an agent of the plan does (`nashflow_agent::net::config` with the
 //! run's secret, and mutual TLS with the identity's certificate, [`net::with_tls`]), or
-//! deliberately not (`--plain`, another `--secret`), and either listens where the plan
-//! places the identity and prints every message that reaches the run's message keys, or
-//! connects to a peer and puts a tagged message there every 50 ms. What a listener prints is
-//! what got through: an intruder's tag must never appear.
+//! deliberately not (`--plain`, another `--secret`), listens where the plan places the
+//! identity or connects to a peer (`--to`), and either prints every message that reaches the
+//! run's message keys or puts a tagged message every 50 ms. What a listener prints is what
+//! got through: an intruder's tag must never appear.
 //!
 //! Build: `cargo build --release --examples -p nashflow-agent-bin`; run:
 //! `mesh_probe --plan plan.toml --certs run-certs --name player-1 listen --for 10` on one
-//! host, and `mesh_probe --plan plan.toml --certs other-certs --name player-2 put --to
-//! 10.77.0.1:7448 --tag intruder --for 5` on another.
+//! host, and `mesh_probe --plan plan.toml --certs other-certs --name player-2 --to
+//! 10.77.0.1:7448 put --tag intruder --for 5` on another.
 
 use clap::{Parser, Subcommand};
 use nashflow_agent::deploy::identity::Identity;
@@ -36,23 +36,24 @@ struct Args {
     /// Plain TCP, no TLS.
     #[arg(long)]
     plain: bool,
+    /// Connect to the peer at ADDR:PORT (default: listen where the plan places the
+    /// identity).
+    #[arg(long)]
+    to: Option<String>,
     #[command(subcommand)]
     what: What,
 }
 
 #[derive(Subcommand)]
 enum What {
-    /// Listen where the plan places the identity; print each message that arrives.
+    /// Print each message that arrives on the run's message keys.
     Listen {
         /// Seconds to listen.
         #[arg(long = "for")]
         seconds: u64,
     },
-    /// Connect to ADDR:PORT and put a message tagged TAG every 50 ms.
+    /// Put a message tagged TAG every 50 ms, on player 2's key.
     Put {
-        /// The peer's place.
-        #[arg(long)]
-        to: String,
         /// The text every message carries.
         #[arg(long)]
         tag: String,
@@ -68,15 +69,15 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let identity = Identity::load(&args.certs, &args.name, &plan)?;
     let protocol = if args.plain { "tcp" } else { "tls" };
     let run = plan.run_id();
-    let (listen, connect) = match &args.what {
-        What::Listen { .. } => {
+    let (listen, connect) = match &args.to {
+        None => {
             let place = match args.name.strip_prefix("player-") {
                 Some(k) => plan.place(k.parse()?).ok_or("no such player")?.clone(),
                 None => plan.collector.clone(),
             };
             (vec![place.host.locator(protocol, place.port)], vec![])
         }
-        What::Put { to, .. } => {
+        Some(to) => {
             let place = Place::parse(to, 0)?;
             (vec![], vec![place.host.locator(protocol, place.port)])
         }
@@ -93,7 +94,8 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
                 .declare_subscriber(format!("nashflow/{run}/msg/*"))
                 .callback(|s| {
                     let text = String::from_utf8_lossy(&s.payload().to_bytes()).into_owned();
-                    println!("got {} {text}", s.key_expr());
+                    let ms = nashflow_agent::agent::now_ms();
+                    println!("got {} {text} at {ms}", s.key_expr());
                 })
                 .wait()?;
             std::thread::sleep(Duration::from_secs(seconds));

@@ -4,18 +4,19 @@
 //! hear from.
 
 use crate::agents::finish_run;
+use nashflow::scenario::Problem;
 use nashflow::sim::StopReason;
 use nashflow_agent::agent::Clock;
-use nashflow_agent::collect::{self, CollectArgs};
+use nashflow_agent::collect::{self, CollectArgs, Collected};
 use nashflow_agent::deploy::certs::COLLECTOR_NAME;
 use nashflow_agent::deploy::identity::Identity;
 use nashflow_agent::deploy::plan::{Plan, PlanClock};
 use nashflow_agent::launch;
 use nashflow_agent::trace::Trace;
 use nashflow_cli::commands::{Executed, interrupt_flag, load, resolved_sha256};
-use nashflow_cli::exit::{Failure, bad_input};
+use nashflow_cli::exit::{Exit, Failure, bad_input};
 use nashflow_cli::folder;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// The longest `--patience`, in seconds: a day.
@@ -52,6 +53,35 @@ pub struct Collect {
 
 /// `nashflow collect`.
 pub fn collect(args: &Collect) -> Result<(), Failure> {
+    let (problem, how, wall_speed) = checked(args)?;
+    let staged = folder::stage(&args.out, args.force)?;
+    let eq = nashflow::report::equilibrium(&problem).map_err(bad_input)?;
+    let collected = collect::collect(&problem, &how, interrupt_flag()).map_err(Failure::run)?;
+    let (traces, away) = traces_of(&collected);
+    if traces.iter().any(|t| t.times.is_empty()) {
+        return Err(nothing_reached(&collected, &traces, &args.out));
+    }
+    for (k, why) in &collected.missing {
+        eprintln!("warning: player {k}: no trace reached the collector: {why}");
+    }
+    let mut result = launch::assemble(&problem, &eq.x, &traces, &away);
+    if collected.interrupted {
+        let t = result.times.last().copied().unwrap_or(0.0);
+        result.stop = StopReason::Interrupted { t };
+    }
+    let executed = Executed {
+        scenario: problem,
+        eq,
+        result,
+    };
+    let plots = !args.no_plots;
+    finish_run((&args.out, staged), executed, &traces, wall_speed, plots)
+}
+
+/// What `collect` runs, after refusing (exit 2) what it cannot: the scenario (with a plan
+/// whose hash and players are its own, and options `launch` would take), the collector's
+/// place and identity, and the wall clock's speed if the plan has one.
+fn checked(args: &Collect) -> Result<(Problem, CollectArgs, Option<f64>), Failure> {
     let path = &args.scenario;
     let problem = load(path, &args.overrides)?;
     if !(1..=MAX_PATIENCE).contains(&args.patience) {
@@ -76,8 +106,6 @@ pub fn collect(args: &Collect) -> Result<(), Failure> {
     };
     launch::check_options(&problem, &options)
         .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))?;
-    let staged = folder::stage(&args.out, args.force)?;
-    let eq = nashflow::report::equilibrium(&problem).map_err(bad_input)?;
     let how = CollectArgs {
         run: plan.run_id(),
         listen: vec![plan.collector.host.locator("tls", plan.collector.port)],
@@ -86,11 +114,17 @@ pub fn collect(args: &Collect) -> Result<(), Failure> {
         patience: Duration::from_secs(args.patience),
         clock,
     };
-    let collected = collect::collect(&problem, &how, interrupt_flag()).map_err(Failure::run)?;
+    Ok((problem, how, wall_speed))
+}
+
+/// Every player's trace, by player, and which are missing: a missing one stands as an empty
+/// trace that says why.
+fn traces_of(collected: &Collected) -> (Vec<Trace>, Vec<bool>) {
+    let players = collected.traces.len();
     let mut away = vec![false; players];
     let mut traces = Vec::with_capacity(players);
-    for (k, trace) in collected.traces.into_iter().enumerate() {
-        traces.push(trace.unwrap_or_else(|| {
+    for (k, trace) in collected.traces.iter().enumerate() {
+        traces.push(trace.clone().unwrap_or_else(|| {
             away[k] = true;
             let why = collected.missing.iter().find(|(p, _)| *p == k + 1);
             Trace {
@@ -103,24 +137,29 @@ pub fn collect(args: &Collect) -> Result<(), Failure> {
             }
         }));
     }
-    for (k, why) in &collected.missing {
-        eprintln!("warning: player {k}: no trace reached the collector: {why}");
+    (traces, away)
+}
+
+/// The failure of a collection in which no output time was reached by every agent: nothing
+/// to write but who is missing and why.
+fn nothing_reached(collected: &Collected, traces: &[Trace], out: &Path) -> Failure {
+    let empty = traces
+        .iter()
+        .filter(|t| t.times.is_empty() && t.stopped.is_none())
+        .map(|t| format!("player {}: its trace holds no output time", t.player));
+    let missing: Vec<String> = (collected.missing.iter())
+        .map(|(k, why)| format!("player {k}: {why}"))
+        .chain(empty)
+        .collect();
+    Failure {
+        exit: match collected.interrupted {
+            true => Exit::Interrupted,
+            false => Exit::RunFailed,
+        },
+        error: anyhow::anyhow!(
+            "no output time was reached by every agent, so {} was not written (each agent's own trace stays on its host): {}",
+            out.display(),
+            missing.join("; ")
+        ),
     }
-    let mut result = launch::assemble(&problem, &eq.x, &traces, &away);
-    if collected.interrupted {
-        let t = result.times.last().copied().unwrap_or(0.0);
-        result.stop = StopReason::Interrupted { t };
-    }
-    let executed = Executed {
-        scenario: problem,
-        eq,
-        result,
-    };
-    finish_run(
-        (&args.out, staged),
-        executed,
-        &traces,
-        wall_speed,
-        !args.no_plots,
-    )
 }

@@ -108,6 +108,85 @@ fn max_bytes(samples: usize, len: usize) -> usize {
         .saturating_add(1 << 20)
 }
 
+/// The collector's session and what it declares, held while it collects: the subscribers to
+/// the traces and to the players' liveliness (both into one channel of [`Event`]s), its clock
+/// and its token (declared last: an agent that sees it knows its trace is heard).
+struct Desk {
+    session: zenoh::Session,
+    _traces: zenoh::pubsub::Subscriber<()>,
+    _live: zenoh::pubsub::Subscriber<()>,
+    _clock: zenoh::query::Queryable<()>,
+    _token: zenoh::liveliness::LivelinessToken,
+}
+
+impl Desk {
+    fn open(args: &CollectArgs) -> Result<(Desk, mpsc::Receiver<Event>), AgentError> {
+        let config = net::with_tls(net::config(&args.listen, &[], &args.secret)?, &args.tls)?;
+        let session = net::open(config)?;
+        let zerr = |e: zenoh::Error| AgentError::Net(NetError::Zenoh(e.to_string()));
+        let (tx, events) = mpsc::channel();
+        let traces_tx = tx.clone();
+        let traces = session
+            .declare_subscriber(net::trace_keys(&args.run))
+            .callback(move |s| {
+                if let Some(k) = player_of(s.key_expr().as_str()) {
+                    let _ = traces_tx.send(Event::Trace(k, s.payload().to_bytes().into_owned()));
+                }
+            })
+            .wait()
+            .map_err(zerr)?;
+        let live = session
+            .liveliness()
+            .declare_subscriber(net::ready_keys(&args.run))
+            .history(true)
+            .callback(move |s| {
+                if let Some(k) = player_of(s.key_expr().as_str()) {
+                    let gone = s.kind() == zenoh::sample::SampleKind::Delete;
+                    let _ = tx.send(Event::Live(k, gone));
+                }
+            })
+            .wait()
+            .map_err(zerr)?;
+        let clock_key = net::clock_key(&args.run, crate::deploy::certs::COLLECTOR_NAME);
+        let clock = crate::offset::serve(&session, clock_key).map_err(zerr)?;
+        let token = session
+            .liveliness()
+            .declare_token(net::collector_key(&args.run))
+            .wait()
+            .map_err(zerr)?;
+        let desk = Desk {
+            session,
+            _traces: traces,
+            _live: live,
+            _clock: clock,
+            _token: token,
+        };
+        Ok((desk, events))
+    }
+
+    /// Answers player k's trace with `receipt` (empty: taken).
+    fn answer(&self, run: &str, k: usize, receipt: String) {
+        let _ = self
+            .session
+            .put(net::receipt_key(run, k), receipt)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .wait();
+    }
+}
+
+/// Each player's own state's length in `problem`.
+fn own_lengths(problem: &Problem) -> Vec<usize> {
+    let (cl, config) = (problem.closed_loop(), problem.sim());
+    let controller = config.sampling.controller.expect("agents run a controller");
+    Player::all(cl.layout().players())
+        .map(|i| {
+            DigitalPlayer::new(cl, i, controller, &config.solver, problem.initial())
+                .state()
+                .len()
+        })
+        .collect()
+}
+
 /// Runs the collector of `problem`'s run as `args` say, until it holds every trace or gives
 /// up on the players it lacks, or `stop` is set.
 ///
@@ -118,53 +197,13 @@ pub fn collect(
     args: &CollectArgs,
     stop: &AtomicBool,
 ) -> Result<Collected, AgentError> {
-    let cl = problem.closed_loop();
-    let (players, config) = (cl.layout().players(), problem.sim());
-    let controller = config.sampling.controller.expect("agents run a controller");
-    let lens: Vec<usize> = Player::all(players)
-        .map(|i| {
-            DigitalPlayer::new(cl, i, controller, &config.solver, problem.initial())
-                .state()
-                .len()
-        })
-        .collect();
-    let config = net::with_tls(net::config(&args.listen, &[], &args.secret)?, &args.tls)?;
-    let session = net::open(config)?;
-    let zerr = |e: zenoh::Error| AgentError::Net(NetError::Zenoh(e.to_string()));
-    let (tx, events) = mpsc::channel();
-    let traces_tx = tx.clone();
-    let _traces = session
-        .declare_subscriber(net::trace_keys(&args.run))
-        .callback(move |s| {
-            if let Some(k) = player_of(s.key_expr().as_str()) {
-                let _ = traces_tx.send(Event::Trace(k, s.payload().to_bytes().into_owned()));
-            }
-        })
-        .wait()
-        .map_err(zerr)?;
-    let _live = session
-        .liveliness()
-        .declare_subscriber(net::ready_keys(&args.run))
-        .history(true)
-        .callback(move |s| {
-            if let Some(k) = player_of(s.key_expr().as_str()) {
-                let gone = s.kind() == zenoh::sample::SampleKind::Delete;
-                let _ = tx.send(Event::Live(k, gone));
-            }
-        })
-        .wait()
-        .map_err(zerr)?;
-    let clock_key = net::clock_key(&args.run, crate::deploy::certs::COLLECTOR_NAME);
-    let _clock = crate::offset::serve(&session, clock_key).map_err(zerr)?;
-    let _token = session
-        .liveliness()
-        .declare_token(net::collector_key(&args.run))
-        .wait()
-        .map_err(zerr)?;
+    let lens = own_lengths(problem);
+    let players = lens.len();
+    let (desk, events) = Desk::open(args)?;
     let mut gathering = Gathering::new(players, args.patience);
     let mut _start = None;
     if let Clock::Wall { .. } = args.clock {
-        match announce_start(&session, args, players, stop) {
+        match announce_start(&desk.session, args, players, stop) {
             Ok((start_ms, queryable)) => {
                 gathering.collected.start_ms = Some(start_ms);
                 _start = Some(queryable);
@@ -187,11 +226,7 @@ pub fn collect(
                     )),
                     false => check(problem, k, &bytes, &lens),
                 };
-                let answer = gathering.take(k, receipt);
-                let _ = session
-                    .put(net::receipt_key(&args.run, k), answer)
-                    .congestion_control(zenoh::qos::CongestionControl::Block)
-                    .wait();
+                desk.answer(&args.run, k, gathering.take(k, receipt));
             }
             Ok(Event::Trace(..)) | Err(mpsc::RecvTimeoutError::Timeout) => {}
             Err(mpsc::RecvTimeoutError::Disconnected) => break,
@@ -199,11 +234,12 @@ pub fn collect(
     }
     // the last receipts on their way before the session closes
     std::thread::sleep(Duration::from_millis(200));
-    let _ = session.close().wait();
+    let _ = desk.session.close().wait();
     let secs = args.patience.as_secs();
-    Ok(gathering.finish(&format!(
+    let absent = format!(
         "it was absent (its liveliness token gone, or never seen) for {secs} s without handing in its trace"
-    )))
+    );
+    Ok(gathering.finish((&absent, "it was still running")))
 }
 
 /// Waits until every player is up, then answers start queries with the start it sets.
@@ -294,14 +330,15 @@ impl Gathering {
         }
     }
 
-    /// What it holds, and why each other player has no trace.
-    fn finish(mut self, absent: &str) -> Collected {
+    /// What it holds, and why each other player has no trace: `absent` for those absent at
+    /// the end, `running` for those up.
+    fn finish(mut self, (absent, running): (&str, &str)) -> Collected {
         for (k, settled) in self.settled.iter().enumerate() {
             let why = match settled {
                 Some(Ok(())) => continue,
                 Some(Err(why)) => format!("its trace was refused: {why}"),
                 None if self.absent_since[k].is_some() => absent.to_owned(),
-                None => "it was still running".into(),
+                None => running.to_owned(),
             };
             self.collected.missing.push((k + 1, why));
         }
@@ -309,7 +346,8 @@ impl Gathering {
     }
 
     fn interrupted(self) -> Collected {
-        let mut c = self.finish("the collector was interrupted before it came");
+        let why = "the collector was interrupted before it came";
+        let mut c = self.finish((why, why));
         c.interrupted = true;
         c
     }
@@ -323,8 +361,10 @@ impl Gathering {
             }
         }
         let secs = self.patience.as_secs();
-        self.finish(&format!(
-            "it did not come up within {secs} s, so the wall clock never started"
+        let absent = format!("it did not come up within {secs} s, so the wall clock never started");
+        self.finish((
+            &absent,
+            "it was up, waiting for a start that needs every player",
         ))
     }
 }

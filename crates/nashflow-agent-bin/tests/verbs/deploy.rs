@@ -487,3 +487,49 @@ fn agents_run_from_a_plan_over_mutual_tls_and_refuse_what_does_not_match() {
         stderr(&o)
     );
 }
+
+/// A collector of a wall-clock run whose player 6 never comes up gives up after its
+/// patience, names player 6 (and why the others have no trace), writes no folder, and
+/// exits 1; an out-of-range patience is refused first.
+#[test]
+fn a_collector_names_the_agents_it_did_not_hear_from() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = port_base(7);
+    let extra = ["--port-base", &base.to_string(), "--clock", "wall"];
+    plan_and_certs(dir.path(), "127.0.0.1\n", &extra);
+    let o = collector(dir.path(), &["--patience", "0"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("--patience 0: expected 1 to"),
+        "{}",
+        stderr(&o)
+    );
+    let mut agents: Vec<_> = (1..=5)
+        .map(|k| {
+            planned_agent(dir.path(), k, &[])
+                .stderr(std::process::Stdio::null())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let o = collector(dir.path(), &["--patience", "2"])
+        .output()
+        .unwrap();
+    for agent in &mut agents {
+        let _ = agent.kill();
+        let _ = agent.wait();
+    }
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("player 6: it did not come up within 2 s, so the wall clock never started"),
+        "{err}"
+    );
+    assert!(
+        err.contains("player 1: it was up, waiting for a start"),
+        "{err}"
+    );
+    assert!(!dir.path().join("out").exists());
+}

@@ -75,7 +75,7 @@ fn heard(hosts: &mut Hosts, dir: &Path, intruder: &[&str]) -> String {
     std::thread::sleep(Duration::from_millis(500));
     let port = nashflow_agent::deploy::plan::DEFAULT_PORT_BASE + 1;
     let to = format!("{}:{port}", Hosts::address(1));
-    let put = ["put", "--to", &to, "--for", "3"];
+    let put = ["--to", &to, "put", "--for", "3"];
     let intruding = [intruder, &put[..], &["--tag", "intruder"]].concat();
     let o = run(hosts, 2, &intruding).output().unwrap();
     eprintln!("intruder: {}", String::from_utf8_lossy(&o.stderr));

@@ -6,7 +6,7 @@ use crate::error::{AgentError, PATIENCE};
 use crate::net::{self, NetError, Unmet};
 use nashflow::graph::Player;
 use std::sync::atomic::AtomicBool;
-use std::sync::mpsc;
+use std::sync::{Arc, Mutex, mpsc};
 use std::time::Instant;
 use zenoh::Wait;
 
@@ -16,22 +16,144 @@ use zenoh::Wait;
 /// [`Wires::live`] as (player, gone, when)).
 pub(super) struct Links {
     pub(super) session: zenoh::Session,
-    pub(super) subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    subscribers: Subscribers,
     _token: zenoh::liveliness::LivelinessToken,
     _liveliness: zenoh::pubsub::Subscriber<()>,
     /// Its clock, for peers that measure their offset from it (with a collector).
     _clock: Option<zenoh::query::Queryable<()>>,
 }
 
+/// How an agent's messages go out: one put on its key per message, with the congestion
+/// control its clock wants. Not a declared publisher: after a link was cut and opened again,
+/// a declared publisher whose session had lost every peer was seen to put nothing more on
+/// the new link, while a plain put is routed afresh.
+pub(super) struct Publishing {
+    session: zenoh::Session,
+    key: zenoh::key_expr::KeyExpr<'static>,
+    congestion: zenoh::qos::CongestionControl,
+}
+
+impl Publishing {
+    /// Puts `bytes` on the agent's key.
+    pub(super) fn put(&self, bytes: Vec<u8>) -> zenoh::Result<()> {
+        self.session
+            .put(&self.key, bytes)
+            .congestion_control(self.congestion)
+            .wait()
+    }
+}
+
+/// The subscribers to the in-neighbours' messages, by sender.
+type Subscribers = Arc<Mutex<Vec<(Player, zenoh::pubsub::Subscriber<()>)>>>;
+
+/// The players' comings and goings, as (player, gone, when).
+type Comings = mpsc::Receiver<(usize, bool, Instant)>;
+
+/// Where a subscriber puts the messages it receives: (sender index, bytes, arrival).
+type Inbound = mpsc::Sender<(usize, Vec<u8>, Instant)>;
+
+/// Subscribes to sender `k`'s messages, into `tx`.
+fn subscribe(
+    session: &zenoh::Session,
+    run: &str,
+    k: Player,
+    tx: Inbound,
+) -> zenoh::Result<zenoh::pubsub::Subscriber<()>> {
+    session
+        .declare_subscriber(net::message_key(run, k.index() + 1))
+        .callback(move |sample| {
+            let bytes = sample.payload().to_bytes().into_owned();
+            let _ = tx.send((k.index(), bytes, Instant::now()));
+        })
+        .wait()
+}
+
+/// A thread that subscribes afresh to a sender that comes back after falling silent (its
+/// token gone, then declared again): told of the players' comings and goings, as (player,
+/// gone), on the returned channel, and ending with it. After a link is cut and opened again,
+/// zenoh was seen to carry the sender's token again but not always its messages (a route
+/// not restored on one of the two peers); a new declaration of the subscriber restores it.
+fn resubscriber(
+    session: &zenoh::Session,
+    run: &str,
+    subscribers: &Subscribers,
+    tx: Inbound,
+) -> mpsc::Sender<(usize, bool)> {
+    let (heal, events) = mpsc::channel::<(usize, bool)>();
+    let (session, run, subscribers) = (session.clone(), run.to_owned(), subscribers.clone());
+    std::thread::spawn(move || {
+        let mut silent = std::collections::BTreeSet::new();
+        for (k, gone) in events {
+            if gone {
+                silent.insert(k);
+                continue;
+            }
+            if !silent.remove(&k) {
+                continue;
+            }
+            let mut subs = subscribers.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some(at) = subs.iter().position(|(p, _)| p.index() + 1 == k) {
+                // the old one first: while the session holds a subscriber on a key, a second
+                // one on it is not declared to the peers
+                let (sender, old) = subs.swap_remove(at);
+                drop(old);
+                if let Ok(fresh) = subscribe(&session, &run, sender, tx.clone()) {
+                    subs.push((sender, fresh));
+                }
+            }
+        }
+    });
+    heal
+}
+
+/// Subscribes to the run's players' liveliness: their comings and goings arrive on the
+/// returned channel as (player, gone, when) and, on the wall clock, go to a
+/// [`resubscriber`] of `subscribers` (which puts what it receives into `tx`).
+fn watch_liveliness(
+    session: &zenoh::Session,
+    args: &AgentArgs,
+    subscribers: &Subscribers,
+    tx: Inbound,
+) -> zenoh::Result<(zenoh::pubsub::Subscriber<()>, Comings)> {
+    let (live_tx, live) = mpsc::channel();
+    let heal = match args.clock {
+        super::Clock::Wall { .. } => Some(resubscriber(session, &args.run, subscribers, tx)),
+        super::Clock::Lockstep => None,
+    };
+    let liveliness = session
+        .liveliness()
+        .declare_subscriber(net::ready_keys(&args.run))
+        .callback(move |sample| {
+            let key = sample.key_expr().as_str();
+            if let Some(k) = key.rsplit('/').next().and_then(|k| k.parse::<usize>().ok()) {
+                let gone = sample.kind() == zenoh::sample::SampleKind::Delete;
+                let _ = live_tx.send((k, gone, Instant::now()));
+                if let Some(heal) = &heal {
+                    let _ = heal.send((k, gone));
+                }
+            }
+        })
+        .wait()?;
+    Ok((liveliness, live))
+}
+
 /// What the sample loop reads and writes through the [`Links`]: the messages that arrive,
 /// the publisher of its own, and the players' comings and goings.
 pub(super) struct Wires {
     pub(super) messages: mpsc::Receiver<(usize, Vec<u8>, Instant)>,
-    pub(super) publisher: zenoh::pubsub::Publisher<'static>,
-    pub(super) live: mpsc::Receiver<(usize, bool, Instant)>,
+    pub(super) publisher: Publishing,
+    pub(super) live: Comings,
 }
 
 impl Links {
+    /// Stops taking messages: every subscriber goes.
+    pub(super) fn unsubscribe(&self) {
+        self.subscribers
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clear();
+    }
+
     /// Opens the session `args` give, subscribes to the messages of `senders`, and declares
     /// the agent's publisher, its clock (with a collector) and its token (after the rest, so
     /// that a sender that sees the token knows it is heard).
@@ -45,18 +167,12 @@ impl Links {
         let (tx, messages) = mpsc::channel();
         let mut subscribers = Vec::new();
         for &k in senders {
-            let tx = tx.clone();
-            let key = net::message_key(&args.run, k.index() + 1);
-            let sub = session
-                .declare_subscriber(&key)
-                .callback(move |sample| {
-                    let bytes = sample.payload().to_bytes().into_owned();
-                    let _ = tx.send((k.index(), bytes, Instant::now()));
-                })
-                .wait()
-                .map_err(zerr)?;
-            subscribers.push(sub);
+            subscribers.push((
+                k,
+                subscribe(&session, &args.run, k, tx.clone()).map_err(zerr)?,
+            ));
         }
+        let subscribers = Arc::new(Mutex::new(subscribers));
         // lockstep needs every message, so a full queue makes the sender wait; on the wall
         // clock the newest message is all a receiver uses, and a sender waiting on a cut link
         // would fall behind its clock and starve its other links, so a full queue drops
@@ -64,11 +180,13 @@ impl Links {
             super::Clock::Lockstep => zenoh::qos::CongestionControl::Block,
             super::Clock::Wall { .. } => zenoh::qos::CongestionControl::Drop,
         };
-        let publisher = session
-            .declare_publisher(net::message_key(&args.run, args.player))
-            .congestion_control(congestion)
-            .wait()
+        let key = zenoh::key_expr::KeyExpr::try_from(net::message_key(&args.run, args.player))
             .map_err(zerr)?;
+        let publisher = Publishing {
+            session: session.clone(),
+            key,
+            congestion,
+        };
         let clock = match args.collector {
             true => {
                 let name = crate::deploy::certs::player_name(args.player);
@@ -84,19 +202,8 @@ impl Links {
             .declare_token(net::ready_key(&args.run, args.player))
             .wait()
             .map_err(zerr)?;
-        let (live_tx, live) = mpsc::channel();
-        let liveliness = session
-            .liveliness()
-            .declare_subscriber(net::ready_keys(&args.run))
-            .callback(move |sample| {
-                let key = sample.key_expr().as_str();
-                if let Some(k) = key.rsplit('/').next().and_then(|k| k.parse::<usize>().ok()) {
-                    let gone = sample.kind() == zenoh::sample::SampleKind::Delete;
-                    let _ = live_tx.send((k, gone, Instant::now()));
-                }
-            })
-            .wait()
-            .map_err(zerr)?;
+        let (liveliness, live) =
+            watch_liveliness(&session, args, &subscribers, tx).map_err(zerr)?;
         let links = Links {
             session,
             subscribers,

@@ -207,7 +207,7 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
     };
     let mut trace = sampler.finish(stopped);
     trace.offsets.clone_from(offsets);
-    drop(links.subscribers);
+    links.unsubscribe();
     trace.write(&args.trace).map_err(trace_error(&args.trace))?;
     if args.collector
         && let Err(why) = report::deliver(&links.session, args, &trace, stop)

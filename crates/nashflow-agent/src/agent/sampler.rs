@@ -23,7 +23,6 @@ use nashflow::sim::{DigitalPlayer, Regime, SampleClock, SimConfig, StopReason};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
-use zenoh::Wait;
 
 /// Why an agent's run ended before its end: a stop it records in its trace (interrupted, a
 /// failed integration), or a failure that leaves no trace (a silent peer, a file error).
@@ -48,7 +47,7 @@ fn halt_at(t: f64) -> impl Fn(AgentError) -> Halt {
 
 /// What an agent publishes: (x_i, x̂^i) every `every` samples.
 struct Outbox {
-    publisher: zenoh::pubsub::Publisher<'static>,
+    publisher: super::links::Publishing,
     run: String,
     me: Player,
     every: u64,
@@ -77,7 +76,7 @@ impl Outbox {
             xhat: self.content[m..].to_vec(),
         };
         let zerr = |e: zenoh::Error| AgentError::Net(NetError::Zenoh(e.to_string()));
-        self.publisher.put(msg.encode()).wait().map_err(zerr)?;
+        self.publisher.put(msg.encode()).map_err(zerr)?;
         trace.rounds += 1;
         Ok(())
     }
