@@ -43,9 +43,10 @@ print(f"{sys.argv[1]:<28} {rate:>9.0f} rounds/s per agent   slowest agent {wall:
 EOF
 }
 
-# case NAME PLAYERS SCENARIO SETS…
+# case NAME PLAYERS PORT-BASE SCENARIO SETS… (each case its own ports: the last one's may
+# still be in TIME_WAIT)
 case_() {
-  local name=$1 players=$2 scenario=$3; shift 3
+  local name=$1 players=$2 port=$3 scenario=$4; shift 4
   local sets=()
   for s in "$@"; do sets+=(--set "$s"); done
   echo "== $name ($players agents)"
@@ -55,10 +56,10 @@ case_() {
     local dir="$work/$name-$where"
     mkdir -p "$dir"
     if [ "$where" = loopback ]; then
-      echo 127.0.0.1 >"$dir/hosts"; collector=127.0.0.1:17000; base=17000
+      echo 127.0.0.1 >"$dir/hosts"; collector="127.0.0.1:$port"; base=$port
     else
       seq 1 "$players" | sed 's/^/10.77.0./' >"$dir/hosts"
-      collector="10.77.0.$((players + 1))"; base=7447
+      collector="10.77.0.$((players + 1))"; base=$port
     fi
     "$bin" plan "$scenario" "${sets[@]}" --hosts "$dir/hosts" --collector "$collector" \
       --port-base "$base" --out "$dir/plan.toml" >/dev/null
@@ -74,7 +75,8 @@ case_() {
     local run=()
     [ "$where" = netns ] && run=(ip netns exec "$tag-h$((players + 1))")
     "${run[@]}" "$bin" collect "$scenario" "${sets[@]}" --plan "$dir/plan.toml" \
-      --certs "$dir/certs" --out "$dir/out" --no-plots >/dev/null
+      --certs "$dir/certs" --out "$dir/out" --no-plots >/dev/null \
+      || { tail -5 "$dir/agents.log"; exit 1; }
     wait "${pids[@]}"
     report "plan, $where, mutual TLS" "$dir/out/summary.json"
   done
@@ -82,6 +84,6 @@ case_() {
 
 hosts 51
 exact=(controller.period=0.01 'controller.method="exact"' network.period=0.01)
-case_ example2 6 scenarios/paper-example2-state.toml "${exact[@]}" simulation.t_end=100
-case_ ring50 50 scenarios/ring-10-state.toml "${exact[@]}" graph.nodes=50 game.players=50 \
+case_ example2 6 17000 scenarios/paper-example2-state.toml "${exact[@]}" simulation.t_end=100
+case_ ring50 50 18000 scenarios/ring-10-state.toml "${exact[@]}" graph.nodes=50 game.players=50 \
   simulation.t_end=20

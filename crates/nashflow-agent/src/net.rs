@@ -167,16 +167,34 @@ const ACL_MESSAGES: [&str; 9] = [
     "liveliness_query",
 ];
 
-/// How long a link across machines may carry nothing before it is closed (zenoh's lease;
-/// four keep-alives are sent within it).
+/// How long a link across machines may carry nothing before it is closed, on the wall
+/// clock (zenoh's lease, 10 s by default; four keep-alives are sent within it).
 pub const LINK_LEASE_MS: u64 = 3000;
+
+/// `config` with links that close after carrying nothing, not even a keep-alive, for
+/// `lease_ms`: a cut cable then shows as its peers falling silent that long after, and the
+/// connecting side opens the link again when the network is back. For the wall clock only:
+/// in lockstep a link closed under load loses the messages on it, and every agent waits for
+/// them; zenoh's longer default is kept there.
+///
+/// # Errors
+/// A configuration zenoh refuses.
+pub fn with_lease(mut c: zenoh::Config, lease_ms: u64) -> Result<zenoh::Config, NetError> {
+    for (key, value) in [
+        ("transport/link/tx/lease", lease_ms.to_string()),
+        ("transport/link/tx/keep_alive", "4".to_owned()),
+    ] {
+        c.insert_json5(key, &value)
+            .map_err(|e| NetError::Zenoh(format!("{key}: {e}")))?;
+    }
+    Ok(c)
+}
 
 /// `config` over mutual TLS with `tls`: every link is TLS, the peer's certificate must be
 /// signed by the run's CA (both ways: `enable_mtls`) and, on connecting, name the address
 /// connected to; a link closes when a certificate expires; and zenoh's access control,
 /// denying by default, lets messages (`nashflow/**`) in and out only for peers whose
-/// certificate's common name is one of `tls.peers`; a link silent for [`LINK_LEASE_MS`] is
-/// closed. The endpoints must be `tls/…`.
+/// certificate's common name is one of `tls.peers`. The endpoints must be `tls/…`.
 ///
 /// # Errors
 /// A configuration zenoh refuses.
@@ -198,10 +216,6 @@ pub fn with_tls(mut c: zenoh::Config, tls: &Tls) -> Result<zenoh::Config, NetErr
     set(&format!("{link}/enable_mtls"), "true".into())?;
     set(&format!("{link}/verify_name_on_connect"), "true".into())?;
     set(&format!("{link}/close_link_on_expiration"), "true".into())?;
-    // a link that carries nothing, not even a keep-alive, for LINK_LEASE_MS is closed, so a
-    // cut cable shows as its peers falling silent; the connecting side opens it again
-    set("transport/link/tx/lease", LINK_LEASE_MS.to_string())?;
-    set("transport/link/tx/keep_alive", "4".into())?;
     let acl = serde_json::json!({
         "enabled": true,
         "default_permission": "deny",

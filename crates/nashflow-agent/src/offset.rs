@@ -81,11 +81,13 @@ pub fn measure(session: &zenoh::Session, key: &str, peer: &str) -> Option<ClockO
     best
 }
 
-/// The offsets among `offsets` larger than `bound` seconds, as warnings.
+/// The offsets among `offsets` certainly larger than `bound` seconds (by more than their
+/// error, half the round trip: a probe slowed one way only looks like an offset), as
+/// warnings.
 pub fn beyond(offsets: &[ClockOffset], bound: f64, whose: &str) -> Vec<String> {
     offsets
         .iter()
-        .filter(|o| o.offset.abs() > bound)
+        .filter(|o| o.offset.abs() - o.rtt / 2.0 > bound)
         .map(|o| {
             format!(
                 "{whose}: the clock of {} is {:+.3} ms off (±{:.3} ms), more than a tenth of the controller period ({:.3} ms): its messages' ages and the shared start are off by as much; synchronise the hosts' clocks (NTP, PTP)",
@@ -96,4 +98,23 @@ pub fn beyond(offsets: &[ClockOffset], bound: f64, whose: &str) -> Vec<String> {
             )
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An offset is warned of only when it exceeds the bound by more than its error.
+    #[test]
+    fn only_offsets_beyond_their_error_are_warned_of() {
+        let at = |offset: f64, rtt: f64| ClockOffset {
+            peer: "player-2".into(),
+            offset,
+            rtt,
+        };
+        let bound = 1e-3;
+        assert!(beyond(&[at(2e-3, 4e-3)], bound, "player 1").is_empty());
+        assert!(beyond(&[at(-2e-3, 1e-3)], bound, "player 1")[0].contains("-2.000 ms off"));
+        assert!(beyond(&[at(0.9e-3, 0.0)], bound, "player 1").is_empty());
+    }
 }

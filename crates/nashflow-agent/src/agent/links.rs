@@ -23,23 +23,41 @@ pub(super) struct Links {
     _clock: Option<zenoh::query::Queryable<()>>,
 }
 
-/// How an agent's messages go out: one put on its key per message, with the congestion
-/// control its clock wants. Not a declared publisher: after a link was cut and opened again,
-/// a declared publisher whose session had lost every peer was seen to put nothing more on
-/// the new link, while a plain put is routed afresh.
-pub(super) struct Publishing {
-    session: zenoh::Session,
-    key: zenoh::key_expr::KeyExpr<'static>,
-    congestion: zenoh::qos::CongestionControl,
+/// How an agent's messages go out, with the congestion control its clock wants.
+///
+/// Across machines (a run with a collector) each message is a plain put on the agent's key:
+/// after a link was cut and opened again, a declared publisher whose session had lost every
+/// peer was seen to put nothing more on the new link (zenoh 1.10.2, the namespace test of a
+/// cut link), while a plain put is routed afresh. On one machine, where no link is cut, the declared
+/// publisher is kept: it is about a fifth faster in lockstep.
+pub(super) enum Publishing {
+    /// A declared publisher (one machine).
+    Declared(zenoh::pubsub::Publisher<'static>),
+    /// A plain put per message (across machines).
+    Plain {
+        /// The session.
+        session: zenoh::Session,
+        /// The agent's key.
+        key: zenoh::key_expr::KeyExpr<'static>,
+        /// What a full queue does.
+        congestion: zenoh::qos::CongestionControl,
+    },
 }
 
 impl Publishing {
     /// Puts `bytes` on the agent's key.
     pub(super) fn put(&self, bytes: Vec<u8>) -> zenoh::Result<()> {
-        self.session
-            .put(&self.key, bytes)
-            .congestion_control(self.congestion)
-            .wait()
+        match self {
+            Publishing::Declared(publisher) => publisher.put(bytes).wait(),
+            Publishing::Plain {
+                session,
+                key,
+                congestion,
+            } => session
+                .put(key, bytes)
+                .congestion_control(*congestion)
+                .wait(),
+        }
     }
 }
 
@@ -162,6 +180,9 @@ impl Links {
         if let Some(tls) = &args.tls {
             config = net::with_tls(config, tls)?;
         }
+        if args.collector && matches!(args.clock, super::Clock::Wall { .. }) {
+            config = net::with_lease(config, net::LINK_LEASE_MS)?;
+        }
         let session = net::open(config)?;
         let zerr = |e: zenoh::Error| AgentError::Net(NetError::Zenoh(e.to_string()));
         let (tx, messages) = mpsc::channel();
@@ -182,10 +203,19 @@ impl Links {
         };
         let key = zenoh::key_expr::KeyExpr::try_from(net::message_key(&args.run, args.player))
             .map_err(zerr)?;
-        let publisher = Publishing {
-            session: session.clone(),
-            key,
-            congestion,
+        let publisher = match args.collector {
+            true => Publishing::Plain {
+                session: session.clone(),
+                key,
+                congestion,
+            },
+            false => Publishing::Declared(
+                session
+                    .declare_publisher(key)
+                    .congestion_control(congestion)
+                    .wait()
+                    .map_err(zerr)?,
+            ),
         };
         let clock = match args.collector {
             true => {
