@@ -40,6 +40,10 @@ struct Args {
     /// identity).
     #[arg(long)]
     to: Option<String>,
+    /// Close a link that carries nothing for MS milliseconds (as an agent on the wall
+    /// clock does; default zenoh's 10 s).
+    #[arg(long, value_name = "MS")]
+    lease: Option<u64>,
     #[command(subcommand)]
     what: What,
 }
@@ -86,6 +90,9 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let mut config = net::config(&listen, &connect, secret)?;
     if !args.plain {
         config = net::with_tls(config, &identity.tls)?;
+    }
+    if let Some(ms) = args.lease {
+        config = net::with_lease(config, ms)?;
     }
     let session = net::open(config)?;
     match args.what {
