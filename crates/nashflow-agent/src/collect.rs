@@ -44,8 +44,6 @@ pub struct Collected {
     pub traces: Vec<Option<Trace>>,
     /// Why each player without a trace has none.
     pub missing: Vec<(usize, String)>,
-    /// The wall clock's start it announced (ms since the Unix epoch, its clock).
-    pub start_ms: Option<u64>,
     /// It was told to stop.
     pub interrupted: bool,
 }
@@ -204,10 +202,7 @@ pub fn collect(
     let mut _start = None;
     if let Clock::Wall { .. } = args.clock {
         match announce_start(&desk.session, args, players, stop) {
-            Ok((start_ms, queryable)) => {
-                gathering.collected.start_ms = Some(start_ms);
-                _start = Some(queryable);
-            }
+            Ok(queryable) => _start = Some(queryable),
             Err(Unmet::Stopped) => return Ok(gathering.interrupted()),
             Err(Unmet::Missing(keys)) => return Ok(gathering.never_up(&keys)),
         }
@@ -248,7 +243,7 @@ fn announce_start(
     args: &CollectArgs,
     players: usize,
     stop: &AtomicBool,
-) -> Result<(u64, zenoh::query::Queryable<()>), Unmet> {
+) -> Result<zenoh::query::Queryable<()>, Unmet> {
     let keys = (1..=players)
         .map(|k| net::ready_key(&args.run, k))
         .collect();
@@ -268,7 +263,7 @@ fn announce_start(
         })
         .wait()
         .map_err(|e| Unmet::Missing(vec![e.to_string()]))?;
-    Ok((start_ms, queryable))
+    Ok(queryable)
 }
 
 /// Who has delivered, who is up, and since when the others have been absent.

@@ -12,7 +12,7 @@ pub(super) const EXAMPLE2: &str = "scenarios/paper-example2-state.toml";
 
 /// `plan` on Example 2 with a digital controller over `hosts`, into `dir`/plan.toml, with
 /// `extra` arguments.
-fn make_plan(dir: &Path, hosts: &str, extra: &[&str]) -> std::process::Output {
+pub(super) fn make_plan(dir: &Path, hosts: &str, extra: &[&str]) -> std::process::Output {
     let hosts_file = dir.join("hosts.txt");
     std::fs::write(&hosts_file, hosts).unwrap();
     let out = dir.join("plan.toml");

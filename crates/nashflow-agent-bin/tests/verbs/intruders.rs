@@ -34,52 +34,46 @@ fn setup(dir: &Path) -> Option<(Hosts, Plan)> {
             return None;
         }
     };
-    let hosts_file = dir.join("hosts.txt");
-    std::fs::write(
-        &hosts_file,
-        format!("{}\n{}\n", Hosts::address(1), Hosts::address(2)),
-    )
-    .unwrap();
-    let plan_file = dir.join("plan.toml");
-    let o = super::agent_binary(&[
-        "plan",
-        super::deploy::EXAMPLE2,
-        "--set",
-        "controller.period=0.01",
-        "--set",
-        "controller.method=\"exact\"",
-        "--hosts",
-        hosts_file.to_str().unwrap(),
-        "--out",
-        plan_file.to_str().unwrap(),
-    ]);
+    let o = super::deploy::make_plan(
+        dir,
+        &format!("{}\n{}\n", Hosts::address(1), Hosts::address(2)),
+        &[],
+    );
     assert!(o.status.success(), "{}", super::deploy::stderr(&o));
+    let plan_file = dir.join("plan.toml");
     let plan = Plan::read(&plan_file).unwrap();
     certs::issue(&plan, &dir.join("certs"), Validity::days_from_now(1)).unwrap();
     Some((hosts, plan))
 }
 
+/// The probe's arguments for identity `name` of the plan `plan` with the certificates in
+/// `certs`, and `extra`.
+fn identity(plan: &Path, certs: &Path, name: &str, extra: &[&str]) -> Vec<String> {
+    let (plan, certs) = (plan.to_str().unwrap(), certs.to_str().unwrap());
+    let args = ["--plan", plan, "--certs", certs, "--name", name];
+    args.iter().chain(extra).map(|a| a.to_string()).collect()
+}
+
 /// Player 1 listening on host 1 for 8 s while `intruder` (probe arguments before `put`) and
 /// then player 2 with the run's credentials put from host 2: what player 1 printed.
-fn heard(hosts: &mut Hosts, dir: &Path, intruder: &[&str]) -> String {
-    let run = |hosts: &Hosts, host: usize, args: &[&str]| {
+fn heard(hosts: &mut Hosts, dir: &Path, intruder: &[String]) -> String {
+    let run = |hosts: &Hosts, host: usize, args: &[String]| {
         let mut cmd = hosts.command(host, &probe());
         cmd.args(args).stdout(Stdio::piped()).stderr(Stdio::piped());
         cmd
     };
     let (plan, certs) = (dir.join("plan.toml"), dir.join("certs"));
-    let (plan, certs) = (plan.to_str().unwrap(), certs.to_str().unwrap());
-    let own = |name| ["--plan", plan, "--certs", certs, "--name", name];
-    let listen = [&own("player-1")[..], &["listen", "--for", "8"]].concat();
+    let own = |name| identity(&plan, &certs, name, &[]);
+    let listen = [own("player-1"), strings(&["listen", "--for", "8"])].concat();
     let listener = hosts.spawn(run(hosts, 1, &listen));
     std::thread::sleep(Duration::from_millis(500));
     let port = nashflow_agent::deploy::plan::DEFAULT_PORT_BASE + 1;
     let to = format!("{}:{port}", Hosts::address(1));
-    let put = ["--to", &to, "put", "--for", "3"];
-    let intruding = [intruder, &put[..], &["--tag", "intruder"]].concat();
+    let put = strings(&["--to", &to, "put", "--for", "3"]);
+    let intruding = [intruder, &put, &strings(&["--tag", "intruder"])].concat();
     let o = run(hosts, 2, &intruding).output().unwrap();
     eprintln!("intruder: {}", String::from_utf8_lossy(&o.stderr));
-    let legit = [&own("player-2")[..], &put, &["--tag", "legit"]].concat();
+    let legit = [own("player-2"), put, strings(&["--tag", "legit"])].concat();
     let o = run(hosts, 2, &legit).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let child = hosts.child(listener);
@@ -88,6 +82,10 @@ fn heard(hosts: &mut Hosts, dir: &Path, intruder: &[&str]) -> String {
     std::io::Read::read_to_string(child.stdout.as_mut().unwrap(), &mut out).unwrap();
     assert!(status.success(), "the listener: {status}");
     out
+}
+
+fn strings(args: &[&str]) -> Vec<String> {
+    args.iter().map(|a| a.to_string()).collect()
 }
 
 /// What got through, checked: the run's own put did, the intruder's did not.
@@ -109,15 +107,7 @@ fn a_certificate_of_another_ca_is_refused_across_hosts() {
     certs::issue(&plan, &other, Validity::days_from_now(1)).unwrap();
     // another CA's player-2, and the run's own secret
     std::fs::copy(dir.path().join("certs/secret"), other.join("secret")).unwrap();
-    let (plan, other) = (dir.path().join("plan.toml"), other.to_str().unwrap());
-    let intruder = [
-        "--plan",
-        plan.to_str().unwrap(),
-        "--certs",
-        other,
-        "--name",
-        "player-2",
-    ];
+    let intruder = identity(&dir.path().join("plan.toml"), &other, "player-2", &[]);
     refused(&heard(&mut hosts, dir.path(), &intruder));
 }
 
@@ -145,15 +135,7 @@ fn a_name_outside_the_plan_is_refused_across_hosts() {
     ] {
         std::fs::copy(wide.join(f), dir.path().join("certs").join(f)).unwrap();
     }
-    let wide_plan = dir.path().join("wide.toml");
-    let intruder = [
-        "--plan",
-        wide_plan.to_str().unwrap(),
-        "--certs",
-        wide.to_str().unwrap(),
-        "--name",
-        "player-7",
-    ];
+    let intruder = identity(&dir.path().join("wide.toml"), &wide, "player-7", &[]);
     refused(&heard(&mut hosts, dir.path(), &intruder));
 }
 
@@ -164,15 +146,7 @@ fn a_plain_tcp_session_is_refused_across_hosts() {
         return;
     };
     let (plan, certs) = (dir.path().join("plan.toml"), dir.path().join("certs"));
-    let intruder = [
-        "--plan",
-        plan.to_str().unwrap(),
-        "--certs",
-        certs.to_str().unwrap(),
-        "--name",
-        "player-2",
-        "--plain",
-    ];
+    let intruder = identity(&plan, &certs, "player-2", &["--plain"]);
     refused(&heard(&mut hosts, dir.path(), &intruder));
 }
 
@@ -189,15 +163,11 @@ fn a_session_without_the_secret_is_refused_across_hosts() {
     )
     .unwrap();
     let (plan, certs) = (dir.path().join("plan.toml"), dir.path().join("certs"));
-    let intruder = [
-        "--plan",
-        plan.to_str().unwrap(),
-        "--certs",
-        certs.to_str().unwrap(),
-        "--name",
+    let intruder = identity(
+        &plan,
+        &certs,
         "player-2",
-        "--secret",
-        wrong.to_str().unwrap(),
-    ];
+        &["--secret", wrong.to_str().unwrap()],
+    );
     refused(&heard(&mut hosts, dir.path(), &intruder));
 }

@@ -192,11 +192,11 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
     let me = Player::new(args.player - 1);
     let senders: Vec<Player> = cl.graph().in_neighbours(me).map(|(k, _)| k).collect();
     let (links, wires) = Links::open(args, &senders)?;
+    let receivers = receivers_of(cl.graph(), me);
     if !args.resume {
-        let receivers = receivers_of(cl.graph(), me);
         wait_for_receivers(&links.session, args, &receivers, stop)?;
     }
-    let (args, offsets) = &meet_collector(&links.session, args, (problem, me), stop)?;
+    let (args, offsets) = &meet_collector(&links.session, args, (problem, &receivers), stop)?;
     let model = (cl, config, problem.initial());
     let net = (&links.session, wires);
     let mut sampler = Sampler::new(model, (args, plan), net, stop)?;
@@ -237,15 +237,14 @@ fn receivers_of(graph: &nashflow::graph::Digraph, me: Player) -> Vec<Player> {
 fn meet_collector(
     session: &zenoh::Session,
     args: &AgentArgs,
-    (problem, me): (&Problem, Player),
+    (problem, receivers): (&Problem, &[Player]),
     stop: &AtomicBool,
 ) -> Result<(AgentArgs, Vec<crate::offset::ClockOffset>), AgentError> {
     let mut args = args.clone();
     if !args.collector {
         return Ok((args, Vec::new()));
     }
-    let receivers = receivers_of(problem.closed_loop().graph(), me);
-    let offsets = report::offsets(session, &args, &receivers, stop)?;
+    let offsets = report::offsets(session, &args, receivers, stop)?;
     let period = (problem.sim().sampling.controller).map_or(0.0, |c| c.period);
     let whose = format!("player {}", args.player);
     for warning in crate::offset::beyond(&offsets, period / 10.0, &whose) {
