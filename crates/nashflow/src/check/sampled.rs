@@ -401,11 +401,68 @@ fn slot(dim: usize, n_z: usize, n_h: usize, i: usize) -> DMatrix<f64> {
     row_block(dim, n_z + (i - 1) * n_h, n_h)
 }
 
-/// Φ(t) − I and Γ(t) = ∫₀^t e^{A s} ds, Φ(t) = e^{A t}, from one exponential of
-/// [[A, I], [0, 0]]·t. Φ − I is formed as A·Γ, not from Φ's block: at a short period that
-/// block is I plus terms below its rounding, which would put every eigenvalue of a stable map
-/// at 1 + (rounding).
+/// Φ(t) − I and Γ(t) = ∫₀^t e^{A s} ds, Φ(t) = e^{A t}, block by block: the coordinates
+/// split into the connected components of A's nonzeros (every player's own in the live
+/// loop, where what one player reads of another comes by message), Φ and Γ are
+/// block-diagonal on them, and each block is one [`dense_flow`]. For N players that is N
+/// exponentials of about 2n/N rows in place of one of 2n: about N² times fewer operations.
 fn flow(a: &DMatrix<f64>, t: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+    let blocks = components(a);
+    if blocks.len() <= 1 {
+        return dense_flow(a, t);
+    }
+    let n = a.nrows();
+    let (mut dphi, mut gamma) = (DMatrix::zeros(n, n), DMatrix::zeros(n, n));
+    for block in &blocks {
+        let sub = a.select_rows(block).select_columns(block);
+        let (d, g) = dense_flow(&sub, t);
+        for (r, &row) in block.iter().enumerate() {
+            for (c, &col) in block.iter().enumerate() {
+                dphi[(row, col)] = d[(r, c)];
+                gamma[(row, col)] = g[(r, c)];
+            }
+        }
+    }
+    (dphi, gamma)
+}
+
+/// The connected components of the graph of `a`'s nonzeros (i ~ j when a_ij ≠ 0 or
+/// a_ji ≠ 0), each as its sorted coordinates, in the order of their first coordinate.
+fn components(a: &DMatrix<f64>) -> Vec<Vec<usize>> {
+    let n = a.nrows();
+    let mut root: Vec<usize> = (0..n).collect();
+    fn find(root: &mut [usize], mut i: usize) -> usize {
+        while root[i] != i {
+            root[i] = root[root[i]];
+            i = root[i];
+        }
+        i
+    }
+    for j in 0..n {
+        for i in 0..n {
+            if a[(i, j)] != 0.0 {
+                let (ri, rj) = (find(&mut root, i), find(&mut root, j));
+                root[ri.max(rj)] = ri.min(rj);
+            }
+        }
+    }
+    let mut blocks: Vec<Vec<usize>> = Vec::new();
+    let mut index = vec![usize::MAX; n];
+    for i in 0..n {
+        let r = find(&mut root, i);
+        if index[r] == usize::MAX {
+            index[r] = blocks.len();
+            blocks.push(Vec::new());
+        }
+        blocks[index[r]].push(i);
+    }
+    blocks
+}
+
+/// Φ(t) − I and Γ(t) of a dense A, from one exponential of [[A, I], [0, 0]]·t. Φ − I is
+/// formed as A·Γ, not from Φ's block: at a short period that block is I plus terms below its
+/// rounding, which would put every eigenvalue of a stable map at 1 + (rounding).
+fn dense_flow(a: &DMatrix<f64>, t: f64) -> (DMatrix<f64>, DMatrix<f64>) {
     let n = a.nrows();
     if t == 0.0 {
         return (DMatrix::zeros(n, n), DMatrix::zeros(n, n));
@@ -1037,5 +1094,36 @@ mod tests {
         let g = growth(&d).unwrap();
         assert_eq!(g.verdict(), "stable");
         assert!((g.rate(t) - 0.5).abs() < 1e-6, "{}", g.rate(t));
+    }
+    /// The flow block by block equals the one exponential of the whole matrix (the oracle)
+    /// on a matrix of three blocks whose coordinates interleave, one of them a single
+    /// coordinate, and the components are found whatever the order of the coordinates.
+    #[test]
+    fn the_flow_by_blocks_equals_the_whole_exponential() {
+        let n = 9;
+        let block = |k: usize| [0, 1, 0, 2, 1, 0, 1, 0, 1][k];
+        let a = DMatrix::from_fn(n, n, |i, j| {
+            let same = block(i) == block(j) && block(i) != 2;
+            if same {
+                ((i * 7 + j * 3) % 11) as f64 / 3.0 - 2.0
+            } else if i == j {
+                -1.5
+            } else {
+                0.0
+            }
+        });
+        let blocks = components(&a);
+        assert_eq!(
+            blocks,
+            vec![vec![0, 2, 5, 7], vec![1, 4, 6, 8], vec![3]],
+            "{a}"
+        );
+        for t in [1e-6, 0.3, 2.0] {
+            let (d, g) = flow(&a, t);
+            let (dd, gd) = dense_flow(&a, t);
+            let err = (&d - &dd).norm().max((&g - &gd).norm());
+            assert!(err <= 1e-12 * (1.0 + dd.norm()), "t = {t}: {err}");
+            assert!(d.norm() > 0.0 && g.norm() > 0.0);
+        }
     }
 }
