@@ -129,6 +129,8 @@ pub struct Timing {
     pub external: Vec<launch::Players>,
     /// `--plant-program`.
     pub plant_program: Option<PathBuf>,
+    /// `--patience`.
+    pub patience: agent::Patience,
 }
 
 /// The wall clock's speed (`None`: lockstep): `--speed` only with `--clock wall`, positive and
@@ -211,6 +213,8 @@ pub struct AgentRun {
     pub deploy: Option<(PathBuf, PathBuf)>,
     /// `--insecure`.
     pub insecure: bool,
+    /// `--patience`.
+    pub patience: agent::Patience,
 }
 
 /// `nashflow agent`.
@@ -250,6 +254,7 @@ pub fn agent(peer: &Peer, how: &AgentRun) -> Result<(), Failure> {
         external_plant: how.external_plant,
         collector: tls.is_some(),
         tls,
+        patience: how.patience,
     };
     agent::check_clock(&problem, args.clock)
         .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))?;
@@ -346,6 +351,7 @@ pub fn launch(
         ref kills,
         ref external,
         ref plant_program,
+        patience,
     } = *timing;
     let scenario = load(path, overrides)?;
     let wall_speed = wall_speed(clock, speed)?;
@@ -369,6 +375,7 @@ pub fn launch(
         kills,
         external: &external,
         plant_program: plant_program.as_deref(),
+        patience,
     };
     let launched = launch::launch(&scenario, &eq.x, &exe, &options, interrupt_flag()).map_err(
         |e| match e {

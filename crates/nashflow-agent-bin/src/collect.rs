@@ -19,8 +19,8 @@ use nashflow_cli::folder;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-/// The longest `--patience`, in seconds: a day.
-const MAX_PATIENCE: u64 = 86_400;
+/// The longest `--patience`, in seconds: a day, as an agent's.
+const MAX_PATIENCE: u64 = nashflow_agent::agent::MAX_PATIENCE_SECS;
 
 /// What `nashflow collect` is given.
 #[derive(Debug, clap::Args)]

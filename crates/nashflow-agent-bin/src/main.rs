@@ -13,6 +13,7 @@ mod collect;
 mod deploy;
 
 use clap::{Parser, Subcommand};
+use nashflow_agent::agent::Patience;
 use nashflow_cli::exit::Failure;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -67,6 +68,10 @@ enum Verb {
         /// secret alone; without --plan).
         #[arg(long)]
         insecure: bool,
+        /// How long an agent waits for a peer to come up, for its plant's answer and for the
+        /// collector, in seconds (a quarter longer for a neighbour's message).
+        #[arg(long, value_name = "S", default_value = "60", value_parser = patience)]
+        patience: Patience,
     },
     /// Run one player's plant as its own process, simulated from the scenario, for an agent
     /// started with --plant external (the template for a real plant: docs/agents.md).
@@ -101,6 +106,11 @@ enum Verb {
         /// --secret FILE --connect EP` (default: this nashflow's `plant`).
         #[arg(long, value_name = "PROGRAM")]
         plant_program: Option<PathBuf>,
+        /// How long each agent waits for a peer to come up, for its plant's answer and for the
+        /// collector, in seconds (a quarter longer for a neighbour's message).
+        #[arg(long, value_name = "S", default_value = "60", value_parser = patience)]
+        patience: Patience,
+
         /// Output folder (default: out/<scenario name>-agents/).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -140,6 +150,12 @@ fn main() -> ExitCode {
     nashflow_cli::main_with(|cli: Cli| dispatch(cli.verb))
 }
 
+/// `--patience S`: whole seconds, 1 to a day.
+fn patience(s: &str) -> Result<Patience, String> {
+    let secs = s.parse::<u64>().map_err(|e| format!("{s}: {e}"))?;
+    Patience::from_secs(secs)
+}
+
 fn dispatch(verb: Verb) -> Result<(), Failure> {
     match verb {
         Verb::Agent {
@@ -153,6 +169,7 @@ fn dispatch(verb: Verb) -> Result<(), Failure> {
             plan,
             certs,
             insecure,
+            patience,
         } => {
             let clock = agents::agent_clock((clock, speed, start_at_ms), plan.is_some())?;
             let how = agents::AgentRun {
@@ -162,6 +179,7 @@ fn dispatch(verb: Verb) -> Result<(), Failure> {
                 external_plant: plant == agents::PlantSide::External,
                 deploy: plan.zip(certs),
                 insecure,
+                patience,
             };
             agents::agent(&peer, &how)
         }
@@ -173,6 +191,7 @@ fn dispatch(verb: Verb) -> Result<(), Failure> {
             kills,
             external,
             plant_program,
+            patience,
             out,
             overrides,
             no_plots,
@@ -184,6 +203,7 @@ fn dispatch(verb: Verb) -> Result<(), Failure> {
                 kills,
                 external,
                 plant_program,
+                patience,
             };
             agents::launch(&scenario, out, &overrides, &timing, !no_plots, force)
         }

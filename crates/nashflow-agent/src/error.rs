@@ -14,6 +14,45 @@ pub const PATIENCE: Duration = Duration::from_secs(60);
 /// names that plant, not the neighbours left waiting on its agent.
 pub const PEER_PATIENCE: Duration = Duration::from_secs(75);
 
+/// The largest `--patience`, in seconds (a day).
+pub const MAX_PATIENCE_SECS: u64 = 86_400;
+
+/// An agent's patience (`--patience S`; [`PATIENCE`] by default): how long it waits for a
+/// peer to appear, for its plant's answer and for the collector ([`Patience::own`]), and a
+/// quarter longer for a neighbour's message ([`Patience::peer`]: with the defaults,
+/// [`PEER_PATIENCE`]), so that the agent of a plant that never answers gives up first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Patience(Duration);
+
+impl Patience {
+    /// `secs` seconds, or why not: 1 to [`MAX_PATIENCE_SECS`].
+    ///
+    /// # Errors
+    /// Outside that range.
+    pub fn from_secs(secs: u64) -> Result<Patience, String> {
+        match (1..=MAX_PATIENCE_SECS).contains(&secs) {
+            true => Ok(Patience(Duration::from_secs(secs))),
+            false => Err(format!("{secs}: expected 1 to {MAX_PATIENCE_SECS} seconds")),
+        }
+    }
+
+    /// For a peer to appear, for the plant's answer, for the collector.
+    pub fn own(self) -> Duration {
+        self.0
+    }
+
+    /// For a neighbour's message: a quarter longer than [`Patience::own`].
+    pub fn peer(self) -> Duration {
+        self.0 * 5 / 4
+    }
+}
+
+impl Default for Patience {
+    fn default() -> Self {
+        Patience(PATIENCE)
+    }
+}
+
 /// Messages from one sender queued ahead of their sample, at most.
 pub const MAX_QUEUED: usize = 4096;
 

@@ -4,7 +4,7 @@
 //! a queue); on the wall clock, once their injected delay has passed, unless the injected
 //! loss drops them.
 
-use crate::error::{AgentError, MAX_QUEUED, PATIENCE, PEER_PATIENCE, next_or_stop};
+use crate::error::{AgentError, MAX_QUEUED, Patience, next_or_stop};
 use crate::trace::Trace;
 use crate::wire::{DropCounts, Message, Receiver};
 use nashflow::graph::Player;
@@ -34,14 +34,16 @@ pub(crate) struct Mailbox {
     me: Player,
     /// Per sender, the latest send time seen (wall clock).
     last_sent: Vec<f64>,
+    /// How long it waits for a message.
+    patience: Patience,
 }
 
 impl Mailbox {
     pub fn new(
-        rx: mpsc::Receiver<Arrival>,
-        receiver: Receiver,
+        (rx, receiver): (mpsc::Receiver<Arrival>, Receiver),
         injected: Channel,
         me: Player,
+        patience: Patience,
     ) -> Self {
         let players = receiver.players();
         Mailbox {
@@ -53,6 +55,7 @@ impl Mailbox {
             injected,
             me,
             last_sent: vec![f64::NEG_INFINITY; players],
+            patience,
         }
     }
 
@@ -70,7 +73,7 @@ impl Mailbox {
     }
 
     /// Lockstep: holds, from each of `senders`, every message up to number `needed`, waiting
-    /// for them at most [`PEER_PATIENCE`] each, or until `stop` is set.
+    /// for them at most the peer patience ([`Patience::peer`]) each, or until `stop` is set.
     pub fn lockstep(
         &mut self,
         needed: u64,
@@ -86,9 +89,10 @@ impl Mailbox {
                     let silent = || AgentError::Silent {
                         player: self.me.index() + 1,
                         what: format!("no message {} from player {}", self.newest[i] + 1, i + 1),
-                        secs: PEER_PATIENCE.as_secs(),
+                        secs: self.patience.peer().as_secs(),
                     };
-                    let got = next_or_stop(&self.rx, PEER_PATIENCE, stop)?.ok_or_else(silent)?;
+                    let wait = self.patience.peer();
+                    let got = next_or_stop(&self.rx, wait, stop)?.ok_or_else(silent)?;
                     self.queue(got)?;
                     continue;
                 };
@@ -110,7 +114,7 @@ impl Mailbox {
                     trace.received += 1;
                     continue;
                 }
-                let Ok(got) = self.rx.recv_timeout(PATIENCE) else {
+                let Ok(got) = self.rx.recv_timeout(self.patience.own()) else {
                     return;
                 };
                 if self.queue(got).is_err() {
@@ -163,7 +167,7 @@ impl Mailbox {
             return Err(AgentError::Silent {
                 player: self.me.index() + 1,
                 what: format!("player {} ran more than {MAX_QUEUED} messages ahead", k + 1),
-                secs: PEER_PATIENCE.as_secs(),
+                secs: self.patience.peer().as_secs(),
             });
         }
         self.queues[k].insert(msg.seq, msg);

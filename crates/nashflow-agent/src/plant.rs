@@ -192,11 +192,11 @@ fn accept<T: PlantMessage>(bytes: &[u8], run: &str, seq: u64, len: usize) -> Res
 }
 
 /// Waits on `rx` for the message `accept` takes, dropping (and counting in `dropped`) what
-/// it refuses, for at most [`PATIENCE`] or until `stop` is set; `what` names it if it never
+/// it refuses, for at most `patience` or until `stop` is set; `what` names it if it never
 /// comes.
 fn await_message<T>(
     rx: &mpsc::Receiver<Vec<u8>>,
-    (player, what): (usize, &str),
+    (player, what, patience): (usize, &str, Duration),
     stop: &AtomicBool,
     dropped: &mut u64,
     mut accept: impl FnMut(&[u8]) -> Result<T, Dropped>,
@@ -205,9 +205,9 @@ fn await_message<T>(
         let silent = || AgentError::Silent {
             player,
             what: what.to_owned(),
-            secs: PATIENCE.as_secs(),
+            secs: patience.as_secs(),
         };
-        let bytes = next_or_stop(rx, PATIENCE, stop)?.ok_or_else(silent)?;
+        let bytes = next_or_stop(rx, patience, stop)?.ok_or_else(silent)?;
         match accept(&bytes) {
             Ok(message) => return Ok(message),
             Err(_) => *dropped += 1,
@@ -226,6 +226,8 @@ pub struct ExternalPlant {
     publisher: zenoh::pubsub::Publisher<'static>,
     _token: zenoh::liveliness::LivelinessToken,
     last: Vec<f64>,
+    /// How long it waits for a measurement.
+    patience: Duration,
     /// Plant messages dropped by the checks.
     pub dropped: u64,
 }
@@ -271,12 +273,18 @@ impl ExternalPlant {
             publisher,
             _token: token,
             last: vec![0.0; len],
+            patience: PATIENCE,
             dropped: 0,
         })
     }
 
+    /// The same, waiting at most `patience` for each measurement ([`PATIENCE`] unless set).
+    pub fn waiting(self, patience: Duration) -> Self {
+        ExternalPlant { patience, ..self }
+    }
+
     /// The measurement of sample `seq` at `t`, checked as `player`'s
-    /// ([`Measurement::new`]); waits for it at most [`PATIENCE`], or until `stop` is set.
+    /// ([`Measurement::new`]); waits for it at most its patience, or until `stop` is set.
     ///
     /// # Errors
     /// No such measurement in time.
@@ -289,7 +297,7 @@ impl ExternalPlant {
         let (run, len) = (&self.run, self.len);
         let what = format!("no measurement of sample {seq} (t = {t}) from its plant");
         let accepted = |bytes: &[u8]| Measured::accept(bytes, run, seq, len);
-        let who = (self.player, what.as_str());
+        let who = (self.player, what.as_str(), self.patience);
         let y = await_message(&self.rx, who, stop, &mut self.dropped, accepted)?.y;
         self.last = y;
         Measurement::new(player, &self.last).map_err(|why| AgentError::Plant {
@@ -430,7 +438,7 @@ impl PlantLink {
         let (run, m) = (&self.run, self.dim);
         let what = format!("no actuation of sample {seq} from its agent");
         let accepted = |bytes: &[u8]| Actuation::accept(bytes, run, seq, m);
-        let who = (self.player, what.as_str());
+        let who = (self.player, what.as_str(), PATIENCE);
         let a = await_message(&self.rx, who, stop, &mut self.served.dropped, accepted)?;
         if !a.end {
             self.served.actuations += 1;

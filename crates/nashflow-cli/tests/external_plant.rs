@@ -82,13 +82,15 @@ fn example_1_through_plants_that_publish_only_positions_equals_the_simulated_pla
 
 /// A `--plant-program` that cannot run, or a `--secret` that cannot be read, is refused (exit 2)
 /// before any process starts; a plant that exits at once, or runs and never answers, is named
-/// as the cause, not the agents left waiting for it (issue 32, item 15).
+/// as the cause, not the agents left waiting for it (issue 32, item 15), within the agents'
+/// `--patience`.
 #[test]
 fn a_plant_that_cannot_run_or_vanishes_is_named() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = repo().join("scenarios/paper-example2-state.toml");
     let launch_for = |program: &str, t_end: &str| {
         let mut args = vec!["launch".to_owned(), scenario.to_str().unwrap().to_owned()];
+        args.extend(["--patience", "8"].map(String::from));
         args.extend(set(&[
             "controller.period=0.01",
             "controller.method=\"exact\"",
@@ -131,12 +133,12 @@ fn a_plant_that_cannot_run_or_vanishes_is_named() {
     assert_ne!(o.status.code(), Some(0), "{err}");
     assert!(err.contains("the plant of player 1 failed"), "{err}");
     assert!(
-        took.as_secs() < 30,
-        "named within the grace, not after the agents' 60 s: {took:?}"
+        took.as_secs() < 8,
+        "named within the grace, not after the agents' patience of 8 s: {took:?}"
     );
     // a plant that answers for a while, then hangs (stopped, alive, silent) mid-run: its
-    // agent gives up first (it waits 60 s for its plant, its neighbours 75 s for it), and the
-    // launch names it and its plant, not a neighbour left waiting on it
+    // agent gives up first (with --patience 8 it waits 8 s for its plant, its neighbours
+    // 10 s for it), and the launch names it and its plant, not a neighbour left waiting on it
     let silent = dir.path().join("silent.sh");
     let script = format!(
         "#!/bin/sh\n{} \"$@\" &\npid=$!\ntrap 'kill -KILL $pid; exit 0' TERM INT HUP\n\
@@ -149,10 +151,10 @@ fn a_plant_that_cannot_run_or_vanishes_is_named() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_ne!(o.status.code(), Some(0), "{err}");
     assert!(err.contains("agent 1 failed"), "{err}");
-    assert!(err.contains("from its plant within 60 s"), "{err}");
+    assert!(err.contains("from its plant within 8 s"), "{err}");
     assert!(
-        took.as_secs() < 75,
-        "before any neighbour gave up: {took:?}"
+        took.as_secs() < 11,
+        "before any neighbour gave up (1 s of the plant's answers, then their 10 s): {took:?}"
     );
     // an agent whose secret file is missing
     let o = nashflow(

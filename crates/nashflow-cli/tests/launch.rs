@@ -171,6 +171,18 @@ fn scenarios_agents_cannot_run_are_refused_naming_the_key() {
             ),
             "down for good from T = 2",
         ),
+        (
+            case(&[], &["--patience", "0"]),
+            "'--patience <S>': 0: expected 1 to 86400 seconds",
+        ),
+        (
+            case(&[], &["--patience", "86401"]),
+            "86401: expected 1 to 86400 seconds",
+        ),
+        (
+            case(&[], &["--patience", "1.5"]),
+            "'--patience <S>': 1.5: invalid digit",
+        ),
     ];
     for (extra, fragment) in cases {
         let mut args = vec!["launch", s];

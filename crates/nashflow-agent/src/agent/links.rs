@@ -2,7 +2,7 @@
 //! for its out-neighbours to listen.
 
 use super::AgentArgs;
-use crate::error::{AgentError, PATIENCE};
+use crate::error::AgentError;
 use crate::net::{self, NetError, Unmet};
 use nashflow::graph::Player;
 use std::sync::atomic::AtomicBool;
@@ -264,7 +264,8 @@ pub(super) fn wait_for_receivers(
         .map(|p| net::ready_key(&args.run, p.index() + 1))
         .collect();
     let query = net::ready_keys(&args.run);
-    net::wait_for_tokens(session, (&query, keys), PATIENCE, stop).map_err(|unmet| match unmet {
+    let patience = args.patience.own();
+    net::wait_for_tokens(session, (&query, keys), patience, stop).map_err(|unmet| match unmet {
         Unmet::Stopped => AgentError::Interrupted,
         Unmet::Missing(missing) => {
             let missing: Vec<&str> = missing
@@ -274,7 +275,7 @@ pub(super) fn wait_for_receivers(
             AgentError::Silent {
                 player: args.player,
                 what: format!("players {missing:?} did not come up"),
-                secs: PATIENCE.as_secs(),
+                secs: patience.as_secs(),
             }
         }
     })

@@ -16,7 +16,9 @@
 //! receiver: sample time minus the held message's send time.
 
 use crate::deploy::certs::COLLECTOR_NAME;
-pub use crate::error::{AgentError, MAX_QUEUED, PATIENCE, PEER_PATIENCE};
+pub use crate::error::{
+    AgentError, MAX_PATIENCE_SECS, MAX_QUEUED, PATIENCE, PEER_PATIENCE, Patience,
+};
 use crate::trace::{Silence, Trace, resident_kb};
 use crate::wire::Dropped;
 pub use clock::{
@@ -84,6 +86,8 @@ pub struct AgentArgs {
     /// measures its clock's offsets, takes the wall clock's start from the collector (the
     /// start of `clock` is then ignored), and hands it its trace when done.
     pub collector: bool,
+    /// How long it waits for a peer, its plant, the collector and its neighbours' messages.
+    pub patience: Patience,
 }
 
 /// Whether an external plant can drive `problem` on `clock`: in lockstep only, with every

@@ -5,7 +5,7 @@
 
 use super::AgentArgs;
 use crate::deploy::certs::{COLLECTOR_NAME, player_name};
-use crate::error::{AgentError, PATIENCE};
+use crate::error::AgentError;
 use crate::net::{self, NetError, Unmet};
 use crate::offset::{self, ClockOffset};
 use crate::trace::Trace;
@@ -20,20 +20,20 @@ const RECEIPT_WAIT: Duration = Duration::from_secs(10);
 /// How often an agent sends its trace before it gives up.
 const DELIVERIES: usize = 3;
 
-/// Waits for the collector's token, for at most [`PATIENCE`].
+/// Waits for the collector's token, for at most the agent's patience.
 fn collector_up(
     session: &zenoh::Session,
     args: &AgentArgs,
     stop: &AtomicBool,
 ) -> Result<(), AgentError> {
-    let key = net::collector_key(&args.run);
-    net::wait_for_tokens(session, (&key, vec![key.clone()]), PATIENCE, stop).map_err(|unmet| {
+    let (key, patience) = (net::collector_key(&args.run), args.patience.own());
+    net::wait_for_tokens(session, (&key, vec![key.clone()]), patience, stop).map_err(|unmet| {
         match unmet {
             Unmet::Stopped => AgentError::Interrupted,
             Unmet::Missing(_) => AgentError::Silent {
                 player: args.player,
                 what: "the collector did not come up".into(),
-                secs: PATIENCE.as_secs(),
+                secs: patience.as_secs(),
             },
         }
     })
@@ -62,7 +62,7 @@ pub(super) fn offsets(
 /// from this one (`collector`, measured by [`offsets`]).
 ///
 /// # Errors
-/// No start within [`PATIENCE`] (the collector waits for every player), or told to stop.
+/// No start within the agent's patience (the collector waits for every player), or told to stop.
 pub(super) fn agreed_start(
     session: &zenoh::Session,
     args: &AgentArgs,
@@ -70,7 +70,7 @@ pub(super) fn agreed_start(
     stop: &AtomicBool,
 ) -> Result<u64, AgentError> {
     let key = net::start_key(&args.run);
-    let deadline = Instant::now() + PATIENCE;
+    let deadline = Instant::now() + args.patience.own();
     while Instant::now() < deadline {
         if stop.load(Ordering::Relaxed) {
             return Err(AgentError::Interrupted);
@@ -93,7 +93,7 @@ pub(super) fn agreed_start(
     Err(AgentError::Silent {
         player: args.player,
         what: "the collector announced no start (it waits for every player)".into(),
-        secs: PATIENCE.as_secs(),
+        secs: args.patience.own().as_secs(),
     })
 }
 

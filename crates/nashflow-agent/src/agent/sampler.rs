@@ -184,13 +184,10 @@ impl<'a, G: Game, D: PlayerDynamics> Sampler<'a, G, D> {
             true => {
                 player.plant_elsewhere();
                 let len = player.measurement_len();
-                Some(ExternalPlant::open(
-                    session,
-                    &args.run,
-                    args.player,
-                    len,
-                    m,
-                )?)
+                Some(
+                    ExternalPlant::open(session, &args.run, args.player, len, m)?
+                        .waiting(args.patience.own()),
+                )
             }
             false => None,
         };
@@ -204,7 +201,7 @@ impl<'a, G: Game, D: PlayerDynamics> Sampler<'a, G, D> {
         let mut sampler = Sampler {
             player,
             held: HeldInbox::new(cl, initial),
-            mail: Mailbox::new(wires.messages, receiver, injected, me),
+            mail: Mailbox::new((wires.messages, receiver), injected, me, args.patience),
             pace,
             plant,
             out: Outbox {

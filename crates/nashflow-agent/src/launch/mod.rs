@@ -186,6 +186,8 @@ pub struct Options<'a> {
     pub external: &'a [usize],
     /// The program each external plant runs (none: `exe plant`).
     pub plant_program: Option<&'a Path>,
+    /// Each agent's `--patience`.
+    pub patience: crate::agent::Patience,
 }
 
 /// A finished launch.

@@ -84,6 +84,8 @@ impl<'a> Spawner<'a> {
         if resume {
             cmd.arg("--resume");
         }
+        let patience = self.options.patience.own().as_secs();
+        cmd.args(["--patience", &patience.to_string()]);
         if self.options.external.contains(&k) {
             cmd.args(["--plant", "external"]);
         }
