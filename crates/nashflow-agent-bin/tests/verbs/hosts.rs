@@ -177,7 +177,7 @@ fn six_hosts_and_a_collector_over_mutual_tls_equal_run() {
 /// link stalls for long, every trace reaches the collector, and the formation settles
 /// after the link is back.
 #[test]
-#[ignore = "zenoh 1.10.2 does not always resume the data of a cut link (about 1 run in 5, tokens back, puts not): run with --ignored (issue 31)"]
+#[ignore = "zenoh 1.10.2's TLS link is unsound on a failing link (eclipse-zenoh/zenoh#2557): over TLS the cut host's data often does not resume and an agent may abort; run with --ignored (issue 31)"]
 fn a_link_down_for_five_seconds_is_named_and_survived() {
     let Some(mut hosts) = hosts(11) else { return };
     let dir = tempfile::tempdir().unwrap();

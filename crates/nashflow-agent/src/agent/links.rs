@@ -27,9 +27,10 @@ pub(super) struct Links {
 ///
 /// Across machines (a run with a collector) each message is a plain put on the agent's key:
 /// after a link was cut and opened again, a declared publisher whose session had lost every
-/// peer was seen to put nothing more on the new link (zenoh 1.10.2, the namespace test of a
-/// cut link), while a plain put is routed afresh. On one machine, where no link is cut, the declared
-/// publisher is kept: it is about a fifth faster in lockstep.
+/// peer was seen to put nothing more on the new link (zenoh 1.10.2 over TLS, the namespace
+/// test of a cut link; its TLS link is unsound when a link fails, eclipse-zenoh/zenoh#2557,
+/// which may be the cause), while a plain put is routed afresh. On one machine, where no link
+/// is cut, the declared publisher is kept: it is about a fifth faster in lockstep.
 pub(super) enum Publishing {
     /// A declared publisher (one machine).
     Declared(zenoh::pubsub::Publisher<'static>),
@@ -89,8 +90,9 @@ fn subscribe(
 /// A thread that subscribes afresh to a sender that comes back after falling silent (its
 /// token gone, then declared again): told of the players' comings and goings, as (player,
 /// gone), on the returned channel, and ending with it. After a link is cut and opened again,
-/// zenoh was seen to carry the sender's token again but not always its messages (a route
-/// not restored on one of the two peers); a new declaration of the subscriber restores it.
+/// zenoh was seen to carry the sender's token again but not always its messages (over TLS,
+/// whose link is unsound when it fails: eclipse-zenoh/zenoh#2557); a new declaration of the
+/// subscriber restored them in some of those runs.
 fn resubscriber(
     session: &zenoh::Session,
     run: &str,
