@@ -700,7 +700,22 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
             stop,
             bound,
         };
-        self.carried.integrate(&flow, span, block, on_grid)
+        if flow.exact || !flow.plant_here {
+            return self.carried.integrate(&flow, span, block, on_grid);
+        }
+        // the controller's states are held between samples (Euler, or off): the plant
+        // alone flows, its n·m states, not the whole own state with zero rates
+        let plant = super::plant::PlantFlow {
+            rates: PlantRates {
+                dynamics: self.cl.dynamics(),
+                player: self.player,
+                dim: self.own.dim,
+                input: &self.sampled.input,
+            },
+            t0,
+            len: self.own.plant,
+        };
+        self.carried.integrate(&plant, span, block, on_grid)
     }
 }
 
@@ -721,6 +736,9 @@ pub(super) struct Carried {
     pub(super) state: Vec<f64>,
     pub(super) scratch: Vec<f64>,
     pub(super) solver: SolverConfig,
+    /// `solver` for the first `.0` entries alone (a per-state `atol` cut to them), made the
+    /// first time a system flows fewer entries than the state has.
+    prefix: Option<(usize, SolverConfig)>,
     pub(super) step: Option<f64>,
     pub(super) stats: SolverStats,
     /// The integrator's storage, reused period after period.
@@ -734,14 +752,28 @@ impl Carried {
             scratch: vec![0.0; state.len()],
             state,
             solver,
+            prefix: None,
             step: None,
             stats: SolverStats::default(),
             workspace: Workspace::default(),
         }
     }
 
+    /// Makes `prefix` the solver for a system that flows the first `len` entries of the
+    /// state, where that differs from `solver` (a per-state `atol`, fewer entries).
+    fn cut_solver(&mut self, len: usize) {
+        let differs = len < self.state.len() && self.solver.atol.len() > 1;
+        if differs && self.prefix.as_ref().is_none_or(|(n, _)| *n != len) {
+            let mut cut = self.solver.clone();
+            cut.atol.truncate(len);
+            self.prefix = Some((len, cut));
+        }
+    }
+
     /// Integrates `system` (time 0 at `span.t0`) over the span with a fresh integrator,
     /// started with the step the last one proposed; `block` names the part of entry k.
+    /// `system` flows the first `system.len()` entries of the state; the rest is held (an
+    /// Euler controller's states between its samples), shown as it is and checked once.
     pub(super) fn integrate<S: OdeSystem>(
         &mut self,
         system: &S,
@@ -756,9 +788,18 @@ impl Carried {
             stop,
             bound,
         } = span;
-        let scratch = &mut self.scratch;
-        let (state, solver, workspace) = (&self.state, &self.solver, &mut self.workspace);
-        let outcome = with_integrator_in(system, state, solver, self.step, workspace, |integ| {
+        let len = system.len();
+        let (held, from_held) = (&self.state[len..], |k: usize| block(len + k));
+        check_state(t0, held, (&AtomicBool::new(false), bound), from_held)?;
+        self.scratch[len..].copy_from_slice(&self.state[len..]);
+        self.cut_solver(len);
+        let solver = match &self.prefix {
+            Some((n, cut)) if *n == len => cut,
+            _ => &self.solver,
+        };
+        let (flowing, scratch) = (&self.state[..len], &mut self.scratch);
+        let workspace = &mut self.workspace;
+        let outcome = with_integrator_in(system, flowing, solver, self.step, workspace, |integ| {
             let done = (|| {
                 integ.set_stop_time(t1 - t0).map_err(failed)?;
                 let mut next = 0;
@@ -768,13 +809,13 @@ impl Carried {
                     check_state(t, integ.state(), (stop, bound), &block)?;
                     while next < grid.len() && grid[next] - t0 <= integ.t() {
                         integ
-                            .interpolate_into(grid[next] - t0, scratch)
+                            .interpolate_into(grid[next] - t0, &mut scratch[..len])
                             .map_err(failed)?;
                         on_grid(next, scratch);
                         next += 1;
                     }
                 }
-                scratch.copy_from_slice(integ.state());
+                scratch[..len].copy_from_slice(integ.state());
                 Ok(())
             })();
             (done, integ.stats(), integ.proposed_step())

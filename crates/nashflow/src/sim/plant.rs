@@ -52,10 +52,12 @@ pub struct PlantSim<'a, D> {
 }
 
 /// The plant's ODE over one period.
-struct PlantFlow<'p, D> {
-    rates: PlantRates<'p, D>,
-    t0: f64,
-    len: usize,
+pub(super) struct PlantFlow<'p, D> {
+    pub(super) rates: PlantRates<'p, D>,
+    /// The period's start: the flow's time 0.
+    pub(super) t0: f64,
+    /// n·m.
+    pub(super) len: usize,
 }
 
 impl<D: PlayerDynamics> OdeSystem for PlantFlow<'_, D> {

@@ -98,3 +98,45 @@ fn a_player_fed_only_positions_by_a_plant_elsewhere_follows_the_player_that_owns
         );
     }
 }
+
+/// Under an Euler controller only the plant flows between samples: the player's plant is the
+/// one a separate `PlantSim` integrates under the same held inputs, to the last bit (the same
+/// system, the same solver, the same steps), and its controller's states shown on the grid
+/// inside a period are those of the period's start.
+#[test]
+fn under_an_euler_controller_the_plant_alone_flows_between_samples() {
+    let p = shipped(
+        "paper-example2-output.toml",
+        // below the Euler controller's largest stable period, 8.5e-4 s
+        &["controller.period=0.0005", "controller.method=\"euler\""],
+    );
+    let cl = p.closed_loop();
+    let (config, init) = (p.sim(), p.initial());
+    let controller = config.sampling.controller.unwrap();
+    let stop = AtomicBool::new(false);
+    let held = HeldInbox::new(cl, init);
+    let me = Player::new(1);
+    let mut player = DigitalPlayer::new(cl, me, controller, &config.solver, init);
+    let mut plant = PlantSim::new(cl, me, &config.solver, init);
+    let n_p = plant.state().len();
+    let mut moved = 0.0f64;
+    for k in 0..300 {
+        let (t0, t1) = (k as f64 * 0.0005, (k + 1) as f64 * 0.0005);
+        player.sample(&held);
+        let start = player.state().to_vec();
+        let grid = [t0 + 0.0002, t0 + 0.0004];
+        let mut shown = 0;
+        player
+            .advance(t0, t1, &grid, &stop, 1e10, |_, own| {
+                assert_eq!(own[n_p..], start[n_p..], "sample {k}: the controller held");
+                shown += 1;
+            })
+            .unwrap();
+        assert_eq!(shown, 2);
+        plant.advance(t0, t1, player.input(), &stop, 1e10).unwrap();
+        assert_eq!(player.state()[..n_p], *plant.state(), "sample {k}");
+        moved = moved.max((player.state()[0] - init[0]).abs());
+    }
+    assert!(moved > 1e-6, "the plant moved: {moved}");
+    assert_eq!(player.stats().steps, plant.stats().steps);
+}
