@@ -242,6 +242,35 @@ impl<D: PlayerDynamics> PlantRates<'_, D> {
     }
 }
 
+/// The plant's ODE over one period.
+pub(super) struct PlantFlow<'p, D> {
+    pub(super) rates: PlantRates<'p, D>,
+    /// The period's start: the flow's time 0.
+    pub(super) t0: f64,
+    /// n·m.
+    pub(super) len: usize,
+}
+
+impl<D: PlayerDynamics> OdeSystem for PlantFlow<'_, D> {
+    type Preconditioner = Unpreconditioned;
+
+    fn len(&self) -> usize {
+        self.len
+    }
+
+    fn rhs_into(&self, t: f64, y: &[f64], out: &mut [f64]) {
+        self.rates.rates(self.t0 + t, y, None, out);
+    }
+
+    fn jvp_into(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]) {
+        self.rates.rates(self.t0 + t, y, Some(v), out);
+    }
+
+    fn preconditioner(&self) -> Unpreconditioned {
+        Unpreconditioned
+    }
+}
+
 /// Player i's rates over one period: the ODE its integrator steps.
 struct PeriodFlow<'p, G, D> {
     cl: &'p ClosedLoop<G, D>,
@@ -705,7 +734,7 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
         }
         // the controller's states are held between samples (Euler, or off): the plant
         // alone flows, its n·m states, not the whole own state with zero rates
-        let plant = super::plant::PlantFlow {
+        let plant = PlantFlow {
             rates: PlantRates {
                 dynamics: self.cl.dynamics(),
                 player: self.player,

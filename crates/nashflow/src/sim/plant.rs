@@ -6,13 +6,13 @@
 //! This is the plant of [`super::DigitalPlayer`] taken out of it: what a separate plant
 //! process runs when an agent's plant is external (crate `nashflow-agent`, module `plant`).
 
-use super::digital::{Carried, PlantRates, Span};
+use super::digital::{Carried, PlantFlow, PlantRates, Span};
 use super::outcome::StopReason;
 use crate::closed_loop::ClosedLoop;
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
 use crate::graph::Player;
-use crate::solve::{OdeSystem, SolverConfig, SolverStats, Unpreconditioned};
+use crate::solve::{SolverConfig, SolverStats};
 use std::sync::atomic::AtomicBool;
 
 /// Player i's plant, integrated period by period under a held input.
@@ -49,35 +49,6 @@ pub struct PlantSim<'a, D> {
     measured: usize,
     /// x_i, …, x_i^(n−1) and their integration.
     carried: Carried,
-}
-
-/// The plant's ODE over one period.
-pub(super) struct PlantFlow<'p, D> {
-    pub(super) rates: PlantRates<'p, D>,
-    /// The period's start: the flow's time 0.
-    pub(super) t0: f64,
-    /// n·m.
-    pub(super) len: usize,
-}
-
-impl<D: PlayerDynamics> OdeSystem for PlantFlow<'_, D> {
-    type Preconditioner = Unpreconditioned;
-
-    fn len(&self) -> usize {
-        self.len
-    }
-
-    fn rhs_into(&self, t: f64, y: &[f64], out: &mut [f64]) {
-        self.rates.rates(self.t0 + t, y, None, out);
-    }
-
-    fn jvp_into(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]) {
-        self.rates.rates(self.t0 + t, y, Some(v), out);
-    }
-
-    fn preconditioner(&self) -> Unpreconditioned {
-        Unpreconditioned
-    }
 }
 
 impl<'a, D: PlayerDynamics> PlantSim<'a, D> {
