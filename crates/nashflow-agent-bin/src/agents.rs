@@ -390,6 +390,9 @@ pub fn launch(
             e => Failure::run(e),
         },
     )?;
+    for taken in &launched.taken {
+        eprintln!("warning: {taken}: the launch started again on fresh ports");
+    }
     let executed = Executed {
         scenario,
         eq,

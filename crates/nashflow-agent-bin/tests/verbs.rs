@@ -13,6 +13,8 @@ mod hosts;
 mod intruders;
 #[path = "verbs/netns.rs"]
 mod netns;
+#[path = "verbs/ports.rs"]
+mod ports;
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")

@@ -7,8 +7,10 @@
 //! ports are drawn at random *below* that range (`/proc/sys/net/ipv4/ip_local_port_range`;
 //! where it cannot be read, 32768–60999, Linux's default), where no outgoing connection
 //! lands, and each is kept bound here until [`Ports::release`] is called for it right before
-//! its process starts. What remains is another process binding that very port in the few
-//! milliseconds between release and bind.
+//! its process starts. What remains is another process binding that very port between
+//! release and the process's own bind (its start-up: milliseconds, longer on a loaded
+//! machine); [`Ports::taken`] tells that case from a process's own failure, so that the
+//! launch can start again on fresh ports.
 
 use rand::{RngExt, SeedableRng, rngs::ChaCha8Rng};
 use std::cell::Cell;
@@ -84,6 +86,18 @@ impl Ports {
     pub fn release(&self, k: usize) {
         drop(self.held[k].take());
     }
+
+    /// Whether process `k`'s port, released, is now bound by another process: asked when
+    /// process `k` has exited, which then no longer holds it itself. False while it is held
+    /// here.
+    pub fn taken(&self, k: usize) -> bool {
+        let held = self.held[k].take();
+        let released = held.is_none();
+        self.held[k].set(held);
+        released
+            && TcpListener::bind(("127.0.0.1", self.ports[k]))
+                .is_err_and(|e| e.kind() == std::io::ErrorKind::AddrInUse)
+    }
 }
 
 /// `[lo, hi)`: below the kernel's ephemeral range, or, when too little lies below it, the
@@ -114,8 +128,13 @@ mod tests {
             assert!(ports.ports[..k].iter().all(|&q| q != p));
             assert!(TcpListener::bind(("127.0.0.1", p)).is_err(), "{p} not held");
         }
+        assert!(!ports.taken(3), "held here is not taken");
         ports.release(3);
-        assert!(TcpListener::bind(("127.0.0.1", ports.port(3))).is_ok());
+        assert!(!ports.taken(3), "released and free");
+        let thief = TcpListener::bind(("127.0.0.1", ports.port(3))).unwrap();
+        assert!(ports.taken(3));
+        drop(thief);
+        assert!(!ports.taken(3));
         assert_eq!(
             ports.endpoint(3),
             format!("tcp/127.0.0.1:{}", ports.port(3))

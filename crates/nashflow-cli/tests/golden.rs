@@ -183,7 +183,12 @@ fn produce(case: &Case, work: &Path) -> Vec<(&'static str, String)> {
         String::from_utf8_lossy(&run.stderr)
     );
     let out = work.join("out");
-    let read = |f: &str| std::fs::read_to_string(out.join(f)).unwrap();
+    let read = |f: &str| {
+        std::fs::read_to_string(out.join(f)).unwrap_or_else(|e| {
+            let stderr = String::from_utf8_lossy(&run.stderr);
+            panic!("{}: {f}: {e} (exit {code}): {stderr}", case.name)
+        })
+    };
     let mut summary: Value = serde_json::from_str(&read("summary.json")).unwrap();
     strip_wall_times(&mut summary);
     let mut check_args = vec!["check", scenario.to_str().unwrap()];

@@ -26,6 +26,30 @@ use supervisor::{Spawner, Supervisor};
 /// The most agents one launch starts.
 pub const MAX_AGENTS: usize = 256;
 
+/// How many times a launch starts its processes when another process takes an agent's port
+/// before the agent listens on it ([`PortTaken`]).
+pub const MAX_ATTEMPTS: usize = 4;
+
+/// An agent's port that another process bound between its reservation and the agent's own
+/// bind (see [`crate::ports`]), so that the agent could not listen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PortTaken {
+    /// The agent's player (1-based).
+    pub player: usize,
+    /// The port on 127.0.0.1.
+    pub port: u16,
+}
+
+impl std::fmt::Display for PortTaken {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "agent {}: port {} on 127.0.0.1 was taken by another process before the agent could listen on it",
+            self.player, self.port
+        )
+    }
+}
+
 /// Why a launch failed.
 #[derive(Debug, thiserror::Error)]
 pub enum LaunchError {
@@ -72,6 +96,11 @@ pub enum LaunchError {
         /// The end of what it wrote to stderr.
         log: String,
     },
+    /// At each of [`MAX_ATTEMPTS`] attempts, another process took an agent's port first.
+    #[error(
+        "{0}, at each of {MAX_ATTEMPTS} attempts on fresh ports: other processes on this machine are binding ports below its ephemeral range (/proc/sys/net/ipv4/ip_local_port_range) as fast as the agents start"
+    )]
+    PortsTaken(PortTaken),
     /// Ctrl-C.
     #[error("interrupted")]
     Interrupted,
@@ -197,6 +226,9 @@ pub struct Launched {
     pub result: SimResult,
     /// Every agent's trace, by player.
     pub traces: Vec<Trace>,
+    /// The ports taken before their agents listened, each of which started the launch
+    /// again on fresh ports, in order.
+    pub taken: Vec<PortTaken>,
 }
 
 fn io(what: &str) -> impl Fn(std::io::Error) -> LaunchError + '_ {
@@ -285,7 +317,10 @@ fn check_kills(kills: &[Kill], problem: &Problem, wall: bool) -> Result<(), Laun
 
 /// Runs `problem` as one agent process per player (`exe agent …`) as `options` say (on the
 /// wall clock, `wall_speed` logical seconds per real second; otherwise in lockstep), and
-/// assembles the run, measured against `x_star`. Stops every agent when `stop` is set.
+/// assembles the run, measured against `x_star`. Stops every agent when `stop` is set. When
+/// another process takes an agent's port before the agent listens on it, every process is
+/// stopped and the launch starts again from the beginning on fresh ports, up to
+/// [`MAX_ATTEMPTS`] times ([`Launched::taken`] says when).
 ///
 /// # Errors
 /// A scenario agents cannot run, a folder, port or process that cannot be had, an agent
@@ -298,6 +333,47 @@ pub fn launch(
     stop: &AtomicBool,
 ) -> Result<Launched, LaunchError> {
     check_options(problem, options)?;
+    let mut taken = Vec::new();
+    loop {
+        match attempt(problem, x_star, exe, options, stop) {
+            Err(Attempt::PortTaken(port)) if taken.len() + 1 < MAX_ATTEMPTS => taken.push(port),
+            Err(Attempt::PortTaken(port)) => return Err(LaunchError::PortsTaken(port)),
+            Err(Attempt::Failed(e)) => return Err(e),
+            Ok((result, traces)) => {
+                return Ok(Launched {
+                    result,
+                    traces,
+                    taken,
+                });
+            }
+        }
+    }
+}
+
+/// Why one attempt at a launch ended without a run.
+#[derive(Debug)]
+enum Attempt {
+    /// Another process took an agent's port first: worth another attempt.
+    PortTaken(PortTaken),
+    /// Anything else.
+    Failed(LaunchError),
+}
+
+impl From<LaunchError> for Attempt {
+    fn from(e: LaunchError) -> Attempt {
+        Attempt::Failed(e)
+    }
+}
+
+/// One attempt at [`launch`]: a fresh folder, fresh ports, every process started and
+/// watched, and the run assembled.
+fn attempt(
+    problem: &Problem,
+    x_star: &[f64],
+    exe: &Path,
+    options: &Options<'_>,
+    stop: &AtomicBool,
+) -> Result<(SimResult, Vec<Trace>), Attempt> {
     let folder = RunFolder::create(problem)?;
     let spawner = Spawner::new(exe, &folder, problem, *options)?;
     let mut supervisor = Supervisor::start(&spawner)?;
@@ -306,7 +382,7 @@ pub fn launch(
     let traces = assemble::traces(problem, &folder, supervisor.away(), stopped)?;
     if traces.iter().any(|t| t.times.is_empty()) {
         if interrupted {
-            return Err(LaunchError::Interrupted);
+            return Err(LaunchError::Interrupted.into());
         }
         if let Some(t) = traces.iter().find(|t| t.reason.is_some()) {
             // stopped before the first grid time any other agent wrote
@@ -314,7 +390,8 @@ pub fn launch(
                 "agent {} stopped before the first output time: {}",
                 t.player,
                 t.stopped.as_deref().unwrap_or("")
-            )));
+            ))
+            .into());
         }
     }
     let mut result = assemble(problem, x_star, &traces, supervisor.away());
@@ -323,12 +400,9 @@ pub fn launch(
             t: result.times.last().copied().unwrap_or(0.0),
         };
     }
-    Ok(Launched { result, traces })
+    Ok((result, traces))
 }
 
-/// Refuses what agents cannot run, before anything is started: the scenario on the clock
-/// `options` ask for, more than [`MAX_AGENTS`], traces above the recording limit, an external plant or a kill of a player
-/// that does not exist, and kills that cannot take effect ([`check_kills`]).
 /// Refuses, before any process starts, options a launch of `problem` cannot carry out: a
 /// scenario or a clock agents cannot run ([`send_plan_for`], [`check_clock`]), too many
 /// agents, a recording over budget, external plants or kills that cannot take effect.

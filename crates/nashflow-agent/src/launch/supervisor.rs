@@ -4,7 +4,7 @@
 //! one still running when it is dropped (an error, a panic) or the run is interrupted.
 
 use super::folder::RunFolder;
-use super::{Kill, LaunchError, Options, io};
+use super::{Attempt, Kill, LaunchError, Options, PortTaken, io};
 use crate::agent::now_ms;
 use crate::ports::Ports;
 use nashflow::scenario::Problem;
@@ -196,12 +196,13 @@ impl Supervisor {
     /// has written what it had).
     ///
     /// # Errors
-    /// A process that failed (named, with the end of its log) or could not be started.
+    /// A process that failed (named, with the end of its log) or could not be started, or
+    /// an agent whose port another process took ([`Supervisor::poll`]).
     pub(super) fn watch(
         &mut self,
         spawner: &Spawner<'_>,
         stop: &AtomicBool,
-    ) -> Result<bool, LaunchError> {
+    ) -> Result<bool, Attempt> {
         let mut plan = spawner
             .kill_plan(spawner.options.kills)
             .into_iter()
@@ -250,8 +251,9 @@ impl Supervisor {
     /// # Errors
     /// The first that failed; when an agent failed while an external plant had already
     /// exited before its agent finished, that plant (the cause: its agent waited for it, and
-    /// the agent's neighbours for the agent).
-    fn poll(&mut self, spawner: &Spawner<'_>) -> Result<(), LaunchError> {
+    /// the agent's neighbours for the agent); when an agent failed and another process now
+    /// holds its port, that port (the cause: the agent could not listen).
+    fn poll(&mut self, spawner: &Spawner<'_>) -> Result<(), Attempt> {
         let (folder, external) = (spawner.folder, spawner.options.external);
         let mut failed = None;
         for (k, child) in self.children.iter_mut().enumerate() {
@@ -280,7 +282,8 @@ impl Supervisor {
                 }
                 Ok(None) => {}
                 Err(e) => {
-                    return Err(LaunchError::Io(format!("waiting for agent {}: {e}", k + 1)));
+                    let e = LaunchError::Io(format!("waiting for agent {}: {e}", k + 1));
+                    return Err(e.into());
                 }
             }
         }
@@ -296,11 +299,17 @@ impl Supervisor {
         let gone_for = |j: usize| self.plant_gone[j].map_or(Duration::ZERO, |t| t.elapsed());
         let Some((k, status)) = failed else {
             return match gone.filter(|&j| gone_for(j) > PLANT_GRACE) {
-                Some(j) => Err(plant(j, "exited while its agent still needed it".into())),
+                Some(j) => Err(plant(j, "exited while its agent still needed it".into()).into()),
                 None => Ok(()),
             };
         };
-        Err(match (k.checked_sub(self.players), gone) {
+        if k < self.players && spawner.ports.taken(k) {
+            return Err(Attempt::PortTaken(PortTaken {
+                player: k + 1,
+                port: spawner.ports.port(k),
+            }));
+        }
+        Err(Attempt::Failed(match (k.checked_sub(self.players), gone) {
             (None, Some(j)) => plant(j, "exited while its agent still needed it".into()),
             (None, None) => LaunchError::Agent {
                 player: k + 1,
@@ -308,7 +317,7 @@ impl Supervisor {
                 log: tail(&folder.agent_log(k)),
             },
             (Some(j), _) => plant(j, status),
-        })
+        }))
     }
 }
 
