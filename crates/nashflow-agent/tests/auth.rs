@@ -15,15 +15,8 @@ fn secret(dir: &Path, name: &str, secret: &str) -> std::path::PathBuf {
     path
 }
 
-/// Puts on the key of player `k` from a session connecting to `endpoint` with
-/// `secret_file` (and `tls`, if any) for `for_`, and whether the listener's channel got one.
-fn delivered(
-    (endpoint, tls): (&str, Option<&net::Tls>),
-    (run, k): (&str, usize),
-    secret_file: &Path,
-    rx: &mpsc::Receiver<Vec<u8>>,
-    for_: Duration,
-) -> bool {
+/// A session connecting to `endpoint` with `secret_file` (and `tls`, if any).
+fn session((endpoint, tls): (&str, Option<&net::Tls>), secret_file: &Path) -> zenoh::Session {
     let listen: Vec<String> = match tls {
         None => vec!["tcp/127.0.0.1:0".into()],
         Some(_) => vec![],
@@ -32,16 +25,47 @@ fn delivered(
     if let Some(tls) = tls {
         config = net::with_tls(config, tls).unwrap();
     }
-    let session = net::open(config).unwrap();
+    net::open(config).unwrap()
+}
+
+/// Puts `payload` on the key of player `k` every 100 ms for `for_` from a [`session`], and
+/// whether the listener's channel got it meanwhile (when `rx` is given: the put stops then).
+fn put_for(
+    peer: (&str, Option<&net::Tls>),
+    (run, k): (&str, usize),
+    secret_file: &Path,
+    (payload, rx): (&str, Option<&mpsc::Receiver<Vec<u8>>>),
+    for_: Duration,
+) -> bool {
+    let session = session(peer, secret_file);
     let key = net::message_key(run, k);
     let deadline = Instant::now() + for_;
     let mut got = false;
     while Instant::now() < deadline && !got {
-        session.put(&key, b"hello".to_vec()).wait().unwrap();
-        got = rx.recv_timeout(Duration::from_millis(100)).is_ok();
+        session
+            .put(&key, payload.as_bytes().to_vec())
+            .wait()
+            .unwrap();
+        let tick = Duration::from_millis(100);
+        match rx {
+            Some(rx) => got = rx.recv_timeout(tick).is_ok_and(|p| p == payload.as_bytes()),
+            None => std::thread::sleep(tick),
+        }
     }
     session.close().wait().unwrap();
     got
+}
+
+/// Whether a put from `peer` with `secret_file` reaches the listener's channel `rx` within
+/// `for_`.
+fn delivered(
+    peer: (&str, Option<&net::Tls>),
+    to: (&str, usize),
+    secret_file: &Path,
+    rx: &mpsc::Receiver<Vec<u8>>,
+    for_: Duration,
+) -> bool {
+    put_for(peer, to, secret_file, ("hello", Some(rx)), for_)
 }
 
 #[test]
@@ -137,18 +161,6 @@ mod tls {
         }
     }
 
-    /// Whether a session connecting to `endpoint` (with `tls`, if any, and `secret`) gets a
-    /// put through to the listener's channel within `for_`.
-    fn through(
-        endpoint: &str,
-        tls: Option<&net::Tls>,
-        secret: &Path,
-        rx: &mpsc::Receiver<Vec<u8>>,
-        for_: Duration,
-    ) -> bool {
-        delivered((endpoint, tls), ("tls-test", 2), secret, rx, for_)
-    }
-
     #[test]
     fn only_the_runs_own_named_peers_with_the_secret_get_through() {
         let dir = tempfile::tempdir().unwrap();
@@ -173,31 +185,46 @@ mod tls {
             })
             .wait()
             .unwrap();
-        let short = Duration::from_secs(3);
+        // the refused sessions at once, each putting its own name for 3 s; then the
+        // listener's channel must hold none of them
+        let plain = format!("tcp/127.0.0.1:{port}");
         let cases = [
-            ("another run's CA", Some(creds(&other, 2)), &secret_file),
+            (
+                "another run's CA",
+                &endpoint,
+                Some(creds(&other, 2)),
+                &secret_file,
+            ),
             (
                 "a name outside the plan",
+                &endpoint,
                 Some(creds(&run, 3)),
                 &secret_file,
             ),
-            ("without the secret", Some(creds(&run, 2)), &wrong),
-        ];
-        for (what, tls, secret) in &cases {
-            assert!(
-                !through(&endpoint, tls.as_ref(), secret, &rx, short),
-                "{what}: a message got through"
-            );
-        }
-        let plain = format!("tcp/127.0.0.1:{port}");
-        assert!(
-            !through(&plain, None, &secret_file, &rx, short),
-            "a plain TCP session got a message through"
-        );
-        assert!(
-            through(
+            (
+                "without the secret",
                 &endpoint,
-                Some(&creds(&run, 2)),
+                Some(creds(&run, 2)),
+                &wrong,
+            ),
+            ("a plain TCP session", &plain, None, &secret_file),
+        ];
+        std::thread::scope(|s| {
+            for (what, endpoint, tls, secret) in &cases {
+                let to = ("tls-test", 2);
+                let peer = (endpoint.as_str(), tls.as_ref());
+                s.spawn(move || put_for(peer, to, secret, (what, None), Duration::from_secs(3)));
+            }
+        });
+        let through: Vec<String> = rx
+            .try_iter()
+            .map(|p| String::from_utf8_lossy(&p).into_owned())
+            .collect();
+        assert!(through.is_empty(), "messages got through from: {through:?}");
+        assert!(
+            delivered(
+                (&endpoint, Some(&creds(&run, 2))),
+                ("tls-test", 2),
                 &secret_file,
                 &rx,
                 Duration::from_secs(20)
