@@ -14,15 +14,17 @@
 //! - `tr_bdf2_krylov` (ours, module `krylov`): L-stable TR-BDF2 on the same Newton–GMRES (order 2:
 //!   more steps than `bdf_krylov` on long horizons, one-step so it restarts cheaply);
 //! - diffsol's explicit Tsitouras 5(4) `tsit45`, and its stiff `bdf` (variable-order NDF/BDF),
-//!   `esdirk34` and `tr_bdf2`. diffsol detects the Jacobian's sparsity from the exact JVP once
-//!   (one JVP per state, even for `tsit45`) and assembles a sparse Jacobian (faer sparse LU) by
-//!   graph colouring: no finite differences. Best for small stiff problems.
+//!   `esdirk34` and `tr_bdf2` (module `diffsol_methods`, which hands diffsol the system as a
+//!   `&dyn`). diffsol detects the Jacobian's sparsity from the exact JVP once (one JVP per
+//!   state, even for `tsit45`) and assembles a sparse Jacobian (faer sparse LU) by graph
+//!   colouring: no finite differences. Best for small stiff problems.
 //!
 //! The integrator does not own the problem; it is created inside [`with_integrator`], which
 //! scopes diffsol's borrowed problem.
 
 mod adaptive;
 mod bdf_krylov;
+mod diffsol_methods;
 mod dopri5;
 mod gmres;
 mod krylov;
@@ -32,12 +34,6 @@ mod threads;
 
 pub use threads::{Forwarded, PARALLEL_WORK, Threaded};
 
-use diffsol::{
-    FaerSparseLU, FaerSparseMat, NonLinearOp, OdeBuilder, OdeEquations, OdeSolverMethod,
-    OdeSolverStopReason, Vector, VectorCommon,
-};
-use std::cell::Cell;
-use std::marker::PhantomData;
 use std::str::FromStr;
 
 /// A first-order ODE system dy/dt = g(t, y) with an exact Jacobian-vector product: a pure
@@ -443,170 +439,18 @@ pub fn with_integrator_from<S: OdeSystem, R>(
         }
         _ => {}
     }
-    let nstates = system.len();
-    let rhs_count = Cell::new(0usize);
-    let jvp_count = Cell::new(0usize);
-    let setup = |e: diffsol::DiffsolError| SolveError::Setup {
-        method: config.method,
-        message: e.to_string(),
-    };
-    let builder = OdeBuilder::<FaerSparseMat<f64>>::new().t0(0.0);
-    let builder = match h0 {
-        Some(h) => builder.h0(h),
-        None => builder,
-    };
-    let mut problem = builder
-        .rtol(config.rtol)
-        .atol(config.atol.iter().copied())
-        .rhs_implicit(
-            |y: &[f64], _p: &[f64], t: f64, out: &mut [f64]| {
-                rhs_count.set(rhs_count.get() + 1);
-                system.rhs_into(t, y, out);
-            },
-            |y: &[f64], _p: &[f64], t: f64, v: &[f64], out: &mut [f64]| {
-                jvp_count.set(jvp_count.get() + 1);
-                system.jvp_into(t, y, v, out);
-            },
-        )
-        .init(
-            |_p: &[f64], _t: f64, y: &mut [f64]| y.copy_from_slice(y0),
-            nstates,
-        )
-        .build()
-        .map_err(setup)?;
-    problem.ode_options.max_number_timesteps = config.max_steps;
-    let counters = Counters {
-        rhs: &rhs_count,
-        jvp: &jvp_count,
-    };
-    macro_rules! run {
-        ($solver:expr) => {{
-            let solver = $solver.map_err(setup)?;
-            let mut integ = Diffsol {
-                solver,
-                method: config.method,
-                counters,
-                _eqn: PhantomData,
-            };
-            Ok(body(&mut integ))
-        }};
-    }
-    match config.method {
-        Method::Tsit45 => run!(problem.tsit45()),
-        Method::Bdf => run!(problem.bdf::<FaerSparseLU<f64>>()),
-        Method::Esdirk34 => run!(problem.esdirk34::<FaerSparseLU<f64>>()),
-        Method::TrBdf2 => run!(problem.tr_bdf2::<FaerSparseLU<f64>>()),
-        Method::Dopri5 | Method::TrBdf2Krylov | Method::BdfKrylov => {
-            unreachable!("handled above")
-        }
-    }
-}
-
-#[derive(Clone, Copy)]
-struct Counters<'c> {
-    rhs: &'c Cell<usize>,
-    jvp: &'c Cell<usize>,
-}
-
-/// Any diffsol method behind our [`Integrator`] trait.
-struct Diffsol<'a, 'c, Eqn, S> {
-    solver: S,
-    method: Method,
-    counters: Counters<'c>,
-    _eqn: PhantomData<&'a Eqn>,
-}
-
-impl<'a, 'c, Eqn, S> Integrator for Diffsol<'a, 'c, Eqn, S>
-where
-    Eqn: OdeEquations<T = f64, V = diffsol::FaerVec<f64>> + 'a,
-    S: OdeSolverMethod<'a, Eqn>,
-{
-    fn method(&self) -> Method {
-        self.method
-    }
-
-    fn t(&self) -> f64 {
-        self.solver.state().t
-    }
-
-    fn state(&self) -> &[f64] {
-        self.solver.state().y.inner().col_as_slice(0)
-    }
-
-    fn step(&mut self) -> Result<(), SolveError> {
-        match self.solver.step() {
-            Ok(OdeSolverStopReason::InternalTimestep | OdeSolverStopReason::TstopReached) => Ok(()),
-            Ok(OdeSolverStopReason::RootFound(..)) => Ok(()),
-            Err(diffsol::DiffsolError::OdeSolverError(
-                diffsol::error::OdeSolverError::StepSizeTooSmall { time },
-            )) => Err(SolveError::StepSizeTooSmall {
-                method: self.method,
-                t: time,
-                h: self.solver.state().h,
-            }),
-            Err(diffsol::DiffsolError::OdeSolverError(
-                diffsol::error::OdeSolverError::TooManyTimesteps { time, num_steps },
-            )) => Err(SolveError::StepLimit {
-                method: self.method,
-                t: time,
-                steps: num_steps,
-            }),
-            Err(e) => Err(SolveError::Step {
-                method: self.method,
-                t: self.t(),
-                message: e.to_string(),
-            }),
-        }
-    }
-
-    fn set_stop_time(&mut self, t: f64) -> Result<(), SolveError> {
-        self.solver.set_stop_time(t).map_err(|e| SolveError::Step {
-            method: self.method,
-            t: self.t(),
-            message: e.to_string(),
-        })
-    }
-
-    fn interpolate_into(&self, t: f64, out: &mut [f64]) -> Result<(), SolveError> {
-        let y = self.solver.interpolate(t).map_err(|e| SolveError::Step {
-            method: self.method,
-            t,
-            message: e.to_string(),
-        })?;
-        out.copy_from_slice(y.inner().col_as_slice(0));
-        Ok(())
-    }
-
-    fn restart(&mut self, y: &[f64]) -> Result<(), SolveError> {
-        let t = self.t();
-        let rhs = self.solver.problem().eqn.rhs();
-        let state = self.solver.state_mut();
-        state.y.inner_mut().col_as_slice_mut(0).copy_from_slice(y);
-        // dy seeds the first stage (explicit RK's FSAL) and BDF's difference table; marking
-        // the state modified makes the next step reinitialise from (t, y, dy)
-        rhs.call_inplace(state.y, t, state.dy);
-        Ok(())
-    }
-
-    fn proposed_step(&self) -> f64 {
-        self.solver.state().h
-    }
-
-    fn stats(&self) -> SolverStats {
-        let s = self.solver.get_statistics();
-        SolverStats {
-            steps: s.number_of_steps,
-            rejected_steps: s.number_of_error_test_failures + s.number_of_nonlinear_solver_fails,
-            rhs_evaluations: self.counters.rhs.get(),
-            jacobian_evaluations: s.number_of_linear_solver_setups,
-            jvp_evaluations: self.counters.jvp.get(),
-        }
-    }
+    let mut body = Some(body);
+    let mut out = None;
+    diffsol_methods::run(system, y0, config, h0, &mut |integ| {
+        out = body.take().map(|body| body(integ));
+    })?;
+    Ok(out.expect("diffsol_methods::run hands its integrator to the body once when it succeeds"))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::cell::Cell;
 
     /// y' = A y with A = [[-1, 10], [-10, -1]] (decaying oscillation) plus a stiff mode -1000.
     pub(super) struct Linear;
