@@ -354,8 +354,10 @@ pub fn method_for(rho: f64, states: usize, t_end: f64) -> Method {
 /// ρ·(time between events) up to which `auto` keeps an explicit method for a hybrid run
 /// whatever the horizon: every event restarts the integrator, an implicit method then
 /// climbs back from its first order at every event, and dopri5's ρ·spacing/3.3 steps per
-/// event stay cheaper up to about this many (measured on Example 2: `bench/README.md`).
-pub const EVENT_RHO_SPACING: f64 = 100.0;
+/// event stay cheaper up to about this many (the crossover against `bdf` measured on
+/// Example 2's output law with messages, at the default tolerances; at tighter ones dopri5
+/// stays cheaper further: `bench/README.md`).
+pub const EVENT_RHO_SPACING: f64 = 1000.0;
 
 /// `auto` for a hybrid run whose events come every `spacing` (at least): dopri5 when
 /// ρ·spacing ≤ [`EVENT_RHO_SPACING`], else as [`choose_method`].
