@@ -7,7 +7,7 @@
 use nashflow::check::sampled::SampledReport;
 use nashflow::check::{CheckOptions, check};
 use nashflow::scenario::Problem;
-use nashflow::sim::SimResult;
+use nashflow::sim::{SimResult, StopReason};
 
 use crate::common;
 use common::simulate_problem;
@@ -68,27 +68,30 @@ fn outcome(run: &SimResult) -> (bool, Option<f64>) {
     (converged, Some(-sxy / sxx))
 }
 
-/// `sets` with a horizon of 20 time constants of the predicted rate `rate` (Example 2's two
-/// slowest modes, 0.020/s and 0.027/s, cross over only after 9; a growing mode that starts at
-/// rounding level needs 2 s even when it grows a thousandfold per second), tolerances tight
-/// enough that the integration error stays below the fit's window, and 801 samples.
-fn with_horizon(sets: &[String], rate: f64) -> Vec<String> {
+/// `sets` with the horizon `t_end`, tolerances tight enough that the integration error
+/// stays below the rate fit's window, and 801 samples.
+fn with_horizon(sets: &[String], t_end: f64) -> Vec<String> {
     let mut all = sets.to_vec();
-    all.push(format!(
-        "simulation.t_end={}",
-        (20.0 / rate.abs()).clamp(2.0, 8000.0)
-    ));
+    all.push(format!("simulation.t_end={t_end}"));
     all.push("simulation.samples=801".into());
     all.push("simulation.rtol=1e-11".into());
     all.push("simulation.atol=1e-13".into());
     all
 }
 
+/// 20 time constants of the predicted rate `rate`, within [2, 8000] s: Example 2's two slowest
+/// modes, 0.020/s and 0.027/s, cross over only after 9, and the fit's window, 10⁻⁵ to 10⁻⁹ of
+/// the start, ends after about 20.
+fn converging_horizon(rate: f64) -> f64 {
+    (20.0 / rate.abs()).clamp(2.0, 8000.0)
+}
+
 /// A run at `sets` converges, and its fitted rate is within 10 % of the theory's there.
 fn converges_at_predicted_rate(name: &str, extra: &[&str], sets: &[String], what: &str) {
     let s = theory(&load(name, extra, sets), false);
     assert!(s.spectral_radius < 1.0, "{what}: predicted unstable: {s:?}");
-    let run = simulate_problem(&load(name, extra, &with_horizon(sets, s.rate)));
+    let horizon = converging_horizon(s.rate);
+    let run = simulate_problem(&load(name, extra, &with_horizon(sets, horizon)));
     let (converged, rate) = outcome(&run);
     let rel = run.relative_distance().last().copied();
     assert!(
@@ -105,29 +108,53 @@ fn converges_at_predicted_rate(name: &str, extra: &[&str], sets: &[String], what
     );
 }
 
-/// A run at `sets` diverges: it stops as diverged, ends farther than it started, or ends 100
-/// times farther than the nearest it came (a growing mode that started small).
+/// A run at `sets` diverges, as [`shows_divergence`] tells (a growing mode may start small);
+/// a run that stops otherwise (its step cap, a solver's failure) without showing it is no
+/// evidence, and fails. The run lasts 2 time constants of the predicted growth (at least 2 s:
+/// a mode growing a thousandfold per second from rounding level needs them), and is made
+/// again twice as long while it shows nothing, up to 32 time constants.
 fn diverges(name: &str, extra: &[&str], sets: &[String], what: &str) {
     let s = theory(&load(name, extra, sets), false);
     assert!(s.spectral_radius > 1.0, "{what}: predicted stable: {s:?}");
-    let run = simulate_problem(&load(name, extra, &with_horizon(sets, s.rate)));
+    let mut constants = 2.0;
+    loop {
+        let t_end = (constants / s.rate.abs()).clamp(2.0, 8000.0);
+        let run = simulate_problem(&load(name, extra, &with_horizon(sets, t_end)));
+        let Err(why) = shows_divergence(&run) else {
+            return;
+        };
+        assert!(
+            run.stop.is_finished() && constants < 32.0 && t_end < 8000.0,
+            "{what}: no divergence after {constants} time constants: {why}"
+        );
+        constants *= 2.0;
+    }
+}
+
+/// Whether `run` shows divergence: it stopped at the divergence bound, or in the last tenth of
+/// what it computed it comes farther than it started or 100 times farther than the nearest it
+/// came (the largest distance there: a growing oscillation may end at any phase); else what
+/// it shows instead.
+fn shows_divergence(run: &SimResult) -> Result<(), String> {
     let relative = run.relative_distance();
-    let (rel, nearest) = (
-        *relative.last().unwrap(),
-        relative.iter().fold(f64::INFINITY, |a, r| a.min(*r)),
-    );
-    assert!(
-        !run.stop.is_finished() || rel > 1.0 || rel > 100.0 * nearest,
-        "{what}: {} with relative distance {rel} (nearest {nearest})",
-        run.stop
-    );
+    let nearest = relative.iter().fold(f64::INFINITY, |a, r| a.min(*r));
+    let late = relative[relative.len() * 9 / 10..]
+        .iter()
+        .fold(0.0, |a: f64, r| a.max(*r));
+    let bounded = matches!(run.stop, StopReason::Diverged { .. });
+    match bounded || late > 1.0 || late > 100.0 * nearest {
+        true => Ok(()),
+        false => Err(format!(
+            "{} with relative distance up to {late} in its last tenth (nearest {nearest})",
+            run.stop
+        )),
+    }
 }
 
 /// The limits of one scenario under one controller method: its controller period (0.9 ×
 /// converges at the predicted rate, 1.1 × diverges) and, with Euler, the message period and
 /// delay (a continuous controller), at 0.9 × / 1.1 × when finite, at the bound searched
-/// otherwise. Each run lasts 16 time constants of its predicted rate. Returns the
-/// controller-period limit.
+/// otherwise. Returns the controller-period limit.
 fn every_limit(name: &str, extra: &[&str], method: &str) -> f64 {
     let messages = |period: f64, delay: f64| {
         vec![
@@ -269,14 +296,9 @@ fn example2_output_law_euler_and_messages_bracketed() {
         "simulation.samples=601".into(),
     ]);
     let run = simulate_problem(&load(name, &[], &sets));
-    let relative = run.relative_distance();
-    let nearest = relative.iter().fold(f64::INFINITY, |a, r| a.min(*r));
-    let last = *relative.last().unwrap();
-    assert!(
-        !run.stop.is_finished() || last > 100.0 * nearest,
-        "1.001 × limit: {} with relative distance {last} (nearest {nearest})",
-        run.stop
-    );
+    if let Err(why) = shows_divergence(&run) {
+        panic!("1.001 × limit: {why}");
+    }
 }
 
 /// Example 2's output law with an exact controller: its limit is two orders below Euler's
