@@ -11,6 +11,9 @@
 use crate::closed_loop::ClosedLoop;
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
+use faer::Par;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::evd;
 use nalgebra::{Complex, DMatrix};
 
 /// The dense Jacobian of the closed loop at `state` (one JVP per column).
@@ -120,13 +123,70 @@ pub fn balance(a: &mut DMatrix<f64>) {
 }
 
 /// The eigenvalues of `a` (balanced first); `None` if the QR iteration does not converge.
+///
+/// On one thread ([`Par::Seq`]), not faer's global default of every core: at the sizes the
+/// checks reach (up to a few thousand) the threads' hand-offs cost more than they share,
+/// and the callers (the limit scans, the tests) already keep the cores busy.
 pub fn eigenvalues(a: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
     let mut b = a.clone();
     balance(&mut b);
-    let m = faer::Mat::<f64>::from_fn(b.nrows(), b.ncols(), |i, j| b[(i, j)]);
-    m.eigenvalues()
-        .ok()
-        .map(|ev| ev.iter().map(|z| Complex::new(z.re, z.im)).collect())
+    let n = b.nrows();
+    let m = faer::Mat::<f64>::from_fn(n, n, |i, j| b[(i, j)]);
+    let (mut re, mut im) = (
+        faer::diag::Diag::<f64>::zeros(n),
+        faer::diag::Diag::<f64>::zeros(n),
+    );
+    let no = evd::ComputeEigenvectors::No;
+    let scratch = evd::evd_scratch::<f64>(n, no, no, Par::Seq, Default::default());
+    let mut buffer = MemBuffer::new(scratch);
+    let stack = MemStack::new(&mut buffer);
+    evd::evd_real(
+        m.as_ref(),
+        re.as_mut(),
+        im.as_mut(),
+        None,
+        None,
+        Par::Seq,
+        stack,
+        Default::default(),
+    )
+    .ok()?;
+    let (re, im) = (re.column_vector(), im.column_vector());
+    Some((0..n).map(|k| Complex::new(re[k], im[k])).collect())
+}
+
+/// The inverse of the square `a` by LU with partial pivoting (faer's, on one thread as
+/// [`eigenvalues`]); `None` when a pivot is zero (`a` singular).
+pub fn inverse(a: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    use faer::linalg::lu::partial_pivoting::{factor, inverse};
+    let n = a.nrows();
+    let mut lu = faer::Mat::<f64>::from_fn(n, n, |i, j| a[(i, j)]);
+    let (mut forward, mut backward) = (vec![0usize; n], vec![0usize; n]);
+    let scratch = factor::lu_in_place_scratch::<usize, f64>(n, n, Par::Seq, Default::default())
+        .or(inverse::inverse_scratch::<usize, f64>(n, Par::Seq));
+    let mut buffer = MemBuffer::new(scratch);
+    let (_, perm) = factor::lu_in_place(
+        lu.as_mut(),
+        &mut forward,
+        &mut backward,
+        Par::Seq,
+        MemStack::new(&mut buffer),
+        Default::default(),
+    );
+    if (0..n).any(|k| lu[(k, k)] == 0.0) {
+        return None;
+    }
+    let mut out = faer::Mat::<f64>::zeros(n, n);
+    // L and U share the factored matrix: each inversion reads only its own triangle
+    inverse::inverse(
+        out.as_mut(),
+        lu.as_ref(),
+        lu.as_ref(),
+        perm,
+        Par::Seq,
+        MemStack::new(&mut buffer),
+    );
+    Some(DMatrix::from_fn(n, n, |i, j| out[(i, j)]))
 }
 
 /// max Re λ(J); `None` if the eigenvalue iteration does not converge.

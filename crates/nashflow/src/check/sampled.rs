@@ -33,7 +33,7 @@
 //! is left to simulation); each scans a log grid from 10⁻⁶ s by doubling up to 10 s, and
 //! bisects every change of verdict to 10⁻⁴ relative.
 
-use super::local::{balance, eigenvalues};
+use super::local::{balance, eigenvalues, inverse};
 use crate::closed_loop::{Block, ClosedLoop, StateLayout};
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
@@ -518,7 +518,7 @@ fn growth(deviation: &DMatrix<f64>) -> Result<Growth, String> {
     if ev.iter().any(|mu| mu.norm() < tiny) {
         // the small ones from D⁻¹ (overlapping the direct ones by 2×, so none is missed
         // at the threshold); a singular D has μ = 0: ρ = 1
-        let small = match deviation.clone().try_inverse() {
+        let small = match inverse(deviation) {
             None => 0.0,
             Some(inverse) => eigenvalues(&inverse)
                 .ok_or(failed)?
