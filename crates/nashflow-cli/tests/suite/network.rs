@@ -3,8 +3,7 @@
 
 use std::path::Path;
 
-mod common;
-use common::{nashflow, repo};
+use crate::common::{nashflow, repo};
 
 /// Example 2 (state law) to t = 30 with messages every 0.05 s, 20 % lost with `seed`, into
 /// `out` under `dir`.

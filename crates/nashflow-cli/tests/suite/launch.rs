@@ -6,8 +6,7 @@ use std::collections::HashSet;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-mod common;
-use common::{json, nashflow, ran, repo, set, trajectory};
+use crate::common::{json, nashflow, ran, repo, set, trajectory};
 
 /// The sections of issue 15's first acceptance case, to t = `t_end`.
 fn sections(t_end: f64) -> Vec<String> {
@@ -524,7 +523,7 @@ fn an_interrupted_launch_keeps_what_its_agents_recorded_and_exits_130() {
         .spawn()
         .unwrap();
     std::thread::sleep(Duration::from_secs(3));
-    let o = common::interrupt(child);
+    let o = crate::common::interrupt(child);
     let err = String::from_utf8_lossy(&o.stderr);
     let j = json(dir.path(), "cut");
     let t = j["final"]["t"].as_f64().unwrap();

@@ -3,8 +3,7 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
-mod common;
-use common::{nashflow, repo};
+use crate::common::{nashflow, repo};
 
 fn example2() -> String {
     std::fs::read_to_string(repo().join("scenarios/paper-example2-state.toml")).unwrap()
@@ -598,7 +597,7 @@ fn check_bounds_lemma_m_and_stops_when_told_to() {
         .spawn()
         .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(500));
-    let o = common::interrupt(child);
+    let o = crate::common::interrupt(child);
     assert!(stderr(&o).contains("check interrupted"), "{}", stderr(&o));
 }
 
@@ -1013,7 +1012,7 @@ fn interrupted_after_1500_ms(args: &[&str], cwd: &Path) -> Output {
         .spawn()
         .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(1500));
-    common::interrupt(child)
+    crate::common::interrupt(child)
 }
 
 #[test]
@@ -1183,7 +1182,7 @@ fn a_second_writer_of_one_folder_is_refused_naming_the_first() {
             "{verb:?}: {err}"
         );
     }
-    common::interrupt(long);
+    crate::common::interrupt(long);
     assert_eq!(summary_of(dir.path())["stop_kind"], "interrupted");
     assert_eq!(names_in(dir.path()), ["out", "s.toml"]);
     // a writer killed outright leaves its lock and staging folder; the next run clears both

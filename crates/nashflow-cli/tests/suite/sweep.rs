@@ -4,8 +4,7 @@
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
 
-mod common;
-use common::repo;
+use crate::common::repo;
 
 fn scenario() -> String {
     repo()
@@ -166,7 +165,7 @@ fn an_interrupted_sweep_keeps_its_points_and_resumes() {
     while count() < 2 && started.elapsed().as_secs() < 120 {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    let o = common::interrupt(child);
+    let o = crate::common::interrupt(child);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("--resume"), "{err}");
     let kept = table(&out).len();

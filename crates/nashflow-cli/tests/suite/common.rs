@@ -1,5 +1,5 @@
 //! Helpers shared by the CLI test files.
-#![allow(dead_code)] // each test file uses some of them
+#![allow(dead_code)] // not every helper is used
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output};

@@ -7,8 +7,7 @@
 
 use std::path::{Path, PathBuf};
 
-mod common;
-use common::{nashflow, ran, repo, set, trajectory};
+use crate::common::{nashflow, ran, repo, set, trajectory};
 
 /// The example plant program, built beside the binary by `cargo test`.
 fn integrator_plant() -> PathBuf {

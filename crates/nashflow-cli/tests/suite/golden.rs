@@ -8,14 +8,13 @@
 //! A file that is not byte-identical fails unless every number in it is within rounding of the
 //! committed one (relative 1e-9 of the larger of the value and its column's or key's scale;
 //! integers such as step counts exactly); the largest differences are printed either way.
-//! `NASHFLOW_BLESS=1 cargo test --release -p nashflow-cli --test golden` rewrites the files
-//! after a change in behaviour that is meant.
+//! `NASHFLOW_BLESS=1 cargo test --release -p nashflow-cli --test suite golden::` rewrites the
+//! files after a change in behaviour that is meant.
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
-mod common;
-use common::{nashflow, repo};
+use crate::common::{nashflow, repo};
 
 /// Relative tolerance of a number that is not byte-identical.
 const ROUNDING: f64 = 1e-9;
