@@ -83,11 +83,11 @@ impl Peer {
     }
 }
 
-/// Refuses a `tls/` endpoint without a plan, and a plain one beyond loopback unless
-/// `insecure` (then warns: its messages cross the network in the clear).
+/// Refuses a `tls/` or `quic/` endpoint without a plan, and a plain one beyond loopback
+/// unless `insecure` (then warns: its messages cross the network in the clear).
 fn check_plain(endpoint: &str, insecure: bool) -> Result<(), Failure> {
     let refuse = |why: &str| Err(bad_input(anyhow::anyhow!("{endpoint}: {why}")));
-    if endpoint.starts_with("tls/") {
+    if ["tls/", "quic/"].iter().any(|p| endpoint.starts_with(p)) {
         return refuse("TLS needs the run's certificates: give --plan and --certs");
     }
     let address = endpoint.strip_prefix("tcp/").unwrap_or(endpoint);
@@ -545,7 +545,7 @@ fn run_id(id: &str) -> Result<String, String> {
 }
 
 /// An agent's place in a run on separate machines, from its plan and certificates: the
-/// plan checked against the scenario (its hash, its players), player I's TLS endpoints (where
+/// plan checked against the scenario (its hash, its players), player I's endpoints (where
 /// the plan has it listen; its lower-numbered neighbours' places and the collector's), the
 /// run id, its identity (certificate valid now, key and secret readable), and the plan's
 /// clock (a wall clock's start is the collector's to give).

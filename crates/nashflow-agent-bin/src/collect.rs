@@ -108,7 +108,7 @@ fn checked(args: &Collect) -> Result<(Problem, CollectArgs, Option<f64>), Failur
         .map_err(|e| bad_input(anyhow::anyhow!("{}: {e}", path.display())))?;
     let how = CollectArgs {
         run: plan.run_id(),
-        listen: vec![plan.collector.host.locator("tls", plan.collector.port)],
+        listen: vec![plan.locator(&plan.collector)],
         secret: identity.secret,
         tls: identity.tls,
         patience: Duration::from_secs(args.patience),

@@ -5,7 +5,7 @@ use crate::agents::{Clock, check_wall_time, wall_speed};
 use nashflow_agent::agent;
 use nashflow_agent::deploy::certs::{self, MAX_DAYS, Validity};
 use nashflow_agent::deploy::hosts::read_hosts;
-use nashflow_agent::deploy::plan::{DEFAULT_PORT_BASE, Deal, Plan, PlanClock};
+use nashflow_agent::deploy::plan::{DEFAULT_PORT_BASE, Deal, Plan, PlanClock, Transport};
 use nashflow_cli::commands::{load, resolved_sha256};
 use nashflow_cli::exit::{Failure, bad_input};
 use nashflow_cli::output::write_atomic;
@@ -35,6 +35,10 @@ pub struct PlanArgs {
     /// Wall clock: logical seconds per real second (default 1; refused under lockstep).
     #[arg(long)]
     speed: Option<f64>,
+    /// What carries the links, mutual TLS either way: tls (over TCP) or quic (over UDP;
+    /// survives links that fail, where zenoh 1.10.2's TLS link may not: docs/deploy.md).
+    #[arg(long, default_value = "tls", value_parser = Transport::NAMES)]
+    transport: String,
     /// The plan file to write.
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
@@ -67,16 +71,19 @@ pub fn plan(args: &PlanArgs) -> Result<(), Failure> {
         scenario_sha256: resolved_sha256(&problem),
         overrides: args.overrides.clone(),
         clock: speed.map_or(PlanClock::Lockstep, |speed| PlanClock::Wall { speed }),
+        // clap lets through only Transport::NAMES
+        transport: Transport::parse(&args.transport).unwrap_or_default(),
         collector,
         players: places,
     };
     write_atomic(&args.out, plan.to_toml().as_bytes()).map_err(Failure::run)?;
     let used = hosts.len().min(players);
     say(format_args!(
-        "{}: {players} players on {used} host{}, the collector at {}; the agents listen on ports {} to {} (open them between the hosts), the collector on {}",
+        "{}: {players} players on {used} host{}, the collector at {}; the agents listen on {} ports {} to {} (open them between the hosts), the collector on {}",
         args.out.display(),
         if used == 1 { "" } else { "s" },
         plan.collector,
+        plan.transport.socket(),
         args.port_base + 1,
         usize::from(args.port_base) + players,
         plan.collector.port,

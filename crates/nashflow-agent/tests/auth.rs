@@ -124,8 +124,8 @@ fn a_malformed_secret_file_is_refused_with_its_path() {
     assert!(missing.to_string().contains("missing"));
 }
 
-/// Mutual TLS with the run's certificates (`nashflow certs`): a listener with player 1's
-/// credentials, accepting players 1 and 2 and the collector, gets a put from player 2 of
+/// Mutual TLS with the run's certificates (`nashflow certs`), over TCP and over QUIC: a
+/// listener with player 1's credentials, accepting players 1 and 2 and the collector, gets a put from player 2 of
 /// its run, and nothing from a certificate of another run's CA, from a certificate of its
 /// own CA whose name it does not accept (player 3), from a plain TCP session, or from the
 /// right certificate without the run's secret.
@@ -133,7 +133,7 @@ mod tls {
     use super::*;
     use nashflow_agent::deploy::certs::{self, COLLECTOR_NAME, Validity, player_name};
     use nashflow_agent::deploy::hosts::Host;
-    use nashflow_agent::deploy::plan::{Place, Plan, PlanClock};
+    use nashflow_agent::deploy::plan::{Place, Plan, PlanClock, Transport};
 
     /// A plan of three players and a collector on loopback, at ports from `port`.
     fn plan(port: u16) -> Plan {
@@ -146,6 +146,7 @@ mod tls {
             scenario_sha256: "0f".repeat(32),
             overrides: vec![],
             clock: PlanClock::Lockstep,
+            transport: Transport::Tls,
             collector: at(port),
             players: (1..=3).map(|k| at(port + k)).collect(),
         }
@@ -162,13 +163,23 @@ mod tls {
     }
 
     #[test]
-    fn only_the_runs_own_named_peers_with_the_secret_get_through() {
+    fn only_the_runs_own_named_peers_with_the_secret_get_through_over_tls() {
+        only_the_runs_own_named_peers_with_the_secret_get_through(Transport::Tls);
+    }
+
+    #[test]
+    fn only_the_runs_own_named_peers_with_the_secret_get_through_over_quic() {
+        only_the_runs_own_named_peers_with_the_secret_get_through(Transport::Quic);
+    }
+
+    /// The listener on `transport`; the plain session is TCP to the same port either way.
+    fn only_the_runs_own_named_peers_with_the_secret_get_through(transport: Transport) {
         let dir = tempfile::tempdir().unwrap();
         let ports = nashflow_agent::ports::Ports::reserve(1).unwrap();
         let tcp = ports.endpoint(0);
         ports.release(0);
         let port: u16 = tcp.rsplit(':').next().unwrap().parse().unwrap();
-        let endpoint = format!("tls/127.0.0.1:{port}");
+        let endpoint = format!("{}/127.0.0.1:{port}", transport.name());
         let validity = Validity::days_from_now(1);
         let (run, other) = (dir.path().join("run"), dir.path().join("other"));
         certs::issue(&plan(port - 1), &run, validity).unwrap();

@@ -1,12 +1,13 @@
 //! Runs on separate hosts, stood in for by network namespaces ([`super::netns`]): six agents
 //! of Example 2, one a host, and the collector on a seventh, all over mutual TLS, equal
 //! `nashflow run` byte for byte in lockstep, each agent listening only where the plan says;
-//! on the wall clock, a link taken down for 5 s is named by its neighbours and survived.
+//! on the wall clock over QUIC, a link taken down for 5 s is named by its neighbours and
+//! survived (over TLS, zenoh 1.10.2's link may not survive it: an ignored test shows it).
 //! Skipped (with the reason) where namespaces cannot be made.
 
 use super::agent_binary;
 use super::deploy::{EXAMPLE2, reference_run, stderr};
-use super::netns::{Hosts, listening};
+use super::netns::{Hosts, bound_udp, listening};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -118,13 +119,15 @@ fn summary(dir: &Path) -> serde_json::Value {
 }
 
 /// Waits until process `pid` is in its host's namespace (`ip netns exec` has entered it)
-/// and has a listening socket, for at most 20 s: what it listens on.
-fn listens(pid: u32) -> Vec<String> {
+/// and has a listening socket (`udp`: a bound UDP socket), for at most 20 s: what it
+/// listens on.
+fn listens(pid: u32, udp: bool) -> Vec<String> {
     let deadline = Instant::now() + Duration::from_secs(20);
     let ns = |p: &str| std::fs::read_link(format!("/proc/{p}/ns/net")).ok();
+    let sockets = if udp { bound_udp } else { listening };
     loop {
         let moved = ns(&pid.to_string()) != ns("self");
-        let found = if moved { listening(pid) } else { Vec::new() };
+        let found = if moved { sockets(pid) } else { Vec::new() };
         if !found.is_empty() || Instant::now() > deadline {
             return found;
         }
@@ -153,12 +156,12 @@ fn six_hosts_and_a_collector_over_mutual_tls_equal_run() {
     for (k, &i) in agents.iter().enumerate() {
         let pid = hosts.child(i).id();
         let place = format!("{}:{}", Hosts::address(k + 1), base + k as u16 + 1);
-        assert_eq!(listens(pid), vec![place], "agent {}", k + 1);
+        assert_eq!(listens(pid, false), vec![place], "agent {}", k + 1);
     }
     let c = run.collector(&mut hosts, 7, dir.path());
     let pid = hosts.child(c).id();
     assert_eq!(
-        listens(pid),
+        listens(pid, false),
         vec![format!("{collector}:{base}")],
         "the collector"
     );
@@ -171,14 +174,25 @@ fn six_hosts_and_a_collector_over_mutual_tls_equal_run() {
     );
 }
 
-/// Example 1 on the wall clock (x5), ten hosts and a collector: host 3's link goes down at
-/// about t = 20 for 5 s of real time (25 logical s). Player 4, its out-neighbour, names
-/// player 3's silence (from when the link's lease ran out to when it came back), no other
-/// link stalls for long, every trace reaches the collector, and the formation settles
-/// after the link is back.
+/// Example 1 on the wall clock (x5), ten hosts and a collector, over QUIC: host 3's link
+/// goes down at about t = 20 for 5 s of real time (25 logical s). Player 4, its
+/// out-neighbour, names player 3's silence (from when the link's lease ran out to when it
+/// came back), no other link stalls for long, every trace reaches the collector, and the
+/// formation settles after the link is back. Every UDP socket of an agent is on its own
+/// plan address.
+#[test]
+fn a_link_down_for_five_seconds_is_named_and_survived_over_quic() {
+    a_link_down_for_five_seconds_is_named_and_survived("quic");
+}
+
+/// The same over TLS.
 #[test]
 #[ignore = "zenoh 1.10.2's TLS link is unsound on a failing link (eclipse-zenoh/zenoh#2557): over TLS the cut host's data often does not resume and an agent may abort; run with --ignored (issue 31)"]
-fn a_link_down_for_five_seconds_is_named_and_survived() {
+fn a_link_down_for_five_seconds_is_named_and_survived_over_tls() {
+    a_link_down_for_five_seconds_is_named_and_survived("tls");
+}
+
+fn a_link_down_for_five_seconds_is_named_and_survived(transport: &str) {
     let Some(mut hosts) = hosts(11) else { return };
     let dir = tempfile::tempdir().unwrap();
     let sets = [
@@ -191,14 +205,28 @@ fn a_link_down_for_five_seconds_is_named_and_survived() {
     let run = Run::new("scenarios/paper-example1-output.toml", &sets);
     let collector = Hosts::address(11);
     let wall = ["--collector", &collector, "--clock", "wall", "--speed", "5"];
-    run.plan_and_certs(dir.path(), 10, &wall);
+    let plan = [&wall[..], &["--transport", transport]].concat();
+    run.plan_and_certs(dir.path(), 10, &plan);
     let agents = run.agents(&mut hosts, 10, dir.path());
+    let udp = transport == "quic";
     for &i in &agents {
-        listens(hosts.child(i).id());
+        listens(hosts.child(i).id(), udp);
     }
     let c = run.collector(&mut hosts, 11, dir.path());
     // every agent is up: the start is 1.5 s + 40 ms per player from now, t = 20 4 s later
     std::thread::sleep(Duration::from_millis(1500 + 400 + 4000));
+    // every link is up: over QUIC each agent receives on its listener and on one socket at
+    // least for those it connects to (the collector among them), all on its own address
+    for (k, &i) in agents.iter().enumerate() {
+        let pid = hosts.child(i).id();
+        let found = if udp { bound_udp(pid) } else { listening(pid) };
+        let own = format!("{}:", Hosts::address(k + 1));
+        assert!(
+            found.len() > usize::from(udp) && found.iter().all(|s| s.starts_with(&own)),
+            "agent {}: {found:?}",
+            k + 1
+        );
+    }
     hosts.link(3, false);
     std::thread::sleep(Duration::from_secs(5));
     hosts.link(3, true);
@@ -221,15 +249,21 @@ fn a_link_down_for_five_seconds_is_named_and_survived() {
     }
     let (from, to) = (&of_3[0]["from"], &of_3[0]["to"]);
     assert_eq!(of_3[0]["player"], 3);
-    // the link's lease (3 s, 15 logical s) runs out after it went down, at about t = 35
+    // the link's lease (3 s, 15 logical s) runs out after it went down (at about t = 20,
+    // later as the start is: the collector gives it once every agent is up); the silence
+    // lasts until the link is back, 2 s of real time (10 logical) after the lease ran out
     let from = from.as_f64().unwrap();
     assert!(
-        (20.0..50.0).contains(&from),
+        (15.0..50.0).contains(&from),
         "noticed after the cut: {}",
         of_3[0]
     );
     let to = to.as_f64().expect("back before the end");
-    assert!(to > 45.0 && to < 100.0, "back after the link: {}", of_3[0]);
+    assert!(
+        to - from > 7.5 && to < 100.0,
+        "back after the link: {}",
+        of_3[0]
+    );
     // player 3 hears from 2 and 8 alone; what it names of them is theirs
     for s in silences(3) {
         assert!([2, 8].contains(&s["player"].as_u64().unwrap()), "{s}");

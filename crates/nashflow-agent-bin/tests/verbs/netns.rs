@@ -145,13 +145,25 @@ impl Drop for Hosts {
 /// The TCP sockets listening in process `pid`'s network namespace, as `ADDR:PORT`, from
 /// `/proc/PID/net/tcp` and `tcp6`.
 pub fn listening(pid: u32) -> Vec<String> {
+    // st 0A is LISTEN
+    sockets(pid, "tcp", |st| st == "0A")
+}
+
+/// The UDP sockets bound in the network namespace of process `pid` (from
+/// `/proc/PID/net/udp` and `udp6`), as `ADDR:PORT`, sorted: where a QUIC process receives.
+pub fn bound_udp(pid: u32) -> Vec<String> {
+    sockets(pid, "udp", |_| true)
+}
+
+/// The sockets of `/proc/PID/net/{protocol}` and `{protocol}6` whose state `keep` takes.
+fn sockets(pid: u32, protocol: &str, keep: impl Fn(&str) -> bool) -> Vec<String> {
     let mut out = Vec::new();
-    for (file, v6) in [("tcp", false), ("tcp6", true)] {
+    for (file, v6) in [(protocol.to_owned(), false), (format!("{protocol}6"), true)] {
         let text = std::fs::read_to_string(format!("/proc/{pid}/net/{file}")).unwrap_or_default();
         for line in text.lines().skip(1) {
             let fields: Vec<&str> = line.split_whitespace().collect();
-            // sl local_address rem_address st …; st 0A is LISTEN
-            if fields.len() < 4 || fields[3] != "0A" {
+            // sl local_address rem_address st …
+            if fields.len() < 4 || !keep(fields[3]) {
                 continue;
             }
             let Some((addr, port)) = fields[1].split_once(':') else {

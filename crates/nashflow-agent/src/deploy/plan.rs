@@ -2,7 +2,8 @@
 //! address and port each player's agent listens on, the collector's, and the clock. Players
 //! are dealt to the hosts in turn (player k to host (k − 1) mod H); player k listens on
 //! port P + k and the collector on P, P the port base, so that players sharing a host never
-//! share a port.
+//! share a port. Every link is mutual TLS with the run's certificates, carried by the plan's
+//! transport: TLS over TCP (`tls`, the default) or QUIC over UDP (`quic`).
 
 use super::hosts::Host;
 use super::{DeployError, read_bounded};
@@ -22,12 +23,54 @@ pub const MAX_PLAN_BYTES: u64 = 16 << 20;
 /// The most `--set` overrides a plan may carry.
 pub const MAX_OVERRIDES: usize = 1024;
 
+/// What carries a plan's links: mutual TLS with the run's certificates either way.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Transport {
+    /// TLS over TCP (zenoh's `tls/` links).
+    #[default]
+    Tls,
+    /// QUIC over UDP (zenoh's `quic/` links; TLS 1.3 inside QUIC): each direction of a
+    /// link its own stream, where zenoh 1.10.2's TLS link shares one TLS connection
+    /// between its reading and its writing task (eclipse-zenoh/zenoh#2557).
+    Quic,
+}
+
+impl Transport {
+    /// The names `--transport` and a plan's `transport` take.
+    pub const NAMES: [&'static str; 2] = ["tls", "quic"];
+
+    /// Its name, zenoh's protocol prefix.
+    pub fn name(self) -> &'static str {
+        match self {
+            Transport::Tls => "tls",
+            Transport::Quic => "quic",
+        }
+    }
+
+    /// The transport named `name`.
+    pub fn parse(name: &str) -> Option<Transport> {
+        match name {
+            "tls" => Some(Transport::Tls),
+            "quic" => Some(Transport::Quic),
+            _ => None,
+        }
+    }
+
+    /// The IP protocol its ports are opened for.
+    pub fn socket(self) -> &'static str {
+        match self {
+            Transport::Tls => "TCP",
+            Transport::Quic => "UDP",
+        }
+    }
+}
+
 /// Where one process of the run listens.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub struct Place {
     /// The machine.
     pub host: Host,
-    /// The TCP port.
+    /// The port (TCP or UDP, as the plan's transport says).
     pub port: u16,
 }
 
@@ -102,6 +145,8 @@ pub struct Plan {
     pub overrides: Vec<String>,
     /// The clock.
     pub clock: PlanClock,
+    /// What carries the links.
+    pub transport: Transport,
     /// Where the collector listens.
     pub collector: Place,
     /// Where each player's agent listens, player k + 1 at index k.
@@ -171,22 +216,38 @@ impl Plan {
         format!("p{}", &self.scenario_sha256[..16])
     }
 
-    /// The TLS endpoints of player `player` (1-based, in the plan): where it listens, and
+    /// The endpoints of player `player` (1-based, in the plan): where it listens, and
     /// where those it connects to listen: the lower-numbered neighbours `connections` gives
-    /// it ([`crate::net::connections`]), then the collector.
+    /// it ([`crate::net::connections`]), then the collector. Over QUIC a connecting socket
+    /// is bound to the player's own address where both are IP addresses of one family (a
+    /// QUIC client's UDP socket is otherwise bound to every interface).
     pub fn endpoints(
         &self,
         player: usize,
         connections: &[Vec<usize>],
     ) -> (Vec<String>, Vec<String>) {
-        let locator = |p: &Place| p.host.locator("tls", p.port);
-        let listen = vec![locator(&self.players[player - 1])];
+        let own = &self.players[player - 1];
         let connect = connections[player - 1]
             .iter()
-            .map(|&k| locator(&self.players[k]))
-            .chain(std::iter::once(locator(&self.collector)))
+            .map(|&k| &self.players[k])
+            .chain(std::iter::once(&self.collector))
+            .map(|to| match (self.transport, &own.host, &to.host) {
+                (Transport::Quic, Host::Ip(a), Host::Ip(b)) if a.is_ipv4() == b.is_ipv4() => {
+                    let from = Place {
+                        host: own.host.clone(),
+                        port: 0,
+                    };
+                    format!("{}#bind={from}", self.locator(to))
+                }
+                _ => self.locator(to),
+            })
             .collect();
-        (listen, connect)
+        (vec![self.locator(own)], connect)
+    }
+
+    /// The endpoint of `place` on the plan's transport.
+    pub fn locator(&self, place: &Place) -> String {
+        place.host.locator(self.transport.name(), place.port)
     }
 
     /// The plan as `plan.toml`'s text.
@@ -202,6 +263,7 @@ impl Plan {
             overrides: self.overrides.clone(),
             clock: clock.into(),
             speed,
+            transport: Some(self.transport.name().into()),
             collector: RawPlace::of(&self.collector),
             players: (self.players.iter().enumerate())
                 .map(|(k, p)| RawPlayer {
@@ -292,6 +354,9 @@ struct Raw {
     clock: String,
     #[serde(skip_serializing_if = "Option::is_none")]
     speed: Option<f64>,
+    /// Absent in plans written before it existed: `tls`.
+    #[serde(default)]
+    transport: Option<String>,
     collector: RawPlace,
     players: Vec<RawPlayer>,
 }
@@ -334,14 +399,16 @@ impl Raw {
         let checked = self
             .check_header()
             .and_then(|()| self.check_clock())
-            .and_then(|clock| Ok((clock, self.check_places()?)));
-        let (clock, (collector, players)) =
+            .and_then(|clock| Ok((clock, self.check_transport()?)))
+            .and_then(|head| Ok((head, self.check_places()?)));
+        let ((clock, transport), (collector, players)) =
             checked.map_err(|(entry, why)| DeployError::new(path, entry, why))?;
         Ok(Plan {
             scenario: self.scenario,
             scenario_sha256: self.scenario_sha256,
             overrides: self.overrides,
             clock,
+            transport,
             collector,
             players,
         })
@@ -392,6 +459,17 @@ impl Raw {
                 ),
             )),
         }
+    }
+
+    /// The transport (`tls` where the plan names none).
+    fn check_transport(&self) -> Result<Transport, Bad> {
+        let Some(name) = &self.transport else {
+            return Ok(Transport::Tls);
+        };
+        Transport::parse(name).ok_or_else(|| {
+            let why = format!("`{}`: expected \"tls\" or \"quic\"", name.escape_debug());
+            bad("transport", why)
+        })
     }
 
     /// The collector's place and the players', in order, no two the same.
@@ -457,6 +535,7 @@ mod tests {
             scenario_sha256: "ab".repeat(32),
             overrides: vec!["simulation.t_end=20".into()],
             clock: PlanClock::Wall { speed: 2.0 },
+            transport: Transport::Quic,
             collector,
             players,
         }
@@ -474,6 +553,33 @@ mod tests {
         let path = dir.path().join("plan.toml");
         std::fs::write(&path, p.to_toml()).unwrap();
         assert_eq!(Plan::read(&path).unwrap(), p);
+        // a plan written before `transport` was is over TLS
+        let older = p.to_toml().replace("transport = \"quic\"\n", "");
+        std::fs::write(&path, &older).unwrap();
+        assert_eq!(Plan::read(&path).unwrap().transport, Transport::Tls);
+    }
+
+    #[test]
+    fn endpoints_are_on_the_plans_transport_and_quic_binds_its_clients() {
+        let mut p = plan(6);
+        let connections = vec![vec![], vec![0], vec![], vec![0, 2], vec![], vec![]];
+        let (listen, connect) = p.endpoints(4, &connections);
+        assert_eq!(listen, ["quic/10.77.0.1:7451"]);
+        let bind = "#bind=10.77.0.1:0";
+        assert_eq!(
+            connect,
+            [
+                format!("quic/10.77.0.1:7448{bind}"),
+                // an IPv6 peer of an IPv4 host: the system picks the source
+                "quic/[fd00::3]:7450".to_owned(),
+                format!("quic/10.77.0.1:7447{bind}"),
+            ]
+        );
+        assert_eq!(p.endpoints(3, &connections).1, ["quic/10.77.0.1:7447"]);
+        p.transport = Transport::Tls;
+        let (listen, connect) = p.endpoints(4, &connections);
+        assert_eq!(listen, ["tls/10.77.0.1:7451"]);
+        assert_eq!(connect[2], "tls/10.77.0.1:7447");
     }
 
     #[test]
@@ -533,6 +639,11 @@ mod tests {
             ),
             ("port = 7450", "port = 70000", "players[2]: port = 70000"),
             ("format = 1", "format = 1\nextra = 3", "not a plan"),
+            (
+                "transport = \"quic\"",
+                "transport = \"udp\"",
+                "transport: `udp`: expected \"tls\" or \"quic\"",
+            ),
         ];
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("plan.toml");
