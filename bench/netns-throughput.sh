@@ -2,11 +2,12 @@
 # Rounds per second of agents in lockstep, side by side in one run: `launch` on loopback
 # (plain TCP), a plan on loopback (mutual TLS and a collector, one host), and a plan across
 # network namespaces (one host per player and one for the collector, on a bridge, addresses
-# 10.77.0.k of a subnet that exists only inside them). Needs root and iproute2; removes its
+# 10.77.0.k of a subnet that exists only inside them), over TLS and over QUIC. Needs root and iproute2; removes its
 # namespaces on exit. Run from the repository's root after
-# `cargo build --release -p nashflow-agent-bin`. Figures: docs/agents.md.
+# `cargo build --release -p nashflow-agent-bin` (or NASHFLOW_AGENT=target/release-agents/nashflow-agent).
+# `bench/netns-throughput.sh ring50` runs one case. Figures: docs/agents.md.
 set -euo pipefail
-bin=target/release/nashflow-agent
+bin=${NASHFLOW_AGENT:-target/release/nashflow-agent}
 work=$(mktemp -d)
 tag="nfb-$$"
 made=()
@@ -52,8 +53,9 @@ case_() {
   echo "== $name ($players agents)"
   "$bin" launch "$scenario" "${sets[@]}" --no-plots --out "$work/$name-launch" >/dev/null
   report "launch, loopback, plain TCP" "$work/$name-launch/summary.json"
-  for where in loopback netns; do
-    local dir="$work/$name-$where"
+  for way in loopback:tls netns:tls netns:quic; do
+    local where=${way%:*} transport=${way#*:}
+    local dir="$work/$name-$where-$transport"
     mkdir -p "$dir"
     if [ "$where" = loopback ]; then
       echo 127.0.0.1 >"$dir/hosts"; collector="127.0.0.1:$port"; base=$port
@@ -62,7 +64,7 @@ case_() {
       collector="10.77.0.$((players + 1))"; base=$port
     fi
     "$bin" plan "$scenario" "${sets[@]}" --hosts "$dir/hosts" --collector "$collector" \
-      --port-base "$base" --out "$dir/plan.toml" >/dev/null
+      --port-base "$base" --transport "$transport" --out "$dir/plan.toml" >/dev/null
     "$bin" certs "$dir/plan.toml" --out "$dir/certs" >/dev/null
     local pids=()
     for k in $(seq 1 "$players"); do
@@ -75,15 +77,18 @@ case_() {
     local run=()
     [ "$where" = netns ] && run=(ip netns exec "$tag-h$((players + 1))")
     "${run[@]}" "$bin" collect "$scenario" "${sets[@]}" --plan "$dir/plan.toml" \
-      --certs "$dir/certs" --out "$dir/out" --no-plots >/dev/null \
-      || { tail -5 "$dir/agents.log"; exit 1; }
+      --certs "$dir/certs" --out "$dir/out" --no-plots >/dev/null 2>"$dir/collect.log" \
+      || { echo "plan, $where, $transport: failed: $(grep -m1 -o 'player [0-9]*: no message.*' "$dir/agents.log")"; wait; continue; }
     wait "${pids[@]}"
-    report "plan, $where, mutual TLS" "$dir/out/summary.json"
+    report "plan, $where, $transport" "$dir/out/summary.json"
   done
 }
 
 hosts 51
 exact=(controller.period=0.01 'controller.method="exact"' network.period=0.01)
-case_ example2 6 17000 scenarios/paper-example2-state.toml "${exact[@]}" simulation.t_end=100
-case_ ring50 50 18000 scenarios/ring-10-state.toml "${exact[@]}" graph.nodes=50 game.players=50 \
-  simulation.t_end=20
+cases=${1:-example2,ring50}
+[[ $cases == *example2* ]] && case_ example2 6 17000 scenarios/paper-example2-state.toml \
+  "${exact[@]}" simulation.t_end=100
+[[ $cases == *ring50* ]] && case_ ring50 50 18000 scenarios/ring-10-state.toml "${exact[@]}" \
+  graph.nodes=50 game.players=50 simulation.t_end=20
+true
