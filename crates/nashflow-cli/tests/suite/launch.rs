@@ -19,6 +19,29 @@ fn sections(t_end: f64) -> Vec<String> {
     ])
 }
 
+/// `nashflow launch` of Example 2 with [`sections`] to `t_end` and `extra` settings, into
+/// `dir`/`out`, without plots, running in the background (stderr piped, stdout to `stdout`).
+fn spawn_launch(
+    dir: &std::path::Path,
+    t_end: f64,
+    extra: &[&str],
+    out: &str,
+    stdout: Stdio,
+) -> Child {
+    let scenario = repo().join("scenarios/paper-example2-state.toml");
+    let mut args = vec!["launch".to_owned(), scenario.to_str().unwrap().to_owned()];
+    args.extend(sections(t_end));
+    args.extend(set(extra));
+    args.extend(["--no-plots", "--out", out].map(String::from));
+    Command::new(env!("CARGO_BIN_EXE_nashflow"))
+        .args(&args)
+        .current_dir(dir)
+        .stdout(stdout)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
 #[test]
 fn lockstep_agents_equal_the_in_process_run() {
     let dir = tempfile::tempdir().unwrap();
@@ -251,17 +274,7 @@ fn is_loopback(hex: &str) -> bool {
 #[test]
 fn agents_open_sockets_on_127_0_0_1_only() {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = repo().join("scenarios/paper-example2-state.toml");
-    let mut args: Vec<String> = vec!["launch".into(), scenario.to_str().unwrap().into()];
-    args.extend(sections(100.0));
-    args.extend(["--no-plots".into(), "--out".into(), "agents".into()]);
-    let mut launch: Child = Command::new(env!("CARGO_BIN_EXE_nashflow"))
-        .args(&args)
-        .current_dir(dir.path())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut launch = spawn_launch(dir.path(), 100.0, &[], "agents", Stdio::null());
     let deadline = Instant::now() + Duration::from_secs(60);
     let mut seen = Vec::new();
     let mut agents_seen = HashSet::new();
@@ -509,19 +522,9 @@ fn an_agent_killed_for_good_is_reported_lost_not_as_a_solver_failure() {
 #[test]
 fn an_interrupted_launch_keeps_what_its_agents_recorded_and_exits_130() {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = repo().join("scenarios/paper-example2-state.toml");
     // lockstep to t = 100 000: minutes of rounds, cut after 3 s (agents start in about 1 s)
-    let mut args = vec!["launch".to_owned(), scenario.to_str().unwrap().to_owned()];
-    args.extend(sections(100_000.0));
-    args.extend(set(&["simulation.samples=100001"]));
-    args.extend(["--no-plots", "--out", "cut"].map(String::from));
-    let child = Command::new(env!("CARGO_BIN_EXE_nashflow"))
-        .args(&args)
-        .current_dir(dir.path())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let samples = ["simulation.samples=100001"];
+    let child = spawn_launch(dir.path(), 100_000.0, &samples, "cut", Stdio::piped());
     std::thread::sleep(Duration::from_secs(3));
     let o = crate::common::interrupt(child);
     let err = String::from_utf8_lossy(&o.stderr);
@@ -550,18 +553,8 @@ fn run_folder_of(agent: u32) -> Option<std::path::PathBuf> {
 fn the_run_folder_is_its_owners_alone_and_a_hangup_removes_it_with_the_agents() {
     use std::os::unix::fs::PermissionsExt;
     let dir = tempfile::tempdir().unwrap();
-    let scenario = repo().join("scenarios/paper-example2-state.toml");
-    let mut args = vec!["launch".to_owned(), scenario.to_str().unwrap().to_owned()];
-    args.extend(sections(100_000.0));
-    args.extend(set(&["simulation.samples=100001"]));
-    args.extend(["--no-plots", "--out", "hup"].map(String::from));
-    let child = Command::new(env!("CARGO_BIN_EXE_nashflow"))
-        .args(&args)
-        .current_dir(dir.path())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let samples = ["simulation.samples=100001"];
+    let child = spawn_launch(dir.path(), 100_000.0, &samples, "hup", Stdio::piped());
     let started = Instant::now();
     let agents = loop {
         let agents = children(child.id());
