@@ -37,11 +37,19 @@ pub struct PlanArgs {
     speed: Option<f64>,
     /// What carries the links, mutual TLS either way: tls (over TCP) or quic (over UDP;
     /// survives links that fail, where zenoh 1.10.2's TLS link may not: docs/deploy.md).
-    #[arg(long, default_value = "tls", value_parser = Transport::NAMES)]
-    transport: String,
+    #[arg(long, default_value = "tls", value_parser = transport_name())]
+    transport: Transport,
     /// The plan file to write.
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
+}
+
+/// `--transport`'s parser: one of [`Transport::NAMES`] (listed in `--help`), as a
+/// [`Transport`].
+fn transport_name() -> impl clap::builder::TypedValueParser<Value = Transport> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(Transport::NAMES)
+        .try_map(|name| Transport::parse(&name).ok_or("not a transport"))
 }
 
 /// `nashflow plan`: deals the scenario's players to the hosts and writes the plan, after
@@ -71,8 +79,7 @@ pub fn plan(args: &PlanArgs) -> Result<(), Failure> {
         scenario_sha256: resolved_sha256(&problem),
         overrides: args.overrides.clone(),
         clock: speed.map_or(PlanClock::Lockstep, |speed| PlanClock::Wall { speed }),
-        // clap lets through only Transport::NAMES
-        transport: Transport::parse(&args.transport).unwrap_or_default(),
+        transport: args.transport,
         collector,
         players: places,
     };

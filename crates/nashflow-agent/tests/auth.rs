@@ -125,8 +125,8 @@ fn a_malformed_secret_file_is_refused_with_its_path() {
 }
 
 /// Mutual TLS with the run's certificates (`nashflow certs`), over TCP and over QUIC: a
-/// listener with player 1's credentials, accepting players 1 and 2 and the collector, gets a put from player 2 of
-/// its run, and nothing from a certificate of another run's CA, from a certificate of its
+/// listener with player 1's credentials, accepting players 1 and 2 and the collector, gets
+/// a put from player 2 of its run, and nothing from a certificate of another run's CA, from a certificate of its
 /// own CA whose name it does not accept (player 3), from a plain TCP session, or from the
 /// right certificate without the run's secret.
 mod tls {

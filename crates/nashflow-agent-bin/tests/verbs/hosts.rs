@@ -118,13 +118,18 @@ fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(dir.join("out/summary.json")).unwrap()).unwrap()
 }
 
+/// What a process listens on (`udp`: its bound UDP sockets; else its listening TCP ones).
+fn sockets_of(udp: bool) -> fn(u32) -> Vec<String> {
+    if udp { bound_udp } else { listening }
+}
+
 /// Waits until process `pid` is in its host's namespace (`ip netns exec` has entered it)
 /// and has a listening socket (`udp`: a bound UDP socket), for at most 20 s: what it
 /// listens on.
 fn listens(pid: u32, udp: bool) -> Vec<String> {
     let deadline = Instant::now() + Duration::from_secs(20);
     let ns = |p: &str| std::fs::read_link(format!("/proc/{p}/ns/net")).ok();
-    let sockets = if udp { bound_udp } else { listening };
+    let sockets = sockets_of(udp);
     loop {
         let moved = ns(&pid.to_string()) != ns("self");
         let found = if moved { sockets(pid) } else { Vec::new() };
@@ -219,7 +224,7 @@ fn a_link_down_for_five_seconds_is_named_and_survived(transport: &str) {
     // least for those it connects to (the collector among them), all on its own address
     for (k, &i) in agents.iter().enumerate() {
         let pid = hosts.child(i).id();
-        let found = if udp { bound_udp(pid) } else { listening(pid) };
+        let found = sockets_of(udp)(pid);
         let own = format!("{}:", Hosts::address(k + 1));
         assert!(
             found.len() > usize::from(udp) && found.iter().all(|s| s.starts_with(&own)),

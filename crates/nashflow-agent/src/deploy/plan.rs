@@ -24,10 +24,9 @@ pub const MAX_PLAN_BYTES: u64 = 16 << 20;
 pub const MAX_OVERRIDES: usize = 1024;
 
 /// What carries a plan's links: mutual TLS with the run's certificates either way.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Transport {
     /// TLS over TCP (zenoh's `tls/` links).
-    #[default]
     Tls,
     /// QUIC over UDP (zenoh's `quic/` links; TLS 1.3 inside QUIC): each direction of a
     /// link its own stream, where zenoh 1.10.2's TLS link shares one TLS connection
@@ -49,11 +48,9 @@ impl Transport {
 
     /// The transport named `name`.
     pub fn parse(name: &str) -> Option<Transport> {
-        match name {
-            "tls" => Some(Transport::Tls),
-            "quic" => Some(Transport::Quic),
-            _ => None,
-        }
+        [Transport::Tls, Transport::Quic]
+            .into_iter()
+            .find(|t| t.name() == name)
     }
 
     /// The IP protocol its ports are opened for.
