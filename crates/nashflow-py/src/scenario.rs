@@ -226,7 +226,7 @@ impl NativeScenario {
                 let summary = Summary::new(&problem, &ran.equilibrium, &ran.result);
                 let options = nashflow::check::CheckOptions::default()
                     .with_sampling(problem.sim().sampling.clone(), false);
-                let checked = nashflow::check::check(problem.closed_loop(), &options);
+                let checked = problem.closed_loop().check(&options);
                 report::law_row(&problem, &summary, &checked)
             })
         })?;

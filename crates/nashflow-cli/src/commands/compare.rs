@@ -105,7 +105,7 @@ pub fn compare_laws(
         .map(|(r, s)| {
             let options = nashflow::check::CheckOptions::default()
                 .with_sampling(r.scenario.sim().sampling.clone(), false);
-            let report = nashflow::check::check(r.scenario.closed_loop(), &options);
+            let report = r.scenario.closed_loop().check(&options);
             nashflow::report::law_row(&r.scenario, s, &report)
         })
         .collect();

@@ -5,7 +5,7 @@ use crate::exit::{Failure, bad_input};
 use crate::say::sayln;
 use nashflow::game::{NewtonOptions, solve_equilibrium};
 use nashflow::scenario::Problem;
-use nashflow::sim::{metrics, simulate};
+use nashflow::sim::metrics;
 use nashflow::tune::{Bounds, Candidate, GainAxis, Goal, TunedGains, tune};
 use std::path::{Path, PathBuf};
 
@@ -84,13 +84,10 @@ fn parse_bounds(args: &[String], gains: &TunedGains) -> Result<Bounds, Failure> 
 fn measure(problem: &Problem) -> Result<(Option<f64>, Option<f64>, usize), Failure> {
     let eq = solve_equilibrium(problem.closed_loop().game(), &NewtonOptions::default())
         .map_err(|e| bad_input(anyhow::Error::new(e)))?;
-    let r = simulate(
-        problem.closed_loop(),
-        problem.initial(),
-        &eq.x,
-        problem.sim(),
-    )
-    .map_err(Failure::run)?;
+    let r = problem
+        .closed_loop()
+        .simulate(problem.initial(), &eq.x, problem.sim())
+        .map_err(Failure::run)?;
     let rel = r.relative_distance();
     Ok((
         metrics::settling_time(&r.times, &rel, crate::output::SETTLING_TOLERANCE),

@@ -130,6 +130,12 @@ pub fn balance(a: &mut DMatrix<f64>) {
 pub fn eigenvalues(a: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
     let mut b = a.clone();
     balance(&mut b);
+    eigenvalues_of_balanced(&b)
+}
+
+/// The eigenvalues of `b`, balanced by [`balance`] already (as [`eigenvalues`], which
+/// balances a copy first).
+pub fn eigenvalues_of_balanced(b: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
     let n = b.nrows();
     let m = faer::Mat::<f64>::from_fn(n, n, |i, j| b[(i, j)]);
     let (mut re, mut im) = (

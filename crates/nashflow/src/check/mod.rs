@@ -292,6 +292,13 @@ pub fn check<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>, options: &CheckO
     }
 }
 
+impl crate::closed_loop::DynClosedLoop {
+    /// [`check`] of the type-erased loop, compiled once here ([`crate::closed_loop::DynClosedLoop`]).
+    pub fn check(&self, options: &CheckOptions) -> Report {
+        check(self, options)
+    }
+}
+
 /// Assumption 2 from the dynamics' own constants (`kind` names them when they have none).
 fn drift_item(lip: Option<&LipschitzBound>, kind: &str) -> Item {
     match lip {

@@ -33,7 +33,7 @@
 //! is left to simulation); each scans a log grid from 10⁻⁶ s by doubling up to 10 s, and
 //! bisects every change of verdict to 10⁻⁴ relative.
 
-use super::local::{balance, eigenvalues, inverse};
+use super::local::{balance, eigenvalues, eigenvalues_of_balanced, inverse};
 use crate::closed_loop::{Block, ClosedLoop, StateLayout};
 use crate::dynamics::PlayerDynamics;
 use crate::game::Game;
@@ -504,11 +504,11 @@ fn growth(deviation: &DMatrix<f64>) -> Result<Growth, String> {
         return Err("the map over one period is not finite (e^{A·T} overflows: the period is too long for the loop's rates)".into());
     }
     let failed = "the eigenvalue iteration of the period map did not converge";
-    let ev = eigenvalues(deviation).ok_or(failed)?;
-    // |1 + μ|² − 1 = 2 Re μ + |μ|², without forming 1 + μ
-    let q = |mu: Complex<f64>| 2.0 * mu.re + mu.norm_sqr();
     let mut balanced = deviation.clone();
     balance(&mut balanced);
+    let ev = eigenvalues_of_balanced(&balanced).ok_or(failed)?;
+    // |1 + μ|² − 1 = 2 Re μ + |μ|², without forming 1 + μ
+    let q = |mu: Complex<f64>| 2.0 * mu.re + mu.norm_sqr();
     let tiny = 1e-6 * balanced.norm();
     let mut growth = ev
         .iter()

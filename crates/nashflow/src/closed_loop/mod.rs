@@ -113,6 +113,13 @@ pub enum ClosedLoopError {
 
 /// The closed loop with a game and dynamics chosen at run time, as scenarios build it.
 /// Game and dynamics are shared (`Arc`), so that copies with other gains are cheap.
+///
+/// Its methods `check` and `simulate` are the generic functions of
+/// [`crate::check`] and [`crate::sim`] compiled once, in this crate. A generic function is
+/// compiled again in every crate that calls it, its whole call tree with it: Rust shares no
+/// generic instance between crates at opt-level 2 and above. The command line, the Python
+/// bindings and the library's tests call the methods (or [`crate::report`]'s functions of a
+/// `Problem`), and so compile none of that again.
 pub type DynClosedLoop = ClosedLoop<Arc<dyn Game>, Arc<dyn PlayerDynamics>>;
 
 /// The closed-loop system (csys), generic over the game and the dynamics (static dispatch in
@@ -273,6 +280,26 @@ impl<G: Game, D: PlayerDynamics> ClosedLoop<G, D> {
             alpha3: self.alpha3,
             estimator: self.estimator,
         })
+    }
+
+    /// This closed loop with its game and dynamics behind `Arc<dyn …>`: a [`DynClosedLoop`],
+    /// whose checks and simulations are compiled once, in this crate.
+    pub fn into_dyn(self) -> DynClosedLoop
+    where
+        G: 'static,
+        D: 'static,
+    {
+        ClosedLoop {
+            layout: self.layout,
+            graph: self.graph,
+            game: Arc::new(self.game),
+            dynamics: Arc::new(self.dynamics),
+            law: self.law,
+            observer: self.observer,
+            in_degree: self.in_degree,
+            alpha3: self.alpha3,
+            estimator: self.estimator,
+        }
     }
 
     /// This closed loop on another graph of the same players, borrowing the game and the

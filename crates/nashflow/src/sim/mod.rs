@@ -176,3 +176,19 @@ pub fn simulate_with<G: Game, D: PlayerDynamics>(
         run()
     }
 }
+
+impl crate::closed_loop::DynClosedLoop {
+    /// [`simulate`] of the type-erased loop, compiled once here
+    /// ([`crate::closed_loop::DynClosedLoop`]).
+    ///
+    /// # Errors
+    /// As [`simulate`].
+    pub fn simulate(
+        &self,
+        initial: &[f64],
+        x_star: &[f64],
+        config: &SimConfig,
+    ) -> Result<SimResult, SolveError> {
+        simulate(self, initial, x_star, config)
+    }
+}

@@ -12,7 +12,7 @@ use nashflow::dynamics::Integrator;
 use nashflow::game::{Game, NewtonOptions, solve_equilibrium};
 use nashflow::graph::Digraph;
 use nashflow::scenario::Problem;
-use nashflow::sim::{SimConfig, simulate};
+use nashflow::sim::SimConfig;
 use proptest::prelude::*;
 use std::sync::Arc;
 
@@ -226,7 +226,7 @@ fn a_cascade_run_equals_the_matrix_exponential() {
     let eq = solve_equilibrium(cl.game(), &NewtonOptions::default()).unwrap();
     let t_end = 40.0;
     let config = SimConfig::new(t_end).samples(5).tolerances(1e-11, 1e-11);
-    let run = simulate(cl, problem.initial(), &eq.x, &config).unwrap();
+    let run = cl.simulate(problem.initial(), &eq.x, &config).unwrap();
     assert!(run.stop.is_finished());
     let flags = (Some(3.0), Baseline::Consensus);
     let (a, c) = baseline_matrix(cl.graph(), cl.game(), 2, (2.0, 10.0), flags);
@@ -295,7 +295,7 @@ fn a_law_without_own_states_takes_the_threads_and_the_preconditioner() {
 /// written out above (faer's solver on the unbalanced matrix; `check` balances its own).
 #[test]
 fn check_abscissa_of_every_baseline_matches_the_stacked_matrix() {
-    use nashflow::check::{CheckOptions, check};
+    use nashflow::check::CheckOptions;
     use nashflow::scenario::LawChoice;
     for baseline in Baseline::ALL {
         let law = baseline.kind();
@@ -317,7 +317,8 @@ fn check_abscissa_of_every_baseline_matches_the_stacked_matrix() {
                 )
                 .unwrap();
                 let cl = problem.closed_loop();
-                let got = check(cl, &CheckOptions::default())
+                let got = cl
+                    .check(&CheckOptions::default())
                     .spectral_abscissa
                     .unwrap();
                 let flags = (cascade.then_some(3.0), baseline);
@@ -405,7 +406,7 @@ fn augmented_gradient_on_held_messages_tends_to_the_continuous_loop() {
 /// slowest modes differ by law.
 #[test]
 fn baseline_runs_converge_at_the_rate_check_predicts() {
-    use nashflow::check::{CheckOptions, check};
+    use nashflow::check::CheckOptions;
     use nashflow::scenario::LawChoice;
     use nashflow::sim::metrics;
     for baseline in Baseline::ALL {
@@ -423,7 +424,9 @@ fn baseline_runs_converge_at_the_rate_check_predicts() {
             .into();
             let path = scenario("paper-example2-state.toml");
             let problem = Problem::load_for_law(&path, &sets, &law).unwrap();
-            let abscissa = check(problem.closed_loop(), &CheckOptions::default())
+            let abscissa = problem
+                .closed_loop()
+                .check(&CheckOptions::default())
                 .spectral_abscissa
                 .unwrap();
             assert!(abscissa < 0.0, "{choice}: abscissa {abscissa}");
@@ -456,7 +459,7 @@ fn baseline_runs_converge_at_the_rate_check_predicts() {
 /// digraph but not on the balanced one, and consensus-gradient is unstable at α3 = 10 on both.
 #[test]
 fn the_lab_thresholds_of_the_strongly_coupled_game() {
-    use nashflow::check::{CheckOptions, check};
+    use nashflow::check::CheckOptions;
     use nashflow::scenario::LawChoice;
     let report = |file: &str, law: &str, alpha3: f64| {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -472,7 +475,7 @@ fn the_lab_thresholds_of_the_strongly_coupled_game() {
             .map(|e| e.weight)
             .sum();
         assert_eq!(total, 12.0, "{file}: the same total weight");
-        check(problem.closed_loop(), &CheckOptions::default())
+        problem.closed_loop().check(&CheckOptions::default())
     };
     let abscissa =
         |file: &str, law: &str, alpha3: f64| report(file, law, alpha3).spectral_abscissa.unwrap();

@@ -3,14 +3,14 @@
 //! and a measured run.
 
 use nalgebra::DMatrix;
-use nashflow::check::{CheckId, CheckOptions, check};
+use nashflow::check::{CheckId, CheckOptions};
 use nashflow::closed_loop::ClosedLoop;
 use nashflow::control::{Gains, HurwitzPolynomial, StateLaw};
 use nashflow::dynamics::Integrator;
 use nashflow::game::{NewtonOptions, QuadraticGame, solve_equilibrium};
 use nashflow::graph::{Digraph, Edge, Player};
 use nashflow::scenario::Problem;
-use nashflow::sim::{metrics, simulate};
+use nashflow::sim::metrics;
 use std::path::PathBuf;
 
 use crate::common;
@@ -35,7 +35,7 @@ fn example2_omega_theta_and_lyapunov_residuals() {
     let eig = jac.clone().symmetric_eigenvalues();
     for file in ["paper-example2-state.toml", "paper-example2-output.toml"] {
         let sc = Problem::load(&shipped(file), &[]).unwrap();
-        let r = check(sc.closed_loop(), &CheckOptions::default());
+        let r = sc.closed_loop().check(&CheckOptions::default());
         assert!((r.omega.unwrap() - eig.min()).abs() < 1e-12, "{file}: ω");
         assert!((r.theta.unwrap() - eig.max()).abs() < 1e-12, "{file}: θ");
         assert!(!r.monotonicity_estimated);
@@ -78,7 +78,7 @@ fn example2_omega_theta_and_lyapunov_residuals() {
 fn example1_residuals_both_laws() {
     for file in ["paper-example1-state.toml", "paper-example1-output.toml"] {
         let sc = Problem::load(&shipped(file), &[]).unwrap();
-        let r = check(sc.closed_loop(), &CheckOptions::default());
+        let r = sc.closed_loop().check(&CheckOptions::default());
         assert!(
             r.p_residual.unwrap() <= 1e-10 && r.q_residual.unwrap() <= 1e-10,
             "{file}"
@@ -134,8 +134,8 @@ fn example1_numbers_are_pinned_and_recomputed() {
     ];
     let state = Problem::load(&shipped("paper-example1-state.toml"), &[]).unwrap();
     let output = Problem::load(&shipped("paper-example1-output.toml"), &[]).unwrap();
-    let rs = check(state.closed_loop(), &CheckOptions::default());
-    let ro = check(output.closed_loop(), &CheckOptions::default());
+    let rs = state.closed_loop().check(&CheckOptions::default());
+    let ro = output.closed_loop().check(&CheckOptions::default());
     let pinned = |what: &str, got: f64, recomputed: f64, pin: f64| {
         assert!(
             close(got, recomputed, 1e-9),
@@ -286,7 +286,7 @@ fn market_as_quadratic() -> QuadraticGame {
 #[test]
 fn spectral_abscissa_matches_the_explicitly_assembled_closed_loop() {
     let sc = Problem::load(&shipped("paper-example2-state.toml"), &[]).unwrap();
-    let r = check(sc.closed_loop(), &CheckOptions::default());
+    let r = sc.closed_loop().check(&CheckOptions::default());
     // the same closed loop assembled in the paper's stacked coordinates and eigen-decomposed
     // unbalanced; that the abscissa is an eigenvalue is confirmed independently by the
     // smallest singular value of A − λI (nalgebra's SVD)
@@ -317,10 +317,13 @@ fn spectral_abscissa_matches_the_explicitly_assembled_closed_loop() {
 fn measured_rate_is_within_10_percent_of_the_predicted_one() {
     for file in ["paper-example2-state.toml", "paper-example2-output.toml"] {
         let sc = Problem::load(&shipped(file), &[]).unwrap();
-        let r = check(sc.closed_loop(), &CheckOptions::default());
+        let r = sc.closed_loop().check(&CheckOptions::default());
         let predicted = r.predicted_rate.unwrap();
         let eq = solve_equilibrium(sc.closed_loop().game(), &NewtonOptions::default()).unwrap();
-        let run = simulate(sc.closed_loop(), sc.initial(), &eq.x, sc.sim()).unwrap();
+        let run = sc
+            .closed_loop()
+            .simulate(sc.initial(), &eq.x, sc.sim())
+            .unwrap();
         let measured = metrics::convergence_rate(&run.times, &run.distance).unwrap();
         let rel = (measured - predicted).abs() / predicted;
         assert!(
@@ -338,7 +341,7 @@ fn disconnected_graph_fails_naming_the_unreachable_players() {
         .replace(r#""6->1", "#, "");
     let spec = nashflow::scenario::parse(&text, &path, &[]).unwrap();
     let (sc, _) = Problem::build_unconnected(spec.clone(), &path).unwrap();
-    let r = check(sc.closed_loop(), &CheckOptions::default());
+    let r = sc.closed_loop().check(&CheckOptions::default());
     assert!(!r.strongly_connected);
     let item = r.item(CheckId::StronglyConnected).unwrap();
     assert!(item.verdict.fails());
@@ -380,8 +383,10 @@ fn non_monotone_game_fails_with_a_witness() {
         HurwitzPolynomial::binomial(1, 1.0),
     )
     .unwrap();
-    let cl = ClosedLoop::new(graph, game, Integrator::new(2).unwrap(), law).unwrap();
-    let r = check(&cl, &CheckOptions::default());
+    let cl = ClosedLoop::new(graph, game, Integrator::new(2).unwrap(), law)
+        .unwrap()
+        .into_dyn();
+    let r = cl.check(&CheckOptions::default());
     let item = r.item(CheckId::StrongMonotonicity).unwrap();
     assert!(item.verdict.fails());
     let w = r.monotonicity_witness.as_ref().expect("a witness pair");
@@ -412,7 +417,10 @@ fn tune_finds_faster_gains_and_certified_gains_for_example2() {
     let measured = |g: &nashflow::tune::TunedGains| {
         let sc = sc.with_gains(g).unwrap();
         let eq = solve_equilibrium(sc.closed_loop().game(), &NewtonOptions::default()).unwrap();
-        let r = simulate(sc.closed_loop(), sc.initial(), &eq.x, sc.sim()).unwrap();
+        let r = sc
+            .closed_loop()
+            .simulate(sc.initial(), &eq.x, sc.sim())
+            .unwrap();
         metrics::convergence_rate(&r.times, &r.distance).unwrap()
     };
     assert!(measured(&fast.best.gains) > 10.0 * measured(&own));
@@ -429,6 +437,6 @@ fn tune_finds_faster_gains_and_certified_gains_for_example2() {
     assert!(cert.best.certificate_margin.unwrap() > 0.0);
     // and the certified gains really pass the checker
     let sc = sc.with_gains(&cert.best.gains).unwrap();
-    let r = check(sc.closed_loop(), &CheckOptions::default());
+    let r = sc.closed_loop().check(&CheckOptions::default());
     assert!(r.item(CheckId::StateCertificate).unwrap().verdict.holds());
 }

@@ -2,7 +2,7 @@
 
 use nashflow::game::{NewtonOptions, solve_equilibrium};
 use nashflow::scenario::{Problem, parse};
-use nashflow::sim::{SimResult, simulate};
+use nashflow::sim::SimResult;
 use std::path::{Path, PathBuf};
 
 fn shipped_text(name: &str) -> String {
@@ -27,7 +27,10 @@ fn build(text: &str, overrides: &[&str]) -> Problem {
 
 fn run(sc: &Problem) -> (Vec<f64>, SimResult) {
     let eq = solve_equilibrium(sc.closed_loop().game(), &NewtonOptions::default()).unwrap();
-    let r = simulate(sc.closed_loop(), sc.initial(), &eq.x, sc.sim()).unwrap();
+    let r = sc
+        .closed_loop()
+        .simulate(sc.initial(), &eq.x, sc.sim())
+        .unwrap();
     assert!(r.stop.is_finished(), "{}", r.stop);
     (eq.x, r)
 }

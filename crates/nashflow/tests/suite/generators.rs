@@ -132,7 +132,6 @@ fn tempdir() -> PathBuf {
 #[test]
 fn ring_output_law_jvp_matches_differences_and_krylov_matches_dopri5() {
     use nashflow::game::{NewtonOptions, solve_equilibrium};
-    use nashflow::sim::simulate;
     use nashflow::solve::Method;
     let text = ring_text()
         .replace("nodes = 10", "nodes = 5")
@@ -172,7 +171,10 @@ fn ring_output_law_jvp_matches_differences_and_krylov_matches_dopri5() {
     let mut finals = Vec::new();
     for method in [Method::Dopri5, Method::TrBdf2Krylov, Method::BdfKrylov] {
         sim.solver.method = method;
-        let r = simulate(sc.closed_loop(), sc.initial(), &eq.x, &sim).unwrap();
+        let r = sc
+            .closed_loop()
+            .simulate(sc.initial(), &eq.x, &sim)
+            .unwrap();
         assert!(r.stop.is_finished(), "{method}: {}", r.stop);
         assert_eq!(
             r.stats.jacobian_evaluations, 0,

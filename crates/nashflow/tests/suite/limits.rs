@@ -4,8 +4,8 @@
 //! and where the period map's radius is below 1, the rate fitted in the run is within 10 % of
 //! −ln ρ / period.
 
+use nashflow::check::CheckOptions;
 use nashflow::check::sampled::SampledReport;
-use nashflow::check::{CheckOptions, check};
 use nashflow::scenario::Problem;
 use nashflow::sim::{SimResult, StopReason};
 
@@ -35,7 +35,7 @@ fn load(name: &str, extra: &[&str], sets: &[String]) -> Problem {
 /// The sampled theory of `problem` (with `limits`).
 fn theory(problem: &Problem, limits: bool) -> SampledReport {
     let options = CheckOptions::default().with_sampling(problem.sim().sampling.clone(), limits);
-    check(problem.closed_loop(), &options).sampled.unwrap()
+    problem.closed_loop().check(&options).sampled.unwrap()
 }
 
 /// Whether the run ends (finished) below a tenth of its initial distance; and its rate,
@@ -350,7 +350,7 @@ fn a_tiny_controller_period_has_the_continuous_rate() {
             let problem = load(name, &[], &sets);
             let options =
                 CheckOptions::default().with_sampling(problem.sim().sampling.clone(), false);
-            let report = check(problem.closed_loop(), &options);
+            let report = problem.closed_loop().check(&options);
             let continuous = -report.spectral_abscissa.unwrap();
             let s = report.sampled.unwrap();
             assert_eq!(s.verdict, "stable", "{name} {method}: {s:?}");

@@ -3,12 +3,12 @@
 //! and cross-checks between integration methods.
 
 use nalgebra::{DMatrix, DVector};
-use nashflow::closed_loop::ClosedLoop;
+use nashflow::closed_loop::{ClosedLoop, DynClosedLoop};
 use nashflow::control::{Gains, HurwitzPolynomial, Message, StateLaw, estimator_rhs_into};
 use nashflow::dynamics::Integrator;
-use nashflow::game::{Game, NewtonOptions, QuadraticGame, solve_equilibrium};
+use nashflow::game::{NewtonOptions, QuadraticGame, solve_equilibrium};
 use nashflow::graph::{Digraph, Edge, Player};
-use nashflow::sim::{SimConfig, simulate};
+use nashflow::sim::SimConfig;
 use nashflow::solve::{Method, OdeSystem, SolverConfig, with_integrator};
 use proptest::prelude::*;
 
@@ -210,7 +210,9 @@ fn assembled_rhs_and_jvp_equal_the_stacked_kronecker_form() {
             )
             .unwrap();
             let (a, c) = stacked_matrix(&graph, &game, &law);
-            let cl = ClosedLoop::new(graph, game, Integrator::new(order).unwrap(), law).unwrap();
+            let cl = ClosedLoop::new(graph, game, Integrator::new(order).unwrap(), law)
+                .unwrap()
+                .into_dyn();
             let matched = common::matches_stacked(&cl, &a, &c);
             prop_assert!(matched.is_ok(), "{:?}", matched);
             Ok(())
@@ -221,7 +223,7 @@ fn assembled_rhs_and_jvp_equal_the_stacked_kronecker_form() {
 /// Our layout (plant, y, x̂, scaled observer errors ẽ) → the raw stacked coordinates of
 /// (csys1): x^(0..n−1), y, x̂, then z^(0..n−1) = x^(l) + (ε/μ)^l ẽ^(l), each stacked over
 /// players. Linear and constant, so it maps states, derivatives and directions alike.
-fn to_raw<G: Game>(cl: &ClosedLoop<G, Integrator>, ratio: f64, state: &[f64]) -> DVector<f64> {
+fn to_raw(cl: &DynClosedLoop, ratio: f64, state: &[f64]) -> DVector<f64> {
     let l = cl.layout();
     let (n, m, order) = (l.players(), l.dim(), l.order());
     let mut v = to_stacked(cl, state).as_slice().to_vec();
@@ -236,7 +238,7 @@ fn to_raw<G: Game>(cl: &ClosedLoop<G, Integrator>, ratio: f64, state: &[f64]) ->
 }
 
 /// The inverse of [`to_raw`].
-fn from_raw<G: Game>(cl: &ClosedLoop<G, Integrator>, ratio: f64, raw: &DVector<f64>) -> Vec<f64> {
+fn from_raw(cl: &DynClosedLoop, ratio: f64, raw: &DVector<f64>) -> Vec<f64> {
     let l = cl.layout();
     let (n, m, order) = (l.players(), l.dim(), l.order());
     let nm = n * m;
@@ -303,7 +305,8 @@ fn output_law_rhs_and_jacobian_equal_the_raw_observer_form() {
                     let cl = ClosedLoop::new(graph, game, Integrator::new(order).unwrap(), law)
                         .unwrap()
                         .with_observer(observer)
-                        .unwrap();
+                        .unwrap()
+                        .into_dyn();
                     let ratio = eps / mu;
                     let len = cl.layout().len();
                     prop_assert_eq!(a.nrows(), len);
@@ -367,8 +370,9 @@ fn quadratic_games_converge_to_their_closed_form_equilibrium() {
                         HurwitzPolynomial::binomial(order - 1, 1.0),
                     )
                     .unwrap();
-                    let cl =
-                        ClosedLoop::new(graph, game, Integrator::new(order).unwrap(), law).unwrap();
+                    let cl = ClosedLoop::new(graph, game, Integrator::new(order).unwrap(), law)
+                        .unwrap()
+                        .into_dyn();
                     let l = *cl.layout();
                     let mut init = vec![0.0; l.len()];
                     for i in Player::all(l.players()) {
@@ -389,7 +393,7 @@ fn quadratic_games_converge_to_their_closed_form_equilibrium() {
                         divergence_bound: 1e12,
                         ..SimConfig::default()
                     };
-                    let r = simulate(&cl, &init, x_star.as_slice(), &config).unwrap();
+                    let r = cl.simulate(&init, x_star.as_slice(), &config).unwrap();
                     prop_assert!(r.stop.is_finished());
                     let rel = *r.relative_distance().last().unwrap();
                     prop_assert!(

@@ -6,7 +6,6 @@ use nashflow::control::{HurwitzPolynomial, Observer};
 use nashflow::game::{NewtonOptions, solve_equilibrium};
 use nashflow::graph::Player;
 use nashflow::scenario::Problem;
-use nashflow::sim::simulate;
 use nashflow::solve::{Method, OdeSystem, SolverConfig, Unpreconditioned, with_integrator};
 use std::path::PathBuf;
 
@@ -191,7 +190,10 @@ fn small_mu_approaches_the_state_based_trajectory() {
     let common = ["simulation.t_end=40", "simulation.samples=401"];
     let state = shipped("paper-example2-state.toml", &common);
     let eq = solve_equilibrium(state.closed_loop().game(), &NewtonOptions::default()).unwrap();
-    let reference = simulate(state.closed_loop(), state.initial(), &eq.x, state.sim()).unwrap();
+    let reference = state
+        .closed_loop()
+        .simulate(state.initial(), &eq.x, state.sim())
+        .unwrap();
     let gaps: Vec<f64> = [
         "algorithm.mu=0.01",
         "algorithm.mu=0.001",
@@ -200,7 +202,10 @@ fn small_mu_approaches_the_state_based_trajectory() {
     .iter()
     .map(|mu| {
         let sc = shipped("paper-example2-output.toml", &[common[0], common[1], mu]);
-        let r = simulate(sc.closed_loop(), sc.initial(), &eq.x, sc.sim()).unwrap();
+        let r = sc
+            .closed_loop()
+            .simulate(sc.initial(), &eq.x, sc.sim())
+            .unwrap();
         assert!(r.stop.is_finished(), "{mu}: {}", r.stop);
         max_gap(&r, &reference)
     })
@@ -224,7 +229,10 @@ fn zero_observer_start_peaks_and_still_converges() {
         ],
     );
     let eq = solve_equilibrium(sc.closed_loop().game(), &NewtonOptions::default()).unwrap();
-    let r = simulate(sc.closed_loop(), sc.initial(), &eq.x, sc.sim()).unwrap();
+    let r = sc
+        .closed_loop()
+        .simulate(sc.initial(), &eq.x, sc.sim())
+        .unwrap();
     assert!(r.stop.is_finished(), "{}", r.stop);
     let l = sc.closed_loop().layout();
     let obs = sc.closed_loop().observer().unwrap();
@@ -238,7 +246,10 @@ fn zero_observer_start_peaks_and_still_converges() {
     assert!(peak > 1e9, "z^(3) peaked only to {peak:e}");
     // … and the run to t = 1000 still converges
     let sc = shipped("paper-example2-output.toml", &["initial.observer=zero"]);
-    let r = simulate(sc.closed_loop(), sc.initial(), &eq.x, sc.sim()).unwrap();
+    let r = sc
+        .closed_loop()
+        .simulate(sc.initial(), &eq.x, sc.sim())
+        .unwrap();
     assert!(r.stop.is_finished(), "{}", r.stop);
     let rel = *r.relative_distance().last().unwrap();
     assert!(rel <= 1e-5, "relative distance {rel}");
@@ -248,7 +259,10 @@ fn zero_observer_start_peaks_and_still_converges() {
 fn example2_output_converges() {
     let sc = shipped("paper-example2-output.toml", &[]);
     let eq = solve_equilibrium(sc.closed_loop().game(), &NewtonOptions::default()).unwrap();
-    let r = simulate(sc.closed_loop(), sc.initial(), &eq.x, sc.sim()).unwrap();
+    let r = sc
+        .closed_loop()
+        .simulate(sc.initial(), &eq.x, sc.sim())
+        .unwrap();
     assert!(r.stop.is_finished(), "{}", r.stop);
     assert_eq!(r.method, Method::Bdf);
     let rel = *r.relative_distance().last().unwrap();
@@ -289,7 +303,10 @@ fn example1_forms_the_star_with_both_laws_and_both_drag_readings() {
             other => panic!("{file}: not a formation game: {other:?}"),
         };
         let eq = solve_equilibrium(sc.closed_loop().game(), &NewtonOptions::default()).unwrap();
-        let r = simulate(sc.closed_loop(), sc.initial(), &eq.x, sc.sim()).unwrap();
+        let r = sc
+            .closed_loop()
+            .simulate(sc.initial(), &eq.x, sc.sim())
+            .unwrap();
         assert!(r.stop.is_finished(), "{file} ({drag}): {}", r.stop);
         let last = r.times.len() - 1;
         let err = formation_error(r.decisions_at(last), &offsets);
@@ -332,8 +349,9 @@ fn a_non_finite_model_is_named() {
         Broken,
         sc.closed_loop().law().paper().unwrap().clone(),
     )
-    .unwrap();
-    let r = simulate(&cl, sc.initial(), &[0.0; 6], sc.sim()).unwrap();
+    .unwrap()
+    .into_dyn();
+    let r = cl.simulate(sc.initial(), &[0.0; 6], sc.sim()).unwrap();
     match &r.stop {
         nashflow::sim::StopReason::NonFinite { t, block } => {
             assert_eq!(*t, 0.0);

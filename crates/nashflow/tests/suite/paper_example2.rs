@@ -4,7 +4,6 @@
 
 use nashflow::game::{NewtonOptions, solve_equilibrium};
 use nashflow::scenario::Problem;
-use nashflow::sim::simulate;
 use nashflow::solve::Method;
 use std::path::PathBuf;
 
@@ -54,7 +53,10 @@ fn shipped_run_converges_to_the_equilibrium() {
         "auto must find Example 2 stiff over 1000 s"
     );
     let x_star = closed_form();
-    let r = simulate(sc.closed_loop(), sc.initial(), &x_star, sc.sim()).unwrap();
+    let r = sc
+        .closed_loop()
+        .simulate(sc.initial(), &x_star, sc.sim())
+        .unwrap();
     assert!(r.stop.is_finished(), "{}", r.stop);
     let rel = *r.relative_distance().last().unwrap();
     assert!(rel <= 1e-6, "final relative distance {rel}");
@@ -75,7 +77,10 @@ fn explicit_and_stiff_methods_agree() {
                 "simulation.rtol=1e-9",
                 "simulation.atol=1e-9",
             ]);
-            let r = simulate(sc.closed_loop(), sc.initial(), &x_star, sc.sim()).unwrap();
+            let r = sc
+                .closed_loop()
+                .simulate(sc.initial(), &x_star, sc.sim())
+                .unwrap();
             assert!(r.stop.is_finished(), "{m}: {}", r.stop);
             (*m, r.decisions_at(2).to_vec())
         })

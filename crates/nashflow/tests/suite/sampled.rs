@@ -3,6 +3,7 @@
 //! of short periods, and the paper's Example 2 under loss.
 
 use nalgebra::{DMatrix, DVector};
+use nashflow::closed_loop::DynClosedLoop;
 use nashflow::prelude::*;
 use nashflow::sampled::{ControlMethod, Controller, Network, Sampling};
 use nashflow::sim::SimConfig;
@@ -12,7 +13,7 @@ use common::{simulate_problem, stacked_matrix, to_stacked};
 
 /// Four market players on a ring with a chord (weight-unbalanced), double integrators, gains
 /// mild enough for an Euler controller at the periods tested.
-fn market() -> (ClosedLoop<MarketGame, Integrator>, Vec<f64>, Vec<f64>) {
+fn market() -> (DynClosedLoop, Vec<f64>, Vec<f64>) {
     let graph = Digraph::from_weighted_arrows(
         4,
         &[
@@ -39,7 +40,9 @@ fn market() -> (ClosedLoop<MarketGame, Integrator>, Vec<f64>, Vec<f64>) {
         HurwitzPolynomial::binomial(1, 1.0),
     )
     .unwrap();
-    let cl = ClosedLoop::new(graph, game, Integrator::new(2).unwrap(), law).unwrap();
+    let cl = ClosedLoop::new(graph, game, Integrator::new(2).unwrap(), law)
+        .unwrap()
+        .into_dyn();
     let eq = solve_equilibrium(cl.game(), &NewtonOptions::default()).unwrap();
     let y0 = cl
         .initial_state()
@@ -104,13 +107,13 @@ fn held_messages_follow_the_matrix_exponential_of_each_period() {
     let gamma = e.view((0, len), (len, len)).into_owned();
     let periods = 40;
     let t_end = ts * periods as f64;
-    let run = simulate(
-        &cl,
-        &y0,
-        &x_star,
-        &config(t_end, periods + 1, messages_every(ts)),
-    )
-    .unwrap();
+    let run = cl
+        .simulate(
+            &y0,
+            &x_star,
+            &config(t_end, periods + 1, messages_every(ts)),
+        )
+        .unwrap();
     assert!(run.stop.is_finished(), "{}", run.stop);
     let mut z: DVector<f64> = to_stacked(&cl, &y0);
     let mut worst: f64 = 0.0;
@@ -125,13 +128,13 @@ fn held_messages_follow_the_matrix_exponential_of_each_period() {
     assert_eq!(network.messages_sent, (periods as u64 + 1) * 5);
     assert_eq!(network.lost + network.in_flight, 0);
     // the continuous run differs (the messages matter): the oracle is not the trivial one
-    let continuous = simulate(
-        &cl,
-        &y0,
-        &x_star,
-        &config(t_end, periods + 1, Sampling::default()),
-    )
-    .unwrap();
+    let continuous = cl
+        .simulate(
+            &y0,
+            &x_star,
+            &config(t_end, periods + 1, Sampling::default()),
+        )
+        .unwrap();
     let gap = (run.decisions_at(4)[0] - continuous.decisions_at(4)[0]).abs();
     assert!(gap > 1e-4, "held messages change the run: {gap:e}");
 }
@@ -153,7 +156,9 @@ fn deviation(reference: &SimResult, run: &SimResult) -> f64 {
 fn short_periods_recover_the_continuous_run_at_order_one() {
     let (cl, y0, x_star) = market();
     let t_end = 20.0;
-    let reference = simulate(&cl, &y0, &x_star, &config(t_end, 201, Sampling::default())).unwrap();
+    let reference = cl
+        .simulate(&y0, &x_star, &config(t_end, 201, Sampling::default()))
+        .unwrap();
     let controller = |period, method| Sampling {
         network: None,
         controller: Some(Controller { period, method }),
@@ -167,7 +172,9 @@ fn short_periods_recover_the_continuous_run_at_order_one() {
         let errors: Vec<f64> = [0.02, 0.01, 0.005]
             .iter()
             .map(|&p| {
-                let run = simulate(&cl, &y0, &x_star, &config(t_end, 201, sampling(p))).unwrap();
+                let run = cl
+                    .simulate(&y0, &x_star, &config(t_end, 201, sampling(p)))
+                    .unwrap();
                 deviation(&reference, &run)
             })
             .collect();
@@ -219,7 +226,7 @@ fn example2_tolerates_a_fifth_of_its_messages_lost() {
 
 /// Whether a run converges (no divergence, and it ends nearer x* than it started) or not.
 fn converges(
-    cl: &ClosedLoop<MarketGame, Integrator>,
+    cl: &DynClosedLoop,
     y0: &[f64],
     x_star: &[f64],
     t_end: f64,
@@ -229,7 +236,7 @@ fn converges(
     c.solver.rtol = 1e-8;
     c.solver.atol = vec![1e-10];
     c.divergence_bound = 1e6;
-    let run = simulate(cl, y0, x_star, &c).unwrap();
+    let run = cl.simulate(y0, x_star, &c).unwrap();
     run.stop.is_finished() && run.distance.last().unwrap() < &(0.1 * run.distance[0])
 }
 
@@ -237,7 +244,7 @@ fn converges(
 /// the predicted side, and the rate fitted in a stable run is within 10 % of −ln ρ / period.
 #[test]
 fn theory_predicts_the_limits_and_rates_of_sampled_runs() {
-    use nashflow::check::{CheckOptions, check};
+    use nashflow::check::CheckOptions;
     let (cl, y0, x_star) = market();
     let digital = |period, method| Sampling {
         network: None,
@@ -252,14 +259,11 @@ fn theory_predicts_the_limits_and_rates_of_sampled_runs() {
     };
     for method in [ControlMethod::Euler, ControlMethod::Exact] {
         let at = digital(0.05, method);
-        let report = check(
-            &cl,
-            &CheckOptions::default().with_sampling(at.clone(), true),
-        );
+        let report = cl.check(&CheckOptions::default().with_sampling(at.clone(), true));
         let s = report.sampled.expect("a sampled report");
         println!("{method:?}: {s:?}");
         // the rate at the configured period
-        let run = simulate(&cl, &y0, &x_star, &config(60.0, 601, at)).unwrap();
+        let run = cl.simulate(&y0, &x_star, &config(60.0, 601, at)).unwrap();
         let fitted = nashflow::sim::metrics::convergence_rate(&run.times, &run.distance).unwrap();
         assert!(s.spectral_radius < 1.0);
         assert!(
@@ -279,10 +283,7 @@ fn theory_predicts_the_limits_and_rates_of_sampled_runs() {
             "{method:?} at 1.1 × {limit}"
         );
     }
-    let report = check(
-        &cl,
-        &CheckOptions::default().with_sampling(delayed(0.1, 0.0), true),
-    );
+    let report = cl.check(&CheckOptions::default().with_sampling(delayed(0.1, 0.0), true));
     let s = report.sampled.expect("a sampled report");
     println!("messages: {s:?}");
     if let Some(limit) = s.max_message_period {
@@ -323,7 +324,7 @@ fn theory_predicts_the_limits_and_rates_of_sampled_runs() {
 /// separates converging runs (0.9 ×) from diverging ones (1.1 ×).
 #[test]
 fn example2_euler_controller_limit_is_where_simulation_says() {
-    use nashflow::check::{CheckOptions, check};
+    use nashflow::check::CheckOptions;
     let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../scenarios/paper-example2-state.toml");
     let load = |period: f64| {
@@ -340,12 +341,15 @@ fn example2_euler_controller_limit_is_where_simulation_says() {
     };
     let problem = load(1e-3);
     let options = CheckOptions::default().with_sampling(problem.sim().sampling.clone(), true);
-    let s = check(problem.closed_loop(), &options).sampled.unwrap();
+    let s = problem.closed_loop().check(&options).sampled.unwrap();
     let limit = s.max_control_period.unwrap();
     let eq = solve_equilibrium(problem.closed_loop().game(), &NewtonOptions::default()).unwrap();
     let ends = |period: f64| {
         let p = load(period);
-        let run = simulate(p.closed_loop(), p.initial(), &eq.x, p.sim()).unwrap();
+        let run = p
+            .closed_loop()
+            .simulate(p.initial(), &eq.x, p.sim())
+            .unwrap();
         (
             run.stop.is_finished(),
             *run.distance.last().unwrap() / run.distance[0],
@@ -364,7 +368,7 @@ fn example2_euler_controller_limit_is_where_simulation_says() {
 /// 10 %); switching every 0.5 s leaves a mode with ρ = 1 and the run does not converge.
 #[test]
 fn a_schedule_connected_only_in_its_union_is_predicted_by_its_period_map() {
-    use nashflow::check::{CheckOptions, check};
+    use nashflow::check::CheckOptions;
     let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../scenarios/paper-example2-state.toml");
     let load = |period: f64, t_end: f64| {
@@ -392,7 +396,7 @@ fn a_schedule_connected_only_in_its_union_is_predicted_by_its_period_map() {
     for (period, converging) in [(0.02, true), (1.0, false)] {
         let problem = load(period, 800.0);
         let options = CheckOptions::default().with_sampling(problem.sim().sampling.clone(), false);
-        let report = check(problem.closed_loop(), &options);
+        let report = problem.closed_loop().check(&options);
         assert!(report.strongly_connected, "the union is");
         let s = report.sampled.unwrap();
         println!("P = {period}: {s:?}");
@@ -402,13 +406,10 @@ fn a_schedule_connected_only_in_its_union_is_predicted_by_its_period_map() {
             assert!(!g.strongly_connected);
             assert!((g.spectral_radius - 1.0).abs() < 1e-9, "{g:?}");
         }
-        let run = simulate(
-            problem.closed_loop(),
-            problem.initial(),
-            &eq.x,
-            problem.sim(),
-        )
-        .unwrap();
+        let run = problem
+            .closed_loop()
+            .simulate(problem.initial(), &eq.x, problem.sim())
+            .unwrap();
         assert!(run.stop.is_finished(), "{}", run.stop);
         let rel = *run.relative_distance().last().unwrap();
         let net = run.network.unwrap();

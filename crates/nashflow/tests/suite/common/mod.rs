@@ -220,11 +220,8 @@ pub fn matches_stacked<G: Game, D: PlayerDynamics>(
 pub fn simulate_problem(problem: &nashflow::scenario::Problem) -> nashflow::sim::SimResult {
     use nashflow::game::{NewtonOptions, solve_equilibrium};
     let eq = solve_equilibrium(problem.closed_loop().game(), &NewtonOptions::default()).unwrap();
-    nashflow::sim::simulate(
-        problem.closed_loop(),
-        problem.initial(),
-        &eq.x,
-        problem.sim(),
-    )
-    .unwrap()
+    problem
+        .closed_loop()
+        .simulate(problem.initial(), &eq.x, problem.sim())
+        .unwrap()
 }
