@@ -293,7 +293,8 @@ pub fn check<G: Game, D: PlayerDynamics>(cl: &ClosedLoop<G, D>, options: &CheckO
 }
 
 impl crate::closed_loop::DynClosedLoop {
-    /// [`check`] of the type-erased loop, compiled once here ([`crate::closed_loop::DynClosedLoop`]).
+    /// [`check`] of the type-erased loop, compiled once here
+    /// ([`crate::closed_loop::DynClosedLoop`]).
     pub fn check(&self, options: &CheckOptions) -> Report {
         check(self, options)
     }
