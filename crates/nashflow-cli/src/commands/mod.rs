@@ -61,16 +61,21 @@ pub fn interrupt_flag() -> &'static Arc<AtomicBool> {
     })
 }
 
+/// Why a run could not start, as the command line exits: no equilibrium is bad input (2).
+pub fn run_failure(e: nashflow::report::RunError) -> Failure {
+    match e {
+        nashflow::report::RunError::Equilibrium(e) => bad_input(e),
+        e => Failure::run(e),
+    }
+}
+
 /// Solves the reference NE and simulates `scenario`, stopping at
 /// SIGINT/SIGTERM, with a progress bar on a terminal unless `quiet`.
 pub fn execute(scenario: Problem, quiet: bool) -> Result<Executed, Failure> {
     let mut progress = Progress::new(scenario.name(), quiet);
     let ran = nashflow::report::run(&scenario, interrupt_flag(), &mut progress);
     drop(progress);
-    let ran = ran.map_err(|e| match e {
-        nashflow::report::RunError::Equilibrium(e) => bad_input(e),
-        e => Failure::run(e),
-    })?;
+    let ran = ran.map_err(run_failure)?;
     Ok(Executed {
         scenario,
         eq: ran.equilibrium,

@@ -3,9 +3,8 @@
 
 use crate::exit::{Failure, bad_input};
 use crate::say::sayln;
-use nashflow::game::{NewtonOptions, solve_equilibrium};
 use nashflow::scenario::Problem;
-use nashflow::sim::metrics;
+use nashflow::sim::{Flow, Sample, metrics};
 use nashflow::tune::{Bounds, Candidate, GainAxis, Goal, TunedGains, tune};
 use std::path::{Path, PathBuf};
 
@@ -82,12 +81,10 @@ fn parse_bounds(args: &[String], gains: &TunedGains) -> Result<Bounds, Failure> 
 
 /// Measured (settling time, rate) of a problem's run.
 fn measure(problem: &Problem) -> Result<(Option<f64>, Option<f64>, usize), Failure> {
-    let eq = solve_equilibrium(problem.closed_loop().game(), &NewtonOptions::default())
-        .map_err(|e| bad_input(anyhow::Error::new(e)))?;
-    let r = problem
-        .closed_loop()
-        .simulate(problem.initial(), &eq.x, problem.sim())
-        .map_err(Failure::run)?;
+    let never = std::sync::atomic::AtomicBool::new(false);
+    let r = nashflow::report::run(problem, &never, &mut |_: &Sample<'_>| Flow::Continue)
+        .map_err(super::run_failure)?
+        .result;
     let rel = r.relative_distance();
     Ok((
         metrics::settling_time(&r.times, &rel, crate::output::SETTLING_TOLERANCE),
