@@ -488,6 +488,22 @@ fn warnings(
             &whose,
         ));
     }
+    // the agents whose own run stopped early (diverged, …), named with when they stopped
+    let own: Vec<_> = traces.iter().filter(|t| t.reason.is_some()).collect();
+    for t in own.iter().take(3) {
+        out.push(format!(
+            "agent {} stopped its own run after {:.3} s of real time: {}",
+            t.player,
+            t.wall_seconds,
+            t.stopped.as_deref().unwrap_or("")
+        ));
+    }
+    if own.len() > 3 {
+        out.push(format!(
+            "{} more agents stopped their own runs",
+            own.len() - 3
+        ));
+    }
     if let Some(net) = &result.network
         && net.undelivered > 0
     {

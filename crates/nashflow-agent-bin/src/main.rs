@@ -95,7 +95,8 @@ enum Verb {
         #[arg(long)]
         speed: Option<f64>,
         /// Kill agent I at logical time T (a crash) and start it again D later from its
-        /// checkpoint, e.g. 3@20+5 (repeatable; wall clock).
+        /// checkpoint, e.g. 3@20+5 (repeatable). Under lockstep D is in real seconds, needed,
+        /// and the run is the one without the kill.
         #[arg(long = "kill", value_name = "I@T[+D]")]
         kills: Vec<nashflow_agent::launch::Kill>,
         /// Give player I's plant to its own process (`nashflow plant`, or --plant-program),

@@ -15,6 +15,8 @@ mod intruders;
 mod netns;
 #[path = "verbs/ports.rs"]
 mod ports;
+#[path = "verbs/restart.rs"]
+mod restart;
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")

@@ -36,12 +36,18 @@ pub(crate) struct Mailbox {
     last_sent: Vec<f64>,
     /// How long it waits for a message.
     patience: Patience,
+    /// Lockstep: how it asks a sender again for a message it has waited for.
+    recovery: Option<crate::agent::Recovery>,
 }
+
+/// Lockstep: how long a receiver waits for a message before it asks its sender again (and
+/// again after as long, until its patience runs out).
+const ASK_AGAIN: std::time::Duration = std::time::Duration::from_millis(500);
 
 impl Mailbox {
     pub fn new(
         (rx, receiver): (mpsc::Receiver<Arrival>, Receiver),
-        injected: Channel,
+        (injected, recovery): (Channel, Option<crate::agent::Recovery>),
         me: Player,
         patience: Patience,
     ) -> Self {
@@ -56,6 +62,7 @@ impl Mailbox {
             me,
             last_sent: vec![f64::NEG_INFINITY; players],
             patience,
+            recovery,
         }
     }
 
@@ -65,6 +72,13 @@ impl Mailbox {
             .get(k.wrapping_sub(1))
             .copied()
             .unwrap_or(f64::NEG_INFINITY)
+    }
+
+    /// Resumed from a checkpoint that held message `seq` of sender `k`: the messages before
+    /// it are done with (dropped as stale if they come again), the next one awaited.
+    pub fn resume_after(&mut self, k: Player, seq: u64) {
+        self.newest[k.index()] = seq;
+        self.receiver.seen(k.index() as u32 + 1, seq);
     }
 
     /// What the wire checks dropped.
@@ -91,8 +105,7 @@ impl Mailbox {
                         what: format!("no message {} from player {}", self.newest[i] + 1, i + 1),
                         secs: self.patience.peer().as_secs(),
                     };
-                    let wait = self.patience.peer();
-                    let got = next_or_stop(&self.rx, wait, stop)?.ok_or_else(silent)?;
+                    let got = self.next_from(k, stop)?.ok_or_else(silent)?;
                     self.queue(got)?;
                     continue;
                 };
@@ -101,6 +114,29 @@ impl Mailbox {
             }
         }
         Ok(())
+    }
+
+    /// Lockstep: the next arrival, within the peer patience; after each [`ASK_AGAIN`] of
+    /// silence sender `k` is asked again for the message awaited from it (lost on the way,
+    /// or sent while this agent was down).
+    fn next_from(&self, k: Player, stop: &AtomicBool) -> Result<Option<Arrival>, AgentError> {
+        let deadline = Instant::now() + self.patience.peer();
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let slice = match &self.recovery {
+                Some(_) => left.min(ASK_AGAIN),
+                None => left,
+            };
+            if let Some(got) = next_or_stop(&self.rx, slice, stop)? {
+                return Ok(Some(got));
+            }
+            match &self.recovery {
+                Some(recovery) if !left.is_zero() => {
+                    recovery.ask(k, self.newest[k.index()] + 1);
+                }
+                _ => return Ok(None),
+            }
+        }
     }
 
     /// Lockstep, after the last sample: counts the last messages of `senders` (up to number
@@ -160,7 +196,10 @@ impl Mailbox {
 
     /// Checks a message and queues it by sequence number (lockstep).
     fn queue(&mut self, (k, bytes, _): Arrival) -> Result<(), AgentError> {
-        let Ok(msg) = self.receiver.accept(k as u32 + 1, &bytes) else {
+        // a message asked for again may come after later ones
+        let (newest, queued) = (self.newest[k], &self.queues[k]);
+        let done = |seq: u64| seq <= newest || queued.contains_key(&seq);
+        let Ok(msg) = self.receiver.accept_unordered(k as u32 + 1, &bytes, done) else {
             return Ok(()); // dropped and counted by the receiver
         };
         if self.queues[k].len() >= MAX_QUEUED {

@@ -19,6 +19,12 @@ pub fn message_key(run: &str, k: usize) -> String {
     format!("nashflow/{run}/msg/{k}")
 }
 
+/// The key on which player k's agent answers for its last messages (lockstep): a query with
+/// the parameter `from=S` gets each one kept with a sequence number from S on.
+pub fn recent_key(run: &str, k: usize) -> String {
+    format!("nashflow/{run}/recent/{k}")
+}
+
 /// The liveliness token of player k.
 pub fn ready_key(run: &str, k: usize) -> String {
     format!("nashflow/{run}/ready/{k}")

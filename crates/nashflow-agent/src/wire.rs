@@ -206,12 +206,57 @@ impl Receiver {
         checked
     }
 
+    /// [`Receiver::accept`] for a receiver that takes messages in any order (lockstep, where
+    /// a message asked for again comes after later ones): a copy of one `done` says it holds
+    /// already (by sequence number) is [`Dropped::Stale`] but not counted, since asking again
+    /// and a sender's restart bring copies by design.
+    ///
+    /// # Errors
+    /// The [`Dropped`] reason.
+    pub fn accept_unordered(
+        &mut self,
+        from: u32,
+        bytes: &[u8],
+        done: impl FnOnce(u64) -> bool,
+    ) -> Result<Message, Dropped> {
+        let (slot, message) = self.check_content(from, bytes).inspect_err(|&reason| {
+            self.dropped.0[DropCounts::slot(reason)] += 1;
+        })?;
+        if done(message.seq) {
+            return Err(Dropped::Stale);
+        }
+        let newest = &mut self.newest[slot];
+        *newest = Some(newest.map_or(message.seq, |n| n.max(message.seq)));
+        Ok(message)
+    }
+
+    /// Counts message `seq` of sender `from` (1-based) as accepted: those up to it are
+    /// stale from now on (a receiver resumed from its checkpoint).
+    pub fn seen(&mut self, from: u32, seq: u64) {
+        if let Some(newest) = (from as usize)
+            .checked_sub(1)
+            .and_then(|s| self.newest.get_mut(s))
+        {
+            *newest = Some(newest.map_or(seq, |n| n.max(seq)));
+        }
+    }
+
     /// What was dropped so far.
     pub fn dropped(&self) -> DropCounts {
         self.dropped
     }
 
     fn check(&mut self, from: u32, bytes: &[u8]) -> Result<Message, Dropped> {
+        let (slot, message) = self.check_content(from, bytes)?;
+        if self.newest[slot].is_some_and(|newest| message.seq <= newest) {
+            return Err(Dropped::Stale);
+        }
+        self.newest[slot] = Some(message.seq);
+        Ok(message)
+    }
+
+    /// Every check but the order: the message and its sender's slot.
+    fn check_content(&self, from: u32, bytes: &[u8]) -> Result<(usize, Message), Dropped> {
         if bytes.len() > self.max_bytes() {
             return Err(Dropped::TooLarge);
         }
@@ -235,11 +280,7 @@ impl Receiver {
         if !finite {
             return Err(Dropped::NonFinite);
         }
-        if self.newest[slot].is_some_and(|newest| message.seq <= newest) {
-            return Err(Dropped::Stale);
-        }
-        self.newest[slot] = Some(message.seq);
-        Ok(message)
+        Ok((slot, message))
     }
 }
 
@@ -391,6 +432,40 @@ mod tests {
         assert!(rx.accept(2, &message(2, 0).encode()).is_ok()); // per sender
         assert!(rx.accept(1, &message(1, 6).encode()).is_ok());
         assert_eq!(rx.dropped().get(Dropped::Stale), 2);
+    }
+
+    /// In lockstep a message asked for again comes after later ones: the receiver takes it,
+    /// unless the caller holds it already (a copy, not counted); the other checks stay.
+    #[test]
+    fn an_unordered_receiver_takes_what_it_does_not_hold() {
+        let mut rx = Receiver::new("r1", 3, 2);
+        let held = |seq: u64| seq <= 3 || seq == 6;
+        assert!(
+            rx.accept_unordered(1, &message(1, 6).encode(), |_| false)
+                .is_ok()
+        );
+        assert!(
+            rx.accept_unordered(1, &message(1, 4).encode(), held)
+                .is_ok()
+        );
+        assert!(
+            rx.accept_unordered(1, &message(1, 5).encode(), held)
+                .is_ok()
+        );
+        for seq in [3, 6] {
+            let again = rx.accept_unordered(1, &message(1, seq).encode(), held);
+            assert_eq!(again, Err(Dropped::Stale));
+        }
+        let wrong_key = rx.accept_unordered(2, &message(1, 7).encode(), held);
+        assert_eq!(wrong_key, Err(Dropped::Sender));
+        assert_eq!(
+            rx.dropped().total(),
+            1,
+            "copies are not counted: {:?}",
+            rx.dropped()
+        );
+        // the newest it took stays the ordered receiver's bound
+        assert_eq!(rx.accept(1, &message(1, 6).encode()), Err(Dropped::Stale));
     }
 
     proptest! {

@@ -4,6 +4,8 @@
 use super::AgentArgs;
 use crate::error::AgentError;
 use crate::net::{self, NetError, Unmet};
+use crate::trace::HeldMessage;
+use crate::wire::{FORMAT_VERSION, Message};
 use nashflow::graph::Player;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex, mpsc};
@@ -21,6 +23,8 @@ pub(super) struct Links {
     _liveliness: zenoh::pubsub::Subscriber<()>,
     /// Its clock, for peers that measure their offset from it (with a collector).
     _clock: Option<zenoh::query::Queryable<()>>,
+    /// Lockstep: its last messages, for receivers that ask again.
+    _answers: Option<zenoh::query::Queryable<()>>,
 }
 
 /// How an agent's messages go out, with the congestion control its clock wants.
@@ -59,6 +63,153 @@ impl Publishing {
                 .congestion_control(*congestion)
                 .wait(),
         }
+    }
+}
+
+/// Lockstep: the agent's last messages, answered to an out-neighbour that asks for them
+/// ([`net::recent_key`]), and kept in its checkpoint. A restarted agent resumes from its
+/// checkpoint and needs what was sent while it was down; a killed agent's last puts may die
+/// in its process before they reach the wire, and its messages put before a neighbour's link
+/// to it came back are lost on the way. No sender can be further ahead of a receiver than its
+/// distance to the sender plus the sample it was in (each sample waits for the messages
+/// due), which bounds how many are kept.
+#[derive(Clone)]
+pub(super) struct Recent {
+    sent: Arc<Mutex<std::collections::VecDeque<HeldMessage>>>,
+    keep: usize,
+}
+
+impl Recent {
+    /// Keeps the last `keep` messages.
+    fn new(keep: usize) -> Recent {
+        let sent = std::collections::VecDeque::with_capacity(keep);
+        Recent {
+            sent: Arc::new(Mutex::new(sent)),
+            keep,
+        }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, std::collections::VecDeque<HeldMessage>> {
+        self.sent.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Keeps message `seq` of `from`, sent at `t` with `content`, as the newest (the oldest
+    /// one's buffer reused).
+    pub(super) fn record(&self, (from, seq, t): (u32, u64, f64), content: &[f64]) {
+        let mut sent = self.lock();
+        let mut slot = match sent.len() >= self.keep {
+            true => sent.pop_front().unwrap_or_default(),
+            false => HeldMessage::default(),
+        };
+        (slot.from, slot.seq, slot.t) = (from, seq, t);
+        slot.content.clear();
+        slot.content.extend_from_slice(content);
+        sent.push_back(slot);
+    }
+
+    /// The messages kept, oldest first, into `out` (its buffers reused).
+    pub(super) fn copy_into(&self, out: &mut Vec<HeldMessage>) {
+        let sent = self.lock();
+        out.resize_with(sent.len(), HeldMessage::default);
+        for (to, from) in out.iter_mut().zip(sent.iter()) {
+            (to.from, to.seq, to.t) = (from.from, from.seq, from.t);
+            to.content.clear();
+            to.content.extend_from_slice(&from.content);
+        }
+    }
+
+    /// Answers queries on `key` with the messages kept from the one asked for on (`from=S`),
+    /// each as run `run` with decisions in R^`m` puts it on the wire.
+    fn serve(
+        &self,
+        session: &zenoh::Session,
+        key: String,
+        (run, m): (String, usize),
+    ) -> zenoh::Result<zenoh::query::Queryable<()>> {
+        let sent = self.sent.clone();
+        session
+            .declare_queryable(key)
+            .callback(move |query| {
+                let from = query.parameters().get("from");
+                let Some(from) = from.and_then(|v| v.parse::<u64>().ok()) else {
+                    return;
+                };
+                let again: Vec<Vec<u8>> = {
+                    let sent = sent.lock().unwrap_or_else(|e| e.into_inner());
+                    let kept = sent.iter().filter(|msg| msg.seq >= from);
+                    kept.map(|msg| wire_message(&run, m, msg).encode())
+                        .collect()
+                };
+                for bytes in again {
+                    let _ = query.reply(query.key_expr().clone(), bytes).wait();
+                }
+            })
+            .wait()
+    }
+}
+
+/// `msg` as the wire carries it in run `run`, decisions in R^`m`.
+pub(super) fn wire_message(run: &str, m: usize, msg: &HeldMessage) -> Message {
+    Message {
+        version: FORMAT_VERSION,
+        run: run.to_owned(),
+        from: msg.from,
+        seq: msg.seq,
+        t: msg.t,
+        x: msg.content[..m.min(msg.content.len())].to_vec(),
+        xhat: msg.content[m.min(msg.content.len())..].to_vec(),
+    }
+}
+
+/// How many messages a sender `me` keeps for its `receivers` (lockstep): the longest of
+/// their shortest paths to it in `graph`, plus the samples a receiver may be in or behind.
+fn messages_to_keep(graph: &nashflow::graph::Digraph, me: Player, receivers: &[Player]) -> usize {
+    // breadth first from `me` against the arrows: how far each player is from `me`
+    let mut far = vec![usize::MAX; graph.players()];
+    let mut queue = std::collections::VecDeque::from([me]);
+    far[me.index()] = 0;
+    while let Some(p) = queue.pop_front() {
+        for (k, _) in graph.in_neighbours(p) {
+            if far[k.index()] == usize::MAX {
+                far[k.index()] = far[p.index()] + 1;
+                queue.push_back(k);
+            }
+        }
+    }
+    let longest = receivers
+        .iter()
+        .map(|r| far[r.index()])
+        .filter(|&d| d != usize::MAX);
+    longest.max().unwrap_or(0) + 4
+}
+
+/// Lockstep: asks an in-neighbour again for the messages a receiver has waited for, its
+/// answers delivered as if they had come on the wire.
+pub(crate) struct Recovery {
+    session: zenoh::Session,
+    run: String,
+    tx: Inbound,
+}
+
+impl Recovery {
+    /// Asks sender `k` for its messages from number `from` on (the answers come later, on
+    /// the mailbox's channel; duplicates of messages already held are dropped as stale).
+    pub(crate) fn ask(&self, k: Player, from: u64) {
+        let tx = self.tx.clone();
+        let selector = format!("{}?from={from}", net::recent_key(&self.run, k.index() + 1));
+        let _ = self
+            .session
+            .get(selector)
+            // every reply, not the newest on the key only (zenoh's default consolidation)
+            .consolidation(zenoh::query::ConsolidationMode::None)
+            .timeout(std::time::Duration::from_millis(500))
+            .callback(move |reply| {
+                if let Ok(sample) = reply.result() {
+                    let bytes = sample.payload().to_bytes().into_owned();
+                    let _ = tx.send((k.index(), bytes, Instant::now()));
+                }
+            })
+            .wait();
     }
 }
 
@@ -127,22 +278,17 @@ fn resubscriber(
 }
 
 /// Subscribes to the run's players' liveliness: their comings and goings arrive on the
-/// returned channel as (player, gone, when) and, on the wall clock, go to a
-/// [`resubscriber`] of `subscribers` (which puts what it receives into `tx`).
+/// returned channel as (player, gone, when) and, on the wall clock, go to `heal` too (a
+/// [`resubscriber`]).
 fn watch_liveliness(
     session: &zenoh::Session,
-    args: &AgentArgs,
-    subscribers: &Subscribers,
-    tx: Inbound,
+    run: &str,
+    heal: Option<mpsc::Sender<(usize, bool)>>,
 ) -> zenoh::Result<(zenoh::pubsub::Subscriber<()>, Comings)> {
     let (live_tx, live) = mpsc::channel();
-    let heal = match args.clock {
-        super::Clock::Wall { .. } => Some(resubscriber(session, &args.run, subscribers, tx)),
-        super::Clock::Lockstep => None,
-    };
     let liveliness = session
         .liveliness()
-        .declare_subscriber(net::ready_keys(&args.run))
+        .declare_subscriber(net::ready_keys(run))
         .callback(move |sample| {
             let key = sample.key_expr().as_str();
             if let Some(k) = key.rsplit('/').next().and_then(|k| k.parse::<usize>().ok()) {
@@ -163,6 +309,10 @@ pub(super) struct Wires {
     pub(super) messages: mpsc::Receiver<(usize, Vec<u8>, Instant)>,
     pub(super) publisher: Publishing,
     pub(super) live: Comings,
+    /// Lockstep: the messages kept for an out-neighbour that asks again.
+    pub(super) recent: Option<Recent>,
+    /// Lockstep: how to ask an in-neighbour again.
+    pub(super) recovery: Option<Recovery>,
 }
 
 impl Links {
@@ -174,10 +324,17 @@ impl Links {
             .clear();
     }
 
-    /// Opens the session `args` give, subscribes to the messages of `senders`, and declares
-    /// the agent's publisher, its clock (with a collector) and its token (after the rest, so
-    /// that a sender that sees the token knows it is heard).
-    pub(super) fn open(args: &AgentArgs, senders: &[Player]) -> Result<(Links, Wires), AgentError> {
+    /// Opens the session `args` give, subscribes to the messages of the in-neighbours of
+    /// `me` in `graph` (decisions in R^`dim`), and declares the agent's publisher, what it
+    /// keeps and asks for again (lockstep) or how it heals a link (wall clock), its clock
+    /// (with a collector) and its token (after the rest, so that a sender that sees the token
+    /// knows it is heard).
+    pub(super) fn open(
+        args: &AgentArgs,
+        (graph, dim): (&nashflow::graph::Digraph, usize),
+        me: Player,
+    ) -> Result<(Links, Wires), AgentError> {
+        let senders: Vec<Player> = graph.in_neighbours(me).map(|(k, _)| k).collect();
         let mut config = net::config(&args.listen, &args.connect, &args.secret)?;
         if let Some(tls) = &args.tls {
             config = net::with_tls(config, tls)?;
@@ -186,39 +343,17 @@ impl Links {
             config = net::with_lease(config, net::LINK_LEASE_MS)?;
         }
         let session = net::open(config)?;
-        let zerr = |e: zenoh::Error| AgentError::Net(NetError::Zenoh(e.to_string()));
         let (tx, messages) = mpsc::channel();
         let mut subscribers = Vec::new();
-        for &k in senders {
+        for &k in &senders {
             subscribers.push((
                 k,
                 subscribe(&session, &args.run, k, tx.clone()).map_err(zerr)?,
             ));
         }
         let subscribers = Arc::new(Mutex::new(subscribers));
-        // lockstep needs every message, so a full queue makes the sender wait; on the wall
-        // clock the newest message is all a receiver uses, and a sender waiting on a cut link
-        // would fall behind its clock and starve its other links, so a full queue drops
-        let congestion = match args.clock {
-            super::Clock::Lockstep => zenoh::qos::CongestionControl::Block,
-            super::Clock::Wall { .. } => zenoh::qos::CongestionControl::Drop,
-        };
-        let key = zenoh::key_expr::KeyExpr::try_from(net::message_key(&args.run, args.player))
-            .map_err(zerr)?;
-        let publisher = match args.collector {
-            true => Publishing::Plain {
-                session: session.clone(),
-                key,
-                congestion,
-            },
-            false => Publishing::Declared(
-                session
-                    .declare_publisher(key)
-                    .congestion_control(congestion)
-                    .wait()
-                    .map_err(zerr)?,
-            ),
-        };
+        let again = Again::declare(&session, args, (graph, dim, me), (&subscribers, tx))?;
+        let publisher = publisher(&session, args)?;
         let clock = match args.collector {
             true => {
                 let name = crate::deploy::certs::player_name(args.player);
@@ -234,23 +369,96 @@ impl Links {
             .declare_token(net::ready_key(&args.run, args.player))
             .wait()
             .map_err(zerr)?;
-        let (liveliness, live) =
-            watch_liveliness(&session, args, &subscribers, tx).map_err(zerr)?;
+        let (liveliness, live) = watch_liveliness(&session, &args.run, again.heal).map_err(zerr)?;
         let links = Links {
             session,
             subscribers,
             _token: token,
             _liveliness: liveliness,
             _clock: clock,
+            _answers: again.answers,
         };
-        Ok((
-            links,
-            Wires {
-                messages,
-                publisher,
-                live,
-            },
-        ))
+        let wires = Wires {
+            messages,
+            publisher,
+            live,
+            recent: again.recent,
+            recovery: again.recovery,
+        };
+        Ok((links, wires))
+    }
+}
+
+fn zerr(e: zenoh::Error) -> AgentError {
+    AgentError::Net(NetError::Zenoh(e.to_string()))
+}
+
+/// The agent's publisher, with the congestion control its clock wants: lockstep needs every
+/// message, so a full queue makes the sender wait; on the wall clock the newest message is
+/// all a receiver uses, and a sender waiting on a cut link would fall behind its clock and
+/// starve its other links, so a full queue drops.
+fn publisher(session: &zenoh::Session, args: &AgentArgs) -> Result<Publishing, AgentError> {
+    let congestion = match args.clock {
+        super::Clock::Lockstep => zenoh::qos::CongestionControl::Block,
+        super::Clock::Wall { .. } => zenoh::qos::CongestionControl::Drop,
+    };
+    let key = zenoh::key_expr::KeyExpr::try_from(net::message_key(&args.run, args.player))
+        .map_err(zerr)?;
+    Ok(match args.collector {
+        true => Publishing::Plain {
+            session: session.clone(),
+            key,
+            congestion,
+        },
+        false => Publishing::Declared(
+            session
+                .declare_publisher(key)
+                .congestion_control(congestion)
+                .wait()
+                .map_err(zerr)?,
+        ),
+    })
+}
+
+/// How an agent gets a message again: in lockstep it keeps its last ones and answers for
+/// them, and asks its in-neighbours for theirs; on the wall clock it subscribes afresh to a
+/// sender that comes back.
+struct Again {
+    recent: Option<Recent>,
+    recovery: Option<Recovery>,
+    answers: Option<zenoh::query::Queryable<()>>,
+    heal: Option<mpsc::Sender<(usize, bool)>>,
+}
+
+impl Again {
+    /// Player `me`'s in `graph` (decisions in R^`dim`), its answers declared on `session`;
+    /// on the wall clock resubscribing `subscribers`; either way into `tx`.
+    fn declare(
+        session: &zenoh::Session,
+        args: &AgentArgs,
+        (graph, dim, me): (&nashflow::graph::Digraph, usize, Player),
+        (subscribers, tx): (&Subscribers, Inbound),
+    ) -> Result<Again, AgentError> {
+        if let super::Clock::Wall { .. } = args.clock {
+            let heal = resubscriber(session, &args.run, subscribers, tx);
+            return Ok(Again {
+                recent: None,
+                recovery: None,
+                answers: None,
+                heal: Some(heal),
+            });
+        }
+        let receivers = super::receivers_of(graph, me);
+        let recent = Recent::new(messages_to_keep(graph, me, &receivers));
+        let key = net::recent_key(&args.run, args.player);
+        let answers = recent.serve(session, key, (args.run.clone(), dim));
+        let (session, run) = (session.clone(), args.run.clone());
+        Ok(Again {
+            answers: Some(answers.map_err(zerr)?),
+            recent: Some(recent),
+            recovery: Some(Recovery { session, run, tx }),
+            heal: None,
+        })
     }
 }
 

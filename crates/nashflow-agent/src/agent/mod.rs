@@ -24,6 +24,7 @@ use crate::wire::Dropped;
 pub use clock::{
     MAX_SPEED, MAX_START_AHEAD_MS, MAX_WALL_SECONDS, check_clock, instant_of, now_ms, real_time,
 };
+pub(crate) use links::Recovery;
 use links::{Links, wait_for_receivers};
 use nashflow::dynamics::PlayerDynamics;
 use nashflow::game::Game;
@@ -194,8 +195,7 @@ pub fn run(problem: &Problem, args: &AgentArgs, stop: &AtomicBool) -> Result<Tra
         return Err(AgentError::Player(args.player, players));
     }
     let me = Player::new(args.player - 1);
-    let senders: Vec<Player> = cl.graph().in_neighbours(me).map(|(k, _)| k).collect();
-    let (links, wires) = Links::open(args, &senders)?;
+    let (links, wires) = Links::open(args, (cl.graph(), cl.layout().dim()), me)?;
     let receivers = receivers_of(cl.graph(), me);
     if !args.resume {
         wait_for_receivers(&links.session, args, &receivers, stop)?;

@@ -48,6 +48,8 @@ fn halt_at(t: f64) -> impl Fn(AgentError) -> Halt {
 /// What an agent publishes: (x_i, x̂^i) every `every` samples.
 struct Outbox {
     publisher: super::links::Publishing,
+    /// Lockstep: the last messages, kept for an out-neighbour that comes back.
+    recent: Option<super::links::Recent>,
     run: String,
     me: Player,
     every: u64,
@@ -76,6 +78,9 @@ impl Outbox {
             xhat: self.content[m..].to_vec(),
         };
         let zerr = |e: zenoh::Error| AgentError::Net(NetError::Zenoh(e.to_string()));
+        if let Some(recent) = &self.recent {
+            recent.record((msg.from, msg.seq, t), &self.content);
+        }
         self.publisher.put(msg.encode()).map_err(zerr)?;
         trace.rounds += 1;
         Ok(())
@@ -156,6 +161,8 @@ pub(super) struct Sampler<'a, G: Game, D: PlayerDynamics> {
     clock: SampleClock,
     /// The next sample's index.
     s: u64,
+    /// The first event's time: 0, or where a resumed agent goes on.
+    begun_at: f64,
     stop: &'a AtomicBool,
     started: Instant,
 }
@@ -201,11 +208,17 @@ impl<'a, G: Game, D: PlayerDynamics> Sampler<'a, G, D> {
         let mut sampler = Sampler {
             player,
             held: HeldInbox::new(cl, initial),
-            mail: Mailbox::new((wires.messages, receiver), injected, me, args.patience),
+            mail: Mailbox::new(
+                (wires.messages, receiver),
+                (injected, wires.recovery),
+                me,
+                args.patience,
+            ),
             pace,
             plant,
             out: Outbox {
                 publisher: wires.publisher,
+                recent: wires.recent,
                 run: args.run.clone(),
                 me,
                 every: plan.every,
@@ -227,47 +240,80 @@ impl<'a, G: Game, D: PlayerDynamics> Sampler<'a, G, D> {
                 t_end: config.t_end,
             },
             s: 0,
+            begun_at: 0.0,
             stop,
             started: Instant::now(),
         };
-        sampler.begin(cl, &args.trace, args.resume)?;
+        sampler.begin((cl, initial), &args.trace, args.resume)?;
         Ok(sampler)
     }
 
-    /// Starts the trace with the row at t = 0, or, for a clock that has a "now" and an agent
-    /// told to resume, from its checkpoint. A clock with a "now" keeps a row log and
-    /// checkpoints (beside the trace at `trace`).
+    /// Starts the trace with the row at t = 0, or, for an agent told to resume, from its
+    /// checkpoint; either way it keeps a row log and checkpoints (beside the trace at `trace`).
     fn begin(
         &mut self,
-        cl: &ClosedLoop<G, D>,
+        model: (&ClosedLoop<G, D>, &[f64]),
         trace: &Path,
         resume: bool,
     ) -> Result<(), AgentError> {
-        let durable = self.pace.logical_now().is_some();
-        if durable && resume {
-            return self.resume(cl, trace);
+        if resume {
+            return self.resume(model, trace);
         }
-        if durable {
-            self.rows.durable = Some(Durable::fresh(trace, self.player.state())?);
-        }
+        self.rows.durable = Some(Durable::fresh(trace, self.player.state())?);
         self.trace.times.push(0.0);
         self.trace.rows.extend_from_slice(self.player.state());
         Ok(())
     }
 
-    /// Back after a kill: the trace and the controller from the checkpoint, then the plant
-    /// carried over the gap under the held input to the first sample after now.
-    fn resume(&mut self, cl: &ClosedLoop<G, D>, trace: &Path) -> Result<(), AgentError> {
+    /// Back after a kill: the trace, the controller and the messages held from the
+    /// checkpoint, then the period after it flowed. On a clock with a "now" the controller
+    /// was down meanwhile: the plant is carried over the gap under the held input to the first
+    /// sample after now. In lockstep nothing moved while it was down: the run goes on as if
+    /// it had not been killed.
+    fn resume(
+        &mut self,
+        (cl, initial): (&ClosedLoop<G, D>, &[f64]),
+        path: &Path,
+    ) -> Result<(), AgentError> {
         let (clock, pace) = (self.clock, &self.pace);
-        let (durable, resumed) = Durable::resume(trace, &mut self.player, |from| {
-            let (mut s, now) = (from, pace.logical_now().unwrap_or(0.0));
-            while clock.instant(s) < now && clock.instant(s) < clock.t_end {
-                s += 1;
+        let now = pace.logical_now();
+        let (durable, resumed) =
+            Durable::resume(path, (&mut self.player, now.is_some()), |from| {
+                let (mut s, now) = (from, now.unwrap_or(f64::NEG_INFINITY));
+                while clock.instant(s) < now && clock.instant(s) < clock.t_end {
+                    s += 1;
+                }
+                s
+            })?;
+        let Resumed {
+            trace,
+            t,
+            samples,
+            held,
+            sent,
+        } = resumed;
+        if let Some(recent) = &self.out.recent {
+            for m in &sent {
+                recent.record((m.from, m.seq, m.t), &m.content);
             }
-            s
-        })?;
-        let Resumed { trace, t, samples } = resumed;
-        self.held = HeldInbox::new(cl, &vec![0.0; cl.layout().len()]);
+        }
+        let me = self.out.me;
+        self.held = HeldInbox::new(cl, initial);
+        for m in &held {
+            let from = (m.from as usize).checked_sub(1).map(Player::new);
+            let fits = from.is_some_and(|k| self.held.receive(k, me, m.seq, m.t, &m.content));
+            if !fits {
+                return Err(AgentError::Trace {
+                    path: path.with_extension("ckpt").display().to_string(),
+                    why: format!(
+                        "it holds a message from player {}, not an in-neighbour",
+                        m.from
+                    ),
+                });
+            }
+            self.mail
+                .resume_after(Player::new(m.from as usize - 1), m.seq);
+        }
         self.trace = trace;
         self.rows.durable = Some(durable);
         (self.rows.next, self.s) = (self.trace.times.len(), samples);
@@ -277,10 +323,11 @@ impl<'a, G: Game, D: PlayerDynamics> Sampler<'a, G, D> {
             .rows
             .advance(&mut self.player, span, self.stop, &mut self.trace)?;
         caught_up.map_err(|reason| AgentError::Plant {
-            player: self.out.me.index() + 1,
+            player: me.index() + 1,
             why: format!("its plant could not be carried over the gap: {reason}"),
         })?;
         self.trace.restarts.push(t_back);
+        self.begun_at = t_back;
         Ok(())
     }
 
@@ -358,8 +405,8 @@ impl<G: Game, D: PlayerDynamics> Regime<()> for Sampler<'_, G, D> {
         let (state, by) = (self.player.state(), self.recorded_by(t));
         self.rows.through(by, state, &mut self.trace)?;
         if let Some(d) = self.rows.durable.as_mut() {
-            let (at, player) = ((t, self.player.samples()), &self.player);
-            d.checkpoint(at, (player.plant_state(), player.input()), &mut self.trace)?;
+            let sent = self.out.recent.as_ref();
+            d.checkpoint(t, (&self.player, &self.held, sent), &mut self.trace)?;
         }
         if let Some(plant) = self.plant.as_ref() {
             let (span, end) = ((t, self.clock.instant(self.s)), t >= self.clock.t_end);
@@ -370,6 +417,10 @@ impl<G: Game, D: PlayerDynamics> Regime<()> for Sampler<'_, G, D> {
 
     fn next_event(&self) -> f64 {
         self.clock.instant(self.s)
+    }
+
+    fn start(&self) -> f64 {
+        self.begun_at
     }
 
     fn advance(&mut self, t: f64, t_next: f64, _: &mut ()) -> Result<(), Halt> {

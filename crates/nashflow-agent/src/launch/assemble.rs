@@ -23,13 +23,7 @@ pub(super) fn traces(
     away: &[bool],
     stopped: bool,
 ) -> Result<Vec<Trace>, LaunchError> {
-    let cl = problem.closed_loop();
-    let controller = (problem.sim().sampling.controller).expect("agents run a controller");
-    let len = |k: usize| {
-        let (solver, initial) = (&problem.sim().solver, problem.initial());
-        let p = DigitalPlayer::new(cl, Player::new(k), controller, solver, initial);
-        p.state().len()
-    };
+    let len = |_| own_len(problem);
     (0..away.len())
         .map(|k| match away[k] {
             // an interrupted agent that had not written its trace yet left nothing
@@ -39,6 +33,16 @@ pub(super) fn traces(
                 .map_err(io("reading a killed agent's checkpoint")),
         })
         .collect()
+}
+
+/// The length of an agent's own state (a row of its trace): plant, y_i, x̂^i, observer.
+pub(super) fn own_len(problem: &Problem) -> usize {
+    let controller = (problem.sim().sampling.controller).expect("agents run a controller");
+    let (solver, initial) = (&problem.sim().solver, problem.initial());
+    let cl = problem.closed_loop();
+    DigitalPlayer::new(cl, Player::new(0), controller, solver, initial)
+        .state()
+        .len()
 }
 
 /// The run from the agents' traces: the closed-loop state at each grid time every agent
@@ -175,7 +179,7 @@ fn dead_trace(trace: &Path, len: usize) -> std::io::Result<Trace> {
     let ck = CheckpointFile::read(&trace.with_extension("ckpt"))?;
     let (_, times, rows) = RowLog::resume(&trace.with_extension("rows"), len, ck.t)?;
     let mut dead = ck.trace;
-    (dead.times, dead.rows, dead.samples) = (times, rows, ck.samples);
+    (dead.times, dead.rows, dead.samples) = (times, rows, ck.player.samples);
     dead.stopped = Some(format!("killed after its sample at t = {}", ck.t));
     Ok(dead)
 }

@@ -235,11 +235,17 @@ fn io(what: &str) -> impl Fn(std::io::Error) -> LaunchError + '_ {
     move |e| LaunchError::Io(format!("{what}: {e}"))
 }
 
-/// Refuses the kills that cannot take effect, before any process starts: each needs the wall
-/// clock and a player that exists, must come, and its restart too, before the agent's last
-/// sample (a later one finds its run done), and the kills of one agent must not overlap (one
-/// while it is down, or after a kill with no restart).
-fn check_kills(kills: &[Kill], problem: &Problem, wall: bool) -> Result<(), LaunchError> {
+/// Refuses the kills that cannot take effect, before any process starts: each needs a player
+/// that exists, must come, and its restart too, before the agent's last sample (a later one
+/// finds its run done), and the kills of one agent must not overlap (one while it is down, or
+/// after a kill with no restart). In lockstep (`wall` false) logical time stands still while
+/// an agent is down, so D is in real seconds, each kill needs its restart, and D must lie
+/// within the neighbours' patience (`peer_patience` seconds), which they wait for its message.
+fn check_kills(
+    kills: &[Kill],
+    problem: &Problem,
+    (wall, peer_patience): (bool, f64),
+) -> Result<(), LaunchError> {
     let players = problem.closed_loop().layout().players();
     let config = problem.sim();
     // the last sample strictly before t_end: there the agent acts for the last time and flows
@@ -250,32 +256,11 @@ fn check_kills(kills: &[Kill], problem: &Problem, wall: bool) -> Result<(), Laun
     };
     let refuse = |k: &Kill, why: String| {
         let back = k.back.map_or(String::new(), |d| format!("+{d}"));
-        Err(LaunchError::Kill(format!(
-            "--kill {}@{}{back}: {why}",
-            k.player, k.at
-        )))
+        LaunchError::Kill(format!("--kill {}@{}{back}: {why}", k.player, k.at))
     };
     for k in kills {
-        if !wall {
-            return refuse(
-                k,
-                "needs --clock wall (a lockstep run would wait for the dead agent)".into(),
-            );
-        }
-        if k.player > players {
-            return refuse(k, format!("the scenario has players 1 to {players}"));
-        }
-        let until = k.at + k.back.unwrap_or(0.0);
-        if until >= last {
-            let what = if k.back.is_some() { "T + D" } else { "T" };
-            return refuse(
-                k,
-                format!(
-                    "{what} = {until} must lie before the agent's last sample at t = {last} (simulation.t_end = {}): a later kill or restart finds the run done",
-                    config.t_end
-                ),
-            );
-        }
+        let clock = (wall, peer_patience);
+        check_kill(k, clock, players, (last, config.t_end)).map_err(|why| refuse(k, why))?;
     }
     let mut order: Vec<&Kill> = kills.iter().collect();
     order.sort_by(|a, b| {
@@ -285,32 +270,64 @@ fn check_kills(kills: &[Kill], problem: &Problem, wall: bool) -> Result<(), Laun
     });
     for pair in order.windows(2) {
         let (first, next) = (pair[0], pair[1]);
-        if first.player != next.player {
-            continue;
+        if first.player == next.player {
+            disjoint(first, next, wall).map_err(|why| refuse(next, why))?;
         }
-        match first.back {
-            None => {
-                return refuse(
-                    next,
-                    format!(
-                        "agent {} is down for good from T = {}",
-                        first.player, first.at
-                    ),
-                );
-            }
-            Some(d) if next.at <= first.at + d => {
-                return refuse(
-                    next,
-                    format!(
-                        "agent {} is down from T = {} to {} (an earlier --kill): kills of one agent must not overlap",
-                        first.player,
-                        first.at,
-                        first.at + d
-                    ),
-                );
-            }
-            Some(_) => {}
+    }
+    Ok(())
+}
+
+/// Why kill `k` cannot take effect in a run of `players` whose agents sample for the last
+/// time at `last` before `t_end`, on the clock `(wall, peer_patience)` of [`check_kills`].
+fn check_kill(
+    k: &Kill,
+    (wall, peer_patience): (bool, f64),
+    players: usize,
+    (last, t_end): (f64, f64),
+) -> Result<(), String> {
+    if k.player > players {
+        return Err(format!("the scenario has players 1 to {players}"));
+    }
+    match (wall, k.back) {
+        (false, None) => {
+            return Err("under lockstep a killed agent must come back (+D): its neighbours wait for its messages".into());
         }
+        (false, Some(d)) if d >= peer_patience => {
+            return Err(format!(
+                "under lockstep D is in real seconds and must be below the neighbours' patience for a message ({peer_patience} s, --patience and a quarter)"
+            ));
+        }
+        _ => {}
+    }
+    let until = k.at + if wall { k.back.unwrap_or(0.0) } else { 0.0 };
+    if until >= last {
+        let what = if wall && k.back.is_some() {
+            "T + D"
+        } else {
+            "T"
+        };
+        return Err(format!(
+            "{what} = {until} must lie before the agent's last sample at t = {last} (simulation.t_end = {t_end}): a later kill or restart finds the run done"
+        ));
+    }
+    Ok(())
+}
+
+/// Why kill `next` of an agent overlaps its kill `first` (earlier): it is down for good, or
+/// still down (on the wall clock, for D after it; in lockstep only at the same T).
+fn disjoint(first: &Kill, next: &Kill, wall: bool) -> Result<(), String> {
+    let Some(d) = first.back else {
+        return Err(format!(
+            "agent {} is down for good from T = {}",
+            first.player, first.at
+        ));
+    };
+    let until = first.at + if wall { d } else { 0.0 };
+    if next.at <= until {
+        return Err(format!(
+            "agent {} is down from T = {} to {until} (an earlier --kill): kills of one agent must not overlap",
+            first.player, first.at
+        ));
     }
     Ok(())
 }
@@ -439,5 +456,6 @@ pub fn check_options(problem: &Problem, options: &Options<'_>) -> Result<(), Lau
             k + 1
         )));
     }
-    check_kills(options.kills, problem, options.wall_speed.is_some())
+    let peer = options.patience.peer().as_secs_f64();
+    check_kills(options.kills, problem, (options.wall_speed.is_some(), peer))
 }

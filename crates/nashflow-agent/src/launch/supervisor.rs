@@ -23,6 +23,8 @@ pub(super) struct Spawner<'a> {
     options: Options<'a>,
     /// When the wall clock starts for everyone, in ms since the Unix epoch.
     start_ms: u64,
+    /// The bytes of one row of an agent's row log, and the output grid (for lockstep kills).
+    rows: (usize, nashflow::sim::SimConfig),
 }
 
 impl<'a> Spawner<'a> {
@@ -46,6 +48,10 @@ impl<'a> Spawner<'a> {
             // the wall clock starts for everyone at once, once every agent has had time to
             // come up
             start_ms: now_ms() + 1500 + 40 * players as u64,
+            rows: (
+                8 * (super::assemble::own_len(problem) + 1),
+                problem.sim().clone(),
+            ),
         })
     }
 
@@ -119,21 +125,75 @@ impl<'a> Spawner<'a> {
             .map_err(|e| LaunchError::Io(format!("starting the plant of player {}: {e}", k + 1)))
     }
 
-    /// The kills and restarts of `kills` by real time, in order: (when, agent, restart).
-    fn kill_plan(&self, kills: &[Kill]) -> Vec<(Instant, usize, bool)> {
+    /// The kills and restarts of `kills`: on the wall clock each at the real instant of its
+    /// logical time; in lockstep a kill once the agent's row log has reached its logical time,
+    /// and its restart D real seconds after it.
+    fn kill_plan(&self, kills: &[Kill]) -> Vec<Planned> {
         let start = Instant::now() + Duration::from_millis(self.start_ms.saturating_sub(now_ms()));
-        let speed = self.options.wall_speed.unwrap_or(1.0);
-        let at = |t: f64| start + crate::agent::real_time(t, speed);
         let mut plan = Vec::new();
         for kill in kills {
-            plan.push((at(kill.at), kill.player - 1, false));
-            if let Some(back) = kill.back {
-                plan.push((at(kill.at + back), kill.player - 1, true));
-            }
+            let k = kill.player - 1;
+            let (down, up) = match self.options.wall_speed {
+                Some(speed) => {
+                    let at = |t: f64| When::At(start + crate::agent::real_time(t, speed));
+                    (at(kill.at), kill.back.map(|d| at(kill.at + d)))
+                }
+                None => (
+                    When::Reached(kill.at),
+                    kill.back
+                        .map(|d| When::AfterKill(Duration::from_secs_f64(d))),
+                ),
+            };
+            plan.push(Planned {
+                when: down,
+                agent: k,
+                restart: false,
+            });
+            plan.extend(up.map(|when| Planned {
+                when,
+                agent: k,
+                restart: true,
+            }));
         }
-        plan.sort_by_key(|p| p.0);
         plan
     }
+
+    /// Whether `when` has come for agent k, killed last at `killed` (if it was).
+    fn due(&self, when: When, k: usize, killed: Option<Instant>) -> bool {
+        match when {
+            When::At(at) => at <= Instant::now(),
+            When::AfterKill(d) => killed.is_some_and(|at| at + d <= Instant::now()),
+            When::Reached(t) => self.reached(k).is_some_and(|reached| reached >= t),
+        }
+    }
+
+    /// The logical time of the last grid row in agent k's row log.
+    fn reached(&self, k: usize) -> Option<f64> {
+        let rows = self.folder.trace(k).with_extension("rows");
+        let bytes = std::fs::metadata(rows).ok()?.len() as usize;
+        let (record, grid) = (self.rows.0, &self.rows.1);
+        let count = bytes / record;
+        (count > 0).then(|| grid.sample_time(count - 1))
+    }
+}
+
+/// When a kill or a restart is carried out.
+#[derive(Clone, Copy, Debug)]
+enum When {
+    /// At this real instant (wall clock).
+    At(Instant),
+    /// Once the agent has recorded this logical time (lockstep).
+    Reached(f64),
+    /// This long after the agent's kill (lockstep).
+    AfterKill(Duration),
+}
+
+/// A kill (or, with `restart`, a restart) of `agent` (0-based), due `when`.
+#[derive(Clone, Copy, Debug)]
+struct Planned {
+    when: When,
+    agent: usize,
+    restart: bool,
 }
 
 /// The running processes: the agents, then the external plants (process `players + j` is the
@@ -203,31 +263,33 @@ impl Supervisor {
         spawner: &Spawner<'_>,
         stop: &AtomicBool,
     ) -> Result<bool, Attempt> {
-        let mut plan = spawner
-            .kill_plan(spawner.options.kills)
-            .into_iter()
-            .peekable();
+        let mut plan = spawner.kill_plan(spawner.options.kills);
+        let mut killed = vec![None; self.players];
         while self.done.contains(&false) {
             if stop.load(Ordering::Relaxed) {
                 // SIGTERM: each agent stops at its next step and writes the trace it has
                 stop_all(&mut self.children);
                 return Ok(true);
             }
-            while let Some(&(when, k, restart)) = plan.peek() {
-                if when > Instant::now() {
-                    break;
-                }
-                plan.next();
-                if restart {
+            // in order, and each agent's next step only once its last one is done
+            let mut busy = vec![false; self.players];
+            let mut left = Vec::with_capacity(plan.len());
+            for p in plan {
+                let k = p.agent;
+                if busy[k] || !spawner.due(p.when, k, killed[k]) {
+                    busy[k] = true;
+                    left.push(p);
+                } else if p.restart {
                     self.children[k] = spawner.agent(k, true)?;
                     self.away[k] = false;
                 } else if !self.done[k] {
                     // a crash, not a shutdown: nothing is written on the way out
                     let _ = self.children[k].kill();
                     let _ = self.children[k].wait();
-                    self.away[k] = true;
+                    (self.away[k], killed[k]) = (true, Some(Instant::now()));
                 }
             }
+            plan = left;
             self.poll(spawner)?;
             if self.ended_early {
                 // its neighbours cannot go on without its messages: stop them where they are
@@ -235,7 +297,7 @@ impl Supervisor {
                 self.done.fill(true);
                 return Ok(false);
             }
-            if self.away.iter().zip(&self.done).any(|(a, d)| *a && !*d) && plan.peek().is_none() {
+            if self.away.iter().zip(&self.done).any(|(a, d)| *a && !*d) && plan.is_empty() {
                 // killed for good: its trace ends where its row log does
                 for k in (0..self.players).filter(|&k| self.away[k]) {
                     self.done[k] = true;

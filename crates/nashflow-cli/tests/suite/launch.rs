@@ -398,7 +398,7 @@ fn a_killed_agent_resumes_from_its_checkpoint_and_its_silence_is_named() {
         let to = s["to"].as_f64().expect("back before the end");
         assert!(to >= back, "{s}");
     }
-    // a lockstep run cannot lose an agent
+    // a lockstep run cannot lose an agent for good: its neighbours wait for its messages
     let scenario = repo().join("scenarios/paper-example1-output.toml");
     let o = nashflow(
         &[
@@ -409,12 +409,16 @@ fn a_killed_agent_resumes_from_its_checkpoint_and_its_silence_is_named() {
             "--set",
             "controller.method=\"exact\"",
             "--kill",
-            "3@20+5",
+            "3@20",
         ],
         dir.path(),
     );
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--kill 3@20+5: needs --clock wall"));
+    let said = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        said.contains("--kill 3@20: under lockstep a killed agent must come back (+D)"),
+        "{said}"
+    );
 }
 
 /// A launch whose loop diverges writes its partial results as `run` does, with the agent's own

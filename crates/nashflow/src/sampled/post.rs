@@ -134,6 +134,25 @@ impl HeldInbox {
         &self.consensus
     }
 
+    /// The messages receiver `to` holds, one per in-neighbour that has sent one (the initial
+    /// messages left out): (sender, sequence number, send time, content). Given back to
+    /// [`HeldInbox::receive`] of a fresh inbox from the same initial state, they make `to`'s
+    /// row what it is here (a killed agent's checkpoint).
+    pub fn held_by(&self, to: Player) -> impl Iterator<Item = (Player, u64, f64, &[f64])> {
+        let w = self.width;
+        (self.in_start[to.index()]..self.in_start[to.index() + 1])
+            .filter(|&e| self.seq[e] > 0)
+            .map(move |e| {
+                let content = &self.messages[e * w..(e + 1) * w];
+                (
+                    Player::new(self.ends[e].0),
+                    self.seq[e],
+                    self.sent_at[e],
+                    content,
+                )
+            })
+    }
+
     /// Holds message `content` ((N + 1)·m values: x_k, then x̂^k) that `from` sent `to` at
     /// `sent_at` with sequence number `seq`, unless it holds a newer one; false when it was
     /// older (stale) or `from` is not an in-neighbour of `to`.

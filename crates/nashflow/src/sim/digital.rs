@@ -214,6 +214,33 @@ struct Sampled {
     zeros: Vec<f64>,
 }
 
+/// What a digital controller carries from one sample to the next
+/// ([`DigitalPlayer::snapshot_into`]), whole: a killed agent's checkpoint restarts it from this
+/// exactly ([`DigitalPlayer::resume`]).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PlayerSnapshot {
+    /// Samples taken.
+    pub samples: u64,
+    /// The player's own state: plant, y_i, x̂^i, the observer as ζ.
+    pub state: Vec<f64>,
+    /// u_i as held.
+    pub input: Vec<f64>,
+    /// The plant as last measured.
+    pub measured: Vec<f64>,
+    /// b^i of the held messages.
+    pub offset: Vec<f64>,
+    /// c^i.
+    pub decay: Vec<f64>,
+    /// The consensus row (empty but under the augmented estimator).
+    pub consensus: Vec<f64>,
+    /// The controller's rates at the last sample (its Euler step).
+    pub rate: Vec<f64>,
+    /// The step size the last period's integrator proposed.
+    pub step: Option<f64>,
+    /// Restarted and not sampled since.
+    pub off: bool,
+}
+
 /// The plant chain of player i under a held input: d/dt (x_i, …, x_i^(n−1)) =
 /// (x_i', …, x_i^(n−1), f_i(x_i, …, x_i^(n−1), w_i) + u_i), or its JVP (u_i held, so it
 /// drops out).
@@ -450,7 +477,7 @@ pub struct DigitalPlayer<'a, G, D> {
     /// The controller's rates at the last sample (its Euler step).
     rate: Vec<f64>,
     samples: u64,
-    /// Restarted and not sampled since ([`DigitalPlayer::restart`]).
+    /// Resumed after being down and not sampled since ([`DigitalPlayer::resume`]).
     off: bool,
     /// The plant is another process's ([`DigitalPlayer::plant_elsewhere`]).
     elsewhere: bool,
@@ -548,12 +575,6 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
         &self.carried.state
     }
 
-    /// The plant's part of [`DigitalPlayer::state`]: x_i, …, x_i^(n−1) (what
-    /// [`DigitalPlayer::restart`] restarts from).
-    pub fn plant_state(&self) -> &[f64] {
-        &self.carried.state[..self.own.plant]
-    }
-
     /// How the player's own states map into the closed-loop state.
     pub fn scatter(&self) -> Scatter<'a> {
         Scatter {
@@ -569,27 +590,62 @@ impl<'a, G: Game, D: PlayerDynamics> DigitalPlayer<'a, G, D> {
         &self.sampled.input
     }
 
-    /// A controller restarted after `samples` samples, from nothing: its plant at `plant`
-    /// (x_i, …, x_i^(n−1): the machine did not vanish) with the input `input` its actuator
-    /// still holds, its own states (y_i, x̂^i, the observer's derivatives) and what it read
-    /// zero; the observer's z_i^(0) starts at the measured x_i. Until its next sample the
-    /// controller is off: its states stay as set and the plant flows under `input`.
-    pub fn restart(&mut self, samples: u64, plant: &[f64], input: &[f64]) {
-        let o = self.own;
-        self.carried.state.fill(0.0);
-        self.carried.state[..o.plant].copy_from_slice(plant);
-        if o.observer > 0 {
-            let at = o.observer().start;
-            self.carried.state[at..at + o.dim].copy_from_slice(&plant[..o.dim]);
+    /// Everything the player carries from one sample to the next, into `snap` (its buffers
+    /// reused): what [`DigitalPlayer::resume`] restarts it from exactly.
+    pub fn snapshot_into(&self, snap: &mut PlayerSnapshot) {
+        let copy = |to: &mut Vec<f64>, from: &[f64]| {
+            to.clear();
+            to.extend_from_slice(from);
+        };
+        let s = &self.sampled;
+        copy(&mut snap.state, &self.carried.state);
+        copy(&mut snap.input, &s.input);
+        copy(&mut snap.measured, &s.measured);
+        copy(&mut snap.offset, &s.offset);
+        copy(&mut snap.decay, &s.decay);
+        copy(&mut snap.consensus, &s.consensus);
+        copy(&mut snap.rate, &self.rate);
+        (snap.samples, snap.step, snap.off) = (self.samples, self.carried.step, self.off);
+    }
+
+    /// The player as `snap` took it ([`DigitalPlayer::snapshot_into`]): its plant, its
+    /// controller's states (y_i, x̂^i, the observer), what it sampled and the input its
+    /// actuator holds, so that it goes on exactly where it was. With `down` the controller was
+    /// not running in between (a killed process): until its next sample its states stay as
+    /// they were and the plant flows under the held input; that sample takes no Euler step.
+    ///
+    /// # Errors
+    /// A snapshot of another player's shape (another scenario), naming the part.
+    pub fn resume(&mut self, snap: &PlayerSnapshot, down: bool) -> Result<(), String> {
+        let s = &mut self.sampled;
+        let parts: [(&str, &mut Vec<f64>, &[f64]); 7] = [
+            ("state", &mut self.carried.state, &snap.state),
+            ("input", &mut s.input, &snap.input),
+            ("measured", &mut s.measured, &snap.measured),
+            ("offset", &mut s.offset, &snap.offset),
+            ("decay", &mut s.decay, &snap.decay),
+            ("rate", &mut self.rate, &snap.rate),
+            ("consensus", &mut s.consensus, &snap.consensus),
+        ];
+        for (name, to, from) in &parts {
+            // the consensus row is empty, or one per estimator kind: its length is the law's
+            let fits = to.len() == from.len() || *name == "consensus";
+            if !fits || from.iter().any(|v| !v.is_finite()) {
+                return Err(format!(
+                    "its {name} has {} values, not {} finite ones",
+                    from.len(),
+                    to.len()
+                ));
+            }
         }
-        self.sampled.input.copy_from_slice(input);
-        self.sampled.measured.copy_from_slice(plant);
-        self.sampled.offset.fill(0.0);
-        self.sampled.decay.fill(0.0);
-        self.rate.fill(0.0);
-        self.samples = samples;
-        self.off = true;
-        self.carried.step = None;
+        for (_, to, from) in parts {
+            to.clear();
+            to.extend_from_slice(from);
+        }
+        self.samples = snap.samples;
+        self.carried.step = snap.step.filter(|h| h.is_finite() && *h > 0.0);
+        self.off = snap.off || down;
+        Ok(())
     }
 
     fn flow(&self, t0: f64) -> PeriodFlow<'_, G, D> {

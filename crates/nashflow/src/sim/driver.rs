@@ -42,10 +42,16 @@ pub trait Regime<C: ?Sized> {
     /// # Errors
     /// Why the run stops before `t_next`.
     fn advance(&mut self, t: f64, t_next: f64, context: &mut C) -> Result<(), Self::Stop>;
+
+    /// The time of the first event: t = 0 for a run from its start; later for one resumed
+    /// from a checkpoint (an agent back after a kill), whose state is already there.
+    fn start(&self) -> f64 {
+        0.0
+    }
 }
 
-/// The one event loop: runs `regime` from t = 0 to `t_end`, event by event (the last one at
-/// `t_end` itself).
+/// The one event loop: runs `regime` from [`Regime::start`] (t = 0 unless resumed) to
+/// `t_end`, event by event (the last one at `t_end` itself).
 ///
 /// # Errors
 /// Why the regime stopped before `t_end`.
@@ -54,7 +60,7 @@ pub fn drive<C: ?Sized, R: Regime<C>>(
     context: &mut C,
     t_end: f64,
 ) -> Result<(), R::Stop> {
-    let mut t = 0.0;
+    let mut t = regime.start();
     loop {
         regime.at_event(t, context)?;
         if t >= t_end {

@@ -18,7 +18,7 @@ mod plant;
 mod record;
 
 pub use config::SimConfig;
-pub use digital::{DigitalPlayer, Measurement, SampleClock, Scatter};
+pub use digital::{DigitalPlayer, Measurement, PlayerSnapshot, SampleClock, Scatter};
 pub use driver::{Regime, drive};
 pub use hybrid::choose_hybrid_method;
 pub use outcome::{SimResult, StopKind, StopReason};
