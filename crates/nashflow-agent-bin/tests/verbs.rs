@@ -35,6 +35,8 @@ fn agent_binary(args: &[&str]) -> Output {
 fn agent_args(dir: &std::path::Path, player: &str, run: &str) -> (Vec<String>, PathBuf) {
     let secret = dir.join("secret");
     std::fs::write(&secret, "nashflow:0123456789abcdef\n").unwrap();
+    let private = std::os::unix::fs::PermissionsExt::from_mode(0o600);
+    std::fs::set_permissions(&secret, private).unwrap();
     let trace = dir.join("trace.cbor");
     let args = [
         "agent",

@@ -30,6 +30,7 @@ pub mod agent;
 pub mod collect;
 pub mod deploy;
 mod error;
+pub mod files;
 pub mod launch;
 mod mailbox;
 pub mod net;

@@ -80,6 +80,12 @@ pub fn connections(graph: &nashflow::graph::Digraph) -> Vec<Vec<usize>> {
     peers
 }
 
+/// The largest secret file read.
+const MAX_SECRET_BYTES: u64 = 4096;
+
+/// The largest certificate or key file handed to zenoh.
+const MAX_PEM_BYTES: u64 = 1 << 20;
+
 /// The user name of a run's credentials (the secret is the password).
 pub const USER: &str = "nashflow";
 
@@ -89,6 +95,14 @@ pub enum NetError {
     /// The secret file could not be read or is not `user:password`.
     #[error("the secret file {path}: {why}")]
     Secret {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        why: String,
+    },
+    /// A certificate or key file could not be read.
+    #[error("{path}: {why}")]
+    File {
         /// The file.
         path: String,
         /// What is wrong.
@@ -115,7 +129,7 @@ pub fn config(
         path: secret_file.display().to_string(),
         why,
     };
-    let text = std::fs::read_to_string(secret_file).map_err(|e| secret(e.to_string()))?;
+    let text = crate::files::read_private(secret_file, MAX_SECRET_BYTES).map_err(secret)?;
     let password = text
         .trim_end()
         .strip_prefix(&format!("{USER}:"))
@@ -205,18 +219,37 @@ pub fn with_lease(mut c: zenoh::Config, lease_ms: u64) -> Result<zenoh::Config, 
 /// # Errors
 /// A configuration zenoh refuses.
 pub fn with_tls(mut c: zenoh::Config, tls: &Tls) -> Result<zenoh::Config, NetError> {
-    let path = |p: &Path| serde_json::to_string(&p.display().to_string()).unwrap_or_default();
+    // zenoh is handed the bytes, read once through the bounded reader, not the paths (it
+    // would read them again, with no bound)
+    let pem = |p: &Path, private: bool| {
+        let read = match private {
+            true => crate::files::read_private(p, MAX_PEM_BYTES),
+            false => crate::files::read(p, MAX_PEM_BYTES),
+        };
+        let text = read.map_err(|why| NetError::File {
+            path: p.display().to_string(),
+            why,
+        })?;
+        use base64::Engine;
+        let encoded = base64::engine::general_purpose::STANDARD.encode(text);
+        Ok::<_, NetError>(serde_json::Value::String(encoded).to_string())
+    };
+    let (ca, key, certificate) = (
+        pem(&tls.ca, false)?,
+        pem(&tls.key, true)?,
+        pem(&tls.certificate, false)?,
+    );
     let mut set = |key: &str, value: String| {
         c.insert_json5(key, &value)
             .map_err(|e| NetError::Zenoh(format!("{key}: {e}")))
     };
     let link = "transport/link/tls";
-    set(&format!("{link}/root_ca_certificate"), path(&tls.ca))?;
+    set(&format!("{link}/root_ca_certificate_base64"), ca)?;
     for side in ["listen", "connect"] {
-        set(&format!("{link}/{side}_private_key"), path(&tls.key))?;
+        set(&format!("{link}/{side}_private_key_base64"), key.clone())?;
         set(
-            &format!("{link}/{side}_certificate"),
-            path(&tls.certificate),
+            &format!("{link}/{side}_certificate_base64"),
+            certificate.clone(),
         )?;
     }
     set(&format!("{link}/enable_mtls"), "true".into())?;

@@ -12,6 +12,8 @@ use zenoh::Wait;
 fn secret(dir: &Path, name: &str, secret: &str) -> std::path::PathBuf {
     let path = dir.join(name);
     std::fs::write(&path, format!("{}:{secret}\n", net::USER)).unwrap();
+    let private = std::os::unix::fs::PermissionsExt::from_mode(0o600);
+    std::fs::set_permissions(&path, private).unwrap();
     path
 }
 
@@ -114,12 +116,27 @@ fn a_malformed_secret_file_is_refused_with_its_path() {
     for text in ["", "nashflow:", "someone:secret", "nashflow:a\"b"] {
         let path = dir.path().join("bad");
         std::fs::write(&path, text).unwrap();
+        let private = std::os::unix::fs::PermissionsExt::from_mode(0o600);
+        std::fs::set_permissions(&path, private).unwrap();
         let err = net::config(&[], &[], &path).unwrap_err().to_string();
         assert!(
             err.contains("bad") && err.contains("nashflow:<secret>"),
             "{text:?}: {err}"
         );
     }
+    // a good secret others may read, or a device
+    let open = secret(dir.path(), "open", "0123");
+    let others = std::os::unix::fs::PermissionsExt::from_mode(0o644);
+    std::fs::set_permissions(&open, others).unwrap();
+    let err = net::config(&[], &[], &open).unwrap_err().to_string();
+    assert!(
+        err.contains("open") && err.contains("mode is 0644"),
+        "{err}"
+    );
+    let err = net::config(&[], &[], Path::new("/dev/zero"))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("/dev/zero: not a regular file"), "{err}");
     let missing = net::config(&[], &[], &dir.path().join("missing")).unwrap_err();
     assert!(missing.to_string().contains("missing"));
 }

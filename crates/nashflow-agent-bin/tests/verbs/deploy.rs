@@ -486,6 +486,39 @@ fn agents_run_from_a_plan_over_mutual_tls_and_refuse_what_does_not_match() {
         "{}",
         stderr(&o)
     );
+    // files that are not regular files, refused at once (a device aborted the agent on an
+    // allocation of 4 GiB, a FIFO blocked it in open()), and a key others may read
+    let ca = certs.join("ca.pem");
+    std::fs::remove_file(&ca).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", &ca).unwrap();
+    let key = certs.join("player-4.key");
+    std::fs::remove_file(&key).unwrap();
+    assert!(Command::new("mkfifo").arg(&key).status().unwrap().success());
+    let o = planned_agent(dir.path(), 4, &t_end).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("ca.pem: --certs: not a regular file"),
+        "{}",
+        stderr(&o)
+    );
+    std::fs::remove_file(&ca).unwrap();
+    std::fs::write(&ca, "").unwrap();
+    let o = planned_agent(dir.path(), 4, &t_end).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("player-4.key: --certs: not a regular file"),
+        "{}",
+        stderr(&o)
+    );
+    let key = certs.join("player-5.key");
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).unwrap();
+    let o = planned_agent(dir.path(), 5, &t_end).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("player-5.key: --certs: its mode is 0644"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 /// A collector of a wall-clock run whose player 6 never comes up gives up after its

@@ -40,8 +40,9 @@ impl Identity {
                 .collect(),
         };
         let secret = file("secret".into());
-        for path in [&tls.ca, &tls.key, &secret] {
-            super::read_bounded(path, MAX_PEM_BYTES, "--certs")?;
+        super::read_bounded(&tls.ca, MAX_PEM_BYTES, "--certs")?;
+        for path in [&tls.key, &secret] {
+            super::read_private(path, MAX_PEM_BYTES, "--certs")?;
         }
         check_certificate(&tls.certificate, name)?;
         Ok(Identity { tls, secret })

@@ -39,22 +39,22 @@ impl DeployError {
     }
 }
 
-/// Reads `path` whole, refusing it beyond `max` bytes before reading it.
+/// Reads the regular file `path` whole, refusing it beyond `max` bytes before reading it
+/// ([`crate::files::read`]).
 ///
 /// # Errors
-/// A file that cannot be read, or is larger than `max`.
+/// A file that cannot be read, is not a regular file, or is larger than `max`.
 pub fn read_bounded(path: &Path, max: u64, what: &str) -> Result<String, DeployError> {
-    let fail = |why: String| DeployError::new(path, what, why);
-    let file = std::fs::File::open(path).map_err(|e| fail(format!("cannot be read: {e}")))?;
-    let len = file.metadata().map_err(|e| fail(e.to_string()))?.len();
-    if len > max {
-        return Err(fail(format!("{len} bytes; at most {max}")));
-    }
-    let mut text = String::new();
-    file.take(max + 1)
-        .read_to_string(&mut text)
-        .map_err(|e| fail(format!("cannot be read as UTF-8 text: {e}")))?;
-    Ok(text)
+    crate::files::read(path, max).map_err(|why| DeployError::new(path, what, why))
+}
+
+/// [`read_bounded`] of a private file (a key, a secret): refused when others may read it
+/// ([`crate::files::read_private`]).
+///
+/// # Errors
+/// As [`read_bounded`], or its mode.
+pub fn read_private(path: &Path, max: u64, what: &str) -> Result<String, DeployError> {
+    crate::files::read_private(path, max).map_err(|why| DeployError::new(path, what, why))
 }
 
 /// Writes `bytes` to a new file `path`, readable and writable by its owner only from its

@@ -34,7 +34,8 @@ pub struct Observer {
 }
 
 impl Observer {
-    /// The observer for order n = `beta.degree()` with gains ε and μ (> 0, finite).
+    /// The observer for order n = `beta.degree()` with gains ε and μ (> 0, finite), none
+    /// when they are not, or the powers (ε/μ)^l of its scaled coordinates overflow or vanish.
     /// # Examples
     ///
     /// ```
@@ -50,6 +51,14 @@ impl Observer {
         }
         let n = beta.degree();
         let ratio = eps / mu;
+        // the scaled coordinates' powers (ε/μ)^l, l < n, must be finite and nonzero
+        let powers_fit = (0..n).all(|l| {
+            let p = ratio.powi(l as i32);
+            p.is_finite() && p > 0.0
+        });
+        if !powers_fit {
+            return None;
+        }
         Some(Observer {
             ratio,
             beta: (1..=n).map(|l| beta.coefficients()[n - l]).collect(),

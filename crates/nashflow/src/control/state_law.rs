@@ -37,12 +37,22 @@ impl Gains {
 
 /// A gain that is not a finite positive number.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("gain `{name}` = {value}: must be finite and > 0")]
+#[error("gain `{name}` = {}: {why}", shown(*.value))]
 pub struct GainsError {
     /// The gain's name (`alpha1`, …).
     pub name: &'static str,
     /// Its value.
     pub value: f64,
+    /// What is wrong with it.
+    pub why: String,
+}
+
+/// `v` as written in a scenario: plain, or in exponent form far from 1.
+fn shown(v: f64) -> String {
+    match v.abs() {
+        a if a == 0.0 || (1e-4..1e15).contains(&a) || !a.is_finite() => v.to_string(),
+        _ => format!("{v:e}"),
+    }
 }
 
 impl Gains {
@@ -55,7 +65,8 @@ impl Gains {
             ("eps", self.eps),
         ] {
             if !(value.is_finite() && value > 0.0) {
-                return Err(GainsError { name, value });
+                let why = "must be finite and > 0".into();
+                return Err(GainsError { name, value, why });
             }
         }
         Ok(())
@@ -78,7 +89,8 @@ pub struct StateLaw {
 impl StateLaw {
     /// The law for order n = `k.degree() + 1`.
     /// # Errors
-    /// [`GainsError`] naming a gain that is not finite and positive.
+    /// [`GainsError`] naming a gain that is not finite and positive, or an ε whose powers
+    /// in the derived gains ε^{n−l} k_l, ε^{1−l} k_l and α1/ε^{n−1} overflow or vanish.
     ///
     /// # Examples
     ///
@@ -102,13 +114,25 @@ impl StateLaw {
         let y_coeff = (1..n)
             .map(|l| eps.powi(1 - l as i32) * k.coefficients()[l - 1])
             .collect();
-        Ok(StateLaw {
+        let law = StateLaw {
             gains,
             y_grad: gains.alpha1 / eps.powi(n as i32 - 1),
             k,
             u_coeff,
             y_coeff,
-        })
+        };
+        let derived = law.u_coeff.iter().chain(&law.y_coeff).chain([&law.y_grad]);
+        if derived.into_iter().any(|c| !c.is_finite() || *c == 0.0) {
+            return Err(GainsError {
+                name: "eps",
+                value: eps,
+                why: format!(
+                    "at order {n} its powers in the derived gains (ε^(n−l)·k_l, ε^(1−l)·k_l, \
+                     alpha1/ε^(n−1)) overflow or vanish in floating point"
+                ),
+            });
+        }
+        Ok(law)
     }
 
     /// The gains.

@@ -245,7 +245,9 @@ pub(super) fn build_observer(
     let Some(eps) = alg.eps else {
         return Ok(None); // its law has said that eps is missing
     };
-    Observer::new(eps, mu, beta)
-        .map(Some)
-        .ok_or_else(|| cx.err("algorithm.mu", "mu and eps must be finite and > 0"))
+    Observer::new(eps, mu, beta).map(Some).ok_or_else(|| {
+        let why = "mu and eps must be finite and > 0, and the powers of eps/mu up to the \
+                       order finite and nonzero";
+        cx.err("algorithm.mu", why)
+    })
 }
