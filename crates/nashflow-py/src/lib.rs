@@ -23,6 +23,7 @@ fn _nashflow(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<scenario::NativeScenario>()?;
     m.add_class::<game::PythonGame>()?;
     m.add_function(wrap_pyfunction!(sweep::run_many, m)?)?;
+    m.add_function(wrap_pyfunction!(scenario::distinct_laws, m)?)?;
     m.add("ScenarioError", py.get_type::<errors::ScenarioError>())?;
     m.add("RunError", py.get_type::<errors::RunError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

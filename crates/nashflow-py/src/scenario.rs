@@ -214,6 +214,11 @@ impl NativeScenario {
         Self::attach(py, problem, self.game.clone())
     }
 
+    /// The law as tables name it, resolved (`KIND`, or `KIND:APPLY`).
+    fn law_label(&self) -> String {
+        self.problem.law_label()
+    }
+
     /// One row of `compare --laws` as JSON: the run, and `check`'s local picture of it.
     fn law_row(&self, py: Python<'_>, progress: bool) -> PyResult<String> {
         let problem = Arc::clone(&self.problem);
@@ -313,4 +318,13 @@ fn arrays<'py>(
     }
     out.set_item("summary", summary)?;
     Ok(out)
+}
+
+/// Refuses one law given twice to `compare` under any spelling: `laws` as given, `labels`
+/// the laws the scenario resolved them to ([`nashflow::scenario::distinct_laws`]).
+#[pyfunction]
+#[pyo3(name = "_distinct_laws")]
+pub fn distinct_laws(laws: Vec<String>, labels: Vec<String>) -> PyResult<()> {
+    nashflow::scenario::distinct_laws(&laws, &labels)
+        .map_err(|e| PyValueError::new_err(format!("compare: {e}")))
 }

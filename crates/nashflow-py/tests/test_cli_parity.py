@@ -117,6 +117,11 @@ def test_compare_laws_equals_laws_json(tmp_path: Path) -> None:
     assert list(frame["outcome"]) == ["converged"]
     with pytest.raises(nf.ScenarioError, match="algorithm.mu"):
         nf.compare(s, ["output"])
+    # one law twice, under any spelling, and a string that is not a list of laws
+    with pytest.raises(ValueError, match="are one law \\(state\\): give each law once"):
+        nf.compare(s, ["state", " state"])
+    with pytest.raises(TypeError, match="not one string"):
+        nf.compare(s, "state")  # type: ignore[arg-type]
 
 
 def test_gradient_play_is_marked_not_distributed_and_refuses_a_network() -> None:

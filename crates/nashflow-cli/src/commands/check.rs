@@ -38,6 +38,9 @@ pub fn check_cmd(path: &Path, overrides: &[String], flags: Flags) -> Result<(), 
         )));
     }
     let (scenario, connectivity) = Problem::load_unconnected(path, overrides).map_err(bad_input)?;
+    if run {
+        scenario.check_run_budget().map_err(bad_input)?;
+    }
     let options = nashflow::check::CheckOptions::default()
         .with_region(region)
         .with_sampling(scenario.sim().sampling.clone(), limits);

@@ -89,6 +89,9 @@ pub fn compare_laws(
         .map(|law| nashflow::scenario::Problem::load_for_law(path, overrides, law))
         .collect::<Result<Vec<_>, _>>()
         .map_err(bad_input)?;
+    let labels: Vec<String> = problems.iter().map(|p| p.law_label()).collect();
+    nashflow::scenario::distinct_laws(laws, &labels)
+        .map_err(|e| bad_input(anyhow::anyhow!("--laws: {e}")))?;
     let out = out.unwrap_or_else(|| Path::new("out").join("compare"));
     let staged = folder::stage(&out, force)?;
     let runs = problems

@@ -531,6 +531,20 @@ fn compare_laws_runs_one_scenario_under_each_law() {
             "takes no application",
         ),
         (vec!["compare", a, "--laws", "output"], "algorithm.mu"),
+        // one law twice, under any spelling (issue 49, class 18)
+        (
+            vec!["compare", a, "--laws", "state,state"],
+            "--laws: `state` and `state` are one law (state): give each law once",
+        ),
+        (
+            vec![
+                "compare",
+                a,
+                "--laws",
+                "consensus-gradient:cascade, consensus-gradient: cascade",
+            ],
+            "are one law (consensus-gradient:cascade)",
+        ),
     ] {
         let o = nashflow(&args, dir.path());
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
@@ -1637,4 +1651,37 @@ fn the_agent_verbs_without_the_agent_binary_beside_exit_2_saying_how_to_build_it
         help.contains("Usage: nashflow launch") && help.contains("--clock"),
         "{help}"
     );
+}
+
+/// `check` answers a question to the theory whatever the run would cost, and applies the run
+/// budget only with `--run`, which would run it (issue 49, class 21); `run` refuses it too.
+#[test]
+fn check_applies_the_run_budget_only_to_what_it_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = repo().join("scenarios/paper-example2-state.toml");
+    let sets = [
+        "--set",
+        "controller.period=3e-10",
+        "--set",
+        "controller.method=\"exact\"",
+    ];
+    let mut args = vec!["check", scenario.to_str().unwrap()];
+    args.extend(sets);
+    let theory = nashflow(&args, dir.path());
+    assert_eq!(theory.status.code(), Some(0), "{}", stderr(&theory));
+    let said = String::from_utf8_lossy(&theory.stdout);
+    assert!(said.contains("Sampled loop, linearised"), "{said}");
+    args.push("--run");
+    for args in [
+        args,
+        [&["run", scenario.to_str().unwrap()][..], &sets].concat(),
+    ] {
+        let o = nashflow(&args, dir.path());
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        let err = stderr(&o);
+        assert!(
+            err.contains("`controller.period`: the run would have 6.667e13 events"),
+            "{err}"
+        );
+    }
 }

@@ -41,7 +41,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ._nashflow import RunError, ScenarioError, __version__
-from ._nashflow import _SWEEP_COLUMNS, _PythonGame, _run_many, _Scenario
+from ._nashflow import _SWEEP_COLUMNS, _PythonGame, _distinct_laws, _run_many, _Scenario
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas
@@ -487,11 +487,16 @@ def compare(
     full-information reference, which reads every player's true decision). Each law reads its own keys of ``[algorithm]`` and leaves the others
     out. With ``as_frame``, a pandas DataFrame.
     """
+    if isinstance(laws, str):
+        raise TypeError(
+            f"compare: laws is a sequence of law names, not one string: laws=[{laws!r}]"
+        )
     if not laws:
         raise ValueError("compare: give at least one law")
     if len(laws) > MAX_LAWS:
         raise ValueError(f"compare: {len(laws)} laws, above the limit of {MAX_LAWS}")
     natives = [scenario._native.for_law(law) for law in laws]
+    _distinct_laws(list(laws), [native.law_label() for native in natives])
     rows: List[Dict[str, Any]] = [json.loads(n.law_row(progress)) for n in natives]
     return _frame(rows, "compare") if as_frame else rows
 

@@ -30,7 +30,7 @@ impl LawChoice {
     /// An unknown kind, or an application given to a law that takes none.
     pub fn parse(text: &str) -> Result<LawChoice, String> {
         let (kind, apply) = match text.split_once(':') {
-            Some((k, a)) => (k, Some(a.to_owned())),
+            Some((k, a)) => (k, Some(a.trim().to_owned())),
             None => (text, None),
         };
         let kind = AlgorithmKind::try_from(kind.trim().to_owned())?;
@@ -133,6 +133,25 @@ impl LawKeys for Placeholder {
             .and_then(|g| keys::pick(name, g, options).ok())
             .unwrap_or(default))
     }
+}
+
+/// Refuses one law asked for twice in a comparison, under any spelling: `laws[i]` as given
+/// (`state`, ` state`, `consensus-gradient` and its default application spelt out) and
+/// `labels[i]`, the law the scenario resolved it to ([`super::Problem::law_label`]).
+///
+/// # Errors
+/// The first two spellings of one law, and the law.
+pub fn distinct_laws(laws: &[impl AsRef<str>], labels: &[String]) -> Result<(), String> {
+    for (j, label) in labels.iter().enumerate() {
+        if let Some(i) = labels[..j].iter().position(|l| l == label) {
+            return Err(format!(
+                "`{}` and `{}` are one law ({label}): give each law once",
+                laws[i].as_ref(),
+                laws[j].as_ref()
+            ));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

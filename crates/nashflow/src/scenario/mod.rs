@@ -31,7 +31,7 @@ pub mod spec;
 
 pub use crate::closed_loop::DynClosedLoop;
 pub use dynamics::MAX_ORDER;
-pub use law_choice::LawChoice;
+pub use law_choice::{LawChoice, distinct_laws};
 pub use locate::{Location, key_at, key_line};
 pub use problem::{MAX_PLAYERS, MAX_STATES, Problem, ProblemBuilder};
 pub use simulation::{MAX_RECORDED, OutputFormat};

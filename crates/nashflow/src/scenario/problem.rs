@@ -156,6 +156,7 @@ impl Problem {
     /// Every invalid value, each naming its key; every formula error.
     pub fn build(spec: ScenarioFile, file: &Path) -> Result<Problem, ScenarioError> {
         let (problem, connectivity) = Problem::build_unconnected(spec, file)?;
+        problem.check_run_budget()?;
         let cx = Ctx { file };
         match connectivity {
             Some(e) if problem.sim.sampling.union().is_some() => Err(cx.err(
@@ -168,7 +169,9 @@ impl Problem {
     }
 
     /// Like [`Problem::build`], but a graph that is not strongly connected is returned beside
-    /// the problem instead of refused: for `nashflow check`, which reports it as a verdict.
+    /// the problem instead of refused, and the run budget is not applied: for `nashflow
+    /// check`, which reports the first as a verdict, and asks
+    /// [`Problem::check_run_budget`] only of what it runs.
     ///
     /// # Errors
     /// As [`Problem::build`], but for strong connectivity.
@@ -189,6 +192,22 @@ impl Problem {
             sim,
         };
         Ok((problem, connectivity))
+    }
+
+    /// Refuses a run of more events than a run may have (each player's samples, sends and
+    /// arrivals, and the topology's switches, over simulation.t_end), naming the key that
+    /// sets most of them: [`Problem::build`] asks it of every problem it builds; a question
+    /// to the theory alone runs nothing and need not.
+    ///
+    /// # Errors
+    /// The count, by key, against the limit.
+    pub fn check_run_budget(&self) -> Result<(), ScenarioError> {
+        let cx = Ctx { file: &self.file };
+        let (n, edges) = (
+            self.closed_loop.layout().players(),
+            self.closed_loop.graph().edge_count(),
+        );
+        sampling::check_events(&cx, &self.sim.sampling, (edges, n), self.sim.t_end)
     }
 
     /// This problem with `overrides` applied (`KEY=VALUE`, the keys of `--set`) to the
@@ -590,7 +609,6 @@ fn assemble(cx: &Ctx<'_>, resolved: &mut ScenarioFile) -> Result<Assembled, Scen
     // with a switching topology the loop runs on the union, which Assumption 1 is asked of
     let graph = sampling.union().cloned().unwrap_or(graph);
     sampling::check_traffic(cx, &sampling, graph.edge_count(), n, game.dim(), t_end)?;
-    sampling::check_events(cx, &sampling, (graph.edge_count(), n), t_end)?;
     let connectivity = connectivity(cx, &sampling, &graph, &*law)?;
     let mut closed_loop = ClosedLoop::with_shared_law(graph, game, dynamics, law)
         .map_err(|e| cx.caused("game.players", e))?;
