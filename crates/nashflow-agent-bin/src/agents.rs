@@ -66,8 +66,9 @@ impl Peer {
         };
         let run = self.run.clone().ok_or_else(|| missing("--run"))?;
         let secret = self.secret.clone().ok_or_else(|| missing("--secret"))?;
-        for endpoint in self.listen.iter().chain(&self.connect) {
-            check_plain(endpoint, insecure)?;
+        let listen = self.listen.iter().map(|e| (e, true));
+        for (endpoint, listens) in listen.chain(self.connect.iter().map(|e| (e, false))) {
+            check_plain(endpoint, listens, insecure)?;
         }
         let listen = match self.listen.is_empty() {
             true => vec!["tcp/127.0.0.1:0".to_owned()],
@@ -83,17 +84,26 @@ impl Peer {
     }
 }
 
-/// Refuses a `tls/` or `quic/` endpoint without a plan, and a plain one beyond loopback
-/// unless `insecure` (then warns: its messages cross the network in the clear).
-fn check_plain(endpoint: &str, insecure: bool) -> Result<(), Failure> {
+/// Refuses a `tls/` or `quic/` endpoint without a plan, one that is not `tcp/HOST:PORT`
+/// (port 0, any free one, only to listen on), and a plain one beyond loopback unless
+/// `insecure` (then warns: its messages cross the network in the clear).
+fn check_plain(endpoint: &str, listens: bool, insecure: bool) -> Result<(), Failure> {
     let refuse = |why: &str| Err(bad_input(anyhow::anyhow!("{endpoint}: {why}")));
     if ["tls/", "quic/"].iter().any(|p| endpoint.starts_with(p)) {
         return refuse("TLS needs the run's certificates: give --plan and --certs");
     }
-    let address = endpoint.strip_prefix("tcp/").unwrap_or(endpoint);
-    let loopback =
-        nashflow_agent::deploy::plan::Place::parse(address, 1).is_ok_and(|p| p.host.is_loopback());
-    match (loopback, insecure) {
+    let Some(address) = endpoint.strip_prefix("tcp/") else {
+        return refuse("expected tcp/HOST:PORT");
+    };
+    // any free port (0) is for a listener; Place reads 1 to 65535
+    let any_port = address.strip_suffix(":0").filter(|_| listens);
+    let read = any_port.map_or(address.to_owned(), |host| format!("{host}:1"));
+    let place = match nashflow_agent::deploy::plan::Place::parse(&read, 0) {
+        Ok(place) if place.port > 0 => place,
+        Ok(_) => return refuse("expected tcp/HOST:PORT: no port"),
+        Err(why) => return refuse(&why),
+    };
+    match (place.host.is_loopback(), insecure) {
         (true, _) => Ok(()),
         (false, false) => refuse(
             "beyond loopback without TLS: run on separate machines with --plan and --certs (docs/deploy.md), or say --insecure",
@@ -242,6 +252,20 @@ pub fn agent(peer: &Peer, how: &AgentRun) -> Result<(), Failure> {
         }
     };
     readable("--secret", &link.secret)?;
+    if how.deploy.is_some() && how.external_plant {
+        return Err(bad_input(anyhow::anyhow!(
+            "--plant external: not with --plan (a plan has no places for plants yet)"
+        )));
+    }
+    if how.resume {
+        let checkpoint = trace.with_extension("ckpt");
+        if let Err(e) = nashflow_agent::trace::CheckpointFile::read(&checkpoint) {
+            return Err(bad_input(anyhow::anyhow!(
+                "--resume: {}: {e}: nothing to resume from",
+                checkpoint.display()
+            )));
+        }
+    }
     let args = AgentArgs {
         clock,
         player: link.player,

@@ -42,6 +42,38 @@ pub struct PlanArgs {
     /// The plan file to write.
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
+    /// Replace a file at --out that is not a plan (never the scenario or the hosts file).
+    #[arg(long)]
+    force: bool,
+}
+
+/// Refuses to write the plan over what `plan` did not write (unless `force`): a directory,
+/// one of its own `inputs` (even with `force`), or a file that is not a plan.
+fn check_out(out: &Path, inputs: &[&Path], force: bool) -> Result<(), Failure> {
+    use std::os::unix::fs::MetadataExt;
+    let refuse = |why: String| Err(bad_input(anyhow::anyhow!("--out {}: {why}", out.display())));
+    let Ok(there) = std::fs::metadata(out) else {
+        return Ok(()); // nothing there (or its folder is missing: the write says so)
+    };
+    if there.is_dir() {
+        return refuse("is a directory; give the plan file's path".into());
+    }
+    for input in inputs {
+        let same = std::fs::metadata(input)
+            .is_ok_and(|m| (m.dev(), m.ino()) == (there.dev(), there.ino()));
+        if same {
+            return refuse(format!(
+                "is {}, an input of this command: an output never replaces an input",
+                input.display()
+            ));
+        }
+    }
+    if !force && Plan::read(out).is_err() {
+        return refuse(
+            "exists and is not a plan nashflow wrote: give --force to replace it".into(),
+        );
+    }
+    Ok(())
 }
 
 /// `--transport`'s parser: one of [`Transport::NAMES`] (listed in `--help`), as a
@@ -56,6 +88,7 @@ fn transport_name() -> impl clap::builder::TypedValueParser<Value = Transport> {
 /// checking that agents on the plan's clock can run the scenario.
 pub fn plan(args: &PlanArgs) -> Result<(), Failure> {
     let path = &args.scenario;
+    check_out(&args.out, &[path, &args.hosts], args.force)?;
     let problem = load(path, &args.overrides)?;
     let speed = wall_speed(args.clock, args.speed)?;
     check_wall_time(&problem, speed, path)?;

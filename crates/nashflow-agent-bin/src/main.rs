@@ -49,7 +49,7 @@ enum Verb {
         /// Wall clock: the run's start, milliseconds since the Unix epoch (default: now).
         #[arg(long, value_name = "MS")]
         start_at_ms: Option<u64>,
-        /// Resume from the checkpoint beside --trace (after a kill; wall clock).
+        /// Resume from the checkpoint beside --trace (after a kill), which must be there.
         #[arg(long)]
         resume: bool,
         /// simulated (from the scenario, here), or external: another process owns the plant
@@ -65,8 +65,8 @@ enum Verb {
         #[arg(long, value_name = "DIR", requires = "plan")]
         certs: Option<PathBuf>,
         /// Listen beyond loopback without TLS (messages unencrypted, peers checked by the
-        /// secret alone; without --plan).
-        #[arg(long)]
+        /// secret alone; not with --plan, whose links are mutual TLS).
+        #[arg(long, conflicts_with = "plan")]
         insecure: bool,
         /// How long an agent waits for a peer to come up, for its plant's answer and for the
         /// collector, in seconds (a quarter longer for a neighbour's message).

@@ -118,6 +118,58 @@ fn plain_tcp_beyond_loopback_and_tls_without_certificates_are_refused() {
     assert!(stderr.contains("--insecure"), "{stderr}");
 }
 
+/// Flags that cannot work together, or endpoints that cannot be, are refused with exit 2
+/// and a reason before anything opens (issue 49, class 14): an endpoint that is no address
+/// (even with --insecure, which once passed it on to zenoh), `--resume` with no checkpoint,
+/// `--insecure` beside `--plan` (`--plant external` beside it: the deploy tests).
+#[test]
+fn flags_that_cannot_work_together_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let (args, trace) = agent_args(dir.path(), "1", "r");
+    let base: Vec<&str> = args.iter().map(String::as_str).collect();
+    let cases: [(&[&str], &str); 5] = [
+        (
+            &["--connect", "tcp/256.1.1.1:99999", "--insecure"],
+            "is neither an IP address",
+        ),
+        (
+            &["--connect", "tcp/127.0.0.1:99999"],
+            "port `99999`: expected 1 to 65535",
+        ),
+        (&["--connect", "tcp/127.0.0.1:0"], "port `0`"),
+        (&["--listen", "127.0.0.1:7447"], "expected tcp/HOST:PORT"),
+        (
+            &["--resume"],
+            "trace.ckpt: No such file or directory (os error 2): nothing to resume from",
+        ),
+    ];
+    for (extra, expected) in cases {
+        let all = [&base[..], extra].concat();
+        let o = agent_binary(&all);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {stderr}");
+        assert!(stderr.contains(expected), "{extra:?}: {stderr}");
+        assert!(!trace.exists());
+    }
+    let o = agent_binary(&[
+        "agent",
+        "scenarios/paper-example2-state.toml",
+        "--player",
+        "1",
+        "--plan",
+        "p.toml",
+        "--certs",
+        "c",
+        "--insecure",
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("'--plan <FILE>' cannot be used with '--insecure'"),
+        "{stderr}"
+    );
+}
+
 /// Times an agent cannot keep are refused before it opens a session: a start beyond a day
 /// ahead (it would wait without end; u64::MAX once overflowed the clock), a speed beyond the
 /// range, a run or a controller period longer than the wall-clock budget.

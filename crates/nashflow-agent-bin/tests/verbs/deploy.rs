@@ -32,6 +32,72 @@ pub(super) fn make_plan(dir: &Path, hosts: &str, extra: &[&str]) -> std::process
     agent_binary(&args)
 }
 
+/// `plan --out` follows `run`'s rule (issue 49, class 7): it replaces a plan it wrote, but
+/// not another file unless `--force`, never its own scenario or hosts file (they were once
+/// replaced by the plan), and not a directory; a hosts file that is a device is refused at
+/// once with a short message (it once printed 2 MB).
+#[test]
+fn a_plan_never_overwrites_what_it_did_not_write() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("s.toml");
+    std::fs::copy(super::repo().join(EXAMPLE2), &scenario).unwrap();
+    let hosts = dir.path().join("hosts.txt");
+    std::fs::write(&hosts, "127.0.0.1\n").unwrap();
+    let notes = dir.path().join("notes.txt");
+    std::fs::write(&notes, "mine\n").unwrap();
+    let plan = |hosts: &Path, out: &Path, force: bool| {
+        let mut args = vec!["plan", scenario.to_str().unwrap(), "--hosts"];
+        args.extend([hosts.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        args.extend([
+            "--set",
+            "controller.period=0.01",
+            "--set",
+            "controller.method=\"exact\"",
+        ]);
+        args.extend(force.then_some("--force"));
+        agent_binary(&args)
+    };
+    let before = std::fs::read(&scenario).unwrap();
+    for (hosts, out, force, expected) in [
+        (&hosts, &scenario, true, "an input of this command"),
+        (&hosts, &hosts, true, "an input of this command"),
+        (
+            &hosts,
+            &notes,
+            false,
+            "not a plan nashflow wrote: give --force",
+        ),
+        (&hosts, &dir.path().to_path_buf(), true, "is a directory"),
+        (
+            &"/dev/zero".into(),
+            &dir.path().join("p.toml"),
+            false,
+            "not a regular file",
+        ),
+    ] {
+        let o = plan(hosts, out, force);
+        assert_eq!(o.status.code(), Some(2), "{out:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(expected), "{out:?}: {}", stderr(&o));
+        assert!(
+            stderr(&o).len() < 1000,
+            "a short message: {}",
+            stderr(&o).len()
+        );
+    }
+    assert_eq!(std::fs::read(&scenario).unwrap(), before);
+    assert_eq!(std::fs::read_to_string(&notes).unwrap(), "mine\n");
+    // with --force the note goes; a plan it wrote is replaced without
+    for force in [true, false] {
+        let o = plan(&hosts, &notes, force);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    }
+    assert!(
+        std::fs::read_to_string(&notes)
+            .unwrap()
+            .contains("scenario_sha256")
+    );
+}
+
 /// A plan (as [`make_plan`]) and its certificates in `dir`/certs: (plan file, certs folder).
 fn plan_and_certs(
     dir: &Path,
@@ -455,6 +521,15 @@ fn agents_run_from_a_plan_over_mutual_tls_and_refuse_what_does_not_match() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(
         stderr(&o).contains("--run: not with --plan"),
+        "{}",
+        stderr(&o)
+    );
+    // a plant of its own, which a plan has no place for
+    let external = [&["--plant", "external"][..], &t_end].concat();
+    let o = planned_agent(dir.path(), 1, &external).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("--plant external: not with --plan"),
         "{}",
         stderr(&o)
     );
