@@ -198,6 +198,11 @@ pub fn agent_clock(
             None => Ok(None),
         };
     }
+    if start_at_ms == Some(0) {
+        return Err(bad_input(anyhow::anyhow!(
+            "--start-at-ms 0: the epoch itself; give the run's start, milliseconds since the Unix epoch"
+        )));
+    }
     Ok(Some(
         match wall_speed(clock.unwrap_or(Clock::Lockstep), speed)? {
             None => agent::Clock::Lockstep,

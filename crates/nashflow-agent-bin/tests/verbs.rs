@@ -171,7 +171,8 @@ fn flags_that_cannot_work_together_are_refused() {
 }
 
 /// Times an agent cannot keep are refused before it opens a session: a start beyond a day
-/// ahead (it would wait without end; u64::MAX once overflowed the clock), a speed beyond the
+/// ahead (it would wait without end; u64::MAX once overflowed the clock) or so long ago the
+/// run would be over (a start of 1 ms ran every sample at once), a speed beyond the
 /// range, a run or a controller period longer than the wall-clock budget.
 #[test]
 fn an_agent_refuses_a_wall_clock_it_cannot_keep() {
@@ -179,8 +180,11 @@ fn an_agent_refuses_a_wall_clock_it_cannot_keep() {
     let (mut args, trace) = agent_args(dir.path(), "1", "r");
     args.extend(["--clock", "wall"].map(String::from));
     let far = (u64::MAX).to_string();
-    let cases: [(&[&str], &str); 4] = [
+    let cases: [(&[&str], &str); 6] = [
         (&["--start-at-ms", &far], "--start-at-ms"),
+        (&["--start-at-ms", "0"], "--start-at-ms 0: the epoch itself"),
+        // 1970: the run would be over, every sample at once (issue 49, class 3)
+        (&["--start-at-ms", "1000"], "longer ago than the run lasts"),
         (&["--speed", "1e-300"], "of real time"),
         (&["--speed", "1e5"], "at most 10000"),
         // found by the fuzz target agent_times: a run of 5e-297 s at that speed is 1 s of

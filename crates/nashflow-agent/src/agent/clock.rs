@@ -20,8 +20,8 @@ pub const MAX_START_AHEAD_MS: u64 = 86_400_000;
 
 /// Refuses a clock agents cannot keep for `problem`: a speed that is not positive or above
 /// [`MAX_SPEED`], a run (or a controller period) longer than [`MAX_WALL_SECONDS`] of real
-/// time, a start more than
-/// [`MAX_START_AHEAD_MS`] ahead. Lockstep needs nothing.
+/// time, a start more than [`MAX_START_AHEAD_MS`] ahead or so far back that the run would be
+/// over. Lockstep needs nothing.
 ///
 /// # Errors
 /// The flag and what is wrong with it.
@@ -48,11 +48,23 @@ pub fn check_clock(problem: &Problem, clock: Clock) -> Result<(), AgentError> {
             ),
         );
     }
-    let ahead = start_ms.saturating_sub(now_ms());
+    let (now, start) = (now_ms(), start_ms);
+    let ahead = start.saturating_sub(now);
     if ahead > MAX_START_AHEAD_MS {
         return refuse(
             "--start-at-ms",
-            format!("{start_ms}: {ahead} ms from now; at most {MAX_START_AHEAD_MS} ms ahead"),
+            format!("{start}: {ahead} ms from now; at most {MAX_START_AHEAD_MS} ms ahead"),
+        );
+    }
+    // a start so far back that the run is over would take every sample at once; one a run
+    // ago is a restarted agent's (plus a second for the start-up); 0 is not known yet
+    let behind = now.saturating_sub(start);
+    if start != 0 && behind as f64 > wall * 1e3 + 1e3 {
+        return refuse(
+            "--start-at-ms",
+            format!(
+                "{start}: {behind} ms ago, longer ago than the run lasts ({wall:.3} s of real time): it would be over"
+            ),
         );
     }
     Ok(())

@@ -51,7 +51,9 @@ pub enum Clock {
     Lockstep,
     /// Real time: sample s at `start` + s·T_c/`speed`.
     Wall {
-        /// The run's start, in milliseconds since the Unix epoch.
+        /// The run's start, in milliseconds since the Unix epoch; 0 before it is known (a
+        /// plan's, or a launch's before it starts its agents: the collector or the launcher
+        /// gives it).
         start_ms: u64,
         /// Logical seconds per real second.
         speed: f64,
@@ -258,6 +260,7 @@ fn meet_collector(
         let collector = offsets.iter().find(|o| o.peer == COLLECTOR_NAME);
         let start_ms = report::agreed_start(session, &args, collector, stop)?;
         args.clock = Clock::Wall { start_ms, speed };
+        check_clock(problem, args.clock)?;
     }
     Ok((args, offsets))
 }

@@ -69,7 +69,7 @@ impl Pace for Lockstep<'_> {
 }
 
 /// Real time: sample s at `start` + s·T_c/`speed`.
-struct Wall {
+struct Wall<'a> {
     /// The run's start.
     start: Instant,
     /// Logical seconds per real second.
@@ -82,14 +82,24 @@ struct Wall {
     senders: Vec<Player>,
     /// The players' comings and goings, as (player, gone, when).
     live: mpsc::Receiver<(usize, bool, Instant)>,
+    /// Set when the agent is told to stop.
+    stop: &'a AtomicBool,
 }
 
-impl Pace for Wall {
+impl Pace for Wall<'_> {
     fn before_sample(&mut self, _: u64, t: f64, inbox: Inbox<'_>) -> Result<(), AgentError> {
         let at = self.start + real_time(t, self.speed);
-        if let Some(wait) = at.checked_duration_since(Instant::now()) {
-            std::thread::sleep(wait);
-        } else if Instant::now() - at > real_time(self.period, self.speed) {
+        // in slices, so that a stop is heard however long the wait
+        while let Some(wait) = at
+            .checked_duration_since(Instant::now())
+            .filter(|w| !w.is_zero())
+        {
+            if self.stop.load(std::sync::atomic::Ordering::Relaxed) {
+                return Err(AgentError::Interrupted);
+            }
+            std::thread::sleep(wait.min(std::time::Duration::from_millis(100)));
+        }
+        if Instant::now().saturating_duration_since(at) > real_time(self.period, self.speed) {
             inbox.trace.overruns += 1;
         }
         let Inbox { mail, held, trace } = inbox;
@@ -132,6 +142,7 @@ pub(super) fn pace_for<'a>(
             last_round,
             senders,
             live,
+            stop,
         }),
     }
 }

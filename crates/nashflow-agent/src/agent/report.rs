@@ -4,6 +4,7 @@
 //! trace handed over when it is done.
 
 use super::AgentArgs;
+use super::clock::now_ms;
 use crate::deploy::certs::{COLLECTOR_NAME, player_name};
 use crate::error::AgentError;
 use crate::net::{self, NetError, Unmet};
@@ -59,10 +60,13 @@ pub(super) fn offsets(
 
 /// The wall clock's start on this machine's clock, in ms since the Unix epoch: the start the
 /// collector announces once every player is up, on its clock, less the collector's offset
-/// from this one (`collector`, measured by [`offsets`]).
+/// from this one (`collector`, measured by [`offsets`]). An answer further ahead than the
+/// agent's patience is not taken (it would park the agent; u64::MAX once did for good); one
+/// in the past is checked against the run's length by the caller.
 ///
 /// # Errors
-/// No start within the agent's patience (the collector waits for every player), or told to stop.
+/// No start within the agent's patience (the collector waits for every player), naming the
+/// answers not taken, or told to stop.
 pub(super) fn agreed_start(
     session: &zenoh::Session,
     args: &AgentArgs,
@@ -70,7 +74,9 @@ pub(super) fn agreed_start(
     stop: &AtomicBool,
 ) -> Result<u64, AgentError> {
     let key = net::start_key(&args.run);
-    let deadline = Instant::now() + args.patience.own();
+    let patience = args.patience.own();
+    let deadline = Instant::now() + patience;
+    let mut refused = None;
     while Instant::now() < deadline {
         if stop.load(Ordering::Relaxed) {
             return Err(AgentError::Interrupted);
@@ -80,20 +86,29 @@ pub(super) fn agreed_start(
             .timeout(Duration::from_millis(500))
             .wait()
             .map_err(|e| AgentError::Net(NetError::Zenoh(e.to_string())))?;
-        let start = replies.recv().ok().and_then(|r| {
-            let bytes = r.result().ok()?.payload().to_bytes();
-            Some(u64::from_le_bytes(bytes.as_ref().try_into().ok()?))
-        });
-        if let Some(start) = start {
-            let shift = collector.map_or(0.0, |c| c.offset * 1e3).round() as i64;
-            return Ok(start.saturating_add_signed(-shift));
+        let shift = collector.map_or(0.0, |c| c.offset * 1e3).round() as i64;
+        while let Ok(reply) = replies.recv() {
+            let Some(announced) = reply.result().ok().and_then(|sample| {
+                let bytes = sample.payload().to_bytes();
+                Some(u64::from_le_bytes(bytes.as_ref().try_into().ok()?))
+            }) else {
+                continue;
+            };
+            let start = announced.saturating_add_signed(-shift);
+            if start.saturating_sub(now_ms()) as u128 <= patience.as_millis() {
+                return Ok(start);
+            }
+            refused = Some(announced);
         }
         std::thread::sleep(Duration::from_millis(200));
     }
+    let not_taken = refused.map_or(String::new(), |s| {
+        format!("; a start at {s} ms, beyond the patience from now, was not taken")
+    });
     Err(AgentError::Silent {
         player: args.player,
-        what: "the collector announced no start (it waits for every player)".into(),
-        secs: args.patience.own().as_secs(),
+        what: format!("the collector announced no start (it waits for every player){not_taken}"),
+        secs: patience.as_secs(),
     })
 }
 
