@@ -98,6 +98,33 @@ fn a_plan_never_overwrites_what_it_did_not_write() {
     );
 }
 
+/// One socket has one spelling in a plan (issue 49, class 10): a collector at
+/// `localhost:P`, or `::ffff:127.0.0.1:P`, where player 1 listens at 127.0.0.1:P is refused,
+/// and so are hosts that are no one machine's address (a certificate was issued for 0.0.0.0).
+#[test]
+fn a_plan_compares_sockets_not_spellings_and_refuses_addresses_of_no_machine() {
+    let dir = tempfile::tempdir().unwrap();
+    for collector in ["localhost:7448", "[::ffff:127.0.0.1]:7448"] {
+        let o = make_plan(dir.path(), "127.0.0.1\n", &["--collector", collector]);
+        assert_eq!(o.status.code(), Some(2), "{collector}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("that is where player 1 listens"),
+            "{}",
+            stderr(&o)
+        );
+    }
+    for (host, what) in [
+        ("0.0.0.0", "the unspecified address"),
+        ("::", "the unspecified address"),
+        ("255.255.255.255", "the broadcast address"),
+        ("224.0.0.1", "a multicast address"),
+    ] {
+        let o = make_plan(dir.path(), &format!("{host}\n"), &[]);
+        assert_eq!(o.status.code(), Some(2), "{host}: {}", stderr(&o));
+        assert!(stderr(&o).contains(what), "{host}: {}", stderr(&o));
+    }
+}
+
 /// A plan (as [`make_plan`]) and its certificates in `dir`/certs: (plan file, certs folder).
 fn plan_and_certs(
     dir: &Path,

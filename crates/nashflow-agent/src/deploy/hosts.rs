@@ -26,7 +26,10 @@ impl Host {
     /// The host `text` names.
     ///
     /// # Errors
-    /// What is wrong with `text`, when it is neither an IP address nor a DNS name.
+    /// What is wrong with `text`, when it is neither an IP address nor a DNS name, or an
+    /// address of no one machine (unspecified, broadcast, multicast). An IPv4 address
+    /// mapped into IPv6 (`::ffff:127.0.0.1`) is read as the IPv4 address, and `localhost` as
+    /// the address it resolves to, so that one socket has one spelling.
     ///
     /// # Examples
     ///
@@ -39,7 +42,19 @@ impl Host {
     /// ```
     pub fn parse(text: &str) -> Result<Host, String> {
         if let Ok(ip) = text.parse::<IpAddr>() {
-            return Ok(Host::Ip(ip));
+            return Host::machine(ip.to_canonical(), text);
+        }
+        if text.eq_ignore_ascii_case("localhost") {
+            // the address it resolves to (from /etc/hosts), so that `localhost` and
+            // 127.0.0.1 are seen as one socket beside the same port
+            use std::net::ToSocketAddrs;
+            let first = ("localhost", 1)
+                .to_socket_addrs()
+                .ok()
+                .and_then(|mut a| a.next());
+            if let Some(at) = first {
+                return Ok(Host::Ip(at.ip().to_canonical()));
+            }
         }
         let label_ok = |l: &str| {
             (1..=63).contains(&l.len())
@@ -56,6 +71,22 @@ impl Host {
                 text.escape_debug()
             ))
         }
+    }
+
+    /// `ip` (spelt `text`) as a machine's address: not the unspecified address (0.0.0.0,
+    /// `::`), a broadcast or a multicast one, which name no one machine.
+    fn machine(ip: IpAddr, text: &str) -> Result<Host, String> {
+        let broadcast = matches!(ip, IpAddr::V4(v4) if v4.is_broadcast());
+        let what = match () {
+            _ if ip.is_unspecified() => "the unspecified address",
+            _ if broadcast => "the broadcast address",
+            _ if ip.is_multicast() => "a multicast address",
+            _ => return Ok(Host::Ip(ip)),
+        };
+        Err(format!(
+            "`{}` is {what}, not one machine's: give the host's own address",
+            text.escape_debug()
+        ))
     }
 
     /// True for a loopback address (127.0.0.0/8, ::1) or `localhost`.
@@ -119,6 +150,13 @@ pub fn read_hosts(path: &Path) -> Result<Vec<Host>, DeployError> {
 mod tests {
     use super::*;
 
+    /// The first address `name` resolves to (the system's resolver: an oracle apart).
+    fn resolved(name: &str) -> IpAddr {
+        use std::net::ToSocketAddrs;
+        let first = (name, 1).to_socket_addrs().unwrap().next().unwrap();
+        first.ip().to_canonical()
+    }
+
     #[test]
     fn addresses_and_names_are_told_apart_and_bad_ones_refused() {
         assert_eq!(
@@ -133,6 +171,25 @@ mod tests {
         assert!(Host::parse("localhost").unwrap().is_loopback());
         assert!(Host::parse("::1").unwrap().is_loopback());
         assert!(!Host::parse("10.77.0.2").unwrap().is_loopback());
+        // one socket, one spelling (issue 49, class 10): a mapped IPv4 address is the IPv4
+        // one, localhost the address it resolves to
+        let v4 = Host::parse("127.0.0.1").unwrap();
+        assert_eq!(Host::parse("::ffff:127.0.0.1").unwrap(), v4);
+        assert_eq!(
+            Host::parse("localhost").unwrap(),
+            Host::Ip(resolved("localhost"))
+        );
+        // no one machine's address
+        for (none, what) in [
+            ("0.0.0.0", "unspecified"),
+            ("::", "unspecified"),
+            ("255.255.255.255", "broadcast"),
+            ("224.0.0.1", "multicast"),
+            ("ff02::1", "multicast"),
+        ] {
+            let refused = Host::parse(none).unwrap_err();
+            assert!(refused.contains(what), "{none}: {refused}");
+        }
         for bad in [
             "",
             "a b",
