@@ -1,8 +1,8 @@
 //! What an agent receives: messages checked on the wire ([`crate::wire::Receiver`]), then
 //! held in its row of the network's [`HeldInbox`] when their time comes: in lockstep, in
 //! order of sequence number up to what the next sample needs (those that run ahead wait in
-//! a queue); on the wall clock, once their injected delay has passed, unless the injected
-//! loss drops them.
+//! a queue, and one waited for too long is asked for again: [`Recovery`]); on the wall clock,
+//! once their injected delay has passed, unless the injected loss drops them.
 
 use crate::error::{AgentError, MAX_QUEUED, Patience, next_or_stop};
 use crate::trace::Trace;
@@ -16,6 +16,42 @@ use std::time::Instant;
 
 /// A message's bytes as a subscriber got them: sender (0-based), bytes, arrival.
 pub(crate) type Arrival = (usize, Vec<u8>, Instant);
+
+/// Lockstep: asks an in-neighbour again for the messages a receiver has waited for, its
+/// answers delivered as if they had come on the wire.
+pub(crate) struct Recovery {
+    session: zenoh::Session,
+    run: String,
+    tx: mpsc::Sender<Arrival>,
+}
+
+impl Recovery {
+    /// Asks over `session`, in run `run`, the answers into `tx` (the mailbox's channel).
+    pub(crate) fn new(session: zenoh::Session, run: String, tx: mpsc::Sender<Arrival>) -> Self {
+        Recovery { session, run, tx }
+    }
+
+    /// Asks sender `k` for its messages from number `from` on (the answers come later, on
+    /// the mailbox's channel; copies of messages already held are dropped).
+    pub(crate) fn ask(&self, k: Player, from: u64) {
+        use zenoh::Wait;
+        let tx = self.tx.clone();
+        let key = crate::net::recent_key(&self.run, k.index() + 1);
+        let _ = self
+            .session
+            .get(format!("{key}?from={from}"))
+            // every reply, not the newest on the key only (zenoh's default consolidation)
+            .consolidation(zenoh::query::ConsolidationMode::None)
+            .timeout(std::time::Duration::from_millis(500))
+            .callback(move |reply| {
+                if let Ok(sample) = reply.result() {
+                    let bytes = sample.payload().to_bytes().into_owned();
+                    let _ = tx.send((k.index(), bytes, Instant::now()));
+                }
+            })
+            .wait();
+    }
+}
 
 /// One agent's incoming messages.
 pub(crate) struct Mailbox {
@@ -37,7 +73,7 @@ pub(crate) struct Mailbox {
     /// How long it waits for a message.
     patience: Patience,
     /// Lockstep: how it asks a sender again for a message it has waited for.
-    recovery: Option<crate::agent::Recovery>,
+    recovery: Option<Recovery>,
 }
 
 /// Lockstep: how long a receiver waits for a message before it asks its sender again (and
@@ -47,7 +83,7 @@ const ASK_AGAIN: std::time::Duration = std::time::Duration::from_millis(500);
 impl Mailbox {
     pub fn new(
         (rx, receiver): (mpsc::Receiver<Arrival>, Receiver),
-        (injected, recovery): (Channel, Option<crate::agent::Recovery>),
+        (injected, recovery): (Channel, Option<Recovery>),
         me: Player,
         patience: Patience,
     ) -> Self {

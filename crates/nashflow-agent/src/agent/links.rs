@@ -3,6 +3,7 @@
 
 use super::AgentArgs;
 use crate::error::AgentError;
+use crate::mailbox::Recovery;
 use crate::net::{self, NetError, Unmet};
 use crate::trace::HeldMessage;
 use crate::wire::{FORMAT_VERSION, Message};
@@ -181,36 +182,6 @@ fn messages_to_keep(graph: &nashflow::graph::Digraph, me: Player, receivers: &[P
         .map(|r| far[r.index()])
         .filter(|&d| d != usize::MAX);
     longest.max().unwrap_or(0) + 4
-}
-
-/// Lockstep: asks an in-neighbour again for the messages a receiver has waited for, its
-/// answers delivered as if they had come on the wire.
-pub(crate) struct Recovery {
-    session: zenoh::Session,
-    run: String,
-    tx: Inbound,
-}
-
-impl Recovery {
-    /// Asks sender `k` for its messages from number `from` on (the answers come later, on
-    /// the mailbox's channel; duplicates of messages already held are dropped as stale).
-    pub(crate) fn ask(&self, k: Player, from: u64) {
-        let tx = self.tx.clone();
-        let selector = format!("{}?from={from}", net::recent_key(&self.run, k.index() + 1));
-        let _ = self
-            .session
-            .get(selector)
-            // every reply, not the newest on the key only (zenoh's default consolidation)
-            .consolidation(zenoh::query::ConsolidationMode::None)
-            .timeout(std::time::Duration::from_millis(500))
-            .callback(move |reply| {
-                if let Ok(sample) = reply.result() {
-                    let bytes = sample.payload().to_bytes().into_owned();
-                    let _ = tx.send((k.index(), bytes, Instant::now()));
-                }
-            })
-            .wait();
-    }
 }
 
 /// The subscribers to the in-neighbours' messages, by sender.
@@ -456,7 +427,7 @@ impl Again {
         Ok(Again {
             answers: Some(answers.map_err(zerr)?),
             recent: Some(recent),
-            recovery: Some(Recovery { session, run, tx }),
+            recovery: Some(Recovery::new(session, run, tx)),
             heal: None,
         })
     }

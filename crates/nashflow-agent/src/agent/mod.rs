@@ -24,7 +24,6 @@ use crate::wire::Dropped;
 pub use clock::{
     MAX_SPEED, MAX_START_AHEAD_MS, MAX_WALL_SECONDS, check_clock, instant_of, now_ms, real_time,
 };
-pub(crate) use links::Recovery;
 use links::{Links, wait_for_receivers};
 use nashflow::dynamics::PlayerDynamics;
 use nashflow::game::Game;
