@@ -86,6 +86,24 @@ const MAX_SECRET_BYTES: u64 = 4096;
 /// The largest certificate or key file handed to zenoh.
 const MAX_PEM_BYTES: u64 = 1 << 20;
 
+/// The password of the secret file `secret_file`: its one line `nashflow:<secret>` (a
+/// private file, read through the bounded reader).
+///
+/// # Errors
+/// A secret file that is unreadable, not private, or malformed.
+pub fn password(secret_file: &Path) -> Result<String, NetError> {
+    let secret = |why: String| NetError::Secret {
+        path: secret_file.display().to_string(),
+        why,
+    };
+    let text = crate::files::read_private(secret_file, MAX_SECRET_BYTES).map_err(secret)?;
+    text.trim_end()
+        .strip_prefix(&format!("{USER}:"))
+        .filter(|p| !p.is_empty() && !p.contains(['\n', '"', '\\']))
+        .map(str::to_owned)
+        .ok_or_else(|| secret(format!("expected one line `{USER}:<secret>`")))
+}
+
 /// The user name of a run's credentials (the secret is the password).
 pub const USER: &str = "nashflow";
 
@@ -129,12 +147,7 @@ pub fn config(
         path: secret_file.display().to_string(),
         why,
     };
-    let text = crate::files::read_private(secret_file, MAX_SECRET_BYTES).map_err(secret)?;
-    let password = text
-        .trim_end()
-        .strip_prefix(&format!("{USER}:"))
-        .filter(|p| !p.is_empty() && !p.contains(['\n', '"', '\\']))
-        .ok_or_else(|| secret(format!("expected one line `{USER}:<secret>`")))?;
+    let password = password(secret_file)?;
     let json = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".into());
     let mut c = zenoh::Config::default();
     let set = |c: &mut zenoh::Config, key: &str, value: String| {

@@ -591,6 +591,7 @@ fn agents_run_from_a_plan_over_mutual_tls_and_refuse_what_does_not_match() {
     // files that are not regular files, refused at once (a device aborted the agent on an
     // allocation of 4 GiB, a FIFO blocked it in open()), and a key others may read
     let ca = certs.join("ca.pem");
+    let ca_bytes = std::fs::read(&ca).unwrap();
     std::fs::remove_file(&ca).unwrap();
     std::os::unix::fs::symlink("/dev/zero", &ca).unwrap();
     let key = certs.join("player-4.key");
@@ -604,7 +605,7 @@ fn agents_run_from_a_plan_over_mutual_tls_and_refuse_what_does_not_match() {
         stderr(&o)
     );
     std::fs::remove_file(&ca).unwrap();
-    std::fs::write(&ca, "").unwrap();
+    std::fs::write(&ca, ca_bytes).unwrap();
     let o = planned_agent(dir.path(), 4, &t_end).output().unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(
@@ -667,4 +668,49 @@ fn a_collector_names_the_agents_it_did_not_hear_from() {
         "{err}"
     );
     assert!(!dir.path().join("out").exists());
+}
+
+/// Credentials that do not fit are named, exit 2, before any session opens (issue 49, class
+/// 12; they exited 1 with zenoh's internals): another player's key, a key file holding a
+/// certificate, a CA file holding a key, a truncated CA, an empty secret.
+#[test]
+fn credentials_that_do_not_fit_are_named_before_anything_opens() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, certs) = plan_and_certs(dir.path(), "127.0.0.1\n", &[]);
+    let file = |name: &str| certs.join(name);
+    let read = |name: &str| std::fs::read(file(name)).unwrap();
+    let ca = read("ca.pem");
+    let key = read("player-1.key");
+    let cases: [(&str, Vec<u8>, &str); 5] = [
+        (
+            "player-1.key",
+            read("player-2.key"),
+            "player-1.key: --certs: not the key of",
+        ),
+        (
+            "player-1.key",
+            read("player-1.pem"),
+            "player-1.key: --certs: not a PEM private key",
+        ),
+        (
+            "ca.pem",
+            key.clone(),
+            "ca.pem: --certs: holds a PRIVATE KEY, not a CERTIFICATE",
+        ),
+        (
+            "ca.pem",
+            ca[..ca.len() / 2].to_vec(),
+            "ca.pem: --certs: not a",
+        ),
+        ("secret", Vec::new(), "secret: --certs: the secret file"),
+    ];
+    for (name, bytes, expected) in cases {
+        let original = read(name);
+        std::fs::write(file(name), &bytes).unwrap();
+        let o = planned_agent(dir.path(), 1, &[]).output().unwrap();
+        std::fs::write(file(name), &original).unwrap();
+        assert_eq!(o.status.code(), Some(2), "{name}: {}", stderr(&o));
+        assert!(stderr(&o).contains(expected), "{name}: {}", stderr(&o));
+        assert!(!stderr(&o).contains(".cargo/registry"), "{}", stderr(&o));
+    }
 }
