@@ -144,6 +144,13 @@ fn plan_and_certs(
     (plan_file, certs)
 }
 
+/// Runs `cmd` and asserts that it exits 2 saying `expected`.
+fn refused(mut cmd: Command, expected: &str) {
+    let o = cmd.output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains(expected), "{}", stderr(&o));
+}
+
 pub(super) fn stderr(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -528,46 +535,30 @@ fn agents_run_from_a_plan_over_mutual_tls_and_refuse_what_does_not_match() {
         }
     }
     // another scenario than the plan's
-    let o = planned_agent(dir.path(), 1, &["--set", "simulation.t_end=3"])
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(
-        stderr(&o).contains("scenario_sha256: the plan is for"),
-        "{}",
-        stderr(&o)
+    refused(
+        planned_agent(dir.path(), 1, &["--set", "simulation.t_end=3"]),
+        "scenario_sha256: the plan is for",
     );
     // a flag the plan gives
-    let o = planned_agent(
-        dir.path(),
-        1,
-        &["--set", "simulation.t_end=2", "--run", "r1"],
-    )
-    .output()
-    .unwrap();
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(
-        stderr(&o).contains("--run: not with --plan"),
-        "{}",
-        stderr(&o)
+    refused(
+        planned_agent(
+            dir.path(),
+            1,
+            &["--set", "simulation.t_end=2", "--run", "r1"],
+        ),
+        "--run: not with --plan",
     );
     // a plant of its own, which a plan has no place for
     let external = [&["--plant", "external"][..], &t_end].concat();
-    let o = planned_agent(dir.path(), 1, &external).output().unwrap();
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(
-        stderr(&o).contains("--plant external: not with --plan"),
-        "{}",
-        stderr(&o)
+    refused(
+        planned_agent(dir.path(), 1, &external),
+        "--plant external: not with --plan",
     );
     // a missing key
     std::fs::remove_file(certs.join("player-2.key")).unwrap();
-    let o = planned_agent(dir.path(), 2, &t_end).output().unwrap();
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(
-        stderr(&o).contains("player-2.key: --certs: cannot be read"),
-        "{}",
-        stderr(&o)
+    refused(
+        planned_agent(dir.path(), 2, &t_end),
+        "player-2.key: --certs: cannot be read",
     );
     // an expired certificate
     let plan = nashflow_agent::deploy::plan::Plan::read(&plan_file).unwrap();
@@ -581,12 +572,9 @@ fn agents_run_from_a_plan_over_mutual_tls_and_refuse_what_does_not_match() {
     nashflow_agent::deploy::certs::issue(&plan, &expired, validity).unwrap();
     std::fs::remove_dir_all(&certs).unwrap();
     std::fs::rename(&expired, &certs).unwrap();
-    let o = planned_agent(dir.path(), 3, &t_end).output().unwrap();
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(
-        stderr(&o).contains("player-3.pem: --certs: the certificate is valid from"),
-        "{}",
-        stderr(&o)
+    refused(
+        planned_agent(dir.path(), 3, &t_end),
+        "player-3.pem: --certs: the certificate is valid from",
     );
     // files that are not regular files, refused at once (a device aborted the agent on an
     // allocation of 4 GiB, a FIFO blocked it in open()), and a key others may read
@@ -597,30 +585,21 @@ fn agents_run_from_a_plan_over_mutual_tls_and_refuse_what_does_not_match() {
     let key = certs.join("player-4.key");
     std::fs::remove_file(&key).unwrap();
     assert!(Command::new("mkfifo").arg(&key).status().unwrap().success());
-    let o = planned_agent(dir.path(), 4, &t_end).output().unwrap();
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(
-        stderr(&o).contains("ca.pem: --certs: not a regular file"),
-        "{}",
-        stderr(&o)
+    refused(
+        planned_agent(dir.path(), 4, &t_end),
+        "ca.pem: --certs: not a regular file",
     );
     std::fs::remove_file(&ca).unwrap();
     std::fs::write(&ca, ca_bytes).unwrap();
-    let o = planned_agent(dir.path(), 4, &t_end).output().unwrap();
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(
-        stderr(&o).contains("player-4.key: --certs: not a regular file"),
-        "{}",
-        stderr(&o)
+    refused(
+        planned_agent(dir.path(), 4, &t_end),
+        "player-4.key: --certs: not a regular file",
     );
     let key = certs.join("player-5.key");
     std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).unwrap();
-    let o = planned_agent(dir.path(), 5, &t_end).output().unwrap();
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(
-        stderr(&o).contains("player-5.key: --certs: its mode is 0644"),
-        "{}",
-        stderr(&o)
+    refused(
+        planned_agent(dir.path(), 5, &t_end),
+        "player-5.key: --certs: its mode is 0644",
     );
 }
 
